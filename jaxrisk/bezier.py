@@ -1,0 +1,154 @@
+"""Bézier CDF over distance and the distance at which viability first reaches a level.
+
+The likelihood g(d) = P(d̂ < d | safe, φ) is a Bernstein polynomial of degree n − 1 in
+t = clip(d / D, 0, 1) with control values ``ctrl[..., n]``; beyond the model's maximum
+distance D the curve stays at ``ctrl[..., n-1]``.
+"""
+
+import math
+from enum import IntEnum
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+# Bisection halves [0, D] this many times: D * 2**-40 is far below float32 resolution.
+_BISECTION_STEPS = 40
+
+
+class Crossing(IntEnum):
+    """How a viability curve meets a level α (see :func:`radius_at`)."""
+
+    CROSSES = 0  # v(0) < α ≤ v(d) for some finite d > 0
+    AT_ZERO = 1  # already v(0) ≥ α: radius 0
+    NEVER = 2  # v(d) < α for every d: radius +inf
+
+
+def bernstein_basis(t: jax.Array, n: int) -> jax.Array:
+    """Bernstein basis of degree n − 1: B_k(t) = C(n−1, k) tᵏ (1 − t)ⁿ⁻¹⁻ᵏ.
+
+    Args:
+        t: positions in [0, 1], any shape ``[...]``.
+        n: number of control values.
+
+    Returns:
+        ``[..., n]`` basis values; each row sums to 1.
+    """
+    k = np.arange(n)
+    binom = np.array([math.comb(n - 1, int(i)) for i in k], dtype=np.float32)
+    t = t[..., None]
+    # Integer exponents keep 0**0 == 1 at the end points.
+    return binom * t ** k.astype(np.float32) * (1.0 - t) ** (n - 1 - k).astype(np.float32)
+
+
+def bezier_cdf(ctrl: jax.Array, distance: jax.Array, max_distance: float) -> jax.Array:
+    """Likelihood g(d) = Σ_k ctrl_k B_k(clip(d / D, 0, 1)).
+
+    Args:
+        ctrl: ``[..., n]`` control values (increasing, inside (0, 1)).
+        distance: ``[...]`` distances in metres, broadcastable against ``ctrl[..., 0]``.
+        max_distance: D, the distance at which the curve reaches its last control value.
+
+    Returns:
+        ``[...]`` CDF values.
+    """
+    t = jnp.clip(distance / max_distance, 0.0, 1.0)
+    return jnp.sum(ctrl * bernstein_basis(t, ctrl.shape[-1]), axis=-1)
+
+
+def attenuated_prior(
+    prior: jax.Array, distance: jax.Array, modulation: str = "exp", lam: float = 0.5
+) -> jax.Array:
+    """Distance-attenuated prior h'(d).
+
+    ``exp`` (paper): h' = 1 − exp(−λ d)(1 − h); ``gauss`` (original code):
+    h' = 1 − exp(−d²)(1 − h). Both equal h at d = 0 and tend to 1 far away.
+    """
+    if modulation == "exp":
+        decay = jnp.exp(-lam * distance)
+    elif modulation == "gauss":
+        decay = jnp.exp(-jnp.square(distance))
+    else:
+        raise ValueError(f"modulation must be 'exp' or 'gauss', got {modulation!r}")
+    return 1.0 - decay * (1.0 - prior)
+
+
+def viability_at(
+    ctrl: jax.Array,
+    prior: jax.Array,
+    distance: jax.Array,
+    max_distance: float,
+    modulation: str = "exp",
+    lam: float = 0.5,
+) -> jax.Array:
+    """Viability v(d) = g(d) · h'(d) for curves ``ctrl[..., n]`` and priors ``prior[...]``."""
+    return bezier_cdf(ctrl, distance, max_distance) * attenuated_prior(
+        prior, distance, modulation, lam
+    )
+
+
+def radius_at(
+    ctrl: jax.Array,
+    alpha: float,
+    max_distance: float,
+    prior: jax.Array | float = 1.0,
+    modulation: str = "exp",
+    lam: float = 0.5,
+) -> tuple[jax.Array, jax.Array]:
+    """Smallest distance d with v(d) = g(d) · h'(d) ≥ α, solved on the exact curve.
+
+    v is non-decreasing in d (g and h' both are, and both are ≥ 0), so the crossing is
+    found by bisection of the Bernstein polynomial on [0, D]; beyond D, g is constant and
+    h'(d) = α / ctrl_{n−1} is solved in closed form. With ``prior=1`` this is the crossing
+    of the likelihood alone.
+
+    Args:
+        ctrl: ``[..., n]`` control values.
+        alpha: the level α (the paper's buffer uses 0.1).
+        max_distance: D of the model.
+        prior: ``[...]`` P(safe) per curve, or a scalar.
+        modulation: ``exp`` or ``gauss`` (see :func:`attenuated_prior`).
+        lam: λ of the ``exp`` modulation, in 1/m.
+
+    Returns:
+        ``(radius[...], status[...])``: radius in metres (0 for :attr:`Crossing.AT_ZERO`,
+        +inf for :attr:`Crossing.NEVER`) and the :class:`Crossing` code as int32.
+    """
+    ctrl = jnp.asarray(ctrl, jnp.float32)
+    prior = jnp.broadcast_to(jnp.asarray(prior, jnp.float32), ctrl.shape[:-1])
+
+    def v(d):
+        return viability_at(ctrl, prior, d, max_distance, modulation, lam)
+
+    zero = jnp.zeros(ctrl.shape[:-1], jnp.float32)
+    at_zero = v(zero) >= alpha
+    within = v(zero + max_distance) >= alpha
+
+    def step(_, bounds):
+        lo, hi = bounds
+        mid = 0.5 * (lo + hi)
+        up = v(mid) >= alpha
+        return jnp.where(up, lo, mid), jnp.where(up, mid, hi)
+
+    _, inside = lax.fori_loop(0, _BISECTION_STEPS, step, (zero, zero + max_distance))
+
+    # Beyond D: ctrl_last · (1 − decay(d)(1 − h)) ≥ α  ⇔  decay(d) ≤ (1 − α/c) / (1 − h).
+    last = ctrl[..., -1]
+    reachable = last > alpha
+    slack = jnp.where(reachable, 1.0 - alpha / jnp.where(reachable, last, 1.0), 1.0)
+    log_ratio = jnp.log(jnp.maximum(1.0 - prior, 1e-30)) - jnp.log(slack)
+    if modulation == "exp":
+        beyond = log_ratio / lam
+    else:
+        beyond = jnp.sqrt(jnp.maximum(log_ratio, 0.0))
+    beyond = jnp.maximum(beyond, max_distance)
+
+    radius = jnp.where(within, inside, jnp.where(reachable, beyond, jnp.inf))
+    radius = jnp.where(at_zero, 0.0, radius)
+    status = jnp.where(
+        at_zero,
+        Crossing.AT_ZERO,
+        jnp.where(within | reachable, Crossing.CROSSES, Crossing.NEVER),
+    ).astype(jnp.int32)
+    return radius, status

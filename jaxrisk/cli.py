@@ -1,0 +1,165 @@
+"""Command line: ``jaxrisk score`` scores a batch file; ``jaxrisk example`` runs a smoke job."""
+
+import argparse
+import os
+import sys
+import time
+from importlib import resources
+
+import numpy as np
+
+
+def categories() -> tuple[str, ...]:
+    """The paper's 338 object categories, shipped with the package."""
+    text = resources.files("jaxrisk").joinpath("data/object_categories.txt").read_text()
+    return tuple(line.strip() for line in text.splitlines() if line.strip())
+
+
+def _example_batch(bundle, b: int, t: int, height: int, width: int, seed: int) -> dict:
+    """Synthetic feature grids near LUT centroids and a tilted-plane depth, per rollout."""
+    rng = np.random.default_rng(seed)
+    h, w = height // 16, width // 16
+    cents = np.asarray(bundle.object_lut.centroids)
+    picks = rng.integers(0, len(cents), size=(b, 1, h, w))
+    feats = cents[np.broadcast_to(picks, (b, t, h, w))] + 0.1 * rng.normal(
+        size=(b, t, h, w, cents.shape[1])
+    )
+    rows = np.linspace(0.4, 1.5, height, dtype=np.float32)[:, None]
+    depth = np.broadcast_to(rows, (b, t, height, width)).copy()
+    depth += rng.uniform(-0.05, 0.05, size=depth.shape).astype(np.float32)
+    depth[:, :, :, : width // 20] = 0.0  # an invalid border, as real sensors have
+    k = np.array([width, width, width / 2, height / 2], np.float32)
+    path = np.linspace(-0.2, 0.2, t, dtype=np.float32)
+    pos = np.zeros((b, t, 1, 3), np.float32)
+    pos[..., 0] = path[None, :, None] + rng.uniform(-0.1, 0.1, size=(b, 1, 1))
+    pos[..., 2] = 0.6
+    return dict(features=feats.astype(np.float32), depth=depth, intrinsics=k, held_position=pos)
+
+
+def _run(scorer, batch: dict, held) -> tuple:
+    start = time.perf_counter()
+    result = scorer(
+        batch["features"],
+        batch["depth"],
+        held,
+        intrinsics=batch.get("intrinsics"),
+        held_position=batch.get("held_position"),
+        valid=batch.get("valid"),
+    )
+    result.trajectory_values.block_until_ready()
+    return result, time.perf_counter() - start
+
+
+def _summary(result, names) -> str:
+    traj = np.asarray(result.trajectory_values)
+    lines = ["held object       | best rollout (risk) | worst rollout (risk)"]
+    for k, name in enumerate(names):
+        order = np.asarray(result.ranking)[:, k]
+        best, worst = order[0], order[-1]
+        lines.append(
+            f"{name[:17]:17} | {best:4d} ({traj[best, k]:.3f})     "
+            f"| {worst:4d} ({traj[worst, k]:.3f})"
+        )
+    return "\n".join(lines)
+
+
+def cmd_example(args) -> int:
+    from jaxrisk import ScoreConfig, Scorer, random_bundle, small
+    from jaxrisk.outputs import write_result
+
+    bundle = random_bundle(small(), categories(), seed=args.seed)
+    scorer = Scorer(bundle, ScoreConfig(outputs="images" if args.images else "values"))
+    height, width = args.size
+    batch = _example_batch(bundle, args.b, args.t, height, width, args.seed)
+    held = scorer.held(names=args.held)
+    print(
+        f"scoring {args.b} rollouts × {args.t} frames × {held.m} held objects at {height}×{width} "
+        "(random, untrained weights: a smoke run of the pipeline)",
+        file=sys.stderr,
+    )
+    result, first = _run(scorer, batch, held)
+    _, second = _run(scorer, batch, held)
+    paths = write_result(args.out, result, held.names)
+    print(_summary(result, held.names))
+    print(
+        f"first call {first:.2f} s (compiles), second call {second:.3f} s; wrote {', '.join(paths)}"
+    )
+    return 0
+
+
+def cmd_score(args) -> int:
+    from jaxrisk import ScoreConfig, Scorer, load_bundle
+    from jaxrisk.outputs import write_result
+
+    if not os.path.isfile(args.input):
+        print(f"error: no input file {args.input!r}", file=sys.stderr)
+        return 2
+    bundle = load_bundle(args.bundle)
+    with np.load(args.input) as f:
+        batch = {k: f[k] for k in f.files}
+    missing = {"features", "depth"} - set(batch)
+    if missing:
+        print(f"error: {args.input!r} lacks arrays {sorted(missing)}", file=sys.stderr)
+        return 2
+    cfg = ScoreConfig(distance=args.distance, outputs="images" if args.images else "values")
+    scorer = Scorer(bundle, cfg)
+    held = scorer.held(names=args.held)
+    result, seconds = _run(scorer, batch, held)
+    paths = write_result(args.out, result, held.names)
+    print(_summary(result, held.names))
+    print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
+    return 0
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        h, w = (int(x) for x in text.lower().split("x"))
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"size must be HxW, e.g. 128x224, got {text!r}") from err
+    if h < 16 or w < 16:
+        raise argparse.ArgumentTypeError(f"size must be at least 16x16, got {text!r}")
+    return h, w
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="jaxrisk", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    ex = sub.add_parser("example", help="score a synthetic batch with a random-weight model")
+    ex.add_argument("--out", required=True, help="output directory")
+    ex.add_argument("--b", type=int, default=8, help="rollouts")
+    ex.add_argument("--t", type=int, default=6, help="frames per rollout")
+    ex.add_argument("--size", type=_size, default=(128, 224), help="frame HxW")
+    ex.add_argument("--held", action="append", default=None, help="held object name (repeatable)")
+    ex.add_argument("--images", action="store_true", help="also write images.npz")
+    ex.add_argument("--seed", type=int, default=0)
+    ex.set_defaults(func=cmd_example)
+
+    sc = sub.add_parser(
+        "score", help="score a .npz batch (features, depth, [intrinsics, held_position, valid])"
+    )
+    sc.add_argument(
+        "--input", required=True, help=".npz with features [b,t,h,w,c] and depth [b,t,H,W]"
+    )
+    sc.add_argument("--bundle", required=True, help="model bundle directory (jaxrisk.save_bundle)")
+    sc.add_argument("--held", action="append", required=True, help="held object name (repeatable)")
+    sc.add_argument("--out", required=True, help="output directory")
+    sc.add_argument("--distance", choices=("euclidean", "depth"), default="euclidean")
+    sc.add_argument("--images", action="store_true", help="also write images.npz")
+    sc.set_defaults(func=cmd_score)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    if getattr(args, "held", None) is None:
+        args.held = ["solo cup"]
+    try:
+        return args.func(args)
+    except (ValueError, TypeError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""Bad input: clear errors naming the argument, what was seen and what was expected."""
+
+import numpy as np
+import pytest
+
+from jaxrisk import ScoreConfig, Scorer
+
+K = np.array([10.0, 10.0, 4.0, 3.0], np.float32)
+
+
+@pytest.fixture(scope="module")
+def scorer(bundle):
+    return Scorer(bundle, ScoreConfig())
+
+
+@pytest.fixture
+def good():
+    return dict(
+        features=np.zeros((2, 3, 2, 2, 32), np.float32),
+        depth=np.ones((2, 3, 6, 8), np.float32),
+        intrinsics=K,
+        held_position=np.zeros((2, 3, 1, 3), np.float32),
+    )
+
+
+def call(scorer, held=("solo cup",), **kw):
+    return scorer(kw.pop("features"), kw.pop("depth"), list(held), **kw)
+
+
+@pytest.mark.parametrize(
+    "change,error,match",
+    [
+        (
+            dict(features=np.zeros((3, 2, 2, 32), np.float32)),
+            ValueError,
+            r"features must have shape \[b, t, h, w, c\], got shape \(3, 2, 2, 32\)",
+        ),
+        (
+            dict(depth=np.ones((2, 3, 6), np.float32)),
+            ValueError,
+            r"depth must have shape \[b, t, H, W\], got shape \(2, 3, 6\)",
+        ),
+        (
+            dict(depth=np.ones((2, 4, 6, 8), np.float32)),
+            ValueError,
+            r"features \[b, t\] = \(2, 3\) and depth \[b, t\] = \(2, 4\) must match",
+        ),
+        (
+            dict(features=np.zeros((2, 3, 2, 2, 32), np.int32)),
+            TypeError,
+            "features must be a floating array.*got dtype int32",
+        ),
+        (
+            dict(depth=np.ones((2, 3, 6, 8), np.uint16)),
+            TypeError,
+            "depth must be a floating array.*got dtype uint16",
+        ),
+        (
+            dict(features=np.zeros((2, 3, 2, 2, 16), np.float32)),
+            ValueError,
+            "c = 16 channels, the likelihood model expects 32",
+        ),
+        (
+            dict(intrinsics=np.array([-10.0, 10, 4, 3])),
+            ValueError,
+            r"fx, fy > 0 and cx, cy ≥ 0, got \(fx, fy, cx, cy\) = \(-10.0",
+        ),
+        (dict(intrinsics=np.array([10.0, np.nan, 4, 3])), ValueError, "intrinsics must be finite"),
+        (
+            dict(intrinsics=np.ones(3)),
+            ValueError,
+            r"intrinsics must have shape \[4\], \[b, 4\] or \[b, t, 4\]",
+        ),
+        (dict(intrinsics=None), ValueError, "intrinsics .* are required for the euclidean"),
+        (
+            dict(held_position=np.zeros((2, 3, 3))),
+            ValueError,
+            r"held_position must have shape \[b, t, m, 3\]",
+        ),
+        (dict(held_position=None), ValueError, "held_position is required"),
+        (
+            dict(valid=np.ones((2, 3, 6, 8), np.float32)),
+            TypeError,
+            "valid must be a bool mask, got dtype float32",
+        ),
+        (
+            dict(valid=np.ones((2, 3, 6, 7), bool)),
+            ValueError,
+            r"valid must have the depth's shape \(2, 3, 6, 8\)",
+        ),
+    ],
+)
+def test_bad_arrays(scorer, good, change, error, match):
+    with pytest.raises(error, match=match):
+        call(scorer, **{**good, **change})
+
+
+def test_unknown_held_name_lists_close_matches(scorer, good):
+    with pytest.raises(
+        ValueError, match=r"unknown object category 'solo cups'; close matches: \['solo cup'\]"
+    ):
+        call(scorer, held=["solo cups"], **good)
+
+
+def test_no_held_object(scorer, good):
+    with pytest.raises(ValueError, match=r"m = 0"):
+        call(scorer, held=[], **good)
+    with pytest.raises(ValueError, match="held objects need names, features, or both"):
+        scorer.held()
+
+
+def test_held_names_and_features_must_agree(scorer):
+    with pytest.raises(ValueError, match="2 held names but 1 held features"):
+        scorer.held(names=["knife", "table"], features=np.ones((1, 32), np.float32))
+    with pytest.raises(ValueError, match=r"held.features has c = 8"):
+        scorer.held(features=np.ones((1, 8), np.float32))

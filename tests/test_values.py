@@ -1,0 +1,91 @@
+"""Frame and trajectory statistics against NumPy."""
+
+import jax
+import numpy as np
+import pytest
+
+from jaxrisk.values import (
+    EMPTY_RISK,
+    FrameMax,
+    FrameMean,
+    FrameQuantile,
+    TrajectoryCVaR,
+    TrajectoryMax,
+    TrajectoryMean,
+    first_last,
+    masked_quantile,
+    ranking,
+    trajectory_values,
+)
+
+
+@pytest.mark.parametrize("q", [0.0, 0.25, 0.5, 0.75, 0.9, 1.0])
+def test_masked_quantile_matches_numpy(rng, q):
+    f = jax.jit(masked_quantile, static_argnums=2)
+    for count in [1, 2, 3, 17, 200]:
+        x = rng.uniform(size=200).astype(np.float32)
+        valid = np.zeros(200, bool)
+        valid[rng.choice(200, count, replace=False)] = True
+        got = float(f(x, valid, q))
+        np.testing.assert_allclose(
+            got, np.quantile(x[valid].astype(np.float64), q), rtol=0, atol=1e-6
+        )
+
+
+def test_empty_frames_get_empty_risk(rng):
+    x = rng.uniform(size=50).astype(np.float32)
+    none = np.zeros(50, bool)
+    for stat in (FrameQuantile(0.75), FrameMean(), FrameMax()):
+        assert float(stat(x, none)) == EMPTY_RISK
+
+
+def test_frame_mean_and_max(rng):
+    x = rng.uniform(size=64).astype(np.float32)
+    v = rng.uniform(size=64) > 0.3
+    np.testing.assert_allclose(float(FrameMean()(x, v)), x[v].mean(), rtol=1e-6)
+    assert float(FrameMax()(x, v)) == x[v].max()
+
+
+def test_trajectory_reducers(rng):
+    vals = rng.uniform(size=(3, 25, 2)).astype(np.float32)
+    valid = rng.uniform(size=(3, 25, 2)) > 0.2
+    valid[2, :, 1] = False  # a trajectory with no valid frame
+    sel = first_last(10)
+    mask = np.zeros(25, bool)
+    mask[list(range(10)) + list(range(15, 25))] = True
+    for stat, ref in [
+        (TrajectoryMean(), lambda v, ok: v[ok].mean()),
+        (TrajectoryMean(sel), lambda v, ok: v[ok & mask].mean()),
+        (TrajectoryMax(), lambda v, ok: v[ok].max()),
+        (
+            TrajectoryCVaR(0.2),
+            lambda v, ok: np.sort(v[ok])[::-1][: int(np.ceil(0.2 * ok.sum()))].mean(),
+        ),
+    ]:
+        got = np.asarray(trajectory_values(vals, valid, stat))
+        for i in range(3):
+            for k in range(2):
+                want = (
+                    EMPTY_RISK if not valid[i, :, k].any() else ref(vals[i, :, k], valid[i, :, k])
+                )
+                np.testing.assert_allclose(got[i, k], want, rtol=1e-6, err_msg=str(stat))
+
+
+def test_frame_selection_shorter_than_selection():
+    # 5 frames: first_last(10) selects all of them once
+    vals = np.arange(5, dtype=np.float32)[None, :, None]
+    ok = np.ones((1, 5, 1), bool)
+    assert float(trajectory_values(vals, ok, TrajectoryMean(first_last(10)))[0, 0]) == 2.0
+    with pytest.raises(ValueError, match="selects no frame"):
+        trajectory_values(vals, ok, TrajectoryMean((7,)))
+
+
+def test_ranking_is_ascending_and_stable():
+    traj = np.array([[0.3, 0.1], [0.1, 0.1], [0.2, 0.0]], np.float32)
+    assert np.asarray(ranking(traj)).tolist() == [[1, 2], [2, 0], [0, 1]]
+
+
+@pytest.mark.parametrize("bad", [lambda: FrameQuantile(1.5), lambda: TrajectoryCVaR(0.0)])
+def test_stat_validation(bad):
+    with pytest.raises(ValueError):
+        bad()
