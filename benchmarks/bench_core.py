@@ -256,22 +256,20 @@ def memory_child(t: int, quick: bool) -> None:
     scorer = Scorer(bundle, ScoreConfig(outputs="values"))
     held = scorer.held(names=["solo cup"])
     dev = [jax.device_put(np.ascontiguousarray(x)) for x in (feats, depth, pos)]
-    lowered = scorer._score.lower(
+    args = (
         scorer._params,
         scorer._luts,
         (held.features, held.category),
         dev[0],
         dev[1],
-        jax.numpy.asarray(np.broadcast_to(k, (1, t, 4))),
+        jax.device_put(np.broadcast_to(k, (1, t, 4)).copy()),
         dev[2],
         None,
-        shape=(1, t, *grid, *size),
     )
-    temp = lowered.compile().memory_analysis().temp_size_in_bytes / 2**20
-    # compile the real call once on a 1-frame batch is not enough (shapes differ): warm up
-    scorer(
-        dev[0], dev[1], held, intrinsics=k, held_position=dev[2]
-    ).trajectory_values.block_until_ready()
+    compiled = scorer._score.lower(*args, shape=(1, t, *grid, *size)).compile()
+    temp = compiled.memory_analysis().temp_size_in_bytes / 2**20
+    # Baseline after inputs and compilation; the first execution's peak above it is the
+    # working memory the call allocates (nothing is cached from an earlier run).
     before = rss_mib()
     peak = [before]
     done = threading.Event()
@@ -279,14 +277,12 @@ def memory_child(t: int, quick: bool) -> None:
     def sample():
         while not done.is_set():
             peak[0] = max(peak[0], rss_mib())
-            time.sleep(0.005)
+            time.sleep(0.002)
 
     thread = threading.Thread(target=sample)
     thread.start()
     start = time.perf_counter()
-    scorer(
-        dev[0], dev[1], held, intrinsics=k, held_position=dev[2]
-    ).trajectory_values.block_until_ready()
+    jax.block_until_ready(compiled(*args))
     seconds = time.perf_counter() - start
     done.set()
     thread.join()
@@ -438,7 +434,7 @@ def main():
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument("--quick", action="store_true", help="tiny shapes: check the script runs")
-    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--sections", default="matmul,likelihood,scorer,memory,grid")
     p.add_argument("--json", help="also write the raw numbers here")
     p.add_argument("--memory-child", type=int, help=argparse.SUPPRESS)

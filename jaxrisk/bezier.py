@@ -10,7 +10,6 @@ from enum import IntEnum
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import lax
 
 # Bisection halves [0, D] this many times: D * 2**-40 is far below float32 resolution.
@@ -35,11 +34,15 @@ def bernstein_basis(t: jax.Array, n: int) -> jax.Array:
     Returns:
         ``[..., n]`` basis values; each row sums to 1.
     """
-    k = np.arange(n)
-    binom = np.array([math.comb(n - 1, int(i)) for i in k], dtype=np.float32)
-    t = t[..., None]
-    # Integer exponents keep 0**0 == 1 at the end points.
-    return binom * t ** k.astype(np.float32) * (1.0 - t) ** (n - 1 - k).astype(np.float32)
+    binom = [float(math.comb(n - 1, k)) for k in range(n)]
+    # Integer powers by repeated multiplication: exact end points (0**0 == 1) and far
+    # cheaper per pixel than pow().
+    s = 1.0 - t
+    tp, sp = [jnp.ones_like(t)], [jnp.ones_like(t)]
+    for _ in range(n - 1):
+        tp.append(tp[-1] * t)
+        sp.append(sp[-1] * s)
+    return jnp.stack([binom[k] * tp[k] * sp[n - 1 - k] for k in range(n)], axis=-1)
 
 
 def bezier_cdf(ctrl: jax.Array, distance: jax.Array, max_distance: float) -> jax.Array:

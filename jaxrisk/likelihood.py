@@ -124,24 +124,23 @@ class Block(nnx.Module):
     def _dropout(self, x, rngs):
         return x if rngs is None else self.drop(x, rngs=rngs)
 
-    def attention(self, x0, x1, *, dtype=jnp.float32, rngs=None):
+    def qkv(self, x, *, dtype=jnp.float32):
+        """Q, K, V of LN₁(x): three ``[..., heads, c / heads]`` arrays."""
+        a = self.norm(x)
+        shape = (*x.shape[:-1], self.heads, x.shape[-1] // self.heads)
+        return tuple(_matmul(a, w, dtype).reshape(shape) for w in (self.wq, self.wk, self.wv))
+
+    def attention(self, x0, x1, *, dtype=jnp.float32, rngs=None, qkv0=None, qkv1=None):
         """y = x + Wo·MHA(LN₁(x)) for tokens ``x0[B0, c]``, ``x1[B, c]`` (B0 ∈ {1, B}).
 
         A ``[1, c]`` token 0 (the held object, shared by every scene cell) has its
-        LayerNorm and Q/K/V computed once, then broadcast.
+        LayerNorm and Q/K/V computed once, then broadcast; ``qkv0``/``qkv1`` pass them
+        precomputed (see :meth:`RiskField.cross`).
         """
         c = x1.shape[-1]
         dh = c // self.heads
-
-        def qkv(x):
-            a = self.norm(x)
-            return [
-                _matmul(a, w, dtype).reshape(*x.shape[:-1], self.heads, dh)
-                for w in (self.wq, self.wk, self.wv)
-            ]
-
-        q0, k0, v0 = qkv(x0)
-        q1, k1, v1 = qkv(x1)
+        q0, k0, v0 = self.qkv(x0, dtype=dtype) if qkv0 is None else qkv0
+        q1, k1, v1 = self.qkv(x1, dtype=dtype) if qkv1 is None else qkv1
         scale = dh**-0.5
 
         def attend(q):
@@ -163,10 +162,10 @@ class Block(nnx.Module):
         f = jax.nn.gelu(_matmul(self.ff_norm(y), self.ff1, dtype), approximate=False)
         return self._dropout(f, rngs)
 
-    def __call__(self, x0, x1, *, dtype=jnp.float32, rngs=None):
+    def __call__(self, x0, x1, *, dtype=jnp.float32, rngs=None, **qkv):
         """One block: z = y + W₂·f; returns ``[B, c]`` for each token."""
         out = []
-        for y in self.attention(x0, x1, dtype=dtype, rngs=rngs):
+        for y in self.attention(x0, x1, dtype=dtype, rngs=rngs, **qkv):
             f = self.ffn_hidden(y, dtype=dtype, rngs=rngs)
             out.append(y + self._dropout(_matmul(f, self.ff2, dtype), rngs))
         return out
@@ -212,26 +211,59 @@ class RiskField(nnx.Module):
         Returns:
             ``[B, n]`` strictly increasing control values in (0, 1).
         """
+        return self._pairs(held, scene, dtype=dtype, rngs=rngs, folded=folded)
+
+    def cross(
+        self,
+        held: jax.Array,
+        scene: jax.Array,
+        *,
+        dtype=jnp.float32,
+        folded: tuple[jax.Array, jax.Array] | None = None,
+    ) -> jax.Array:
+        """Inference on all m × B pairs of ``held[m, c]`` and ``scene[B, c]`` → ``[m, B, n]``.
+
+        The first block's LayerNorm and Q/K/V are computed once per held object and once
+        per scene cell, not once per pair (exact).
+        """
+        held, scene = held.astype(jnp.float32), scene.astype(jnp.float32)
+        first = self.blocks[0]
+        qkv_scene = first.qkv(scene, dtype=dtype)
+        qkv_held = first.qkv(held, dtype=dtype)
+        folded = self.folded_projection() if folded is None else folded
+
+        def one(x0, qkv0):
+            qkv0 = tuple(a[None] for a in qkv0)
+            return self._pairs(
+                x0[None], scene, dtype=dtype, folded=folded, qkv0=qkv0, qkv1=qkv_scene
+            )
+
+        return jax.vmap(one)(held, qkv_held)
+
+    def _pairs(self, held, scene, *, dtype, rngs=None, folded=None, qkv0=None, qkv1=None):
         x0, x1 = held.astype(jnp.float32), scene.astype(jnp.float32)
         *blocks, last = self.blocks
+        first_qkv = dict(qkv0=qkv0, qkv1=qkv1)
         for block in blocks:
-            y0, y1 = block(x0, x1, dtype=dtype, rngs=rngs)
+            y0, y1 = block(x0, x1, dtype=dtype, rngs=rngs, **first_qkv)
+            first_qkv = {}
             if self.cfg.double_residual:
                 y0, y1 = y0 + x0, y1 + x1
             x0, x1 = y0, y1
         skip = (lambda y, x: y + x) if self.cfg.double_residual else (lambda y, x: y)
         proj = self.input_proj
         if rngs is not None:  # training: the plain composition, dropout everywhere
-            y0, y1 = last(x0, x1, rngs=rngs)
+            y0, y1 = last(x0, x1, rngs=rngs, **first_qkv)
             p0, p1 = (_matmul(skip(y, x), proj, dtype) for y, x in ((y0, x0), (y1, x1)))
         else:
             # Inference: the last FFN output only feeds the c → p projection, so W₂ and
             # W_p fold into one c → p matrix (exact up to float rounding).
             kernel, bias = self.folded_projection() if folded is None else folded
+            ys = last.attention(x0, x1, dtype=dtype, **first_qkv)
             p0, p1 = (
                 _dense(skip(y, x), proj.kernel[...], 0.0, dtype)
                 + _dense(last.ffn_hidden(y, dtype=dtype), kernel, bias, dtype)
-                for y, x in zip(last.attention(x0, x1, dtype=dtype), (x0, x1), strict=True)
+                for y, x in zip(ys, (x0, x1), strict=True)
             )
 
         def head(a, b):

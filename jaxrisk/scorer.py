@@ -286,9 +286,7 @@ class Scorer:
 
         def cells_fn(cells):
             """Likelihood + prior of unit features ``cells[B, c]`` for every held object."""
-            ctrl = jax.vmap(lambda f: model.pairs(f[None], cells, dtype=dtype, folded=folded))(
-                held_features
-            )  # [m, B, n]
+            ctrl = model.cross(held_features, cells, dtype=dtype, folded=folded)  # [m, B, n]
             category, nearest = classify(cells, object_lut, cfg.prior)
             h_, reason = jax.vmap(lambda c: prior(c, category, nearest, risk_lut))(held_category)
             return dict(ctrl=jnp.moveaxis(ctrl, 0, 1), h=h_.T, reason=reason.T, category=category)

@@ -19,15 +19,49 @@ import jax.numpy as jnp
 EMPTY_RISK = 1.0
 
 
+def _order_key(x: jax.Array) -> jax.Array:
+    """uint32 keys with the order of the float32 values (radix-sort trick; NaN excluded)."""
+    bits = jax.lax.bitcast_convert_type(x.astype(jnp.float32), jnp.uint32)
+    negative = (bits >> 31) == 1
+    return jnp.where(negative, ~bits, bits | jnp.uint32(0x80000000))
+
+
+def _from_key(key: jax.Array) -> jax.Array:
+    negative = (key >> 31) == 0
+    bits = jnp.where(negative, ~key, key & jnp.uint32(0x7FFFFFFF))
+    return jax.lax.bitcast_convert_type(bits, jnp.float32)
+
+
+def _select(keys: jax.Array, valid: jax.Array, k: jax.Array) -> jax.Array:
+    """Key of the k-th smallest (0-based) valid entry: bisection on the 32-bit key space."""
+
+    def step(_, bounds):
+        lo, hi = bounds
+        mid = lo + (hi - lo) // 2
+        enough = jnp.sum(valid & (keys <= mid)) > k
+        return jnp.where(enough, lo, mid + 1), jnp.where(enough, mid, hi)
+
+    lo, _ = jax.lax.fori_loop(0, 32, step, (jnp.uint32(0), jnp.uint32(0xFFFFFFFF)))
+    return lo
+
+
 def masked_quantile(x: jax.Array, valid: jax.Array, q: float) -> jax.Array:
-    """``numpy.quantile(x[valid], q)`` (linear interpolation) for 1-D ``x``; EMPTY_RISK if none."""
+    """``numpy.quantile(x[valid], q)`` (linear interpolation) for 1-D ``x``; EMPTY_RISK if none.
+
+    Exact order statistics by selection (33 counting passes) rather than a full sort,
+    which on CPU is several times slower for image-sized inputs.
+    """
     count = jnp.sum(valid)
-    s = jnp.sort(jnp.where(valid, x, jnp.inf))
     pos = q * jnp.maximum(count - 1, 0).astype(jnp.float32)
     lo = jnp.floor(pos).astype(jnp.int32)
-    hi = jnp.minimum(lo + 1, jnp.maximum(count - 1, 0))
     frac = pos - lo
-    lo_v, hi_v = s[lo], s[hi]
+    keys = _order_key(x)
+    key_lo = _select(keys, valid, lo)
+    # the next order statistic: the same value again if it repeats, else the next larger
+    repeats = jnp.sum(valid & (keys <= key_lo)) > lo + 1
+    larger = jnp.min(jnp.where(valid & (keys > key_lo), keys, jnp.uint32(0xFFFFFFFF)))
+    key_hi = jnp.where(repeats | (lo + 1 >= count), key_lo, larger)
+    lo_v, hi_v = _from_key(key_lo), _from_key(key_hi)
     value = lo_v + frac * (hi_v - lo_v)
     return jnp.where(count > 0, value, EMPTY_RISK)
 

@@ -109,3 +109,12 @@ def test_parameter_counts():
 def test_config_validation(bad):
     with pytest.raises(ValueError, match="RiskFieldConfig"):
         dataclasses.replace(tiny(), **bad)
+
+
+def test_cross_equals_pairs_per_held_object(rng):
+    model = RiskField(tiny(), rngs=nnx.Rngs(7))
+    a, b = inputs(rng, 32, batch=11)
+    cross = np.asarray(model.cross(a[:3], b))
+    assert cross.shape == (3, 11, 10)
+    for k in range(3):
+        np.testing.assert_allclose(cross[k], np.asarray(model.pairs(a[k : k + 1], b)), rtol=1e-6)

@@ -89,3 +89,17 @@ def test_ranking_is_ascending_and_stable():
 def test_stat_validation(bad):
     with pytest.raises(ValueError):
         bad()
+
+
+def test_masked_quantile_with_ties_negatives_and_extremes(rng):
+    f = jax.jit(masked_quantile, static_argnums=2)
+    pools = [
+        rng.integers(0, 4, size=300).astype(np.float32) / 4,  # many ties
+        rng.normal(size=300).astype(np.float32) * 1e3,  # negatives
+        np.array([-0.0, 0.0, 1.0, -1.0, 3e38, -3e38, 1e-40, -1e-40] * 10, np.float32),
+    ]
+    for x in pools:
+        valid = rng.uniform(size=x.shape) > 0.3
+        for q in (0.0, 0.1, 0.5, 0.75, 1.0):
+            want = np.quantile(x[valid].astype(np.float64), q)
+            np.testing.assert_allclose(float(f(x, valid, q)), want, rtol=1e-6, atol=1e-30)
