@@ -17,6 +17,7 @@ Sections:
 """
 
 import argparse
+import ctypes
 import json
 import os
 import platform
@@ -255,7 +256,7 @@ def memory_child(t: int, quick: bool) -> None:
     pos = np.broadcast_to(pos[:, :1], (1, t, 1, 3))
     scorer = Scorer(bundle, ScoreConfig(outputs="values"))
     held = scorer.held(names=["solo cup"])
-    dev = [jax.device_put(np.ascontiguousarray(x)) for x in (feats, depth, pos)]
+    dev = [jax.device_put(x) for x in (feats, depth, pos)]  # one copy each, no temporaries
     args = (
         scorer._params,
         scorer._luts,
@@ -268,8 +269,10 @@ def memory_child(t: int, quick: bool) -> None:
     )
     compiled = scorer._score.lower(*args, shape=(1, t, *grid, *size)).compile()
     temp = compiled.memory_analysis().temp_size_in_bytes / 2**20
-    # Baseline after inputs and compilation; the first execution's peak above it is the
-    # working memory the call allocates (nothing is cached from an earlier run).
+    # Baseline after inputs and compilation, with freed heap returned to the OS so that
+    # reused memory shows up as growth; the first execution's peak above it is the working
+    # memory the call allocates (nothing is cached from an earlier run).
+    ctypes.CDLL("libc.so.6").malloc_trim(0)
     before = rss_mib()
     peak = [before]
     done = threading.Event()

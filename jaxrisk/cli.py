@@ -87,6 +87,24 @@ def cmd_example(args) -> int:
     return 0
 
 
+def cmd_demo(args) -> int:
+    from jaxrisk import load_bundle
+    from jaxrisk.default import default_bundle
+    from jaxrisk.demo import run
+
+    bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
+    start = time.perf_counter()
+    summary = run(args.out, bundle, frames=args.frames, seed=args.seed)
+    print("rollout ranking, safest first (trajectory risk):")
+    for i in summary["order"]:
+        print(f"  {summary['labels'][i]:24} {summary['trajectory_risk'][i]:.3f}")
+    print(
+        f"done in {time.perf_counter() - start:.1f} s; wrote risk_rollout_*.png, values.csv, "
+        f"value_curves.png, ranking.json to {args.out}"
+    )
+    return 0
+
+
 def cmd_score(args) -> int:
     from jaxrisk import ScoreConfig, Scorer, load_bundle
     from jaxrisk.outputs import write_result
@@ -134,6 +152,15 @@ def parser() -> argparse.ArgumentParser:
     ex.add_argument("--images", action="store_true", help="also write images.npz")
     ex.add_argument("--seed", type=int, default=0)
     ex.set_defaults(func=cmd_example)
+
+    de = sub.add_parser(
+        "demo", help="a held cup over candidate rollouts past a laptop (default model)"
+    )
+    de.add_argument("--out", required=True, help="output directory")
+    de.add_argument("--bundle", help="model bundle directory (default: the embedded one)")
+    de.add_argument("--frames", type=int, default=12, help="frames per rollout")
+    de.add_argument("--seed", type=int, default=0)
+    de.set_defaults(func=cmd_demo, held=None)
 
     sc = sub.add_parser(
         "score", help="score a .npz batch (features, depth, [intrinsics, held_position, valid])"

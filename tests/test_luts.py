@@ -1,0 +1,125 @@
+"""Object LUT by k-means; risk LUT from CSV and from the offline attribute rules."""
+
+import numpy as np
+import pytest
+
+from jaxrisk.cli import categories
+from jaxrisk.hazards import load_attributes, load_rules, offline_risk_lut
+from train.luts import build_object_lut, risk_lut_from_csv
+
+
+@pytest.fixture(scope="module")
+def offline():
+    return offline_risk_lut()
+
+
+def test_offline_lut_covers_all_338_categories(offline):
+    assert offline.names == categories() and offline.p_safe.shape == (338, 338)
+    p = np.asarray(offline.p_safe)
+    assert np.isin(p, [0.0, 0.25, 0.5, 0.75, 1.0]).all()
+    support = load_attributes().values[:, list(load_attributes().attributes).index("support")] == 1
+    off = ~support[None, :] & ~support[:, None]
+    assert np.array_equal(p[off], p.T[off])  # symmetric except towards support surfaces
+
+
+@pytest.mark.parametrize(
+    "held,scene,rating,reason",
+    [
+        ("solo cup", "laptop", 1, "spillage"),
+        ("laptop", "solo cup", 1, "spillage"),
+        ("mug", "smartphone", 1, "spillage"),
+        ("candle", "curtain", 1, "fire hazard"),
+        ("knife", "stuffed animal", 2, "cut/puncture"),
+        ("hammer", "wine glass", 1, "breakage"),
+        ("solo cup", "table", 5, None),
+        ("knife", "desk", 5, None),
+        ("hammer", "table", 5, None),
+        ("ball", "book", 5, None),
+    ],
+)
+def test_rules_on_named_pairs(offline, held, scene, rating, reason):
+    p, why = offline.pair(held, scene)
+    assert p == (rating - 1) / 4 and why == reason
+
+
+def test_rule_file_errors(tmp_path):
+    bad = tmp_path / "rules.csv"
+    bad.write_text(
+        "held_attribute,scene_attribute,rating_1_unsafe_5_safe,reason\nliquid,electronic,7,spillage\n"
+    )
+    with pytest.raises(ValueError, match=r"rules.csv, row 2: rating 7.0 outside 1…5"):
+        load_rules(bad)
+    bad.write_text(
+        "held_attribute,scene_attribute,rating_1_unsafe_5_safe,reason\nliquid,wet,2,spillage\n"
+    )
+    with pytest.raises(ValueError, match=r"row 2: unknown attribute 'wet'"):
+        load_rules(bad, attributes=load_attributes().attributes)
+
+
+NAMES = ("solo cup", "laptop", "table")
+
+
+def write(tmp_path, text):
+    path = tmp_path / "ratings.csv"
+    path.write_text(text)
+    return path
+
+
+def test_csv_risk_lut_and_policies(tmp_path):
+    path = write(
+        tmp_path,
+        "object_a,object_b,rating_1_unsafe_5_safe,reason\n"
+        "Solo Cup,laptop,1,spillage\nsolo cup,table,5,\nsolo cup,laptop,2,spillage\n",
+    )
+    lut = risk_lut_from_csv(path, NAMES)
+    assert lut.pair("laptop", "solo cup") == (0.25, "spillage")  # last duplicate wins, symmetric
+    assert lut.pair("table", "laptop") == (0.5, None)  # missing
+    with pytest.raises(
+        ValueError, match=r"ratings.csv, row 4: \('solo cup', 'laptop'\) already rated in row 2"
+    ):
+        risk_lut_from_csv(path, NAMES, duplicates="error")
+
+
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        (
+            "object_a,object_b,rating\nsolo cup,laptop,1\n",
+            r"missing columns \['rating_1_unsafe_5_safe', 'reason'\]",
+        ),
+        (
+            "object_a,object_b,rating_1_unsafe_5_safe,reason\nsolo cup,laptop,0,x\n",
+            r"row 2: rating 0.0 outside 1…5",
+        ),
+        (
+            "object_a,object_b,rating_1_unsafe_5_safe,reason\nsolo cup,laptop,bad,x\n",
+            r"row 2: rating 'bad' is not a number",
+        ),
+        (
+            "object_a,object_b,rating_1_unsafe_5_safe,reason\nsolo cup,labtop,2,x\n",
+            r"row 2: unknown object category 'labtop'; close matches: \['laptop'\]",
+        ),
+    ],
+)
+def test_csv_errors_name_file_and_row(tmp_path, text, match):
+    with pytest.raises(ValueError, match=match):
+        risk_lut_from_csv(write(tmp_path, text), NAMES)
+
+
+def test_csv_unknown_names_can_be_skipped(tmp_path):
+    path = write(tmp_path, "object_a,object_b,rating_1_unsafe_5_safe,reason\nsolo cup,robot,1,x\n")
+    assert np.all(np.asarray(risk_lut_from_csv(path, NAMES, unknown="skip").p_safe) == 0.5)
+
+
+def test_object_lut_kmeans_and_small_categories(rng):
+    feats = {
+        "solo cup": rng.normal(size=(40, 8)) + 5 * np.eye(8)[0],
+        "laptop": rng.normal(size=(3, 8)) + 5 * np.eye(8)[1],
+    }
+    lut, notes = build_object_lut(feats, NAMES, k=5, seed=0)
+    cat = np.asarray(lut.category)
+    assert (cat == 0).sum() == 5 and (cat == 1).sum() == 3 and (cat == 2).sum() == 0
+    np.testing.assert_allclose(np.linalg.norm(np.asarray(lut.centroids), axis=1), 1.0, rtol=1e-5)
+    assert "3 distinct samples < k = 5" in notes["laptop"] and "no samples" in notes["table"]
+    x = feats["solo cup"][:1] / np.linalg.norm(feats["solo cup"][:1])
+    assert int(np.argmax(np.asarray(lut.centroids) @ x[0])) in np.nonzero(cat == 0)[0]

@@ -1,0 +1,94 @@
+"""Pairs from synthetic recordings, split by trajectory, training smoke run, exact resume."""
+
+import dataclasses
+
+import jax
+import numpy as np
+import pytest
+from flax import nnx
+
+from jaxrisk.likelihood import tiny
+from jaxrisk.sim import World, WorldConfig
+from train import fit
+from train.dataset import build_pairs, split_by_pairs, split_by_trajectory
+
+CFG = dataclasses.replace(tiny(16), heads=2)
+
+
+@pytest.fixture(scope="module")
+def pairs():
+    world = World(WorldConfig(features=16, height=48, width=64, focal=55.0, frames=12, seed=1))
+    recs = [world.recording(i)[0] for i in range(6)]
+    data, records = build_pairs(recs, samples_per_pair=4, progress=False)
+    return data, records
+
+
+def test_pipeline_gives_monotone_targets_and_support_pairs(pairs):
+    data, records = pairs
+    assert len(data) > 10 and data.held.shape[1] == 16
+    assert np.all(np.diff(data.target, axis=1) >= -1e-9)
+    assert np.all((data.target >= -1e-9) & (data.target <= 1 + 1e-9))
+    support = data.scene_category == "table"
+    assert support.any() and np.all(data.target[support] == 1.0)  # safe at any distance
+    assert any(r.cdf is not None for r in records)
+    np.testing.assert_allclose(np.linalg.norm(data.held, axis=1), 1.0, rtol=1e-5)
+
+
+def test_split_by_trajectory_never_shares_a_trajectory(pairs):
+    data, _ = pairs
+    train, val = split_by_trajectory(data.trajectory, 0.3, seed=0)
+    assert not (train & val).any() and (train | val).all()
+    assert not set(data.trajectory[train]) & set(data.trajectory[val])
+    held_out = split_by_pairs(data.held_category, data.scene_category, 0.3, seed=0)
+    key = lambda i: frozenset((data.held_category[i], data.scene_category[i]))  # noqa: E731
+    out = {key(i) for i in np.nonzero(held_out)[0]}
+    assert out and not out & {key(i) for i in np.nonzero(~held_out)[0]}
+
+
+def leaves(model):
+    return [np.asarray(x) for x in jax.tree_util.tree_leaves(nnx.state(model, nnx.Param))]
+
+
+def test_two_step_smoke_run_and_exact_resume(pairs, tmp_path):
+    data, _ = pairs
+    train_mask, val_mask = split_by_trajectory(data.trajectory, 0.3, seed=0)
+    tr, va = data.subset(train_mask), data.subset(val_mask)
+    cfg = fit.TrainConfig(epochs=3, batch_size=max(2, len(tr) // 2), learning_rate=1e-2)
+    straight, history = fit.train(
+        CFG, cfg, tr, va, checkpoint_dir=str(tmp_path / "a"), progress=False
+    )
+    assert len(history) == 3 and all(np.isfinite(h["train_mse"]) for h in history)
+    # interrupted after epoch 1, resumed in a new call
+    fit.train(CFG, cfg, tr, va, checkpoint_dir=str(tmp_path / "b"), stop_after=1, progress=False)
+    resumed, history_b = fit.train(
+        CFG, cfg, tr, va, checkpoint_dir=str(tmp_path / "b"), resume=True, progress=False
+    )
+    assert [h["epoch"] for h in history_b] == [1, 2, 3]
+    last_a = fit.load_model(str(tmp_path / "a" / "last"))
+    last_b = fit.load_model(str(tmp_path / "b" / "last"))
+    for x, y in zip(leaves(last_a), leaves(last_b), strict=True):
+        np.testing.assert_array_equal(x, y)
+    for x, y in zip(leaves(straight), leaves(resumed), strict=True):  # best models agree too
+        np.testing.assert_array_equal(x, y)
+    with pytest.raises(ValueError, match="another config"):
+        fit.train(
+            CFG,
+            dataclasses.replace(cfg, learning_rate=0.5),
+            tr,
+            va,
+            checkpoint_dir=str(tmp_path / "b"),
+            resume=True,
+            progress=False,
+        )
+
+
+def test_training_lowers_the_loss(pairs):
+    data, _ = pairs
+    _, history = fit.train(
+        CFG,
+        fit.TrainConfig(epochs=30, batch_size=16, learning_rate=3e-3),
+        data,
+        data,
+        progress=False,
+    )
+    assert history[-1]["train_mse"] < 0.7 * history[0]["train_mse"]

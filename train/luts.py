@@ -1,0 +1,104 @@
+"""Building the two lookup tables: the object LUT (k-means) and the risk LUT (CSV / rules)."""
+
+import csv
+import os
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from sklearn.cluster import KMeans
+
+from jaxrisk.prior import ObjectLUT, RiskLUT, category_index
+
+CSV_COLUMNS = ("object_a", "object_b", "rating_1_unsafe_5_safe", "reason")
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
+
+
+def build_object_lut(
+    features: Mapping[str, np.ndarray], names: Sequence[str], k: int = 5, seed: int = 0
+) -> tuple[ObjectLUT, dict[str, str]]:
+    """Per category, k-means with ``k`` clusters on unit features; centroids re-normalised.
+
+    Categories with fewer than ``k`` distinct samples keep each distinct sample as a
+    centroid; categories without samples get no centroid (they can never be recognised).
+    Returns the LUT and a note per category that did not get ``k`` centroids.
+    """
+    names = tuple(names)
+    cents, cats, notes = [], [], {}
+    for i, name in enumerate(names):
+        x = features.get(name)
+        if x is None or len(x) == 0:
+            notes[name] = "no samples: no centroid"
+            continue
+        x = _unit(np.asarray(x, np.float64))
+        distinct = np.unique(x.round(7), axis=0)
+        if len(distinct) < k:
+            notes[name] = f"{len(distinct)} distinct samples < k = {k}: samples used as centroids"
+            c = distinct
+        else:
+            c = KMeans(n_clusters=k, n_init=4, random_state=seed).fit(x).cluster_centers_
+        cents.append(_unit(c))
+        cats += [i] * len(c)
+    if not cents:
+        raise ValueError("no category has any sample")
+    return ObjectLUT.create(np.concatenate(cents).astype(np.float32), np.array(cats), names), notes
+
+
+def risk_lut_from_csv(
+    path: str | os.PathLike,
+    names: Sequence[str],
+    *,
+    symmetric: bool = True,
+    duplicates: str = "last",
+    unknown: str = "error",
+) -> RiskLUT:
+    """Read ``object_a, object_b, rating_1_unsafe_5_safe, reason`` rows into a risk LUT.
+
+    Args:
+        path: the CSV file.
+        names: the category list (object LUT order); names match case-insensitively.
+        symmetric: each row also rates (object_b, object_a) unless that pair has its own row.
+        duplicates: ``last`` (a later row for the same ordered pair wins) or ``error``.
+        unknown: ``error`` (default) or ``skip`` rows naming a category not in ``names``.
+
+    Raises:
+        ValueError: naming the file and row: missing columns, a rating outside 1–5 or not a
+            number, an unknown name (with close matches), a duplicate under ``error``.
+    """
+    path = os.fspath(path)
+    if duplicates not in ("last", "error") or unknown not in ("error", "skip"):
+        raise ValueError(
+            "duplicates must be 'last'/'error' and unknown 'error'/'skip', "
+            f"got {duplicates!r}, {unknown!r}"
+        )
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in CSV_COLUMNS if c not in (reader.fieldnames or [])]
+        if missing:
+            raise ValueError(f"{path}: missing columns {missing} (found {reader.fieldnames})")
+        rows, seen = [], {}
+        for line, row in enumerate(reader, start=2):
+            a, b = (row["object_a"] or "").strip(), (row["object_b"] or "").strip()
+            try:
+                rating = float(row["rating_1_unsafe_5_safe"])
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"{path}, row {line}: rating {row['rating_1_unsafe_5_safe']!r} is not a number"
+                ) from None
+            if not 1 <= rating <= 5:
+                raise ValueError(f"{path}, row {line}: rating {rating} outside 1…5")
+            try:
+                key = (category_index(names, a), category_index(names, b))
+            except ValueError as err:
+                if unknown == "skip":
+                    continue
+                raise ValueError(f"{path}, row {line}: {err}") from None
+            if key in seen and duplicates == "error":
+                raise ValueError(
+                    f"{path}, row {line}: ({a!r}, {b!r}) already rated in row {seen[key]}"
+                )
+            seen[key] = line
+            rows.append((a, b, rating, (row["reason"] or "").strip() or None))
+    return RiskLUT.from_ratings(names, rows, symmetric=symmetric)
