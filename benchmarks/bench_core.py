@@ -92,9 +92,8 @@ def section_likelihood(args, out):
     import torch
     from flax import nnx
 
-    from jaxrisk.interop import riskfield_to_state_dict
     from jaxrisk.likelihood import RiskField, paper, tiny
-    from jaxrisk.torch_reference import TorchRiskField
+    from jaxrisk.torch_reference import twin_of
 
     cfg = tiny(64) if args.quick else paper()
     pairs = 512 if args.quick else 4096
@@ -117,15 +116,7 @@ def section_likelihood(args, out):
         fn(params, held, scene).block_until_ready()
         out[f"likelihood_compile_s_{name}"] = time.perf_counter() - start
 
-    net = TorchRiskField(
-        features=cfg.features,
-        heads=cfg.heads,
-        layers=cfg.layers,
-        projection=cfg.projection,
-        hidden=cfg.hidden,
-        controls=cfg.controls,
-    ).eval()
-    net.load_state_dict({k: torch.tensor(v) for k, v in riskfield_to_state_dict(model).items()})
+    net = twin_of(model)
     t_held = torch.from_numpy(np.broadcast_to(np.asarray(held), (pairs, cfg.features)).copy())
     t_scene = torch.from_numpy(np.asarray(scene).copy())
     times = {"jax": [], "jax_bf16": [], "torch": []}

@@ -12,8 +12,6 @@ complete, so an interrupted save never leaves a bundle that looks finished.
 
 import json
 import os
-import shutil
-import uuid
 
 import jax
 import jax.numpy as jnp
@@ -23,6 +21,7 @@ from flax import nnx
 
 from jaxrisk.bundle import ModelBundle
 from jaxrisk.likelihood import RiskField, RiskFieldConfig
+from jaxrisk.outputs import atomic_directory
 from jaxrisk.prior import ObjectLUT, RiskLUT
 
 FORMAT = "jaxrisk.bundle/1"
@@ -55,23 +54,11 @@ def save_bundle(path: str | os.PathLike, bundle: ModelBundle, *, overwrite: bool
         "reasons": list(bundle.risk_lut.reasons),
         "centroids": int(bundle.object_lut.centroids.shape[0]),
     }
-    tmp = f"{path}.partial-{uuid.uuid4().hex[:8]}"
-    os.makedirs(tmp)
-    try:
+    with atomic_directory(path) as tmp:
         with ocp.StandardCheckpointer() as ckptr:
             ckptr.save(os.path.join(tmp, "arrays"), _arrays(bundle))
         with open(os.path.join(tmp, "meta.json"), "w") as f:
             json.dump(meta, f, indent=1)
-        if os.path.exists(path):
-            old = f"{path}.old-{uuid.uuid4().hex[:8]}"
-            os.rename(path, old)
-            os.rename(tmp, path)
-            shutil.rmtree(old)
-        else:
-            os.rename(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
 
 
 def load_bundle(path: str | os.PathLike) -> ModelBundle:

@@ -1,10 +1,13 @@
 """Writing score results to files, atomically (temporary file + rename)."""
 
+import contextlib
 import csv
 import io
 import json
 import os
+import shutil
 import tempfile
+import uuid
 
 import numpy as np
 
@@ -26,6 +29,30 @@ def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_directory(path: str | os.PathLike):
+    """Yield a temporary sibling directory; on success it replaces ``path`` by renames.
+
+    On any error (or interruption) the temporary directory is removed and ``path`` is left
+    as it was: a reader never sees a half-written directory under the final name.
+    """
+    path = os.path.abspath(os.fspath(path))
+    tmp = f"{path}.partial-{uuid.uuid4().hex[:8]}"
+    os.makedirs(tmp)
+    try:
+        yield tmp
+        if os.path.exists(path):
+            old = f"{path}.old-{uuid.uuid4().hex[:8]}"
+            os.rename(path, old)
+            os.rename(tmp, path)
+            shutil.rmtree(old)
+        else:
+            os.rename(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
         raise
 
 

@@ -6,7 +6,7 @@ All functions here are written for one frame and one held object; the scorer vma
 import jax
 import jax.numpy as jnp
 
-from jaxrisk.bezier import attenuated_prior, bezier_cdf
+from jaxrisk.bezier import viability_at
 
 DISTANCE_MODES = ("euclidean", "depth")
 
@@ -61,8 +61,7 @@ def viability(
     lam: float = 0.5,
 ) -> jax.Array:
     """v = g(d; ctrl) · h'(d; h) per pixel (``ctrl[..., n]``, ``h[...]``, ``distance[...]``)."""
-    g = bezier_cdf(ctrl, distance, max_distance)
-    return g * attenuated_prior(h, distance, modulation, lam)
+    return viability_at(ctrl, h, distance, max_distance, modulation, lam)
 
 
 def risk(v: jax.Array) -> jax.Array:

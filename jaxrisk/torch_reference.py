@@ -9,6 +9,26 @@ import torch
 from torch import nn
 
 
+def twin_of(model, dtype=torch.float32) -> "TorchRiskField":
+    """A TorchRiskField (eval mode) holding the weights of a JAX ``RiskField``."""
+    from jaxrisk.interop import riskfield_to_state_dict
+
+    cfg = model.cfg
+    twin = TorchRiskField(
+        features=cfg.features,
+        heads=cfg.heads,
+        layers=cfg.layers,
+        projection=cfg.projection,
+        hidden=cfg.hidden,
+        controls=cfg.controls,
+        dropout=cfg.dropout,
+        double_residual=cfg.double_residual,
+        ln_eps=cfg.ln_eps,
+    )
+    twin.load_state_dict({k: torch.tensor(v) for k, v in riskfield_to_state_dict(model).items()})
+    return twin.to(dtype).eval()
+
+
 class _Block(nn.Module):
     def __init__(self, c: int, heads: int, dropout: float, eps: float):
         super().__init__()

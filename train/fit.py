@@ -9,8 +9,6 @@ exactly as an uninterrupted run would.
 import dataclasses
 import json
 import os
-import shutil
-import uuid
 from dataclasses import dataclass
 
 import jax
@@ -22,6 +20,7 @@ from flax import nnx
 from tqdm import tqdm
 
 from jaxrisk.likelihood import RiskField, RiskFieldConfig
+from jaxrisk.outputs import atomic_directory
 from train.dataset import PairSet
 
 
@@ -79,19 +78,11 @@ def _batches(n: int, batch: int, seed: int, epoch: int):
 def _save(path: str, tree, meta: dict) -> None:
     """Atomically write a pytree's leaves (orbax) and JSON metadata to ``path``."""
     leaves = {str(i): np.asarray(x) for i, x in enumerate(jax.tree_util.tree_leaves(tree))}
-    tmp = f"{path}.partial-{uuid.uuid4().hex[:8]}"
-    os.makedirs(tmp)
-    with ocp.StandardCheckpointer() as ckptr:
-        ckptr.save(os.path.join(tmp, "state"), leaves)
-    with open(os.path.join(tmp, "meta.json"), "w") as f:
-        json.dump(meta, f, indent=1)
-    if os.path.exists(path):
-        old = f"{path}.old-{uuid.uuid4().hex[:8]}"
-        os.rename(path, old)
-        os.rename(tmp, path)
-        shutil.rmtree(old)
-    else:
-        os.rename(tmp, path)
+    with atomic_directory(path) as tmp:
+        with ocp.StandardCheckpointer() as ckptr:
+            ckptr.save(os.path.join(tmp, "state"), leaves)
+        with open(os.path.join(tmp, "meta.json"), "w") as f:
+            json.dump(meta, f, indent=1)
 
 
 def _restore(path: str, like):
