@@ -22,6 +22,7 @@ import os
 from dataclasses import dataclass
 from importlib import resources
 
+import jax.numpy as jnp
 import numpy as np
 
 from jaxrisk.prior import RiskLUT, category_index
@@ -144,4 +145,4 @@ def offline_risk_lut(
         rating[:, has["support"]] = safe
         reason[:, has["support"]] = reasons.index(why) if why else -1
     p_safe = ((rating - 1.0) / 4.0).astype(np.float32)
-    return RiskLUT(p_safe, reason, attributes.names, tuple(reasons))
+    return RiskLUT(jnp.asarray(p_safe), jnp.asarray(reason), attributes.names, tuple(reasons))

@@ -70,6 +70,7 @@ class World:
     def __post_init__(self):
         attrs = load_attributes()
         self.names = attrs.names
+        self._support = attrs.attributes.index("support")  # support surfaces are never moved
         self.attributes = attrs.values.astype(np.float32)
         self.risk = offline_risk_lut(attrs)
         rng = np.random.default_rng(self.cfg.seed)
@@ -148,7 +149,7 @@ class World:
         """Boxes on the free table area, not overlapping."""
         cfg = self.cfg
         half_w, half_h = self._half_extent()
-        movable = [i for i in range(len(self.names)) if not self.attributes[i, -1]]
+        movable = [i for i in range(len(self.names)) if not self.attributes[i, self._support]]
         n = (
             rng.integers(cfg.objects[0], cfg.objects[1] + 1)
             if categories is None
