@@ -96,5 +96,7 @@ def held(features, category, channels: int):
         raise ValueError("no held object given (m = 0): pass at least one name or feature")
     if c != channels:
         raise ValueError(f"held.features has c = {c}, the likelihood model expects {channels}")
+    if not np.all(np.isfinite(np.asarray(features))):
+        raise ValueError("held.features must be finite, got NaN or inf")
     if _shape(category) != (m,):
         raise ValueError(f"held.category must have shape [m] = ({m},), got {_shape(category)}")

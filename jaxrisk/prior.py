@@ -74,6 +74,11 @@ class ObjectLUT:
     def category_feature(self, category: int) -> np.ndarray:
         """Unit mean of one category's centroids: the held-object feature of a name."""
         cents = np.asarray(self.centroids)[np.asarray(self.category) == category]
+        if len(cents) == 0:
+            raise ValueError(
+                f"category {self.names[category]!r} has no centroid in the object LUT (it was "
+                "never seen when the LUT was built): pass the held object's feature instead"
+            )
         return _unit(cents.mean(axis=0))
 
 

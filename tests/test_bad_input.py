@@ -114,3 +114,5 @@ def test_held_names_and_features_must_agree(scorer):
         scorer.held(names=["knife", "table"], features=np.ones((1, 32), np.float32))
     with pytest.raises(ValueError, match=r"held.features has c = 8"):
         scorer.held(features=np.ones((1, 8), np.float32))
+    with pytest.raises(ValueError, match="held.features must be finite"):
+        scorer.held(features=np.full((1, 32), np.nan, np.float32))

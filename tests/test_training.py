@@ -92,3 +92,45 @@ def test_training_lowers_the_loss(pairs):
         progress=False,
     )
     assert history[-1]["train_mse"] < 0.7 * history[0]["train_mse"]
+
+
+def test_train_command_on_recording_files(tmp_path, capsys):
+    from jaxrisk import ScoreConfig, Scorer, load_bundle
+    from jaxrisk.recording import write_npz
+    from train.run import main
+
+    world = World(WorldConfig(features=16, height=48, width=64, focal=55.0, frames=12, seed=4))
+    paths = []
+    for i in range(3):
+        rec = world.recording(i)[0]
+        paths.append(str(tmp_path / f"rec{i}.npz"))
+        write_npz(paths[-1], rec)
+    out = tmp_path / "bundle"
+    args = [
+        "--recordings",
+        *paths,
+        "--out",
+        str(out),
+        "--epochs",
+        "2",
+        "--batch-size",
+        "8",
+        "--heads",
+        "4",
+        "--checkpoints",
+        str(tmp_path / "ckpt"),
+    ]
+    assert main(args) == 0
+    assert "training / validation rows" in capsys.readouterr().out
+    assert (tmp_path / "ckpt" / "best").is_dir() and (tmp_path / "ckpt" / "last").is_dir()
+    bundle = load_bundle(out)
+    assert bundle.config.features == 16 and len(bundle.categories) == 338
+    feats = rec.feature_grid[None, :4]
+    scorer = Scorer(bundle, ScoreConfig(distance="depth"))
+    res = scorer(feats, rec.depth[None, :4], [rec.categories[1]])
+    assert np.isfinite(np.asarray(res.trajectory_values)).all()
+    unseen = next(n for n in bundle.categories if n not in rec.categories and n != "table")
+    with pytest.raises(ValueError, match=f"{unseen!r} has no centroid in the object LUT"):
+        scorer.held(names=[unseen])
+    assert main(args) == 2  # refuses to overwrite an existing bundle
+    assert "exists" in capsys.readouterr().err
