@@ -4,6 +4,7 @@ Each check names the argument, the shape/dtype/value seen and what was expected.
 Invalid depth (≤ 0, NaN, inf) is data, never an error.
 """
 
+import jax.numpy as jnp
 import numpy as np
 
 
@@ -22,7 +23,7 @@ def floating(name: str, x, ndim: int | tuple[int, ...], dims: str):
         raise ValueError(f"{name} is required: expected a float array {dims}")
     if len(_shape(x)) not in ndims:
         raise ValueError(f"{name} must have shape {dims}, got shape {_shape(x)}")
-    if not np.issubdtype(_dtype(x), np.floating):
+    if not jnp.issubdtype(_dtype(x), jnp.floating):  # NumPy alone misses bfloat16
         raise TypeError(f"{name} must be a floating array {dims}, got dtype {_dtype(x)}")
 
 

@@ -49,7 +49,9 @@ def masked_quantile(x: jax.Array, valid: jax.Array, q: float) -> jax.Array:
     """``numpy.quantile(x[valid], q)`` (linear interpolation) for 1-D ``x``; EMPTY_RISK if none.
 
     Exact order statistics by selection (33 counting passes) rather than a full sort,
-    which on CPU is several times slower for image-sized inputs.
+    which on CPU is several times slower for image-sized inputs. The interpolation
+    position q·(N − 1) is float32: exact in its integer part for N < 2²⁴ valid pixels,
+    its fraction to ~N·2⁻²⁴ (NumPy uses float64).
     """
     count = jnp.sum(valid)
     pos = q * jnp.maximum(count - 1, 0).astype(jnp.float32)

@@ -3,6 +3,7 @@ no retrace) and invalid depth."""
 
 import dataclasses
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -191,6 +192,14 @@ def test_no_nan_whatever_the_invalid_depth(bundle, batch, pattern, all_bad, bad_
         assert not np.asarray(res.trajectory_valid)[0].any()
     if bad_position:
         assert not ok[1, 0, 0]
+
+
+def test_bfloat16_inputs_are_accepted(bundle, batch):
+    scorer = Scorer(bundle, ScoreConfig())
+    f32 = run(scorer, batch, ["solo cup", "knife"])
+    half = dict(batch, features=batch["features"].astype(jnp.bfloat16))
+    bf16 = run(scorer, half, ["solo cup", "knife"])
+    assert np.abs(np.asarray(f32.frame_values) - np.asarray(bf16.frame_values)).max() < 2e-2
 
 
 def test_bfloat16_mode_is_close(bundle, batch):
