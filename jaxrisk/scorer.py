@@ -237,9 +237,31 @@ class Scorer:
         Returns:
             A :class:`ScoreResult`.
         """
+        b, t, h, w, hh, ww = checks.features_and_depth(features, depth, self.bundle.config.features)
+        held, k, pos, mask = self.frame_inputs(
+            held, (b, t, hh, ww), intrinsics, held_position, valid
+        )
+        return self._score(
+            self._params,
+            self._luts,
+            held,
+            jnp.asarray(features, jnp.float32),
+            jnp.asarray(depth, jnp.float32),
+            k,
+            pos,
+            mask,
+            shape=(b, t, h, w, hh, ww),
+        )
+
+    def frame_inputs(self, held, depth_shape, intrinsics, held_position, valid) -> tuple:
+        """Validate the non-feature inputs of a call; return them as the program takes them.
+
+        Returns:
+            ``((features [m, c], category [m]), k [b, t, 4], pos [b, t, m, 3], mask)``.
+        """
         if not isinstance(held, HeldObjects):
             held = self.held(names=held)
-        b, t, h, w, hh, ww = checks.features_and_depth(features, depth, self.bundle.config.features)
+        b, t, hh, ww = depth_shape
         checks.held(held.features, held.category, self.bundle.config.features)
         checks.valid_mask(valid, (b, t, hh, ww))
         m = held.m
@@ -251,17 +273,20 @@ class Scorer:
             k = np.ones((b, t, 4), np.float32)
             pos = jnp.zeros((b, t, m, 3), jnp.float32)
         mask = None if valid is None else jnp.asarray(valid)
-        return self._score(
-            self._params,
-            self._luts,
-            (held.features, held.category),
-            jnp.asarray(features, jnp.float32),
-            jnp.asarray(depth, jnp.float32),
-            jnp.asarray(k),
-            pos,
-            mask,
-            shape=(b, t, h, w, hh, ww),
-        )
+        return (held.features, held.category), jnp.asarray(k), pos, mask
+
+    def program(self):
+        """The unjitted scoring function, for composing into a larger jitted program.
+
+        ``program()(params, luts, held, features, depth, k, pos, mask, shape=...)`` with
+        ``params, luts = scorer.arrays`` and the rest from :meth:`frame_inputs`.
+        """
+        return self._score_impl
+
+    @property
+    def arrays(self) -> tuple:
+        """``(likelihood params, (object LUT, risk LUT))``: the program's array inputs."""
+        return self._params, self._luts
 
     # --- the compiled program -------------------------------------------------------
 
