@@ -106,23 +106,91 @@ def cmd_demo(args) -> int:
 
 
 def cmd_score(args) -> int:
+    if args.backbone:
+        return _score_rgbd(args)
     from jaxrisk import ScoreConfig, Scorer, load_bundle
     from jaxrisk.outputs import write_result
 
-    if not os.path.isfile(args.input):
-        print(f"error: no input file {args.input!r}", file=sys.stderr)
+    if len(args.input) != 1 or not os.path.isfile(args.input[0]):
+        print(f"error: give one feature batch file, got {args.input!r}", file=sys.stderr)
+        return 2
+    if args.held_image:
+        print("error: --held-image needs --backbone", file=sys.stderr)
         return 2
     bundle = load_bundle(args.bundle)
-    with np.load(args.input) as f:
+    with np.load(args.input[0]) as f:
         batch = {k: f[k] for k in f.files}
     missing = {"features", "depth"} - set(batch)
     if missing:
-        print(f"error: {args.input!r} lacks arrays {sorted(missing)}", file=sys.stderr)
+        hint = " (an rgb batch or recording needs --backbone)" if "rgb" in batch else ""
+        print(f"error: {args.input[0]!r} lacks arrays {sorted(missing)}{hint}", file=sys.stderr)
         return 2
     cfg = ScoreConfig(distance=args.distance, outputs="images" if args.images else "values")
     scorer = Scorer(bundle, cfg)
     held = scorer.held(names=args.held)
     result, seconds = _run(scorer, batch, held)
+    paths = write_result(args.out, result, held.names)
+    print(_summary(result, held.names))
+    print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
+    return 0
+
+
+def _score_rgbd(args) -> int:
+    """RGB-D rollouts → values through a DINOv3 backbone, in one compiled call."""
+    from jaxrisk import ScoreConfig, load_bundle
+    from jaxrisk.backbone import DINOv3
+    from jaxrisk.backbone.dense import DenseConfig
+    from jaxrisk.outputs import write_result
+    from jaxrisk.rgbd import RGBDScorer
+    from jaxrisk.rgbd_input import read_image, read_mask, rgbd_batch
+
+    if len(args.held_image) != len(args.held_mask):
+        print("error: give one --held-mask per --held-image", file=sys.stderr)
+        return 2
+    batch = rgbd_batch(args.input)
+    start = time.perf_counter()
+    backbone = DINOv3.from_pretrained(args.backbone, matmul_dtype=args.matmul_dtype)
+    print(
+        f"backbone {args.backbone}: c = {backbone.config.hidden_size}, "
+        f"{backbone.config.num_hidden_layers} layers, {backbone.parameter_count():,} parameters "
+        f"(loaded in {time.perf_counter() - start:.1f} s)",
+        file=sys.stderr,
+    )
+    cfg = ScoreConfig(distance=args.distance, outputs="images" if args.images else "values")
+    dense = DenseConfig(target_height=args.height, stride=args.stride)
+    rgbd = RGBDScorer(backbone, load_bundle(args.bundle), cfg, dense)
+    if args.held_image:
+        images = np.stack([read_image(p) for p in args.held_image])
+        masks = np.stack([read_mask(p) for p in args.held_mask])
+        names = args.held if args.held_names_given else None
+        if names is not None and len(names) != len(images):
+            print("error: give one --held name per --held-image, or none", file=sys.stderr)
+            return 2
+        held = rgbd.held(images, masks, names=names)
+    else:
+        held = rgbd.scorer.held(names=args.held)
+    if cfg.distance == "euclidean" and "held_position" in batch:
+        pos = np.asarray(batch["held_position"], np.float32)
+        if pos.shape[2] == 1 and held.m > 1:  # recordings carry one held object each
+            batch["held_position"] = np.repeat(pos, held.m, axis=2)
+    b, t, height, width = batch["rgb"].shape[:4]
+    grid = rgbd.grid_shape(height, width)
+    print(
+        f"scoring {b} rollouts × {t} frames × {held.m} held objects: rgb {height}×{width} → "
+        f"network {rgbd.input_size(height, width)} → features {grid}",
+        file=sys.stderr,
+    )
+    start = time.perf_counter()
+    result = rgbd(
+        batch["rgb"],
+        batch["depth"],
+        held,
+        intrinsics=batch.get("intrinsics"),
+        held_position=batch.get("held_position"),
+        valid=batch.get("valid"),
+    )
+    result.trajectory_values.block_until_ready()
+    seconds = time.perf_counter() - start
     paths = write_result(args.out, result, held.names)
     print(_summary(result, held.names))
     print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
@@ -163,23 +231,60 @@ def parser() -> argparse.ArgumentParser:
     de.set_defaults(func=cmd_demo, held=None)
 
     sc = sub.add_parser(
-        "score", help="score a .npz batch (features, depth, [intrinsics, held_position, valid])"
+        "score",
+        help="score a feature batch, or RGB-D rollouts with --backbone",
+        description="Score a .npz feature batch (features, depth, [intrinsics, held_position, "
+        "valid]) or, with --backbone, RGB-D rollouts: one .npz with rgb [b,t,H,W,3] and depth "
+        "[b,t,H,W], or one recording per rollout (--input repeated).",
     )
     sc.add_argument(
-        "--input", required=True, help=".npz with features [b,t,h,w,c] and depth [b,t,H,W]"
+        "--input",
+        action="append",
+        required=True,
+        help="feature batch .npz; with --backbone an rgb batch .npz or recordings (repeatable)",
     )
     sc.add_argument("--bundle", required=True, help="model bundle directory (jaxrisk.save_bundle)")
-    sc.add_argument("--held", action="append", required=True, help="held object name (repeatable)")
+    sc.add_argument("--held", action="append", default=None, help="held object name (repeatable)")
     sc.add_argument("--out", required=True, help="output directory")
     sc.add_argument("--distance", choices=("euclidean", "depth"), default="euclidean")
     sc.add_argument("--images", action="store_true", help="also write images.npz")
+    sc.add_argument(
+        "--backbone",
+        metavar="DIR_OR_HUB_ID",
+        help="DINOv3 ViT checkpoint (save_pretrained directory or hub id): score RGB-D input",
+    )
+    sc.add_argument(
+        "--held-image",
+        action="append",
+        default=[],
+        help="reference image of a held object (repeatable; with --held-mask)",
+    )
+    sc.add_argument(
+        "--held-mask", action="append", default=[], help="mask image for each --held-image"
+    )
+    sc.add_argument(
+        "--height", type=int, default=None, help="network input height (default: rgb's)"
+    )
+    sc.add_argument(
+        "--stride",
+        type=int,
+        default=None,
+        help="feature stride: 16 (default), 8 or 4 (shift trick)",
+    )
+    sc.add_argument(
+        "--matmul-dtype",
+        choices=("float32", "bfloat16"),
+        default="float32",
+        help="backbone matmuls",
+    )
     sc.set_defaults(func=cmd_score)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    if getattr(args, "held", None) is None:
+    args.held_names_given = getattr(args, "held", None) is not None
+    if not args.held_names_given:
         args.held = ["solo cup"]
     try:
         return args.func(args)

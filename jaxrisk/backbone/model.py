@@ -25,7 +25,8 @@ from flax import nnx
 from jaxrisk.backbone.config import DINOv3Config
 
 _ACT = {
-    "gelu": lambda x: jax.nn.gelu(x, approximate=False),
+    # erf form: as exact as jax.nn.gelu(approximate=False) (which uses erfc) and 3x faster on CPU
+    "gelu": lambda x: 0.5 * x * (1.0 + jax.lax.erf(x * (2.0**-0.5))),
     "gelu_pytorch_tanh": lambda x: jax.nn.gelu(x, approximate=True),
     "gelu_new": lambda x: jax.nn.gelu(x, approximate=True),
     "silu": jax.nn.silu,
@@ -58,6 +59,68 @@ def _init():
     return nnx.initializers.truncated_normal(0.02)
 
 
+MATMUL_DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
+
+
+def _dot(x: jax.Array, y: jax.Array, dtype: str, spec: str | None = None) -> jax.Array:
+    """``x @ y`` (or an einsum) with inputs in ``dtype`` and float32 accumulation/output."""
+    dt = MATMUL_DTYPES[dtype]
+    x, y = x.astype(dt), y.astype(dt)
+    if spec is None:
+        return jnp.dot(x, y, preferred_element_type=jnp.float32)
+    return jnp.einsum(spec, x, y, preferred_element_type=jnp.float32)
+
+
+class Dense(nnx.Module):
+    """``x @ kernel + bias`` with a selectable matmul input dtype."""
+
+    def __init__(self, fan_in: int, fan_out: int, *, rngs: nnx.Rngs):
+        self.kernel = nnx.Param(_init()(rngs.params(), (fan_in, fan_out)))
+        self.bias = nnx.Param(jnp.zeros((fan_out,), jnp.float32))
+
+    def __call__(self, x: jax.Array, dtype: str = "float32") -> jax.Array:
+        return _dot(x, self.kernel[...], dtype) + self.bias[...]
+
+
+# Above this many score bytes per call, attention runs one (image, head, query block) at a
+# time so the scores stay in cache; below it, all heads at once (fewer, larger ops).
+_SCORE_BYTES = 32 * 2**20
+_BLOCK_BYTES = 4 * 2**20
+
+
+def softmax_attention(q: jax.Array, k: jax.Array, v: jax.Array, dtype: str) -> jax.Array:
+    """softmax(q kᵀ) v for ``q[..., Q, d]``, ``k, v[..., T, d]`` (q pre-scaled).
+
+    Normalises after the value product (divides ``[Q, d]``, not ``[Q, T]``); softmax in
+    float32 whatever the matmul dtype.
+    """
+    scores = _dot(q, k, dtype, "...qd,...kd->...qk")
+    e = jnp.exp(scores - scores.max(-1, keepdims=True))
+    return _dot(e, v, dtype, "...qk,...kd->...qd") / e.sum(-1, keepdims=True)
+
+
+def attend(q: jax.Array, k: jax.Array, v: jax.Array, dtype: str = "float32") -> jax.Array:
+    """Attention of ``q, k, v[b, heads, T, d]`` (q pre-scaled), cache-blocked for long T.
+
+    Exact: query blocks are independent rows of the same softmax.
+    """
+    b, heads, n, d = q.shape
+    if b * heads * n * n * 4 <= _SCORE_BYTES:
+        return softmax_attention(q, k, v, dtype)
+    block = int(min(n, max(64, _BLOCK_BYTES // (4 * n))))
+    count = -(-n // block)
+    pad = count * block - n
+    qb = jnp.pad(q, ((0, 0), (0, 0), (0, pad), (0, 0))).reshape(b * heads, count, block, d)
+    kv = (k.reshape(b * heads, n, d), v.reshape(b * heads, n, d))
+
+    def one_head(args):
+        q_, k_, v_ = args
+        return jax.lax.map(lambda x: softmax_attention(x, k_, v_, dtype), q_)
+
+    out = jax.lax.map(one_head, (qb, *kv))  # [b*heads, count, block, d]
+    return out.reshape(b, heads, count * block, d)[:, :, :n]
+
+
 class Layer(nnx.Module):
     """One pre-LayerNorm transformer layer with LayerScale."""
 
@@ -67,7 +130,8 @@ class Layer(nnx.Module):
         self.heads = config.num_attention_heads
         self.gated = config.use_gated_mlp
         self.act = config.hidden_act
-        linear = lambda a, b: nnx.Linear(a, b, kernel_init=_init(), rngs=rngs)  # noqa: E731
+        self.matmul_dtype = "float32"
+        linear = lambda a, b: Dense(a, b, rngs=rngs)  # noqa: E731
         self.norm1 = nnx.LayerNorm(c, epsilon=eps, use_fast_variance=False, rngs=rngs)
         self.qkv = linear(c, 3 * c)
         self.o_proj = linear(c, c)
@@ -81,25 +145,26 @@ class Layer(nnx.Module):
         """Multi-head self-attention of ``x[b, T, c]`` with RoPE tables ``[T, d]``."""
         b, n, c = x.shape
         d = c // self.heads
-        qkv = self.qkv(x).reshape(b, n, 3, self.heads, d)
+        dt = self.matmul_dtype
+        qkv = self.qkv(x, dt).reshape(b, n, 3, self.heads, d)
         q, k, v = qkv[:, :, 0], qkv[:, :, 1], qkv[:, :, 2]  # [b, T, heads, d]
         cos, sin = cos[:, None, :], sin[:, None, :]
-        q = q * cos + _rotate_half(q) * sin
+        q = (q * cos + _rotate_half(q) * sin) * (d**-0.5)
         k = k * cos + _rotate_half(k) * sin
-        scores = jnp.einsum("bqhd,bkhd->bhqk", q, k) * (d**-0.5)
-        weights = jax.nn.softmax(scores, axis=-1)
-        out = jnp.einsum("bhqk,bkhd->bqhd", weights, v).reshape(b, n, c)
-        return self.o_proj(out)
+        heads_first = lambda a: a.transpose(0, 2, 1, 3)  # noqa: E731  [b, heads, T, d]
+        out = attend(heads_first(q), heads_first(k), heads_first(v), dt)  # [b, heads, T, d]
+        out = out.transpose(0, 2, 1, 3).reshape(b, n, c)
+        return self.o_proj(out, dt)
 
     def mlp(self, x: jax.Array) -> jax.Array:
         act = _ACT[self.act]
-        hidden = self.mlp_in(x)
+        hidden = self.mlp_in(x, self.matmul_dtype)
         if self.gated:
             gate, up = jnp.split(hidden, 2, axis=-1)
             hidden = act(gate) * up
         else:
             hidden = act(hidden)
-        return self.mlp_out(hidden)
+        return self.mlp_out(hidden, self.matmul_dtype)
 
     def __call__(self, x: jax.Array, cos: jax.Array, sin: jax.Array) -> jax.Array:
         x = x + self.attention(self.norm1(x), cos, sin) * self.layer_scale1[...]
@@ -116,7 +181,7 @@ class DINOv3(nnx.Module):
         grid = model.patch_features(images)     # [b, H, W, 3] → [b, h, w, c]
     """
 
-    def __init__(self, config: DINOv3Config, *, rngs: nnx.Rngs):
+    def __init__(self, config: DINOv3Config, *, rngs: nnx.Rngs, matmul_dtype: str = "float32"):
         c = config.hidden_size
         ph, pw = config.patch_size
         self.config = config
@@ -128,16 +193,32 @@ class DINOv3(nnx.Module):
         self.norm = nnx.LayerNorm(
             c, epsilon=config.layer_norm_eps, use_fast_variance=False, rngs=rngs
         )
+        self.set_matmul_dtype(matmul_dtype)
+
+    def set_matmul_dtype(self, dtype: str) -> "DINOv3":
+        """``float32`` (default, transformers parity) or ``bfloat16`` matmul inputs.
+
+        bfloat16 keeps float32 accumulation, LayerNorm, softmax and residuals; it is several
+        times faster on CPUs with AVX-512-BF16/AMX and approximate (see the benchmark).
+        """
+        if dtype not in MATMUL_DTYPES:
+            raise ValueError(f"matmul_dtype must be one of {tuple(MATMUL_DTYPES)}, got {dtype!r}")
+        self.matmul_dtype = dtype
+        for layer in self.layers:
+            layer.matmul_dtype = dtype
+        return self
 
     @classmethod
-    def from_pretrained(cls, name_or_path: str, *, revision: str | None = None) -> "DINOv3":
+    def from_pretrained(
+        cls, name_or_path: str, *, revision: str | None = None, matmul_dtype: str = "float32"
+    ) -> "DINOv3":
         """Load a transformers DINOv3 ViT checkpoint: a local directory or a hub id.
 
         See :func:`jaxrisk.backbone.loading.from_pretrained`.
         """
         from jaxrisk.backbone.loading import from_pretrained
 
-        return from_pretrained(name_or_path, revision=revision)
+        return from_pretrained(name_or_path, revision=revision).set_matmul_dtype(matmul_dtype)
 
     def grid_shape(self, height: int, width: int) -> tuple[int, int]:
         """Patch grid ``(h, w)`` of an ``height × width`` image (partial patches dropped)."""
@@ -152,7 +233,7 @@ class DINOv3(nnx.Module):
         h, w = self.grid_shape(height, width)
         x = images[:, : h * ph, : w * pw].reshape(b, h, ph, w, pw, channels)
         x = x.transpose(0, 1, 3, 2, 4, 5).reshape(b, h * w, ph * pw * channels)
-        patches = x @ self.patch_kernel[...] + self.patch_bias[...]  # [b, h*w, c]
+        patches = _dot(x, self.patch_kernel[...], self.matmul_dtype) + self.patch_bias[...]
         prefix = jnp.concatenate([self.cls_token[...], self.register_tokens[...]])
         prefix = jnp.broadcast_to(prefix, (b, *prefix.shape))
         return jnp.concatenate([prefix, patches.astype(prefix.dtype)], axis=1)
