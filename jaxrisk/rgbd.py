@@ -28,6 +28,8 @@ def _rgb_shape(rgb, ndim: int, dims: str) -> tuple[int, ...]:
         raise TypeError(f"rgb must be uint8 (0–255) or float in [0, 1], got dtype {dtype}")
     if min(shape) < 1:
         raise ValueError(f"empty rgb input, shape {shape}")
+    if dtype != np.uint8 and not np.isfinite(np.asarray(rgb, np.float32)).all():
+        raise ValueError("rgb must be finite (got NaN or inf): colour has no invalid value")
     return shape
 
 

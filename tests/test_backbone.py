@@ -104,6 +104,18 @@ def test_config_round_trips_with_transformers(saved):
     assert DINOv3Config.from_hf(again.to_dict()) == cfg
 
 
+def test_both_layer_spellings_load(saved):
+    _, path = saved["gelu_registers"]
+    hub = read_safetensors(path)  # "layer.N." as on the hub
+    memory = {("model." + k if k.startswith("layer.") else k): v for k, v in hub.items()}
+    wrapped = {"model." + k: v for k, v in hub.items()}  # under a task model's prefix
+    cfg = DINOv3Config.from_hf(saved["gelu_registers"][0].config.to_dict())
+    x = np.random.default_rng(4).normal(size=(1, 3, 16, 24)).astype(np.float32)
+    want = np.asarray(from_state_dict(hub, cfg)(x))
+    for state in (memory, wrapped):
+        np.testing.assert_array_equal(np.asarray(from_state_dict(state, cfg)(x)), want)
+
+
 def test_sharded_checkpoint_and_in_memory_names(saved, tmp_path):
     torch_model, _ = saved["gelu_registers"]
     torch_model.save_pretrained(tmp_path, max_shard_size="20KB")
@@ -113,9 +125,8 @@ def test_sharded_checkpoint_and_in_memory_names(saved, tmp_path):
     with torch.no_grad():
         ref = torch_model(pixel_values=torch.from_numpy(x)).last_hidden_state.numpy()
     assert _relative(np.asarray(model(x)), ref).max() <= 1e-5
-    # the in-memory state dict spells layers "model.layer.N."; both spellings load
+    # the in-memory state dict (transformers 5: "model.layer.N.") loads as well as the file's
     state = {k: v.numpy() for k, v in torch_model.state_dict().items()}
-    assert any(k.startswith("model.layer.") for k in state)
     cfg = DINOv3Config.from_hf(torch_model.config.to_dict())
     np.testing.assert_array_equal(np.asarray(from_state_dict(state, cfg)(x)), np.asarray(model(x)))
 

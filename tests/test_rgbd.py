@@ -110,6 +110,10 @@ def test_bad_input(rgbd, backbone, batch):
         rgbd(batch["rgb"], batch["depth"][:1], held)
     with pytest.raises(TypeError, match="rgb must be uint8"):
         rgbd(batch["rgb"].astype(np.int32), batch["depth"], held)
+    bad = batch["rgb"].astype(np.float32) / 255.0
+    bad[0, 0, 0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="rgb must be finite"):
+        rgbd(bad, batch["depth"], held)
     with pytest.raises(ValueError, match="intrinsics"):
         rgbd(batch["rgb"], batch["depth"], held)
     with pytest.raises(ValueError, match="masks \\[1\\] are empty"):
