@@ -2,8 +2,10 @@
 
 ``RGBDScorer(backbone, bundle)(rgb, depth, held, ...)`` preprocesses ``rgb[b, t, H, W, 3]``
 (resize keeping aspect to a patch multiple, ImageNet normalisation), runs the backbone
-(optionally with the shift trick) in fixed-size chunks, and feeds the unit feature grids
-straight into the scorer's program — all inside one ``jax.jit``. Held objects come from
+(optionally with the shift trick) and feeds the unit feature grids straight into the
+scorer — all inside one ``jax.jit``. The backbone runs inside the scorer's fixed-size frame
+loop (``ScoreConfig.frames_per_chunk`` frames, ``DenseConfig.images_per_chunk`` images per
+backbone call), so neither activations nor feature grids grow with ``b·t``. Held objects come from
 reference images and masks through the same backbone (:meth:`RGBDScorer.held`).
 """
 
@@ -207,10 +209,19 @@ class RGBDScorer:
         self.trace_count += 1  # runs only while tracing
         b, t, height, width, hd, wd = shape
         size = self.input_size(height, width)
-        frames = rgb.reshape(b * t, height, width, 3)
-        grids = self._frames_to_grids(backbone_params, frames, size)  # [b*t, h, w, c]
-        h, w = grids.shape[1:3]
-        features = grids.reshape(b, t, h, w, -1)
+        h, w = self.grid_shape(height, width)
+        # the backbone runs inside the scorer's frame loop: features exist for one chunk of
+        # frames (ScoreConfig.frames_per_chunk) at a time, whatever b·t is
+        featurize = lambda frames: self._frames_to_grids(backbone_params, frames, size)  # noqa: E731
         return self.scorer.program()(
-            params, luts, held, features, depth, k, pos, mask, shape=(b, t, h, w, hd, wd)
+            params,
+            luts,
+            held,
+            rgb,
+            depth,
+            k,
+            pos,
+            mask,
+            shape=(b, t, h, w, hd, wd),
+            featurize=featurize,
         )

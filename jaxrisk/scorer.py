@@ -279,7 +279,10 @@ class Scorer:
         """The unjitted scoring function, for composing into a larger jitted program.
 
         ``program()(params, luts, held, features, depth, k, pos, mask, shape=...)`` with
-        ``params, luts = scorer.arrays`` and the rest from :meth:`frame_inputs`.
+        ``params, luts = scorer.arrays`` and the rest from :meth:`frame_inputs`. With
+        ``featurize=f``, ``features`` are raw frames ``[b, t, ...]`` and ``f`` maps a chunk of
+        them ``[F, ...]`` to grids ``[F, h, w, c]`` inside the frame loop, so features exist
+        for ``frames_per_chunk`` frames at a time only (``shape`` names that grid's h, w).
         """
         return self._score_impl
 
@@ -290,7 +293,9 @@ class Scorer:
 
     # --- the compiled program -------------------------------------------------------
 
-    def _score_impl(self, params, luts, held, features, depth, k, pos, mask, *, shape):
+    def _score_impl(
+        self, params, luts, held, features, depth, k, pos, mask, *, shape, featurize=None
+    ):
         self.trace_count += 1  # runs only while tracing
         cfg = self.config
         b, t, h, w, hh, ww = shape
@@ -302,7 +307,8 @@ class Scorer:
         dtype = jnp.bfloat16 if cfg.matmul_dtype == "bfloat16" else jnp.float32
         folded = model.folded_projection()
         frames = dict(
-            features=features.reshape(n, h, w, -1),  # [b*t, h, w, c]
+            # [b*t, h, w, c], or raw frames [b*t, ...] that ``featurize`` turns into them
+            features=features.reshape(n, *features.shape[2:]),
             depth=depth.reshape(n, hh, ww),
             k=k.reshape(n, 4),
             pos=pos.reshape(n, m, 3),
@@ -373,7 +379,8 @@ class Scorer:
             return out
 
         def frame_chunk(x):
-            fields = fields_fn(x["features"])
+            feats = x["features"] if featurize is None else featurize(x["features"])
+            fields = fields_fn(feats)
 
             def one_frame(fl, depth_, k_, pos_, mask_):
                 # fields are [H, W, m, ...]; vmap the pixel stage over m.

@@ -60,6 +60,17 @@ def test_end_to_end_equals_features_then_scorer(rgbd, backbone, bundle, batch):
     np.testing.assert_array_equal(result.ranking, ref.ranking)
 
 
+def test_frame_chunks_do_not_change_values(rgbd, backbone, bundle, batch):
+    held = rgbd.scorer.held(names=["solo cup", "knife"])
+    kw = dict(intrinsics=batch["intrinsics"], held_position=batch["held_position"])
+    one = rgbd(batch["rgb"], batch["depth"], held, **kw)
+    # b·t = 6 frames in chunks of 4: the last chunk overlaps the first
+    four = RGBDScorer(backbone, bundle, ScoreConfig(frames_per_chunk=4), DenseConfig())
+    np.testing.assert_allclose(
+        four(batch["rgb"], batch["depth"], held, **kw).frame_values, one.frame_values, atol=2e-6
+    )
+
+
 def test_second_call_does_not_retrace(rgbd, batch):
     held = rgbd.scorer.held(names=["laptop"])
     kw = dict(intrinsics=batch["intrinsics"], held_position=batch["held_position"][:, :, :1])
