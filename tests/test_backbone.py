@@ -231,3 +231,19 @@ def test_bad_image_input(loaded):
         model.tokens(np.zeros((1, 32, 32), np.float32))
     with pytest.raises(ValueError, match="smaller than one"):
         model.tokens(np.zeros((1, 4, 32, 3), np.float32))
+
+
+def test_hub_id_loads_from_the_local_cache_offline(saved, tmp_path, monkeypatch):
+    """A hub id goes through huggingface_hub.snapshot_download; offline it uses the cache."""
+    import huggingface_hub
+
+    commit = "0123456789abcdef0123456789abcdef01234567"
+    repo = tmp_path / "models--someone--tiny-dinov3"
+    (repo / "refs").mkdir(parents=True)
+    (repo / "refs" / "main").write_text(commit)
+    shutil.copytree(saved["gelu_registers"][1], repo / "snapshots" / commit)
+    monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_CACHE", str(tmp_path))
+    model = DINOv3.from_pretrained("someone/tiny-dinov3")
+    x = np.random.default_rng(5).normal(size=(1, 3, 16, 16)).astype(np.float32)
+    local = DINOv3.from_pretrained(saved["gelu_registers"][1])
+    np.testing.assert_array_equal(np.asarray(model(x)), np.asarray(local(x)))
