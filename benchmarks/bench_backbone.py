@@ -20,7 +20,6 @@ Sections:
 
 import argparse
 import os
-import platform
 import sys
 import tempfile
 import time
@@ -31,16 +30,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-
-def cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+from bench_core import cpu_name  # noqa: E402  (this folder is on sys.path when run as a script)
 
 
 def interleaved(fns: dict, repeats: int) -> dict:

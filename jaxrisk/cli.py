@@ -36,10 +36,11 @@ def _example_batch(bundle, b: int, t: int, height: int, width: int, seed: int) -
     return dict(features=feats.astype(np.float32), depth=depth, intrinsics=k, held_position=pos)
 
 
-def _run(scorer, batch: dict, held) -> tuple:
+def _run(scorer, batch: dict, held, inputs: str = "features") -> tuple:
+    """Call ``scorer`` on ``batch[inputs]`` (features, or rgb for an RGBDScorer); time it."""
     start = time.perf_counter()
     result = scorer(
-        batch["features"],
+        batch[inputs],
         batch["depth"],
         held,
         intrinsics=batch.get("intrinsics"),
@@ -180,17 +181,7 @@ def _score_rgbd(args) -> int:
         f"network {rgbd.input_size(height, width)} → features {grid}",
         file=sys.stderr,
     )
-    start = time.perf_counter()
-    result = rgbd(
-        batch["rgb"],
-        batch["depth"],
-        held,
-        intrinsics=batch.get("intrinsics"),
-        held_position=batch.get("held_position"),
-        valid=batch.get("valid"),
-    )
-    result.trajectory_values.block_until_ready()
-    seconds = time.perf_counter() - start
+    result, seconds = _run(rgbd, batch, held, inputs="rgb")
     paths = write_result(args.out, result, held.names)
     print(_summary(result, held.names))
     print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")

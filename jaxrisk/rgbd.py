@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import nnx
 
-from jaxrisk.backbone.dense import DenseConfig, dense_features
+from jaxrisk.backbone.dense import DenseConfig, dense_features, fine_factor
 from jaxrisk.backbone.model import DINOv3
 from jaxrisk.backbone.preprocess import preprocess, target_size
 from jaxrisk.bundle import ModelBundle
@@ -77,6 +77,7 @@ class RGBDScorer:
                 f"the backbone gives c = {c} features but the likelihood model expects "
                 f"{bundle.config.features}: use a bundle trained on this backbone's features"
             )
+        fine_factor(backbone.config.patch_size, dense.stride)  # a bad stride fails here
         self.backbone = backbone
         self.dense = dense
         self.scorer = Scorer(bundle, config)
@@ -95,7 +96,7 @@ class RGBDScorer:
         """Feature grid ``(h, w)`` for ``height × width`` frames (finer with the shift trick)."""
         hh, ww = self.input_size(height, width)
         ph, pw = self.backbone.config.patch_size
-        k = 1 if self.dense.stride is None else ph // self.dense.stride
+        k = fine_factor((ph, pw), self.dense.stride)
         return hh // ph * k, ww // pw * k
 
     def _frames_to_grids(self, params, frames, size):

@@ -18,6 +18,7 @@ transformers = pytest.importorskip("transformers")
 
 from jaxrisk.backbone import DINOv3, DINOv3Config  # noqa: E402
 from jaxrisk.backbone.loading import from_state_dict, read_safetensors  # noqa: E402
+from tests.torch_helpers import tiny_dinov3  # noqa: E402
 
 VARIANTS = {
     # exact-GELU MLP, 2 registers, no key bias (the hub ViTs' options)
@@ -36,28 +37,11 @@ VARIANTS = {
 SHAPES = [(32, 32), (40, 72), (44, 75)]  # square, non-square, not a patch multiple (cropped)
 
 
-def _torch_model(seed: int, **options):
-    torch.manual_seed(seed)
-    cfg = transformers.DINOv3ViTConfig(
-        hidden_size=32,
-        intermediate_size=48,
-        num_hidden_layers=2,
-        num_attention_heads=2,
-        patch_size=8,
-        **options,
-    )
-    model = transformers.DINOv3ViTModel(cfg).eval()
-    with torch.no_grad():  # move every weight off its init (LayerScale 1, LN (1, 0), zero biases)
-        for p in model.parameters():
-            p.add_(0.3 * torch.randn_like(p))
-    return model
-
-
 @pytest.fixture(scope="module")
 def saved(tmp_path_factory):
     out = {}
     for i, (name, options) in enumerate(VARIANTS.items()):
-        model = _torch_model(i, **options)
+        model = tiny_dinov3(i, **options)
         path = tmp_path_factory.mktemp(name)
         model.save_pretrained(path)
         out[name] = (model, str(path))
@@ -160,8 +144,12 @@ def test_missing_directory_and_files(saved, tmp_path):
         DINOv3.from_pretrained(str(ckpt))
 
 
-def test_hub_id_offline_is_a_clear_error(monkeypatch):
-    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+def test_hub_id_offline_is_a_clear_error(monkeypatch, tmp_path):
+    import huggingface_hub
+
+    # huggingface_hub reads HF_HUB_OFFLINE at import; set its constant, and an empty cache
+    monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_OFFLINE", True)
+    monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_CACHE", str(tmp_path))
     with pytest.raises(OSError, match="gated") as err:
         DINOv3.from_pretrained("facebook/dinov3-nonexistent-test-model")
     assert "facebook/dinov3-nonexistent-test-model" in str(err.value)

@@ -6,14 +6,15 @@ import cv2
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
-transformers = pytest.importorskip("transformers")
+pytest.importorskip("torch")
+pytest.importorskip("transformers")
 
 from jaxrisk import random_bundle, save_bundle, tiny  # noqa: E402
 from jaxrisk.cli import main  # noqa: E402
 from jaxrisk.recording import Recording, write_npz  # noqa: E402
 from jaxrisk.rgbd_input import held_positions  # noqa: E402
 from tests.conftest import CATEGORIES  # noqa: E402
+from tests.torch_helpers import tiny_dinov3  # noqa: E402
 
 T, H, W = 3, 32, 48
 
@@ -21,16 +22,7 @@ T, H, W = 3, 32, 48
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     root = tmp_path_factory.mktemp("rgbd_cli")
-    torch.manual_seed(0)
-    cfg = transformers.DINOv3ViTConfig(
-        hidden_size=32,
-        intermediate_size=48,
-        num_hidden_layers=2,
-        num_attention_heads=2,
-        patch_size=8,
-        num_register_tokens=1,
-    )
-    transformers.DINOv3ViTModel(cfg).eval().save_pretrained(root / "dino")
+    tiny_dinov3(0, perturb=0.0, num_register_tokens=1).save_pretrained(root / "dino")
     save_bundle(root / "bundle", random_bundle(tiny(), CATEGORIES, seed=2))
     rng = np.random.default_rng(0)
     recs = []

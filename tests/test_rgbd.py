@@ -129,6 +129,8 @@ def test_bad_input(rgbd, backbone, batch):
         rgbd(batch["rgb"], batch["depth"], held)
     with pytest.raises(ValueError, match="masks \\[1\\] are empty"):
         rgbd.held(batch["rgb"][0, :2], np.stack([np.ones((H, W), bool), np.zeros((H, W), bool)]))
+    with pytest.raises(ValueError, match="stride 3 must divide the patch size 8"):
+        RGBDScorer(backbone, rgbd.scorer.bundle, dense=DenseConfig(stride=3))
     other = random_bundle(tiny(features=64), CATEGORIES, seed=1)
     with pytest.raises(ValueError, match="backbone gives c = 32 .* expects 64"):
         RGBDScorer(backbone, other)

@@ -58,6 +58,20 @@ def shift_offsets(patch: int, stride: int) -> tuple[int, ...]:
     return tuple(stride * j - (patch - stride) // 2 for j in range(patch // stride))
 
 
+def fine_factor(patch: tuple[int, int], stride: int | None) -> int:
+    """``k = patch / stride``: grid cells per patch side (1 without the shift trick).
+
+    Raises:
+        ValueError: a stride the shift trick cannot produce for this patch.
+    """
+    ph, pw = patch
+    if stride is None or (stride == ph and stride == pw):
+        return 1
+    if ph != pw:
+        raise ValueError(f"the shift trick needs square patches, got {patch}")
+    return len(shift_offsets(ph, stride))
+
+
 def shift(image: jax.Array, dy: int, dx: int) -> jax.Array:
     """``out[y, x] = image[clip(y + dy), clip(x + dx)]`` for ``image[H, W, C]`` (edge padding)."""
     height, width = image.shape[:2]
@@ -89,13 +103,10 @@ def dense_features(
     Returns:
         ``[N, k·h, k·w, c]`` unit features, ``k = patch / stride``.
     """
-    ph, pw = patch
     prepare = prepare or (lambda x: x)
-    if stride is None or (stride == ph and stride == pw):
+    if fine_factor(patch, stride) == 1:
         return _unit(chunked(lambda x: backbone(prepare(x)), images, images_per_chunk))
-    if ph != pw:
-        raise ValueError(f"the shift trick needs square patches, got {patch}")
-    offsets = shift_offsets(ph, stride)
+    offsets = shift_offsets(patch[0], stride)
     k = len(offsets)
 
     def fine(frames):  # [f, H, W, C] → [f, k·h, k·w, c]

@@ -25,7 +25,8 @@ from flax import nnx
 from jaxrisk.backbone.config import DINOv3Config
 
 _ACT = {
-    # erf form: as exact as jax.nn.gelu(approximate=False) (which uses erfc) and 3x faster on CPU
+    # erf form: ≤ 1e-6 from float64 GELU (torch's float32 GELU: 1.2e-6), 3x faster on CPU
+    # than jax.nn.gelu(approximate=False), which goes through erfc
     "gelu": lambda x: 0.5 * x * (1.0 + jax.lax.erf(x * (2.0**-0.5))),
     "gelu_pytorch_tanh": lambda x: jax.nn.gelu(x, approximate=True),
     "gelu_new": lambda x: jax.nn.gelu(x, approximate=True),
