@@ -64,7 +64,8 @@ class RGBDScorer:
     ):
         """
         Args:
-            backbone: the DINOv3 giving the features the bundle's likelihood was trained on.
+            backbone: the DINOv3 giving the features the bundle's likelihood was trained on;
+                split once here, so set its ``matmul_dtype`` before constructing.
             bundle: likelihood + LUTs; its feature width must be the backbone's.
             config: scoring options (default ``ScoreConfig()``).
             dense: image size and shift-trick options (default ``DenseConfig()``).
