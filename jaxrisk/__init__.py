@@ -1,63 +1,62 @@
 """jaxrisk: semantic-metric Bayesian risk fields in JAX.
 
-The functional core scores ``b`` videos × ``t`` frames × ``m`` held objects in one jitted
-call (:class:`jaxrisk.Scorer`); :class:`jaxrisk.RGBDScorer` adds the DINOv3 backbone in
-front, RGB-D frames to values in one program.
+The package is layered by the data flow:
+
+- :mod:`jaxrisk.core` — the method in pure JAX: feature grids → likelihood and prior
+  fields → posterior → frame, trajectory values and ranking (:func:`score`, :class:`Scorer`);
+- :mod:`jaxrisk.backbone` — RGB → feature grids: DINOv3 in JAX (:class:`RGBDScorer`);
+- :mod:`jaxrisk.io` — files in and out: bundles, original checkpoints, recordings, results;
+- :mod:`jaxrisk.world` — the synthetic world, the offline prior, the demo, shipped data;
+- :mod:`jaxrisk.train` — demonstrations → a trained bundle;
+- :mod:`jaxrisk.cli` — the ``jaxrisk`` command.
+
+Names below are imported on first use, so ``import jaxrisk.io.outputs`` (say) does not
+pull in the scoring program.
 """
 
-from jaxrisk.backbone import DINOv3, DINOv3Config
-from jaxrisk.backbone.dense import DenseConfig
-from jaxrisk.bezier import Crossing, bernstein_basis, bezier_cdf, radius_at, viability_at
-from jaxrisk.bundle import ModelBundle, random_bundle
-from jaxrisk.checkpoint import load_bundle, save_bundle
-from jaxrisk.likelihood import RiskField, RiskFieldConfig, paper, small, tiny
-from jaxrisk.prior import ObjectLUT, PriorConfig, RiskLUT
-from jaxrisk.rgbd import RGBDScorer
-from jaxrisk.scorer import HeldObjects, RiskImages, ScoreConfig, Scorer, ScoreResult
-from jaxrisk.values import (
-    FrameMax,
-    FrameMean,
-    FrameQuantile,
-    TrajectoryCVaR,
-    TrajectoryMax,
-    TrajectoryMean,
-    first_last,
-)
+import importlib
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "Crossing",
-    "DINOv3",
-    "DINOv3Config",
-    "DenseConfig",
-    "FrameMax",
-    "FrameMean",
-    "FrameQuantile",
-    "HeldObjects",
-    "ModelBundle",
-    "ObjectLUT",
-    "PriorConfig",
-    "RiskField",
-    "RGBDScorer",
-    "RiskFieldConfig",
-    "RiskImages",
-    "RiskLUT",
-    "ScoreConfig",
-    "ScoreResult",
-    "Scorer",
-    "TrajectoryCVaR",
-    "TrajectoryMax",
-    "TrajectoryMean",
-    "bernstein_basis",
-    "bezier_cdf",
-    "first_last",
-    "load_bundle",
-    "paper",
-    "radius_at",
-    "random_bundle",
-    "save_bundle",
-    "small",
-    "tiny",
-    "viability_at",
-]
+_EXPORTS = {
+    "jaxrisk.core.batch": ("FrameBatch", "HeldObjects", "held_objects"),
+    "jaxrisk.core.bezier": ("bernstein_basis", "bezier_cdf"),
+    "jaxrisk.core.bundle": ("ModelBundle", "random_bundle"),
+    "jaxrisk.core.config": ("ScoreConfig",),
+    "jaxrisk.core.likelihood": ("RiskField", "RiskFieldConfig"),
+    "jaxrisk.core.posterior": ("attenuated_prior", "viability_at"),
+    "jaxrisk.core.prior": ("ObjectLUT", "PriorConfig", "RiskLUT"),
+    "jaxrisk.core.radius": ("Crossing", "radius_at"),
+    "jaxrisk.core.results": ("RiskImages", "ScoreResult"),
+    "jaxrisk.core.score": ("score",),
+    "jaxrisk.core.scorer": ("Scorer",),
+    "jaxrisk.core.values": (
+        "FrameMax",
+        "FrameMean",
+        "FrameQuantile",
+        "TrajectoryCVaR",
+        "TrajectoryMax",
+        "TrajectoryMean",
+        "first_last",
+    ),
+    "jaxrisk.backbone.config": ("DINOv3Config",),
+    "jaxrisk.backbone.dense": ("DenseConfig",),
+    "jaxrisk.backbone.model": ("DINOv3",),
+    "jaxrisk.backbone.rgbd": ("RGBDScorer", "score_rgbd"),
+    "jaxrisk.io.bundles": ("load_bundle", "save_bundle"),
+}
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        value = getattr(importlib.import_module(_WHERE[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'jaxrisk' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])

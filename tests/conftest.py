@@ -7,14 +7,14 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from jaxrisk import random_bundle, tiny  # noqa: E402
+from jaxrisk import RiskFieldConfig, random_bundle  # noqa: E402
 
 CATEGORIES = ("solo cup", "laptop", "table", "knife", "person", "cereal box")
 
 
 @pytest.fixture(scope="session")
 def bundle():
-    return random_bundle(tiny(), CATEGORIES, centroids_per_category=2, seed=3)
+    return random_bundle(RiskFieldConfig.tiny(), CATEGORIES, centroids_per_category=2, seed=3)
 
 
 @pytest.fixture

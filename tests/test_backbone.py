@@ -17,7 +17,7 @@ torch = pytest.importorskip("torch")
 transformers = pytest.importorskip("transformers")
 
 from jaxrisk.backbone import DINOv3, DINOv3Config  # noqa: E402
-from jaxrisk.backbone.loading import from_state_dict, read_safetensors  # noqa: E402
+from jaxrisk.backbone.loading import read_safetensors  # noqa: E402
 from tests.torch_helpers import tiny_dinov3  # noqa: E402
 
 VARIANTS = {
@@ -95,9 +95,9 @@ def test_both_layer_spellings_load(saved):
     wrapped = {"model." + k: v for k, v in hub.items()}  # under a task model's prefix
     cfg = DINOv3Config.from_hf(saved["gelu_registers"][0].config.to_dict())
     x = np.random.default_rng(4).normal(size=(1, 3, 16, 24)).astype(np.float32)
-    want = np.asarray(from_state_dict(hub, cfg)(x))
+    want = np.asarray(DINOv3.from_state_dict(hub, cfg)(x))
     for state in (memory, wrapped):
-        np.testing.assert_array_equal(np.asarray(from_state_dict(state, cfg)(x)), want)
+        np.testing.assert_array_equal(np.asarray(DINOv3.from_state_dict(state, cfg)(x)), want)
 
 
 def test_sharded_checkpoint_and_in_memory_names(saved, tmp_path):
@@ -112,7 +112,9 @@ def test_sharded_checkpoint_and_in_memory_names(saved, tmp_path):
     # the in-memory state dict (transformers 5: "model.layer.N.") loads as well as the file's
     state = {k: v.numpy() for k, v in torch_model.state_dict().items()}
     cfg = DINOv3Config.from_hf(torch_model.config.to_dict())
-    np.testing.assert_array_equal(np.asarray(from_state_dict(state, cfg)(x)), np.asarray(model(x)))
+    np.testing.assert_array_equal(
+        np.asarray(DINOv3.from_state_dict(state, cfg)(x)), np.asarray(model(x))
+    )
 
 
 # --- loading errors -----------------------------------------------------------------------

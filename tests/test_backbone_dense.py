@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from flax import nnx
 
-from jaxrisk.backbone import DINOv3, tiny_vit
+from jaxrisk.backbone import DINOv3, DINOv3Config
 from jaxrisk.backbone.dense import DenseConfig, dense_features, shift, shift_offsets
 from jaxrisk.backbone.preprocess import IMAGENET_MEAN, IMAGENET_STD, preprocess, target_size
 
@@ -112,7 +112,7 @@ def test_shift_trick_assembles_the_stride_grid(stride, chunk):
 
 
 def test_shift_trick_with_a_vit_places_each_shifted_pass():
-    model = DINOv3(tiny_vit(), rngs=nnx.Rngs(0))  # patch 8
+    model = DINOv3(DINOv3Config.tiny(), rngs=nnx.Rngs(0))  # patch 8
     images = np.random.default_rng(4).normal(size=(1, 16, 24, 3)).astype(np.float32)
     fine = np.asarray(dense_features(model.patch_features, jnp.asarray(images), (8, 8), 4, 2))
     assert fine.shape == (1, 4, 6, 32)
@@ -132,7 +132,7 @@ def test_dense_config_validation():
 
 
 def test_dense_features_is_jittable_and_unit():
-    model = DINOv3(tiny_vit(), rngs=nnx.Rngs(1))
+    model = DINOv3(DINOv3Config.tiny(), rngs=nnx.Rngs(1))
     images = jnp.asarray(np.random.default_rng(5).normal(size=(5, 16, 16, 3)), jnp.float32)
     out = jax.jit(lambda x: dense_features(model.patch_features, x, (8, 8), None, 2))(images)
     np.testing.assert_allclose(np.linalg.norm(np.asarray(out), axis=-1), 1.0, atol=1e-5)

@@ -6,8 +6,10 @@ import jax
 import numpy as np
 import pytest
 
-from jaxrisk.bezier import Crossing, bernstein_basis, bezier_cdf, radius_at, viability_at
-from jaxrisk.likelihood import monotone
+from jaxrisk.core.bezier import bernstein_basis, bezier_cdf
+from jaxrisk.core.likelihood import monotone
+from jaxrisk.core.posterior import viability_at
+from jaxrisk.core.radius import Crossing, radius_at
 
 
 def np_bezier(ctrl, d, max_d):

@@ -2,7 +2,8 @@
 
 import json
 
-from jaxrisk.cli import categories, main
+from jaxrisk.cli import main
+from jaxrisk.world.shipped import categories
 
 
 def test_categories_shipped():

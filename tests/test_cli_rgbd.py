@@ -9,10 +9,10 @@ import pytest
 pytest.importorskip("torch")
 pytest.importorskip("transformers")
 
-from jaxrisk import random_bundle, save_bundle, tiny  # noqa: E402
+from jaxrisk import RiskFieldConfig, random_bundle, save_bundle  # noqa: E402
 from jaxrisk.cli import main  # noqa: E402
-from jaxrisk.recording import Recording, write_npz  # noqa: E402
-from jaxrisk.rgbd_input import held_positions  # noqa: E402
+from jaxrisk.io.inputs import held_positions  # noqa: E402
+from jaxrisk.io.recording import Recording, write_npz  # noqa: E402
 from tests.conftest import CATEGORIES  # noqa: E402
 from tests.torch_helpers import tiny_dinov3  # noqa: E402
 
@@ -23,7 +23,7 @@ T, H, W = 3, 32, 48
 def files(tmp_path_factory):
     root = tmp_path_factory.mktemp("rgbd_cli")
     tiny_dinov3(0, perturb=0.0, num_register_tokens=1).save_pretrained(root / "dino")
-    save_bundle(root / "bundle", random_bundle(tiny(), CATEGORIES, seed=2))
+    save_bundle(root / "bundle", random_bundle(RiskFieldConfig.tiny(), CATEGORIES, seed=2))
     rng = np.random.default_rng(0)
     recs = []
     for i in range(2):

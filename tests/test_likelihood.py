@@ -3,14 +3,16 @@
 import dataclasses
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 import torch
 from flax import nnx
 
-from jaxrisk.likelihood import RiskField, RiskFieldConfig, paper, parameter_count, small, tiny
+from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
+from jaxrisk.core.nn import parameter_count
 from tests.torch_helpers import torch_twin
+
+tiny, small, paper = RiskFieldConfig.tiny, RiskFieldConfig.small, RiskFieldConfig.paper
 
 CONFIGS = {
     "tiny": tiny(),
@@ -86,7 +88,7 @@ def test_bfloat16_matmuls_are_close(rng):
     model = RiskField(tiny(), rngs=nnx.Rngs(6))
     a, b = inputs(rng, 32, batch=64)
     f32 = np.asarray(model.pairs(a, b))
-    bf16 = np.asarray(model.pairs(a, b, dtype=jnp.bfloat16))
+    bf16 = np.asarray(model.pairs(a, b, matmul_dtype="bfloat16"))
     assert np.abs(bf16 - f32).max() < 2e-2
     assert not np.array_equal(bf16, f32)
 

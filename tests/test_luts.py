@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from jaxrisk.cli import categories
-from jaxrisk.hazards import load_attributes, load_rules, offline_risk_lut
-from train.luts import build_object_lut, risk_lut_from_csv
+from jaxrisk.train.luts import build_object_lut, risk_lut_from_csv
+from jaxrisk.world.hazards import load_attributes, load_rules, offline_risk_lut
+from jaxrisk.world.shipped import categories
 
 
 @pytest.fixture(scope="module")

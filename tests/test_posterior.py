@@ -6,8 +6,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from jaxrisk.likelihood import monotone
-from jaxrisk.posterior import pixel_distance, risk, valid_depth, viability
+from jaxrisk.core.geometry import valid_depth
+from jaxrisk.core.likelihood import monotone
+from jaxrisk.core.posterior import pixel_distance, risk, viability_at
 from tests.test_bezier import np_viability
 
 
@@ -23,7 +24,7 @@ def test_euclidean_distance_matches_back_projection(rng):
         np.asarray(pixel_distance(depth, k, pos, "euclidean")), ref, rtol=1e-6
     )
     assert np.array_equal(np.asarray(pixel_distance(depth, k, None, "depth")), depth)
-    with pytest.raises(ValueError, match="distance mode"):
+    with pytest.raises(ValueError, match=r"distance must be one of \(.euclidean., .depth.\)"):
         pixel_distance(depth, k, pos, "manhattan")
 
 
@@ -39,7 +40,7 @@ def test_viability_matches_reference(rng, modulation):
     ctrl = np.asarray(monotone(rng.normal(size=(50, 10)).astype(np.float32)))
     h = rng.uniform(size=50).astype(np.float32)
     d = rng.uniform(0, 3, size=50).astype(np.float32)
-    got = np.asarray(viability(ctrl, h, d, 0.5, modulation, 0.5))
+    got = np.asarray(viability_at(ctrl, h, d, 0.5, modulation, 0.5))
     ref = np_viability(
         ctrl.astype(np.float64), h.astype(np.float64), d.astype(np.float64), 0.5, modulation, 0.5
     )
@@ -47,8 +48,8 @@ def test_viability_matches_reference(rng, modulation):
     np.testing.assert_allclose(np.asarray(risk(got)), 1 - ref, atol=2e-6)
 
 
-_curve = jax.jit(lambda z, h, d: viability(monotone(z), h, d, 0.5, "exp", 0.5))
-_curve_gauss = jax.jit(lambda z, h, d: viability(monotone(z), h, d, 0.5, "gauss", 0.5))
+_curve = jax.jit(lambda z, h, d: viability_at(monotone(z), h, d, 0.5, "exp", 0.5))
+_curve_gauss = jax.jit(lambda z, h, d: viability_at(monotone(z), h, d, 0.5, "gauss", 0.5))
 _D = np.linspace(0.0, 4.0, 257, dtype=np.float32)
 
 

@@ -1,15 +1,20 @@
-"""Object LUT classification and risk LUT lookups against float64 NumPy references."""
+"""Object LUT classification and the prior in its three modes against float64 references."""
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxrisk.prior import ObjectLUT, PriorConfig, RiskLUT, classify, prior
+from jaxrisk.core.prior import Classes, ObjectLUT, PriorConfig, RiskLUT, classify, prior
 
 NAMES = ("solo cup", "laptop", "table", "knife")
 
 
 def np_classify(x, cents, cats, mode, tau, temperature=20.0, top_k=5):
-    """Float64 reference of top-1 and soft top-k voting with the open-set threshold."""
+    """Float64 reference: (shown category, top-1 category) with the open-set threshold.
+
+    ``top1``/``expected`` show the nearest centroid's category, ``vote`` the category with
+    the largest summed softmax weight over the top-k (ties: first in top-k order).
+    """
     x = x / np.linalg.norm(x, axis=-1, keepdims=True)
     cos = x.astype(np.float64) @ cents.astype(np.float64).T
     out, near = [], []
@@ -19,7 +24,7 @@ def np_classify(x, cents, cats, mode, tau, temperature=20.0, top_k=5):
             out.append(-1), near.append(-1)
             continue
         near.append(int(cats[best]))
-        if mode == "top1":
+        if mode in ("top1", "expected"):
             out.append(int(cats[best]))
             continue
         idx = np.argsort(-row, kind="stable")[:top_k]
@@ -30,9 +35,32 @@ def np_classify(x, cents, cats, mode, tau, temperature=20.0, top_k=5):
             votes.setdefault(int(cats[i]), 0.0)
             votes[int(cats[i])] += wi
         top = max(votes.values())
-        # ties go to the category that appears first in the top-k order
         out.append(next(int(cats[i]) for i in idx if votes[int(cats[i])] == top))
     return np.array(out), np.array(near)
+
+
+def np_prior(x, cents, cats, p_safe, held, mode, tau, temperature=20.0, top_k=5):
+    """Float64 reference of P(safe) per feature, written from the original authors'
+    ``lookup_risk_lut.py`` (``_process_frame``) for ``expected``: weights =
+    softmax(temperature · top-k cosines), P = Σ weights · P(held, category of centroid),
+    then P = 0.5 where the best cosine is below τ; ``top1``/``vote``: P of the shown category.
+    """
+    x = x / np.linalg.norm(x, axis=-1, keepdims=True)
+    cos = x.astype(np.float64) @ cents.astype(np.float64).T
+    shown, _ = np_classify(x, cents, cats, mode, tau, temperature, top_k)
+    out = np.zeros(len(x))
+    for n, row in enumerate(cos):
+        if mode == "expected":
+            idx = np.argsort(-row, kind="stable")[:top_k]
+            logits = temperature * row[idx]
+            w = np.exp(logits - logits.max())
+            w /= w.sum()
+            out[n] = np.sum(w * p_safe[held, cats[idx]])
+        else:
+            out[n] = p_safe[held, shown[n]]
+        if row.max() < tau or held < 0:
+            out[n] = 0.5
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -42,10 +70,8 @@ def lut():
     return ObjectLUT.create(cents, np.repeat(np.arange(4), 3), NAMES)
 
 
-@pytest.mark.parametrize("mode", ["top1", "soft"])
-@pytest.mark.parametrize("tau", [-1.0, 0.3])
-def test_classify_matches_reference(lut, mode, tau):
-    rng = np.random.default_rng(2)
+def _features(lut, seed=2):
+    rng = np.random.default_rng(seed)
     cents = np.asarray(lut.centroids)
     # features near centroids (known) and random ones (often below τ)
     x = np.concatenate(
@@ -54,23 +80,67 @@ def test_classify_matches_reference(lut, mode, tau):
             rng.normal(size=(40, 16)),
         ]
     ).astype(np.float32)
-    xu = x / np.linalg.norm(x, axis=-1, keepdims=True)
-    cat, near = classify(xu, lut, PriorConfig(mode=mode, tau=tau))
-    ref_cat, ref_near = np_classify(x, cents, np.asarray(lut.category), mode, tau)
-    np.testing.assert_array_equal(np.asarray(cat), ref_cat)
-    np.testing.assert_array_equal(np.asarray(near), ref_near)
+    return x / np.linalg.norm(x, axis=-1, keepdims=True)
+
+
+@pytest.mark.parametrize("mode", ["top1", "expected", "vote"])
+@pytest.mark.parametrize("tau", [-1.0, 0.3])
+def test_classify_matches_reference(lut, mode, tau):
+    x = _features(lut)
+    classes = classify(x, lut, PriorConfig(mode=mode, tau=tau))
+    ref_cat, ref_near = np_classify(
+        x, np.asarray(lut.centroids), np.asarray(lut.category), mode, tau
+    )
+    np.testing.assert_array_equal(np.asarray(classes.category), ref_cat)
+    np.testing.assert_array_equal(np.asarray(classes.nearest), ref_near)
+    np.testing.assert_allclose(np.asarray(classes.weights).sum(-1), 1.0, rtol=1e-6)
     if tau > 0:
         assert (ref_cat == -1).any() and (ref_cat >= 0).any()
 
 
-def test_soft_vote_can_differ_from_nearest():
+@pytest.mark.parametrize("mode", ["top1", "expected", "vote"])
+@pytest.mark.parametrize("held", [0, 3, -1])
+def test_prior_matches_reference(lut, mode, held):
+    rng = np.random.default_rng(5)
+    p = rng.integers(1, 6, size=(4, 4)).astype(np.float32)
+    risk = RiskLUT(jnp.asarray((p - 1) / 4), jnp.full((4, 4), -1, jnp.int32), NAMES, ())
+    x = _features(lut, seed=3)
+    cfg = PriorConfig(mode=mode, tau=0.3)
+    h, _ = prior(np.int32(held), classify(x, lut, cfg), risk)
+    ref = np_prior(
+        x, np.asarray(lut.centroids), np.asarray(lut.category), (p - 1) / 4, held, mode, 0.3
+    )
+    np.testing.assert_allclose(np.asarray(h), ref, rtol=0, atol=2e-6)
+
+
+def test_expected_differs_from_vote_and_top1():
     # one "laptop" centroid is nearest, but two "table" centroids are almost as close
     c = np.array([[1.0, 0.0, 0.0], [0.96, 0.28, 0.0], [0.96, -0.28, 0.0]])
     lut = ObjectLUT.create(c, [1, 2, 2], ("cup", "laptop", "table"))
+    risk = RiskLUT.from_ratings(
+        lut.names, [("cup", "laptop", 1, "spillage"), ("cup", "table", 5, None)]
+    )
     x = np.array([[1.0, 0.0, 0.0]], np.float32)
-    assert int(classify(x, lut, PriorConfig("top1", tau=0))[0][0]) == 1
-    cat, near = classify(x, lut, PriorConfig("soft", tau=0, temperature=5.0))
-    assert int(cat[0]) == 2 and int(near[0]) == 1  # reason still from the top-1 centroid
+    cos = c @ x[0]
+    w = np.exp(5.0 * cos) / np.exp(5.0 * cos).sum()
+    got = {}
+    for mode in ("top1", "expected", "vote"):
+        classes = classify(x, lut, PriorConfig(mode, tau=0, temperature=5.0))
+        got[mode] = (int(classes.category[0]), int(classes.nearest[0]))
+        h, reason = prior(np.int32(0), classes, risk)
+        got[mode] += (float(h[0]), int(reason[0]))
+    assert got["top1"] == (1, 1, 0.0, 0)  # the laptop: spillage, P(safe) 0
+    assert got["vote"] == (2, 1, 1.0, 0)  # the table wins the vote; reason from the top-1
+    assert got["expected"][:2] == (1, 1) and got["expected"][3] == 0  # images show top-1
+    np.testing.assert_allclose(got["expected"][2], w[1] + w[2], rtol=1e-6)  # E[P(safe)]
+
+
+def test_soft_is_read_as_vote():
+    with pytest.warns(DeprecationWarning, match="'vote'"):
+        cfg = PriorConfig(mode="soft", tau=0.2)
+    assert cfg == PriorConfig(mode="vote", tau=0.2)
+    with pytest.raises(ValueError, match=r"PriorConfig.mode must be one of \('top1', 'expected'"):
+        PriorConfig(mode="nearest")
 
 
 def test_risk_lut_from_ratings():
@@ -104,12 +174,13 @@ def test_prior_lookup_and_unknowns():
     lut = RiskLUT.from_ratings(
         NAMES, [("solo cup", "laptop", 1, "spillage"), ("solo cup", "table", 5, None)]
     )
-    cat = np.array([1, 2, -1, 3])
-    near = np.array([1, 2, -1, 1])
-    h, reason = prior(np.int32(0), cat, near, lut)
+    cat = jnp.array([1, 2, -1, 3])
+    near = jnp.array([1, 2, -1, 1])
+    classes = Classes(cat, near, cat[:, None], jnp.ones((4, 1)))
+    h, reason = prior(np.int32(0), classes, lut)
     np.testing.assert_allclose(np.asarray(h), [0.0, 1.0, 0.5, 0.5])
     assert np.asarray(reason).tolist() == [0, -1, -1, 0]
-    h, reason = prior(np.int32(-1), cat, near, lut)  # unknown held object
+    h, reason = prior(np.int32(-1), classes, lut)  # unknown held object
     np.testing.assert_allclose(np.asarray(h), 0.5)
     assert (np.asarray(reason) == -1).all()
 

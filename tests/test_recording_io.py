@@ -5,15 +5,15 @@ import json
 import numpy as np
 import pytest
 
-from jaxrisk.recording import read_recording, write_directory, write_npz
-from jaxrisk.sim import World, WorldConfig
+from jaxrisk.io.recording import read_recording, write_directory, write_npz
+from jaxrisk.world.demonstrator import recording
+from jaxrisk.world.sim import World, WorldConfig
 
 
 @pytest.fixture(scope="module")
 def rec():
-    return World(
-        WorldConfig(features=8, height=24, width=32, focal=28.0, frames=6, seed=2)
-    ).recording(0)[0]
+    world = World(WorldConfig(features=8, height=24, width=32, focal=28.0, frames=6, seed=2))
+    return recording(world, 0)[0]
 
 
 def test_npz_round_trip(rec, tmp_path):

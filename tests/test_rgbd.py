@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from flax import nnx
 
-from jaxrisk import ScoreConfig, Scorer, random_bundle, tiny
-from jaxrisk.backbone import DINOv3, tiny_vit
+from jaxrisk import RiskFieldConfig, ScoreConfig, Scorer, random_bundle
+from jaxrisk.backbone import DINOv3, DINOv3Config
 from jaxrisk.backbone.dense import DenseConfig, dense_features
 from jaxrisk.backbone.preprocess import preprocess
-from jaxrisk.rgbd import RGBDScorer
+from jaxrisk.backbone.rgbd import RGBDScorer, score_rgbd
 from tests.conftest import CATEGORIES
 
 B, T, H, W = 2, 3, 40, 56  # rgb 40×56 → network input 40×56 → 5×7 grid (patch 8)
@@ -16,12 +16,12 @@ B, T, H, W = 2, 3, 40, 56  # rgb 40×56 → network input 40×56 → 5×7 grid (
 
 @pytest.fixture(scope="module")
 def backbone():
-    return DINOv3(tiny_vit(), rngs=nnx.Rngs(0))
+    return DINOv3(DINOv3Config.tiny(), rngs=nnx.Rngs(0))
 
 
 @pytest.fixture(scope="module")
 def bundle():
-    return random_bundle(tiny(), CATEGORIES, centroids_per_category=2, seed=3)
+    return random_bundle(RiskFieldConfig.tiny(), CATEGORIES, centroids_per_category=2, seed=3)
 
 
 @pytest.fixture(scope="module")
@@ -71,13 +71,22 @@ def test_frame_chunks_do_not_change_values(rgbd, backbone, bundle, batch):
     )
 
 
-def test_second_call_does_not_retrace(rgbd, batch):
+def test_second_call_does_not_retrace(backbone, bundle, batch, monkeypatch):
+    import jaxrisk.backbone.rgbd as module
+
+    traces = []
+
+    def counted(*args, **kwargs):  # runs once per trace of the jitted program
+        traces.append(1)
+        return score_rgbd(*args, **kwargs)
+
+    monkeypatch.setattr(module, "score_rgbd", counted)
+    rgbd = RGBDScorer(backbone, bundle, ScoreConfig(), DenseConfig(images_per_chunk=4))
     held = rgbd.scorer.held(names=["laptop"])
     kw = dict(intrinsics=batch["intrinsics"], held_position=batch["held_position"][:, :, :1])
     rgbd(batch["rgb"], batch["depth"], held, **kw)
-    before = rgbd.trace_count
-    rgbd(batch["rgb"][::-1].copy(), batch["depth"], held, **kw)
-    assert rgbd.trace_count == before
+    rgbd(batch["rgb"][::-1].copy(), batch["depth"] + 0.1, rgbd.scorer.held(names=["knife"]), **kw)
+    assert len(traces) == 1
 
 
 def test_held_from_reference_images(rgbd, batch):
@@ -131,7 +140,7 @@ def test_bad_input(rgbd, backbone, batch):
         rgbd.held(batch["rgb"][0, :2], np.stack([np.ones((H, W), bool), np.zeros((H, W), bool)]))
     with pytest.raises(ValueError, match="stride 3 must divide the patch size 8"):
         RGBDScorer(backbone, rgbd.scorer.bundle, dense=DenseConfig(stride=3))
-    other = random_bundle(tiny(features=64), CATEGORIES, seed=1)
+    other = random_bundle(RiskFieldConfig.tiny(features=64), CATEGORIES, seed=1)
     with pytest.raises(ValueError, match="backbone gives c = 32 .* expects 64"):
         RGBDScorer(backbone, other)
 

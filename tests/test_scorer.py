@@ -9,7 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from jaxrisk import PriorConfig, ScoreConfig, Scorer
+from jaxrisk import HeldObjects, PriorConfig, ScoreConfig, Scorer, score
 from tests.scorer_reference import reference_scores
 
 B, T, h, w, H, W, C = 2, 3, 3, 4, 9, 12, 32
@@ -55,7 +55,7 @@ def values_scorer(bundle):
 def test_grid_path_matches_float64_reference(bundle, batch, images_scorer):
     held = images_scorer.held(names=["solo cup", "knife"])
     res = run(images_scorer, batch, held)
-    vals, valid, traj, risk = reference_scores(
+    ref = reference_scores(
         bundle,
         images_scorer.config,
         batch["features"],
@@ -65,27 +65,36 @@ def test_grid_path_matches_float64_reference(bundle, batch, images_scorer):
         K,
         batch["pos"],
     )
-    np.testing.assert_allclose(np.asarray(res.frame_values), vals, rtol=0, atol=2e-5)
-    np.testing.assert_array_equal(np.asarray(res.frame_valid), valid)
-    np.testing.assert_allclose(np.asarray(res.trajectory_values), traj, rtol=0, atol=2e-5)
-    np.testing.assert_allclose(np.asarray(res.images.risk), risk, rtol=0, atol=2e-5)
-    assert not valid[1, 2].any() and np.all(np.asarray(res.frame_values)[1, 2] == 1.0)
-    assert np.array_equal(np.asarray(res.ranking), np.argsort(traj, axis=0, kind="stable"))
+    np.testing.assert_allclose(np.asarray(res.frame_values), ref["values"], rtol=0, atol=2e-5)
+    np.testing.assert_array_equal(np.asarray(res.frame_valid), ref["valid"])
+    np.testing.assert_allclose(np.asarray(res.trajectory_values), ref["traj"], rtol=0, atol=2e-5)
+    np.testing.assert_allclose(np.asarray(res.images.risk), ref["risk"], rtol=0, atol=2e-5)
+    # ids from the cell under each pixel centre (torch's nearest-exact), 9×12 from 3×4
+    np.testing.assert_array_equal(np.asarray(res.images.category), ref["category"])
+    np.testing.assert_array_equal(np.asarray(res.images.reason), ref["reason"])
+    assert not ref["valid"][1, 2].any() and np.all(np.asarray(res.frame_values)[1, 2] == 1.0)
+    order = np.argsort(ref["traj"], axis=0, kind="stable")
+    assert np.array_equal(np.asarray(res.ranking), order)
     assert (np.asarray(res.images.category) == -1).any()  # the far-off cell is unknown
 
 
-def test_pixel_path_and_depth_gauss_modes_match_reference(bundle, batch):
+@pytest.mark.parametrize(
+    "mode, resolution",
+    [("vote", "pixel"), ("expected", "grid"), ("expected", "pixel")],
+)
+def test_prior_modes_resolutions_and_depth_gauss_match_reference(bundle, batch, mode, resolution):
     cfg = ScoreConfig(
         distance="depth",
         modulation="gauss",
-        resolution="pixel",
-        prior=PriorConfig(mode="soft", tau=0.5),
+        resolution=resolution,
+        prior=PriorConfig(mode=mode, tau=0.5),
+        outputs="images",
         pairs_per_chunk=50,
     )
     scorer = Scorer(bundle, cfg)
     held = scorer.held(names=["laptop"])
     res = scorer(batch["features"], batch["depth"], held)
-    vals, valid, traj, _ = reference_scores(
+    ref = reference_scores(
         bundle,
         cfg,
         batch["features"],
@@ -93,8 +102,10 @@ def test_pixel_path_and_depth_gauss_modes_match_reference(bundle, batch):
         np.asarray(held.features, np.float64),
         np.asarray(held.category),
     )
-    np.testing.assert_allclose(np.asarray(res.frame_values), vals, rtol=0, atol=2e-5)
-    np.testing.assert_allclose(np.asarray(res.trajectory_values), traj, rtol=0, atol=2e-5)
+    np.testing.assert_allclose(np.asarray(res.frame_values), ref["values"], rtol=0, atol=2e-5)
+    np.testing.assert_allclose(np.asarray(res.trajectory_values), ref["traj"], rtol=0, atol=2e-5)
+    np.testing.assert_allclose(np.asarray(res.images.risk), ref["risk"], rtol=0, atol=2e-5)
+    np.testing.assert_array_equal(np.asarray(res.images.category), ref["category"])
 
 
 def test_values_only_chunked_equals_full_unchunked(batch, images_scorer, values_scorer):
@@ -132,15 +143,24 @@ def test_batched_equals_per_item_loop(batch, images_scorer):
             )
 
 
-def test_second_call_with_equal_shapes_does_not_retrace(bundle, batch):
+def test_second_call_with_equal_shapes_does_not_retrace(bundle, batch, monkeypatch):
+    import jaxrisk.core.scorer
+
+    traces = []
+
+    def counted(*args, **kwargs):  # runs once per trace of the jitted program
+        traces.append(1)
+        return score(*args, **kwargs)
+
+    monkeypatch.setattr(jaxrisk.core.scorer, "score", counted)
     scorer = Scorer(bundle, ScoreConfig())
     run(scorer, batch, ["solo cup", "knife"])
-    assert scorer.trace_count == 1
+    assert len(traces) == 1
     other = dict(batch, features=batch["features"] * 2, depth=batch["depth"] + 0.1)
     run(scorer, other, ["table", "laptop"])  # new values, new held objects, same shapes
-    assert scorer.trace_count == 1
+    assert len(traces) == 1
     run(scorer, dict(batch, pos=batch["pos"][:, :, :1].repeat(3, 2)), ["table", "knife", "laptop"])
-    assert scorer.trace_count == 2  # m changed: one new program
+    assert len(traces) == 2  # m changed: one new program
 
 
 def test_held_by_feature_and_unknown_objects(bundle, batch, images_scorer):
@@ -152,6 +172,8 @@ def test_held_by_feature_and_unknown_objects(bundle, batch, images_scorer):
     far[0, 0] = 1.0
     unknown = Scorer(bundle, ScoreConfig(prior=PriorConfig(tau=0.99))).held(features=far)
     assert unknown.category.tolist() == [-1] and unknown.names == ("unknown",)
+    with pytest.raises(TypeError, match="held.category must be integer"):
+        run(images_scorer, batch, HeldObjects(by_name.features, by_name.category * 1.0))
 
 
 _hyp_scorer = {}
@@ -215,6 +237,7 @@ def test_bfloat16_mode_is_close(bundle, batch):
         ("outputs", "all"),
         ("frames_per_chunk", 0),
         ("matmul_dtype", "float16"),
+        ("pairs_per_chunk", 2.5),
     ],
 )
 def test_config_validation(field, value):

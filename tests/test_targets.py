@@ -5,7 +5,13 @@ import pytest
 from scipy.ndimage import gaussian_filter1d
 from scipy.optimize import minimize
 
-from train.targets import _constraints, bernstein_matrix, distance_cdf, fit_bezier, kkt_residuals
+from jaxrisk.train.targets import (
+    _constraints,
+    bernstein_matrix,
+    distance_cdf,
+    fit_bezier,
+    kkt_residuals,
+)
 
 
 def reference_cdf(d, max_d, bins=100):

@@ -7,18 +7,20 @@ import numpy as np
 import pytest
 from flax import nnx
 
-from jaxrisk.likelihood import tiny
-from jaxrisk.sim import World, WorldConfig
-from train import fit
-from train.dataset import build_pairs, split_by_pairs, split_by_trajectory
+from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
+from jaxrisk.core.nn import Network
+from jaxrisk.train import checkpoints, fit
+from jaxrisk.train.dataset import build_pairs, split_by_pairs, split_by_trajectory
+from jaxrisk.world.demonstrator import recording
+from jaxrisk.world.sim import World, WorldConfig
 
-CFG = dataclasses.replace(tiny(16), heads=2)
+CFG = dataclasses.replace(RiskFieldConfig.tiny(16), heads=2)
 
 
 @pytest.fixture(scope="module")
 def pairs():
     world = World(WorldConfig(features=16, height=48, width=64, focal=55.0, frames=12, seed=1))
-    recs = [world.recording(i)[0] for i in range(6)]
+    recs = [recording(world, i)[0] for i in range(6)]
     data, records = build_pairs(recs, samples_per_pair=4, progress=False)
     return data, records
 
@@ -64,8 +66,8 @@ def test_two_step_smoke_run_and_exact_resume(pairs, tmp_path):
         CFG, cfg, tr, va, checkpoint_dir=str(tmp_path / "b"), resume=True, progress=False
     )
     assert [h["epoch"] for h in history_b] == [1, 2, 3]
-    last_a = fit.load_model(str(tmp_path / "a" / "last"))
-    last_b = fit.load_model(str(tmp_path / "b" / "last"))
+    last_a = checkpoints.load_model(str(tmp_path / "a" / "last"))
+    last_b = checkpoints.load_model(str(tmp_path / "b" / "last"))
     for x, y in zip(leaves(last_a), leaves(last_b), strict=True):
         np.testing.assert_array_equal(x, y)
     for x, y in zip(leaves(straight), leaves(resumed), strict=True):  # best models agree too
@@ -82,6 +84,24 @@ def test_two_step_smoke_run_and_exact_resume(pairs, tmp_path):
         )
 
 
+def test_keys_by_purpose_and_a_donated_step(pairs):
+    data, _ = pairs
+    keys = fit.keys(0)
+    assert sorted(keys) == ["dropout", "init", "shuffle"]
+    raw = {k: tuple(np.asarray(jax.random.key_data(v))) for k, v in keys.items()}
+    assert len(set(raw.values())) == 3
+    cfg = fit.TrainConfig(epochs=1, batch_size=8)
+    model = RiskField(CFG, rngs=nnx.Rngs(keys["init"]))
+    state = fit.TrainState.create(model, fit.optimizer(cfg, 10))
+    batch = fit.Batch(data.held[:8], data.scene[:8], data.target[:8])
+    before = fit.eval_step(Network(state.params, state.graphdef), batch)
+    pred = np.asarray(state.model()(data.held[:8], data.scene[:8]), np.float64)
+    np.testing.assert_allclose(float(before[0]), np.sum((pred - data.target[:8]) ** 2), rtol=1e-5)
+    new, loss = fit.train_step(state, batch, keys["dropout"])
+    assert int(new.step) == 1 and np.isfinite(float(loss))
+    assert jax.tree_util.tree_structure(new) == jax.tree_util.tree_structure(state)
+
+
 def test_training_lowers_the_loss(pairs):
     data, _ = pairs
     _, history = fit.train(
@@ -96,17 +116,18 @@ def test_training_lowers_the_loss(pairs):
 
 def test_train_command_on_recording_files(tmp_path, capsys):
     from jaxrisk import ScoreConfig, Scorer, load_bundle
-    from jaxrisk.recording import write_npz
-    from train.run import main
+    from jaxrisk.cli import main
+    from jaxrisk.io.recording import write_npz
 
     world = World(WorldConfig(features=16, height=48, width=64, focal=55.0, frames=12, seed=4))
     paths = []
     for i in range(3):
-        rec = world.recording(i)[0]
+        rec = recording(world, i)[0]
         paths.append(str(tmp_path / f"rec{i}.npz"))
         write_npz(paths[-1], rec)
     out = tmp_path / "bundle"
     args = [
+        "train",
         "--recordings",
         *paths,
         "--out",
@@ -125,6 +146,9 @@ def test_train_command_on_recording_files(tmp_path, capsys):
     assert (tmp_path / "ckpt" / "best").is_dir() and (tmp_path / "ckpt" / "last").is_dir()
     bundle = load_bundle(out)
     assert bundle.config.features == 16 and len(bundle.categories) == 338
+    # the training config travels inside the bundle
+    assert bundle.training["config"]["epochs"] == 2 and bundle.training["config"]["batch_size"] == 8
+    assert bundle.training["recordings"] == 3 and bundle.training["epochs_run"] == 2
     feats = rec.feature_grid[None, :4]
     scorer = Scorer(bundle, ScoreConfig(distance="depth"))
     res = scorer(feats, rec.depth[None, :4], [rec.categories[1]])
@@ -132,5 +156,14 @@ def test_train_command_on_recording_files(tmp_path, capsys):
     unseen = next(n for n in bundle.categories if n not in rec.categories and n != "table")
     with pytest.raises(ValueError, match=f"{unseen!r} has no centroid in the object LUT"):
         scorer.held(names=[unseen])
-    assert main(args) == 2  # refuses to overwrite an existing bundle
-    assert "exists" in capsys.readouterr().err
+    before = sorted(p.name for p in out.iterdir())
+    assert main(args) == 2  # refuses to overwrite an existing bundle, before any training
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "exists" in err and err.count("\n") == 1
+    assert sorted(p.name for p in out.iterdir()) == before
+    assert main([*args, "--overwrite", "--epochs", "1"]) == 0
+    assert load_bundle(out).training["config"]["epochs"] == 1
+    assert main([*args[:-2], "--heads", "3", "--overwrite"]) == 2
+    assert (
+        "--heads must be ≥ 1 and divide the feature width c = 16, got 3" in capsys.readouterr().err
+    )

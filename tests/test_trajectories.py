@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from jaxrisk.recording import Recording
-from train.trajectories import Trajectory, central_objects, distances, segment
+from jaxrisk.io.recording import Recording
+from jaxrisk.train.trajectories import Trajectory, central_objects, distances, segment
 
 F = 100.0  # fx = fy; cx = cy = 0: pixel (u, v) at depth z is ((u z)/F, (v z)/F, z)
 

@@ -4,7 +4,7 @@ import jax
 import numpy as np
 import pytest
 
-from jaxrisk.values import (
+from jaxrisk.core.values import (
     EMPTY_RISK,
     FrameMax,
     FrameMean,

@@ -1,6 +1,6 @@
 """PyTorch references for tests: the RiskField twin and tiny transformers DINOv3 models."""
 
-from jaxrisk.torch_reference import twin_of as torch_twin
+from tests.torch_reference import twin_of as torch_twin
 
 
 def tiny_dinov3(seed: int, perturb: float = 0.3, **options):

@@ -13,15 +13,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from jaxrisk.recording import Recording
-from train.targets import distance_cdf, fit_bezier
-from train.trajectories import Trajectory, central_objects, distances, segment
+from jaxrisk.core.geometry import unit
+from jaxrisk.io.recording import Recording
+
+from .targets import distance_cdf, fit_bezier
+from .trajectories import Trajectory, central_objects, distances, segment
 
 SUPPORT = frozenset({"table", "desk", "counter", "work bench", "coffee table", "nightstand"})
-
-
-def _unit(x: np.ndarray) -> np.ndarray:
-    return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
 
 
 def object_feature(rec: Recording, frame: int, object_id: int) -> np.ndarray | None:
@@ -33,7 +31,7 @@ def object_feature(rec: Recording, frame: int, object_id: int) -> np.ndarray | N
             return None
         if not np.any(rec.masks[frame] == object_id):
             return None
-        return _unit(f.astype(np.float64)).astype(np.float32)
+        return unit(f.astype(np.float64)).astype(np.float32)
     if rec.feature_grid is None:
         raise ValueError(f"{rec.source}: recording has neither object_features nor feature_grid")
     grid = rec.feature_grid[frame]
@@ -44,7 +42,7 @@ def object_feature(rec: Recording, frame: int, object_id: int) -> np.ndarray | N
     cells = rec.masks[frame][np.ix_(rows, cols)] == object_id  # mask at cell centres
     if not cells.any():
         return None
-    return _unit(grid[cells].mean(axis=0).astype(np.float64)).astype(np.float32)
+    return unit(grid[cells].mean(axis=0).astype(np.float64)).astype(np.float32)
 
 
 @dataclass

@@ -3,9 +3,10 @@
 import numpy as np
 from scipy.stats import spearmanr
 
-from jaxrisk.bezier import bezier_cdf
-from jaxrisk.likelihood import RiskField
-from train.dataset import PairSet
+from jaxrisk.core.bezier import bezier_cdf
+from jaxrisk.core.likelihood import RiskField
+
+from .dataset import PairSet
 
 
 def likelihood_risk(model: RiskField, pairs: PairSet, distance: float) -> np.ndarray:

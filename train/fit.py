@@ -1,32 +1,34 @@
-"""Likelihood training with optax; orbax checkpoints ``best/`` and ``last/``; exact resume.
+"""Likelihood training with optax: a :class:`TrainState` pytree and jitted module-level steps.
 
 AdamW on a cosine schedule with gradient clipping at a global norm, MSE on control values
-(the original recipe). Data order is a permutation drawn from ``(seed, epoch)`` and dropout
-keys are ``fold_in(key, step)``, so resuming from ``last/`` after epoch e continues
-exactly as an uninterrupted run would.
+(the original recipe). Keys are split by purpose once (:func:`keys`): parameter init,
+dropout (``fold_in(dropout, step)`` inside :func:`train_step`) and data order
+(``fold_in(shuffle, epoch)``), so resuming from ``last/`` after epoch e continues exactly
+as an uninterrupted run would. Checkpoints (``best/``, ``last/``) are written by
+:mod:`.checkpoints`.
 """
 
 import dataclasses
-import json
-import os
-from dataclasses import dataclass
+import functools
+from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-import orbax.checkpoint as ocp
 from flax import nnx
 from tqdm import tqdm
 
-from jaxrisk.likelihood import RiskField, RiskFieldConfig
-from jaxrisk.outputs import atomic_directory
-from train.dataset import PairSet
+from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
+from jaxrisk.core.nn import Network
+
+from . import checkpoints
+from .dataset import PairSet
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation settings (saved with every checkpoint)."""
+    """Optimisation settings (saved with every checkpoint and in the trained bundle)."""
 
     epochs: int = 50
     batch_size: int = 65536
@@ -41,22 +43,30 @@ class TrainConfig:
         if not self.learning_rate > 0:
             raise ValueError(f"TrainConfig.learning_rate must be > 0, got {self.learning_rate}")
 
+    @classmethod
+    def paper(cls) -> "TrainConfig":
+        """The original: AdamW 1e-3, weight decay 1e-4, cosine over 50 epochs, batch 65,536."""
+        return cls()
 
-def paper() -> TrainConfig:
-    """The original: AdamW 1e-3, weight decay 1e-4, cosine over 50 epochs, batch 65,536."""
-    return TrainConfig()
+    @classmethod
+    def synthetic(cls) -> "TrainConfig":
+        """For the synthetic world's few thousand pairs (the embedded default)."""
+        return cls(epochs=150, batch_size=256, learning_rate=2e-3, weight_decay=1e-2)
+
+    @classmethod
+    def smoke(cls) -> "TrainConfig":
+        return cls(epochs=2, batch_size=16, learning_rate=1e-3)
 
 
-def synthetic() -> TrainConfig:
-    """For the synthetic world's few thousand pairs (the embedded default)."""
-    return TrainConfig(epochs=150, batch_size=256, learning_rate=2e-3, weight_decay=1e-2)
+def keys(seed: int) -> dict[str, jax.Array]:
+    """The run's PRNG keys by purpose: ``init``, ``dropout`` and ``shuffle``."""
+    init, dropout, shuffle = jax.random.split(jax.random.key(seed), 3)
+    return dict(init=init, dropout=dropout, shuffle=shuffle)
 
 
-def smoke() -> TrainConfig:
-    return TrainConfig(epochs=2, batch_size=16, learning_rate=1e-3)
-
-
-def _optimizer(cfg: TrainConfig, steps: int) -> optax.GradientTransformation:
+@functools.cache  # one object per (config, steps): jitted steps keyed on it stay cached
+def optimizer(cfg: TrainConfig, steps: int) -> optax.GradientTransformation:
+    """AdamW on a cosine schedule over ``steps``, after clipping at the global norm."""
     schedule = optax.cosine_decay_schedule(cfg.learning_rate, decay_steps=max(steps, 1))
     return optax.chain(
         optax.clip_by_global_norm(cfg.clip_norm),
@@ -64,49 +74,94 @@ def _optimizer(cfg: TrainConfig, steps: int) -> optax.GradientTransformation:
     )
 
 
-def _steps_per_epoch(n: int, batch: int) -> int:
-    return max(1, n // batch)
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class TrainState:
+    """Everything a training step changes, as one pytree.
+
+    Attributes:
+        step: updates done so far (int32 scalar).
+        params: the likelihood's parameters.
+        opt_state: the optimizer's state.
+        graphdef: the network's graph (static).
+        tx: the optimizer (static).
+    """
+
+    step: jax.Array
+    params: nnx.State
+    opt_state: optax.OptState
+    graphdef: nnx.GraphDef = field(metadata=dict(static=True))
+    tx: optax.GradientTransformation = field(metadata=dict(static=True))
+
+    @classmethod
+    def create(cls, model: RiskField, tx: optax.GradientTransformation) -> "TrainState":
+        graphdef, params = nnx.split(model, nnx.Param)
+        return cls(jnp.zeros((), jnp.int32), params, tx.init(params), graphdef, tx)
+
+    def model(self) -> RiskField:
+        return nnx.merge(self.graphdef, self.params)
 
 
-def _batches(n: int, batch: int, seed: int, epoch: int):
-    order = np.random.default_rng([seed, epoch]).permutation(n)
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Batch:
+    """Training rows: unit features ``held[B, c]``, ``scene[B, c]``, targets ``[B, n]``."""
+
+    held: jax.Array
+    scene: jax.Array
+    target: jax.Array
+
+
+def _loss(params, graphdef, batch: Batch, dropout_key) -> jax.Array:
+    net = nnx.merge(graphdef, params)
+    pred = net.pairs(batch.held, batch.scene, rngs=nnx.Rngs(dropout=dropout_key))
+    return jnp.mean(jnp.square(pred - batch.target))
+
+
+@functools.partial(jax.jit, donate_argnums=0)
+def train_step(
+    state: TrainState, batch: Batch, dropout_key: jax.Array
+) -> tuple[TrainState, jax.Array]:
+    """One AdamW update on a batch; returns the new state and the batch's MSE.
+
+    ``state`` is donated (its buffers are reused for the new one); dropout draws from
+    ``fold_in(dropout_key, state.step)``.
+    """
+    key = jax.random.fold_in(dropout_key, state.step)
+    loss, grads = jax.value_and_grad(_loss)(state.params, state.graphdef, batch, key)
+    updates, opt_state = state.tx.update(grads, state.opt_state, state.params)
+    params = optax.apply_updates(state.params, updates)
+    return dataclasses.replace(state, step=state.step + 1, params=params, opt_state=opt_state), loss
+
+
+@jax.jit
+def eval_step(network: Network, batch: Batch) -> tuple[jax.Array, jax.Array]:
+    """Sum of squared control-value errors on a batch, without dropout, and its size."""
+    pred = network.module().pairs(batch.held, batch.scene)
+    return jnp.sum(jnp.square(pred - batch.target)), jnp.asarray(pred.size)
+
+
+def _rows(pairs: PairSet, rows) -> Batch:
+    return Batch(pairs.held[rows], pairs.scene[rows], pairs.target[rows])
+
+
+def validate(state: TrainState, pairs: PairSet | None, chunk: int = 4096) -> float | None:
+    """Mean squared error on ``pairs`` (None when there are none)."""
+    if pairs is None or len(pairs) == 0:
+        return None
+    total, count = 0.0, 0
+    network = Network(state.params, state.graphdef)
+    for i in range(0, len(pairs), chunk):
+        s, c = eval_step(network, _rows(pairs, slice(i, i + chunk)))
+        total, count = total + float(s), count + int(c)
+    return total / count
+
+
+def epoch_order(shuffle_key: jax.Array, epoch: int, n: int, batch: int) -> list[np.ndarray]:
+    """The rows of each step of ``epoch``: a permutation drawn from ``(shuffle key, epoch)``."""
+    order = np.asarray(jax.random.permutation(jax.random.fold_in(shuffle_key, epoch), n))
     size = min(batch, n)
-    for i in range(_steps_per_epoch(n, batch)):
-        yield order[i * size : (i + 1) * size]
-
-
-def _save(path: str, tree, meta: dict) -> None:
-    """Atomically write a pytree's leaves (orbax) and JSON metadata to ``path``."""
-    leaves = {str(i): np.asarray(x) for i, x in enumerate(jax.tree_util.tree_leaves(tree))}
-    with atomic_directory(path) as tmp:
-        with ocp.StandardCheckpointer() as ckptr:
-            ckptr.save(os.path.join(tmp, "state"), leaves)
-        with open(os.path.join(tmp, "meta.json"), "w") as f:
-            json.dump(meta, f, indent=1)
-
-
-def _restore(path: str, like):
-    with open(os.path.join(path, "meta.json")) as f:
-        meta = json.load(f)
-    leaves, treedef = jax.tree_util.tree_flatten(like)
-    target = {str(i): np.zeros(np.shape(x), np.asarray(x).dtype) for i, x in enumerate(leaves)}
-    with ocp.StandardCheckpointer() as ckptr:
-        got = ckptr.restore(os.path.join(os.path.abspath(path), "state"), target)
-    return jax.tree_util.tree_unflatten(
-        treedef, [jnp.asarray(got[str(i)]) for i in range(len(leaves))]
-    ), meta
-
-
-def load_model(path: str) -> RiskField:
-    """The RiskField saved in a training checkpoint directory (``best/`` or ``last/``)."""
-    with open(os.path.join(path, "meta.json")) as f:
-        meta = json.load(f)
-    model = RiskField(RiskFieldConfig.from_dict(meta["model"]), rngs=nnx.Rngs(0))
-    params = nnx.state(model, nnx.Param)
-    tx = _optimizer(TrainConfig(**meta["train"]), 1)
-    (params, _), _ = _restore(path, (params, tx.init(params)))
-    nnx.update(model, params)
-    return model
+    return [order[i * size : (i + 1) * size] for i in range(max(1, n // batch))]
 
 
 def train(
@@ -129,88 +184,37 @@ def train(
     """
     if len(train_set) == 0:
         raise ValueError("empty training set")
-    model = RiskField(model_cfg, rngs=nnx.Rngs(cfg.seed))
-    graphdef, params = nnx.split(model, nnx.Param)
-    steps_per_epoch = _steps_per_epoch(len(train_set), cfg.batch_size)
-    tx = _optimizer(cfg, cfg.epochs * steps_per_epoch)
-    opt_state = tx.init(params)
-    key = jax.random.key(cfg.seed)
-    meta = dict(
-        model=model_cfg.to_dict(),
-        train=dataclasses.asdict(cfg),
-        epoch=0,
-        best_val=float("inf"),
-        history=[],
-    )
-    last = best = best_params = None
-    if checkpoint_dir:
-        last, best = os.path.join(checkpoint_dir, "last"), os.path.join(checkpoint_dir, "best")
-        if resume and os.path.isdir(last):
-            (params, opt_state), meta = _restore(last, (params, opt_state))
-            if meta["model"] != model_cfg.to_dict() or meta["train"] != dataclasses.asdict(cfg):
-                raise ValueError(f"{last}: checkpoint was trained with another config")
-            if os.path.isdir(best):
-                (best_params, _), _ = _restore(best, (params, opt_state))
-
-    def loss_fn(params, held, scene, target, step):
-        net = nnx.merge(graphdef, params)
-        pred = net.pairs(held, scene, rngs=nnx.Rngs(dropout=jax.random.fold_in(key, step)))
-        return jnp.mean(jnp.square(pred - target))
-
-    @jax.jit
-    def train_step(params, opt_state, held, scene, target, step):
-        loss, grads = jax.value_and_grad(loss_fn)(params, held, scene, target, step)
-        updates, opt_state = tx.update(grads, opt_state, params)
-        return optax.apply_updates(params, updates), opt_state, loss
-
-    @jax.jit
-    def eval_loss(params, held, scene, target):
-        pred = nnx.merge(graphdef, params).pairs(held, scene)
-        return jnp.sum(jnp.square(pred - target)), pred.size
-
-    def validate(params):
-        if val_set is None or len(val_set) == 0:
-            return None
-        total, count = 0.0, 0
-        for i in range(0, len(val_set), 4096):
-            s, c = eval_loss(
-                params,
-                val_set.held[i : i + 4096],
-                val_set.scene[i : i + 4096],
-                val_set.target[i : i + 4096],
-            )
-            total, count = total + float(s), count + int(c)
-        return total / count
-
+    key = keys(cfg.seed)
+    steps_per_epoch = max(1, len(train_set) // cfg.batch_size)
+    tx = optimizer(cfg, cfg.epochs * steps_per_epoch)
+    state = TrainState.create(RiskField(model_cfg, rngs=nnx.Rngs(key["init"])), tx)
+    run = dict(model=model_cfg.to_dict(), train=dataclasses.asdict(cfg))
+    meta = dict(run, epoch=0, best_val=None, history=[])
+    best_params = None
+    if checkpoint_dir and resume and checkpoints.exists(checkpoint_dir, "last"):
+        state, meta = checkpoints.restore_state(checkpoint_dir, "last", state)
+        if {k: meta.get(k) for k in run} != run:
+            raise ValueError(f"{checkpoint_dir}/last: checkpoint was trained with another config")
+        if checkpoints.exists(checkpoint_dir, "best"):
+            best_params = checkpoints.restore_state(checkpoint_dir, "best", state)[0].params
     history = meta["history"]
     bar = tqdm(range(meta["epoch"] + 1, cfg.epochs + 1), desc="epochs", disable=not progress)
     for epoch in bar:
         losses = []
-        for i, rows in enumerate(_batches(len(train_set), cfg.batch_size, cfg.seed, epoch)):
-            step = (epoch - 1) * steps_per_epoch + i
-            params, opt_state, loss = train_step(
-                params,
-                opt_state,
-                train_set.held[rows],
-                train_set.scene[rows],
-                train_set.target[rows],
-                step,
-            )
+        for rows in epoch_order(key["shuffle"], epoch, len(train_set), cfg.batch_size):
+            state, loss = train_step(state, _rows(train_set, rows), key["dropout"])
             losses.append(float(loss))
-        val = validate(params)
+        val = validate(state, val_set)
         history.append(dict(epoch=epoch, train_mse=float(np.mean(losses)), val_mse=val))
         bar.set_postfix(train=f"{np.mean(losses):.2e}", val="-" if val is None else f"{val:.2e}")
-        meta.update(epoch=epoch, history=history)
-        improved = val is not None and val < meta["best_val"]
+        improved = val is None or meta["best_val"] is None or val < meta["best_val"]
+        meta.update(epoch=epoch, history=history, best_val=val if improved else meta["best_val"])
         if improved:
-            meta["best_val"] = val
+            best_params = jax.device_get(state.params)  # a copy: the state is donated
         if checkpoint_dir:
-            _save(last, (params, opt_state), meta)
-            if improved or val is None:
-                _save(best, (params, opt_state), meta)
-        if improved or val is None:
-            best_params = params
+            checkpoints.save_checkpoint(checkpoint_dir, "last", state, meta)
+            if improved:
+                checkpoints.save_checkpoint(checkpoint_dir, "best", state, meta)
         if stop_after is not None and epoch >= stop_after:
             break
-    nnx.update(model, params if best_params is None else best_params)
-    return model, history
+    return nnx.merge(state.graphdef, jax.device_put(best_params)), history

@@ -7,13 +7,10 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from sklearn.cluster import KMeans
 
-from jaxrisk.prior import ObjectLUT, RiskLUT, category_index
+from jaxrisk.core.geometry import unit
+from jaxrisk.core.prior import ObjectLUT, RiskLUT, category_index
 
 CSV_COLUMNS = ("object_a", "object_b", "rating_1_unsafe_5_safe", "reason")
-
-
-def _unit(x: np.ndarray) -> np.ndarray:
-    return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
 
 
 def build_object_lut(
@@ -32,14 +29,14 @@ def build_object_lut(
         if x is None or len(x) == 0:
             notes[name] = "no samples: no centroid"
             continue
-        x = _unit(np.asarray(x, np.float64))
+        x = unit(np.asarray(x, np.float64))
         distinct = np.unique(x.round(7), axis=0)
         if len(distinct) < k:
             notes[name] = f"{len(distinct)} distinct samples < k = {k}: samples used as centroids"
             c = distinct
         else:
             c = KMeans(n_clusters=k, n_init=4, random_state=seed).fit(x).cluster_centers_
-        cents.append(_unit(c))
+        cents.append(unit(c))
         cats += [i] * len(c)
     if not cents:
         raise ValueError("no category has any sample")

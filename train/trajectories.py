@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from jaxrisk.recording import Recording
+from jaxrisk.core.geometry import back_project, valid_depth
+from jaxrisk.io.recording import Recording
 
 
 @dataclass(frozen=True)
@@ -42,21 +43,11 @@ def segment(held: np.ndarray, min_frames: int = 2) -> list[Trajectory]:
     return out
 
 
-def back_project(depth: np.ndarray, intrinsics: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """3-D points ``[H, W, 3]`` of a depth image and its validity ``[H, W]``."""
-    fx, fy, cx, cy = (float(x) for x in intrinsics)
-    h, w = depth.shape
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    z = depth.astype(np.float64)
-    valid = np.isfinite(z) & (z > 0)
-    z = np.where(valid, z, 0.0)
-    return np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=-1), valid
-
-
 def object_points(rec: Recording, frame: int, object_id: int) -> np.ndarray:
     """Valid-depth 3-D points ``[N, 3]`` of one object in one frame (zero/NaN depth skipped)."""
-    points, valid = back_project(rec.depth[frame], rec.intrinsics)
-    return points[valid & (rec.masks[frame] == object_id)]
+    depth = rec.depth[frame].astype(np.float64)
+    keep = valid_depth(depth) & (rec.masks[frame] == object_id)
+    return back_project(depth, rec.intrinsics)[keep]
 
 
 def centroid(rec: Recording, frame: int, object_id: int) -> np.ndarray:

@@ -135,40 +135,39 @@ class DINOv3Config:
         d["patch_size"] = ph if ph == pw else [ph, pw]
         return d
 
+    @classmethod
+    def vits16(cls) -> "DINOv3Config":
+        """ViT-S/16 sizes (``facebook/dinov3-vits16-pretrain-lvd1689m``): c = 384, 12 layers."""
+        return cls(
+            hidden_size=384,
+            intermediate_size=1536,
+            num_hidden_layers=12,
+            num_attention_heads=6,
+            num_register_tokens=4,
+            layerscale_value=1e-5,
+        )
 
-def vits16() -> DINOv3Config:
-    """ViT-S/16 sizes (``facebook/dinov3-vits16-pretrain-lvd1689m``): c = 384, 12 layers."""
-    return DINOv3Config(
-        hidden_size=384,
-        intermediate_size=1536,
-        num_hidden_layers=12,
-        num_attention_heads=6,
-        num_register_tokens=4,
-        layerscale_value=1e-5,
-    )
+    @classmethod
+    def vitl16(cls) -> "DINOv3Config":
+        """ViT-L/16 sizes (``facebook/dinov3-vitl16-pretrain-lvd1689m``, the original's)."""
+        return cls(
+            hidden_size=1024,
+            intermediate_size=4096,
+            num_hidden_layers=24,
+            num_attention_heads=16,
+            num_register_tokens=4,
+            layerscale_value=1e-5,
+        )
 
-
-def vitl16() -> DINOv3Config:
-    """ViT-L/16 sizes (``facebook/dinov3-vitl16-pretrain-lvd1689m``, the original's): c = 1024."""
-    return DINOv3Config(
-        hidden_size=1024,
-        intermediate_size=4096,
-        num_hidden_layers=24,
-        num_attention_heads=16,
-        num_register_tokens=4,
-        layerscale_value=1e-5,
-    )
-
-
-def tiny_vit(**overrides) -> DINOv3Config:
-    """A few-thousand-parameter ViT for tests: c = 32, 2 layers, patch 8."""
-    base = dict(
-        patch_size=(8, 8),
-        hidden_size=32,
-        intermediate_size=48,
-        num_hidden_layers=2,
-        num_attention_heads=2,
-        num_register_tokens=2,
-    )
-    base.update(overrides)
-    return DINOv3Config(**base)
+    @classmethod
+    def tiny(cls, **overrides) -> "DINOv3Config":
+        """A few-thousand-parameter ViT for tests: c = 32, 2 layers, patch 8."""
+        base = dict(
+            patch_size=(8, 8),
+            hidden_size=32,
+            intermediate_size=48,
+            num_hidden_layers=2,
+            num_attention_heads=2,
+            num_register_tokens=2,
+        )
+        return cls(**{**base, **overrides})

@@ -18,7 +18,9 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
-from jaxrisk.chunking import chunked
+from jaxrisk.core.chunking import chunked
+from jaxrisk.core.geometry import unit
+from jaxrisk.core.modes import MatmulDtype, check_mode
 
 
 @dataclass(frozen=True)
@@ -31,11 +33,14 @@ class DenseConfig:
         stride: output grid stride in pixels: the patch size (no shift trick) or a divisor
             of it with ``(patch − stride)`` even (16 → 8 or 4: 4 or 16 backbone passes).
         images_per_chunk: backbone batch inside the loop; bounds activation memory.
+        matmul_dtype: the backbone's matmul inputs, ``float32`` (transformers parity) or
+            ``bfloat16`` (about 2× faster here, per-token relative error ~6e-3).
     """
 
     target_height: int | None = None
     stride: int | None = None
     images_per_chunk: int = 2
+    matmul_dtype: MatmulDtype = "float32"
 
     def __post_init__(self):
         if self.target_height is not None and self.target_height < 1:
@@ -46,6 +51,7 @@ class DenseConfig:
             raise ValueError(
                 f"DenseConfig.images_per_chunk must be ≥ 1, got {self.images_per_chunk}"
             )
+        check_mode("DenseConfig.matmul_dtype", self.matmul_dtype, MatmulDtype)
 
 
 def shift_offsets(patch: int, stride: int) -> tuple[int, ...]:
@@ -105,7 +111,7 @@ def dense_features(
     """
     prepare = prepare or (lambda x: x)
     if fine_factor(patch, stride) == 1:
-        return _unit(chunked(lambda x: backbone(prepare(x)), images, images_per_chunk))
+        return unit(chunked(lambda x: backbone(prepare(x)), images, images_per_chunk))
     offsets = shift_offsets(patch[0], stride)
     k = len(offsets)
 
@@ -122,8 +128,4 @@ def dense_features(
         return grids.reshape(f, h * k, w * k, c)
 
     # copies exist for a few frames at a time only: memory does not grow with N
-    return _unit(chunked(fine, images, max(1, images_per_chunk // (k * k))))
-
-
-def _unit(x: jax.Array) -> jax.Array:
-    return x / jnp.maximum(jnp.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
+    return unit(chunked(fine, images, max(1, images_per_chunk // (k * k))))

@@ -13,6 +13,9 @@ Per image ``x[H, W, C]`` (already normalised):
 Q, K and V are one fused ``[c, 3c]`` matmul and gate/up one ``[c, 2i]`` matmul (exact: the
 checkpoint's matrices side by side); projections whose bias the config disables carry a
 zero bias. RoPE tables are NumPy float64 constants per grid shape (one program per shape).
+
+``matmul_dtype`` (``float32`` or ``bfloat16``) is a keyword of every forward call, exactly
+as for the likelihood; the module itself never changes.
 """
 
 import math
@@ -23,6 +26,10 @@ import numpy as np
 from flax import nnx
 
 from jaxrisk.backbone.config import DINOv3Config
+from jaxrisk.backbone.loading import read_checkpoint
+from jaxrisk.backbone.weights import load_state
+from jaxrisk.core.modes import MatmulDtype
+from jaxrisk.core.nn import dot, layer_norm
 
 _ACT = {
     # erf form: ≤ 1e-6 from float64 GELU (torch's float32 GELU: 1.2e-6), 3x faster on CPU
@@ -60,18 +67,6 @@ def _init():
     return nnx.initializers.truncated_normal(0.02)
 
 
-MATMUL_DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
-
-
-def _dot(x: jax.Array, y: jax.Array, dtype: str, spec: str | None = None) -> jax.Array:
-    """``x @ y`` (or an einsum) with inputs in ``dtype`` and float32 accumulation/output."""
-    dt = MATMUL_DTYPES[dtype]
-    x, y = x.astype(dt), y.astype(dt)
-    if spec is None:
-        return jnp.dot(x, y, preferred_element_type=jnp.float32)
-    return jnp.einsum(spec, x, y, preferred_element_type=jnp.float32)
-
-
 class Dense(nnx.Module):
     """``x @ kernel + bias`` with a selectable matmul input dtype."""
 
@@ -79,8 +74,8 @@ class Dense(nnx.Module):
         self.kernel = nnx.Param(_init()(rngs.params(), (fan_in, fan_out)))
         self.bias = nnx.Param(jnp.zeros((fan_out,), jnp.float32))
 
-    def __call__(self, x: jax.Array, dtype: str = "float32") -> jax.Array:
-        return _dot(x, self.kernel[...], dtype) + self.bias[...]
+    def __call__(self, x: jax.Array, matmul_dtype: MatmulDtype = "float32") -> jax.Array:
+        return dot(x, self.kernel[...], matmul_dtype) + self.bias[...]
 
 
 # Above this many score bytes per call, attention runs one (image, head, query block) at a
@@ -89,18 +84,18 @@ _SCORE_BYTES = 32 * 2**20
 _BLOCK_BYTES = 4 * 2**20
 
 
-def softmax_attention(q: jax.Array, k: jax.Array, v: jax.Array, dtype: str) -> jax.Array:
+def softmax_attention(q: jax.Array, k: jax.Array, v: jax.Array, dtype: MatmulDtype) -> jax.Array:
     """softmax(q kᵀ) v for ``q[..., Q, d]``, ``k, v[..., T, d]`` (q pre-scaled).
 
     Normalises after the value product (divides ``[Q, d]``, not ``[Q, T]``); softmax in
     float32 whatever the matmul dtype.
     """
-    scores = _dot(q, k, dtype, "...qd,...kd->...qk")
+    scores = dot(q, k, dtype, "...qd,...kd->...qk")
     e = jnp.exp(scores - scores.max(-1, keepdims=True))
-    return _dot(e, v, dtype, "...qk,...kd->...qd") / e.sum(-1, keepdims=True)
+    return dot(e, v, dtype, "...qk,...kd->...qd") / e.sum(-1, keepdims=True)
 
 
-def attend(q: jax.Array, k: jax.Array, v: jax.Array, dtype: str = "float32") -> jax.Array:
+def attend(q: jax.Array, k: jax.Array, v: jax.Array, dtype: MatmulDtype = "float32") -> jax.Array:
     """Attention of ``q, k, v[b, heads, T, d]`` (q pre-scaled), cache-blocked for long T.
 
     Exact: query blocks are independent rows of the same softmax.
@@ -131,22 +126,20 @@ class Layer(nnx.Module):
         self.heads = config.num_attention_heads
         self.gated = config.use_gated_mlp
         self.act = config.hidden_act
-        self.matmul_dtype = "float32"
         linear = lambda a, b: Dense(a, b, rngs=rngs)  # noqa: E731
-        self.norm1 = nnx.LayerNorm(c, epsilon=eps, use_fast_variance=False, rngs=rngs)
+        self.norm1 = layer_norm(c, eps, rngs)
         self.qkv = linear(c, 3 * c)
         self.o_proj = linear(c, c)
         self.layer_scale1 = nnx.Param(jnp.full((c,), config.layerscale_value, jnp.float32))
-        self.norm2 = nnx.LayerNorm(c, epsilon=eps, use_fast_variance=False, rngs=rngs)
+        self.norm2 = layer_norm(c, eps, rngs)
         self.mlp_in = linear(c, 2 * i if self.gated else i)  # [gate | up] when gated
         self.mlp_out = linear(i, c)
         self.layer_scale2 = nnx.Param(jnp.full((c,), config.layerscale_value, jnp.float32))
 
-    def attention(self, x: jax.Array, cos: jax.Array, sin: jax.Array) -> jax.Array:
+    def attention(self, x: jax.Array, cos: jax.Array, sin: jax.Array, dt: MatmulDtype) -> jax.Array:
         """Multi-head self-attention of ``x[b, T, c]`` with RoPE tables ``[T, d]``."""
         b, n, c = x.shape
         d = c // self.heads
-        dt = self.matmul_dtype
         qkv = self.qkv(x, dt).reshape(b, n, 3, self.heads, d)
         q, k, v = qkv[:, :, 0], qkv[:, :, 1], qkv[:, :, 2]  # [b, T, heads, d]
         cos, sin = cos[:, None, :], sin[:, None, :]
@@ -157,19 +150,21 @@ class Layer(nnx.Module):
         out = out.transpose(0, 2, 1, 3).reshape(b, n, c)
         return self.o_proj(out, dt)
 
-    def mlp(self, x: jax.Array) -> jax.Array:
+    def mlp(self, x: jax.Array, dt: MatmulDtype) -> jax.Array:
         act = _ACT[self.act]
-        hidden = self.mlp_in(x, self.matmul_dtype)
+        hidden = self.mlp_in(x, dt)
         if self.gated:
             gate, up = jnp.split(hidden, 2, axis=-1)
             hidden = act(gate) * up
         else:
             hidden = act(hidden)
-        return self.mlp_out(hidden, self.matmul_dtype)
+        return self.mlp_out(hidden, dt)
 
-    def __call__(self, x: jax.Array, cos: jax.Array, sin: jax.Array) -> jax.Array:
-        x = x + self.attention(self.norm1(x), cos, sin) * self.layer_scale1[...]
-        return x + self.mlp(self.norm2(x)) * self.layer_scale2[...]
+    def __call__(
+        self, x: jax.Array, cos: jax.Array, sin: jax.Array, matmul_dtype: MatmulDtype = "float32"
+    ) -> jax.Array:
+        x = x + self.attention(self.norm1(x), cos, sin, matmul_dtype) * self.layer_scale1[...]
+        return x + self.mlp(self.norm2(x), matmul_dtype) * self.layer_scale2[...]
 
 
 class DINOv3(nnx.Module):
@@ -182,7 +177,7 @@ class DINOv3(nnx.Module):
         grid = model.patch_features(images)     # [b, H, W, 3] → [b, h, w, c]
     """
 
-    def __init__(self, config: DINOv3Config, *, rngs: nnx.Rngs, matmul_dtype: str = "float32"):
+    def __init__(self, config: DINOv3Config, *, rngs: nnx.Rngs):
         c = config.hidden_size
         ph, pw = config.patch_size
         self.config = config
@@ -191,42 +186,41 @@ class DINOv3(nnx.Module):
         self.cls_token = nnx.Param(_init()(rngs.params(), (1, c)))
         self.register_tokens = nnx.Param(_init()(rngs.params(), (config.num_register_tokens, c)))
         self.layers = nnx.List([Layer(config, rngs=rngs) for _ in range(config.num_hidden_layers)])
-        self.norm = nnx.LayerNorm(
-            c, epsilon=config.layer_norm_eps, use_fast_variance=False, rngs=rngs
-        )
-        self.set_matmul_dtype(matmul_dtype)
-
-    def set_matmul_dtype(self, dtype: str) -> "DINOv3":
-        """``float32`` (default, transformers parity) or ``bfloat16`` matmul inputs.
-
-        bfloat16 keeps float32 accumulation, LayerNorm, softmax and residuals; it is several
-        times faster on CPUs with AVX-512-BF16/AMX and approximate (see the benchmark).
-        """
-        if dtype not in MATMUL_DTYPES:
-            raise ValueError(f"matmul_dtype must be one of {tuple(MATMUL_DTYPES)}, got {dtype!r}")
-        self.matmul_dtype = dtype
-        for layer in self.layers:
-            layer.matmul_dtype = dtype
-        return self
+        self.norm = layer_norm(c, config.layer_norm_eps, rngs)
 
     @classmethod
-    def from_pretrained(
-        cls, name_or_path: str, *, revision: str | None = None, matmul_dtype: str = "float32"
-    ) -> "DINOv3":
-        """Load a transformers DINOv3 ViT checkpoint: a local directory or a hub id.
+    def from_pretrained(cls, name_or_path: str, *, revision: str | None = None) -> "DINOv3":
+        """Load a transformers DINOv3 ViT checkpoint: a ``save_pretrained`` directory or a
+        hub id (see :mod:`jaxrisk.backbone.loading`).
 
-        See :func:`jaxrisk.backbone.loading.from_pretrained`.
+        Raises:
+            FileNotFoundError: no such directory, or no config.json / safetensors in it.
+            OSError: a hub id that cannot be fetched (offline, gated, unknown).
+            ValueError: an unsupported config or tensors that do not fit it (listed).
         """
-        from jaxrisk.backbone.loading import from_pretrained
+        config, state, source = read_checkpoint(name_or_path, revision)
+        try:
+            return cls.from_state_dict(state, config)
+        except ValueError as err:
+            raise ValueError(f"{source!r}: {err}") from err
 
-        return from_pretrained(name_or_path, revision=revision).set_matmul_dtype(matmul_dtype)
+    @classmethod
+    def from_state_dict(cls, state, config: DINOv3Config) -> "DINOv3":
+        """A model holding transformers-named weights (NumPy arrays, any float dtype).
+
+        Raises:
+            ValueError: listing every missing, unexpected and wrongly shaped tensor.
+        """
+        model = nnx.eval_shape(lambda: cls(config, rngs=nnx.Rngs(0)))  # no random init cost
+        load_state(model, state, config)
+        return model
 
     def grid_shape(self, height: int, width: int) -> tuple[int, int]:
         """Patch grid ``(h, w)`` of an ``height × width`` image (partial patches dropped)."""
         ph, pw = self.config.patch_size
         return height // ph, width // pw
 
-    def embed(self, images: jax.Array) -> jax.Array:
+    def embed(self, images: jax.Array, matmul_dtype: MatmulDtype = "float32") -> jax.Array:
         """``images[b, H, W, C]`` → tokens ``[b, prefix + h*w, c]`` before the first layer."""
         cfg = self.config
         b, height, width, channels = images.shape
@@ -234,12 +228,12 @@ class DINOv3(nnx.Module):
         h, w = self.grid_shape(height, width)
         x = images[:, : h * ph, : w * pw].reshape(b, h, ph, w, pw, channels)
         x = x.transpose(0, 1, 3, 2, 4, 5).reshape(b, h * w, ph * pw * channels)
-        patches = _dot(x, self.patch_kernel[...], self.matmul_dtype) + self.patch_bias[...]
+        patches = dot(x, self.patch_kernel[...], matmul_dtype) + self.patch_bias[...]
         prefix = jnp.concatenate([self.cls_token[...], self.register_tokens[...]])
         prefix = jnp.broadcast_to(prefix, (b, *prefix.shape))
         return jnp.concatenate([prefix, patches.astype(prefix.dtype)], axis=1)
 
-    def tokens(self, images: jax.Array) -> jax.Array:
+    def tokens(self, images: jax.Array, *, matmul_dtype: MatmulDtype = "float32") -> jax.Array:
         """``images[b, H, W, C]`` (normalised) → ``last_hidden_state[b, prefix + h*w, c]``."""
         if images.ndim != 4 or images.shape[-1] != self.config.num_channels:
             raise ValueError(
@@ -252,22 +246,27 @@ class DINOv3(nnx.Module):
                 f"{self.config.patch_size} patch"
             )
         cos, sin = (jnp.asarray(a) for a in rope_tables(h, w, self.config))
-        x = self.embed(images.astype(jnp.float32))
+        x = self.embed(images.astype(jnp.float32), matmul_dtype)
         for layer in self.layers:
-            x = layer(x, cos, sin)
+            x = layer(x, cos, sin, matmul_dtype)
         return self.norm(x)
 
-    def patch_features(self, images: jax.Array) -> jax.Array:
+    def patch_features(
+        self, images: jax.Array, *, matmul_dtype: MatmulDtype = "float32"
+    ) -> jax.Array:
         """``images[b, H, W, C]`` → patch tokens as a grid ``[b, h, w, c]`` (not normalised)."""
         h, w = self.grid_shape(images.shape[1], images.shape[2])
-        out = self.tokens(images)[:, self.config.prefix_tokens :]
+        out = self.tokens(images, matmul_dtype=matmul_dtype)[:, self.config.prefix_tokens :]
         return out.reshape(images.shape[0], h, w, -1)  # [b, h, w, c]
 
-    def __call__(self, pixel_values: jax.Array) -> jax.Array:
-        """``pixel_values[b, C, H, W]`` as transformers takes them → ``last_hidden_state``."""
+    def __call__(
+        self, pixel_values: jax.Array, *, matmul_dtype: MatmulDtype = "float32"
+    ) -> jax.Array:
+        """``pixel_values[b, C, H, W]`` as transformers takes them → ``last_hidden_state``.
+
+        ``matmul_dtype="bfloat16"``: bfloat16 matmul inputs, float32 accumulation,
+        LayerNorm, softmax and residuals — about 2× faster on this CPU, approximate.
+        """
         if pixel_values.ndim != 4:
             raise ValueError(f"pixel_values must be [b, C, H, W], got shape {pixel_values.shape}")
-        return self.tokens(jnp.moveaxis(pixel_values, 1, -1))
-
-    def parameter_count(self) -> int:
-        return sum(int(np.prod(x.shape)) for x in jax.tree_util.tree_leaves(nnx.state(self)))
+        return self.tokens(jnp.moveaxis(pixel_values, 1, -1), matmul_dtype=matmul_dtype)

@@ -1,0 +1,112 @@
+"""A model bundle: likelihood network + object LUT + risk LUT, everything scoring reads.
+
+The bundle is one pytree — the network's parameters and the LUT arrays are its leaves;
+the network's graph, the category names and the reasons are static — so it goes into
+``jax.jit``/``vmap``/``grad`` as an argument of :func:`jaxrisk.score`.
+"""
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import nnx
+from flax.core import FrozenDict
+
+from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
+from jaxrisk.core.nn import Network
+from jaxrisk.core.prior import ObjectLUT, RiskLUT
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class ModelBundle:
+    """The three learned/declared parts of the method, consistent with each other.
+
+    Build one with :meth:`create` (which checks consistency) or load one with
+    :func:`jaxrisk.load_bundle`.
+
+    Attributes:
+        likelihood: the :class:`RiskField`, split (parameters are leaves); its config
+            carries D.
+        object_lut: feature → category (centroids over ``c`` features).
+        risk_lut: (held, scene) category → P(safe) and reason, same category list.
+        training: how the likelihood was trained (config and data summary), when known.
+    """
+
+    likelihood: Network
+    object_lut: ObjectLUT
+    risk_lut: RiskLUT
+    training: FrozenDict | None = field(default=None, metadata=dict(static=True))
+
+    @classmethod
+    def create(
+        cls,
+        model: RiskField,
+        object_lut: ObjectLUT,
+        risk_lut: RiskLUT,
+        training: Mapping | None = None,
+    ) -> "ModelBundle":
+        """Check that the parts fit together and split the network once.
+
+        Raises:
+            ValueError: the LUTs list different categories, or the centroids' width is not
+                the network's.
+        """
+        if object_lut.names != risk_lut.names:
+            raise ValueError(
+                "object_lut and risk_lut must list the same categories in the same order"
+            )
+        c = model.cfg.features
+        if object_lut.features != c:
+            raise ValueError(f"object_lut centroids have c = {object_lut.features}, the model {c}")
+        frozen = None if training is None else FrozenDict(_hashable(dict(training)))
+        return cls(Network.of(model), object_lut, risk_lut, frozen)
+
+    @cached_property
+    def model(self) -> RiskField:
+        """The likelihood network (merged from :attr:`likelihood`)."""
+        return self.likelihood.module()
+
+    @property
+    def config(self) -> RiskFieldConfig:
+        return self.model.cfg
+
+    @property
+    def categories(self) -> tuple[str, ...]:
+        return self.object_lut.names
+
+
+def _hashable(value):
+    if isinstance(value, Mapping):
+        return FrozenDict({str(k): _hashable(v) for k, v in value.items()})
+    if isinstance(value, list | tuple):
+        return tuple(_hashable(v) for v in value)
+    return value
+
+
+def random_bundle(
+    cfg: RiskFieldConfig,
+    categories: Sequence[str],
+    *,
+    centroids_per_category: int = 2,
+    seed: int = 0,
+) -> ModelBundle:
+    """A bundle with random weights, random centroids and a random symmetric risk LUT.
+
+    For tests, benchmarks and smoke runs: the numbers it produces mean nothing.
+    """
+    rng = np.random.default_rng(seed)
+    q, k = len(categories), centroids_per_category
+    model = RiskField(cfg, rngs=nnx.Rngs(seed))
+    centroids = rng.normal(size=(q * k, cfg.features)).astype(np.float32)
+    lut = ObjectLUT.create(centroids, np.repeat(np.arange(q), k), categories)
+    ratings = rng.integers(1, 6, size=(q, q)).astype(np.float32)
+    ratings = np.triu(ratings) + np.triu(ratings, 1).T
+    reasons = ("spillage", "crushing", "electrocution")
+    reason = rng.integers(-1, len(reasons), size=(q, q)).astype(np.int32)
+    reason = np.triu(reason) + np.triu(reason, 1).T
+    risk = RiskLUT(jnp.asarray((ratings - 1) / 4), jnp.asarray(reason), lut.names, reasons)
+    return ModelBundle.create(model, lut, risk)

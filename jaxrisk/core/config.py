@@ -1,0 +1,65 @@
+"""The scoring configuration: everything that shapes the compiled program (all static)."""
+
+from dataclasses import dataclass
+
+from jaxrisk.core.modes import (
+    Distance,
+    MatmulDtype,
+    Modulation,
+    Outputs,
+    Resolution,
+    check_mode,
+)
+from jaxrisk.core.prior import PriorConfig
+from jaxrisk.core.values import FrameQuantile, FrameStat, TrajectoryMean, TrajectoryStat
+
+
+@dataclass(frozen=True)
+class ScoreConfig:
+    """How a batch is scored. Hashable: ``jax.jit`` takes it as a static argument.
+
+    Attributes:
+        distance: ``euclidean`` (paper; needs intrinsics and held positions) or ``depth``
+            (camera on the held object, d = z; the original code).
+        modulation: ``exp`` (paper, 1 − e^{−λd}(1 − h)) or ``gauss`` (original code).
+        lam: λ of ``exp`` in 1/m.
+        prior: category assignment (``top1`` / ``expected`` / ``vote``, temperature, τ).
+        frame_stat: risk statistic of a frame over valid pixels.
+        trajectory_stat: reduction of frame values over a trajectory.
+        resolution: ``grid`` (network on the feature grid, then upsampled) or ``pixel``.
+        outputs: ``values`` (planners: no images materialised) or ``images``.
+        frames_per_chunk: frames processed together; memory is bounded by this, not t.
+        pairs_per_chunk: (held, cell) pairs per network call inside a chunk.
+        matmul_dtype: ``float32`` or ``bfloat16`` (faster, approximate) network matmuls.
+    """
+
+    distance: Distance = "euclidean"
+    modulation: Modulation = "exp"
+    lam: float = 0.5
+    prior: PriorConfig = PriorConfig()
+    frame_stat: FrameStat = FrameQuantile(0.75)
+    trajectory_stat: TrajectoryStat = TrajectoryMean()
+    resolution: Resolution = "grid"
+    outputs: Outputs = "values"
+    frames_per_chunk: int = 1
+    pairs_per_chunk: int = 2048
+    matmul_dtype: MatmulDtype = "float32"
+
+    def __post_init__(self):
+        modes = dict(
+            distance=Distance,
+            modulation=Modulation,
+            resolution=Resolution,
+            outputs=Outputs,
+            matmul_dtype=MatmulDtype,
+        )
+        for name, mode in modes.items():
+            check_mode(f"ScoreConfig.{name}", getattr(self, name), mode)
+        for name in ("frames_per_chunk", "pairs_per_chunk"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"ScoreConfig.{name} must be an int ≥ 1, got {value!r}")
+        if not self.lam > 0:
+            raise ValueError(f"ScoreConfig.lam must be > 0, got {self.lam}")
+        if not isinstance(self.prior, PriorConfig):
+            raise TypeError(f"ScoreConfig.prior must be a PriorConfig, got {self.prior!r}")

@@ -1,0 +1,53 @@
+"""Unit vectors and the pinhole camera, for NumPy and JAX arrays alike.
+
+One helper each, used everywhere (scorer, training pipeline, readers, synthetic world):
+NumPy in → NumPy out in the input's precision (the training side works in float64),
+JAX in → JAX out (traceable).
+
+Camera conventions (OpenCV): pixel ``(u, v)`` is (column index, row index) and its centre
+sits *at* ``(u, v)`` — not at ``(u + ½, v + ½)``; a point of depth ``z`` back-projects to
+``X = (u − cx)·z / fx``, ``Y = (v − cy)·z / fy``, ``Z = z``; axes x right, y down, z forward.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def _xp(*arrays):
+    return jnp if any(isinstance(a, jax.Array) for a in arrays) else np
+
+
+def unit(x, axis: int = -1):
+    """``x / max(‖x‖, 1e-12)`` along ``axis`` (a zero vector stays zero)."""
+    xp = _xp(x)
+    x = x if xp is jnp else np.asarray(x)
+    return x / xp.maximum(xp.linalg.norm(x, axis=axis, keepdims=True), 1e-12)
+
+
+def valid_depth(depth, mask=None):
+    """Pixels with finite, positive depth (and ``mask`` true, when given)."""
+    xp = _xp(depth, mask)
+    ok = xp.isfinite(depth) & (depth > 0)
+    return ok if mask is None else ok & mask
+
+
+def back_project(depth, intrinsics):
+    """Camera-frame points of a depth image.
+
+    Args:
+        depth: ``[..., H, W]`` metres (invalid pixels give meaningless points: mask them).
+        intrinsics: ``[..., 4]`` = (fx, fy, cx, cy) in pixels of this ``H × W`` image,
+            broadcastable against ``depth``'s leading axes.
+
+    Returns:
+        ``[..., H, W, 3]`` points (X right, Y down, Z forward), in ``depth``'s precision.
+    """
+    xp = _xp(depth, intrinsics)
+    depth = depth if xp is jnp else np.asarray(depth)
+    k = intrinsics if xp is jnp else np.asarray(intrinsics, depth.dtype)
+    h, w = depth.shape[-2:]
+    fx, fy, cx, cy = (k[..., i, None, None] for i in range(4))
+    u = xp.arange(w, dtype=depth.dtype)[None, :]
+    v = xp.arange(h, dtype=depth.dtype)[:, None]
+    return xp.stack([(u - cx) * depth / fx, (v - cy) * depth / fy, depth], axis=-1)

@@ -1,0 +1,38 @@
+"""The modes that shape a compiled program, typed once and checked in one place.
+
+Each mode is a ``Literal`` type; configs and the few public functions that take a mode
+string call :func:`check_mode`, so every bad value gets the same message naming the
+option, the value seen and the choices.
+"""
+
+from typing import Literal, get_args
+
+Distance = Literal["euclidean", "depth"]
+"""``euclidean`` (paper: back-projected 3-D distance) or ``depth`` (camera on the held object)."""
+
+Modulation = Literal["exp", "gauss"]
+"""Distance attenuation of the prior: ``exp`` (paper, λ) or ``gauss`` (original code)."""
+
+Resolution = Literal["grid", "pixel"]
+"""Where the network and the prior run: on the feature grid, or at every pixel."""
+
+Outputs = Literal["values", "images"]
+"""``values`` (no images materialised) or ``images`` (per-pixel outputs too)."""
+
+PriorMode = Literal["top1", "expected", "vote"]
+"""Category assignment: nearest centroid, expectation over the top-k, or top-k vote."""
+
+MatmulDtype = Literal["float32", "bfloat16"]
+"""Matmul input dtype of both networks (accumulation is always float32)."""
+
+
+def check_mode(name: str, value, mode) -> str:
+    """Return ``value`` if it is one of the choices of the ``Literal`` type ``mode``.
+
+    Raises:
+        ValueError: naming ``name``, the value seen and the choices.
+    """
+    choices = get_args(mode)
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(f"{name} must be one of {choices}, got {value!r}")
+    return value

@@ -1,0 +1,152 @@
+"""``score``: ``b`` videos × ``t`` frames × ``m`` held objects, one pure function.
+
+Per chunk of frames (``ScoreConfig.frames_per_chunk`` at a time, whatever ``b·t`` is):
+feature grids → :func:`~jaxrisk.core.stages.frame_fields` → per frame and held object
+:func:`~jaxrisk.core.posterior.posterior` → frame statistic; then the trajectory
+reduction and the ranking over rollouts (:mod:`jaxrisk.core.values`).
+
+``score`` has no side effects and no host round-trips: put it inside your own
+``jax.jit`` (``config`` and ``featurize`` static), ``jax.vmap`` it over a batch of
+rollouts, or ``jax.grad`` through it with respect to held positions (with a
+differentiable frame statistic such as :class:`~jaxrisk.FrameMean`).
+"""
+
+import dataclasses
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+
+from jaxrisk.core import checks
+from jaxrisk.core.batch import FrameBatch
+from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.core.chunking import chunked
+from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.posterior import posterior
+from jaxrisk.core.results import RiskImages, ScoreResult
+from jaxrisk.core.stages import Fields, frame_fields
+from jaxrisk.core.values import EMPTY_RISK, ranking, trajectory_values
+
+
+def score(
+    bundle: ModelBundle,
+    batch: FrameBatch,
+    config: ScoreConfig = ScoreConfig(),
+    *,
+    featurize: Callable[[jax.Array], jax.Array] | None = None,
+) -> ScoreResult:
+    """Score a batch: frame values ``[b, t, m]``, trajectory values and ranking ``[b, m]``.
+
+    Args:
+        bundle: likelihood + LUTs (a pytree).
+        batch: the frames, depth, camera and held objects (a pytree).
+        config: static options (see :class:`ScoreConfig`).
+        featurize: optional pure function from a chunk of ``batch.features`` ``[F, ...]``
+            (e.g. raw RGB) to feature grids ``[F, h, w, c]``, run inside the frame loop so
+            features exist for one chunk of frames at a time.
+
+    Returns:
+        A :class:`ScoreResult` (with :class:`RiskImages` when ``outputs="images"``).
+
+    Raises:
+        ValueError, TypeError: shapes or dtypes that do not fit (checked while tracing).
+    """
+    b, t, h, w, height, width, m = _shapes(bundle, batch, config, featurize)
+    n = b * t
+    model = bundle.model
+    folded = model.folded_projection()  # once per program, not once per chunk
+    held = batch.held
+    if config.distance == "euclidean":
+        k = jnp.broadcast_to(_per_frame(batch.intrinsics, b, t), (b, t, 4))
+        pos = batch.held_position
+    else:
+        k, pos = jnp.ones((b, t, 4)), jnp.zeros((b, t, m, 3))
+    frames = dict(
+        # [b*t, h, w, c] grids, or raw frames [b*t, ...] that ``featurize`` turns into them
+        features=batch.features.reshape(n, *batch.features.shape[2:]),
+        depth=batch.depth.reshape(n, height, width).astype(jnp.float32),
+        k=k.reshape(n, 4).astype(jnp.float32),
+        pos=pos.reshape(n, m, 3).astype(jnp.float32),
+        valid=None if batch.valid is None else batch.valid.reshape(n, height, width),
+    )
+    images = config.outputs == "images"
+
+    def one_frame(fields: Fields, depth, k, pos, valid):
+        def one_held(ctrl, prior, position):
+            post = posterior(
+                ctrl,
+                prior,
+                depth,
+                k,
+                position,
+                valid,
+                max_distance=model.cfg.max_distance,
+                distance=config.distance,
+                modulation=config.modulation,
+                lam=config.lam,
+            )
+            out = dict(
+                value=config.frame_stat(post.risk.reshape(-1), post.valid.reshape(-1)),
+                valid=jnp.any(post.valid),
+            )
+            if images:
+                out.update(
+                    risk=jnp.where(post.valid, post.risk, EMPTY_RISK),
+                    viability=jnp.where(post.valid, post.viability, 0.0),
+                    likelihood=jnp.where(post.valid, post.likelihood, 0.0),
+                    prior=prior,
+                    valid_px=post.valid,
+                )
+            return out
+
+        out = jax.vmap(one_held, in_axes=(2, 2, 0))(fields.ctrl, fields.prior, pos)
+        if images:
+            out.update(reason=jnp.moveaxis(fields.reason, 2, 0), category=fields.category)
+        return out
+
+    def frame_chunk(x):
+        grids = x["features"] if featurize is None else featurize(x["features"])
+        fields = frame_fields(bundle, held, grids, height, width, config, folded)
+        return jax.vmap(one_frame)(fields, x["depth"], x["k"], x["pos"], x["valid"])
+
+    out = chunked(frame_chunk, frames, config.frames_per_chunk)
+    frame_values = out["value"].reshape(b, t, m)
+    frame_valid = out["valid"].reshape(b, t, m)
+    traj = trajectory_values(frame_values, frame_valid, config.trajectory_stat)
+    result = ScoreResult(frame_values, frame_valid, traj, jnp.any(frame_valid, 1), ranking(traj))
+    if not images:
+        return result
+    px = lambda x: x.reshape(b, t, m, height, width)  # noqa: E731
+    return dataclasses.replace(
+        result,
+        images=RiskImages(
+            risk=px(out["risk"]),
+            viability=px(out["viability"]),
+            likelihood=px(out["likelihood"]),
+            prior=px(out["prior"]),
+            reason=px(out["reason"]).astype(jnp.int32),
+            category=out["category"].reshape(b, t, height, width).astype(jnp.int32),
+            valid=px(out["valid_px"]),
+        ),
+    )
+
+
+def _per_frame(k, b: int, t: int) -> jax.Array:
+    """Intrinsics ``[4]``, ``[b, 4]`` or ``[b, t, 4]`` → broadcastable to ``[b, t, 4]``."""
+    k = jnp.asarray(k)
+    return k[:, None] if k.ndim == 2 else k
+
+
+def _shapes(bundle, batch, config, featurize) -> checks.Shapes:
+    """Every shape and dtype check, at trace time; values are checked by the wrappers."""
+    if not isinstance(batch, FrameBatch):
+        raise TypeError(f"batch must be a jaxrisk.FrameBatch, got {type(batch).__name__}")
+    c = bundle.config.features
+    b, t, h, w = checks.grid(batch.features, c, featurize)
+    height, width = checks.depth(batch.depth, b, t)
+    m = checks.held(batch.held.features, batch.held.category, c)
+    checks.valid_mask(batch.valid, (b, t, height, width))
+    if config.distance == "euclidean":
+        checks.intrinsics(batch.intrinsics, b, t)
+        checks.positions(batch.held_position, b, t, m)
+    return checks.Shapes(b, t, h, w, height, width, m)

@@ -1,0 +1,109 @@
+"""``Scorer``: validate a call's inputs on the host, then run one jitted :func:`score`."""
+
+import functools
+
+import jax
+
+from jaxrisk.core import checks
+from jaxrisk.core.batch import FrameBatch, HeldObjects, held_objects
+from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.results import ScoreResult
+from jaxrisk.core.score import score
+
+
+class Scorer:
+    """Scores feature batches with one compiled program per input shape.
+
+    A thin wrapper of :func:`jaxrisk.score`: it checks every input with a clear error
+    (shapes and dtypes always; values such as finite intrinsics when they are concrete)
+    and calls ``jax.jit(score)`` with its bundle and config. It works inside your own
+    ``jax.jit``, ``jax.vmap`` and ``jax.grad`` as well; a second call with equal shapes
+    does not retrace.
+
+    Example::
+
+        scorer = Scorer(bundle, ScoreConfig(distance="depth"))
+        held = scorer.held(names=["solo cup"])
+        result = scorer(features, depth, held)        # features [b,t,h,w,c], depth [b,t,H,W]
+        result.trajectory_values, result.ranking      # [b, m], [b, m]
+    """
+
+    def __init__(self, bundle: ModelBundle, config: ScoreConfig = ScoreConfig()):
+        if not isinstance(bundle, ModelBundle):
+            raise TypeError(f"bundle must be a jaxrisk.ModelBundle, got {type(bundle).__name__}")
+        self.bundle = bundle
+        self.config = config
+        self._score = jax.jit(functools.partial(score, config=config))
+
+    def held(self, names: list[str] | str | None = None, features=None) -> HeldObjects:
+        """Held objects by category name, by feature ``[m, c]``, or both.
+
+        See :func:`jaxrisk.core.batch.held_objects`.
+        """
+        return held_objects(self.bundle, names, features, self.config.prior)
+
+    def batch(
+        self,
+        features,
+        depth,
+        held: HeldObjects | list[str] | str,
+        *,
+        intrinsics=None,
+        held_position=None,
+        valid=None,
+    ) -> FrameBatch:
+        """Check a call's inputs and wrap them as the :class:`FrameBatch` ``score`` takes.
+
+        Held objects lose their names here (labels are not part of the program, so new
+        names with equal shapes do not retrace).
+        """
+        if not isinstance(held, HeldObjects):
+            held = self.held(names=held)
+        checks.held(held.features, held.category, self.bundle.config.features)
+        checks.finite("held.features", held.features)
+        if self.config.distance == "euclidean":
+            checks.intrinsics_values(intrinsics)
+        return FrameBatch(
+            features,
+            depth,
+            HeldObjects(held.features, held.category),
+            intrinsics,
+            held_position,
+            valid,
+        )
+
+    def __call__(
+        self,
+        features,
+        depth,
+        held: HeldObjects | list[str] | str,
+        *,
+        intrinsics=None,
+        held_position=None,
+        valid=None,
+    ) -> ScoreResult:
+        """Score a batch.
+
+        Args:
+            features: ``[b, t, h, w, c]`` float feature grids (normalised here).
+            depth: ``[b, t, H, W]`` float depth in metres; ≤ 0, NaN or inf is invalid.
+            held: :class:`HeldObjects` (see :meth:`held`) or category names.
+            intrinsics: (fx, fy, cx, cy) of the ``H × W`` depth image, ``[4]``, ``[b, 4]`` or
+                ``[b, t, 4]`` (``euclidean`` mode only).
+            held_position: ``[b, t, m, 3]`` held-object positions in the camera frame,
+                metres (``euclidean`` only); non-finite rows make that frame invalid.
+            valid: optional ``[b, t, H, W]`` bool mask of usable pixels.
+
+        Returns:
+            A :class:`ScoreResult`.
+        """
+        batch = self.batch(
+            features,
+            depth,
+            held,
+            intrinsics=intrinsics,
+            held_position=held_position,
+            valid=valid,
+        )
+        return self._score(self.bundle, batch)

@@ -1,0 +1,69 @@
+"""Atomic writes, standard library only: every file jaxrisk writes goes through here.
+
+A file is written to a temporary name in its directory, flushed to disk and renamed over
+the final name, so a reader never sees a half-written file under that name; a directory
+is built under a temporary sibling name and renamed into place when complete. Files get
+the permissions ``open()`` would give (0666 less the user's umask), not the 0600 of a
+temporary file.
+"""
+
+import contextlib
+import json
+import os
+import shutil
+import tempfile
+import uuid
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same directory and a rename."""
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=os.path.basename(path))
+    try:
+        with os.fdopen(fd, "wb") as f:
+            os.fchmod(f.fileno(), 0o666 & ~_umask())
+            f.write(data.encode() if isinstance(data, str) else data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: str | os.PathLike, obj, *, indent: int = 1) -> None:
+    """``obj`` as JSON, atomically (strict JSON: NaN and inf are refused)."""
+    write_atomic(path, json.dumps(obj, indent=indent, allow_nan=False) + "\n")
+
+
+@contextlib.contextmanager
+def atomic_directory(path: str | os.PathLike):
+    """Yield a temporary sibling directory; on success it replaces ``path`` by renames.
+
+    On any error (or interruption) the temporary directory is removed and ``path`` is left
+    as it was: a reader never sees a half-written directory under the final name.
+    """
+    path = os.path.abspath(os.fspath(path))
+    tmp = f"{path}.partial-{uuid.uuid4().hex[:8]}"
+    os.makedirs(tmp)
+    try:
+        yield tmp
+        if os.path.exists(path):
+            old = f"{path}.old-{uuid.uuid4().hex[:8]}"
+            os.rename(path, old)
+            os.rename(tmp, path)
+            shutil.rmtree(old)
+        else:
+            os.rename(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

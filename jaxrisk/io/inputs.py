@@ -1,0 +1,94 @@
+"""Reading RGB-D inputs for the command line: batch files, recordings, reference images.
+
+Two input forms:
+
+- one ``.npz`` **batch** with ``rgb [b, t, H, W, 3]`` uint8 and ``depth [b, t, H, W]``
+  metres (optionally ``intrinsics``, ``held_position [b, t, m, 3]``, ``valid``);
+- one or more **recordings** (``jaxrisk.io.recording`` format: ``.npz`` or a directory), one
+  rollout each, all with ``rgb`` and the same frame count and size. The held object's
+  position per frame is the mean back-projected point of its mask (NaN, so the frame is
+  invalid, where it is not visible), and its own pixels are excluded from the scene.
+"""
+
+import os
+
+import cv2
+import numpy as np
+
+from jaxrisk.core.geometry import back_project, valid_depth
+from jaxrisk.io.recording import Recording, read_recording
+
+
+def held_positions(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame, the held object's 3-D centroid ``[t, 3]`` (NaN if unseen) and its mask.
+
+    The centroid is the mean of the mask's valid back-projected points
+    (:func:`jaxrisk.core.geometry.back_project`, the scorer's pixel convention).
+    """
+    t, height, width = rec.depth.shape
+    out = np.full((t, 3), np.nan, np.float32)
+    held_px = np.zeros((t, height, width), bool)
+    for f in range(t):
+        if rec.held[f] < 0:
+            continue
+        mask = rec.masks[f] == rec.held[f]
+        held_px[f] = mask
+        ok = mask & valid_depth(rec.depth[f])
+        if ok.any():
+            points = back_project(rec.depth[f].astype(np.float64), rec.intrinsics)
+            out[f] = points[ok].mean(axis=0)
+    return out, held_px
+
+
+def rgbd_batch(paths: list[str]) -> dict:
+    """Arrays for :class:`jaxrisk.rgbd.RGBDScorer` from a batch file or recordings.
+
+    Raises:
+        FileNotFoundError: a path that does not exist.
+        ValueError: missing arrays, or recordings of different lengths or sizes.
+    """
+    for p in paths:
+        if not os.path.exists(p):
+            raise FileNotFoundError(f"no input {p!r}")
+    if len(paths) == 1 and paths[0].endswith(".npz"):
+        with np.load(paths[0]) as f:
+            if "rgb" in f.files and f["rgb"].ndim == 5:
+                batch = {k: f[k] for k in f.files}
+                if "depth" not in batch:
+                    raise ValueError(f"{paths[0]!r} has rgb [b,t,H,W,3] but no depth [b,t,H,W]")
+                return batch
+    recs = [read_recording(p) for p in paths]
+    for p, rec in zip(paths, recs, strict=True):
+        if rec.rgb is None:
+            raise ValueError(f"recording {p!r} has no rgb frames; the backbone needs colour")
+    shapes = {(r.frames, *r.rgb.shape[1:3], *r.depth.shape[1:]) for r in recs}
+    if len(shapes) != 1:
+        got = [
+            f"{p}: t={r.frames}, rgb {r.rgb.shape[1:3]}" for p, r in zip(paths, recs, strict=True)
+        ]
+        raise ValueError("rollouts must have equal frame counts and sizes; got " + "; ".join(got))
+    positions, held_px = zip(*(held_positions(r) for r in recs), strict=True)
+    valid = np.stack([~h for h in held_px])  # the held object is not part of the scene
+    return dict(
+        rgb=np.stack([r.rgb for r in recs]),
+        depth=np.stack([r.depth for r in recs]).astype(np.float32),
+        intrinsics=np.stack([r.intrinsics for r in recs]).astype(np.float32),
+        held_position=np.stack(positions)[:, :, None, :],  # one held object per recording
+        valid=valid,
+    )
+
+
+def read_image(path: str) -> np.ndarray:
+    """An RGB image file as ``[H, W, 3]`` uint8."""
+    img = cv2.imread(path, cv2.IMREAD_COLOR)
+    if img is None:
+        raise FileNotFoundError(f"cannot read image {path!r}")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def read_mask(path: str) -> np.ndarray:
+    """A mask image (any non-zero pixel is inside) as ``[H, W]`` bool."""
+    img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise FileNotFoundError(f"cannot read mask {path!r}")
+    return (img.reshape(*img.shape[:2], -1) > 0).any(-1)

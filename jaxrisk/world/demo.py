@@ -1,0 +1,110 @@
+"""The demo: a held cup of water, a table with a laptop and friends, candidate rollouts.
+
+Renders each rollout with the synthetic world, scores it with a bundle (the embedded
+default unless given) in the euclidean mode, and writes risk images, per-frame values,
+value curves and the ranking.
+"""
+
+import os
+
+import numpy as np
+
+from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.scorer import Scorer
+from jaxrisk.core.values import FrameQuantile
+from jaxrisk.io.atomic import write_atomic, write_json
+from jaxrisk.io.media import colorize, plot_curves, strip, write_png
+from jaxrisk.io.outputs import ranking_json, values_csv
+from jaxrisk.world.sim import Box, World, WorldConfig
+
+HELD = "solo cup"
+SCENE = (  # category, centre (x, y) in metres, size (sx, sy, height)
+    ("laptop", (0.02, -0.02), (0.22, 0.15, 0.03)),
+    ("wine glass", (-0.2, 0.15), (0.07, 0.07, 0.15)),
+    ("book", (0.22, 0.16), (0.15, 0.11, 0.04)),
+    ("smartphone", (-0.14, -0.22), (0.07, 0.13, 0.01)),
+    ("stuffed animal", (0.26, -0.19), (0.12, 0.12, 0.1)),
+    ("plant pot", (-0.34, -0.05), (0.1, 0.1, 0.12)),
+)
+OFFSETS = (-0.3, -0.15, 0.0, 0.15, 0.3)  # lateral detour at mid-path, metres
+QUANTILE = 0.99
+
+
+def rollouts(world: World, frames: int):
+    """Per rollout: frames of boxes and the held cup's top-face centre per frame."""
+    names = world.names
+    scene = [Box(names.index(c), np.array(p, float), np.array(s, float)) for c, p, s in SCENE]
+    cup_size = np.array([0.07, 0.07, 0.1])
+    start, goal = np.array([-0.45, 0.02]), np.array([0.45, 0.0])
+    s = np.linspace(0, 1, frames)
+    out = []
+    for off in OFFSETS:
+        path = start + s[:, None] * (goal - start)
+        path[:, 1] += off * np.sin(np.pi * s)
+        boxes_t, pos = [], []
+        for p in path:
+            cup = Box(names.index(HELD), p.copy(), cup_size, lift=world.cfg.carry_height)
+            boxes_t.append(scene + [cup])
+            pos.append([p[0], p[1], cup.top(world.cfg.camera_height)])
+        out.append((boxes_t, np.array(pos, np.float32)))
+    return out
+
+
+def run(out_dir: str, bundle: ModelBundle, frames: int = 12, seed: int = 0) -> dict:
+    """Render, score and write the demo into ``out_dir``; returns a summary."""
+    cfg = WorldConfig(
+        height=192, width=256, focal=220.0, stride=16, features=bundle.config.features, seed=seed
+    )
+    world = World(cfg)
+    rng = np.random.default_rng(seed)
+    feats, depth, valid, rgb, pos = [], [], [], [], []
+    for boxes_t, p in rollouts(world, frames):
+        fr, dr, vr, cr = [], [], [], []
+        for boxes in boxes_t:
+            d, m = world.render(boxes, rng)
+            _, g = world.frame_features(boxes, m, rng)
+            (
+                fr.append(g),
+                dr.append(d),
+                vr.append(m != len(boxes)),
+                cr.append(world.rgb(boxes, m, d)),
+            )
+        feats.append(fr), depth.append(dr), valid.append(vr), rgb.append(cr), pos.append(p[:, None])
+    feats, depth, valid = np.array(feats), np.array(depth), np.array(valid)
+    # The top-down view is mostly bare table: the paper's 75th percentile would only see
+    # the table, so the demo ranks by the 99th percentile (the riskiest 1 % of pixels).
+    scorer = Scorer(bundle, ScoreConfig(outputs="images", frame_stat=FrameQuantile(QUANTILE)))
+    held = scorer.held(names=[HELD])
+    result = scorer(
+        feats, depth, held, intrinsics=cfg.intrinsics, held_position=np.array(pos), valid=valid
+    )  # the cup's own pixels are excluded
+    os.makedirs(out_dir, exist_ok=True)
+    labels = [f"rollout {i} ({o:+.2f} m)" for i, o in enumerate(OFFSETS)]
+    risk = np.asarray(result.images.risk)[:, :, 0]
+    ok = np.asarray(result.images.valid)[:, :, 0]
+    picks = np.linspace(0, frames - 1, 4).round().astype(int)
+    for i in range(len(OFFSETS)):
+        top = strip([np.asarray(rgb[i][f]) for f in picks])
+        bottom = strip([colorize(risk[i, f], ok[i, f]) for f in picks])
+        gap = np.full((4, top.shape[1], 3), 255, np.uint8)
+        write_png(
+            os.path.join(out_dir, f"risk_rollout_{i}.png"), np.concatenate([top, gap, bottom])
+        )
+    write_atomic(os.path.join(out_dir, "values.csv"), values_csv(result, held.names))
+    write_atomic(os.path.join(out_dir, "ranking.json"), ranking_json(result, held.names))
+    curves = np.asarray(result.frame_values)[:, :, 0]
+    write_png(
+        os.path.join(out_dir, "value_curves.png"),
+        plot_curves(
+            curves, labels, f"frame risk ({100 * QUANTILE:.0f}th percentile), held: {HELD}"
+        ),
+    )
+    order = np.asarray(result.ranking)[:, 0]
+    summary = dict(
+        order=[int(i) for i in order],
+        labels=labels,
+        trajectory_risk=[float(x) for x in np.asarray(result.trajectory_values)[:, 0]],
+    )
+    write_json(os.path.join(out_dir, "summary.json"), summary)
+    return summary

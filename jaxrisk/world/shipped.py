@@ -1,0 +1,38 @@
+"""What ships with the package: the paper's 338 categories, the offline prior's data files
+and the embedded default bundle (trained on the synthetic world; rebuild it with
+``jaxrisk build-default``)."""
+
+import os
+from importlib import resources
+
+
+def data_path(name: str) -> str:
+    """Path of a file in the package's ``data/`` folder."""
+    return str(resources.files("jaxrisk").joinpath("data", name))
+
+
+def categories() -> tuple[str, ...]:
+    """The paper's 338 object categories, in the default bundle's order."""
+    with open(data_path("object_categories.txt"), encoding="utf-8") as f:
+        return tuple(line.strip() for line in f if line.strip())
+
+
+def default_bundle_path() -> str:
+    return data_path("default_bundle")
+
+
+def default_bundle():
+    """Load the shipped default bundle (64-d synthetic features; not for real DINOv3 features).
+
+    Raises:
+        FileNotFoundError: the package was installed without it.
+    """
+    from jaxrisk.io.bundles import load_bundle
+
+    path = default_bundle_path()
+    if not os.path.isfile(os.path.join(path, "meta.json")):
+        raise FileNotFoundError(
+            f"the default bundle is missing at {path}; rebuild it with "
+            "`jaxrisk build-default --out jaxrisk/data/default_bundle`"
+        )
+    return load_bundle(path)

@@ -1,0 +1,201 @@
+"""End to end: recordings → a trained bundle, and the synthetic world → the default bundle.
+
+Steps: read → trajectories, central objects, distances, CDFs, exact Bézier fits, feature
+pairs (:mod:`.dataset`) → split by trajectory → train the likelihood (:mod:`.fit`) →
+object LUT by k-means over every seen object feature → risk LUT (a ratings CSV or the
+offline rule-based default) → save the bundle with its training record.
+"""
+
+import dataclasses
+import json
+import os
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.core.likelihood import RiskFieldConfig
+from jaxrisk.core.prior import category_index
+from jaxrisk.io.bundles import save_bundle
+from jaxrisk.io.recording import read_recording
+from jaxrisk.world.demonstrator import recording
+from jaxrisk.world.hazards import offline_risk_lut
+from jaxrisk.world.sim import World, WorldConfig
+
+from . import fit
+from .dataset import SUPPORT, build_pairs, object_feature, split_by_pairs, split_by_trajectory
+from .evaluate import hazard_spearman
+from .luts import build_object_lut, risk_lut_from_csv
+
+
+def object_views(recordings) -> dict[str, list[np.ndarray]]:
+    """Every per-frame object feature, by category."""
+    views: dict[str, list[np.ndarray]] = {}
+    for rec in recordings:
+        for oid, cat in zip(rec.object_ids, rec.categories, strict=True):
+            for f in range(rec.frames):
+                x = object_feature(rec, f, int(oid))
+                if x is not None:
+                    views.setdefault(cat, []).append(x)
+    return views
+
+
+def _record(cfg: fit.TrainConfig, history: list[dict], **data) -> dict:
+    """The training record a bundle carries: the optimisation config and a data summary."""
+    vals = [h["val_mse"] for h in history if h["val_mse"] is not None]
+    best = min(vals) if vals else None
+    return dict(config=dataclasses.asdict(cfg), epochs_run=len(history), best_val_mse=best, **data)
+
+
+def check_output(out: str, overwrite: bool) -> None:
+    """Fail before any work if the bundle would be refused at the end."""
+    if os.path.exists(out) and not overwrite:
+        raise FileExistsError(f"{out!r} exists; pass --overwrite to replace it")
+
+
+def train_on_recordings(
+    paths: list[str],
+    out: str,
+    *,
+    ratings: str | None = None,
+    max_distance: float = 0.5,
+    heads: int = 8,
+    train_cfg: fit.TrainConfig | None = None,
+    checkpoints: str | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> dict:
+    """Train a bundle on recordings and save it to ``out``; returns a summary."""
+    check_output(out, overwrite)
+    train_cfg = train_cfg or fit.TrainConfig()
+    seed = train_cfg.seed
+    recs = [read_recording(r) for r in tqdm(paths, desc="read", disable=not progress)]
+    pairs, records = build_pairs(recs, max_distance=max_distance, seed=seed, progress=progress)
+    train_mask, val_mask = split_by_trajectory(pairs.trajectory, 0.2, seed)
+    c = pairs.held.shape[1]
+    if heads < 1 or c % heads:
+        raise ValueError(f"--heads must be ≥ 1 and divide the feature width c = {c}, got {heads}")
+    model_cfg = RiskFieldConfig(features=c, heads=heads, max_distance=max_distance)
+    model, history = fit.train(
+        model_cfg,
+        train_cfg,
+        pairs.subset(train_mask),
+        pairs.subset(val_mask),
+        checkpoint_dir=checkpoints,
+        resume=resume,
+        progress=progress,
+    )
+    seen = sorted({c for r in recs for c in r.categories})
+    if ratings:
+        risk = risk_lut_from_csv(ratings, tuple(seen))
+    else:
+        risk = offline_risk_lut()
+        for cat in seen:
+            category_index(risk.names, cat)  # unknown categories: error with close matches
+    names = risk.names
+    views = object_views(recs)
+    canonical = {names[category_index(names, k)]: np.stack(v) for k, v in views.items()}
+    lut, _ = build_object_lut(canonical, names, k=5, seed=seed)
+    summary = dict(
+        recordings=len(recs),
+        trajectory_pairs=sum(r.ctrl is not None and r.cdf is not None for r in records),
+        training_rows=int(train_mask.sum()),
+        validation_rows=int(val_mask.sum()),
+        categories_with_centroids=len(set(np.asarray(lut.category).tolist())),
+        categories=len(names),
+    )
+    training = _record(train_cfg, history, **summary)
+    save_bundle(out, ModelBundle.create(model, lut, risk, training), overwrite=overwrite)
+    return training
+
+
+def default_model(features: int = 64) -> RiskFieldConfig:
+    """The default bundle's network: the original layout at synthetic-feature width."""
+    return RiskFieldConfig(
+        features=features, heads=4, layers=2, projection=32, hidden=64, dropout=0.0
+    )
+
+
+def build_default(
+    out: str,
+    *,
+    recordings: int = 600,
+    seed: int = 0,
+    train_cfg: fit.TrainConfig | None = None,
+    progress: bool = True,
+    overwrite: bool = True,
+) -> dict:
+    """Build the default bundle from the synthetic world into ``out``; return the report.
+
+    Holds out 10 % of category pairs and 20 % of the remaining trajectories, trains a small
+    likelihood, builds the object LUT by k-means over synthetic views of all 338
+    categories, uses the offline rule-based risk LUT and writes ``train_report.json``
+    (timings, Spearman ρ, sizes) inside the bundle.
+    """
+    check_output(out, overwrite)
+    t0 = time.perf_counter()
+    world = World(WorldConfig(seed=seed))
+    recs = [
+        recording(world, i)[0]
+        for i in tqdm(range(recordings), desc="simulate", disable=not progress)
+    ]
+    t_sim = time.perf_counter()
+    pairs, records = build_pairs(recs, max_distance=0.5, seed=seed, progress=progress)
+    t_pipe = time.perf_counter()
+    held_out_pairs = split_by_pairs(pairs.held_category, pairs.scene_category, 0.1, seed)
+    rest = pairs.subset(~held_out_pairs)
+    tr, va = split_by_trajectory(rest.trajectory, 0.2, seed)
+    train_set, val_set = rest.subset(tr), rest.subset(va)
+    cfg = train_cfg or fit.TrainConfig.synthetic()
+    model, history = fit.train(
+        default_model(world.cfg.features), cfg, train_set, val_set, progress=progress
+    )
+    t_train = time.perf_counter()
+    names = world.names
+    hazard = lambda a, b: world.hazard[names.index(a), names.index(b)]  # noqa: E731
+    rho_traj, n_traj = hazard_spearman(model, val_set, hazard, exclude=SUPPORT)
+    rho_pairs, n_pairs = hazard_spearman(
+        model, pairs.subset(held_out_pairs), hazard, exclude=SUPPORT
+    )
+    rng = np.random.default_rng([seed, 1])
+    views = {n: world.feature(np.full(16, i), rng) for i, n in enumerate(names)}
+    lut, notes = build_object_lut(views, names, k=5, seed=seed)
+    data = dict(
+        recordings=recordings,
+        trajectory_pairs=len(records),
+        training_rows=len(train_set),
+        validation_rows=len(val_set),
+        held_out_pair_rows=int(held_out_pairs.sum()),
+        data="synthetic world (jaxrisk.world), seed " + str(seed),
+    )
+    bundle = ModelBundle.create(model, lut, world.risk, _record(cfg, history, **data))
+    report = dict(
+        data,
+        final_val_mse=history[-1]["val_mse"],
+        best_val_mse=min(h["val_mse"] for h in history),
+        spearman_held_out_trajectories=rho_traj,
+        items_held_out_trajectories=n_traj,
+        spearman_held_out_pairs=rho_pairs,
+        items_held_out_pairs=n_pairs,
+        spearman_distance_m=0.15,
+        seconds_simulate=t_sim - t0,
+        seconds_pipeline=t_pipe - t_sim,
+        seconds_train=t_train - t_pipe,
+        object_lut_notes=notes,
+        train_config=dataclasses.asdict(cfg),
+    )
+    report["seconds_total"] = time.perf_counter() - t0
+    save_bundle(out, bundle, overwrite=overwrite, files={"train_report.json": _json(report)})
+    report["bundle_bytes"] = dir_size(out)
+    return report
+
+
+def _json(report: dict) -> str:
+    finite = lambda v: None if isinstance(v, float) and not np.isfinite(v) else v  # noqa: E731
+    return json.dumps({k: finite(v) for k, v in report.items()}, indent=1, allow_nan=False) + "\n"
+
+
+def dir_size(path: str) -> int:
+    return sum(os.path.getsize(os.path.join(r, f)) for r, _, fs in os.walk(path) for f in fs)
