@@ -64,11 +64,12 @@ def section_backbone(args, rows):
     import torch
     from flax import nnx
 
-    from jaxrisk.backbone import DINOv3, vitl16, vits16
+    from jaxrisk.backbone import DINOv3, DINOv3Config
 
-    cases = [("ViT-S/16", vits16(), (224, 224), 8), ("ViT-S/16", vits16(), (512, 896), 1)]
+    vits16, vitl16 = DINOv3Config.vits16(), DINOv3Config.vitl16()
+    cases = [("ViT-S/16", vits16, (224, 224), 8), ("ViT-S/16", vits16, (512, 896), 1)]
     if not args.quick:
-        cases += [("ViT-L/16", vitl16(), (224, 224), 4), ("ViT-L/16", vitl16(), (512, 896), 1)]
+        cases += [("ViT-L/16", vitl16, (224, 224), 4), ("ViT-L/16", vitl16, (512, 896), 1)]
     for name, cfg, (height, width), b in cases:
         tm = torch_dinov3(cfg)
         with tempfile.TemporaryDirectory() as d:
@@ -79,9 +80,9 @@ def section_backbone(args, rows):
         with torch.inference_mode():
             ref = tm(pixel_values=xt).last_hidden_state.numpy()
         fns, compile_s, err = {}, {}, {}
+        graphdef, state = nnx.split(model)
         for dtype in ("float32", "bfloat16"):
-            graphdef, state = nnx.split(model.set_matmul_dtype(dtype))
-            fn = jax.jit(lambda s, x, g=graphdef: nnx.merge(g, s)(x))
+            fn = jax.jit(lambda s, x, g=graphdef, d=dtype: nnx.merge(g, s)(x, matmul_dtype=d))
             start = time.perf_counter()
             compiled = fn.lower(state, x).compile()
             compile_s[dtype] = time.perf_counter() - start
@@ -125,18 +126,18 @@ def section_end_to_end(args, rows, shift_rows):
     import jax
     import torch  # noqa: F401  (transformers needs it for the random weights)
 
-    from jaxrisk import ScoreConfig, paper, random_bundle, small
-    from jaxrisk.backbone import DINOv3, vitl16, vits16
+    from jaxrisk import RiskFieldConfig, ScoreConfig, random_bundle
+    from jaxrisk.backbone import DINOv3, DINOv3Config
     from jaxrisk.backbone.dense import DenseConfig
-    from jaxrisk.cli import categories
-    from jaxrisk.rgbd import RGBDScorer
+    from jaxrisk.backbone.rgbd import RGBDScorer
+    from jaxrisk.world.shipped import categories
 
     height, width = (256, 448) if args.quick else (512, 896)
     t = 2
     rgb, depth = _scene(height, width, t)
-    cases = [("ViT-S/16", vits16(), small(384), (16, 8, 4))]
+    cases = [("ViT-S/16", DINOv3Config.vits16(), RiskFieldConfig.small(384), (16, 8, 4))]
     if not args.quick:
-        cases.append(("ViT-L/16", vitl16(), paper(), (16,)))
+        cases.append(("ViT-L/16", DINOv3Config.vitl16(), RiskFieldConfig.paper(), (16,)))
     for name, cfg, likelihood, strides in cases:
         tm = torch_dinov3(cfg)
         with tempfile.TemporaryDirectory() as d:

@@ -92,17 +92,17 @@ def section_likelihood(args, out):
     import torch
     from flax import nnx
 
-    from jaxrisk.likelihood import RiskField, paper, tiny
-    from jaxrisk.torch_reference import twin_of
+    from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
+    from tests.torch_reference import twin_of
 
-    cfg = tiny(64) if args.quick else paper()
+    cfg = RiskFieldConfig.tiny(64) if args.quick else RiskFieldConfig.paper()
     pairs = 512 if args.quick else 4096
     model = RiskField(cfg, rngs=nnx.Rngs(0))
     graphdef, params = nnx.split(model, nnx.Param)
 
     def make(dtype):
         def run(params, held, scene):
-            return nnx.merge(graphdef, params).pairs(held, scene, dtype=dtype)
+            return nnx.merge(graphdef, params).pairs(held, scene, matmul_dtype=dtype)
 
         return jax.jit(run)
 
@@ -110,7 +110,7 @@ def section_likelihood(args, out):
     unit = lambda x: x / np.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
     held = jnp.asarray(unit(rng.normal(size=(1, cfg.features))), jnp.float32)
     scene = jnp.asarray(unit(rng.normal(size=(pairs, cfg.features))), jnp.float32)
-    f32, bf16 = make(jnp.float32), make(jnp.bfloat16)
+    f32, bf16 = make("float32"), make("bfloat16")
     for name, fn in (("f32", f32), ("bf16", bf16)):
         start = time.perf_counter()
         fn(params, held, scene).block_until_ready()
@@ -177,10 +177,11 @@ def scene_batch(bundle, b, t, grid, size, m, seed=0):
 
 
 def paper_bundle(quick):
-    from jaxrisk import paper, random_bundle, tiny
-    from jaxrisk.cli import categories
+    from jaxrisk import RiskFieldConfig, random_bundle
+    from jaxrisk.world.shipped import categories
 
-    return random_bundle(tiny(64) if quick else paper(), categories(), centroids_per_category=5)
+    cfg = RiskFieldConfig.tiny(64) if quick else RiskFieldConfig.paper()
+    return random_bundle(cfg, categories(), centroids_per_category=5)
 
 
 def section_scorer(args, out):
@@ -248,17 +249,9 @@ def memory_child(t: int, quick: bool) -> None:
     scorer = Scorer(bundle, ScoreConfig(outputs="values"))
     held = scorer.held(names=["solo cup"])
     dev = [jax.device_put(x) for x in (feats, depth, pos)]  # one copy each, no temporaries
-    args = (
-        scorer._params,
-        scorer._luts,
-        (held.features, held.category),
-        dev[0],
-        dev[1],
-        jax.device_put(np.broadcast_to(k, (1, t, 4)).copy()),
-        dev[2],
-        None,
-    )
-    compiled = scorer._score.lower(*args, shape=(1, t, *grid, *size)).compile()
+    batch = scorer.batch(dev[0], dev[1], held, intrinsics=k, held_position=dev[2])
+    args = (bundle, batch)
+    compiled = scorer._score.lower(*args).compile()
     temp = compiled.memory_analysis().temp_size_in_bytes / 2**20
     # Baseline after inputs and compilation, with freed heap returned to the OS so that
     # reused memory shows up as growth; the first execution's peak above it is the working

@@ -3,6 +3,7 @@
 import functools
 
 import jax
+import jax.numpy as jnp
 
 from jaxrisk.core import checks
 from jaxrisk.core.batch import FrameBatch, HeldObjects, held_objects
@@ -60,6 +61,8 @@ class Scorer:
         """
         if not isinstance(held, HeldObjects):
             held = self.held(names=held)
+        if isinstance(intrinsics, list | tuple):  # (fx, fy, cx, cy) as numbers
+            intrinsics = jnp.stack([jnp.asarray(x, jnp.float32) for x in intrinsics], -1)
         checks.held(held.features, held.category, self.bundle.config.features)
         checks.finite("held.features", held.features)
         if self.config.distance == "euclidean":
