@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from jaxrisk import HeldObjects, PriorConfig, ScoreConfig, Scorer, score
 from tests.scorer_reference import reference_scores
 
-B, T, h, w, H, W, C = 2, 3, 3, 4, 9, 12, 32
+B, T, h, w, H, W, C = 2, 3, 3, 4, 10, 13, 32  # non-integer grid → pixel ratios
 K = np.array([14.0, 12.0, 5.5, 4.0], np.float32)
 
 
@@ -69,7 +69,7 @@ def test_grid_path_matches_float64_reference(bundle, batch, images_scorer):
     np.testing.assert_array_equal(np.asarray(res.frame_valid), ref["valid"])
     np.testing.assert_allclose(np.asarray(res.trajectory_values), ref["traj"], rtol=0, atol=2e-5)
     np.testing.assert_allclose(np.asarray(res.images.risk), ref["risk"], rtol=0, atol=2e-5)
-    # ids from the cell under each pixel centre (torch's nearest-exact), 9×12 from 3×4
+    # ids from the cell under each pixel centre (torch's nearest-exact), 10×13 from 3×4
     np.testing.assert_array_equal(np.asarray(res.images.category), ref["category"])
     np.testing.assert_array_equal(np.asarray(res.images.reason), ref["reason"])
     assert not ref["valid"][1, 2].any() and np.all(np.asarray(res.frame_values)[1, 2] == 1.0)
@@ -197,7 +197,7 @@ def test_no_nan_whatever_the_invalid_depth(bundle, batch, pattern, all_bad, bad_
     fill = {"ok": 1.0, "nan": np.nan, "zero": 0.0, "neg": -2.0, "inf": np.inf}
     blocks = np.array([fill[p] for p in pattern], np.float32).reshape(B, T, 2, 2)
     with np.errstate(invalid="ignore"):
-        depth = np.kron(blocks, np.ones((5, 6), np.float32))[:, :, :H, :W] * depth
+        depth = np.kron(blocks, np.ones((5, 7), np.float32))[:, :, :H, :W] * depth
     if all_bad:
         depth[0] = np.nan
     pos = batch["pos"].copy()
