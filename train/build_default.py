@@ -12,7 +12,8 @@ when the new one is complete.
 
 import argparse
 import os
-import sys
+
+from .command import standalone
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -39,18 +40,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="jaxrisk build-default",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    add_arguments(p)
-    try:
-        return run(p.parse_args(argv))
-    except (ValueError, TypeError, OSError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+main = standalone("jaxrisk build-default", __doc__, add_arguments, run)
 
 
 if __name__ == "__main__":

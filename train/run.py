@@ -14,8 +14,9 @@ throughout, a summary at the end. ``python -m jaxrisk.train.run`` is the same co
 """
 
 import argparse
-import sys
 import time
+
+from .command import standalone
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -67,18 +68,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="jaxrisk train",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    add_arguments(p)
-    try:
-        return run(p.parse_args(argv))
-    except (ValueError, TypeError, OSError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+main = standalone("jaxrisk train", __doc__, add_arguments, run)
 
 
 if __name__ == "__main__":
