@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from jaxrisk import ScoreConfig, Scorer
+from jaxrisk import HeldObjects, ScoreConfig, Scorer
 
 K = np.array([10.0, 10.0, 4.0, 3.0], np.float32)
 
@@ -116,3 +116,12 @@ def test_held_names_and_features_must_agree(scorer):
         scorer.held(features=np.ones((1, 8), np.float32))
     with pytest.raises(ValueError, match="held.features must be finite"):
         scorer.held(features=np.full((1, 32), np.nan, np.float32))
+
+
+def test_held_category_out_of_range(scorer, good):
+    held = scorer.held(names=["knife"])
+    bad = HeldObjects(held.features, held.category + 999)  # knife is 3: 1002 of 6 categories
+    with pytest.raises(ValueError, match=r"held.category must be −1 \(unknown\) or in \[0, 6\)"):
+        scorer(
+            good["features"], good["depth"], bad, intrinsics=K, held_position=good["held_position"]
+        )

@@ -98,6 +98,15 @@ def held(features, category, channels: int) -> int:
     return m
 
 
+def categories(name: str, ids, count: int) -> None:
+    """Category ids must be −1 (unknown) or in ``[0, count)`` (concrete inputs only)."""
+    if concrete(ids):
+        ids = np.asarray(ids)
+        bad = ids[(ids < -1) | (ids >= count)]
+        if bad.size:
+            raise ValueError(f"{name} must be −1 (unknown) or in [0, {count}), got {bad[0]}")
+
+
 def finite(name: str, x) -> None:
     """``x`` must hold no NaN or inf (concrete inputs only)."""
     if concrete(x) and not np.all(np.isfinite(np.asarray(x, np.float32))):
