@@ -56,6 +56,8 @@ def test_score_under_jit_equals_eager(bundle, data):
     eager = score(bundle, batch_of(data, data["pos"]), CFG)
     jitted = jax.jit(score, static_argnames="config")(bundle, batch_of(data, data["pos"]), CFG)
     close(jitted, eager)
+    plain = jax.jit(score)(bundle, batch_of(data, data["pos"]), CFG)  # the config is static
+    close(plain, eager)
     assert np.isfinite(np.asarray(eager.trajectory_values)).all()
     assert not np.asarray(eager.frame_valid)[1, 2, 1]
 

@@ -23,9 +23,10 @@ from jaxrisk.core.geometry import unit
 from jaxrisk.core.modes import MatmulDtype, check_mode
 
 
+@jax.tree_util.register_static
 @dataclass(frozen=True)
 class DenseConfig:
-    """How frames become feature grids (all static).
+    """How frames become feature grids (a static pytree: no leaves).
 
     Attributes:
         target_height: network input height before snapping to the patch size; None keeps

@@ -2,6 +2,8 @@
 
 from dataclasses import dataclass
 
+import jax
+
 from jaxrisk.core.modes import (
     Distance,
     MatmulDtype,
@@ -14,9 +16,11 @@ from jaxrisk.core.prior import PriorConfig
 from jaxrisk.core.values import FrameQuantile, FrameStat, TrajectoryMean, TrajectoryStat
 
 
+@jax.tree_util.register_static
 @dataclass(frozen=True)
 class ScoreConfig:
-    """How a batch is scored. Hashable: ``jax.jit`` takes it as a static argument.
+    """How a batch is scored: a static pytree (no leaves), so ``jax.jit(score)(bundle, batch,
+    config)`` works as is — a new config means a new program.
 
     Attributes:
         distance: ``euclidean`` (paper; needs intrinsics and held positions) or ``depth``

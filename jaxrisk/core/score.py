@@ -6,7 +6,8 @@ feature grids → :func:`~jaxrisk.core.stages.frame_fields` → per frame and he
 reduction and the ranking over rollouts (:mod:`jaxrisk.core.values`).
 
 ``score`` has no side effects and no host round-trips: put it inside your own
-``jax.jit`` (``config`` and ``featurize`` static), ``jax.vmap`` it over a batch of
+``jax.jit`` (the config is a static pytree; ``featurize``, when used, a static argument),
+``jax.vmap`` it over a batch of
 rollouts, or ``jax.grad`` through it with respect to held positions (with a
 differentiable frame statistic such as :class:`~jaxrisk.FrameMean`).
 """
