@@ -98,7 +98,7 @@ def held(features, category, channels: int) -> int:
     return m
 
 
-def categories(name: str, ids, count: int) -> None:
+def category_ids(name: str, ids, count: int) -> None:
     """Category ids must be −1 (unknown) or in ``[0, count)`` (concrete inputs only)."""
     if concrete(ids):
         ids = np.asarray(ids)

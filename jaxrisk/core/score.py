@@ -13,6 +13,7 @@ differentiable frame statistic such as :class:`~jaxrisk.FrameMean`).
 """
 
 import dataclasses
+import functools
 from collections.abc import Callable
 
 import jax
@@ -52,90 +53,103 @@ def score(
     Raises:
         ValueError, TypeError: shapes or dtypes that do not fit (checked while tracing).
     """
-    b, t, h, w, height, width, m = _shapes(bundle, batch, config, featurize)
-    n = b * t
+    shapes = _shapes(bundle, batch, config, featurize)
     model = bundle.model
     folded = model.folded_projection()  # once per program, not once per chunk
-    held = batch.held
+    frame = functools.partial(_one_frame, max_distance=model.cfg.max_distance, config=config)
+
+    def chunk(x):  # F frames: grids → scene fields → posterior and value per frame
+        grids = x["features"] if featurize is None else featurize(x["features"])
+        fields = frame_fields(bundle, batch.held, grids, shapes.H, shapes.W, config, folded)
+        return jax.vmap(frame)(fields, x["depth"], x["k"], x["pos"], x["valid"])
+
+    out = chunked(chunk, _frames(batch, config, shapes), config.frames_per_chunk)
+    return _result(out, shapes, config)
+
+
+def _frames(batch: FrameBatch, config: ScoreConfig, s: checks.Shapes) -> dict:
+    """The batch as ``b·t`` frames (the loop's leading axis), with camera and positions."""
+    n = s.b * s.t
     if config.distance == "euclidean":
-        k = jnp.broadcast_to(_per_frame(batch.intrinsics, b, t), (b, t, 4))
+        k = jnp.broadcast_to(_per_frame(batch.intrinsics), (s.b, s.t, 4))
         pos = batch.held_position
     else:
-        k, pos = jnp.ones((b, t, 4)), jnp.zeros((b, t, m, 3))
-    frames = dict(
+        k, pos = jnp.ones((s.b, s.t, 4)), jnp.zeros((s.b, s.t, s.m, 3))
+    return dict(
         # [b*t, h, w, c] grids, or raw frames [b*t, ...] that ``featurize`` turns into them
         features=batch.features.reshape(n, *batch.features.shape[2:]),
-        depth=batch.depth.reshape(n, height, width).astype(jnp.float32),
+        depth=batch.depth.reshape(n, s.H, s.W).astype(jnp.float32),
         k=k.reshape(n, 4).astype(jnp.float32),
-        pos=pos.reshape(n, m, 3).astype(jnp.float32),
-        valid=None if batch.valid is None else batch.valid.reshape(n, height, width),
-    )
-    images = config.outputs == "images"
-
-    def one_frame(fields: Fields, depth, k, pos, valid):
-        def one_held(ctrl, prior, position):
-            post = posterior(
-                ctrl,
-                prior,
-                depth,
-                k,
-                position,
-                valid,
-                max_distance=model.cfg.max_distance,
-                distance=config.distance,
-                modulation=config.modulation,
-                lam=config.lam,
-            )
-            out = dict(
-                value=config.frame_stat(post.risk.reshape(-1), post.valid.reshape(-1)),
-                valid=jnp.any(post.valid),
-            )
-            if images:
-                out.update(
-                    risk=jnp.where(post.valid, post.risk, EMPTY_RISK),
-                    viability=jnp.where(post.valid, post.viability, 0.0),
-                    likelihood=jnp.where(post.valid, post.likelihood, 0.0),
-                    prior=prior,
-                    valid_px=post.valid,
-                )
-            return out
-
-        out = jax.vmap(one_held, in_axes=(2, 2, 0))(fields.ctrl, fields.prior, pos)
-        if images:
-            out.update(reason=jnp.moveaxis(fields.reason, 2, 0), category=fields.category)
-        return out
-
-    def frame_chunk(x):
-        grids = x["features"] if featurize is None else featurize(x["features"])
-        fields = frame_fields(bundle, held, grids, height, width, config, folded)
-        return jax.vmap(one_frame)(fields, x["depth"], x["k"], x["pos"], x["valid"])
-
-    out = chunked(frame_chunk, frames, config.frames_per_chunk)
-    frame_values = out["value"].reshape(b, t, m)
-    frame_valid = out["valid"].reshape(b, t, m)
-    traj = trajectory_values(frame_values, frame_valid, config.trajectory_stat)
-    result = ScoreResult(frame_values, frame_valid, traj, jnp.any(frame_valid, 1), ranking(traj))
-    if not images:
-        return result
-    px = lambda x: x.reshape(b, t, m, height, width)  # noqa: E731
-    return dataclasses.replace(
-        result,
-        images=RiskImages(
-            risk=px(out["risk"]),
-            viability=px(out["viability"]),
-            likelihood=px(out["likelihood"]),
-            prior=px(out["prior"]),
-            reason=px(out["reason"]).astype(jnp.int32),
-            category=out["category"].reshape(b, t, height, width).astype(jnp.int32),
-            valid=px(out["valid_px"]),
-        ),
+        pos=pos.reshape(n, s.m, 3).astype(jnp.float32),
+        valid=None if batch.valid is None else batch.valid.reshape(n, s.H, s.W),
     )
 
 
-def _per_frame(k, b: int, t: int) -> jax.Array:
+def _per_frame(k) -> jax.Array:
     """Intrinsics ``[4]``, ``[b, 4]`` or ``[b, t, 4]`` → broadcastable to ``[b, t, 4]``."""
     k = jnp.asarray(k)
     return k[:, None] if k.ndim == 2 else k
+
+
+def _one_frame(fields: Fields, depth, k, pos, valid, *, max_distance, config) -> dict:
+    """One frame: fields ``[H, W, m, ...]`` → per held object its value (and images)."""
+    held = functools.partial(_one_held_object, max_distance=max_distance, config=config)
+    out = jax.vmap(held, in_axes=(2, 2, None, None, 0, None))(
+        fields.ctrl, fields.prior, depth, k, pos, valid
+    )
+    if config.outputs == "images":
+        out.update(reason=jnp.moveaxis(fields.reason, 2, 0), category=fields.category)
+    return out
+
+
+def _one_held_object(ctrl, prior, depth, k, position, valid, *, max_distance, config) -> dict:
+    """One frame, one held object: the posterior and its frame statistic."""
+    post = posterior(
+        ctrl,
+        prior,
+        depth,
+        k,
+        position,
+        valid,
+        max_distance=max_distance,
+        distance=config.distance,
+        modulation=config.modulation,
+        lam=config.lam,
+    )
+    out = dict(
+        value=config.frame_stat(post.risk.reshape(-1), post.valid.reshape(-1)),
+        valid=jnp.any(post.valid),
+    )
+    if config.outputs == "images":
+        out.update(
+            risk=jnp.where(post.valid, post.risk, EMPTY_RISK),
+            viability=jnp.where(post.valid, post.viability, 0.0),
+            likelihood=jnp.where(post.valid, post.likelihood, 0.0),
+            prior=prior,
+            valid_px=post.valid,
+        )
+    return out
+
+
+def _result(out: dict, s: checks.Shapes, config: ScoreConfig) -> ScoreResult:
+    """Per-frame loop outputs → values, trajectory values, ranking (and images)."""
+    frame_values = out["value"].reshape(s.b, s.t, s.m)
+    frame_valid = out["valid"].reshape(s.b, s.t, s.m)
+    traj = trajectory_values(frame_values, frame_valid, config.trajectory_stat)
+    result = ScoreResult(frame_values, frame_valid, traj, jnp.any(frame_valid, 1), ranking(traj))
+    if config.outputs != "images":
+        return result
+    px = lambda x: x.reshape(s.b, s.t, s.m, s.H, s.W)  # noqa: E731
+    images = RiskImages(
+        risk=px(out["risk"]),
+        viability=px(out["viability"]),
+        likelihood=px(out["likelihood"]),
+        prior=px(out["prior"]),
+        reason=px(out["reason"]).astype(jnp.int32),
+        category=out["category"].reshape(s.b, s.t, s.H, s.W).astype(jnp.int32),
+        valid=px(out["valid_px"]),
+    )
+    return dataclasses.replace(result, images=images)
 
 
 def _shapes(bundle, batch, config, featurize) -> checks.Shapes:

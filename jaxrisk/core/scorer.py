@@ -65,7 +65,7 @@ class Scorer:
             intrinsics = jnp.stack([jnp.asarray(x, jnp.float32) for x in intrinsics], -1)
         checks.held(held.features, held.category, self.bundle.config.features)
         checks.finite("held.features", held.features)
-        checks.categories("held.category", held.category, len(self.bundle.categories))
+        checks.category_ids("held.category", held.category, len(self.bundle.categories))
         if self.config.distance == "euclidean":
             checks.intrinsics_values(intrinsics)
         return FrameBatch(

@@ -41,7 +41,7 @@ def held_positions(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
 
 
 def rgbd_batch(paths: list[str]) -> dict:
-    """Arrays for :class:`jaxrisk.rgbd.RGBDScorer` from a batch file or recordings.
+    """Arrays for :class:`jaxrisk.backbone.rgbd.RGBDScorer` from a batch file or recordings.
 
     Raises:
         FileNotFoundError: a path that does not exist.

@@ -12,7 +12,7 @@ keeps, at its closest approach, a 3-D clearance
 
     d_min = 0.08 m + 0.28 m · hazard(held, central) + 0.02 m · N(0, 1),
 
-with hazard = (5 − rating) / 4 from the offline rule-based risk LUT (``jaxrisk.hazards``):
+with hazard = (5 − rating) / 4 from the offline rule-based risk LUT (``jaxrisk.world.hazards``):
 the ground truth a learned likelihood must recover (:mod:`jaxrisk.world.demonstrator`).
 Everything is deterministic given a seed.
 """
