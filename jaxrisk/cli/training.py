@@ -1,32 +1,17 @@
-"""``jaxrisk train`` and ``jaxrisk build-default``: the training side from the command line."""
+"""``jaxrisk train`` and ``jaxrisk build-default``: the training side from the command line.
 
-
-def cmd_train(args) -> int:
-    from jaxrisk.train import run
-
-    return run.run(args)
-
-
-def cmd_build_default(args) -> int:
-    from jaxrisk.train import build_default
-
-    return build_default.run(args)
+The commands' own modules are light (their pipelines are imported when they run), so
+building this parser costs nothing.
+"""
 
 
 def add_parsers(sub) -> None:
     from jaxrisk.train import build_default, run
 
-    tr = sub.add_parser(
-        "train",
-        help="train a bundle on your recordings",
-        description=run.__doc__.split("\n\n")[0],
-    )
-    run.add_arguments(tr)
-    tr.set_defaults(func=cmd_train)
-    bd = sub.add_parser(
-        "build-default",
-        help="rebuild the embedded default bundle from the synthetic world",
-        description=build_default.__doc__.split("\n\n")[0],
-    )
-    build_default.add_arguments(bd)
-    bd.set_defaults(func=cmd_build_default)
+    for name, command, text in (
+        ("train", run, "train a bundle on your recordings"),
+        ("build-default", build_default, "rebuild the embedded default bundle"),
+    ):
+        p = sub.add_parser(name, help=text, description=command.__doc__.split("\n\n")[0])
+        command.add_arguments(p)
+        p.set_defaults(func=command.run)
