@@ -22,11 +22,20 @@ _EXPORTS = {
     "jaxrisk.core.batch": ("FrameBatch", "HeldObjects", "held_objects"),
     "jaxrisk.core.bezier": ("bernstein_basis", "bezier_cdf"),
     "jaxrisk.core.bundle": ("ModelBundle", "random_bundle"),
+    "jaxrisk.core.buffer": ("Buffer", "buffer_radii", "clearance", "trajectory_clearance"),
     "jaxrisk.core.config": ("ScoreConfig",),
     "jaxrisk.core.likelihood": ("RiskField", "RiskFieldConfig"),
+    "jaxrisk.core.map_values": (
+        "StepValues",
+        "map_frame_values",
+        "map_trajectory_values",
+        "rank_rollouts",
+    ),
+    "jaxrisk.core.mapper": ("risk_map",),
     "jaxrisk.core.posterior": ("attenuated_prior", "viability_at"),
     "jaxrisk.core.prior": ("ObjectLUT", "PriorConfig", "RiskLUT"),
     "jaxrisk.core.radius": ("Crossing", "radius_at"),
+    "jaxrisk.core.riskmap": ("Observation", "PointSet", "RiskMap", "build_map"),
     "jaxrisk.core.results": ("RiskImages", "ScoreResult"),
     "jaxrisk.core.score": ("score",),
     "jaxrisk.core.scorer": ("Scorer",),
@@ -34,6 +43,8 @@ _EXPORTS = {
         "FrameMax",
         "FrameMean",
         "FrameQuantile",
+        "FrameSmoothQuantile",
+        "FrameSoftMax",
         "TrajectoryCVaR",
         "TrajectoryMax",
         "TrajectoryMean",
@@ -44,6 +55,7 @@ _EXPORTS = {
     "jaxrisk.backbone.model": ("DINOv3",),
     "jaxrisk.backbone.rgbd": ("RGBDScorer", "score_rgbd"),
     "jaxrisk.io.bundles": ("load_bundle", "save_bundle"),
+    "jaxrisk.io.maps": ("export_map",),
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 

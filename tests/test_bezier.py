@@ -98,3 +98,19 @@ def test_radius_beyond_max_distance_solved_in_closed_form():
     np.testing.assert_allclose(r[0], -2 * np.log(1 - 5 / 9), rtol=1e-5)
     v = viability_at(ctrl, np.zeros(1, np.float32), r, 0.5, "exp", 0.5)
     np.testing.assert_allclose(v, 0.5, atol=1e-5)
+
+
+def test_vmapped_bezier_feeding_elementwise_ops_is_right(rng):
+    # jax 0.10.2's XLA CPU miscompiled the stacked-basis form of this (values off by up to
+    # 0.7 from row 18 of a [100, 1760] batch on); the written-out sum is right.
+    pts = rng.normal(size=(1760, 3)).astype(np.float32)
+    ctrl = np.sort(rng.uniform(size=(1760, 10)), -1).astype(np.float32)
+    x = rng.normal(size=(100, 3)).astype(np.float32)
+
+    def one(p):
+        d = np.float32(1) * jax.numpy.linalg.norm(pts - p, axis=-1)
+        return bezier_cdf(ctrl, d, 0.5) * d
+
+    got = np.asarray(jax.jit(jax.vmap(one))(x))
+    d = np.linalg.norm(pts.astype(np.float64) - x[:, None].astype(np.float64), axis=-1)
+    np.testing.assert_allclose(got, np_bezier(ctrl, d, 0.5) * d, rtol=0, atol=1e-5)

@@ -1,6 +1,7 @@
 """Frame and trajectory statistics against NumPy."""
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -9,6 +10,8 @@ from jaxrisk.core.values import (
     FrameMax,
     FrameMean,
     FrameQuantile,
+    FrameSmoothQuantile,
+    FrameSoftMax,
     TrajectoryCVaR,
     TrajectoryMax,
     TrajectoryMean,
@@ -103,3 +106,57 @@ def test_masked_quantile_with_ties_negatives_and_extremes(rng):
         for q in (0.0, 0.1, 0.5, 0.75, 1.0):
             want = np.quantile(x[valid].astype(np.float64), q)
             np.testing.assert_allclose(float(f(x, valid, q)), want, rtol=1e-6, atol=1e-30)
+
+
+@pytest.mark.parametrize("q", [0.0, 0.3, 0.75, 1.0])
+def test_weighted_quantile_is_the_quantile_of_repeated_values(rng, q):
+    x = rng.uniform(size=80).astype(np.float32)
+    x[:10] = x[10]  # ties
+    valid = rng.uniform(size=80) > 0.2
+    weight = rng.integers(0, 5, size=80).astype(np.float32)
+    got = float(masked_quantile(x, valid, q, weight))
+    keep = valid & (weight > 0)
+    want = np.quantile(np.repeat(x[keep].astype(np.float64), weight[keep].astype(int)), q)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-6)
+    for stat, ref in [(FrameMean(), np.mean), (FrameMax(), np.max)]:
+        r = np.repeat(x[keep].astype(np.float64), weight[keep].astype(int))
+        np.testing.assert_allclose(float(stat(x, valid, weight)), ref(r), rtol=1e-6)
+
+
+def test_quantile_gradient_interpolates_the_order_statistics(rng):
+    x = rng.permutation(np.linspace(0.0, 1.0, 21)).astype(np.float32)  # distinct values
+    valid = np.ones(21, bool)
+    q = 0.73  # position 14.6: 0.4 of the 15th smallest and 0.6 of the 16th smallest
+    grad = np.asarray(jax.grad(lambda v: masked_quantile(v, valid, q))(jnp.asarray(x)))
+    order = np.argsort(x)
+    want = np.zeros(21)
+    want[order[14]], want[order[15]] = 0.4, 0.6
+    np.testing.assert_allclose(grad, want, atol=1e-5)
+    # invalid entries, and the empty frame, get no gradient
+    valid[order[15]] = False
+    grad = np.asarray(jax.grad(lambda v: masked_quantile(v, valid, q))(jnp.asarray(x)))
+    assert grad[order[15]] == 0.0 and np.isclose(grad.sum(), 1.0)
+    none = np.zeros(21, bool)
+    assert not np.any(np.asarray(jax.grad(lambda v: masked_quantile(v, none, q))(x)))
+
+
+def test_smooth_statistics_approach_the_exact_ones_with_finite_gradients(rng):
+    x = rng.uniform(size=300).astype(np.float32)
+    valid = rng.uniform(size=300) > 0.1
+    weight = rng.integers(1, 4, size=300).astype(np.float32)
+    exact = float(FrameQuantile(0.75)(x, valid, weight))
+    for s in (0.05, 0.01, 0.002):
+        got = float(FrameSmoothQuantile(0.75, s)(x, valid, weight))
+        assert abs(got - exact) < 3 * s
+    assert abs(float(FrameSoftMax(1e-3)(x, valid)) - x[valid].max()) < 1e-2
+    assert abs(float(FrameSoftMax(1e3)(x, valid)) - x[valid].mean()) < 1e-3
+    f = jax.jit(lambda v: FrameSmoothQuantile(0.75, 0.02)(v, valid, weight))
+    grad = np.asarray(jax.grad(f)(jnp.asarray(x)))
+    assert np.all(grad[~valid] == 0) and np.isclose(grad.sum(), 1.0, atol=1e-4)
+    u = rng.normal(size=300).astype(np.float32)
+    fd = (float(f(x + 1e-3 * u)) - float(f(x - 1e-3 * u))) / 2e-3
+    np.testing.assert_allclose(fd, grad @ u, rtol=2e-2, atol=2e-3)
+    with pytest.raises(ValueError, match="bandwidth"):
+        FrameSmoothQuantile(0.75, 0.0)
+    for stat in (FrameSmoothQuantile(), FrameSoftMax()):
+        assert float(stat(x, np.zeros(300, bool))) == EMPTY_RISK

@@ -42,6 +42,21 @@ def bezier_cdf(ctrl: jax.Array, distance: jax.Array, max_distance: float) -> jax
 
     Returns:
         ``[...]`` CDF values.
+
+    The sum is written out term by term rather than as a reduction over a stacked basis:
+    on CPU that fuses into one elementwise loop, ~10× faster for a risk map's queries, and
+    it sidesteps an XLA CPU miscompilation (jax 0.10.2) of the stacked form when its
+    result feeds another elementwise op under ``vmap`` (wrong values; see
+    ``tests/test_bezier.py``).
     """
     t = jnp.clip(distance / max_distance, 0.0, 1.0)
-    return jnp.sum(ctrl * bernstein_basis(t, ctrl.shape[-1]), axis=-1)
+    n = ctrl.shape[-1]
+    s = 1.0 - t
+    tp, sp = [jnp.ones_like(t)], [jnp.ones_like(t)]
+    for _ in range(n - 1):
+        tp.append(tp[-1] * t)
+        sp.append(sp[-1] * s)
+    total = 0.0
+    for k in range(n):
+        total = total + ctrl[..., k] * (float(math.comb(n - 1, k)) * tp[k] * sp[n - 1 - k])
+    return total

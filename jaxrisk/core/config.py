@@ -34,6 +34,8 @@ class ScoreConfig:
         outputs: ``values`` (planners: no images materialised) or ``images``.
         frames_per_chunk: frames processed together; memory is bounded by this, not t.
         pairs_per_chunk: (held, cell) pairs per network call inside a chunk.
+        queries_per_chunk: held positions a risk map scores together (fewer for large
+            maps: at most ~2²¹ point risks per chunk).
         matmul_dtype: ``float32`` or ``bfloat16`` (faster, approximate) network matmuls.
     """
 
@@ -47,6 +49,7 @@ class ScoreConfig:
     outputs: Outputs = "values"
     frames_per_chunk: int = 1
     pairs_per_chunk: int = 2048
+    queries_per_chunk: int = 512
     matmul_dtype: MatmulDtype = "float32"
 
     def __post_init__(self):
@@ -59,7 +62,7 @@ class ScoreConfig:
         )
         for name, mode in modes.items():
             check_mode(f"ScoreConfig.{name}", getattr(self, name), mode)
-        for name in ("frames_per_chunk", "pairs_per_chunk"):
+        for name in ("frames_per_chunk", "pairs_per_chunk", "queries_per_chunk"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"ScoreConfig.{name} must be an int ≥ 1, got {value!r}")

@@ -37,7 +37,12 @@ def pixel_distance(
     """
     if check_mode("distance", mode, Distance) == "depth":
         return depth
-    offset = back_project(jnp.asarray(depth), intrinsics) - position
+    return point_distance(back_project(jnp.asarray(depth), intrinsics), position)
+
+
+def point_distance(points: jax.Array, position: jax.Array) -> jax.Array:
+    """‖X − x‖ of points ``[..., 3]`` to a position ``[3]``, with a finite gradient at 0."""
+    offset = points - position
     s = jnp.sum(offset * offset, axis=-1)
     # the double where keeps the gradient finite where the held object sits on a point
     nonzero = s > 0

@@ -3,7 +3,8 @@
 Statistics are tiny frozen (hashable, hence static) objects with one pure method, so a
 sampler can vmap them and a config can hold them:
 
-- frame statistics map ``(risk[N], valid[N])`` to a scalar (default: 75th percentile);
+- frame statistics map ``(risk[N], valid[N], weight[N] | None)`` to a scalar (default: the
+  75th percentile); every one of them has a correct gradient (see :mod:`~jaxrisk.core.quantile`);
 - trajectory reducers map ``(frame_values[t], frame_valid[t])`` to a scalar.
 
 A frame with no valid pixel, and a trajectory with no valid frame, get ``EMPTY_RISK``
@@ -17,61 +18,15 @@ from typing import Protocol
 import jax
 import jax.numpy as jnp
 
-EMPTY_RISK = 1.0
-
-
-def _order_key(x: jax.Array) -> jax.Array:
-    """uint32 keys with the order of the float32 values (radix-sort trick; NaN excluded)."""
-    bits = jax.lax.bitcast_convert_type(x.astype(jnp.float32), jnp.uint32)
-    negative = (bits >> 31) == 1
-    return jnp.where(negative, ~bits, bits | jnp.uint32(0x80000000))
-
-
-def _from_key(key: jax.Array) -> jax.Array:
-    negative = (key >> 31) == 0
-    bits = jnp.where(negative, ~key, key & jnp.uint32(0x7FFFFFFF))
-    return jax.lax.bitcast_convert_type(bits, jnp.float32)
-
-
-def _select(keys: jax.Array, valid: jax.Array, k: jax.Array) -> jax.Array:
-    """Key of the k-th smallest (0-based) valid entry: bisection on the 32-bit key space."""
-
-    def step(_, bounds):
-        lo, hi = bounds
-        mid = lo + (hi - lo) // 2
-        enough = jnp.sum(valid & (keys <= mid)) > k
-        return jnp.where(enough, lo, mid + 1), jnp.where(enough, mid, hi)
-
-    lo, _ = jax.lax.fori_loop(0, 32, step, (jnp.uint32(0), jnp.uint32(0xFFFFFFFF)))
-    return lo
-
-
-def masked_quantile(x: jax.Array, valid: jax.Array, q: float) -> jax.Array:
-    """``numpy.quantile(x[valid], q)`` (linear interpolation) for 1-D ``x``; EMPTY_RISK if none.
-
-    Exact order statistics by selection (33 counting passes) rather than a full sort,
-    which on CPU is several times slower for image-sized inputs. The interpolation
-    position q·(N − 1) is float32: exact in its integer part for N < 2²⁴ valid pixels,
-    its fraction to ~N·2⁻²⁴ (NumPy uses float64).
-    """
-    count = jnp.sum(valid)
-    pos = q * jnp.maximum(count - 1, 0).astype(jnp.float32)
-    lo = jnp.floor(pos).astype(jnp.int32)
-    frac = pos - lo
-    keys = _order_key(x)
-    key_lo = _select(keys, valid, lo)
-    # the next order statistic: the same value again if it repeats, else the next larger
-    repeats = jnp.sum(valid & (keys <= key_lo)) > lo + 1
-    larger = jnp.min(jnp.where(valid & (keys > key_lo), keys, jnp.uint32(0xFFFFFFFF)))
-    key_hi = jnp.where(repeats | (lo + 1 >= count), key_lo, larger)
-    lo_v, hi_v = _from_key(key_lo), _from_key(key_hi)
-    value = lo_v + frac * (hi_v - lo_v)
-    return jnp.where(count > 0, value, EMPTY_RISK)
+from jaxrisk.core.quantile import EMPTY_RISK, masked_quantile, smooth_quantile
 
 
 @dataclass(frozen=True)
 class FrameQuantile:
-    """Quantile q of the valid pixels' risk (the paper's value signal: q = 0.75)."""
+    """Quantile q of the valid pixels' risk (the paper's value signal: q = 0.75).
+
+    Exact; its gradient interpolates the selected order statistics' gradients.
+    """
 
     q: float = 0.75
 
@@ -79,26 +34,70 @@ class FrameQuantile:
         if not 0.0 <= self.q <= 1.0:
             raise ValueError(f"FrameQuantile.q must be in [0, 1], got {self.q}")
 
-    def __call__(self, r: jax.Array, valid: jax.Array) -> jax.Array:
-        return masked_quantile(r, valid, self.q)
+    def __call__(self, r: jax.Array, valid: jax.Array, weight: jax.Array | None = None):
+        return masked_quantile(r, valid, self.q, weight)
+
+
+@dataclass(frozen=True)
+class FrameSmoothQuantile:
+    """Smooth quantile q of the valid pixels' risk with kernel width ``bandwidth``.
+
+    The solution τ of Σ wᵢ σ((τ − rᵢ)/s) = q Σ wᵢ: every pixel near the quantile contributes
+    to the gradient, which a gradient-based planner may prefer to the exact quantile's
+    two-pixel gradient. Within a few ``bandwidth`` of :class:`FrameQuantile`.
+    """
+
+    q: float = 0.75
+    bandwidth: float = 0.01
+
+    def __post_init__(self):
+        if not 0.0 < self.q < 1.0:
+            raise ValueError(f"FrameSmoothQuantile.q must be in (0, 1), got {self.q}")
+        if not self.bandwidth > 0:
+            raise ValueError(f"FrameSmoothQuantile.bandwidth must be > 0, got {self.bandwidth}")
+
+    def __call__(self, r: jax.Array, valid: jax.Array, weight: jax.Array | None = None):
+        return smooth_quantile(r, valid, self.q, self.bandwidth, weight)
 
 
 @dataclass(frozen=True)
 class FrameMean:
-    """Mean risk over valid pixels."""
+    """Mean risk over valid pixels (weighted by ``weight`` when given)."""
 
-    def __call__(self, r: jax.Array, valid: jax.Array) -> jax.Array:
-        count = jnp.sum(valid)
-        total = jnp.sum(jnp.where(valid, r, 0.0))
-        return jnp.where(count > 0, total / jnp.maximum(count, 1), EMPTY_RISK)
+    def __call__(self, r: jax.Array, valid: jax.Array, weight: jax.Array | None = None):
+        w = valid.astype(jnp.float32) if weight is None else jnp.where(valid, weight, 0.0)
+        count = jnp.sum(w)
+        total = jnp.sum(jnp.where(w > 0, r * w, 0.0))
+        return jnp.where(count > 0, total / jnp.where(count > 0, count, 1.0), EMPTY_RISK)
 
 
 @dataclass(frozen=True)
 class FrameMax:
-    """Largest risk over valid pixels."""
+    """Largest risk over valid pixels (entries of weight 0 do not count)."""
 
-    def __call__(self, r: jax.Array, valid: jax.Array) -> jax.Array:
-        return jnp.where(jnp.any(valid), jnp.max(jnp.where(valid, r, -jnp.inf)), EMPTY_RISK)
+    def __call__(self, r: jax.Array, valid: jax.Array, weight: jax.Array | None = None):
+        use = valid if weight is None else valid & (weight > 0)
+        return jnp.where(jnp.any(use), jnp.max(jnp.where(use, r, -jnp.inf)), EMPTY_RISK)
+
+
+@dataclass(frozen=True)
+class FrameSoftMax:
+    """Smooth maximum: T·log(Σ wᵢ e^{rᵢ/T} / Σ wᵢ), between the mean (T → ∞) and the max (T → 0)."""
+
+    temperature: float = 0.05
+
+    def __post_init__(self):
+        if not self.temperature > 0:
+            raise ValueError(f"FrameSoftMax.temperature must be > 0, got {self.temperature}")
+
+    def __call__(self, r: jax.Array, valid: jax.Array, weight: jax.Array | None = None):
+        w = valid.astype(jnp.float32) if weight is None else jnp.where(valid, weight, 0.0)
+        use = w > 0
+        count = jnp.sum(w)
+        z = jnp.where(use, r / self.temperature, -jnp.inf)
+        lse = jax.nn.logsumexp(z, b=jnp.where(use, w, 0.0))
+        value = self.temperature * (lse - jnp.log(jnp.where(count > 0, count, 1.0)))
+        return jnp.where(count > 0, value, EMPTY_RISK)
 
 
 def _frame_mask(t: int, frames: tuple[int, ...] | None) -> jax.Array:
@@ -171,9 +170,15 @@ def ranking(trajectory_values: jax.Array) -> jax.Array:
 
 
 class FrameStat(Protocol):
-    """A frame statistic: ``(risk[N], valid[N]) -> []``; hashable (it is static config)."""
+    """A frame statistic: ``(risk[N], valid[N], weight[N] | None) -> []``; hashable (static).
 
-    def __call__(self, r: jax.Array, valid: jax.Array) -> jax.Array: ...
+    ``weight`` is the number of pixels each entry stands for (a risk map's points); ``None``
+    means one each. Entries of weight 0 do not count.
+    """
+
+    def __call__(
+        self, r: jax.Array, valid: jax.Array, weight: jax.Array | None = None
+    ) -> jax.Array: ...
 
 
 class TrajectoryStat(Protocol):
