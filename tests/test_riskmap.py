@@ -128,8 +128,19 @@ def test_pooled_points_are_weighted_means(bundle, scene, pixel_map, points):
     assert np.all(np.abs(np.asarray(approx) - np.asarray(exact)) < 0.3)
 
 
-def central_difference(f, x, direction, eps=1e-3):
-    return (float(f(x + eps * direction)) - float(f(x - eps * direction))) / (2 * eps)
+def directions_agreeing(value, x, seed: int, tries: int) -> int:
+    """How many of ``tries`` random directions u have ∇value·u within 2 % of the central
+    difference (±1e-3 along u). A kink of an exact quantile or max inside one step may spoil
+    one direction; a wrong (or zero) gradient spoils them all."""
+    grad = jax.jit(jax.grad(value))(x)
+    assert np.all(np.isfinite(grad)) and np.any(np.asarray(grad) != 0)
+    f, rng, agree = jax.jit(value), np.random.default_rng(seed), 0
+    for _ in range(tries):
+        u = rng.normal(size=x.shape).astype(np.float32)
+        u /= np.linalg.norm(u)
+        fd = (float(f(x + 1e-3 * u)) - float(f(x - 1e-3 * u))) / 2e-3
+        agree += abs(fd - float(jnp.sum(grad * u))) < 2e-2 * max(1.0, abs(fd))
+    return agree
 
 
 @pytest.mark.parametrize(
@@ -144,16 +155,7 @@ def test_map_gradients_match_finite_differences(pixel_map, scene, stat):
     def value(x):
         return jnp.sum(map_trajectory_values(rmap, x[None]).trajectory_values)
 
-    grad = jax.jit(jax.grad(value))(x)
-    assert np.all(np.isfinite(grad)) and np.any(np.asarray(grad) != 0)
-    rng = np.random.default_rng(5)
-    agree = 0
-    for _ in range(6):
-        u = rng.normal(size=x.shape).astype(np.float32)
-        u /= np.linalg.norm(u)
-        fd = central_difference(jax.jit(value), x, u)
-        agree += abs(fd - float(jnp.sum(grad * u))) < 2e-2 * max(1.0, abs(fd))
-    assert agree >= 5  # a kink of the exact quantile or max may fall inside one ± eps step
+    assert directions_agreeing(value, x, seed=5, tries=6) >= 5
 
 
 def test_scorer_quantile_gradient_matches_finite_differences(bundle, scorer, scene):
@@ -169,16 +171,8 @@ def test_scorer_quantile_gradient_matches_finite_differences(bundle, scorer, sce
         b = dataclasses.replace(batch, held_position=p)
         return jnp.sum(score(bundle, b, CONFIG).trajectory_values)
 
-    grad = jax.jit(jax.grad(value))(pos)
-    assert np.any(np.asarray(grad) != 0)  # the quantile used to give silent zeros
-    rng = np.random.default_rng(8)
-    agree = 0
-    for _ in range(5):
-        u = rng.normal(size=pos.shape).astype(np.float32)
-        u /= np.linalg.norm(u)
-        fd = central_difference(jax.jit(value), pos, u)
-        agree += abs(fd - float(jnp.sum(grad * u))) < 2e-2 * max(1.0, abs(fd))
-    assert agree >= 4
+    # the quantile's gradient used to be a silent zero
+    assert directions_agreeing(value, pos, seed=8, tries=5) >= 4
 
 
 def test_inside_user_jit_vmap_and_padded_map(bundle, scene, pixel_map):
