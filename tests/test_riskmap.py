@@ -117,15 +117,20 @@ def test_pooled_points_are_weighted_means(bundle, scene, pixel_map, points):
         cells = np.floor(xyz / points.voxel_size).astype(np.int64)
         _, label = np.unique(cells, axis=0, return_inverse=True)
     groups = [np.flatnonzero(label.ravel() == g) for g in np.unique(label)]
-    want = sorted((len(g), *np.round(xyz[g].mean(0), 4)) for g in groups)
-    pairs = zip(np.asarray(rmap.weight), np.asarray(rmap.points), strict=True)
-    got = sorted((int(c), *np.round(p, 4)) for c, p in pairs)
-    np.testing.assert_allclose(np.array(got), np.array(want), atol=2e-4)
-    # pooled control values stay increasing, pooled values stay near the exact ones
+    assert len(groups) == rmap.size
+    # every pooled point is one group's mean: of the pixel map's points, fields and weights
+    # (the pixel map holds the valid pixels in raster order, as ``xyz`` does)
+    pooled = np.asarray(rmap.points, np.float64)
+    for g in groups:
+        i = int(np.argmin(np.linalg.norm(pooled - xyz[g].mean(0), axis=-1)))
+        np.testing.assert_allclose(pooled[i], xyz[g].mean(0), atol=1e-5)
+        assert float(rmap.weight[i]) == len(g)
+        np.testing.assert_allclose(rmap.ctrl[:, i], pixel_map.ctrl[:, g].mean(1), atol=1e-6)
+        np.testing.assert_allclose(rmap.prior[:, i], pixel_map.prior[:, g].mean(1), atol=1e-6)
+        assert int(rmap.category[i]) == int(pixel_map.category[g[0]])
+        np.testing.assert_array_equal(rmap.reason[:, i], pixel_map.reason[:, g[0]])
+    # pooled control values stay increasing
     assert np.all(np.diff(np.asarray(rmap.ctrl), axis=-1) > 0)
-    exact = map_frame_values(pixel_map, scene["pos"]).values
-    approx = map_frame_values(rmap, scene["pos"]).values
-    assert np.all(np.abs(np.asarray(approx) - np.asarray(exact)) < 0.3)
 
 
 def directions_agreeing(value, x, seed: int, tries: int) -> int:

@@ -160,3 +160,20 @@ def test_smooth_statistics_approach_the_exact_ones_with_finite_gradients(rng):
         FrameSmoothQuantile(0.75, 0.0)
     for stat in (FrameSmoothQuantile(), FrameSoftMax()):
         assert float(stat(x, np.zeros(300, bool))) == EMPTY_RISK
+
+
+@pytest.mark.parametrize(
+    "stat",
+    [FrameQuantile(0.75), FrameSmoothQuantile(), FrameMean(), FrameMax(), FrameSoftMax()],
+    ids=lambda s: type(s).__name__,
+)
+def test_nan_in_invalid_entries_reaches_no_value_or_gradient(rng, stat):
+    x = rng.uniform(size=60).astype(np.float32)
+    valid = np.ones(60, bool)
+    x[:6], valid[:6] = np.nan, False
+    weight = rng.integers(1, 3, size=60).astype(np.float32)
+    for w in (None, weight):
+        clean = float(stat(x[6:], valid[6:], None if w is None else w[6:]))
+        np.testing.assert_allclose(float(stat(x, valid, w)), clean, rtol=1e-6)
+        grad = np.asarray(jax.grad(lambda v, w=w: stat(v, valid, w))(jnp.asarray(x)))
+        assert np.all(np.isfinite(grad)) and np.all(grad[:6] == 0)

@@ -110,15 +110,16 @@ def smooth_quantile(
     def excess(tau, values):  # Σ w σ((τ − x)/s) − q Σ w, increasing in τ
         return jnp.sum(w * jax.nn.sigmoid((tau - values) * inv)) - q * total
 
-    fixed = jax.lax.stop_gradient(x)
-    finite = jnp.where(w > 0, fixed, 0.0)
-    lo0 = jnp.min(jnp.where(w > 0, fixed, jnp.inf)) - 40.0 * bandwidth
-    hi0 = jnp.max(jnp.where(w > 0, fixed, -jnp.inf)) + 40.0 * bandwidth
+    used = w > 0
+    values = jnp.where(used, x, 0.0)  # unused entries may hold NaN
+    fixed = jax.lax.stop_gradient(values)
+    lo0 = jnp.min(jnp.where(used, fixed, jnp.inf)) - 40.0 * bandwidth
+    hi0 = jnp.max(jnp.where(used, fixed, -jnp.inf)) + 40.0 * bandwidth
 
     def step(_, bounds):
         lo, hi = bounds
         mid = 0.5 * (lo + hi)
-        up = excess(mid, finite) > 0
+        up = excess(mid, fixed) > 0
         return jnp.where(up, lo, mid), jnp.where(up, mid, hi)
 
     lo, hi = jax.lax.fori_loop(
@@ -127,6 +128,5 @@ def smooth_quantile(
     tau = jax.lax.stop_gradient(0.5 * (lo + hi))
     z = jax.nn.sigmoid((tau - fixed) * inv)
     slope = jax.lax.stop_gradient(jnp.sum(w * z * (1.0 - z)) * inv)
-    values = jnp.where(w > 0, x, 0.0)
     delta = excess(tau, values) / jnp.maximum(slope, 1e-30)
     return jnp.where(total > 0, tau - (delta - jax.lax.stop_gradient(delta)), EMPTY_RISK)

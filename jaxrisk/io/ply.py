@@ -71,7 +71,7 @@ def write_ply(
     """
     columns = {}
     sizes = {name: np.shape(v) for name, v in vertex.items()}
-    if not vertex or len({s for s in sizes.values()}) != 1 or len(next(iter(sizes.values()))) != 1:
+    if not vertex or len(set(sizes.values())) != 1 or len(next(iter(sizes.values()))) != 1:
         raise ValueError(f"vertex properties must be 1-D arrays of one length, got {sizes}")
     for name, values in vertex.items():
         if not name.isidentifier():
@@ -115,7 +115,8 @@ def read_ply(path: str | os.PathLike) -> PlyData:
     Raises:
         ValueError: not a PLY file, an unsupported layout, or a truncated body.
     """
-    raw = open(path, "rb").read()
+    with open(path, "rb") as f:
+        raw = f.read()
     end = raw.find(b"end_header")
     if not raw.startswith(b"ply") or end < 0:
         raise ValueError(f"{path}: not a PLY file")
