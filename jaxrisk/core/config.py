@@ -6,6 +6,7 @@ import jax
 
 from jaxrisk.core.modes import (
     Distance,
+    Likelihood,
     MatmulDtype,
     Modulation,
     Outputs,
@@ -37,6 +38,11 @@ class ScoreConfig:
         queries_per_chunk: held positions a risk map scores together (fewer for large
             maps: at most ~2²¹ point risks per chunk).
         matmul_dtype: ``float32`` or ``bfloat16`` (faster, approximate) network matmuls.
+        likelihood: ``network`` (default: the network on every cell) or ``centroids``
+            (opt-in, fast: the network once per held object × LUT centroid, each cell
+            the curve of its nearest centroid or a mixture; :mod:`jaxrisk.core.centroids`).
+        likelihood_top_k: centroids mixed per cell with ``centroids`` (1: the nearest),
+            weighted by softmax(prior temperature · cosine).
     """
 
     distance: Distance = "euclidean"
@@ -51,6 +57,8 @@ class ScoreConfig:
     pairs_per_chunk: int = 2048
     queries_per_chunk: int = 512
     matmul_dtype: MatmulDtype = "float32"
+    likelihood: Likelihood = "network"
+    likelihood_top_k: int = 1
 
     def __post_init__(self):
         modes = dict(
@@ -59,10 +67,16 @@ class ScoreConfig:
             resolution=Resolution,
             outputs=Outputs,
             matmul_dtype=MatmulDtype,
+            likelihood=Likelihood,
         )
         for name, mode in modes.items():
             check_mode(f"ScoreConfig.{name}", getattr(self, name), mode)
-        for name in ("frames_per_chunk", "pairs_per_chunk", "queries_per_chunk"):
+        for name in (
+            "frames_per_chunk",
+            "pairs_per_chunk",
+            "queries_per_chunk",
+            "likelihood_top_k",
+        ):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"ScoreConfig.{name} must be an int ≥ 1, got {value!r}")

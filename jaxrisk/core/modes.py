@@ -22,6 +22,9 @@ Outputs = Literal["values", "images"]
 PriorMode = Literal["top1", "expected", "vote"]
 """Category assignment: nearest centroid, expectation over the top-k, or top-k vote."""
 
+Likelihood = Literal["network", "centroids"]
+"""The likelihood of a cell: the network, or the curves of its nearest LUT centroids."""
+
 MatmulDtype = Literal["float32", "bfloat16"]
 """Matmul input dtype of both networks (accumulation is always float32)."""
 

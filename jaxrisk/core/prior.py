@@ -211,9 +211,17 @@ class Classes:
     weights: jax.Array
 
 
-def classify(features: jax.Array, lut: ObjectLUT, cfg: PriorConfig = PriorConfig()) -> Classes:
-    """Categories of unit ``features[..., c]`` by cosine similarity to the LUT's centroids."""
-    cos = features @ lut.centroids.T  # [..., q*k]
+def classify(
+    features: jax.Array,
+    lut: ObjectLUT,
+    cfg: PriorConfig = PriorConfig(),
+    cos: jax.Array | None = None,
+) -> Classes:
+    """Categories of unit ``features[..., c]`` by cosine similarity to the LUT's centroids.
+
+    ``cos`` passes ``features @ lut.centroids.T`` when the caller has it already.
+    """
+    cos = features @ lut.centroids.T if cos is None else cos  # [..., q*k]
     best = jnp.argmax(cos, axis=-1)
     known = jnp.take_along_axis(cos, best[..., None], axis=-1)[..., 0] >= cfg.tau
     nearest = jnp.where(known, lut.category[best], UNKNOWN)

@@ -31,6 +31,7 @@ from jaxrisk.core import checks
 from jaxrisk.core import points as scene_points
 from jaxrisk.core.batch import HeldObjects
 from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.core.centroids import network_constants
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.modes import check_mode
 from jaxrisk.core.stages import frame_fields
@@ -165,8 +166,10 @@ def build_map(
         )
     t, h, w, height, width = _observation_shapes(bundle, observation, held)
     model = bundle.model
+    folded = model.folded_projection()
+    curves = network_constants(bundle, held, config, folded)
     fields = frame_fields(
-        bundle, held, observation.features, height, width, config, model.folded_projection()
+        bundle, held, observation.features, height, width, config, folded, curves
     )  # ctrl [t, H, W, m, n]
     world, ok = scene_points.world_points(observation, t)  # [t, H, W, 3], [t, H, W]
     m, n = held.features.shape[0], fields.ctrl.shape[-1]

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from jaxrisk.core import checks
 from jaxrisk.core.batch import FrameBatch
 from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.core.centroids import network_constants
 from jaxrisk.core.chunking import chunked
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.posterior import posterior
@@ -56,11 +57,12 @@ def score(
     shapes = _shapes(bundle, batch, config, featurize)
     model = bundle.model
     folded = model.folded_projection()  # once per program, not once per chunk
+    curves = network_constants(bundle, batch.held, config, folded)
     frame = functools.partial(_one_frame, max_distance=model.cfg.max_distance, config=config)
 
     def chunk(x):  # F frames: grids → scene fields → posterior and value per frame
         grids = x["features"] if featurize is None else featurize(x["features"])
-        fields = frame_fields(bundle, batch.held, grids, shapes.H, shapes.W, config, folded)
+        fields = frame_fields(bundle, batch.held, grids, shapes.H, shapes.W, config, folded, curves)
         return jax.vmap(frame)(fields, x["depth"], x["k"], x["pos"], x["valid"])
 
     out = chunked(chunk, _frames(batch, config, shapes), config.frames_per_chunk)

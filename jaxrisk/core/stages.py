@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from jaxrisk.core import resize
 from jaxrisk.core.batch import HeldObjects
 from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.core.centroids import centroid_curves, mixture_likelihood
 from jaxrisk.core.chunking import chunked
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.geometry import unit
@@ -52,16 +53,26 @@ def cell_fields(
     cells: jax.Array,
     config: ScoreConfig = ScoreConfig(),
     folded: tuple[jax.Array, jax.Array] | None = None,
+    curves: jax.Array | None = None,
 ) -> Fields:
     """Likelihood and prior of unit feature cells ``cells[N, c]`` → :class:`Fields` ``[N]``.
 
-    ``folded`` passes :meth:`RiskField.folded_projection` precomputed (the scorer computes
-    it once per program rather than once per chunk).
+    ``folded`` passes :meth:`RiskField.folded_projection` and ``curves`` the
+    :func:`~jaxrisk.core.centroids.centroid_curves` (``likelihood="centroids"``)
+    precomputed: the scorer computes them once per program rather than once per chunk.
     """
-    ctrl = bundle.model.cross(
-        held.features, cells, matmul_dtype=config.matmul_dtype, folded=folded
-    )  # [m, N, n]
-    classes = classify(cells, bundle.object_lut, config.prior)
+    cos = cells @ bundle.object_lut.centroids.T  # [N, Q]
+    if config.likelihood == "centroids":
+        if curves is None:
+            curves = centroid_curves(bundle, held, config, folded)
+        ctrl = mixture_likelihood(
+            curves, cos, config.likelihood_top_k, config.prior.temperature
+        )  # [m, N, n]
+    else:
+        ctrl = bundle.model.cross(
+            held.features, cells, matmul_dtype=config.matmul_dtype, folded=folded
+        )  # [m, N, n]
+    classes = classify(cells, bundle.object_lut, config.prior, cos)
     h, reason = jax.vmap(lambda c: prior(c, classes, bundle.risk_lut))(held.category)
     return Fields(jnp.moveaxis(ctrl, 0, 1), h.T, reason.T, classes.category)
 
@@ -84,6 +95,7 @@ def pixel_fields(
     width: int,
     config: ScoreConfig = ScoreConfig(),
     folded: tuple[jax.Array, jax.Array] | None = None,
+    curves: jax.Array | None = None,
 ) -> Fields:
     """Network and prior at every pixel of frames ``grids[F, h, w, c]`` → ``Fields [F, H, W]``.
 
@@ -102,7 +114,7 @@ def pixel_fields(
         sample = jax.vmap(
             lambda i, y, x: resize.bilinear_at(grids[i], y[None], x[None], height, width)[0]
         )
-        return cell_fields(bundle, held, unit(sample(f, r, c)), config, folded)
+        return cell_fields(bundle, held, unit(sample(f, r, c)), config, folded, curves)
 
     out = chunked(at_pixels, (frame, rows, cols), config.pairs_per_chunk)
     return jax.tree_util.tree_map(lambda x: x.reshape(frames, height, width, *x.shape[1:]), out)
@@ -116,6 +128,7 @@ def frame_fields(
     width: int,
     config: ScoreConfig = ScoreConfig(),
     folded: tuple[jax.Array, jax.Array] | None = None,
+    curves: jax.Array | None = None,
 ) -> Fields:
     """Per-pixel :class:`Fields` ``[F, H, W]`` of frames ``grids[F, h, w, c]``.
 
@@ -124,11 +137,13 @@ def frame_fields(
     :func:`pixel_fields`.
     """
     if config.resolution == "pixel":
-        return pixel_fields(bundle, held, grids, height, width, config, folded)
+        return pixel_fields(bundle, held, grids, height, width, config, folded, curves)
     frames, h, w, c = grids.shape
     cells = unit(grids.reshape(-1, c).astype(jnp.float32))  # [F*h*w, c]
     out = chunked(
-        lambda x: cell_fields(bundle, held, x, config, folded), cells, config.pairs_per_chunk
+        lambda x: cell_fields(bundle, held, x, config, folded, curves),
+        cells,
+        config.pairs_per_chunk,
     )
     out = jax.tree_util.tree_map(lambda x: x.reshape(frames, h, w, *x.shape[1:]), out)
     return jax.vmap(lambda f: grid_to_pixels(f, height, width))(out)

@@ -1,0 +1,173 @@
+"""Planners on the risk map, and the fast (centroid) likelihood for world-model rollouts.
+
+Part 1 — one 512 × 896 frame (32 × 56 feature grid), ``paper()`` weights (random), m = 1,
+float32, its cell map (one point per feature cell), the paper's P75 frame value and mean
+over steps: MPPI, CEM and the gradient planner at 256 samples × 16 steps × 10 iterations
+(the gradient planner: 4 restarts × 100 Adam steps), a start and goal on either side of
+the scene. Compile is timed apart; each plan's cost, risk and goal error against the
+straight line.
+
+Part 2 — world-model rollouts: 64 rollouts × 8 frames of *varying* features (each frame a
+new scene), scored by the network and by the centroid likelihood
+(``ScoreConfig(likelihood="centroids")``: the network once per (held object, centroid)
+pair, cells take their nearest centroid's curve, or a soft top-k mixture): frames/s, the
+error of frame values and the agreement of the rankings.
+
+    python benchmarks/bench_plan.py            # full run (~5 min on 2 cores)
+    python benchmarks/bench_plan.py --quick    # small shapes, a smoke run of the script
+"""
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+sys.path.insert(0, HERE)
+
+from bench_core import cpu_name, paper_bundle, scene_batch  # noqa: E402
+from bench_map import timed  # noqa: E402
+
+
+def planners(quick: bool) -> dict:
+    from jaxrisk.plan import CEM, MPPI, GradientPlanner
+
+    n, it = (32, 3) if quick else (256, 10)
+    return {
+        "MPPI": MPPI(samples=n, iterations=it),
+        "CEM": CEM(samples=n, iterations=it, elites=max(2, n // 16)),
+        "gradient (4 × 100 Adam)": GradientPlanner(steps=10 if quick else 100, restarts=4),
+    }
+
+
+def section_planners(args, bundle, rows) -> None:
+    import jax
+    import jax.numpy as jnp
+
+    from jaxrisk import ScoreConfig, map_trajectory_values, risk_map
+    from jaxrisk.plan import plan_path, straight_line
+
+    size, grid = ((64, 112), (4, 7)) if args.quick else ((512, 896), (32, 56))
+    feats, depth, k, _ = scene_batch(bundle, 1, 1, grid, size, 1)
+    rmap = risk_map(bundle, feats[0, 0], depth[0, 0], ["solo cup"], intrinsics=k)
+    start, goal = np.array([-0.35, 0.0, 0.6]), np.array([0.35, 0.05, 0.6])
+    horizon = 16
+    line = straight_line(jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32), horizon)
+    value = jax.jit(lambda x: map_trajectory_values(rmap, x[None, :, None]).trajectory_values)
+    line_risk = float(value(line)[0, 0])
+    rows.append(("cell map", f"P = {rmap.size:,} points", f"{size[0]}×{size[1]} frame", ""))
+    rows.append(("straight line", f"risk {line_risk:.3f}", "", ""))
+    for name, planner in planners(args.quick).items():
+
+        def run(planner=planner):
+            out = plan_path(rmap, start, goal, planner=planner, horizon=horizon)
+            return jax.block_until_ready(out)
+
+        compile_s, secs = timed(run, args.repeats)
+        out = run()
+        risk = float(value(out.states)[0, 0])
+        miss = float(np.linalg.norm(np.asarray(out.states[-1]) - goal))
+        rows.append(
+            (
+                f"plan: {name}",
+                f"{secs * 1e3:.0f} ms",
+                f"compile {compile_s:.1f} s",
+                f"risk {risk:.3f}, goal miss {miss * 100:.1f} cm, cost {float(out.cost):.3f}",
+            )
+        )
+    del ScoreConfig
+
+
+def rollout_scenes(bundle, n: int, t: int, grid, size, seed: int = 0):
+    """``n`` rollouts × ``t`` frames, each frame its own scene (a world model's prediction)."""
+    feats, depth, k, pos = [], [], None, []
+    for i in range(n):
+        f, d, k, p = scene_batch(bundle, 1, t, grid, size, 1, seed=seed + i)
+        feats.append(f[0]), depth.append(d[0]), pos.append(p[0])
+    return np.stack(feats), np.stack(depth), k, np.stack(pos)
+
+
+def section_fast(args, bundle, rows) -> None:
+    import jax
+
+    from jaxrisk import ScoreConfig, Scorer
+
+    n, t = (8, 2) if args.quick else (64, 8)
+    size, grid = ((64, 112), (4, 7)) if args.quick else ((128, 224), (8, 14))
+    feats, depth, k, pos = rollout_scenes(bundle, n, t, grid, size)
+    pos = pos + np.random.default_rng(1).normal(scale=0.1, size=pos.shape).astype(np.float32)
+    modes = {
+        "network": ScoreConfig(frames_per_chunk=8),
+        "centroids, nearest": ScoreConfig(frames_per_chunk=8, likelihood="centroids"),
+        "centroids, top-5 mixture": ScoreConfig(
+            frames_per_chunk=8, likelihood="centroids", likelihood_top_k=5
+        ),
+    }
+    results = {}
+    for name, config in modes.items():
+        scorer = Scorer(bundle, config)
+        held = scorer.held(names=["solo cup"])
+
+        def call(scorer=scorer, held=held):
+            return jax.block_until_ready(
+                scorer(feats, depth, held, intrinsics=k, held_position=pos)
+            )
+
+        compile_s, secs = timed(call, args.repeats)
+        results[name] = call()
+        note = ""
+        if name != "network":
+            ref, got = results["network"], results[name]
+            err = np.abs(np.asarray(got.frame_values) - np.asarray(ref.frame_values))
+            agree = _rank_agreement(
+                np.asarray(ref.trajectory_values[:, 0]), np.asarray(got.trajectory_values[:, 0])
+            )
+            note = f"frame value error max {err.max():.3f} mean {err.mean():.4f}; {agree}"
+        rows.append(
+            (
+                f"{n}×{t} varying frames: {name}",
+                f"{n * t / secs:,.0f} frames/s",
+                f"compile {compile_s:.1f} s",
+                note,
+            )
+        )
+
+
+def _rank_agreement(ref: np.ndarray, got: np.ndarray) -> str:
+    """Spearman's ρ of two rollout scorings and whether they pick the same safest rollout."""
+    from scipy.stats import spearmanr
+
+    rho = spearmanr(ref, got).statistic
+    best = "same safest rollout" if np.argmin(ref) == np.argmin(got) else "other safest rollout"
+    return f"Spearman ρ {rho:.3f}, {best}"
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="small shapes (smoke run)")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--only", choices=("planners", "fast"), default=None)
+    args = parser.parse_args()
+
+    import jax
+
+    bundle = paper_bundle(args.quick)
+    rows = []
+    if args.only in (None, "planners"):
+        section_planners(args, bundle, rows)
+    if args.only in (None, "fast"):
+        section_fast(args, bundle, rows)
+    print(
+        f"# planners and the fast likelihood — {cpu_name()}, jax {jax.__version__}, "
+        f"{jax.devices()[0].platform}, float32, weights {'tiny' if args.quick else 'paper()'}"
+    )
+    print("| what | time / rate | compile | result |")
+    print("|---|---|---|---|")
+    for row in rows:
+        print("| " + " | ".join(row) + " |")
+
+
+if __name__ == "__main__":
+    main()

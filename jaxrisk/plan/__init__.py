@@ -1,0 +1,46 @@
+"""Planners on the risk field: MPPI, CEM and a gradient planner, pure and jittable.
+
+- :mod:`jaxrisk.plan.problem` — the interface: a :class:`Problem` of pure ``cost`` /
+  ``dynamics`` / ``project`` functions of a params pytree, :class:`PlanResult`;
+- :mod:`jaxrisk.plan.sampling` — :class:`MPPI`, :class:`CEM`;
+- :mod:`jaxrisk.plan.gradient` — :class:`GradientPlanner` (optax);
+- :mod:`jaxrisk.plan.costs` — the held-object path on a risk map: :class:`PathCost`,
+  :class:`PathParams`, :class:`ClearProjection`;
+- :mod:`jaxrisk.plan.paths` — :func:`plan_path`, the checked entry point.
+"""
+
+from jaxrisk.plan.costs import ClearProjection, PathCost, PathParams, held_object, map_bounds
+from jaxrisk.plan.gradient import GradientPlanner
+from jaxrisk.plan.paths import path_problem, plan_path
+from jaxrisk.plan.problem import (
+    PlanResult,
+    Problem,
+    evaluate,
+    integrator,
+    rollout,
+    straight_line,
+    summed,
+    waypoints,
+)
+from jaxrisk.plan.sampling import CEM, MPPI
+
+__all__ = [
+    "CEM",
+    "MPPI",
+    "ClearProjection",
+    "GradientPlanner",
+    "PathCost",
+    "PathParams",
+    "PlanResult",
+    "Problem",
+    "evaluate",
+    "held_object",
+    "integrator",
+    "map_bounds",
+    "path_problem",
+    "plan_path",
+    "rollout",
+    "straight_line",
+    "summed",
+    "waypoints",
+]

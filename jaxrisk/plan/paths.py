@@ -1,0 +1,112 @@
+"""``plan_path``: a held object from start to goal through a risk map, checked and jitted.
+
+The checked entry point beside the pure planners, as :func:`~jaxrisk.risk_map` is beside
+:func:`~jaxrisk.build_map`: start and goal must be finite and inside the map's bounds,
+the held index must exist, and the program is compiled once per planner, cost and
+horizon (a new map of the same size, start, goal or key reuses it).
+"""
+
+import dataclasses
+from typing import Literal
+
+import jax
+import jax.numpy as jnp
+
+from jaxrisk.core.buffer import buffer_radii
+from jaxrisk.core.modes import check_mode
+from jaxrisk.core.riskmap import RiskMap
+from jaxrisk.plan.costs import (
+    ClearProjection,
+    PathCost,
+    PathParams,
+    check_endpoint,
+    held_object,
+    map_bounds,
+)
+from jaxrisk.plan.gradient import GradientPlanner
+from jaxrisk.plan.problem import PlanResult, Problem, straight_line
+from jaxrisk.plan.sampling import CEM, MPPI
+
+Constraint = Literal["penalty", "projection"]
+Planner = MPPI | CEM | GradientPlanner
+
+
+@jax.jit
+def _plan(planner, problem, params, controls, key) -> PlanResult:
+    return planner.plan(problem, params, params.start, controls, key)
+
+
+def path_problem(
+    cost: PathCost = PathCost(),
+    constraint: Constraint | None = None,
+    margin: float = 0.0,
+) -> Problem:
+    """The :class:`Problem` of a held-object path: waypoint controls, ``cost``, and the
+    α-clearance as a cost ``penalty`` (needs a buffer in the params), a ``projection``, or
+    neither (None)."""
+    if constraint is None:
+        return Problem(cost)
+    check_mode("constraint", constraint, Constraint)
+    if constraint == "projection":
+        return Problem(cost, project=ClearProjection(margin))
+    return Problem(cost)
+
+
+def plan_path(
+    rmap: RiskMap,
+    start,
+    goal,
+    *,
+    planner: Planner = MPPI(),
+    cost: PathCost = PathCost(),
+    horizon: int = 16,
+    held: int = 0,
+    alpha: float | None = None,
+    constraint: Constraint = "penalty",
+    anchor_goal: bool = True,
+    key: jax.Array | None = None,
+) -> PlanResult:
+    """Plan ``horizon`` waypoints for held object ``held`` from ``start`` to ``goal``.
+
+    Args:
+        rmap: the scene's risk map (:func:`~jaxrisk.risk_map`).
+        start, goal: ``[3]`` world-frame positions, metres.
+        planner: :class:`MPPI`, :class:`CEM` or :class:`GradientPlanner` (or any object
+            with the same ``plan`` method).
+        cost: the cost weights.
+        horizon: T, waypoints after the start (the last should reach the goal).
+        held: which of the map's held objects is carried.
+        alpha: None (no clearance constraint) or α: keep out of the α-balls, by
+            ``constraint``: a cost ``penalty`` or a ``projection`` of every candidate.
+        anchor_goal: plan with the planner's ``anchor_end=True`` (no sampling noise on
+            the last waypoint, which starts at the goal and moves only with the mean).
+        key: PRNG key (default ``jax.random.key(0)``): the same key, the same plan.
+
+    Returns:
+        A :class:`PlanResult`; ``states`` ``[T, 3]`` is the path.
+
+    Raises:
+        ValueError: a start or goal that is not finite or lies outside the map's bounds
+            (its points ± the likelihood range), a bad held index, horizon or option.
+    """
+    if not isinstance(rmap, RiskMap):
+        raise TypeError(f"rmap must be a jaxrisk.RiskMap, got {type(rmap).__name__}")
+    if not hasattr(planner, "plan"):
+        raise TypeError(f"planner must be MPPI, CEM or GradientPlanner, got {planner!r}")
+    if not isinstance(cost, PathCost):
+        raise TypeError(f"cost must be a jaxrisk.plan.PathCost, got {type(cost).__name__}")
+    if not isinstance(horizon, int) or horizon < 1:
+        raise ValueError(f"horizon must be an int ≥ 1, got {horizon!r}")
+    check_mode("constraint", constraint, Constraint)
+    bounds = map_bounds(rmap)
+    start = check_endpoint("start", start, bounds)
+    goal = check_endpoint("goal", goal, bounds)
+    one = held_object(rmap, held)
+    buffer = None if alpha is None else buffer_radii(one, alpha)
+    problem = path_problem(cost, None if alpha is None else constraint, cost.margin)
+    params = PathParams(one, jnp.asarray(start), jnp.asarray(goal), buffer)
+    controls = straight_line(params.start, params.goal, horizon)
+    key = jax.random.key(0) if key is None else key
+    if anchor_goal and hasattr(planner, "anchor_end"):
+        planner = dataclasses.replace(planner, anchor_end=True)
+    return _plan(planner, problem, params, controls, key)
