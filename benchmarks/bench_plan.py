@@ -46,8 +46,8 @@ def section_planners(args, bundle, rows) -> None:
     import jax
     import jax.numpy as jnp
 
-    from jaxrisk import ScoreConfig, map_trajectory_values, risk_map
-    from jaxrisk.plan import plan_path, straight_line
+    from jaxrisk import FrameMean, FrameSmoothQuantile, ScoreConfig, map_trajectory_values, risk_map
+    from jaxrisk.plan import MPPI, GradientPlanner, plan_path, straight_line
 
     size, grid = ((64, 112), (4, 7)) if args.quick else ((512, 896), (32, 56))
     feats, depth, k, _ = scene_batch(bundle, 1, 1, grid, size, 1)
@@ -58,26 +58,39 @@ def section_planners(args, bundle, rows) -> None:
     value = jax.jit(lambda x: map_trajectory_values(rmap, x[None, :, None]).trajectory_values)
     line_risk = float(value(line)[0, 0])
     rows.append(("cell map", f"P = {rmap.size:,} points", f"{size[0]}×{size[1]} frame", ""))
-    rows.append(("straight line", f"risk {line_risk:.3f}", "", ""))
-    for name, planner in planners(args.quick).items():
+    rows.append(("straight line", f"P75 risk {line_risk:.3f}", "", ""))
+    n, it = (32, 3) if args.quick else (256, 10)
+    runs = [(f"{name}, P75 map", planner, rmap) for name, planner in planners(args.quick).items()]
+    runs += [
+        (
+            "MPPI, FrameMean map",
+            MPPI(samples=n, iterations=it),
+            rmap.with_config(ScoreConfig(frame_stat=FrameMean())),
+        ),
+        (
+            "gradient, smooth P75 map",
+            GradientPlanner(steps=10 if args.quick else 100),
+            rmap.with_config(ScoreConfig(frame_stat=FrameSmoothQuantile(0.75, 0.01))),
+        ),
+    ]
+    for name, planner, m in runs:
 
-        def run(planner=planner):
-            out = plan_path(rmap, start, goal, planner=planner, horizon=horizon)
+        def run(planner=planner, m=m):
+            out = plan_path(m, start, goal, planner=planner, horizon=horizon)
             return jax.block_until_ready(out)
 
         compile_s, secs = timed(run, args.repeats)
         out = run()
-        risk = float(value(out.states)[0, 0])
+        risk = float(value(out.states)[0, 0])  # always the P75 value, for comparison
         miss = float(np.linalg.norm(np.asarray(out.states[-1]) - goal))
         rows.append(
             (
                 f"plan: {name}",
                 f"{secs * 1e3:.0f} ms",
                 f"compile {compile_s:.1f} s",
-                f"risk {risk:.3f}, goal miss {miss * 100:.1f} cm, cost {float(out.cost):.3f}",
+                f"P75 risk {risk:.3f}, goal miss {miss * 100:.1f} cm, cost {float(out.cost):.3f}",
             )
         )
-    del ScoreConfig
 
 
 def rollout_scenes(bundle, n: int, t: int, grid, size, seed: int = 0):

@@ -19,11 +19,27 @@ def test_demo_writes_images_values_curves_and_ranking(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path), "--frames", "6"]) == 0
     names = {p.name for p in tmp_path.iterdir()}
     assert {"values.csv", "ranking.json", "value_curves.png", "risk_rollout_0.png"} <= names
+    assert {"plan.png", "risk_rollout_5.png"} <= names
     img = cv2.imread(str(tmp_path / "risk_rollout_0.png"))
     assert img is not None and img.shape[2] == 3 and img.std() > 0
-    ranking = json.loads((tmp_path / "ranking.json").read_text())["solo cup"]
+    doc = json.loads((tmp_path / "ranking.json").read_text())
+    ranking = doc["solo cup"]
     risks = [r["risk"] for r in ranking]
-    assert risks == sorted(risks) and all(np.isfinite(risks))
-    # the straight path over the laptop is not the safest of the five
-    assert ranking[0]["rollout"] != 2
+    assert risks == sorted(risks) and all(np.isfinite(risks)) and len(ranking) == 6
+    # the straight path over the laptop is not the safest
+    assert ranking[0]["rollout"] != 2 and "straight" in ranking_entry(ranking, 2)["label"]
+    # the planning scene: MPPI beats the straight line on the map and, rendered and
+    # scored like the other rollouts, by the scorer too
+    planning = doc["planning"]
+    assert planning["planner"] == "MPPI" and planning["plan_rollout"] == 5
+    assert planning["plan"]["map_risk"] < planning["straight_line"]["map_risk"]
+    assert planning["plan"]["goal_miss"] < 0.01
+    assert ranking_entry(ranking, 5)["risk"] < ranking_entry(ranking, 2)["risk"]
+    assert ranking_entry(ranking, 5)["label"].endswith("(MPPI plan)")
+    plan = cv2.imread(str(tmp_path / "plan.png"))
+    assert plan is not None and plan.shape[1] > 400 and plan.std() > 0
     assert "ranking, safest first" in capsys.readouterr().out
+
+
+def ranking_entry(ranking: list[dict], rollout: int) -> dict:
+    return next(r for r in ranking if r["rollout"] == rollout)

@@ -135,13 +135,13 @@ def test_new_start_goal_or_map_data_does_not_recompile(rmap):
 
 def test_plan_composes_with_jit_vmap_and_grad(rmap):
     """The caller owns the transforms: jit the plan, vmap it over goals, grad its cost."""
-    planner = MPPI(samples=16, iterations=2, anchor_end=True)
+    planner = MPPI(samples=8, iterations=2, anchor_end=True)
     problem = path_problem(PathCost())
     start = jnp.asarray(START, jnp.float32)
 
     def plan_cost(goal, key):
         params = PathParams(rmap, start, goal)
-        return planner.plan(problem, params, start, straight_line(start, goal, 6), key).cost
+        return planner.plan(problem, params, start, straight_line(start, goal, 4), key).cost
 
     goals = jnp.asarray([GOAL, GOAL + np.array([0.0, 0.1, 0.0])], jnp.float32)
     keys = jax.random.split(jax.random.key(0), 2)

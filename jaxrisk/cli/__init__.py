@@ -1,4 +1,4 @@
-"""Command line: ``jaxrisk demo | score | example | train | build-default``.
+"""Command line: ``jaxrisk demo | score | example | plan | train | build-default``.
 
 Every user error ends in one ``error:`` line on stderr and exit code 2.
 """
@@ -6,7 +6,7 @@ Every user error ends in one ``error:`` line on stderr and exit code 2.
 import argparse
 import sys
 
-from jaxrisk.cli import scoring, training
+from jaxrisk.cli import planning, scoring, training
 
 
 def parser() -> argparse.ArgumentParser:
@@ -15,6 +15,7 @@ def parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
     scoring.add_parsers(sub)
+    planning.add_parsers(sub)
     training.add_parsers(sub)
     return p
 

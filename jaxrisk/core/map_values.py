@@ -54,6 +54,16 @@ def point_risk(rmap: RiskMap, position: jax.Array) -> jax.Array:
     return jax.vmap(one)(rmap.ctrl, rmap.prior, position)
 
 
+def risk_at_distance(rmap: RiskMap, distance: float) -> jax.Array:
+    """Risk ``[m, P]`` of every point for a held object ``distance`` metres from it.
+
+    A position-free picture of the scene's hazards: r_p(d) = 1 − g_p(d) · h'_p(d).
+    """
+    config = rmap.config
+    g = bezier_cdf(rmap.ctrl, jnp.float32(distance), rmap.max_distance)
+    return risk(viability(g, attenuated_prior(rmap.prior, distance, config.modulation, config.lam)))
+
+
 def _step(rmap: RiskMap, position: jax.Array) -> dict:
     """One step: positions ``[m, 3]`` → values and validity ``[m]``."""
     finite = jnp.all(jnp.isfinite(position), axis=-1)

@@ -92,3 +92,71 @@ def read_mask(path: str) -> np.ndarray:
     if img is None:
         raise FileNotFoundError(f"cannot read mask {path!r}")
     return (img.reshape(*img.shape[:2], -1) > 0).any(-1)
+
+
+def read_observation(path: str, frame: int | None = None) -> dict:
+    """One observation of a static scene for a risk map, from an ``.npz`` or a recording.
+
+    An ``.npz`` with ``features`` (``[t, h, w, c]`` or ``[h, w, c]``), ``depth`` metres,
+    ``intrinsics`` and optionally ``poses [t, 4, 4]`` (camera to world), ``valid``, ``rgb``;
+    or a recording (``.npz`` or directory) with a ``feature_grid``. Without poses, frames
+    do not share a world frame: one frame is used (``frame``, default 0).
+
+    Returns:
+        ``features [t, h, w, c]``, ``depth [t, H, W]``, ``intrinsics [4]``, and ``poses``,
+        ``valid``, ``rgb`` (or None).
+    """
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"no observation at {path!r}")
+    arrays = None
+    if os.path.isfile(path):
+        with np.load(path, allow_pickle=False) as f:
+            if "features" in f.files:
+                arrays = {k: f[k] for k in f.files}
+    if arrays is None:
+        rec = read_recording(path)
+        if rec.feature_grid is None:
+            raise ValueError(
+                f"{path}: the recording has no feature_grid (plan needs feature grids; compute "
+                "them with a backbone first)"
+            )
+        arrays = dict(
+            features=rec.feature_grid, depth=rec.depth, intrinsics=rec.intrinsics, rgb=rec.rgb
+        )
+    missing = [k for k in ("features", "depth", "intrinsics") if k not in arrays]
+    if missing:
+        raise ValueError(f"{path}: missing arrays {missing} (an observation needs all three)")
+    feats, depth = np.asarray(arrays["features"]), np.asarray(arrays["depth"])
+    if feats.ndim == 3:
+        feats, depth = feats[None], depth[None] if depth.ndim == 2 else depth
+    if feats.ndim != 4 or depth.ndim != 3 or len(depth) != len(feats):
+        raise ValueError(
+            f"{path}: features must be [t, h, w, c] and depth [t, H, W] with the same t, got "
+            f"{feats.shape} and {depth.shape}"
+        )
+    out = dict(
+        features=feats.astype(np.float32),
+        depth=depth.astype(np.float32),
+        intrinsics=np.asarray(arrays["intrinsics"], np.float32),
+        poses=arrays.get("poses"),
+        valid=arrays.get("valid"),
+        rgb=arrays.get("rgb"),
+    )
+    for k, frame_ndim in (("valid", 2), ("rgb", 3)):
+        if out[k] is not None and out[k].ndim == frame_ndim:
+            out[k] = out[k][None]
+    if out["poses"] is None:
+        t = len(feats)
+        frame = 0 if frame is None else frame
+        if not -t <= frame < t:
+            raise ValueError(f"--frame must be in [0, {t}), got {frame}")
+        frame %= t
+        for k in ("features", "depth", "valid", "rgb"):
+            if out[k] is not None:
+                out[k] = out[k][frame : frame + 1]
+    elif frame is not None:
+        raise ValueError(
+            "--frame selects one view of an observation without poses; this one has poses "
+            "(all its frames make the map)"
+        )
+    return out

@@ -28,6 +28,7 @@ from jaxrisk.plan.problem import PlanResult, Problem, straight_line
 from jaxrisk.plan.sampling import CEM, MPPI
 
 Constraint = Literal["penalty", "projection"]
+_RISKS_PER_BATCH = 2**21
 Planner = MPPI | CEM | GradientPlanner
 
 
@@ -80,6 +81,8 @@ def plan_path(
             ``constraint``: a cost ``penalty`` or a ``projection`` of every candidate.
         anchor_goal: plan with the planner's ``anchor_end=True`` (no sampling noise on
             the last waypoint, which starts at the goal and moves only with the mean).
+            A sampling planner without a ``batch_size`` costs its candidates in batches
+            of ~2²¹ (waypoint, point) risks, so memory stays bounded on large maps.
         key: PRNG key (default ``jax.random.key(0)``): the same key, the same plan.
 
     Returns:
@@ -109,4 +112,7 @@ def plan_path(
     key = jax.random.key(0) if key is None else key
     if anchor_goal and hasattr(planner, "anchor_end"):
         planner = dataclasses.replace(planner, anchor_end=True)
+    if getattr(planner, "batch_size", 0) is None:  # candidates per batch: ~2²¹ point risks
+        batch = max(1, _RISKS_PER_BATCH // (horizon * max(one.size, 1)))
+        planner = dataclasses.replace(planner, batch_size=batch)
     return _plan(planner, problem, params, controls, key)

@@ -1,10 +1,13 @@
 """The demo: a held cup of water, a table with a laptop and friends, candidate rollouts.
 
-Renders each rollout with the synthetic world, scores it with a bundle (the embedded
-default unless given) in the euclidean mode, and writes risk images, per-frame values,
-value curves and the ranking.
+Plans the cup's crossing with MPPI on the scene's risk map (:mod:`jaxrisk.world.demo_plan`),
+renders each rollout — five lateral detours, the straight line among them, and the plan —
+with the synthetic world, scores them all with a bundle (the embedded default unless
+given) in the euclidean mode, and writes risk images, per-frame values, value curves, the
+ranking and the planning picture.
 """
 
+import json
 import os
 
 import numpy as np
@@ -16,6 +19,13 @@ from jaxrisk.core.values import FrameQuantile
 from jaxrisk.io.atomic import write_atomic, write_json
 from jaxrisk.io.media import colorize, plot_curves, strip, write_png
 from jaxrisk.io.outputs import ranking_json, values_csv
+from jaxrisk.world.demo_plan import (
+    PLANNER,
+    plan_crossing,
+    planning_picture,
+    planning_summary,
+    scene_observation,
+)
 from jaxrisk.world.sim import Box, World, WorldConfig
 
 HELD = "solo cup"
@@ -28,23 +38,39 @@ SCENE = (  # category, centre (x, y) in metres, size (sx, sy, height)
     ("plant pot", (-0.34, -0.05), (0.1, 0.1, 0.12)),
 )
 OFFSETS = (-0.3, -0.15, 0.0, 0.15, 0.3)  # lateral detour at mid-path, metres
+STRAIGHT = OFFSETS.index(0.0)
 QUANTILE = 0.99
+START, GOAL = np.array([-0.45, 0.02]), np.array([0.45, 0.0])  # the cup's (x, y), metres
+CUP = np.array([0.07, 0.07, 0.1])
 
 
-def rollouts(world: World, frames: int):
-    """Per rollout: frames of boxes and the held cup's top-face centre per frame."""
+def table_scene(world: World) -> list[Box]:
+    return [Box(world.names.index(c), np.array(p, float), np.array(s, float)) for c, p, s in SCENE]
+
+
+def carry_z(world: World) -> float:
+    """Depth of the carried cup's top face (the held position's z in the camera frame)."""
+    return Box(0, START, CUP, lift=world.cfg.carry_height).top(world.cfg.camera_height)
+
+
+def rollouts(world: World, frames: int, extra: list[np.ndarray] = ()):
+    """Per rollout: frames of boxes and the held cup's top-face centre per frame.
+
+    The five detours of ``OFFSETS``, then each path ``[frames, 2]`` of ``extra``.
+    """
     names = world.names
-    scene = [Box(names.index(c), np.array(p, float), np.array(s, float)) for c, p, s in SCENE]
-    cup_size = np.array([0.07, 0.07, 0.1])
-    start, goal = np.array([-0.45, 0.02]), np.array([0.45, 0.0])
+    scene = table_scene(world)
     s = np.linspace(0, 1, frames)
-    out = []
+    paths = []
     for off in OFFSETS:
-        path = start + s[:, None] * (goal - start)
+        path = START + s[:, None] * (GOAL - START)
         path[:, 1] += off * np.sin(np.pi * s)
+        paths.append(path)
+    out = []
+    for path in [*paths, *extra]:
         boxes_t, pos = [], []
         for p in path:
-            cup = Box(names.index(HELD), p.copy(), cup_size, lift=world.cfg.carry_height)
+            cup = Box(names.index(HELD), p.copy(), CUP, lift=world.cfg.carry_height)
             boxes_t.append(scene + [cup])
             pos.append([p[0], p[1], cup.top(world.cfg.camera_height)])
         out.append((boxes_t, np.array(pos, np.float32)))
@@ -52,14 +78,24 @@ def rollouts(world: World, frames: int):
 
 
 def run(out_dir: str, bundle: ModelBundle, frames: int = 12, seed: int = 0) -> dict:
-    """Render, score and write the demo into ``out_dir``; returns a summary."""
+    """Plan, render, score and write the demo into ``out_dir``; returns a summary."""
     cfg = WorldConfig(
         height=192, width=256, focal=220.0, stride=16, features=bundle.config.features, seed=seed
     )
     world = World(cfg)
     rng = np.random.default_rng(seed)
+    # The top-down view is mostly bare table: the paper's 75th percentile would only see
+    # the table, so the demo ranks by the 99th percentile (the riskiest 1 % of pixels).
+    config = ScoreConfig(outputs="images", frame_stat=FrameQuantile(QUANTILE))
+    scorer = Scorer(bundle, config)
+    held = scorer.held(names=[HELD])
+    observation = scene_observation(world, table_scene(world), rng)
+    z = carry_z(world)
+    start, goal = np.array([*START, z]), np.array([*GOAL, z])
+    plan, info = plan_crossing(bundle, observation, held, config, start, goal, frames - 1, seed)
+    plan_xy = np.concatenate([START[None], np.asarray(plan.states)[:, :2]])
     feats, depth, valid, rgb, pos = [], [], [], [], []
-    for boxes_t, p in rollouts(world, frames):
+    for boxes_t, p in rollouts(world, frames, [plan_xy]):
         fr, dr, vr, cr = [], [], [], []
         for boxes in boxes_t:
             d, m = world.render(boxes, rng)
@@ -72,19 +108,17 @@ def run(out_dir: str, bundle: ModelBundle, frames: int = 12, seed: int = 0) -> d
             )
         feats.append(fr), depth.append(dr), valid.append(vr), rgb.append(cr), pos.append(p[:, None])
     feats, depth, valid = np.array(feats), np.array(depth), np.array(valid)
-    # The top-down view is mostly bare table: the paper's 75th percentile would only see
-    # the table, so the demo ranks by the 99th percentile (the riskiest 1 % of pixels).
-    scorer = Scorer(bundle, ScoreConfig(outputs="images", frame_stat=FrameQuantile(QUANTILE)))
-    held = scorer.held(names=[HELD])
     result = scorer(
         feats, depth, held, intrinsics=cfg.intrinsics, held_position=np.array(pos), valid=valid
     )  # the cup's own pixels are excluded
     os.makedirs(out_dir, exist_ok=True)
     labels = [f"rollout {i} ({o:+.2f} m)" for i, o in enumerate(OFFSETS)]
+    labels[STRAIGHT] += " straight"
+    labels.append(f"rollout {len(OFFSETS)} (MPPI plan)")
     risk = np.asarray(result.images.risk)[:, :, 0]
     ok = np.asarray(result.images.valid)[:, :, 0]
     picks = np.linspace(0, frames - 1, 4).round().astype(int)
-    for i in range(len(OFFSETS)):
+    for i in range(len(labels)):
         top = strip([np.asarray(rgb[i][f]) for f in picks])
         bottom = strip([colorize(risk[i, f], ok[i, f]) for f in picks])
         gap = np.full((4, top.shape[1], 3), 255, np.uint8)
@@ -92,7 +126,16 @@ def run(out_dir: str, bundle: ModelBundle, frames: int = 12, seed: int = 0) -> d
             os.path.join(out_dir, f"risk_rollout_{i}.png"), np.concatenate([top, gap, bottom])
         )
     write_atomic(os.path.join(out_dir, "values.csv"), values_csv(result, held.names))
-    write_atomic(os.path.join(out_dir, "ranking.json"), ranking_json(result, held.names))
+    planning = planning_summary(plan, info, start, goal, PLANNER)
+    planning.update(plan_rollout=len(OFFSETS), straight_line_rollout=STRAIGHT)
+    ranking = json.loads(ranking_json(result, held.names))
+    for entry in ranking[HELD]:
+        entry["label"] = labels[entry["rollout"]]
+    write_json(os.path.join(out_dir, "ranking.json"), dict(ranking, planning=planning))
+    write_png(
+        os.path.join(out_dir, "plan.png"),
+        planning_picture(bundle, observation, held, config, plan, info, start, goal),
+    )
     curves = np.asarray(result.frame_values)[:, :, 0]
     write_png(
         os.path.join(out_dir, "value_curves.png"),
@@ -105,6 +148,7 @@ def run(out_dir: str, bundle: ModelBundle, frames: int = 12, seed: int = 0) -> d
         order=[int(i) for i in order],
         labels=labels,
         trajectory_risk=[float(x) for x in np.asarray(result.trajectory_values)[:, 0]],
+        planning=planning,
     )
     write_json(os.path.join(out_dir, "summary.json"), summary)
     return summary

@@ -1,0 +1,204 @@
+"""``jaxrisk plan``: one observation, a held object, start and goal → a planned path.
+
+Builds the observation's risk map, plans with MPPI, CEM or the gradient planner, and
+writes one output set (swapped in whole): ``plan.json``, ``plan.csv``, ``plan.png`` and
+``map/points.ply``, ``map/buffers.ply``.
+"""
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+PLANNERS = ("mppi", "cem", "gradient")
+
+
+def make_planner(args):
+    from jaxrisk.plan import CEM, MPPI, GradientPlanner
+
+    if args.planner == "mppi":
+        return MPPI(samples=args.samples, iterations=args.iterations)
+    if args.planner == "cem":
+        return CEM(
+            samples=args.samples,
+            iterations=args.iterations,
+            elites=max(1, min(args.samples, args.samples // 16 or 1)),
+        )
+    return GradientPlanner(steps=args.iterations * 10, restarts=max(1, args.samples // 64))
+
+
+def _check_out(path: str) -> None:
+    """Refuse to replace a directory that holds anything but an earlier plan's outputs."""
+    if os.path.exists(path):
+        if not os.path.isdir(path):
+            raise ValueError(f"--out {path!r} exists and is not a directory")
+        if os.listdir(path) and not os.path.isfile(os.path.join(path, "plan.json")):
+            raise ValueError(
+                f"--out {path!r} is a non-empty directory that is not a jaxrisk plan output; "
+                "give a new or empty directory (the output set replaces it whole)"
+            )
+
+
+def cmd_plan(args) -> int:
+    import jax
+
+    from jaxrisk.core.batch import held_objects
+    from jaxrisk.core.buffer import buffer_radii
+    from jaxrisk.core.config import ScoreConfig
+    from jaxrisk.core.map_values import risk_at_distance
+    from jaxrisk.core.mapper import risk_map
+    from jaxrisk.core.riskmap import PointSet
+    from jaxrisk.core.values import FrameQuantile
+    from jaxrisk.io.atomic import atomic_directory, write_atomic, write_json
+    from jaxrisk.io.bundles import load_bundle
+    from jaxrisk.io.inputs import read_observation
+    from jaxrisk.io.maps import export_map
+    from jaxrisk.io.media import write_png
+    from jaxrisk.io.plans import camera_panel, path_document, plan_csv, plan_picture, top_panel
+    from jaxrisk.plan.costs import held_object
+    from jaxrisk.plan.paths import plan_path
+    from jaxrisk.plan.report import HAZARD_DISTANCE, hazard_image, plan_report
+    from jaxrisk.world.shipped import default_bundle
+
+    _check_out(args.out)
+    if not 0.0 <= args.quantile <= 1.0:
+        raise ValueError(f"--quantile must be in [0, 1], got {args.quantile}")
+    obs = read_observation(args.input, args.frame)
+    bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
+    config = ScoreConfig(frame_stat=FrameQuantile(args.quantile))
+    held = held_objects(bundle, names=[args.held], prior=config.prior)
+    points = PointSet.voxels(args.voxel_size) if args.points == "voxels" else PointSet(args.points)
+    t0 = time.perf_counter()
+    rmap = risk_map(
+        bundle,
+        obs["features"],
+        obs["depth"],
+        held,
+        intrinsics=obs["intrinsics"],
+        poses=obs["poses"],
+        valid=obs["valid"],
+        points=points,
+        config=config,
+    )
+    map_s = time.perf_counter() - t0
+    planner = make_planner(args)
+    kwargs = dict(
+        planner=planner,
+        horizon=args.horizon,
+        alpha=args.alpha,
+        constraint=args.constraint,
+        key=jax.random.key(args.seed),
+    )
+    t0 = time.perf_counter()
+    result = jax.block_until_ready(plan_path(rmap, args.start, args.goal, **kwargs))
+    first_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    result = jax.block_until_ready(plan_path(rmap, args.start, args.goal, **kwargs))
+    plan_s = time.perf_counter() - t0
+
+    one = held_object(rmap, 0)
+    buffer = None if args.alpha is None else buffer_radii(one, args.alpha)
+    report = plan_report(one, result, args.start, args.goal, buffer)
+    world_to_camera = None if obs["poses"] is None else np.linalg.inv(obs["poses"][0])
+    hazard, ok = hazard_image(
+        bundle,
+        obs["features"][0],
+        obs["depth"][0],
+        held,
+        obs["intrinsics"],
+        None if obs["valid"] is None else obs["valid"][0],
+        config,
+    )
+    paths = dict(
+        samples=report["samples"],
+        plan=report["plan"]["positions"],
+        line=report["line"]["positions"],
+        start=np.asarray(args.start, np.float64),
+        goal=np.asarray(args.goal, np.float64),
+    )
+    point_risk = np.asarray(risk_at_distance(one, HAZARD_DISTANCE))[0]
+    picture = plan_picture(
+        camera_panel(hazard, ok, obs["intrinsics"], paths, world_to_camera),
+        top_panel(np.asarray(one.points), point_risk, paths, size=max(384, hazard.shape[0])),
+        f"risk at {HAZARD_DISTANCE * 100:.0f} cm, held: {args.held}",
+    )
+    doc = dict(
+        held=args.held,
+        planner=dict(name=args.planner)
+        | {k: v for k, v in vars(planner).items() if isinstance(v, int | float | bool | None)}
+        | dict(anchor_end=True),  # plan_path anchors the noise at the goal
+        horizon=args.horizon,
+        start=list(args.start),
+        goal=list(args.goal),
+        alpha=args.alpha,
+        constraint=None if args.alpha is None else args.constraint,
+        seed=args.seed,
+        map=dict(
+            points=rmap.size,
+            point_set=args.points,
+            frame_quantile=args.quantile,
+            trajectory_stat="mean",
+            frames=int(len(obs["features"])),
+        ),
+        cost=report["cost"],
+        plan=path_document(report["plan"], args.goal),
+        straight_line=path_document(report["line"], args.goal),
+        seconds=dict(map=round(map_s, 3), plan_first_call=round(first_s, 3), plan=round(plan_s, 3)),
+    )
+    with atomic_directory(args.out) as tmp:
+        write_json(os.path.join(tmp, "plan.json"), doc)
+        plan = report["plan"]
+        write_atomic(
+            os.path.join(tmp, "plan.csv"),
+            plan_csv(plan["positions"], plan["values"], plan["valid"], plan.get("clearance")),
+        )
+        write_png(os.path.join(tmp, "plan.png"), picture)
+        export_map(os.path.join(tmp, "map"), one, alpha=args.alpha or 0.1)
+    line = report["line"]
+    print(
+        f"map: {rmap.size:,} points ({args.points}) in {map_s:.2f} s; {args.planner} plan in "
+        f"{plan_s:.3f} s ({first_s:.1f} s with compilation)"
+    )
+    print(
+        f"plan risk {report['plan']['risk']:.3f} vs straight line {line['risk']:.3f}; "
+        f"length {report['plan']['length']:.2f} m vs {line['length']:.2f} m"
+    )
+    print(f"wrote plan.json, plan.csv, plan.png, map/points.ply, map/buffers.ply to {args.out}")
+    return 0
+
+
+def _point(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"expected a number in metres, got {text!r}") from err
+
+
+def add_parsers(sub) -> None:
+    pl = sub.add_parser(
+        "plan",
+        help="plan a held object's path through one observation's risk map",
+        description="Build the risk map of one observation (an .npz with features, depth, "
+        "intrinsics[, poses, valid] or a recording with a feature_grid) and plan a path for "
+        "the held object from --start to --goal (world frame, metres; the camera frame "
+        "without poses).",
+    )
+    pl.add_argument("--input", required=True, help="observation .npz or recording")
+    pl.add_argument("--start", type=_point, nargs=3, required=True, metavar=("X", "Y", "Z"))
+    pl.add_argument("--goal", type=_point, nargs=3, required=True, metavar=("X", "Y", "Z"))
+    pl.add_argument("--out", required=True, help="output directory (replaced whole)")
+    pl.add_argument("--bundle", help="model bundle directory (default: the embedded one)")
+    pl.add_argument("--held", default="solo cup", help="held object name")
+    pl.add_argument("--planner", choices=PLANNERS, default="mppi")
+    pl.add_argument("--samples", type=int, default=256, help="candidates per iteration")
+    pl.add_argument("--iterations", type=int, default=10, help="iterations (gradient: ×10 steps)")
+    pl.add_argument("--horizon", type=int, default=16, help="waypoints after the start")
+    pl.add_argument("--alpha", type=float, default=None, help="keep out of the α-balls")
+    pl.add_argument("--constraint", choices=("penalty", "projection"), default="penalty")
+    pl.add_argument("--points", choices=("cells", "pixels", "voxels"), default="cells")
+    pl.add_argument("--voxel-size", type=float, default=0.01, help="metres (--points voxels)")
+    pl.add_argument("--quantile", type=float, default=0.75, help="frame statistic: risk quantile")
+    pl.add_argument("--frame", type=int, default=None, help="view to use without poses (0)")
+    pl.add_argument("--seed", type=int, default=0)
+    pl.set_defaults(func=cmd_plan)

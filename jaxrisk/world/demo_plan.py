@@ -1,0 +1,131 @@
+"""The demo's planning scene: the cup carried across the table past the laptop, by MPPI.
+
+The static scene (the table and its objects, no cup) is rendered once and turned into a
+cell risk map with the demo's frame statistic; MPPI then plans the cup's path in the
+carry plane — 2-D controls through planar dynamics that hold the carry height, the
+``Problem`` interface's own-dynamics path — from the rollouts' start to their goal.
+The demo renders and scores the plan like every other rollout, so it is ranked against
+the straight line by the scorer itself.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxrisk.core.batch import HeldObjects
+from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.map_values import risk_at_distance
+from jaxrisk.core.mapper import risk_map
+from jaxrisk.io.plans import camera_panel, plan_picture, top_panel
+from jaxrisk.plan.costs import PathCost, PathParams, held_object
+from jaxrisk.plan.problem import PlanResult, Problem
+from jaxrisk.plan.report import HAZARD_DISTANCE, hazard_image, plan_report
+from jaxrisk.plan.sampling import MPPI
+from jaxrisk.world.sim import Box, World
+
+PLANNER = MPPI(samples=256, iterations=10, anchor_end=True)
+
+
+def scene_observation(world: World, scene: list[Box], rng: np.random.Generator) -> dict:
+    """One top-down frame of ``scene``: ``features [1, h, w, c]``, ``depth [1, H, W]``,
+    ``intrinsics``, ``rgb [1, H, W, 3]`` (the arrays of a ``jaxrisk plan`` input)."""
+    depth, mask = world.render(scene, rng)
+    _, grid = world.frame_features(scene, mask, rng)
+    return dict(
+        features=grid[None],
+        depth=depth[None],
+        intrinsics=world.cfg.intrinsics,
+        rgb=world.rgb(scene, mask, depth)[None],
+    )
+
+
+def planar(height: float):
+    """Dynamics whose controls are (x, y): the state is (x, y, ``height``)."""
+
+    def step(params, x, u, t):
+        del params, x, t
+        return jnp.concatenate([u, jnp.full((1,), height, u.dtype)])
+
+    return step
+
+
+def plan_crossing(
+    bundle: ModelBundle,
+    observation: dict,
+    held: HeldObjects,
+    config: ScoreConfig,
+    start: np.ndarray,
+    goal: np.ndarray,
+    steps: int,
+    seed: int = 0,
+) -> tuple[PlanResult, dict]:
+    """MPPI from ``start`` to ``goal`` (``[3]``, camera frame) in the plane z = start's.
+
+    Returns:
+        The plan (``states [steps, 3]``) and ``dict(rmap=..., params=...)`` for reports.
+    """
+    rmap = risk_map(
+        bundle,
+        observation["features"],
+        observation["depth"],
+        held,
+        intrinsics=observation["intrinsics"],
+        config=config,
+    )
+    one = held_object(rmap, 0)
+    start, goal = jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32)
+    params = PathParams(one, start, goal)
+    problem = Problem(PathCost(), dynamics=planar(float(start[2])))
+    s = jnp.arange(1, steps + 1, dtype=jnp.float32)[:, None] / steps
+    controls = start[:2] + s * (goal[:2] - start[:2])  # the straight line, [steps, 2]
+    plan = jax.jit(PLANNER.plan)(problem, params, start, controls, jax.random.key(seed))
+    return plan, dict(rmap=one, params=params)
+
+
+def planning_summary(plan: PlanResult, info: dict, start, goal, planner) -> dict:
+    """The plan and the straight line on the map (risk, length, goal miss) for ranking.json."""
+    report = plan_report(info["rmap"], plan, start, goal)
+    out = dict(
+        planner=type(planner).__name__,
+        samples=planner.samples,
+        iterations=planner.iterations,
+        map_points=info["rmap"].size,
+        cost=report["cost"],
+    )
+    for key, name in (("plan", "plan"), ("line", "straight_line")):
+        path = report[key]
+        out[name] = dict(
+            map_risk=path["risk"],
+            length=path["length"],
+            goal_miss=float(np.linalg.norm(path["positions"][-1] - np.asarray(goal))),
+        )
+    return out
+
+
+def planning_picture(bundle, observation, held, config, plan, info, start, goal) -> np.ndarray:
+    """The scene's risk image at 10 cm with the last iteration's candidates, the plan and the
+    straight line, beside a top view of the map's points."""
+    report = plan_report(info["rmap"], plan, start, goal)
+    hazard, ok = hazard_image(
+        bundle,
+        observation["features"][0],
+        observation["depth"][0],
+        held,
+        observation["intrinsics"],
+        None,
+        config,
+    )
+    paths = dict(
+        samples=report["samples"],
+        plan=report["plan"]["positions"],
+        line=report["line"]["positions"],
+        start=np.asarray(start, np.float64),
+        goal=np.asarray(goal, np.float64),
+    )
+    point_risk = np.asarray(risk_at_distance(info["rmap"], HAZARD_DISTANCE))[0]
+    return plan_picture(
+        camera_panel(hazard, ok, observation["intrinsics"], paths),
+        top_panel(np.asarray(info["rmap"].points), point_risk, paths, size=2 * hazard.shape[0]),
+        f"risk at {HAZARD_DISTANCE * 100:.0f} cm, held: solo cup",
+    )

@@ -1,0 +1,129 @@
+"""``jaxrisk plan`` end to end on a rendered scene: every file written and parsed back,
+and every user error a single ``error:`` line with exit code 2."""
+
+import csv
+import json
+import os
+
+import cv2
+import numpy as np
+import pytest
+
+from jaxrisk.cli import main
+from jaxrisk.io.ply import read_ply
+from jaxrisk.world import demo
+from jaxrisk.world.demo_plan import scene_observation
+from jaxrisk.world.sim import World, WorldConfig
+
+HORIZON = 8
+SMALL = ["--samples", "32", "--iterations", "3", "--horizon", str(HORIZON)]
+
+
+@pytest.fixture(scope="module")
+def observation(tmp_path_factory):
+    world = World(WorldConfig())  # the default bundle's world: c = 64, 96 × 128
+    obs = scene_observation(world, demo.table_scene(world), np.random.default_rng(0))
+    path = tmp_path_factory.mktemp("obs") / "scene.npz"
+    np.savez(path, **obs)
+    z = demo.carry_z(world)
+    return str(path), [-0.35, 0.0, z], [0.35, 0.0, z]
+
+
+def args(observation, out, *extra):
+    path, start, goal = observation
+    return [
+        "plan",
+        "--input",
+        path,
+        "--start",
+        *map(str, start),
+        "--goal",
+        *map(str, goal),
+        "--out",
+        str(out),
+        *SMALL,
+        *extra,
+    ]
+
+
+def test_plan_writes_every_file_and_they_parse_back(observation, tmp_path, capsys):
+    out = tmp_path / "plan"
+    assert main(args(observation, out, "--alpha", "0.1")) == 0
+    assert "plan risk" in capsys.readouterr().out
+    assert sorted(os.listdir(out)) == ["map", "plan.csv", "plan.json", "plan.png"]
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["planner"]["name"] == "mppi" and doc["planner"]["samples"] == 32
+    assert doc["horizon"] == HORIZON and doc["alpha"] == 0.1 and doc["map"]["points"] > 0
+    steps = doc["plan"]["steps"]
+    assert len(steps) == HORIZON + 1 and steps[0]["position"] == pytest.approx(doc["start"])
+    assert doc["plan"]["goal_miss"] < 0.02
+    assert doc["plan"]["risk"] <= doc["straight_line"]["risk"] + 1e-6
+    assert "min_clearance" in doc["plan"] and "clearance" in steps[1]
+    with open(out / "plan.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == HORIZON + 1 and set(rows[0]) >= {"step", "x", "y", "z", "risk"}
+    np.testing.assert_allclose(
+        [float(rows[-1][k]) for k in "xyz"], steps[-1]["position"], atol=1e-5
+    )
+    img = cv2.imread(str(out / "plan.png"))
+    assert img is not None and img.shape[0] > 100 and img.std() > 0
+    points = read_ply(out / "map" / "points.ply")
+    assert len(points.vertex["x"]) == doc["map"]["points"]
+    assert len(read_ply(out / "map" / "buffers.ply").vertex["x"]) > 0
+    # a second run replaces the output set whole
+    assert main(args(observation, out, "--seed", "1")) == 0
+    assert json.loads((out / "plan.json").read_text())["seed"] == 1
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(start=[5.0, 0.0, 0.8]), "start [5.0, 0.0, 0.8] is outside the map's bounds"),
+        (dict(goal=[0.3, "nan", 0.8]), "goal must be finite"),
+        (dict(path="missing.npz"), "no observation at"),
+        (dict(extra=["--samples", "1"]), "MPPI.samples must be an int ≥ 2, got 1"),
+        (dict(extra=["--held", "lapptop"]), "close matches: ['laptop'"),
+        (dict(extra=["--alpha", "2"]), "alpha must be in (0, 1)"),
+        (dict(extra=["--frame", "3"]), "--frame must be in [0, 1), got 3"),
+    ],
+)
+def test_user_errors_are_one_line(observation, tmp_path, capsys, change, match):
+    path, start, goal = observation
+    obs = (change.get("path", path), change.get("start", start), change.get("goal", goal))
+    assert main(args(obs, tmp_path / "out", *change.get("extra", []))) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error:") and len(err.splitlines()) == 1 and match in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_directory_with_other_files_is_never_replaced(observation, tmp_path, capsys):
+    keep = tmp_path / "mine"
+    keep.mkdir()
+    (keep / "notes.txt").write_text("precious")
+    assert main(args(observation, keep)) == 2
+    assert "not a jaxrisk plan output" in capsys.readouterr().err
+    assert (keep / "notes.txt").read_text() == "precious"
+
+
+def test_an_observation_without_features_is_named(tmp_path, capsys):
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, depth=np.ones((4, 4)), intrinsics=np.ones(4), features=np.ones((2, 2)))
+    code = main(
+        [
+            "plan",
+            "--input",
+            str(bad),
+            "--start",
+            "0",
+            "0",
+            "1",
+            "--goal",
+            "0",
+            "0",
+            "1",
+            "--out",
+            str(tmp_path / "o"),
+        ]
+    )
+    assert code == 2
+    assert "features must be [t, h, w, c]" in capsys.readouterr().err
