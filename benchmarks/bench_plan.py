@@ -8,7 +8,9 @@ the scene. Compile is timed apart; each plan's cost, risk and goal error against
 straight line.
 
 Part 2 — world-model rollouts: 64 rollouts × 8 frames of *varying* features (each frame a
-new scene), scored by the network and by the centroid likelihood
+new scene; with ``paper()`` random weights at 128 × 224, and with the embedded trained
+bundle on the synthetic world at 96 × 128, P99 frame value), scored by the network and by
+the centroid likelihood
 (``ScoreConfig(likelihood="centroids")``: the network once per (held object, centroid)
 pair, cells take their nearest centroid's curve, or a soft top-k mixture): frames/s, the
 error of frame values and the agreement of the rankings.
@@ -102,20 +104,79 @@ def rollout_scenes(bundle, n: int, t: int, grid, size, seed: int = 0):
     return np.stack(feats), np.stack(depth), k, np.stack(pos)
 
 
-def section_fast(args, bundle, rows) -> None:
-    import jax
+def world_rollouts(n: int, t: int, seed: int = 0):
+    """``n`` rollouts × ``t`` frames of the synthetic world (a new random scene per rollout,
+    the held cup carried across it), for the embedded *trained* bundle."""
+    from jaxrisk.world.sim import Box, World, WorldConfig
 
-    from jaxrisk import ScoreConfig, Scorer
+    world = World(WorldConfig())
+    rng = np.random.default_rng(seed)
+    cup = world.names.index("solo cup")
+    feats, depth, valid, pos = [], [], [], []
+    for _ in range(n):
+        scene = world.scene(rng)
+        a, b = rng.uniform(-0.35, 0.35, size=(2, 2))
+        f_, d_, v_, p_ = [], [], [], []
+        for s in np.linspace(0, 1, t):
+            box = Box(cup, a + s * (b - a), np.array([0.07, 0.07, 0.1]), lift=0.12)
+            boxes = [*scene, box]
+            d, m = world.render(boxes, rng)
+            _, g = world.frame_features(boxes, m, rng)
+            f_.append(g), d_.append(d), v_.append(m != len(boxes))
+            p_.append([[*box.center, box.top(world.cfg.camera_height)]])
+        feats.append(f_), depth.append(d_), valid.append(v_), pos.append(p_)
+    arrays = (np.array(feats), np.array(depth), np.array(valid), np.array(pos, np.float32))
+    return (*arrays, world.cfg.intrinsics)
+
+
+def section_fast(args, bundle, rows) -> None:
+    from jaxrisk import FrameQuantile, ScoreConfig
+    from jaxrisk.world.shipped import default_bundle
 
     n, t = (8, 2) if args.quick else (64, 8)
     size, grid = ((64, 112), (4, 7)) if args.quick else ((128, 224), (8, 14))
     feats, depth, k, pos = rollout_scenes(bundle, n, t, grid, size)
     pos = pos + np.random.default_rng(1).normal(scale=0.1, size=pos.shape).astype(np.float32)
+    _compare_likelihoods(
+        args,
+        rows,
+        bundle,
+        "paper() random",
+        feats,
+        depth,
+        None,
+        pos,
+        k,
+        ScoreConfig(frames_per_chunk=8),
+    )
+    feats, depth, valid, pos, k = world_rollouts(n, t)
+    _compare_likelihoods(
+        args,
+        rows,
+        default_bundle(),
+        "embedded trained",
+        feats,
+        depth,
+        valid,
+        pos,
+        k,
+        ScoreConfig(frames_per_chunk=8, frame_stat=FrameQuantile(0.99)),
+    )
+
+
+def _compare_likelihoods(args, rows, bundle, label, feats, depth, valid, pos, k, base) -> None:
+    import dataclasses
+
+    import jax
+
+    from jaxrisk import Scorer
+
+    n, t = feats.shape[:2]
     modes = {
-        "network": ScoreConfig(frames_per_chunk=8),
-        "centroids, nearest": ScoreConfig(frames_per_chunk=8, likelihood="centroids"),
-        "centroids, top-5 mixture": ScoreConfig(
-            frames_per_chunk=8, likelihood="centroids", likelihood_top_k=5
+        "network": base,
+        "centroids, nearest": dataclasses.replace(base, likelihood="centroids"),
+        "centroids, top-5 mixture": dataclasses.replace(
+            base, likelihood="centroids", likelihood_top_k=5
         ),
     }
     results = {}
@@ -125,7 +186,7 @@ def section_fast(args, bundle, rows) -> None:
 
         def call(scorer=scorer, held=held):
             return jax.block_until_ready(
-                scorer(feats, depth, held, intrinsics=k, held_position=pos)
+                scorer(feats, depth, held, intrinsics=k, held_position=pos, valid=valid)
             )
 
         compile_s, secs = timed(call, args.repeats)
@@ -140,7 +201,7 @@ def section_fast(args, bundle, rows) -> None:
             note = f"frame value error max {err.max():.3f} mean {err.mean():.4f}; {agree}"
         rows.append(
             (
-                f"{n}×{t} varying frames: {name}",
+                f"{n}×{t} varying frames, {label}: {name}",
                 f"{n * t / secs:,.0f} frames/s",
                 f"compile {compile_s:.1f} s",
                 note,

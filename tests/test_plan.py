@@ -147,10 +147,9 @@ def test_plan_composes_with_jit_vmap_and_grad(rmap):
     keys = jax.random.split(jax.random.key(0), 2)
     costs = jax.jit(jax.vmap(plan_cost))(goals, keys)
     assert costs.shape == (2,) and np.all(np.isfinite(np.asarray(costs)))
-    np.testing.assert_allclose(
-        np.asarray(costs[1]), np.asarray(plan_cost(goals[1], keys[1])), rtol=1e-5
-    )
-    grad = jax.grad(plan_cost)(goals[0], keys[0])
+    one = jax.jit(plan_cost)(goals[1], keys[1])  # batched equals one at a time
+    np.testing.assert_allclose(np.asarray(costs[1]), np.asarray(one), rtol=1e-5)
+    grad = jax.jit(jax.grad(plan_cost))(goals[0], keys[0])
     assert grad.shape == (3,) and np.all(np.isfinite(np.asarray(grad)))
 
 
@@ -195,7 +194,9 @@ def test_a_nan_cost_never_wins():
 
     problem = Problem(cost)
     for planner in PLANNERS.values():
-        out = planner.plan(problem, None, jnp.zeros(1), jnp.zeros((4, 1)), jax.random.key(1))
+        out = jax.jit(planner.plan)(
+            problem, None, jnp.zeros(1), jnp.zeros((4, 1)), jax.random.key(1)
+        )
         assert np.isfinite(float(out.cost))
         assert float(out.states[0, 0]) <= 0.5
         assert np.all(np.isfinite(np.asarray(out.states)))
