@@ -118,9 +118,10 @@ def cmd_plan(args) -> int:
         goal=np.asarray(args.goal, np.float64),
     )
     point_risk = np.asarray(risk_at_distance(one, HAZARD_DISTANCE))[0]
+    camera = camera_panel(hazard, ok, obs["intrinsics"], paths, world_to_camera)
     picture = plan_picture(
-        camera_panel(hazard, ok, obs["intrinsics"], paths, world_to_camera),
-        top_panel(np.asarray(one.points), point_risk, paths, size=max(384, hazard.shape[0])),
+        camera,
+        top_panel(np.asarray(one.points), point_risk, paths, size=max(240, camera.shape[0])),
         f"risk at {HAZARD_DISTANCE * 100:.0f} cm, held: {args.held}",
     )
     doc = dict(
