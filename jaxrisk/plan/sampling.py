@@ -62,14 +62,31 @@ def _start(problem, params, x0, controls) -> dict:
     return {k: first[k] for k in ("controls", "states", "cost")}
 
 
-def _plan_result(best: dict, history, last: dict) -> PlanResult:
+def _finish(problem, params, x0, mean, best: dict, history, outs: dict) -> PlanResult:
+    """The final mean against the best candidate seen; the last iteration's samples."""
+    final = evaluate(problem, params, x0, mean)
+    best = _best(best, jax.tree_util.tree_map(lambda x: x[None], final))
+    last = jax.tree_util.tree_map(lambda x: x[-1], outs)
     return PlanResult(
         controls=best["controls"],
         states=best["states"],
         cost=best["cost"],
-        history=history,
+        history=history.at[-1].set(best["cost"]),
         samples=last["states"],
         sample_costs=last["cost"],
+    )
+
+
+def _check_sampler(name: str, planner, **fields) -> None:
+    """The settings MPPI and CEM share, and their own ``fields``."""
+    _check(
+        name,
+        samples=(planner.samples, lambda x: _positive_int(x) and x >= 2, "an int ≥ 2"),
+        iterations=(planner.iterations, _positive_int, "an int ≥ 1"),
+        noise=(planner.noise, lambda x: x > 0, "> 0"),
+        knots=(planner.knots, _knots, "None or an int ≥ 2"),
+        batch_size=(planner.batch_size, lambda x: x is None or _positive_int(x), "None or ≥ 1"),
+        **fields,
     )
 
 
@@ -102,15 +119,11 @@ class MPPI:
     batch_size: int | None = None
 
     def __post_init__(self):
-        _check(
+        _check_sampler(
             "MPPI",
-            samples=(self.samples, lambda x: _positive_int(x) and x >= 2, "an int ≥ 2"),
-            iterations=(self.iterations, _positive_int, "an int ≥ 1"),
-            noise=(self.noise, lambda x: x > 0, "> 0"),
+            self,
             temperature=(self.temperature, lambda x: x > 0, "> 0"),
-            knots=(self.knots, _knots, "None or an int ≥ 2"),
             decay=(self.decay, lambda x: 0 < x <= 1, "in (0, 1]"),
-            batch_size=(self.batch_size, lambda x: x is None or _positive_int(x), "None or ≥ 1"),
         )
 
     def plan(self, problem: Problem, params: Any, x0, controls, key) -> PlanResult:
@@ -139,10 +152,7 @@ class MPPI:
         keys = jax.random.split(key, self.iterations)
         scales = self.noise * self.decay ** jnp.arange(self.iterations, dtype=jnp.float32)
         (mean, best), (history, outs) = lax.scan(iteration, (controls, best), (keys, scales))
-        final = evaluate(problem, params, x0, mean)
-        best = _best(best, jax.tree_util.tree_map(lambda x: x[None], final))
-        last = jax.tree_util.tree_map(lambda x: x[-1], outs)
-        return _plan_result(best, history.at[-1].set(best["cost"]), last)
+        return _finish(problem, params, x0, mean, best, history, outs)
 
 
 @jax.tree_util.register_static
@@ -173,16 +183,12 @@ class CEM:
     batch_size: int | None = None
 
     def __post_init__(self):
-        _check(
+        _check_sampler(
             "CEM",
-            samples=(self.samples, lambda x: _positive_int(x) and x >= 2, "an int ≥ 2"),
-            iterations=(self.iterations, _positive_int, "an int ≥ 1"),
+            self,
             elites=(self.elites, lambda x: _positive_int(x) and x <= self.samples, "in [1, N]"),
-            noise=(self.noise, lambda x: x > 0, "> 0"),
             min_noise=(self.min_noise, lambda x: 0 <= x <= self.noise, "in [0, noise]"),
             smoothing=(self.smoothing, lambda x: 0 < x <= 1, "in (0, 1]"),
-            knots=(self.knots, _knots, "None or an int ≥ 2"),
-            batch_size=(self.batch_size, lambda x: x is None or _positive_int(x), "None or ≥ 1"),
         )
 
     def plan(self, problem: Problem, params: Any, x0, controls, key) -> PlanResult:
@@ -212,7 +218,4 @@ class CEM:
 
         keys = jax.random.split(key, self.iterations)
         (mean, _, best), (history, outs) = lax.scan(iteration, (controls, std, best), keys)
-        final = evaluate(problem, params, x0, mean)
-        best = _best(best, jax.tree_util.tree_map(lambda x: x[None], final))
-        last = jax.tree_util.tree_map(lambda x: x[-1], outs)
-        return _plan_result(best, history.at[-1].set(best["cost"]), last)
+        return _finish(problem, params, x0, mean, best, history, outs)
