@@ -5,6 +5,7 @@ The package is layered by the data flow:
 - :mod:`jaxrisk.core` — the method in pure JAX: feature grids → likelihood and prior
   fields → posterior → frame, trajectory values and ranking (:func:`score`, :class:`Scorer`);
 - :mod:`jaxrisk.backbone` — RGB → feature grids: DINOv3 in JAX (:class:`RGBDScorer`);
+- :mod:`jaxrisk.plan` — planners on a risk map: MPPI, CEM, gradient (``plan_path``);
 - :mod:`jaxrisk.io` — files in and out: bundles, original checkpoints, recordings, results;
 - :mod:`jaxrisk.world` — the synthetic world, the offline prior, the demo, shipped data;
 - :mod:`jaxrisk.train` — demonstrations → a trained bundle;

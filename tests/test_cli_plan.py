@@ -46,10 +46,16 @@ def args(observation, out, *extra):
     ]
 
 
-def test_plan_writes_every_file_and_they_parse_back(observation, tmp_path, capsys):
-    out = tmp_path / "plan"
+@pytest.fixture(scope="module")
+def single_plan(observation, tmp_path_factory):
+    """One plan with the α-clearance, written once for the module."""
+    out = tmp_path_factory.mktemp("single") / "plan"
     assert main(args(observation, out, "--alpha", "0.1")) == 0
-    assert "plan risk" in capsys.readouterr().out
+    return out
+
+
+def test_plan_writes_every_file_and_they_parse_back(observation, single_plan, capsys):
+    out = single_plan
     assert sorted(os.listdir(out)) == ["map", "plan.csv", "plan.json", "plan.png"]
     doc = json.loads((out / "plan.json").read_text())
     assert doc["planner"]["name"] == "mppi" and doc["planner"]["samples"] == 32
@@ -71,8 +77,10 @@ def test_plan_writes_every_file_and_they_parse_back(observation, tmp_path, capsy
     assert len(points.vertex["x"]) == doc["map"]["points"]
     assert len(read_ply(out / "map" / "buffers.ply").vertex["x"]) > 0
     # a second run replaces the output set whole
+    capsys.readouterr()
     assert main(args(observation, out, "--seed", "1")) == 0
     assert json.loads((out / "plan.json").read_text())["seed"] == 1
+    assert "plan risk" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(
@@ -127,3 +135,31 @@ def test_an_observation_without_features_is_named(tmp_path, capsys):
     )
     assert code == 2
     assert "features must be [t, h, w, c]" in capsys.readouterr().err
+
+
+def test_an_observation_with_poses_uses_every_frame(observation, single_plan, tmp_path, capsys):
+    """Two views with camera-to-world poses: the map holds both frames' points."""
+    path, start, goal = observation
+    with np.load(path) as f:
+        obs = {k: f[k] for k in f.files}
+    poses = np.stack([np.eye(4), np.eye(4)]).astype(np.float32)
+    poses[1, :3, 3] = [0.05, 0.0, 0.0]  # the second view 5 cm to the right
+    two = dict(
+        features=np.concatenate([obs["features"]] * 2),
+        depth=np.concatenate([obs["depth"]] * 2),
+        intrinsics=obs["intrinsics"],
+        poses=poses,
+    )
+    multi = tmp_path / "two_views.npz"
+    np.savez(multi, **two)
+    out = tmp_path / "plan"
+    assert main(args((str(multi), start, goal), out)) == 0
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["map"]["frames"] == 2
+    single = tmp_path / "single"
+    assert main(args(observation, single)) == 0
+    assert (
+        doc["map"]["points"] == 2 * json.loads((single / "plan.json").read_text())["map"]["points"]
+    )
+    assert main(args((str(multi), start, goal), tmp_path / "x", "--frame", "0")) == 2
+    assert "this one has poses" in capsys.readouterr().err

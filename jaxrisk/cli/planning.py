@@ -192,7 +192,12 @@ def add_parsers(sub) -> None:
     pl.add_argument("--bundle", help="model bundle directory (default: the embedded one)")
     pl.add_argument("--held", default="solo cup", help="held object name")
     pl.add_argument("--planner", choices=PLANNERS, default="mppi")
-    pl.add_argument("--samples", type=int, default=256, help="candidates per iteration")
+    pl.add_argument(
+        "--samples",
+        type=int,
+        default=256,
+        help="candidates per iteration (gradient: 64 per restart)",
+    )
     pl.add_argument("--iterations", type=int, default=10, help="iterations (gradient: ×10 steps)")
     pl.add_argument("--horizon", type=int, default=16, help="waypoints after the start")
     pl.add_argument("--alpha", type=float, default=None, help="keep out of the α-balls")
