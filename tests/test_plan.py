@@ -20,12 +20,14 @@ from jaxrisk import (
     RiskMap,
     ScoreConfig,
     buffer_radii,
+    clearance,
     map_trajectory_values,
     trajectory_clearance,
 )
 from jaxrisk.plan import (
     CEM,
     MPPI,
+    ClearProjection,
     GradientPlanner,
     PathCost,
     PathParams,
@@ -250,3 +252,21 @@ def test_bad_input_is_named(rmap, kwargs, match):
 def test_bad_planner_settings_are_named(make, match):
     with pytest.raises((ValueError, TypeError), match=match):
         make()
+
+
+def test_projection_leaves_every_ball_and_keeps_outside_points(rmap):
+    """Waypoints in and around the hazard's overlapping α-balls: after the projection all
+    are outside the union (clearance ≥ 0); those already outside do not move."""
+    buffer = buffer_radii(rmap, 0.1)
+    params = PathParams(rmap, jnp.asarray(START), jnp.asarray(GOAL), buffer)
+    rng = np.random.default_rng(0)
+    x = jnp.asarray(rng.uniform([-0.2, -0.2, -0.1], [0.2, 0.2, 0.1], size=(400, 3)), jnp.float32)
+    before = np.asarray(clearance(rmap, buffer, x[:, None]))[:, 0]
+    assert (before < 0).sum() > 50 and (before > 0).sum() > 50
+    moved = jax.jit(ClearProjection())(params, x)
+    after = np.asarray(clearance(rmap, buffer, moved[:, None]))[:, 0]
+    assert after.min() >= -1e-6
+    outside = before > 0
+    np.testing.assert_array_equal(np.asarray(moved)[outside], np.asarray(x)[outside])
+    with pytest.raises(ValueError, match="ClearProjection.rounds must be an int ≥ 1"):
+        ClearProjection(rounds=0)

@@ -105,12 +105,22 @@ class ClearProjection:
     Each of ``rounds`` passes pushes a waypoint radially out of the ball it is deepest
     in, to ``margin`` beyond its surface (balls of never-safe points cannot be left and
     are skipped here; the cost's clearance reports them as −inf). Exact for one ball;
-    a few rounds settle overlapping balls. Waypoints only: segments between them are
-    not checked.
+    a few rounds settle overlapping balls. The rounds look at the ``candidates`` balls
+    the waypoint is deepest in (or nearest to) at the start, found in one pass over the
+    map. Waypoints only: segments between them are not checked.
     """
 
     margin: float = 0.0
     rounds: int = 8
+    candidates: int = 16
+
+    def __post_init__(self):
+        if not (isinstance(self.margin, int | float) and self.margin >= 0):
+            raise ValueError(f"ClearProjection.margin must be ≥ 0 metres, got {self.margin!r}")
+        for name in ("rounds", "candidates"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"ClearProjection.{name} must be an int ≥ 1, got {value!r}")
 
     def __call__(self, params: PathParams, controls: jax.Array) -> jax.Array:
         if params.buffer is None:
@@ -118,17 +128,21 @@ class ClearProjection:
         rmap, buffer = params.rmap, params.buffer
         usable = (rmap.weight > 0) & (buffer.status[0] != Crossing.NEVER)
         radius = jnp.where(usable, buffer.radius[0], -jnp.inf) + self.margin
+        k = min(self.candidates, rmap.size)
 
         def push(x):  # [3]
+            gap = jnp.where(usable, point_distance(rmap.points, x) - radius, jnp.inf)
+            _, near = jax.lax.top_k(-gap, k)
+            centres, radii = rmap.points[near], radius[near]  # [k, 3], [k]
+
             def one(x, _):
-                gap = jnp.where(usable, point_distance(rmap.points, x) - radius, jnp.inf)
+                gap = point_distance(centres, x) - radii
                 p = jnp.argmin(gap)
-                away = x - rmap.points[p]
+                away = x - centres[p]
                 norm = jnp.linalg.norm(away)
                 up = jnp.array([0.0, 0.0, -1.0])  # out from a ball's centre: towards the camera
                 direction = jnp.where(norm > 1e-9, away / jnp.maximum(norm, 1e-9), up)
-                inside = gap[p] < 0
-                x = jnp.where(inside, rmap.points[p] + direction * (radius[p] + 1e-4), x)
+                x = jnp.where(gap[p] < 0, centres[p] + direction * (radii[p] + 1e-4), x)
                 return x, None
 
             return jax.lax.scan(one, x, None, length=self.rounds)[0]
