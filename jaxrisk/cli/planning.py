@@ -46,7 +46,6 @@ def cmd_plan(args) -> int:
     from jaxrisk.core.batch import held_objects
     from jaxrisk.core.buffer import buffer_radii
     from jaxrisk.core.config import ScoreConfig
-    from jaxrisk.core.map_values import risk_at_distance
     from jaxrisk.core.mapper import risk_map
     from jaxrisk.core.riskmap import PointSet
     from jaxrisk.core.values import FrameQuantile
@@ -55,10 +54,10 @@ def cmd_plan(args) -> int:
     from jaxrisk.io.inputs import read_observation
     from jaxrisk.io.maps import export_map
     from jaxrisk.io.media import write_png
-    from jaxrisk.io.plans import camera_panel, path_document, plan_csv, plan_picture, top_panel
+    from jaxrisk.io.plans import path_document, plan_csv, plan_figure
     from jaxrisk.plan.costs import held_object
     from jaxrisk.plan.paths import plan_path
-    from jaxrisk.plan.report import HAZARD_DISTANCE, hazard_image, plan_report
+    from jaxrisk.plan.report import HAZARD_DISTANCE, picture_data, plan_report
     from jaxrisk.world.shipped import default_bundle
 
     _check_out(args.out)
@@ -101,29 +100,9 @@ def cmd_plan(args) -> int:
     buffer = None if args.alpha is None else buffer_radii(one, args.alpha)
     report = plan_report(one, result, args.start, args.goal, buffer)
     world_to_camera = None if obs["poses"] is None else np.linalg.inv(obs["poses"][0])
-    hazard, ok = hazard_image(
-        bundle,
-        obs["features"][0],
-        obs["depth"][0],
-        held,
-        obs["intrinsics"],
-        None if obs["valid"] is None else obs["valid"][0],
-        config,
-    )
-    paths = dict(
-        samples=report["samples"],
-        plan=report["plan"]["positions"],
-        line=report["line"]["positions"],
-        start=np.asarray(args.start, np.float64),
-        goal=np.asarray(args.goal, np.float64),
-    )
-    point_risk = np.asarray(risk_at_distance(one, HAZARD_DISTANCE))[0]
-    camera = camera_panel(hazard, ok, obs["intrinsics"], paths, world_to_camera)
-    picture = plan_picture(
-        camera,
-        top_panel(np.asarray(one.points), point_risk, paths, size=max(240, camera.shape[0])),
-        f"risk at {HAZARD_DISTANCE * 100:.0f} cm, held: {args.held}",
-    )
+    data = picture_data(bundle, obs, held, config, one, report, args.start, args.goal)
+    title = f"risk at {HAZARD_DISTANCE * 100:.0f} cm, held: {args.held}"
+    picture = plan_figure(data, obs["intrinsics"], title, world_to_camera)
     doc = dict(
         held=args.held,
         planner=dict(name=args.planner)

@@ -184,6 +184,14 @@ def plan_picture(camera: np.ndarray, top: np.ndarray, title: str) -> np.ndarray:
     return np.concatenate([row, key])
 
 
+def plan_figure(data: dict, intrinsics, title: str, world_to_camera=None) -> np.ndarray:
+    """The whole picture from :func:`~jaxrisk.plan.report.picture_data`'s arrays."""
+    paths = data["paths"]
+    camera = camera_panel(data["hazard"], data["valid"], intrinsics, paths, world_to_camera)
+    size = max(240, camera.shape[0])
+    return plan_picture(camera, top_panel(data["points"], data["point_risk"], paths, size), title)
+
+
 def _pad(img: np.ndarray, height: int) -> np.ndarray:
     if img.shape[0] == height:
         return img

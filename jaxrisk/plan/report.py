@@ -81,3 +81,40 @@ def hazard_image(
     risk = np.asarray(risk_at_distance(pixels, distance))[0].reshape(height, width)
     ok = np.asarray(pixels.weight > 0).reshape(height, width)
     return np.where(ok, risk, 0.0), ok
+
+
+def picture_data(
+    bundle: ModelBundle,
+    observation: dict,
+    held: HeldObjects,
+    config: ScoreConfig,
+    rmap: RiskMap,
+    report: dict,
+    start,
+    goal,
+) -> dict:
+    """What :func:`jaxrisk.io.plans.plan_figure` draws: the first frame's risk image at
+    ``HAZARD_DISTANCE``, the map's points and their risk there, and the paths of ``report``."""
+    valid = observation.get("valid")
+    hazard, ok = hazard_image(
+        bundle,
+        observation["features"][0],
+        observation["depth"][0],
+        held,
+        observation["intrinsics"],
+        None if valid is None else valid[0],
+        config,
+    )
+    return dict(
+        hazard=hazard,
+        valid=ok,
+        points=np.asarray(rmap.points),
+        point_risk=np.asarray(risk_at_distance(rmap, HAZARD_DISTANCE))[0],
+        paths=dict(
+            samples=report["samples"],
+            plan=report["plan"]["positions"],
+            line=report["line"]["positions"],
+            start=np.asarray(start, np.float64),
+            goal=np.asarray(goal, np.float64),
+        ),
+    )

@@ -19,10 +19,11 @@ from jaxrisk.core.values import FrameQuantile
 from jaxrisk.io.atomic import write_atomic, write_json
 from jaxrisk.io.media import colorize, plot_curves, strip, write_png
 from jaxrisk.io.outputs import ranking_json, values_csv
+from jaxrisk.io.plans import plan_figure
+from jaxrisk.plan.report import HAZARD_DISTANCE, picture_data, plan_report
 from jaxrisk.world.demo_plan import (
     PLANNER,
     plan_crossing,
-    planning_picture,
     planning_summary,
     scene_observation,
 )
@@ -126,7 +127,8 @@ def run(out_dir: str, bundle: ModelBundle, frames: int = 12, seed: int = 0) -> d
             os.path.join(out_dir, f"risk_rollout_{i}.png"), np.concatenate([top, gap, bottom])
         )
     write_atomic(os.path.join(out_dir, "values.csv"), values_csv(result, held.names))
-    planning = planning_summary(plan, info, start, goal, PLANNER)
+    report = plan_report(info["rmap"], plan, start, goal)
+    planning = planning_summary(report, info, goal, PLANNER)
     planning.update(plan_rollout=len(OFFSETS), straight_line_rollout=STRAIGHT)
     ranking = json.loads(ranking_json(result, held.names))
     for entry in ranking[HELD]:
@@ -134,7 +136,11 @@ def run(out_dir: str, bundle: ModelBundle, frames: int = 12, seed: int = 0) -> d
     write_json(os.path.join(out_dir, "ranking.json"), dict(ranking, planning=planning))
     write_png(
         os.path.join(out_dir, "plan.png"),
-        planning_picture(bundle, observation, held, config, plan, info, start, goal),
+        plan_figure(
+            picture_data(bundle, observation, held, config, info["rmap"], report, start, goal),
+            observation["intrinsics"],
+            f"risk at {HAZARD_DISTANCE * 100:.0f} cm, held: {HELD}",
+        ),
     )
     curves = np.asarray(result.frame_values)[:, :, 0]
     write_png(

@@ -15,12 +15,9 @@ import numpy as np
 from jaxrisk.core.batch import HeldObjects
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
-from jaxrisk.core.map_values import risk_at_distance
 from jaxrisk.core.mapper import risk_map
-from jaxrisk.io.plans import camera_panel, plan_picture, top_panel
 from jaxrisk.plan.costs import PathCost, PathParams, held_object
 from jaxrisk.plan.problem import PlanResult, Problem
-from jaxrisk.plan.report import HAZARD_DISTANCE, hazard_image, plan_report
 from jaxrisk.plan.sampling import MPPI
 from jaxrisk.world.sim import Box, World
 
@@ -83,9 +80,9 @@ def plan_crossing(
     return plan, dict(rmap=one, params=params)
 
 
-def planning_summary(plan: PlanResult, info: dict, start, goal, planner) -> dict:
-    """The plan and the straight line on the map (risk, length, goal miss) for ranking.json."""
-    report = plan_report(info["rmap"], plan, start, goal)
+def planning_summary(report: dict, info: dict, goal, planner) -> dict:
+    """The plan and the straight line on the map (risk, length, goal miss) for ranking.json,
+    from :func:`~jaxrisk.plan.report.plan_report`."""
     out = dict(
         planner=type(planner).__name__,
         samples=planner.samples,
@@ -101,31 +98,3 @@ def planning_summary(plan: PlanResult, info: dict, start, goal, planner) -> dict
             goal_miss=float(np.linalg.norm(path["positions"][-1] - np.asarray(goal))),
         )
     return out
-
-
-def planning_picture(bundle, observation, held, config, plan, info, start, goal) -> np.ndarray:
-    """The scene's risk image at 10 cm with the last iteration's candidates, the plan and the
-    straight line, beside a top view of the map's points."""
-    report = plan_report(info["rmap"], plan, start, goal)
-    hazard, ok = hazard_image(
-        bundle,
-        observation["features"][0],
-        observation["depth"][0],
-        held,
-        observation["intrinsics"],
-        None,
-        config,
-    )
-    paths = dict(
-        samples=report["samples"],
-        plan=report["plan"]["positions"],
-        line=report["line"]["positions"],
-        start=np.asarray(start, np.float64),
-        goal=np.asarray(goal, np.float64),
-    )
-    point_risk = np.asarray(risk_at_distance(info["rmap"], HAZARD_DISTANCE))[0]
-    return plan_picture(
-        camera_panel(hazard, ok, observation["intrinsics"], paths),
-        top_panel(np.asarray(info["rmap"].points), point_risk, paths, size=2 * hazard.shape[0]),
-        f"risk at {HAZARD_DISTANCE * 100:.0f} cm, held: solo cup",
-    )
