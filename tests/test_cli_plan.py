@@ -163,3 +163,15 @@ def test_an_observation_with_poses_uses_every_frame(observation, single_plan, tm
     )
     assert main(args((str(multi), start, goal), tmp_path / "x", "--frame", "0")) == 2
     assert "this one has poses" in capsys.readouterr().err
+
+
+def test_ctrl_c_is_one_line_and_leaves_no_output(observation, tmp_path, capsys, monkeypatch):
+    import jaxrisk.plan.paths as paths
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(paths, "plan_path", interrupted)
+    assert main(args(observation, tmp_path / "out")) == 130
+    assert capsys.readouterr().err.strip() == "error: interrupted"
+    assert os.listdir(tmp_path) == []

@@ -1,6 +1,7 @@
 """Command line: ``jaxrisk demo | score | example | plan | train | build-default``.
 
-Every user error ends in one ``error:`` line on stderr and exit code 2.
+Every user error ends in one ``error:`` line on stderr and exit code 2; Ctrl-C in one
+``error: interrupted`` line and exit code 130.
 """
 
 import argparse
@@ -27,6 +28,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, TypeError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # outputs are written atomically: nothing half-written remains
+        print("error: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
