@@ -57,6 +57,8 @@ _EXPORTS = {
     "jaxrisk.backbone.rgbd": ("RGBDScorer", "score_rgbd"),
     "jaxrisk.io.bundles": ("load_bundle", "save_bundle"),
     "jaxrisk.io.maps": ("export_map",),
+    "jaxrisk.io.sources": ("open_recording",),
+    "jaxrisk.world.shipped": ("default_bundle",),
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 

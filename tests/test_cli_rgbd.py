@@ -73,9 +73,11 @@ def test_recordings_euclidean(files, capsys):
     assert main(argv) == 0
     lines = (out / "values.csv").read_text().splitlines()
     assert len(lines) == 1 + 2 * T * 2
+    assert lines[0] == "recording,frame,time_s,held,risk,valid"
     rows = [line.split(",") for line in lines[1:]]
-    assert all(np.isfinite(float(r[3])) for r in rows)
-    assert {r[4] for r in rows if r[1] == "2"} == {"0"}  # unseen held object: invalid frame
+    assert {r[0] for r in rows} == {"rec0", "rec1"}
+    assert all(np.isfinite(float(r[4])) for r in rows)
+    assert {r[5] for r in rows if r[1] == "2"} == {"0"}  # unseen held object: invalid frame
     ranking = json.loads((out / "ranking.json").read_text())
     assert set(ranking) == {"solo cup", "knife"}
     assert "features (4, 6)" in capsys.readouterr().err
@@ -105,4 +107,4 @@ def test_errors(files, capsys):
     assert main([*base, "--backbone", str(root / "nope"), "--input", str(root / "batch.npz")]) == 2
     assert "neither a checkpoint directory nor a hub id" in capsys.readouterr().err
     assert main([*argv[:-1], str(root / "missing.npz")]) == 2
-    assert "no input" in capsys.readouterr().err
+    assert "no recording at" in capsys.readouterr().err

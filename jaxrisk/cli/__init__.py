@@ -7,7 +7,7 @@ Every user error ends in one ``error:`` line on stderr and exit code 2; Ctrl-C i
 import argparse
 import sys
 
-from jaxrisk.cli import planning, scoring, training
+from jaxrisk.cli import planning, score, scoring, training
 
 
 def parser() -> argparse.ArgumentParser:
@@ -16,6 +16,7 @@ def parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
     scoring.add_parsers(sub)
+    score.add_parser(sub)
     planning.add_parsers(sub)
     training.add_parsers(sub)
     return p

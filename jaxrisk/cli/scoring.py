@@ -1,7 +1,6 @@
-"""``jaxrisk demo``, ``jaxrisk score`` and ``jaxrisk example``."""
+"""``jaxrisk demo`` and ``jaxrisk example`` (and the helpers ``jaxrisk score`` shares)."""
 
 import argparse
-import os
 import sys
 import time
 
@@ -103,88 +102,6 @@ def cmd_demo(args) -> int:
     return 0
 
 
-def cmd_score(args) -> int:
-    if args.backbone:
-        return cmd_score_rgbd(args)
-    from jaxrisk.core.config import ScoreConfig
-    from jaxrisk.core.scorer import Scorer
-    from jaxrisk.io.bundles import load_bundle
-    from jaxrisk.io.outputs import write_result
-
-    if len(args.input) != 1 or not os.path.isfile(args.input[0]):
-        raise ValueError(f"give one feature batch file, got {args.input!r}")
-    if args.held_image:
-        raise ValueError("--held-image needs --backbone")
-    bundle = load_bundle(args.bundle)
-    with np.load(args.input[0]) as f:
-        batch = {k: f[k] for k in f.files}
-    missing = {"features", "depth"} - set(batch)
-    if missing:
-        hint = " (an rgb batch or recording needs --backbone)" if "rgb" in batch else ""
-        raise ValueError(f"{args.input[0]!r} lacks arrays {sorted(missing)}{hint}")
-    cfg = ScoreConfig(distance=args.distance, outputs="images" if args.images else "values")
-    scorer = Scorer(bundle, cfg)
-    held = scorer.held(names=args.held or ["solo cup"])
-    result, seconds = _run(scorer, batch, held)
-    paths = write_result(args.out, result, held.names)
-    print(_summary(result, held.names))
-    print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
-    return 0
-
-
-def cmd_score_rgbd(args) -> int:
-    """RGB-D rollouts → values through a DINOv3 backbone, in one compiled call."""
-    from jaxrisk.backbone.dense import DenseConfig
-    from jaxrisk.backbone.model import DINOv3
-    from jaxrisk.backbone.rgbd import RGBDScorer
-    from jaxrisk.core.config import ScoreConfig
-    from jaxrisk.core.nn import parameter_count
-    from jaxrisk.io.bundles import load_bundle
-    from jaxrisk.io.inputs import read_image, read_mask, rgbd_batch
-    from jaxrisk.io.outputs import write_result
-
-    if len(args.held_image) != len(args.held_mask):
-        raise ValueError("give one --held-mask per --held-image")
-    batch = rgbd_batch(args.input)
-    start = time.perf_counter()
-    backbone = DINOv3.from_pretrained(args.backbone)
-    print(
-        f"backbone {args.backbone}: c = {backbone.config.hidden_size}, "
-        f"{backbone.config.num_hidden_layers} layers, {parameter_count(backbone):,} parameters "
-        f"(loaded in {time.perf_counter() - start:.1f} s)",
-        file=sys.stderr,
-    )
-    cfg = ScoreConfig(distance=args.distance, outputs="images" if args.images else "values")
-    dense = DenseConfig(
-        target_height=args.height, stride=args.stride, matmul_dtype=args.matmul_dtype
-    )
-    rgbd = RGBDScorer(backbone, load_bundle(args.bundle), cfg, dense)
-    if args.held_image:
-        images = np.stack([read_image(p) for p in args.held_image])
-        masks = np.stack([read_mask(p) for p in args.held_mask])
-        if args.held is not None and len(args.held) != len(images):
-            raise ValueError("give one --held name per --held-image, or none")
-        held = rgbd.held(images, masks, names=args.held)
-    else:
-        held = rgbd.scorer.held(names=args.held or ["solo cup"])
-    if cfg.distance == "euclidean" and "held_position" in batch:
-        pos = np.asarray(batch["held_position"], np.float32)
-        if pos.shape[2] == 1 and held.m > 1:  # recordings carry one held object each
-            batch["held_position"] = np.repeat(pos, held.m, axis=2)
-    b, t, height, width = batch["rgb"].shape[:4]
-    grid = rgbd.grid_shape(height, width)
-    print(
-        f"scoring {b} rollouts × {t} frames × {held.m} held objects: rgb {height}×{width} → "
-        f"network {rgbd.input_size(height, width)} → features {grid}",
-        file=sys.stderr,
-    )
-    result, seconds = _run(rgbd, batch, held, inputs="rgb")
-    paths = write_result(args.out, result, held.names)
-    print(_summary(result, held.names))
-    print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
-    return 0
-
-
 def _size(text: str) -> tuple[int, int]:
     try:
         h, w = (int(x) for x in text.lower().split("x"))
@@ -204,60 +121,6 @@ def add_parsers(sub) -> None:
     de.add_argument("--frames", type=int, default=12, help="frames per rollout")
     de.add_argument("--seed", type=int, default=0)
     de.set_defaults(func=cmd_demo)
-
-    sc = sub.add_parser(
-        "score",
-        help="score a feature batch, or RGB-D rollouts with --backbone",
-        description="Score a .npz feature batch (features, depth, [intrinsics, held_position, "
-        "valid]) or, with --backbone, RGB-D rollouts: one .npz with rgb [b,t,H,W,3] and depth "
-        "[b,t,H,W], or one recording per rollout (--input repeated).",
-    )
-    sc.add_argument(
-        "--input",
-        action="append",
-        required=True,
-        help="feature batch .npz; with --backbone an rgb batch .npz or recordings (repeatable)",
-    )
-    sc.add_argument("--bundle", required=True, help="model bundle directory (jaxrisk.save_bundle)")
-    sc.add_argument(
-        "--held",
-        action="append",
-        default=None,
-        help="held object name (repeatable; default: solo cup)",
-    )
-    sc.add_argument("--out", required=True, help="output directory")
-    sc.add_argument("--distance", choices=("euclidean", "depth"), default="euclidean")
-    sc.add_argument("--images", action="store_true", help="also write images.npz")
-    sc.add_argument(
-        "--backbone",
-        metavar="DIR_OR_HUB_ID",
-        help="DINOv3 ViT checkpoint (save_pretrained directory or hub id): score RGB-D input",
-    )
-    sc.add_argument(
-        "--held-image",
-        action="append",
-        default=[],
-        help="reference image of a held object (repeatable; with --held-mask)",
-    )
-    sc.add_argument(
-        "--held-mask", action="append", default=[], help="mask image for each --held-image"
-    )
-    sc.add_argument(
-        "--height", type=int, default=None, help="network input height (default: rgb's)"
-    )
-    sc.add_argument(
-        "--stride",
-        type=int,
-        default=None,
-        help="feature stride: 16 (default), 8 or 4 (shift trick)",
-    )
-    sc.add_argument(
-        "--matmul-dtype",
-        choices=("float32", "bfloat16"),
-        default="float32",
-        help="backbone matmuls",
-    )
-    sc.set_defaults(func=cmd_score)
 
     ex = sub.add_parser("example", help="score a synthetic batch with a random-weight model")
     ex.add_argument("--out", required=True, help="output directory")

@@ -160,3 +160,45 @@ def read_observation(path: str, frame: int | None = None) -> dict:
             "(all its frames make the map)"
         )
     return out
+
+
+def read_trajectory(path: str, source) -> np.ndarray:
+    """Held positions ``[t, 3]`` (camera frame, metres) for ``source``'s frames.
+
+    A CSV with columns ``frame,x,y,z`` (a header row; rows matched to the recording by
+    frame number; extra rows ignored) or an ``.npy`` ``[t, 3]`` in frame order. Every frame
+    needs a row: a missing one is an error (NaN marks a frame where the position is unknown).
+    """
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"no trajectory file {path!r}")
+    t = len(source)
+    if path.endswith(".npy"):
+        pos = np.load(path, allow_pickle=False)
+        if pos.shape != (t, 3):
+            raise ValueError(
+                f"{path}: expected [{t}, 3] positions for {source.path}, got {pos.shape}"
+            )
+        return pos.astype(np.float32)
+    import csv
+
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            text = f.read()
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path}: not a text CSV (expected columns frame,x,y,z)") from err
+    reader = csv.DictReader(text.splitlines())
+    if not {"frame", "x", "y", "z"} <= set(reader.fieldnames or ()):
+        raise ValueError(f"{path}: expected columns frame,x,y,z, got {reader.fieldnames}")
+    rows = {}
+    for n, row in enumerate(reader, 2):
+        try:
+            rows[int(row["frame"])] = [float(row[k]) for k in ("x", "y", "z")]
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{path}:{n}: not a number in {row}") from err
+    missing = [int(k) for k in source.numbers if int(k) not in rows]
+    if missing:
+        raise ValueError(
+            f"{path}: no position for frames {missing[:5]}{' ...' if len(missing) > 5 else ''} "
+            f"of {source.path} (write NaN where the position is unknown)"
+        )
+    return np.array([rows[int(k)] for k in source.numbers], np.float32)

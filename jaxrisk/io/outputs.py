@@ -68,3 +68,45 @@ def write_result(
         write_atomic(path, buf.getvalue())
         paths.append(path)
     return paths
+
+
+def recordings_csv(scores, held_names: tuple[str, ...]) -> str:
+    """Recording scores as ``recording,frame,time_s,held,risk,valid`` rows.
+
+    ``frame`` is the recording's own frame number; ``time_s`` is empty where the recording
+    has no time stamps.
+    """
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(["recording", "frame", "time_s", "held", "risk", "valid"])
+    for name, numbers, stamps, values, valid in zip(
+        scores.names,
+        scores.numbers,
+        scores.stamps,
+        scores.frame_values,
+        scores.frame_valid,
+        strict=True,
+    ):
+        for j in range(len(numbers)):
+            stamp = "" if not np.isfinite(stamps[j]) else f"{stamps[j]:.6f}"
+            for k, held in enumerate(held_names):
+                writer.writerow(
+                    [name, int(numbers[j]), stamp, held, f"{values[j, k]:.6f}", int(valid[j, k])]
+                )
+    return out.getvalue()
+
+
+def recordings_ranking(scores, held_names: tuple[str, ...]) -> dict:
+    """Per held object (unique keys): recordings from safest to riskiest."""
+    doc = {}
+    for k, held in enumerate(held_names):
+        doc[held] = [
+            {
+                "recording": scores.names[i],
+                "risk": float(scores.trajectory_values[i, k]),
+                "valid": bool(scores.trajectory_valid[i, k]),
+                "frames": int(len(scores.numbers[i])),
+            }
+            for i in scores.ranking[:, k]
+        ]
+    return doc

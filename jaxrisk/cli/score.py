@@ -1,0 +1,207 @@
+"""``jaxrisk score``: feature batches, or RGB-D batches and recordings of any kind with a
+DINOv3 backbone (recordings streamed in chunks: memory does not grow with their length)."""
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+from jaxrisk.cli.models import bundle_from_args, held_from_args, rgbd_from_args
+from jaxrisk.cli.scoring import _run, _summary
+
+EXAMPLES = """examples:
+  jaxrisk score --input batch.npz --out out/                      # features [b,t,h,w,c]
+  jaxrisk score --backbone dino/ --bundle B --input scene/ --distance depth --out out/
+  jaxrisk score --backbone dino/ --bundle B --input clip.mp4 --depth clip_depth/ \\
+      --intrinsics intrinsics.json --held-trajectory cup.csv --out out/
+  jaxrisk score --backbone dino/ --bundle B --input bag/ --rgb-topic /zed/rgb \\
+      --distance depth --out out/
+"""
+
+
+def cmd_score(args) -> int:
+    if args.backbone:
+        return cmd_score_rgbd(args)
+    from jaxrisk.core.config import ScoreConfig
+    from jaxrisk.core.scorer import Scorer
+    from jaxrisk.io.outputs import write_result
+
+    path = args.input[0]
+    if len(args.input) != 1 or not path.endswith(".npz"):
+        raise ValueError(
+            f"without --backbone, give one feature batch .npz, got {args.input!r} "
+            "(recordings and videos need --backbone)"
+        )
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"no input {path!r}")
+    if args.held_image:
+        raise ValueError("--held-image needs --backbone")
+    with np.load(path) as f:
+        batch = {k: f[k] for k in f.files}
+    missing = {"features", "depth"} - set(batch)
+    if missing:
+        hint = " (an rgb batch or recording needs --backbone)" if "rgb" in batch else ""
+        raise ValueError(f"{path!r} lacks arrays {sorted(missing)}{hint}")
+    cfg = ScoreConfig(distance=args.distance, outputs="images" if args.images else "values")
+    scorer = Scorer(bundle_from_args(args.bundle), cfg)
+    held = scorer.held(names=args.held or ["solo cup"])
+    result, seconds = _run(scorer, batch, held)
+    paths = write_result(args.out, result, held.names)
+    print(_summary(result, held.names))
+    print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
+    return 0
+
+
+def _rgb_batch(paths: list[str]) -> dict | None:
+    """The arrays of a single ``rgb [b, t, H, W, 3]`` batch file, else None."""
+    if len(paths) != 1 or not paths[0].endswith(".npz") or not os.path.isfile(paths[0]):
+        return None
+    with np.load(paths[0]) as f:
+        if "rgb" not in f.files or f["rgb"].ndim != 5:
+            return None
+        batch = {k: f[k] for k in f.files}
+    if "depth" not in batch:
+        raise ValueError(f"{paths[0]!r} has rgb [b,t,H,W,3] but no depth [b,t,H,W]")
+    return batch
+
+
+def cmd_score_rgbd(args) -> int:
+    """RGB-D rollouts → values through a DINOv3 backbone."""
+    from jaxrisk.io.outputs import write_result
+
+    batch = _rgb_batch(args.input)
+    if batch is None:
+        from jaxrisk.cli.recordings import cmd_score_recordings
+
+        return cmd_score_recordings(args)
+    rgbd = rgbd_from_args(args)
+    held = held_from_args(args, rgbd)
+    b, t, height, width = batch["rgb"].shape[:4]
+    print(
+        f"scoring {b} rollouts × {t} frames × {held.m} held objects: rgb {height}×{width} → "
+        f"features {rgbd.grid_shape(height, width)}",
+        file=sys.stderr,
+    )
+    result, seconds = _run(rgbd, batch, held, inputs="rgb")
+    paths = write_result(args.out, result, held.names)
+    print(_summary(result, held.names))
+    print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
+    return 0
+
+
+def add_parser(sub) -> None:
+    sc = sub.add_parser(
+        "score",
+        help="score feature batches, or RGB-D recordings and videos with --backbone",
+        description="Score a .npz feature batch (features, depth, [intrinsics, held_position, "
+        "valid]) or, with --backbone, RGB-D input: one .npz with rgb [b,t,H,W,3] and depth "
+        "[b,t,H,W], or recordings of any kind (--input repeated, one rollout each): jaxrisk "
+        "recordings, the original authors' folders and extracts, videos, TUM RGB-D folders "
+        "and ROS 2 bags. Recordings are streamed --chunk frames at a time.",
+        epilog=EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    D = " (default: %(default)s)"
+    sc.add_argument(
+        "--input",
+        action="append",
+        required=True,
+        metavar="PATH",
+        help="feature batch .npz; with --backbone an rgb batch .npz or a recording (repeatable)",
+    )
+    sc.add_argument("--out", required=True, help="output directory")
+    sc.add_argument("--bundle", help="model bundle directory (default: the embedded one)")
+    sc.add_argument(
+        "--held",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="held object category (repeatable; default: solo cup)",
+    )
+    sc.add_argument(
+        "--distance",
+        choices=("euclidean", "depth"),
+        default="euclidean",
+        help="euclidean: from the held object's position (needs it per frame); "
+        "depth: camera at the held object, d = z" + D,
+    )
+    sc.add_argument("--images", action="store_true", help="also write images.npz (rgb batches)")
+    sc.add_argument(
+        "--backbone",
+        metavar="DIR_OR_HUB_ID",
+        help="DINOv3 ViT checkpoint (save_pretrained directory or hub id)",
+    )
+    sc.add_argument(
+        "--held-image",
+        action="append",
+        default=[],
+        metavar="PNG",
+        help="reference image of a held object (repeatable; with --held-mask)",
+    )
+    sc.add_argument(
+        "--held-mask",
+        action="append",
+        default=[],
+        metavar="PNG",
+        help="mask image (non-zero = object) for each --held-image",
+    )
+    sc.add_argument(
+        "--height", type=int, default=None, help="network input height (default: the frames')"
+    )
+    sc.add_argument(
+        "--stride",
+        type=int,
+        default=None,
+        help="feature stride: 16 (default), 8 or 4 (shift trick)",
+    )
+    sc.add_argument(
+        "--matmul-dtype",
+        choices=("float32", "bfloat16"),
+        default="float32",
+        help="backbone matmuls" + D,
+    )
+    rec = sc.add_argument_group("recordings")
+    rec.add_argument("--chunk", type=int, default=16, help="frames per compiled call" + D)
+    rec.add_argument(
+        "--intrinsics",
+        metavar="JSON_OR_FX,FY,CX,CY",
+        help="camera intrinsics overriding the recording's",
+    )
+    rec.add_argument("--depth", metavar="DIR", help="numbered depth frames for a video")
+    rec.add_argument(
+        "--depth-scale",
+        type=float,
+        default=None,
+        metavar="M_PER_UNIT",
+        help="metres per stored depth unit (default: per kind, e.g. 0.001 for "
+        "16-bit PNG, 1/5000 for TUM)",
+    )
+    rec.add_argument(
+        "--fps",
+        type=float,
+        default=None,
+        help="frame rate for time stamps where the recording has none",
+    )
+    rec.add_argument(
+        "--tolerance",
+        type=float,
+        default=0.02,
+        metavar="S",
+        help="colour/depth pairing tolerance in seconds" + D,
+    )
+    rec.add_argument(
+        "--held-trajectory",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="held positions per frame, camera frame, metres: CSV frame,x,y,z or "
+        ".npy [t, 3] (one per --input)",
+    )
+    for name, what in (("rgb", "colour"), ("depth", "depth"), ("info", "CameraInfo")):
+        rec.add_argument(
+            f"--{name}-topic",
+            metavar="TOPIC",
+            help=f"ROS 2 bag {what} topic (default: found by type)",
+        )
+    sc.set_defaults(func=cmd_score)
