@@ -115,7 +115,7 @@ def tum(root, f: dict) -> str:
         lines["depth"].append(f"{t + 0.005:.6f} depth/{t + 0.005:.6f}.png")
     for name, text in lines.items():
         with open(os.path.join(folder, f"{name}.txt"), "w") as fh:
-            fh.write("\n".join(lines[name]) + "\n")
+            fh.write("\n".join(text) + "\n")
     return folder
 
 

@@ -94,16 +94,17 @@ def test_video_euclidean_with_a_trajectory_file(env, capsys):
 def test_errors_are_one_line(env, capsys):
     root, p, base = env
     out = os.path.join(root, "out_err")
+    video = ["--input", p["video"], "--depth", p["video_depth"]]
     cases = [
-        ([*base, "--input", p["folder"], "--out", out], "no held-object positions"),
-        ([*base, "--input", p["video"], "--distance", "depth", "--out", out], "no depth"),
-        ([*base, "--input", p["folder"], "--depth", p["video_depth"], "--out", out], "--depth DIR is for videos"),
-        ([*base, "--input", p["video"], "--depth", p["video_depth"], "--intrinsics", "1,2,3",
-          "--out", out], "expected [fx, fy, cx, cy]"),
-        ([*base, "--input", p["folder"], "--held-trajectory", p["video"], "--out", out], "expected columns"),
-        ([*base, "--input", os.path.join(root, "nope"), "--out", out], "no recording at"),
-        (["score", "--input", p["folder"], "--out", out], "need --backbone"),
-    ]  # fmt: skip
+        (["--input", p["folder"]], "no held-object positions"),
+        (["--input", p["video"], "--distance", "depth"], "no depth"),
+        (["--input", p["folder"], "--depth", p["video_depth"]], "--depth DIR is for videos"),
+        ([*video, "--intrinsics", "1,2,3"], "expected [fx, fy, cx, cy]"),
+        (["--input", p["folder"], "--held-trajectory", p["video"]], "expected columns"),
+        (["--input", os.path.join(root, "nope")], "no recording at"),
+    ]
+    cases = [([*base, *argv, "--out", out], message) for argv, message in cases]
+    cases.append((["score", "--input", p["folder"], "--out", out], "need --backbone"))
     for argv, message in cases:
         assert main(argv) == 2, message
         err = capsys.readouterr().err
