@@ -13,6 +13,11 @@ K = np.array([30.0, 31.0, 16.0, 12.0], np.float32)
 FIRST = 100  # authors' frame numbers start here: matched by number, not position
 
 
+def HELD_WORLD(i: int) -> tuple[float, float, float]:  # noqa: N802
+    """The mocap position of the held cup in the bag at frame ``i`` (world frame, m)."""
+    return 0.1 * i, 0.05, 0.6
+
+
 def frames(seed: int = 0) -> dict:
     """RGB [T, H, W, 3] in blocks (survive lossy video), depth in whole mm, a validity mask."""
     rng = np.random.default_rng(seed)
@@ -131,12 +136,18 @@ def bag(root, f: dict, drop: int = 1) -> str:
     stamp = lambda ns: m["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)  # noqa: E731
     header = lambda ns: m["std_msgs/msg/Header"](stamp=stamp(ns), frame_id="zed")  # noqa: E731
     with Writer(path, version=8) as w:
-        rgb_c = w.add_connection("/zed/zed_node/rgb/image_rect_color/compressed",
-                                 "sensor_msgs/msg/CompressedImage", typestore=ts)  # fmt: skip
-        depth_c = w.add_connection("/zed/zed_node/depth/depth_registered",
-                                   "sensor_msgs/msg/Image", typestore=ts)  # fmt: skip
-        info_c = w.add_connection("/zed/zed_node/rgb/camera_info",
-                                  "sensor_msgs/msg/CameraInfo", typestore=ts)  # fmt: skip
+        rgb_c = w.add_connection(
+            "/zed/zed_node/rgb/image_rect_color/compressed",
+            "sensor_msgs/msg/CompressedImage",
+            typestore=ts,
+        )
+        depth_c = w.add_connection(
+            "/zed/zed_node/depth/depth_registered", "sensor_msgs/msg/Image", typestore=ts
+        )
+        info_c = w.add_connection(
+            "/zed/zed_node/rgb/camera_info", "sensor_msgs/msg/CameraInfo", typestore=ts
+        )
+        pose_c = w.add_connection("/mocap/cup", "geometry_msgs/msg/PoseStamped", typestore=ts)
         fx, fy, cx, cy = K.astype(np.float64).tolist()
         for i in range(T):
             ns = 2 * 10**9 + i * 66_000_000
@@ -148,19 +159,41 @@ def bag(root, f: dict, drop: int = 1) -> str:
             if i != drop:
                 d = expected_depth(f, use_mask=False)[i].astype("<f4")
                 img = m["sensor_msgs/msg/Image"](
-                    header=header(ns + 4_000_000), height=H, width=W, encoding="32FC1",
-                    is_bigendian=0, step=W * 4, data=d.view(np.uint8).ravel(),
-                )  # fmt: skip
+                    header=header(ns + 4_000_000),
+                    height=H,
+                    width=W,
+                    encoding="32FC1",
+                    is_bigendian=0,
+                    step=W * 4,
+                    data=d.view(np.uint8).ravel(),
+                )
                 w.write(depth_c, ns + 5_000_000, ts.serialize_cdr(img, img.__msgtype__))
             if i == 0:
                 info = m["sensor_msgs/msg/CameraInfo"](
-                    header=header(ns), height=H, width=W, distortion_model="plumb_bob",
-                    d=np.zeros(5), k=np.array([fx, 0, cx, 0, fy, cy, 0, 0, 1.0]),
-                    r=np.eye(3).ravel(), p=np.zeros(12), binning_x=0, binning_y=0,
+                    header=header(ns),
+                    height=H,
+                    width=W,
+                    distortion_model="plumb_bob",
+                    d=np.zeros(5),
+                    k=np.array([fx, 0, cx, 0, fy, cy, 0, 0, 1.0]),
+                    r=np.eye(3).ravel(),
+                    p=np.zeros(12),
+                    binning_x=0,
+                    binning_y=0,
                     roi=m["sensor_msgs/msg/RegionOfInterest"](
-                        x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
-                )  # fmt: skip
+                        x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+                    ),
+                )
                 w.write(info_c, ns, ts.serialize_cdr(info, info.__msgtype__))
+            x, y, z = HELD_WORLD(i)
+            pose = m["geometry_msgs/msg/PoseStamped"](
+                header=header(ns + 1_000_000),
+                pose=m["geometry_msgs/msg/Pose"](
+                    position=m["geometry_msgs/msg/Point"](x=x, y=y, z=z),
+                    orientation=m["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                ),
+            )
+            w.write(pose_c, ns + 2_000_000, ts.serialize_cdr(pose, pose.__msgtype__))
     return path
 
 
@@ -171,9 +204,14 @@ def project(root, f: dict) -> tuple[str, str]:
     depth = f["depth"].copy()
     depth[~f["valid"]] = 0.0
     rec = Recording(
-        depth=depth, masks=masks, intrinsics=K, object_ids=np.array([1], np.int32),
-        categories=("solo cup",), held=np.array([1, 1, 1, -1], np.int32), rgb=f["rgb"],
-    )  # fmt: skip
+        depth=depth,
+        masks=masks,
+        intrinsics=K,
+        object_ids=np.array([1], np.int32),
+        categories=("solo cup",),
+        held=np.array([1, 1, 1, -1], np.int32),
+        rgb=f["rgb"],
+    )
     write_npz(os.path.join(root, "rec.npz"), rec)
     write_directory(os.path.join(root, "rec_dir"), rec)
     return os.path.join(root, "rec.npz"), os.path.join(root, "rec_dir")

@@ -35,9 +35,14 @@ def rmap(bundle):
     depth = rng.uniform(0.3, 1.4, size=(10, 13)).astype(np.float32)
     depth[:2] = np.nan
     out = risk_map(
-        bundle, feats.astype(np.float32), depth, ["solo cup", "knife"], intrinsics=K,
-        points=PointSet.pixels(), config=CONFIG,
-    )  # fmt: skip
+        bundle,
+        feats.astype(np.float32),
+        depth,
+        ["solo cup", "knife"],
+        intrinsics=K,
+        points=PointSet.pixels(),
+        config=CONFIG,
+    )
     # a few hand-set curves for the explicit cases: safe at contact, and never safe
     ctrl = np.asarray(out.ctrl).copy()
     prior = np.asarray(out.prior).copy()

@@ -118,3 +118,73 @@ def test_help_lists_every_command(capsys):
         main(["score", "--help"])
     text = capsys.readouterr().out
     assert "--held-trajectory" in text and "examples:" in text and "default: 16" in text
+
+
+def test_pictures_video_and_point_clouds(env, capsys):
+    import cv2
+
+    from jaxrisk.io.ply import read_ply
+
+    root, p, base = env
+    out = os.path.join(root, "out_pictures")
+    old = os.umask(0o022)
+    try:
+        argv = [*base, "--input", p["folder"], "--input", p["bag"], "--distance", "depth"]
+        argv += ["--pictures", "--video", "--ply", "101", "--fps", "10", "--out", out]
+        assert main(argv) == 0
+    finally:
+        os.umask(old)
+    capsys.readouterr()
+    frames = os.path.join(out, "frames", "scene")
+    for kind in ("risk", "overlay", "reason"):
+        img = cv2.imread(os.path.join(frames, "solo_cup", f"000101_{kind}.png"))
+        assert img.shape[0] >= 240 and img.shape[1] > img.shape[0]  # enlarged, with a key
+    assert len(os.listdir(os.path.join(frames, "solo_cup"))) == 3 * fx.T
+    assert os.path.isfile(os.path.join(frames, "000103_category.png"))
+    for rec, n in (("scene", fx.T), ("bag", fx.T - 1)):
+        cap = cv2.VideoCapture(os.path.join(out, "video", f"{rec}__solo_cup.mp4"))
+        count = 0
+        while cap.read()[0]:
+            count += 1
+        assert count == n
+    cloud = read_ply(os.path.join(out, "ply", "scene_000101.ply"))
+    valid = np.isfinite(fx.expected_depth(fx.frames())[1]).sum()
+    assert list(cloud.vertex) == ["x", "y", "z", "red", "green", "blue", "risk_0"]
+    assert len(cloud.vertex["x"]) == valid and np.isfinite(cloud.vertex["risk_0"]).all()
+    assert os.path.isfile(os.path.join(out, "values_solo_cup.png"))
+    run = json.load(open(os.path.join(out, "run.json")))
+    assert run["recordings"][1]["dropped"] == 1 and "time" in run["recordings"][0]["conventions"]
+    for folder, _, files in os.walk(out):
+        for name in files:
+            assert os.stat(os.path.join(folder, name)).st_mode & 0o777 == 0o644, name
+    # a second run replaces the set whole; a directory of other files is refused
+    open(os.path.join(out, "stale.txt"), "w").close()
+    assert main([*base, "--input", p["folder"], "--distance", "depth", "--out", out]) == 0
+    assert not os.path.exists(os.path.join(out, "stale.txt"))
+    assert not os.path.exists(os.path.join(out, "frames"))
+    other = os.path.join(root, "not_scores")
+    os.makedirs(other)
+    open(os.path.join(other, "thesis.tex"), "w").close()
+    assert main([*base, "--input", p["folder"], "--distance", "depth", "--out", other]) == 2
+    assert "not a jaxrisk score output" in capsys.readouterr().err
+
+
+def test_held_pose_stream_and_automatic_reference_mask(env, capsys):
+    import cv2
+
+    root, p, base = env
+    camera = os.path.join(root, "camera.json")
+    with open(camera, "w") as fh:
+        json.dump({"T_world_camera": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -1], [0, 0, 0, 1]]}, fh)
+    ref = np.full((32, 32, 3), 255, np.uint8)
+    ref[8:24, 8:24] = (40, 160, 90)
+    cv2.imwrite(os.path.join(root, "cup_ref.png"), ref)
+    out = os.path.join(root, "out_pose")
+    argv = [*base, "--input", p["bag"], "--held-pose", "/mocap/cup", "--camera-pose", camera]
+    argv += ["--held-image", os.path.join(root, "cup_ref.png"), "--out", out]
+    assert main(argv) == 0
+    rows = _rows(out)
+    assert len(rows) == fx.T - 1 and all(r["valid"] == "1" for r in rows)
+    capsys.readouterr()
+    assert main([*argv[:-2], "--out", out, "--held-pose", "/mocap/cup"]) == 2
+    assert "one --held-pose per --input" in capsys.readouterr().err

@@ -19,9 +19,14 @@ def test_demo_writes_images_values_curves_and_ranking(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path), "--frames", "6"]) == 0
     names = {p.name for p in tmp_path.iterdir()}
     assert {"values.csv", "ranking.json", "value_curves.png", "risk_rollout_0.png"} <= names
-    assert {"plan.png", "risk_rollout_5.png"} <= names
+    assert {"plan.png", "risk_rollout_5.png", "frame_pictures.png"} <= names
     img = cv2.imread(str(tmp_path / "risk_rollout_0.png"))
     assert img is not None and img.shape[2] == 3 and img.std() > 0
+    # the colour bar at the right: turbo from red (1, risky, top) to dark blue (0, bottom)
+    bar = img[40 : img.shape[0] - 60, -88:-74].astype(int)  # BGR
+    assert bar[0].mean(0)[2] > bar[0].mean(0)[0] and bar[-1].mean(0)[0] > bar[-1].mean(0)[2]
+    panel = cv2.imread(str(tmp_path / "frame_pictures.png"))
+    assert panel.shape[0] >= 480 and panel.std() > 0
     doc = json.loads((tmp_path / "ranking.json").read_text())
     ranking = doc["solo cup"]
     risks = [r["risk"] for r in ranking]

@@ -123,3 +123,19 @@ def test_object_lut_kmeans_and_small_categories(rng):
     assert "3 distinct samples < k = 5" in notes["laptop"] and "no samples" in notes["table"]
     x = feats["solo cup"][:1] / np.linalg.norm(feats["solo cup"][:1])
     assert int(np.argmax(np.asarray(lut.centroids) @ x[0])) in np.nonzero(cat == 0)[0]
+
+
+def test_held_column_is_explicit(tmp_path):
+    """The original authors' CSV names the held object in object_b: with symmetric=False the
+    default reading (object_a held) transposes every entry, held="object_b" does not."""
+    path = write(
+        tmp_path,
+        "object_a,object_b,rating_1_unsafe_5_safe,reason\nlaptop,solo cup,1,spillage\n",
+    )
+    theirs = risk_lut_from_csv(path, NAMES, symmetric=False, held="object_b")
+    assert theirs.pair("solo cup", "laptop") == (0.0, "spillage")  # held cup, scene laptop
+    assert theirs.pair("laptop", "solo cup") == (0.5, None)
+    ours = risk_lut_from_csv(path, NAMES, symmetric=False)
+    assert ours.pair("laptop", "solo cup") == (0.0, "spillage")  # transposed
+    with pytest.raises(ValueError, match="held must be"):
+        risk_lut_from_csv(path, NAMES, held="object_c")

@@ -4,7 +4,17 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxrisk.core.prior import Classes, ObjectLUT, PriorConfig, RiskLUT, classify, prior
+from jaxrisk.core.prior import (
+    MISSING_PAIR,
+    NO_REASON,
+    UNKNOWN_OBJECT,
+    Classes,
+    ObjectLUT,
+    PriorConfig,
+    RiskLUT,
+    classify,
+    prior,
+)
 
 NAMES = ("solo cup", "laptop", "table", "knife")
 
@@ -179,10 +189,12 @@ def test_prior_lookup_and_unknowns():
     classes = Classes(cat, near, cat[:, None], jnp.ones((4, 1)))
     h, reason = prior(np.int32(0), classes, lut)
     np.testing.assert_allclose(np.asarray(h), [0.0, 1.0, 0.5, 0.5])
-    assert np.asarray(reason).tolist() == [0, -1, -1, 0]
+    assert np.asarray(reason).tolist() == [0, NO_REASON, UNKNOWN_OBJECT, 0]
     h, reason = prior(np.int32(-1), classes, lut)  # unknown held object
     np.testing.assert_allclose(np.asarray(h), 0.5)
-    assert (np.asarray(reason) == -1).all()
+    assert (np.asarray(reason) == UNKNOWN_OBJECT).all()
+    assert int(lut.reason[0, 0]) == MISSING_PAIR and int(lut.reason[0, 2]) == NO_REASON
+    assert len(lut.colours()) == 1
 
 
 def test_object_lut_validation():

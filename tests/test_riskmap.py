@@ -64,9 +64,14 @@ def scorer(bundle):
 @pytest.fixture(scope="module")
 def pixel_map(bundle, scene):
     return risk_map(
-        bundle, scene["features"], scene["depth"], NAMES, intrinsics=K,
-        points=PointSet.pixels(), config=CONFIG,
-    )  # fmt: skip
+        bundle,
+        scene["features"],
+        scene["depth"],
+        NAMES,
+        intrinsics=K,
+        points=PointSet.pixels(),
+        config=CONFIG,
+    )
 
 
 def scorer_values(scorer, scene, pos):
@@ -90,9 +95,15 @@ def test_pixel_map_equals_scorer(scorer, scene, pixel_map):
 def test_posed_map_equals_scorer_in_world_frame(bundle, scorer, scene):
     pose = rigid(3)
     rmap = risk_map(
-        bundle, scene["features"], scene["depth"], NAMES, intrinsics=K, poses=pose,
-        points=PointSet.pixels(), config=CONFIG,
-    )  # fmt: skip
+        bundle,
+        scene["features"],
+        scene["depth"],
+        NAMES,
+        intrinsics=K,
+        poses=pose,
+        points=PointSet.pixels(),
+        config=CONFIG,
+    )
     world = scene["pos"] @ pose[:3, :3].T + pose[:3, 3]
     got = map_frame_values(rmap, world)
     want = scorer_values(scorer, scene, scene["pos"])
@@ -103,9 +114,14 @@ def test_posed_map_equals_scorer_in_world_frame(bundle, scorer, scene):
 @pytest.mark.parametrize("points", [PointSet.cells(), PointSet.voxels(0.1)])
 def test_pooled_points_are_weighted_means(bundle, scene, pixel_map, points):
     rmap = risk_map(
-        bundle, scene["features"], scene["depth"], NAMES, intrinsics=K, points=points,
+        bundle,
+        scene["features"],
+        scene["depth"],
+        NAMES,
+        intrinsics=K,
+        points=points,
         config=CONFIG,
-    )  # fmt: skip
+    )
     ok = np.isfinite(scene["depth"]) & (scene["depth"] > 0)
     assert float(np.sum(rmap.weight)) == ok.sum() and np.all(np.asarray(rmap.weight) > 0)
     xyz = np.asarray(back_project(scene["depth"].astype(np.float64), K.astype(np.float64)))[ok]

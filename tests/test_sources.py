@@ -1,5 +1,6 @@
 """Every recording kind opens to the same frames, depth in metres and intrinsics."""
 
+import json
 import os
 import shutil
 
@@ -177,3 +178,78 @@ def test_intrinsics_forms(tmp_path):
         read_intrinsics(str(tmp_path / "bad.json"))
     with pytest.raises(FileNotFoundError):
         read_intrinsics("nope/k.json")
+
+
+def test_held_positions_from_pose_streams(made, tmp_path):
+    from jaxrisk.io.poses import WithHeldPoses, camera_poses, in_camera, read_stream
+
+    _, _, p = made
+    # a camera 1 m behind the world origin along z, axes aligned with the world's
+    T = np.eye(4)
+    T[2, 3] = -1.0
+    (tmp_path / "camera.json").write_text(json.dumps({"T_world_camera": T.tolist()}))
+    src = WithHeldPoses(
+        open_recording(p["bag"]),
+        read_stream("/mocap/cup", p["bag"]),
+        camera_poses(str(tmp_path / "camera.json")),
+    )
+    got = src.read().held_position
+    want = np.array([fx.HELD_WORLD(i) for i in (0, 2, 3)]) + [0, 0, 1.0]
+    np.testing.assert_allclose(got, want, atol=1e-6)
+    assert "static camera pose" in src.conventions["held"]
+    # a ROS body-frame camera (x forward, y left, z up) at the origin: a point 1 m ahead
+    # and 0.2 m to its left is at x = −0.2 (right is +x), z = 1 in the optical frame
+    np.testing.assert_allclose(
+        in_camera(np.array([[1.0, 0.2, 0.0]]), np.eye(4), "ros"), [[-0.2, 0, 1]]
+    )
+    # poses matched by time: no pose near a frame → NaN (invalid), never a guess
+    (tmp_path / "late.csv").write_text("t,x,y,z\n100.0,0,0,1\n")
+    with pytest.raises(ValueError, match="no held pose within"):
+        WithHeldPoses(open_recording(p["bag"]), read_stream(str(tmp_path / "late.csv")), T)
+    with pytest.raises(ValueError, match="frames have no time stamps"):
+        WithHeldPoses(open_recording(p["folder"]), read_stream(str(tmp_path / "late.csv")), T)
+
+
+def test_automatic_masks(tmp_path):
+    import cv2
+
+    from jaxrisk.io.inputs import auto_mask
+
+    img = np.full((40, 50, 3), 255, np.uint8)
+    img[10:25, 20:35] = (30, 120, 200)
+    cv2.imwrite(str(tmp_path / "cup.png"), img)
+    mask = auto_mask(str(tmp_path / "cup.png"))
+    want = np.zeros((40, 50), bool)
+    want[10:25, 20:35] = True
+    np.testing.assert_array_equal(mask, want)
+    rgba = np.zeros((40, 50, 4), np.uint8)
+    rgba[5:9, 5:9] = (1, 2, 3, 255)
+    cv2.imwrite(str(tmp_path / "alpha.png"), rgba)
+    assert auto_mask(str(tmp_path / "alpha.png")).sum() == 16
+    noisy = np.random.default_rng(0).integers(0, 256, (40, 50, 3), dtype=np.uint8)
+    cv2.imwrite(str(tmp_path / "photo.png"), noisy)
+    with pytest.raises(ValueError, match="no uniform background.*give --held-mask"):
+        auto_mask(str(tmp_path / "photo.png"))
+
+
+def test_held_masks_by_frame_number(made, tmp_path):
+    from jaxrisk.io.sources import WithHeldMasks, mask_centroid
+
+    _, f, p = made
+    masks = tmp_path / "held"
+    for i in range(fx.T):
+        m = np.zeros((fx.H, fx.W), np.uint8)
+        if i != 2:
+            m[4:10, 10:20] = 255  # the held cup; not visible in frame 2
+        fx.png(str(masks / f"mask_{fx.FIRST + i}.png"), m)
+    src = WithHeldMasks(open_recording(p["folder"]), str(masks))
+    chunk = src.read()
+    inside = np.zeros((fx.H, fx.W), bool)
+    inside[4:10, 10:20] = True
+    depth = fx.expected_depth(f)
+    np.testing.assert_allclose(chunk.held_position[0], mask_centroid(depth[0], inside, fx.K))
+    assert np.isnan(chunk.held_position[2]).all() and np.isfinite(chunk.held_position[3]).all()
+    assert np.isnan(chunk.depth[0][inside]).all() and np.isfinite(chunk.depth[2][5, 12])
+    os.remove(masks / f"mask_{fx.FIRST + 3}.png")
+    with pytest.raises(ValueError, match=r"frames \[103\] are in"):
+        WithHeldMasks(open_recording(p["folder"]), str(masks))

@@ -17,9 +17,13 @@ from .command import standalone
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", default=os.path.join("jaxrisk", "data", "default_bundle"))
-    p.add_argument("--recordings", type=int, default=600)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--out",
+        default=os.path.join("jaxrisk", "data", "default_bundle"),
+        help="bundle directory to write",
+    )
+    p.add_argument("--recordings", type=int, default=600, help="synthetic recordings to train on")
+    p.add_argument("--seed", type=int, default=0, help="world and training seed")
 
 
 def run(args: argparse.Namespace) -> int:

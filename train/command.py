@@ -1,7 +1,6 @@
 """Running a training-side command on its own (``python -m jaxrisk.train.run …``): the
 same arguments and the same one-line errors as under ``jaxrisk``."""
 
-import argparse
 import sys
 from collections.abc import Callable
 
@@ -12,14 +11,17 @@ def standalone(
     """A ``main(argv)`` for a command given its argument builder and its ``run(args)``."""
 
     def main(argv: list[str] | None = None) -> int:
-        p = argparse.ArgumentParser(
-            prog=prog, description=doc, formatter_class=argparse.RawDescriptionHelpFormatter
-        )
+        from jaxrisk.cli.help import USER_ERRORS, Parser, one_line
+
+        p = Parser(prog=prog, description=doc)
         add_arguments(p)
         try:
             return run(p.parse_args(argv))
-        except (ValueError, TypeError, OSError) as err:
-            print(f"error: {err}", file=sys.stderr)
+        except USER_ERRORS as err:
+            print(one_line(err), file=sys.stderr)
             return 2
+        except KeyboardInterrupt:
+            print("error: interrupted", file=sys.stderr)
+            return 130
 
     return main

@@ -50,6 +50,7 @@ def risk_lut_from_csv(
     symmetric: bool = True,
     duplicates: str = "last",
     unknown: str = "error",
+    held: str = "object_a",
 ) -> RiskLUT:
     """Read ``object_a, object_b, rating_1_unsafe_5_safe, reason`` rows into a risk LUT.
 
@@ -59,12 +60,17 @@ def risk_lut_from_csv(
         symmetric: each row also rates (object_b, object_a) unless that pair has its own row.
         duplicates: ``last`` (a later row for the same ordered pair wins) or ``error``.
         unknown: ``error`` (default) or ``skip`` rows naming a category not in ``names``.
+        held: the column naming the held object: ``object_a`` (jaxrisk's files) or
+            ``object_b`` (the original authors' ratings CSV, where ``object_a`` is the scene
+            object). With ``symmetric=False`` the wrong choice transposes every entry.
 
     Raises:
         ValueError: naming the file and row: missing columns, a rating outside 1–5 or not a
             number, an unknown name (with close matches), a duplicate under ``error``.
     """
     path = os.fspath(path)
+    if held not in ("object_a", "object_b"):
+        raise ValueError(f"held must be 'object_a' or 'object_b', got {held!r}")
     if duplicates not in ("last", "error") or unknown not in ("error", "skip"):
         raise ValueError(
             "duplicates must be 'last'/'error' and unknown 'error'/'skip', "
@@ -78,6 +84,8 @@ def risk_lut_from_csv(
         rows, seen = [], {}
         for line, row in enumerate(reader, start=2):
             a, b = (row["object_a"] or "").strip(), (row["object_b"] or "").strip()
+            if held == "object_b":
+                a, b = b, a  # a: held, b: scene from here on
             try:
                 rating = float(row["rating_1_unsafe_5_safe"])
             except (TypeError, ValueError):

@@ -59,6 +59,7 @@ def train_on_recordings(
     out: str,
     *,
     ratings: str | None = None,
+    ratings_held: str = "object_a",
     max_distance: float = 0.5,
     heads: int = 8,
     train_cfg: fit.TrainConfig | None = None,
@@ -67,7 +68,11 @@ def train_on_recordings(
     overwrite: bool = False,
     progress: bool = True,
 ) -> dict:
-    """Train a bundle on recordings and save it to ``out``; returns a summary."""
+    """Train a bundle on recordings and save it to ``out``; returns a summary.
+
+    ``ratings_held`` names the ratings CSV column of the held object (see
+    :func:`jaxrisk.train.luts.risk_lut_from_csv`).
+    """
     check_output(out, overwrite)
     train_cfg = train_cfg or fit.TrainConfig()
     seed = train_cfg.seed
@@ -89,7 +94,7 @@ def train_on_recordings(
     )
     seen = sorted({c for r in recs for c in r.categories})
     if ratings:
-        risk = risk_lut_from_csv(ratings, tuple(seen))
+        risk = risk_lut_from_csv(ratings, tuple(seen), held=ratings_held)
     else:
         risk = offline_risk_lut()
         for cat in seen:

@@ -20,19 +20,37 @@ from .command import standalone
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--recordings", nargs="+", required=True)
+    p.add_argument(
+        "--recordings",
+        nargs="+",
+        required=True,
+        metavar="PATH",
+        help="recordings (.npz files or folders) with object_features or feature_grid",
+    )
     p.add_argument("--out", required=True, help="bundle directory to write")
     p.add_argument(
         "--ratings", help="risk LUT CSV (object_a, object_b, rating_1_unsafe_5_safe, reason)"
     )
-    p.add_argument("--max-distance", type=float, default=0.5, help="D in metres")
+    p.add_argument(
+        "--ratings-held",
+        choices=("object_a", "object_b"),
+        default="object_a",
+        help="the ratings column naming the held object: object_a (jaxrisk) or object_b "
+        "(the original authors' CSV)",
+    )
+    p.add_argument(
+        "--max-distance",
+        type=float,
+        default=0.5,
+        help="D: the largest distance the CDF covers, metres",
+    )
     p.add_argument("--heads", type=int, default=8, help="attention heads (must divide c)")
-    p.add_argument("--epochs", type=int, default=50)
-    p.add_argument("--batch-size", type=int, default=4096)
-    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--epochs", type=int, default=50, help="passes over the training pairs")
+    p.add_argument("--batch-size", type=int, default=4096, help="pairs per optimiser step")
+    p.add_argument("--lr", type=float, default=1e-3, help="AdamW peak learning rate (cosine decay)")
     p.add_argument("--checkpoints", help="directory for best/ and last/ training checkpoints")
     p.add_argument("--resume", action="store_true", help="continue from --checkpoints/last")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="initialisation, split and shuffle seed")
     p.add_argument("--overwrite", action="store_true", help="replace an existing bundle")
 
 
@@ -49,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         args.recordings,
         args.out,
         ratings=args.ratings,
+        ratings_held=args.ratings_held,
         max_distance=args.max_distance,
         heads=args.heads,
         train_cfg=cfg,

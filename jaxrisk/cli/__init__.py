@@ -1,4 +1,4 @@
-"""Command line: ``jaxrisk demo | score | example | plan | train | build-default``.
+"""Command line: ``jaxrisk demo | example | score | plan | train | build-default | bundle``.
 
 Every user error ends in one ``error:`` line on stderr and exit code 2; Ctrl-C in one
 ``error: interrupted`` line and exit code 130.
@@ -7,18 +7,34 @@ Every user error ends in one ``error:`` line on stderr and exit code 2; Ctrl-C i
 import argparse
 import sys
 
-from jaxrisk.cli import planning, score, scoring, training
+from jaxrisk.cli import bundles, planning, score, scoring, training
+from jaxrisk.cli.help import USER_ERRORS, Parser, one_line
+
+EXAMPLES = """examples:
+  jaxrisk demo --out out/                        # the embedded default on a synthetic scene
+  jaxrisk score --backbone facebook/dinov3-vitl16-pretrain-lvd1689m --bundle B \\
+      --input scene/ --distance depth --out scores/   # any recording kind: see score --help
+  jaxrisk plan --input obs.npz --start 0 0 0.6 --goal 0.3 0 0.6 --out plan/
+  jaxrisk train --recordings recs/*.npz --out B
+  jaxrisk bundle import-original --checkpoint best.pt --lut-model lut_model/ --out B
+
+Every user error ends in one 'error:' line and exit code 2; Ctrl-C in exit code 130.
+"""
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="jaxrisk", description="Semantic-metric Bayesian risk fields in JAX."
+    p = Parser(
+        prog="jaxrisk",
+        description="Semantic-metric Bayesian risk fields in JAX: score RGB-D recordings and "
+        "rollouts for a held object, plan on risk maps, train and import models.",
+        epilog=EXAMPLES,
     )
     sub = p.add_subparsers(dest="command", required=True)
     scoring.add_parsers(sub)
     score.add_parser(sub)
     planning.add_parsers(sub)
     training.add_parsers(sub)
+    bundles.add_parsers(sub)
     return p
 
 
@@ -26,8 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, TypeError, OSError) as err:
-        print(f"error: {err}", file=sys.stderr)
+    except USER_ERRORS as err:
+        print(one_line(err), file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # outputs are written atomically: nothing half-written remains
         print("error: interrupted", file=sys.stderr)

@@ -7,32 +7,52 @@ import numpy as np
 
 
 def bundle_from_args(path: str | None):
+    """The bundle at ``path``, else the embedded default."""
     from jaxrisk.io.bundles import load_bundle
     from jaxrisk.world.shipped import default_bundle
 
-    """The bundle at ``path``, else the embedded default."""
     return load_bundle(path) if path else default_bundle()
 
 
-def held_from_args(args, rgbd):
-    from jaxrisk.io.inputs import read_image, read_mask
+def config_from_args(args, images: bool | None = None):
+    """The ScoreConfig of the options, with the bundle's own prior settings where it has them."""
+    from jaxrisk.core.config import ScoreConfig
+    from jaxrisk.core.prior import PriorConfig
+    from jaxrisk.io.bundles import bundle_prior
 
-    if len(args.held_image) != len(args.held_mask):
-        raise ValueError("give one --held-mask per --held-image")
+    prior = (bundle_prior(args.bundle) if args.bundle else None) or PriorConfig()
+    images = args.images if images is None else images
+    return ScoreConfig(
+        distance=args.distance, outputs="images" if images else "values", prior=prior
+    )
+
+
+def held_from_args(args, rgbd):
+    """Held objects: reference images (masks given or automatic), else category names."""
+    from jaxrisk.io.inputs import auto_mask, read_image, read_mask
+
+    if args.held_mask and len(args.held_image) != len(args.held_mask):
+        raise ValueError(
+            "give one --held-mask per --held-image, or none (automatic masks on a uniform "
+            "background)"
+        )
     if not args.held_image:
         return rgbd.scorer.held(names=args.held or ["solo cup"])
     images = np.stack([read_image(p) for p in args.held_image])
-    masks = np.stack([read_mask(p) for p in args.held_mask])
+    if args.held_mask:
+        masks = np.stack([read_mask(p) for p in args.held_mask])
+    else:
+        masks = np.stack([auto_mask(p) for p in args.held_image])
     if args.held is not None and len(args.held) != len(images):
         raise ValueError("give one --held name per --held-image, or none")
     return rgbd.held(images, masks, names=args.held)
 
 
-def rgbd_from_args(args):
+def rgbd_from_args(args, images: bool | None = None):
+    """The backbone (loaded and described on stderr) and bundle as an RGBDScorer."""
     from jaxrisk.backbone.dense import DenseConfig
     from jaxrisk.backbone.model import DINOv3
     from jaxrisk.backbone.rgbd import RGBDScorer
-    from jaxrisk.core.config import ScoreConfig
     from jaxrisk.core.nn import parameter_count
 
     start = time.perf_counter()
@@ -43,7 +63,7 @@ def rgbd_from_args(args):
         f"(loaded in {time.perf_counter() - start:.1f} s)",
         file=sys.stderr,
     )
-    cfg = ScoreConfig(distance=args.distance, outputs="images" if args.images else "values")
+    cfg = config_from_args(args, images)
     dense = DenseConfig(
         target_height=args.height, stride=args.stride, matmul_dtype=args.matmul_dtype
     )

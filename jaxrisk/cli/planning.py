@@ -11,6 +11,8 @@ import time
 
 import numpy as np
 
+from jaxrisk.cli.help import positive_int
+
 PLANNERS = ("mppi", "cem", "gradient")
 
 
@@ -165,25 +167,53 @@ def add_parsers(sub) -> None:
         "without poses).",
     )
     pl.add_argument("--input", required=True, help="observation .npz or recording")
-    pl.add_argument("--start", type=_point, nargs=3, required=True, metavar=("X", "Y", "Z"))
-    pl.add_argument("--goal", type=_point, nargs=3, required=True, metavar=("X", "Y", "Z"))
+    pl.add_argument(
+        "--start",
+        type=_point,
+        nargs=3,
+        required=True,
+        metavar=("X", "Y", "Z"),
+        help="where the held object starts (metres)",
+    )
+    pl.add_argument(
+        "--goal",
+        type=_point,
+        nargs=3,
+        required=True,
+        metavar=("X", "Y", "Z"),
+        help="where it must arrive (metres)",
+    )
     pl.add_argument("--out", required=True, help="output directory (replaced whole)")
     pl.add_argument("--bundle", help="model bundle directory (default: the embedded one)")
     pl.add_argument("--held", default="solo cup", help="held object name")
-    pl.add_argument("--planner", choices=PLANNERS, default="mppi")
+    pl.add_argument("--planner", choices=PLANNERS, default="mppi", help="path optimiser")
     pl.add_argument(
         "--samples",
-        type=int,
+        type=positive_int,
         default=256,
         help="candidates per iteration (gradient: 64 per restart)",
     )
-    pl.add_argument("--iterations", type=int, default=10, help="iterations (gradient: ×10 steps)")
-    pl.add_argument("--horizon", type=int, default=16, help="waypoints after the start")
+    pl.add_argument(
+        "--iterations", type=positive_int, default=10, help="iterations (gradient: ×10 steps)"
+    )
+    pl.add_argument("--horizon", type=positive_int, default=16, help="waypoints after the start")
     pl.add_argument("--alpha", type=float, default=None, help="keep out of the α-balls")
-    pl.add_argument("--constraint", choices=("penalty", "projection"), default="penalty")
-    pl.add_argument("--points", choices=("cells", "pixels", "voxels"), default="cells")
+    pl.add_argument(
+        "--constraint",
+        choices=("penalty", "projection"),
+        default="penalty",
+        help="how --alpha balls are kept out of: a cost penalty or projecting waypoints",
+    )
+    pl.add_argument(
+        "--points",
+        choices=("cells", "pixels", "voxels"),
+        default="cells",
+        help="map points: feature cells, every pixel, or pixels pooled in voxels",
+    )
     pl.add_argument("--voxel-size", type=float, default=0.01, help="metres (--points voxels)")
     pl.add_argument("--quantile", type=float, default=0.75, help="frame statistic: risk quantile")
-    pl.add_argument("--frame", type=int, default=None, help="view to use without poses (0)")
-    pl.add_argument("--seed", type=int, default=0)
+    pl.add_argument(
+        "--frame", type=int, default=None, help="view to use without poses (default: 0)"
+    )
+    pl.add_argument("--seed", type=int, default=0, help="planner seed")
     pl.set_defaults(func=cmd_plan)

@@ -1,26 +1,43 @@
-"""``jaxrisk score`` on recordings of any kind: opened lazily, streamed in chunks."""
+"""``jaxrisk score`` on recordings of any kind: opened lazily, streamed in chunks, one output
+set (``jaxrisk.io.score_outputs``) swapped in whole when complete."""
 
 import os
 import sys
+import time
 
 from jaxrisk.cli.models import held_from_args, rgbd_from_args
 
 
-def cmd_score_recordings(args) -> int:
-    """Recordings of any kind, streamed chunk by chunk."""
-    from jaxrisk.io.atomic import write_atomic, write_json
-    from jaxrisk.io.inputs import read_trajectory
-    from jaxrisk.io.outputs import recordings_csv, recordings_ranking
-    from jaxrisk.io.sources import open_recording
-    from jaxrisk.io.streaming import check_scorable, score_recordings, unique_names
+def check_out(path: str) -> None:
+    """Refuse to replace a directory that holds anything but an earlier score's outputs."""
+    if os.path.exists(path):
+        if not os.path.isdir(path):
+            raise ValueError(f"--out {path!r} exists and is not a directory")
+        if os.listdir(path) and not os.path.isfile(os.path.join(path, "values.csv")):
+            raise ValueError(
+                f"--out {path!r} is a non-empty directory that is not a jaxrisk score output; "
+                "give a new or empty directory (the output set replaces it whole)"
+            )
 
-    if args.images:
-        raise ValueError("--images is for rgb batch files; recordings write values only")
-    if args.held_trajectory and len(args.held_trajectory) != len(args.input):
-        raise ValueError(
-            f"give one --held-trajectory per --input ({len(args.input)} inputs, "
-            f"{len(args.held_trajectory)} trajectories)"
-        )
+
+def open_sources(args) -> list:
+    """The ``--input`` recordings, with held positions from trajectories or pose streams."""
+    from jaxrisk.io.inputs import read_trajectory
+    from jaxrisk.io.poses import WithHeldPoses, camera_poses, read_stream
+    from jaxrisk.io.sources import WithHeldMasks, open_recording
+
+    n = len(args.input)
+    for option, given in (
+        ("--held-trajectory", args.held_trajectory),
+        ("--held-pose", args.held_pose),
+        ("--held-masks", args.held_masks),
+    ):
+        if given and len(given) != n:
+            raise ValueError(f"give one {option} per --input ({n} inputs, {len(given)} given)")
+    if args.held_pose and not args.camera_pose:
+        raise ValueError("--held-pose needs --camera-pose (a 4 × 4 file, pose file or topic)")
+    if args.camera_pose and len(args.camera_pose) not in (1, n):
+        raise ValueError(f"give one --camera-pose, or one per --input ({n})")
     options = dict(
         intrinsics=args.intrinsics,
         depth=args.depth,
@@ -32,21 +49,78 @@ def cmd_score_recordings(args) -> int:
         info_topic=args.info_topic,
     )
     sources = [open_recording(p, **options) for p in args.input]
+    if args.held_pose:
+        cams = args.camera_pose * n if len(args.camera_pose) == 1 else args.camera_pose
+        sources = [
+            WithHeldPoses(
+                s,
+                read_stream(h, s.path),
+                camera_poses(c, s.path),
+                tolerance=args.pose_tolerance,
+                camera_frame=args.camera_frame,
+            )
+            for s, h, c in zip(sources, args.held_pose, cams, strict=True)
+        ]
+    if args.held_masks:
+        sources = [WithHeldMasks(s, f) for s, f in zip(sources, args.held_masks, strict=True)]
+    positions = None
+    if args.held_trajectory:
+        positions = [
+            read_trajectory(f, s) for f, s in zip(args.held_trajectory, sources, strict=True)
+        ]
+    return sources, positions
+
+
+def _describe(sources) -> None:
     for s in sources:
         print(s.describe(), file=sys.stderr)
         for line in s.dropped[:5]:
             print(f"  dropped: {line}", file=sys.stderr)
         if len(s.dropped) > 5:
             print(f"  ... and {len(s.dropped) - 5} more dropped", file=sys.stderr)
-    positions = None
-    if args.held_trajectory:
-        positions = [
-            read_trajectory(f, s) for f, s in zip(args.held_trajectory, sources, strict=True)
-        ]
+
+
+def _run_record(sources, names, scores, args) -> dict:
+    return dict(
+        held=list(names),
+        distance=args.distance,
+        chunk=args.chunk,
+        timings={k: round(v, 4) if isinstance(v, float) else v for k, v in scores.timings.items()},
+        recordings=[
+            dict(
+                name=name,
+                path=s.path,
+                kind=s.kind,
+                frames=len(s),
+                size=list(s.size),
+                intrinsics=None if s.intrinsics is None else [float(x) for x in s.intrinsics],
+                conventions=s.conventions,
+                dropped=len(s.dropped),
+                dropped_frames=s.dropped[:100],
+            )
+            for name, s in zip(scores.names, sources, strict=True)
+        ],
+    )
+
+
+def cmd_score_recordings(args) -> int:
+    """Recordings of any kind, streamed chunk by chunk."""
+    from jaxrisk.io.atomic import atomic_directory, write_atomic, write_json
+    from jaxrisk.io.outputs import recordings_csv, recordings_ranking
+    from jaxrisk.io.score_outputs import RecordingOutputs, value_plots
+    from jaxrisk.io.streaming import check_scorable, score_recordings, unique_names
+
+    if args.images:
+        raise ValueError("--images is for rgb batch files; for recordings use --pictures")
+    check_out(args.out)
+    sources, positions = open_sources(args)
+    _describe(sources)
     for s, pos in zip(sources, positions or [None] * len(sources), strict=True):
         check_scorable(s, args.distance, pos)  # before the backbone loads
-    rgbd = rgbd_from_args(args)
+    images = args.pictures or args.video or bool(args.ply)
+    rgbd = rgbd_from_args(args, images=images)
     held = held_from_args(args, rgbd)
+    names = tuple(unique_names(list(held.names)))
     height, width = sources[0].size
     print(
         f"scoring {len(sources)} recordings ({sum(len(s) for s in sources)} frames) × {held.m} "
@@ -54,10 +128,43 @@ def cmd_score_recordings(args) -> int:
         f"{rgbd.input_size(height, width)} → features {rgbd.grid_shape(height, width)}",
         file=sys.stderr,
     )
-    scores = score_recordings(rgbd, sources, held, chunk=args.chunk, positions=positions)
-    names = tuple(unique_names(list(held.names)))
-    write_atomic(os.path.join(args.out, "values.csv"), recordings_csv(scores, names))
-    write_json(os.path.join(args.out, "ranking.json"), recordings_ranking(scores, names))
+    start = time.perf_counter()
+    with atomic_directory(args.out) as tmp:
+        outputs = RecordingOutputs(
+            tmp,
+            sources,
+            names,
+            rgbd.scorer.bundle,
+            pictures=args.pictures,
+            every=args.every,
+            video=args.video,
+            ply=args.ply,
+        )
+        try:
+            scores = score_recordings(
+                rgbd,
+                sources,
+                held,
+                chunk=args.chunk,
+                positions=positions,
+                on_chunk=outputs.on_chunk,
+            )
+        finally:
+            videos = outputs.close()
+        write_atomic(os.path.join(tmp, "values.csv"), recordings_csv(scores, names))
+        write_json(os.path.join(tmp, "ranking.json"), recordings_ranking(scores, names))
+        plots = value_plots(tmp, scores, names)
+        scores.timings["write"] = (
+            time.perf_counter()
+            - start
+            - sum(scores.timings[k] for k in ("read", "first call", "score"))
+        )
+        write_json(os.path.join(tmp, "run.json"), _run_record(sources, names, scores, args))
+    _summary(scores, names, args, len(videos), len(outputs.written_ply), len(plots))
+    return 0
+
+
+def _summary(scores, names, args, videos: int, clouds: int, plots: int) -> None:
     print("held object       | safest recording (risk)      | riskiest recording (risk)")
     for k, name in enumerate(names):
         best, worst = scores.ranking[0, k], scores.ranking[-1, k]
@@ -68,9 +175,10 @@ def cmd_score_recordings(args) -> int:
         )
     tm = scores.timings
     rate = tm["frames"] / max(tm["score"] + tm["first call"], 1e-9)
+    extra = [f"{n} {what}" for n, what in ((plots, "plots"), (videos, "videos"), (clouds, "PLY"))]
     print(
         f"{tm['frames']} frames: read {tm['read']:.2f} s, first call {tm['first call']:.2f} s "
-        f"(compiles), score {tm['score']:.2f} s ({rate:.1f} frames/s overall); wrote "
-        f"values.csv, ranking.json to {args.out}"
+        f"(compiles), score {tm['score']:.2f} s ({rate:.1f} frames/s overall), write "
+        f"{tm['write']:.2f} s; wrote values.csv, ranking.json, run.json, {', '.join(extra)}"
+        f"{', frames/' if args.pictures else ''} to {args.out}"
     )
-    return 0

@@ -7,7 +7,8 @@ import sys
 
 import numpy as np
 
-from jaxrisk.cli.models import bundle_from_args, held_from_args, rgbd_from_args
+from jaxrisk.cli.help import non_negative_float, positive_float, positive_int
+from jaxrisk.cli.models import bundle_from_args, config_from_args, held_from_args, rgbd_from_args
 from jaxrisk.cli.scoring import _run, _summary
 
 EXAMPLES = """examples:
@@ -23,7 +24,6 @@ EXAMPLES = """examples:
 def cmd_score(args) -> int:
     if args.backbone:
         return cmd_score_rgbd(args)
-    from jaxrisk.core.config import ScoreConfig
     from jaxrisk.core.scorer import Scorer
     from jaxrisk.io.outputs import write_result
 
@@ -43,11 +43,11 @@ def cmd_score(args) -> int:
     if missing:
         hint = " (an rgb batch or recording needs --backbone)" if "rgb" in batch else ""
         raise ValueError(f"{path!r} lacks arrays {sorted(missing)}{hint}")
-    cfg = ScoreConfig(distance=args.distance, outputs="images" if args.images else "values")
+    cfg = config_from_args(args)
     scorer = Scorer(bundle_from_args(args.bundle), cfg)
     held = scorer.held(names=args.held or ["solo cup"])
     result, seconds = _run(scorer, batch, held)
-    paths = write_result(args.out, result, held.names)
+    paths = write_result(args.out, result, held.names, scorer.bundle)
     print(_summary(result, held.names))
     print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
     return 0
@@ -84,7 +84,7 @@ def cmd_score_rgbd(args) -> int:
         file=sys.stderr,
     )
     result, seconds = _run(rgbd, batch, held, inputs="rgb")
-    paths = write_result(args.out, result, held.names)
+    paths = write_result(args.out, result, held.names, rgbd.scorer.bundle)
     print(_summary(result, held.names))
     print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
     return 0
@@ -144,10 +144,14 @@ def add_parser(sub) -> None:
         action="append",
         default=[],
         metavar="PNG",
-        help="mask image (non-zero = object) for each --held-image",
+        help="mask image (non-zero = object) for each --held-image (default: automatic, on a "
+        "uniform background or from a PNG's alpha)",
     )
     sc.add_argument(
-        "--height", type=int, default=None, help="network input height (default: the frames')"
+        "--height",
+        type=positive_int,
+        default=None,
+        help="network input height (default: the frames')",
     )
     sc.add_argument(
         "--stride",
@@ -162,7 +166,7 @@ def add_parser(sub) -> None:
         help="backbone matmuls" + D,
     )
     rec = sc.add_argument_group("recordings")
-    rec.add_argument("--chunk", type=int, default=16, help="frames per compiled call" + D)
+    rec.add_argument("--chunk", type=positive_int, default=16, help="frames per compiled call" + D)
     rec.add_argument(
         "--intrinsics",
         metavar="JSON_OR_FX,FY,CX,CY",
@@ -171,7 +175,7 @@ def add_parser(sub) -> None:
     rec.add_argument("--depth", metavar="DIR", help="numbered depth frames for a video")
     rec.add_argument(
         "--depth-scale",
-        type=float,
+        type=positive_float,
         default=None,
         metavar="M_PER_UNIT",
         help="metres per stored depth unit (default: per kind, e.g. 0.001 for "
@@ -179,13 +183,13 @@ def add_parser(sub) -> None:
     )
     rec.add_argument(
         "--fps",
-        type=float,
+        type=positive_float,
         default=None,
         help="frame rate for time stamps where the recording has none",
     )
     rec.add_argument(
         "--tolerance",
-        type=float,
+        type=non_negative_float,
         default=0.02,
         metavar="S",
         help="colour/depth pairing tolerance in seconds" + D,
@@ -204,4 +208,66 @@ def add_parser(sub) -> None:
             metavar="TOPIC",
             help=f"ROS 2 bag {what} topic (default: found by type)",
         )
+    rec.add_argument(
+        "--held-masks",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="per-frame masks of the held object, numbered like the frames (one per --input)",
+    )
+    pose = sc.add_argument_group("held object from pose streams (euclidean distance)")
+    pose.add_argument(
+        "--held-pose",
+        action="append",
+        default=[],
+        metavar="TOPIC_OR_FILE",
+        help="world-frame pose of the held object: a bag topic (PoseStamped/TransformStamped), "
+        "the authors' pose_data.npz or a CSV t,x,y,z (one per --input)",
+    )
+    pose.add_argument(
+        "--camera-pose",
+        action="append",
+        default=[],
+        metavar="TOPIC_OR_FILE",
+        help="camera-to-world pose: a static 4x4 (.npy/.json) or a stream as --held-pose",
+    )
+    pose.add_argument(
+        "--camera-frame",
+        choices=("optical", "ros"),
+        default="optical",
+        help="the camera pose's frame: optical (x right, y down, z forward) or a ROS body "
+        "frame (x forward, y left, z up)" + D,
+    )
+    pose.add_argument(
+        "--pose-tolerance",
+        type=non_negative_float,
+        default=0.02,
+        metavar="S",
+        help="seconds between a frame and its nearest pose" + D,
+    )
+    out = sc.add_argument_group("outputs (recordings; values.csv, ranking.json, plots always)")
+    out.add_argument(
+        "--pictures",
+        action="store_true",
+        help="per frame and held object: risk with colour bar, overlay, reason and category "
+        "PNGs with legends",
+    )
+    out.add_argument(
+        "--every",
+        type=positive_int,
+        default=1,
+        metavar="N",
+        help="pictures of every N-th frame" + D,
+    )
+    out.add_argument(
+        "--video", action="store_true", help="an MP4 of the overlay per recording and held object"
+    )
+    out.add_argument(
+        "--ply",
+        type=int,
+        action="append",
+        default=[],
+        metavar="FRAME",
+        help="a PLY point cloud with per-point risk of this frame number (repeatable)",
+    )
     sc.set_defaults(func=cmd_score)

@@ -6,6 +6,8 @@ import time
 
 import numpy as np
 
+from jaxrisk.cli.help import positive_int
+
 
 def _example_batch(bundle, b: int, t: int, height: int, width: int, seed: int) -> dict:
     """Synthetic feature grids near LUT centroids and a tilted-plane depth, per rollout."""
@@ -76,7 +78,7 @@ def cmd_example(args) -> int:
     )
     result, first = _run(scorer, batch, held)
     _, second = _run(scorer, batch, held)
-    paths = write_result(args.out, result, held.names)
+    paths = write_result(args.out, result, held.names, bundle)
     print(_summary(result, held.names))
     print(
         f"first call {first:.2f} s (compiles), second call {second:.3f} s; wrote {', '.join(paths)}"
@@ -97,7 +99,7 @@ def cmd_demo(args) -> int:
         print(f"  {summary['labels'][i]:24} {summary['trajectory_risk'][i]:.3f}")
     print(
         f"done in {time.perf_counter() - start:.1f} s; wrote risk_rollout_*.png, values.csv, "
-        f"value_curves.png, plan.png, ranking.json to {args.out}"
+        f"value_curves.png, plan.png, frame_pictures.png, ranking.json to {args.out}"
     )
     return 0
 
@@ -118,16 +120,21 @@ def add_parsers(sub) -> None:
     )
     de.add_argument("--out", required=True, help="output directory")
     de.add_argument("--bundle", help="model bundle directory (default: the embedded one)")
-    de.add_argument("--frames", type=int, default=12, help="frames per rollout")
-    de.add_argument("--seed", type=int, default=0)
+    de.add_argument("--frames", type=positive_int, default=12, help="frames per rollout")
+    de.add_argument("--seed", type=int, default=0, help="scene and rollout seed")
     de.set_defaults(func=cmd_demo)
 
     ex = sub.add_parser("example", help="score a synthetic batch with a random-weight model")
     ex.add_argument("--out", required=True, help="output directory")
-    ex.add_argument("--b", type=int, default=8, help="rollouts")
-    ex.add_argument("--t", type=int, default=6, help="frames per rollout")
+    ex.add_argument("--b", type=positive_int, default=8, help="rollouts")
+    ex.add_argument("--t", type=positive_int, default=6, help="frames per rollout")
     ex.add_argument("--size", type=_size, default=(128, 224), help="frame HxW")
-    ex.add_argument("--held", action="append", default=None, help="held object name (repeatable)")
+    ex.add_argument(
+        "--held",
+        action="append",
+        default=None,
+        help="held object name (repeatable; default: solo cup)",
+    )
     ex.add_argument("--images", action="store_true", help="also write images.npz")
-    ex.add_argument("--seed", type=int, default=0)
+    ex.add_argument("--seed", type=int, default=0, help="weights and batch seed")
     ex.set_defaults(func=cmd_example)

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 
 from jaxrisk.core import resize
 from jaxrisk.core.geometry import back_project, valid_depth
-from jaxrisk.core.prior import UNKNOWN
+from jaxrisk.core.prior import UNKNOWN, UNKNOWN_OBJECT
 
 
 def world_points(obs, t: int) -> tuple[jax.Array, jax.Array]:
@@ -60,7 +60,7 @@ def pool(px: dict, ok: jax.Array, segment: jax.Array, count: int) -> dict:
         points=mean(px["points"]),
         ctrl=jnp.where(used[:, None, None], mean(px["ctrl"]), 0.5),
         prior=jnp.where(used[:, None], mean(px["prior"]), 0.5),
-        reason=jnp.where(used[:, None], px["reason"][first], UNKNOWN),
+        reason=jnp.where(used[:, None], px["reason"][first], UNKNOWN_OBJECT),
         category=jnp.where(used, px["category"][first], UNKNOWN),
         weight=weight,
     )

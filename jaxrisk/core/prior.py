@@ -20,7 +20,10 @@ import numpy as np
 from jaxrisk.core.geometry import unit
 from jaxrisk.core.modes import PriorMode, check_mode
 
-UNKNOWN = -1  # category / reason id of an unknown cell or a pair without a reason
+UNKNOWN = -1  # category id of an unknown cell
+NO_REASON = -1  # reason id of a rated pair without a reason
+MISSING_PAIR = -2  # reason id of a pair the risk LUT never rated (P(safe) 0.5)
+UNKNOWN_OBJECT = -3  # reason id of a cell (or held object) of unknown category
 NEUTRAL = 0.5  # P(safe) of unknown cells and missing pairs
 
 
@@ -101,15 +104,18 @@ class RiskLUT:
 
     Attributes:
         p_safe: ``[q, q]`` float32, row = held category, column = scene category (a leaf).
-        reason: ``[q, q]`` int32 index into ``reasons``, −1 for none (a leaf).
+        reason: ``[q, q]`` int32 index into ``reasons``; ``NO_REASON`` (−1) for a rated pair
+            without one, ``MISSING_PAIR`` (−2) for a pair never rated (a leaf).
         names: the q category names (static; the object LUT's order).
         reasons: hazard-reason vocabulary (static).
+        palette: RGB colour per reason for legends (static; empty: colours are generated).
     """
 
     p_safe: jax.Array
     reason: jax.Array
     names: tuple[str, ...] = field(metadata=dict(static=True))
     reasons: tuple[str, ...] = field(metadata=dict(static=True))
+    palette: tuple[tuple[int, int, int], ...] = field(default=(), metadata=dict(static=True))
 
     @classmethod
     def from_ratings(
@@ -121,7 +127,7 @@ class RiskLUT:
     ) -> "RiskLUT":
         """Build from ``(held, scene, rating 1…5, reason)`` rows; names matched ignoring case.
 
-        P(safe) = (rating − 1) / 4. Pairs not given stay at 0.5 with no reason. With
+        P(safe) = (rating − 1) / 4. Pairs not given stay at 0.5 (reason ``MISSING_PAIR``). With
         ``symmetric`` each row also sets (scene, held) unless that pair is given itself.
         A later row for the same ordered pair replaces an earlier one. Reasons not yet
         in ``reasons`` are appended to the vocabulary.
@@ -129,7 +135,7 @@ class RiskLUT:
         names = tuple(str(n) for n in names)
         q = len(names)
         p_safe = np.full((q, q), NEUTRAL, np.float32)
-        reason = np.full((q, q), UNKNOWN, np.int32)
+        reason = np.full((q, q), MISSING_PAIR, np.int32)
         vocab = list(reasons)
         given = {}
         for row, (a, b, rating, why) in enumerate(ratings):
@@ -137,7 +143,7 @@ class RiskLUT:
             if not 1.0 <= rating <= 5.0:
                 raise ValueError(f"rating row {row} ({a!r}, {b!r}): rating {rating} outside 1…5")
             i, j = category_index(names, a), category_index(names, b)
-            rid = UNKNOWN
+            rid = NO_REASON
             if why:
                 if why not in vocab:
                     vocab.append(why)
@@ -154,6 +160,18 @@ class RiskLUT:
         i, j = category_index(self.names, held), category_index(self.names, scene)
         rid = int(self.reason[i, j])
         return float(self.p_safe[i, j]), (self.reasons[rid] if rid >= 0 else None)
+
+    def colours(self) -> tuple[tuple[int, int, int], ...]:
+        """RGB per reason: the LUT's own palette, else evenly spaced hues."""
+        if len(self.palette) == len(self.reasons):
+            return self.palette
+        import colorsys
+
+        n = max(len(self.reasons), 1)
+        return tuple(
+            tuple(int(255 * c) for c in colorsys.hsv_to_rgb(i / n, 0.65, 1.0))
+            for i in range(len(self.reasons))
+        )
 
 
 @dataclass(frozen=True)
@@ -244,8 +262,8 @@ def classify(
 def prior(held: jax.Array, classes: Classes, lut: RiskLUT) -> tuple[jax.Array, jax.Array]:
     """h = Σₖ wₖ P(safe | held, candidateₖ) and the reason id of (held, nearest).
 
-    Unknown held objects or cells get h = 0.5 and reason −1; a pair missing from the risk
-    LUT counts 0.5 (the LUT's default).
+    Unknown held objects or cells get h = 0.5 and reason ``UNKNOWN_OBJECT``; a pair missing
+    from the risk LUT counts 0.5 (the LUT's default, reason ``MISSING_PAIR``).
 
     Args:
         held: ``[]`` int held-object category (−1 unknown).
@@ -260,5 +278,5 @@ def prior(held: jax.Array, classes: Classes, lut: RiskLUT) -> tuple[jax.Array, j
     h = jnp.sum(classes.weights * p, axis=-1)
     h = jnp.where((held >= 0) & (classes.category >= 0), h, NEUTRAL)
     ok = (held >= 0) & (classes.nearest >= 0)
-    reason = jnp.where(ok, lut.reason[row, jnp.maximum(classes.nearest, 0)], UNKNOWN)
+    reason = jnp.where(ok, lut.reason[row, jnp.maximum(classes.nearest, 0)], UNKNOWN_OBJECT)
     return h, reason

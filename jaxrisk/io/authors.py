@@ -4,7 +4,7 @@
   millimetres, 0 = no depth), optional ``depth_valid_mask/NNNNNN.png`` (> 127 = valid),
   intrinsics in a JSON beside them (``K`` 3 × 3, ``width``, ``height``) or given.
 - **Array extract** ``color.npy [N, H, W, 3]`` uint8 RGB and ``depth.npy [N, H, W]``
-  (float metres; integer = millimetres), memory-mapped.
+  (float metres; integer = millimetres), read a frame at a time.
 - **Bag extract** (their ``read_bag.py``): ``rgb_data.npz`` (``timestamps`` ns, ``data``
   ``[N, H, W, 3]`` BGR as ``cv2.imdecode`` gives), ``depth_data.npz`` (``timestamps``,
   ``data`` float32 metres with NaN already 0, or uint16 mm), ``camera_info.json``; RGB and
@@ -13,11 +13,11 @@
 
 import glob
 import os
-import zipfile
 
 import cv2
 import numpy as np
 
+from jaxrisk.io.arrays import ArrayFrames, nearest_pairs, npy_frames, npz_member
 from jaxrisk.io.frames import Frame, FrameSource, common_depth, numbered_files, same_numbers
 from jaxrisk.io.intrinsics import check_size, read_intrinsics
 
@@ -116,11 +116,11 @@ class AuthorsFolder(FrameSource):
 
 
 class AuthorsArrays(FrameSource):
-    """``color.npy`` + ``depth.npy`` in one folder, memory-mapped (module docstring)."""
+    """``color.npy`` + ``depth.npy`` in one folder, read a frame at a time."""
 
     def __init__(self, path: str, *, intrinsics=None, fps: float | None = None, depth_scale=None):
-        self._color = np.load(os.path.join(path, "color.npy"), mmap_mode="r")
-        self._depth = np.load(os.path.join(path, "depth.npy"), mmap_mode="r")
+        self._color = npy_frames(os.path.join(path, "color.npy"))
+        self._depth = npy_frames(os.path.join(path, "depth.npy"))
         n = len(self._color)
         if self._color.ndim != 4 or self._color.shape[-1] != 3 or self._color.dtype != np.uint8:
             raise ValueError(
@@ -157,43 +157,11 @@ class AuthorsArrays(FrameSource):
             yield Frame(i, float(self.stamps[i]), np.array(self._color[i]), depth)
 
 
-def npz_member(path: str, name: str) -> np.ndarray:
-    """Array ``name`` of an ``.npz``: memory-mapped when stored uncompressed (``np.savez``)."""
-    with zipfile.ZipFile(path) as z:
-        try:
-            info = z.getinfo(f"{name}.npy")
-        except KeyError as err:
-            raise ValueError(f"{path}: no array {name!r} (has {z.namelist()})") from err
-        if info.compress_type == zipfile.ZIP_STORED:
-            with open(path, "rb") as f:
-                f.seek(info.header_offset + 26)
-                lengths = np.frombuffer(f.read(4), "<u2")
-                f.seek(info.header_offset + 30 + int(lengths[0]) + int(lengths[1]))
-                version = np.lib.format.read_magic(f)
-                read = (
-                    np.lib.format.read_array_header_1_0
-                    if version == (1, 0)
-                    else np.lib.format.read_array_header_2_0
-                )
-                shape, fortran, dtype = read(f)
-                offset = f.tell()
-            if not dtype.hasobject:
-                order = "F" if fortran else "C"
-                return np.memmap(path, dtype, "r", offset=offset, shape=shape, order=order)
-    with np.load(path, allow_pickle=False) as f:
-        return f[name]
-
-
-def nearest_pairs(a: np.ndarray, b: np.ndarray, tolerance: float):
-    """For each time ``a[i]``, the index of the nearest ``b`` and whether it is within
-    ``tolerance`` (same unit). ``b`` need not be sorted."""
-    order = np.argsort(b, kind="stable")
-    sb = b[order]
-    j = np.clip(np.searchsorted(sb, a), 1, max(len(sb) - 1, 1))
-    left = np.clip(j - 1, 0, len(sb) - 1)
-    right = np.clip(j, 0, len(sb) - 1)
-    pick = np.where(np.abs(sb[left] - a) <= np.abs(sb[right] - a), left, right)
-    return order[pick], np.abs(sb[pick] - a) <= tolerance
+def _stamps(x) -> np.ndarray:
+    """Time stamps in ns (a lazy or loaded array) → seconds."""
+    if isinstance(x, ArrayFrames):
+        x = np.stack([x[i] for i in range(len(x))]) if len(x) else np.zeros(0)
+    return np.asarray(x, np.float64).reshape(-1) * 1e-9
 
 
 class AuthorsExtract(FrameSource):
@@ -203,8 +171,7 @@ class AuthorsExtract(FrameSource):
         rgb_file, depth_file = (os.path.join(path, f"{s}_data.npz") for s in ("rgb", "depth"))
         self._rgb = npz_member(rgb_file, "data")
         self._depth = npz_member(depth_file, "data")
-        rgb_t = np.asarray(npz_member(rgb_file, "timestamps"), np.float64) * 1e-9
-        depth_t = np.asarray(npz_member(depth_file, "timestamps"), np.float64) * 1e-9
+        rgb_t, depth_t = (_stamps(npz_member(f, "timestamps")) for f in (rgb_file, depth_file))
         streams = ((rgb_file, self._rgb, rgb_t, 4), (depth_file, self._depth, depth_t, 3))
         for file, data, t, dims in streams:
             if data.ndim != dims or len(t) != len(data):

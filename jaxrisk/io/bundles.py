@@ -4,8 +4,10 @@ A bundle is a directory:
 
 - ``arrays/``: network parameters and the LUT arrays (orbax standard format);
 - ``meta.json``: format version, the :class:`RiskFieldConfig` (including D), category
-  names, the hazard-reason vocabulary and, for trained bundles, ``training`` (the training
-  config and a data summary);
+  names, the hazard-reason vocabulary (and its legend colours, ``reason_palette``, where the
+  bundle has its own), the prior settings it was made for (``prior``: ``tau``,
+  ``temperature``, e.g. from the original authors' ``config.json``) and, for trained
+  bundles, ``training`` (the training config and a data summary);
 - any extra files given to :func:`save_bundle` (e.g. a training report).
 
 Everything is written into a temporary sibling directory that is renamed into place only
@@ -23,7 +25,7 @@ from flax import nnx
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
-from jaxrisk.core.prior import ObjectLUT, RiskLUT
+from jaxrisk.core.prior import ObjectLUT, PriorConfig, RiskLUT
 from jaxrisk.io import trees
 from jaxrisk.io.atomic import atomic_directory, write_atomic, write_json
 from jaxrisk.io.keys import mismatch_report
@@ -58,6 +60,7 @@ def save_bundle(
     *,
     overwrite: bool = False,
     files: Mapping[str, str | bytes] | None = None,
+    prior: PriorConfig | None = None,
 ) -> None:
     """Write ``bundle`` to the directory ``path`` atomically.
 
@@ -67,6 +70,8 @@ def save_bundle(
         overwrite: replace an existing bundle (the old one stays until the new one is
             complete).
         files: extra files (name → content) written into the bundle in the same swap.
+        prior: the prior settings the bundle is meant to score with (``tau``,
+            ``temperature``); :func:`bundle_prior` reads them back.
 
     Raises:
         FileExistsError: ``path`` exists and ``overwrite`` is false.
@@ -81,6 +86,10 @@ def save_bundle(
         "reasons": list(bundle.risk_lut.reasons),
         "centroids": int(bundle.object_lut.centroids.shape[0]),
     }
+    if bundle.risk_lut.palette:
+        meta["reason_palette"] = [list(map(int, c)) for c in bundle.risk_lut.palette]
+    if prior is not None:
+        meta["prior"] = {"tau": float(prior.tau), "temperature": float(prior.temperature)}
     if bundle.training is not None:
         meta["training"] = _plain(bundle.training)
     with atomic_directory(path) as tmp:
@@ -141,7 +150,14 @@ def load_bundle(path: str | os.PathLike) -> ModelBundle:
     lut = ObjectLUT(
         jnp.asarray(arrays["centroids"]), jnp.asarray(arrays["centroid_category"]), categories
     )
+    palette = tuple(tuple(int(x) for x in c) for c in meta.get("reason_palette", ()))
     risk = RiskLUT(
-        jnp.asarray(arrays["p_safe"]), jnp.asarray(arrays["reason"]), categories, reasons
+        jnp.asarray(arrays["p_safe"]), jnp.asarray(arrays["reason"]), categories, reasons, palette
     )
     return ModelBundle.create(model, lut, risk, training=meta.get("training"))
+
+
+def bundle_prior(path: str | os.PathLike) -> PriorConfig | None:
+    """The prior settings saved with a bundle (``tau``, ``temperature``), or None."""
+    settings = read_meta(path).get("prior")
+    return None if settings is None else PriorConfig(**settings)

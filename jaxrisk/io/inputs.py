@@ -202,3 +202,39 @@ def read_trajectory(path: str, source) -> np.ndarray:
             f"of {source.path} (write NaN where the position is unknown)"
         )
     return np.array([rows[int(k)] for k in source.numbers], np.float32)
+
+
+def auto_mask(path: str, tolerance: float = 8.0) -> np.ndarray:
+    """The object in a reference image on a uniform background, as ``[H, W]`` bool.
+
+    A transparent PNG's alpha is its mask. Otherwise the background colour is the median
+    of the image border, which must be one colour (≥ 95 % of border pixels within
+    ``tolerance`` on every channel; a white sheet, as in the original authors' rule of
+    "not white"); the object is every pixel farther from it than ``tolerance``.
+
+    Raises:
+        ValueError: no uniform background, or no object pixels: give a mask file.
+    """
+    img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise FileNotFoundError(f"cannot read image {path!r}")
+    if img.ndim == 3 and img.shape[2] == 4 and (img[..., 3] < 250).any():
+        mask = img[..., 3] > 2
+    else:
+        colour = (img if img.ndim == 3 else img[..., None])[..., :3].astype(np.float32)
+        border = np.concatenate(
+            [colour[0], colour[-1], colour[1:-1, 0], colour[1:-1, -1]]
+        )  # [n, ch]
+        background = np.median(border, axis=0)
+        uniform = np.mean(np.abs(border - background).max(-1) <= tolerance)
+        if uniform < 0.95:
+            raise ValueError(
+                f"{path}: no uniform background for an automatic mask (only {uniform:.0%} of "
+                "its border is one colour): give --held-mask with a mask image"
+            )
+        mask = np.abs(colour - background).max(-1) > tolerance
+    if mask.mean() < 0.001 or mask.all():
+        raise ValueError(
+            f"{path}: the automatic mask covers {mask.mean():.1%} of the image: give --held-mask"
+        )
+    return mask

@@ -45,14 +45,16 @@ def _palette(k: int) -> list[tuple[int, int, int]]:
     return [tuple(int(c) for c in ramp[i, 0]) for i in range(k)]  # BGR
 
 
-def plot_curves(values: np.ndarray, labels: list[str], title: str, size=(420, 720)) -> np.ndarray:
-    """Line plot of ``values[k, t]`` (risk per frame) for k rollouts → RGB uint8."""
+def plot_curves(values, labels: list[str], title: str, size=(420, 720)) -> np.ndarray:
+    """Line plot of ``values[k][t]`` (risk per frame; rows may differ in length, NaN leaves a
+    gap) for k rollouts → RGB uint8."""
     h, w = size
     img = np.full((h, w, 3), 255, np.uint8)
     left, right, top, bottom = 60, 170, 40, 50
     x0, x1, y0, y1 = left, w - right, h - bottom, top
     cv2.rectangle(img, (x0, y1), (x1, y0), (0, 0, 0), 1)
-    k, t = values.shape
+    values = [np.asarray(v, np.float64) for v in values]
+    k, t = len(values), max((len(v) for v in values), default=1)
     font = cv2.FONT_HERSHEY_SIMPLEX
     for v in np.linspace(0, 1, 6):
         y = int(y0 + (y1 - y0) * v)
@@ -66,14 +68,20 @@ def plot_curves(values: np.ndarray, labels: list[str], title: str, size=(420, 72
     cv2.putText(img, "frame", ((x0 + x1) // 2 - 20, h - 12), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.putText(img, title, (x0, 25), font, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
     for i, (row, label, color) in enumerate(zip(values, labels, _palette(k), strict=True)):
-        pts = np.array(
-            [
-                [int(x0 + (x1 - x0) * f / max(t - 1, 1)), int(y0 + (y1 - y0) * np.clip(v, 0, 1))]
-                for f, v in enumerate(row)
-            ],
-            np.int32,
-        )
-        cv2.polylines(img, [pts], False, color, 2, cv2.LINE_AA)
+        runs, run = [], []
+        for f, v in enumerate(row):
+            if np.isfinite(v):
+                x = int(x0 + (x1 - x0) * f / max(t - 1, 1))
+                run.append([x, int(y0 + (y1 - y0) * np.clip(v, 0, 1))])
+            elif run:
+                runs.append(run)
+                run = []
+        runs += [run] if run else []
+        for run in runs:
+            pts = np.array(run, np.int32)
+            if len(pts) == 1:
+                cv2.circle(img, tuple(pts[0]), 2, color, -1, cv2.LINE_AA)
+            cv2.polylines(img, [pts], False, color, 2, cv2.LINE_AA)
         ly = top + 18 * i + 10
         cv2.line(img, (x1 + 10, ly), (x1 + 30, ly), color, 2)
         cv2.putText(img, label, (x1 + 36, ly + 4), font, 0.42, (0, 0, 0), 1, cv2.LINE_AA)

@@ -50,9 +50,21 @@ def ranking_json(result: "ScoreResult", held_names: tuple[str, ...]) -> str:
 
 
 def write_result(
-    out_dir: str | os.PathLike, result: "ScoreResult", held_names: tuple[str, ...]
+    out_dir: str | os.PathLike,
+    result: "ScoreResult",
+    held_names: tuple[str, ...],
+    bundle=None,
 ) -> list[str]:
-    """Write ``values.csv`` and ``ranking.json`` (and ``images.npz`` if present) to ``out_dir``."""
+    """Write ``values.csv`` and ``ranking.json`` (and ``images.npz`` if present) to ``out_dir``.
+
+    Held names are made unique (``name``, ``name-2``, ...). ``images.npz`` holds the float
+    and id arrays of :class:`jaxrisk.RiskImages` and, with ``bundle``, the id → name tables:
+    ``category_names`` (ids 0…q−1; −1 unknown), ``reason_names`` (ids 0…; −1 no reason,
+    −2 pair not rated, −3 unknown object), ``reason_colours`` and ``held_names``.
+    """
+    from jaxrisk.io.streaming import unique_names
+
+    held_names = tuple(unique_names(list(held_names)))
     paths = []
     for name, text in (
         ("values.csv", values_csv(result, held_names)),
@@ -63,7 +75,13 @@ def write_result(
         paths.append(path)
     if result.images is not None:
         buf = io.BytesIO()
-        np.savez_compressed(buf, **{k: np.asarray(v) for k, v in vars(result.images).items()})
+        arrays = {k: np.asarray(v) for k, v in vars(result.images).items()}
+        arrays["held_names"] = np.array(held_names)
+        if bundle is not None:
+            arrays["category_names"] = np.array(list(bundle.categories), dtype=str)
+            arrays["reason_names"] = np.array(list(bundle.risk_lut.reasons), dtype=str)
+            arrays["reason_colours"] = np.array(bundle.risk_lut.colours(), np.uint8).reshape(-1, 3)
+        np.savez_compressed(buf, **arrays)
         path = os.path.join(out_dir, "images.npz")
         write_atomic(path, buf.getvalue())
         paths.append(path)

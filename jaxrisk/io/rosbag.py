@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from jaxrisk.io.authors import nearest_pairs
+from jaxrisk.io.arrays import nearest_pairs
 from jaxrisk.io.frames import Frame, FrameSource, common_depth
 from jaxrisk.io.intrinsics import check_size, from_matrix, read_intrinsics
 
@@ -77,9 +77,15 @@ def _decode(msg, depth: bool, where: str) -> np.ndarray:
             return common_depth(image, None)
         return cv2.cvtColor(image, cv2.COLOR_GRAY2RGB if image.ndim == 2 else cv2.COLOR_BGR2RGB)
     kinds = {
-        "32FC1": ("f4", 1), "16UC1": ("u2", 1), "mono16": ("u2", 1), "mono8": ("u1", 1),
-        "rgb8": ("u1", 3), "bgr8": ("u1", 3), "rgba8": ("u1", 4), "bgra8": ("u1", 4),
-    }  # fmt: skip
+        "32FC1": ("f4", 1),
+        "16UC1": ("u2", 1),
+        "mono16": ("u2", 1),
+        "mono8": ("u1", 1),
+        "rgb8": ("u1", 3),
+        "bgr8": ("u1", 3),
+        "rgba8": ("u1", 4),
+        "bgra8": ("u1", 4),
+    }
     if msg.encoding not in kinds:
         raise ValueError(f"{where}: image encoding {msg.encoding!r} is not supported")
     code, channels = kinds[msg.encoding]

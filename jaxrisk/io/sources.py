@@ -53,8 +53,15 @@ class ProjectSource(FrameSource):
     def __init__(self, path: str, *, fps: float | None = None):
         self._rec = None
         if os.path.isdir(path):
-            with open(os.path.join(path, "meta.json")) as f:
-                meta = json.load(f)
+            meta_path = os.path.join(path, "meta.json")
+            try:
+                with open(meta_path) as f:
+                    meta = json.load(f)
+            except json.JSONDecodeError as err:
+                raise ValueError(f"{meta_path}: not JSON ({err})") from err
+            missing = [k for k in ("intrinsics", "held") if k not in meta]
+            if missing:
+                raise ValueError(f"{meta_path}: missing {missing}")
             numbers, self._depth = numbered_files(os.path.join(path, "depth"))
             mask_numbers, self._masks = numbered_files(os.path.join(path, "masks"))
             same_numbers(f"{path}/depth", numbers, "masks", mask_numbers)
@@ -215,3 +222,44 @@ def open_recording(
         intrinsics=intrinsics,
         tolerance=tolerance,
     )
+
+
+class WithHeldMasks(FrameSource):
+    """``source`` with the held object located by a folder of per-frame masks.
+
+    Mask files are numbered like the recording's frames (any non-zero pixel is the held
+    object); the held position is the mask's mean back-projected point (NaN where the mask
+    is empty or has no depth) and its pixels are removed from the scene.
+    """
+
+    def __init__(self, source: FrameSource, folder: str):
+        numbers, files = numbered_files(folder)
+        same_numbers(f"{source.path} frames", source.numbers, folder, numbers)
+        if source.intrinsics is None:
+            raise ValueError(f"{source.path}: held masks need intrinsics (give --intrinsics)")
+        self._source, self._files = source, dict(zip(numbers.tolist(), files, strict=True))
+        super().__init__(
+            path=source.path,
+            kind=source.kind,
+            numbers=source.numbers,
+            stamps=source.stamps,
+            size=source.size,
+            intrinsics=source.intrinsics,
+            has_rgb=source.has_rgb,
+            has_depth=source.has_depth,
+            has_held=True,
+            dropped=source.dropped,
+            conventions={**source.conventions, "held": f"mean point of the masks in {folder}"},
+        )
+
+    def _frames(self, start: int):
+        for frame in self._source.frames(start):
+            path = self._files[frame.number]
+            mask = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+            if mask is None or mask.shape[:2] != self.size:
+                got = "unreadable" if mask is None else f"{mask.shape[:2]}"
+                raise ValueError(f"{path}: held mask {got}, frames {self.size}")
+            inside = (mask.reshape(*mask.shape[:2], -1) > 0).any(-1)
+            position = mask_centroid(frame.depth, inside, self.intrinsics)
+            depth = np.where(inside, np.nan, frame.depth).astype(np.float32)
+            yield Frame(frame.number, frame.stamp, frame.rgb, depth, position)

@@ -88,7 +88,8 @@ def check_scorable(source: FrameSource, distance: str, positions) -> None:
         if not source.has_held and positions is None:
             raise ValueError(
                 f"{source.path}: no held-object positions, which euclidean distance needs: "
-                "give --held-trajectory FILE, or use --distance depth"
+                "give --held-masks DIR, --held-trajectory FILE or --held-pose with --camera-pose, "
+                "or use --distance depth"
             )
 
 

@@ -17,7 +17,7 @@ import os
 import cv2
 import numpy as np
 
-from jaxrisk.io.authors import nearest_pairs
+from jaxrisk.io.arrays import nearest_pairs
 from jaxrisk.io.frames import Frame, FrameSource, common_depth, numbered_files
 from jaxrisk.io.intrinsics import check_size, read_intrinsics
 

@@ -17,8 +17,9 @@ from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.scorer import Scorer
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.io.atomic import write_atomic, write_json
-from jaxrisk.io.media import colorize, plot_curves, strip, write_png
+from jaxrisk.io.media import plot_curves, write_png
 from jaxrisk.io.outputs import ranking_json, values_csv
+from jaxrisk.io.pictures import frame_panel, rollout_strip
 from jaxrisk.io.plans import plan_figure
 from jaxrisk.plan.report import HAZARD_DISTANCE, picture_data, plan_report
 from jaxrisk.world.demo_plan import (
@@ -119,13 +120,26 @@ def run(out_dir: str, bundle: ModelBundle, frames: int = 12, seed: int = 0) -> d
     risk = np.asarray(result.images.risk)[:, :, 0]
     ok = np.asarray(result.images.valid)[:, :, 0]
     picks = np.linspace(0, frames - 1, 4).round().astype(int)
+    traj = np.asarray(result.trajectory_values)[:, 0]
     for i in range(len(labels)):
-        top = strip([np.asarray(rgb[i][f]) for f in picks])
-        bottom = strip([colorize(risk[i, f], ok[i, f]) for f in picks])
-        gap = np.full((4, top.shape[1], 3), 255, np.uint8)
-        write_png(
-            os.path.join(out_dir, f"risk_rollout_{i}.png"), np.concatenate([top, gap, bottom])
+        picture = rollout_strip(
+            [rgb[i][f] for f in picks],
+            risk[i, picks],
+            ok[i, picks],
+            [int(f) for f in picks],
+            f"{labels[i]}: trajectory risk {traj[i]:.3f}, held {HELD}",
         )
+        write_png(os.path.join(out_dir, f"risk_rollout_{i}.png"), picture)
+    im, mid = result.images, frames // 2  # one frame of the plan, every picture of it
+    panel = frame_panel(
+        rgb[len(OFFSETS)][mid],
+        risk[len(OFFSETS), mid],
+        ok[len(OFFSETS), mid],
+        np.asarray(im.reason)[len(OFFSETS), mid, 0],
+        np.asarray(im.category)[len(OFFSETS), mid],
+        bundle,
+    )
+    write_png(os.path.join(out_dir, "frame_pictures.png"), panel)
     write_atomic(os.path.join(out_dir, "values.csv"), values_csv(result, held.names))
     report = plan_report(info["rmap"], plan, start, goal)
     planning = planning_summary(report, info, goal, PLANNER)

@@ -1,0 +1,68 @@
+"""Help text every ``jaxrisk`` command shares: defaults shown, examples kept as written."""
+
+import argparse
+
+
+def plain(doc: str | None) -> str | None:
+    """A docstring as terminal text: RST double backticks dropped."""
+    return None if doc is None else doc.replace("``", "")
+
+
+USER_ERRORS = (ValueError, TypeError, OSError, ImportError)
+
+
+def one_line(err: BaseException) -> str:
+    """A user error as the single ``error:`` line a command ends with."""
+    return "error: " + " ".join(str(err).split())
+
+
+def _number(kind, test, expected):
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+        if not test(value):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+        return value
+
+    parse.__name__ = expected
+    return parse
+
+
+positive_int = _number(int, lambda v: v >= 1, "an integer ≥ 1")
+positive_float = _number(float, lambda v: v > 0 and v < float("inf"), "a number > 0")
+non_negative_float = _number(float, lambda v: 0 <= v < float("inf"), "a number ≥ 0")
+
+
+class Formatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions and epilogs as written; ``(default: X)`` after the help of every option
+    with a meaningful default that does not mention one already."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        d = action.default
+        if not action.option_strings or "default" in text:
+            return text
+        if d is None or d is False or d is argparse.SUPPRESS or d == []:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+class _Commands(argparse._SubParsersAction):
+    def add_parser(self, name, **kwargs):
+        if kwargs.get("help") and not kwargs.get("description"):
+            kwargs["description"] = kwargs["help"][0].upper() + kwargs["help"][1:] + "."
+        return super().add_parser(name, **kwargs)
+
+
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser with :class:`Formatter`; a subcommand without a description gets
+    its one-line help as one."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", Formatter)
+        kwargs["description"] = plain(kwargs.get("description"))
+        kwargs["epilog"] = plain(kwargs.get("epilog"))
+        super().__init__(*args, **kwargs)
+        self.register("action", "parsers", _Commands)
