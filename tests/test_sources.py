@@ -253,3 +253,13 @@ def test_held_masks_by_frame_number(made, tmp_path):
     os.remove(masks / f"mask_{fx.FIRST + 3}.png")
     with pytest.raises(ValueError, match=r"frames \[103\] are in"):
         WithHeldMasks(open_recording(p["folder"]), str(masks))
+
+
+def test_an_8_bit_depth_picture_is_refused(made, tmp_path):
+    _, _, p = made
+    bad = tmp_path / "scene"
+    shutil.copytree(p["folder"], bad)
+    fx.png(str(bad / "depth_png_mm" / "000101.png"), np.full((fx.H, fx.W), 80, np.uint8))
+    src = open_recording(str(bad))
+    with pytest.raises(ValueError, match=r"000101.png: depth is uint8 .* expected one 16-bit"):
+        src.read()

@@ -1,6 +1,7 @@
 """Help text every ``jaxrisk`` command shares: defaults shown, examples kept as written."""
 
 import argparse
+import os
 
 
 def plain(doc: str | None) -> str | None:
@@ -66,3 +67,16 @@ class Parser(argparse.ArgumentParser):
         kwargs["epilog"] = plain(kwargs.get("epilog"))
         super().__init__(*args, **kwargs)
         self.register("action", "parsers", _Commands)
+
+
+def check_output_set(path: str, marker: str, what: str) -> None:
+    """Refuse to replace ``path`` unless it is new, empty, or an earlier ``what`` output
+    (recognised by its ``marker`` file): an output set replaces the directory whole."""
+    if os.path.exists(path):
+        if not os.path.isdir(path):
+            raise ValueError(f"--out {path!r} exists and is not a directory")
+        if os.listdir(path) and not os.path.isfile(os.path.join(path, marker)):
+            raise ValueError(
+                f"--out {path!r} is a non-empty directory that is not a jaxrisk {what} output; "
+                "give a new or empty directory (the output set replaces it whole)"
+            )

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from jaxrisk.cli.help import positive_int
+from jaxrisk.cli.help import check_output_set, positive_int
 
 PLANNERS = ("mppi", "cem", "gradient")
 
@@ -28,18 +28,6 @@ def make_planner(args):
             elites=max(1, min(args.samples, args.samples // 16 or 1)),
         )
     return GradientPlanner(steps=args.iterations * 10, restarts=max(1, args.samples // 64))
-
-
-def _check_out(path: str) -> None:
-    """Refuse to replace a directory that holds anything but an earlier plan's outputs."""
-    if os.path.exists(path):
-        if not os.path.isdir(path):
-            raise ValueError(f"--out {path!r} exists and is not a directory")
-        if os.listdir(path) and not os.path.isfile(os.path.join(path, "plan.json")):
-            raise ValueError(
-                f"--out {path!r} is a non-empty directory that is not a jaxrisk plan output; "
-                "give a new or empty directory (the output set replaces it whole)"
-            )
 
 
 def cmd_plan(args) -> int:
@@ -62,7 +50,7 @@ def cmd_plan(args) -> int:
     from jaxrisk.plan.report import HAZARD_DISTANCE, picture_data, plan_report
     from jaxrisk.world.shipped import default_bundle
 
-    _check_out(args.out)
+    check_output_set(args.out, "plan.json", "plan")
     if not 0.0 <= args.quantile <= 1.0:
         raise ValueError(f"--quantile must be in [0, 1], got {args.quantile}")
     obs = read_observation(args.input, args.frame)

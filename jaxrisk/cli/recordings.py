@@ -5,19 +5,8 @@ import os
 import sys
 import time
 
+from jaxrisk.cli.help import check_output_set
 from jaxrisk.cli.models import held_from_args, rgbd_from_args
-
-
-def check_out(path: str) -> None:
-    """Refuse to replace a directory that holds anything but an earlier score's outputs."""
-    if os.path.exists(path):
-        if not os.path.isdir(path):
-            raise ValueError(f"--out {path!r} exists and is not a directory")
-        if os.listdir(path) and not os.path.isfile(os.path.join(path, "values.csv")):
-            raise ValueError(
-                f"--out {path!r} is a non-empty directory that is not a jaxrisk score output; "
-                "give a new or empty directory (the output set replaces it whole)"
-            )
 
 
 def open_sources(args) -> list:
@@ -71,6 +60,10 @@ def open_sources(args) -> list:
     return sources, positions
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def _describe(sources) -> None:
     for s in sources:
         print(s.describe(), file=sys.stderr)
@@ -112,9 +105,13 @@ def cmd_score_recordings(args) -> int:
 
     if args.images:
         raise ValueError("--images is for rgb batch files; for recordings use --pictures")
-    check_out(args.out)
+    check_output_set(args.out, "values.csv", "score")
     sources, positions = open_sources(args)
     _describe(sources)
+    missing = [n for n in args.ply if not any(n in s.numbers for s in sources)]
+    if missing:
+        ranges = ", ".join(f"{s.name}: {s.numbers[0]}…{s.numbers[-1]}" for s in sources)
+        raise ValueError(f"--ply frames {missing} are in no recording (frame numbers {ranges})")
     for s, pos in zip(sources, positions or [None] * len(sources), strict=True):
         check_scorable(s, args.distance, pos)  # before the backbone loads
     images = args.pictures or args.video or bool(args.ply)
@@ -123,9 +120,9 @@ def cmd_score_recordings(args) -> int:
     names = tuple(unique_names(list(held.names)))
     height, width = sources[0].size
     print(
-        f"scoring {len(sources)} recordings ({sum(len(s) for s in sources)} frames) × {held.m} "
-        f"held objects, {args.chunk} frames per call: rgb {height}×{width} → network "
-        f"{rgbd.input_size(height, width)} → features {rgbd.grid_shape(height, width)}",
+        f"scoring {_count(len(sources), 'recording')} ({sum(len(s) for s in sources)} frames) × "
+        f"{_count(held.m, 'held object')}, {args.chunk} frames per call: rgb {height}×{width} "
+        f"→ network {rgbd.input_size(height, width)} → features {rgbd.grid_shape(height, width)}",
         file=sys.stderr,
     )
     start = time.perf_counter()

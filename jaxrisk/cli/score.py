@@ -9,7 +9,7 @@ import numpy as np
 
 from jaxrisk.cli.help import non_negative_float, positive_float, positive_int
 from jaxrisk.cli.models import bundle_from_args, config_from_args, held_from_args, rgbd_from_args
-from jaxrisk.cli.scoring import _run, _summary
+from jaxrisk.cli.scoring import _run, _summary, write_result_set
 
 EXAMPLES = """examples:
   jaxrisk score --input batch.npz --out out/                      # features [b,t,h,w,c]
@@ -25,7 +25,6 @@ def cmd_score(args) -> int:
     if args.backbone:
         return cmd_score_rgbd(args)
     from jaxrisk.core.scorer import Scorer
-    from jaxrisk.io.outputs import write_result
 
     path = args.input[0]
     if len(args.input) != 1 or not path.endswith(".npz"):
@@ -47,7 +46,7 @@ def cmd_score(args) -> int:
     scorer = Scorer(bundle_from_args(args.bundle), cfg)
     held = scorer.held(names=args.held or ["solo cup"])
     result, seconds = _run(scorer, batch, held)
-    paths = write_result(args.out, result, held.names, scorer.bundle)
+    paths = write_result_set(args.out, result, held.names, scorer.bundle)
     print(_summary(result, held.names))
     print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
     return 0
@@ -68,8 +67,6 @@ def _rgb_batch(paths: list[str]) -> dict | None:
 
 def cmd_score_rgbd(args) -> int:
     """RGB-D rollouts → values through a DINOv3 backbone."""
-    from jaxrisk.io.outputs import write_result
-
     batch = _rgb_batch(args.input)
     if batch is None:
         from jaxrisk.cli.recordings import cmd_score_recordings
@@ -84,7 +81,7 @@ def cmd_score_rgbd(args) -> int:
         file=sys.stderr,
     )
     result, seconds = _run(rgbd, batch, held, inputs="rgb")
-    paths = write_result(args.out, result, held.names, rgbd.scorer.bundle)
+    paths = write_result_set(args.out, result, held.names, rgbd.scorer.bundle)
     print(_summary(result, held.names))
     print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
     return 0

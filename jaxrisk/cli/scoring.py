@@ -1,12 +1,13 @@
 """``jaxrisk demo`` and ``jaxrisk example`` (and the helpers ``jaxrisk score`` shares)."""
 
 import argparse
+import os
 import sys
 import time
 
 import numpy as np
 
-from jaxrisk.cli.help import positive_int
+from jaxrisk.cli.help import check_output_set, positive_int
 
 
 def _example_batch(bundle, b: int, t: int, height: int, width: int, seed: int) -> dict:
@@ -58,12 +59,23 @@ def _summary(result, names) -> str:
     return "\n".join(lines)
 
 
+def write_result_set(out: str, result, held_names, bundle) -> list[str]:
+    """values.csv, ranking.json (and images.npz) as one output set that replaces ``out``
+    whole (a non-empty directory that is not a score output is refused)."""
+    from jaxrisk.io.atomic import atomic_directory
+    from jaxrisk.io.outputs import write_result
+
+    check_output_set(out, "values.csv", "score")
+    with atomic_directory(out) as tmp:
+        names = [os.path.basename(p) for p in write_result(tmp, result, held_names, bundle)]
+    return [os.path.join(out, n) for n in names]
+
+
 def cmd_example(args) -> int:
     from jaxrisk.core.bundle import random_bundle
     from jaxrisk.core.config import ScoreConfig
     from jaxrisk.core.likelihood import RiskFieldConfig
     from jaxrisk.core.scorer import Scorer
-    from jaxrisk.io.outputs import write_result
     from jaxrisk.world.shipped import categories
 
     bundle = random_bundle(RiskFieldConfig.small(), categories(), seed=args.seed)
@@ -78,7 +90,7 @@ def cmd_example(args) -> int:
     )
     result, first = _run(scorer, batch, held)
     _, second = _run(scorer, batch, held)
-    paths = write_result(args.out, result, held.names, bundle)
+    paths = write_result_set(args.out, result, held.names, bundle)
     print(_summary(result, held.names))
     print(
         f"first call {first:.2f} s (compiles), second call {second:.3f} s; wrote {', '.join(paths)}"

@@ -99,6 +99,12 @@ class AuthorsFolder(FrameSource):
         for i in range(start, len(self)):
             rgb = _rgb(self._rgb[i])
             raw = _image(self._depth[i], cv2.IMREAD_UNCHANGED)
+            if raw.dtype == np.uint8 or raw.ndim != 2:
+                raise ValueError(
+                    f"{self._depth[i]}: depth is {raw.dtype} with shape {raw.shape}; expected "
+                    "one 16-bit channel of millimetres (an 8-bit picture of depth cannot be "
+                    "scored)"
+                )
             valid = None
             if self._mask is not None:
                 mask = _image(self._mask[i], cv2.IMREAD_UNCHANGED)
