@@ -60,7 +60,7 @@ def reference_scores(bundle, cfg, feats, depth, held_feats, held_cats, K=None, p
                     cells, cents, cent_cat, p_safe, hk, p.mode, p.tau, p.temperature, p.top_k
                 )
                 why = np.where(
-                    (near >= 0) & (hk >= 0), reasons[max(hk, 0), np.maximum(near, 0)], -1
+                    (near >= 0) & (hk >= 0), reasons[max(hk, 0), np.maximum(near, 0)], -3
                 )
                 if grid:
                     ctrl = _up(ctrl.reshape(h, w, -1), H, W, "bilinear")

@@ -102,8 +102,11 @@ def test_errors(files, capsys):
     assert main([*base, "--input", str(root / "batch.npz")]) == 2
     assert "needs --backbone" in capsys.readouterr().err
     argv = [*base, "--backbone", str(root / "dino"), "--input", str(root / "batch.npz")]
-    assert main([*argv, "--held-image", str(root / "cup.png")]) == 2
+    two = ["--held-image", str(root / "cup.png")] * 2 + ["--held-mask", str(root / "cup_mask.png")]
+    assert main([*argv, *two]) == 2
     assert "one --held-mask per --held-image" in capsys.readouterr().err
+    assert main([*argv, "--held-image", str(root / "cup.png")]) == 2  # a photo: no auto mask
+    assert "no uniform background" in capsys.readouterr().err
     assert main([*base, "--backbone", str(root / "nope"), "--input", str(root / "batch.npz")]) == 2
     assert "neither a checkpoint directory nor a hub id" in capsys.readouterr().err
     assert main([*argv[:-1], str(root / "missing.npz")]) == 2

@@ -43,7 +43,7 @@ def reference_cells(bundle, held, cells, cfg):
             ctrl.append(net(pair, torch.tensor(cells)).numpy())
         h.append(np_prior(cells, cents, cats, p_safe, cat, p.mode, p.tau, p.temperature, p.top_k))
         why.append(
-            np.where((near >= 0) & (cat >= 0), reasons[max(cat, 0), np.maximum(near, 0)], -1)
+            np.where((near >= 0) & (cat >= 0), reasons[max(cat, 0), np.maximum(near, 0)], -3)
         )
     return np.stack(ctrl, 1), np.stack(h, 1), np.stack(why, 1), shown
 

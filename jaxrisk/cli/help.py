@@ -4,7 +4,7 @@ import argparse
 import os
 
 
-def plain(doc: str | None) -> str | None:
+def terminal_text(doc: str | None) -> str | None:
     """A docstring as terminal text: RST double backticks dropped."""
     return None if doc is None else doc.replace("``", "")
 
@@ -17,7 +17,7 @@ def one_line(err: BaseException) -> str:
     return "error: " + " ".join(str(err).split())
 
 
-def _number(kind, test, expected):
+def _bounded(kind, test, expected):
     def parse(text: str):
         try:
             value = kind(text)
@@ -31,9 +31,9 @@ def _number(kind, test, expected):
     return parse
 
 
-positive_int = _number(int, lambda v: v >= 1, "an integer ≥ 1")
-positive_float = _number(float, lambda v: v > 0 and v < float("inf"), "a number > 0")
-non_negative_float = _number(float, lambda v: 0 <= v < float("inf"), "a number ≥ 0")
+positive_int = _bounded(int, lambda v: v >= 1, "an integer ≥ 1")
+positive_float = _bounded(float, lambda v: v > 0 and v < float("inf"), "a number > 0")
+non_negative_float = _bounded(float, lambda v: 0 <= v < float("inf"), "a number ≥ 0")
 
 
 class Formatter(argparse.RawDescriptionHelpFormatter):
@@ -63,8 +63,8 @@ class Parser(argparse.ArgumentParser):
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("formatter_class", Formatter)
-        kwargs["description"] = plain(kwargs.get("description"))
-        kwargs["epilog"] = plain(kwargs.get("epilog"))
+        kwargs["description"] = terminal_text(kwargs.get("description"))
+        kwargs["epilog"] = terminal_text(kwargs.get("epilog"))
         super().__init__(*args, **kwargs)
         self.register("action", "parsers", _Commands)
 

@@ -157,11 +157,11 @@ def cmd_score_recordings(args) -> int:
             - sum(scores.timings[k] for k in ("read", "first call", "score"))
         )
         write_json(os.path.join(tmp, "run.json"), _run_record(sources, names, scores, args))
-    _summary(scores, names, args, len(videos), len(outputs.written_ply), len(plots))
+    _print_summary(scores, names, args, len(videos), len(outputs.written_ply), len(plots))
     return 0
 
 
-def _summary(scores, names, args, videos: int, clouds: int, plots: int) -> None:
+def _print_summary(scores, names, args, videos: int, clouds: int, plots: int) -> None:
     print("held object       | safest recording (risk)      | riskiest recording (risk)")
     for k, name in enumerate(names):
         best, worst = scores.ranking[0, k], scores.ranking[-1, k]

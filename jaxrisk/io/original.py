@@ -28,7 +28,7 @@ from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.prior import MISSING_PAIR, NEUTRAL, NO_REASON, ObjectLUT, PriorConfig, RiskLUT
 
 
-def _json(path: str):
+def _read_json(path: str):
     if not os.path.isfile(path):
         raise FileNotFoundError(f"lut_model: missing {path}")
     try:
@@ -49,7 +49,7 @@ def _names(name2id, where: str) -> list[str]:
 
 def read_object_lut(folder: str) -> ObjectLUT:
     """``object_lut/`` → :class:`ObjectLUT` (prototypes unit-normalised)."""
-    names = _names(_json(os.path.join(folder, "name2id.json")), f"{folder}/name2id.json")
+    names = _names(_read_json(os.path.join(folder, "name2id.json")), f"{folder}/name2id.json")
     protos = np.load(os.path.join(folder, "prototypes.npy"), allow_pickle=False)
     ids = np.load(os.path.join(folder, "proto_obj_ids.npy"), allow_pickle=False)
     if protos.ndim != 2 or ids.shape != protos.shape[:1]:
@@ -65,10 +65,10 @@ def read_object_lut(folder: str) -> ObjectLUT:
 def read_pair_lut(folder: str, names: list[str]) -> tuple[RiskLUT, dict]:
     """``pair_lut/`` → :class:`RiskLUT` over ``names`` (row = held, column = scene) and a
     report (``pairs``, ``skipped``, ``symmetric``, ``conflict_policy``)."""
-    their = _names(_json(os.path.join(folder, "name2id.json")), f"{folder}/name2id.json")
+    their = _names(_read_json(os.path.join(folder, "name2id.json")), f"{folder}/name2id.json")
     meta_path = os.path.join(folder, "meta.json")
-    meta = _json(meta_path) if os.path.isfile(meta_path) else {}
-    table = _json(os.path.join(folder, "pair_lut.json"))
+    meta = _read_json(meta_path) if os.path.isfile(meta_path) else {}
+    table = _read_json(os.path.join(folder, "pair_lut.json"))
     index = {n: i for i, n in enumerate(names)}
     reasons = [str(r) for r in meta.get("reasons", [])]
     q = len(names)
@@ -137,7 +137,7 @@ def import_original(
         raise FileNotFoundError(f"no lut_model directory at {lut_model!r}")
     objects = read_object_lut(os.path.join(lut_model, "object_lut"))
     risk, report = read_pair_lut(os.path.join(lut_model, "pair_lut"), list(objects.names))
-    config = _json(os.path.join(lut_model, "config.json"))
+    config = _read_json(os.path.join(lut_model, "config.json"))
     prior = PriorConfig(
         tau=float(config.get("tau", 0.65)), temperature=float(config.get("temperature", 20.0))
     )

@@ -32,7 +32,7 @@ def enlarge(img: np.ndarray, min_height: int = 240) -> np.ndarray:
     return img if k == 1 else np.repeat(np.repeat(img, k, axis=0), k, axis=1)
 
 
-def _text(img, text, xy, scale=0.42, colour=(0, 0, 0)) -> None:
+def _label(img, text, xy, scale=0.42, colour=(0, 0, 0)) -> None:
     cv2.putText(img, text, xy, FONT, scale, colour, 1, cv2.LINE_AA)
 
 
@@ -44,11 +44,11 @@ def colour_bar(height: int, title: str = "risk") -> np.ndarray:
     top, bottom = 22, h - 40
     ramp = np.linspace(1, 0, bottom - top)[:, None].repeat(14, 1)
     img[top:bottom, 8:22] = colorize(ramp)
-    _text(img, title, (8, 14), 0.45)
-    _text(img, "1 risky", (26, top + 8))
-    _text(img, "0 safe", (26, bottom))
+    _label(img, title, (8, 14), 0.45)
+    _label(img, "1 risky", (26, top + 8))
+    _label(img, "0 safe", (26, bottom))
     img[h - 26 : h - 14, 8:22] = INVALID_GREY
-    _text(img, "no depth", (26, h - 15), 0.38)
+    _label(img, "no depth", (26, h - 15), 0.38)
     return img
 
 
@@ -101,15 +101,15 @@ def labelled_picture(ids: np.ndarray, entries: dict, title: str, max_entries: in
     panel = np.full(
         (max(img.shape[0], 30 + 18 * (len(shown) + 1)), min(width, 320), 3), 255, np.uint8
     )
-    _text(panel, title, (6, 16), 0.45)
+    _label(panel, title, (6, 16), 0.45)
     for n, i in enumerate(shown):
         y = 34 + 18 * n
         name, colour = entries.get(i, ("?", (255, 0, 255)))
         cv2.rectangle(panel, (6, y - 10), (18, y + 2), colour, -1)
         cv2.rectangle(panel, (6, y - 10), (18, y + 2), (0, 0, 0), 1)
-        _text(panel, name[:34], (24, y))
+        _label(panel, name[:34], (24, y))
     if more > 0:
-        _text(panel, f"+{more} more", (24, 34 + 18 * len(shown)))
+        _label(panel, f"+{more} more", (24, 34 + 18 * len(shown)))
     return _beside(img, panel)
 
 
@@ -138,11 +138,11 @@ def rollout_strip(rgb, risk, valid, frames, title: str) -> np.ndarray:
     bottom = strip([colorize(r, v) for r, v in zip(risk, valid, strict=True)])
     width = top.shape[1]
     head = np.full((22, width, 3), 255, np.uint8)
-    _text(head, title, (4, 15), 0.45)
+    _label(head, title, (4, 15), 0.45)
     labels = np.full((18, width, 3), 255, np.uint8)
     step = (width + 4) / len(frames)
     for n, f in enumerate(frames):
-        _text(labels, f"frame {f}", (int(n * step) + 4, 13), 0.38)
+        _label(labels, f"frame {f}", (int(n * step) + 4, 13), 0.38)
     gap = np.full((4, width, 3), 255, np.uint8)
     body = np.concatenate([head, top, gap, bottom, labels])
     return _beside(body, colour_bar(body.shape[0]))
