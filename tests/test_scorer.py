@@ -3,6 +3,7 @@ no retrace) and invalid depth."""
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -152,7 +153,8 @@ def test_second_call_with_equal_shapes_does_not_retrace(bundle, batch, monkeypat
         traces.append(1)
         return score(*args, **kwargs)
 
-    monkeypatch.setattr(jaxrisk.core.scorer, "score", counted)
+    program = jax.jit(counted, static_argnames=("config",))
+    monkeypatch.setattr(jaxrisk.core.scorer, "_SCORE", program)
     scorer = Scorer(bundle, ScoreConfig())
     run(scorer, batch, ["solo cup", "knife"])
     assert len(traces) == 1
@@ -161,6 +163,8 @@ def test_second_call_with_equal_shapes_does_not_retrace(bundle, batch, monkeypat
     assert len(traces) == 1
     run(scorer, dict(batch, pos=batch["pos"][:, :, :1].repeat(3, 2)), ["table", "knife", "laptop"])
     assert len(traces) == 2  # m changed: one new program
+    run(Scorer(bundle, ScoreConfig()), batch, ["knife", "table"])  # another Scorer, equal config
+    assert len(traces) == 2  # shares the compiled program
 
 
 def test_held_by_feature_and_unknown_objects(bundle, batch, images_scorer):

@@ -84,6 +84,10 @@ def _area_weights(cells: int, pixels: int) -> np.ndarray:
     return np.clip(hi - lo, 0.0, None) * cells / pixels
 
 
+_SCORE_RGBD = jax.jit(score_rgbd, static_argnames=("config", "dense"))
+_FEATURES = jax.jit(rgb_features, static_argnames=("dense", "size"))
+
+
 class RGBDScorer:
     """Scores RGB-D batches with a DINOv3 backbone and a model bundle.
 
@@ -124,10 +128,9 @@ class RGBDScorer:
         self.backbone_config = backbone.config
         self.dense = dense
         self.scorer = Scorer(bundle, config)
-        self._score = jax.jit(functools.partial(score_rgbd, config=config, dense=dense))
-        self._features = jax.jit(
-            functools.partial(rgb_features, dense=dense), static_argnames=("size",)
-        )
+        # one compiled program per (config, dense, shapes), shared by every RGBDScorer
+        self._score = functools.partial(_SCORE_RGBD, config=config, dense=dense)
+        self._features = functools.partial(_FEATURES, dense=dense)
 
     def input_size(self, height: int, width: int) -> tuple[int, int]:
         """Network input size ``(H', W')`` for ``height × width`` frames."""

@@ -12,6 +12,8 @@ from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.results import ScoreResult
 from jaxrisk.core.score import score
 
+_SCORE = jax.jit(score, static_argnames=("config",))
+
 
 class Scorer:
     """Scores feature batches with one compiled program per input shape.
@@ -35,7 +37,7 @@ class Scorer:
             raise TypeError(f"bundle must be a jaxrisk.ModelBundle, got {type(bundle).__name__}")
         self.bundle = bundle
         self.config = config
-        self._score = jax.jit(functools.partial(score, config=config))
+        self._score = functools.partial(_SCORE, config=config)  # programs shared by Scorers
 
     def held(self, names: list[str] | str | None = None, features=None) -> HeldObjects:
         """Held objects by category name, by feature ``[m, c]``, or both.
