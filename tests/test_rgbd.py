@@ -1,5 +1,6 @@
 """RGB-D → values in one jitted call: equals backbone features fed to the core scorer."""
 
+import jax
 import numpy as np
 import pytest
 from flax import nnx
@@ -80,13 +81,17 @@ def test_second_call_does_not_retrace(backbone, bundle, batch, monkeypatch):
         traces.append(1)
         return score_rgbd(*args, **kwargs)
 
-    monkeypatch.setattr(module, "score_rgbd", counted)
+    program = jax.jit(counted, static_argnames=("config", "dense"))
+    monkeypatch.setattr(module, "_SCORE_RGBD", program)
     rgbd = RGBDScorer(backbone, bundle, ScoreConfig(), DenseConfig(images_per_chunk=4))
     held = rgbd.scorer.held(names=["laptop"])
     kw = dict(intrinsics=batch["intrinsics"], held_position=batch["held_position"][:, :, :1])
     rgbd(batch["rgb"], batch["depth"], held, **kw)
     rgbd(batch["rgb"][::-1].copy(), batch["depth"] + 0.1, rgbd.scorer.held(names=["knife"]), **kw)
     assert len(traces) == 1
+    again = RGBDScorer(backbone, bundle, ScoreConfig(), DenseConfig(images_per_chunk=4))
+    again(batch["rgb"], batch["depth"], held, **kw)  # another scorer, equal configs
+    assert len(traces) == 1  # shares the compiled program
 
 
 def test_held_from_reference_images(rgbd, batch):

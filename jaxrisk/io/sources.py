@@ -12,7 +12,9 @@ ros2-bag           a folder with ``metadata.yaml`` (or its ``.db3`` / ``.mcap``)
 video              ``.mp4``, ``.mov``, ``.avi``, ``.mkv``, ``.m4v``, ``.webm``
 =================  =========================================================================
 
-A project recording's held object (``held`` ids and instance masks) gives the held
+A project recording in a folder is read frame by frame; an ``.npz`` is compressed, so it is
+read whole (write long recordings as folders). Its held object (``held`` ids and instance
+masks) gives the held
 position per frame — the mean back-projected point of its mask, NaN where unseen — and its
 pixels are removed from the scene (their depth is invalid).
 """
