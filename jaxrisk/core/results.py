@@ -39,6 +39,8 @@ class ScoreResult:
         trajectory_valid: ``[b, m]``.
         ranking: ``[b, m]``: ``ranking[i, j]`` is the i-th safest rollout for held object j.
         images: :class:`RiskImages` when ``outputs="images"``, else None.
+        frame_corrupt: ``[b, t, m]`` frames whose features held a non-finite value: invalid,
+            at EMPTY_RISK, and counted in their trajectory (None where not computed).
     """
 
     frame_values: jax.Array
@@ -47,3 +49,4 @@ class ScoreResult:
     trajectory_valid: jax.Array
     ranking: jax.Array
     images: RiskImages | None = None
+    frame_corrupt: jax.Array | None = None

@@ -26,9 +26,12 @@ from jaxrisk.core.centroids import network_constants
 from jaxrisk.core.chunking import chunked
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.posterior import posterior
+from jaxrisk.core.resize import bilinear
 from jaxrisk.core.results import RiskImages, ScoreResult
 from jaxrisk.core.stages import Fields, frame_fields
 from jaxrisk.core.values import EMPTY_RISK, ranking, trajectory_values
+
+DEGENERATE = 1e-24  # norm² (frame scale 1) at or below which a cell carries no direction
 
 
 def score(
@@ -62,11 +65,52 @@ def score(
 
     def chunk(x):  # F frames: grids → scene fields → posterior and value per frame
         grids = x["features"] if featurize is None else featurize(x["features"])
+        grids, corrupt, usable = sound_grids(grids, shapes.H, shapes.W)
         fields = frame_fields(bundle, batch.held, grids, shapes.H, shapes.W, config, folded, curves)
-        return jax.vmap(frame)(fields, x["depth"], x["k"], x["pos"], x["valid"])
+        valid = usable if x["valid"] is None else usable & x["valid"]
+        out = jax.vmap(frame)(fields, x["depth"], x["k"], x["pos"], valid)
+        return _mark_corrupt(out, corrupt)
 
     out = chunked(chunk, _frames(batch, config, shapes), config.frames_per_chunk)
     return _result(out, shapes, config)
+
+
+def sound_grids(grids: jax.Array, height: int, width: int):
+    """The non-finite and degenerate feature policy, per chunk of grids ``[F, h, w, c]``.
+
+    Returns ``(grids, corrupt [F], usable [F, H, W])``: a frame holding any non-finite
+    feature is **corrupt** (scored invalid with risk ``EMPTY_RISK`` = 1, and counted so in
+    its trajectory: corruption never makes a rollout look safer). Each frame is divided by
+    its largest magnitude (directions unchanged; huge or tiny features neither overflow nor
+    underflow); a cell whose norm is then ≤ 1e-12 (``DEGENERATE`` = its square) carries no
+    direction — padding, or 1e-12 of its frame's scale — and is an invalid cell: every
+    pixel whose interpolation touches one is unusable. Bad entries are replaced by a fixed
+    unit vector so that nothing downstream sees a NaN, in values or gradients.
+    """
+    grids = grids.astype(jnp.float32)
+    finite = jnp.isfinite(grids)
+    frame_axes = tuple(range(1, grids.ndim))
+    corrupt = ~jnp.all(finite, axis=frame_axes)
+    grids = jnp.where(finite, grids, 0.0)
+    # one scale per frame: no overflow (1e30) or underflow, interpolation weights unchanged
+    peak = jnp.max(jnp.abs(grids), axis=frame_axes, keepdims=True)
+    grids = grids / jnp.where(peak > 0, peak, 1.0)
+    alive = jnp.sum(jnp.square(grids), -1) > DEGENERATE  # [F, h, w]
+    filler = jnp.zeros(grids.shape[-1], grids.dtype).at[0].set(1)
+    grids = jnp.where(alive[..., None], grids, filler)
+    share = jax.vmap(lambda a: bilinear(a.astype(jnp.float32)[..., None], height, width))(alive)
+    return grids, corrupt, share[..., 0] > 1.0 - 1e-4
+
+
+def _mark_corrupt(out: dict, corrupt: jax.Array) -> dict:
+    """Corrupt frames: value ``EMPTY_RISK``, not valid, flagged (``corrupt [F, m]``)."""
+    bad = corrupt[:, None]
+    out = dict(out, value=jnp.where(bad, EMPTY_RISK, out["value"]), valid=out["valid"] & ~bad)
+    out["corrupt"] = jnp.broadcast_to(bad, out["valid"].shape)
+    if "risk" in out:
+        px = bad[..., None, None]
+        out.update(risk=jnp.where(px, EMPTY_RISK, out["risk"]), valid_px=out["valid_px"] & ~px)
+    return out
 
 
 def _frames(batch: FrameBatch, config: ScoreConfig, s: checks.Shapes) -> dict:
@@ -118,17 +162,18 @@ def _one_held_object(ctrl, prior, depth, k, position, valid, *, max_distance, co
         modulation=config.modulation,
         lam=config.lam,
     )
+    counted = post.valid & jnp.isfinite(post.risk)  # a non-finite risk is never a value
     out = dict(
-        value=config.frame_stat(post.risk.reshape(-1), post.valid.reshape(-1)),
-        valid=jnp.any(post.valid),
+        value=config.frame_stat(post.risk.reshape(-1), counted.reshape(-1)),
+        valid=jnp.any(counted),
     )
     if config.outputs == "images":
         out.update(
-            risk=jnp.where(post.valid, post.risk, EMPTY_RISK),
+            risk=jnp.where(counted, post.risk, EMPTY_RISK),
             viability=jnp.where(post.valid, post.viability, 0.0),
             likelihood=jnp.where(post.valid, post.likelihood, 0.0),
             prior=prior,
-            valid_px=post.valid,
+            valid_px=counted,
         )
     return out
 
@@ -137,8 +182,12 @@ def _result(out: dict, s: checks.Shapes, config: ScoreConfig) -> ScoreResult:
     """Per-frame loop outputs → values, trajectory values, ranking (and images)."""
     frame_values = out["value"].reshape(s.b, s.t, s.m)
     frame_valid = out["valid"].reshape(s.b, s.t, s.m)
-    traj = trajectory_values(frame_values, frame_valid, config.trajectory_stat)
-    result = ScoreResult(frame_values, frame_valid, traj, jnp.any(frame_valid, 1), ranking(traj))
+    corrupt = out["corrupt"].reshape(s.b, s.t, s.m)
+    # corrupt frames count, at EMPTY_RISK: a corrupted rollout never ranks safer
+    traj = trajectory_values(frame_values, frame_valid | corrupt, config.trajectory_stat)
+    result = ScoreResult(
+        frame_values, frame_valid, traj, jnp.any(frame_valid, 1), ranking(traj), None, corrupt
+    )
     if config.outputs != "images":
         return result
     px = lambda x: x.reshape(s.b, s.t, s.m, s.H, s.W)  # noqa: E731

@@ -1,6 +1,8 @@
 """Score results as files: ``values.csv``, ``ranking.json``, ``images.npz`` (atomic writes).
 
-Reads any :class:`jaxrisk.ScoreResult`-like object; imports no JAX.
+Reads any :class:`jaxrisk.ScoreResult`-like object; imports no JAX. No file ever holds a
+NaN: a non-finite value (which the scorer does not produce) is written as the empty risk 1
+with ``valid`` 0, and JSON is strict.
 """
 
 import csv
@@ -16,6 +18,14 @@ from jaxrisk.io.atomic import write_atomic
 if TYPE_CHECKING:
     from jaxrisk.core.results import ScoreResult
 
+EMPTY_RISK = 1.0  # jaxrisk.core.quantile.EMPTY_RISK, without importing JAX
+
+
+def _sound(value, valid) -> tuple[float, bool]:
+    """A value fit for a file: non-finite → (EMPTY_RISK, invalid)."""
+    value = float(value)
+    return (value, bool(valid)) if np.isfinite(value) else (EMPTY_RISK, False)
+
 
 def values_csv(result: "ScoreResult", held_names: tuple[str, ...]) -> str:
     """One row per (rollout, frame, held object): ``rollout,frame,held,risk,valid``."""
@@ -28,9 +38,8 @@ def values_csv(result: "ScoreResult", held_names: tuple[str, ...]) -> str:
     for i in range(b):
         for j in range(t):
             for k in range(m):
-                writer.writerow(
-                    [i, j, held_names[k], f"{values[i, j, k]:.6f}", int(valid[i, j, k])]
-                )
+                risk, ok = _sound(values[i, j, k], valid[i, j, k])
+                writer.writerow([i, j, held_names[k], f"{risk:.6f}", int(ok)])
     return out.getvalue()
 
 
@@ -39,14 +48,13 @@ def ranking_json(result: "ScoreResult", held_names: tuple[str, ...]) -> str:
     traj = np.asarray(result.trajectory_values)
     valid = np.asarray(result.trajectory_valid)
     order = np.asarray(result.ranking)
-    doc = {
-        name: [
-            {"rollout": int(i), "risk": float(traj[i, k]), "valid": bool(valid[i, k])}
-            for i in order[:, k]
-        ]
-        for k, name in enumerate(held_names)
-    }
-    return json.dumps(doc, indent=1)
+    doc = {}
+    for k, name in enumerate(held_names):
+        doc[name] = []
+        for i in order[:, k]:
+            risk, ok = _sound(traj[i, k], valid[i, k])
+            doc[name].append({"rollout": int(i), "risk": risk, "valid": ok})
+    return json.dumps(doc, indent=1, allow_nan=False)
 
 
 def write_result(
@@ -108,9 +116,8 @@ def recordings_csv(scores, held_names: tuple[str, ...]) -> str:
         for j in range(len(numbers)):
             stamp = "" if not np.isfinite(stamps[j]) else f"{stamps[j]:.6f}"
             for k, held in enumerate(held_names):
-                writer.writerow(
-                    [name, int(numbers[j]), stamp, held, f"{values[j, k]:.6f}", int(valid[j, k])]
-                )
+                risk, ok = _sound(values[j, k], valid[j, k])
+                writer.writerow([name, int(numbers[j]), stamp, held, f"{risk:.6f}", int(ok)])
     return out.getvalue()
 
 
@@ -118,13 +125,9 @@ def recordings_ranking(scores, held_names: tuple[str, ...]) -> dict:
     """Per held object (unique keys): recordings from safest to riskiest."""
     doc = {}
     for k, held in enumerate(held_names):
-        doc[held] = [
-            {
-                "recording": scores.names[i],
-                "risk": float(scores.trajectory_values[i, k]),
-                "valid": bool(scores.trajectory_valid[i, k]),
-                "frames": int(len(scores.numbers[i])),
-            }
-            for i in scores.ranking[:, k]
-        ]
+        doc[held] = []
+        for i in scores.ranking[:, k]:
+            risk, ok = _sound(scores.trajectory_values[i, k], scores.trajectory_valid[i, k])
+            entry = dict(recording=scores.names[i], risk=risk, valid=ok)
+            doc[held].append(dict(entry, frames=int(len(scores.numbers[i]))))
     return doc

@@ -129,7 +129,7 @@ def score_recordings(
         check_scorable(source, config.distance, pos)
     m = held.m
     timings = {"read": 0.0, "first call": 0.0, "score": 0.0, "frames": 0}
-    values, valid = [], []
+    values, valid, corrupt = [], [], []
     bar = tqdm(
         total=sum(len(s) for s in sources),
         unit="frame",
@@ -139,7 +139,7 @@ def score_recordings(
     first = True
     with bar:
         for i, source in enumerate(sources):
-            frame_values, frame_valid = [], []
+            frame_values, frame_valid, frame_corrupt = [], [], []
             start = time.perf_counter()
             for part in source.chunks(chunk):
                 if positions[i] is not None:
@@ -160,6 +160,10 @@ def score_recordings(
                 n = len(part)
                 frame_values.append(np.asarray(result.frame_values)[0, :n])
                 frame_valid.append(np.asarray(result.frame_valid)[0, :n])
+                bad = result.frame_corrupt
+                frame_corrupt.append(
+                    np.zeros_like(frame_valid[-1]) if bad is None else np.asarray(bad)[0, :n]
+                )
                 timings["first call" if first else "score"] += time.perf_counter() - start
                 first = False
                 if on_chunk is not None:
@@ -168,10 +172,12 @@ def score_recordings(
                 start = time.perf_counter()
             values.append(np.concatenate(frame_values))
             valid.append(np.concatenate(frame_valid))
+            corrupt.append(np.concatenate(frame_corrupt))
             timings["frames"] += len(values[-1])
     traj, traj_valid = [], []
-    for v, ok in zip(values, valid, strict=True):
-        t = trajectory_values(jnp.asarray(v)[None], jnp.asarray(ok)[None], config.trajectory_stat)
+    for v, ok, bad in zip(values, valid, corrupt, strict=True):
+        counted = jnp.asarray(ok | bad)[None]  # corrupt frames count, at EMPTY_RISK
+        t = trajectory_values(jnp.asarray(v)[None], counted, config.trajectory_stat)
         traj.append(np.asarray(t)[0])
         traj_valid.append(ok.any(axis=0))
     traj = np.stack(traj)

@@ -1,0 +1,129 @@
+"""Bad feature data never makes a rollout look safer, and no NaN reaches a value or a file."""
+
+import json
+
+import hypothesis.strategies as st
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from jaxrisk import FrameMax, FrameMean, FrameQuantile, ScoreConfig, Scorer
+from jaxrisk.io.outputs import ranking_json, values_csv
+
+B, T, h, w, C, HH, WW = 2, 3, 4, 5, 32, 8, 10
+K = np.array([10.0, 10.0, 5.0, 4.0], np.float32)
+
+
+@pytest.fixture(scope="module")
+def scorers(bundle):
+    return {
+        name: Scorer(bundle, ScoreConfig(frame_stat=stat))
+        for name, stat in (
+            ("quantile", FrameQuantile(0.75)),
+            ("mean", FrameMean()),
+            ("max", FrameMax()),
+        )
+    }
+
+
+def _batch(seed: int = 0):
+    rng = np.random.default_rng(seed)
+    feats = rng.normal(size=(B, T, h, w, C)).astype(np.float32)
+    depth = rng.uniform(0.3, 1.0, (B, T, HH, WW)).astype(np.float32)
+    pos = np.zeros((B, T, 1, 3), np.float32)
+    pos[..., 2] = 0.4
+    feats[1] = feats[0]  # rollout 1 starts as a copy of rollout 0
+    depth[1] = depth[0]
+    return feats, depth, pos
+
+
+def _score(scorer, feats, depth, pos):
+    return scorer(feats, depth, ["solo cup"], intrinsics=K, held_position=pos)
+
+
+@pytest.mark.parametrize("stat", ["quantile", "mean", "max"])
+def test_nan_cells_make_a_frame_corrupt_never_safer(scorers, stat):
+    feats, depth, pos = _batch()
+    feats[1, 1, :2] = np.nan  # half of one frame's grid of the copy
+    feats[1, 2, 0, 0, 3] = np.inf
+    r = _score(scorers[stat], feats, depth, pos)
+    values, valid = np.asarray(r.frame_values), np.asarray(r.frame_valid)
+    assert np.isfinite(values).all() and np.isfinite(np.asarray(r.trajectory_values)).all()
+    assert valid[0].all() and valid[1, 0].all() and not valid[1, 1:].any()
+    assert np.asarray(r.frame_corrupt)[1, 1:].all() and not np.asarray(r.frame_corrupt)[0].any()
+    np.testing.assert_array_equal(values[1, 1:], 1.0)  # EMPTY_RISK
+    traj = np.asarray(r.trajectory_values)[:, 0]
+    assert traj[1] >= traj[0]  # the corrupted copy never ranks safer
+    assert int(np.asarray(r.ranking)[0, 0]) == 0 or traj[0] == traj[1]
+
+
+def test_zero_and_tiny_cells_are_invalid_pixels_and_scale_does_not_matter(scorers, bundle):
+    feats, depth, pos = _batch(1)
+    base = _score(scorers["quantile"], feats, depth, pos)
+    scaled = _score(scorers["quantile"], feats * 1e-20, depth, pos)  # a whole frame's scale
+    huge = _score(scorers["quantile"], feats * 1e30, depth, pos)
+    for other in (scaled, huge):
+        np.testing.assert_allclose(
+            np.asarray(other.frame_values), np.asarray(base.frame_values), atol=1e-5
+        )
+    feats[0, 0, 0, :] = 0.0  # padding: a zero row of cells
+    feats[0, 0, 3, 4] *= 1e-20  # one cell 1e-20 of its frame's scale: no direction
+    images = Scorer(bundle, ScoreConfig(outputs="images"))
+    r = _score(images, feats, depth, pos)
+    ok = np.asarray(r.images.valid)[0, 0, 0]
+    assert not ok[:2].any()  # the pixels interpolating the zero row (rows 0–1 of 8)
+    assert not ok[-1, -1] and ok[4, 3]
+    assert np.asarray(r.frame_valid)[0, 0, 0] and not np.asarray(r.frame_corrupt)[0, 0, 0]
+    assert np.isfinite(np.asarray(r.images.risk)).all()
+
+
+def test_files_never_hold_nan(tmp_path):
+    class Result:  # what a broken scorer could hand over
+        frame_values = np.array([[[np.nan], [0.2]]])
+        frame_valid = np.array([[[True], [True]]])
+        trajectory_values = np.array([[np.inf]])
+        trajectory_valid = np.array([[True]])
+        ranking = np.array([[0]])
+
+    text = values_csv(Result, ("solo cup",))
+    assert "nan" not in text and "0,0,solo cup,1.000000,0" in text
+    doc = json.loads(ranking_json(Result, ("solo cup",)))  # strict JSON parses
+    assert doc["solo cup"][0] == {"rollout": 0, "risk": 1.0, "valid": False}
+
+
+@settings(
+    max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    seed=st.integers(0, 2**16),
+    kinds=st.lists(st.sampled_from(["nan", "inf", "-inf", "zero", "huge", "tiny"]), max_size=4),
+    stat=st.sampled_from(["quantile", "mean", "max"]),
+)
+def test_fuzz_no_nan_and_corruption_never_helps(scorers, seed, kinds, stat):
+    rng = np.random.default_rng(seed)
+    feats, depth, pos = _batch(seed)
+    depth[1][rng.random(depth[1].shape) < 0.2] = np.nan  # invalid depth is data
+    depth[0] = depth[1]
+    for kind in kinds:
+        f, i, j = rng.integers(0, T), rng.integers(0, h), rng.integers(0, w)
+        value = {
+            "nan": np.nan,
+            "inf": np.inf,
+            "-inf": -np.inf,
+            "zero": 0.0,
+            "huge": 1e30,
+            "tiny": 1e-30,
+        }[kind]
+        if kind in ("zero", "tiny"):
+            feats[1, f, i, j] *= value
+        else:
+            feats[1, f, i, j, rng.integers(0, C)] = value
+    r = _score(scorers[stat], feats, depth, pos)
+    values = np.asarray(r.frame_values)
+    assert np.isfinite(values).all() and np.isfinite(np.asarray(r.trajectory_values)).all()
+    bad = ~np.isfinite(feats[1]).all(axis=(1, 2, 3))
+    np.testing.assert_array_equal(np.asarray(r.frame_corrupt)[1, :, 0], bad)
+    assert not np.asarray(r.frame_valid)[1, bad].any()
+    traj = np.asarray(r.trajectory_values)[:, 0]
+    if bad.any():
+        assert traj[1] >= traj[0] - 1e-6  # a corrupted copy never ranks safer
