@@ -115,7 +115,8 @@ def test_fuzz_no_nan_and_corruption_never_helps(scorers, seed, kinds, stat):
             "tiny": 1e-30,
         }[kind]
         if kind in ("zero", "tiny"):
-            feats[1, f, i, j] *= value
+            with np.errstate(invalid="ignore"):  # inf · 0 is NaN: corrupt either way
+                feats[1, f, i, j] *= value
         else:
             feats[1, f, i, j, rng.integers(0, C)] = value
     r = _score(scorers[stat], feats, depth, pos)
@@ -127,3 +128,82 @@ def test_fuzz_no_nan_and_corruption_never_helps(scorers, seed, kinds, stat):
     traj = np.asarray(r.trajectory_values)[:, 0]
     if bad.any():
         assert traj[1] >= traj[0] - 1e-6  # a corrupted copy never ranks safer
+
+
+def _saved(tmp_path, bundle, name="B"):
+    from jaxrisk import save_bundle
+
+    save_bundle(tmp_path / name, bundle)
+    return tmp_path / name
+
+
+def test_a_flipped_byte_in_any_array_file_is_named(tmp_path, bundle):
+    from jaxrisk import load_bundle
+
+    path = _saved(tmp_path, bundle)
+    meta = json.loads((path / "meta.json").read_text())
+    files = sorted(meta["checksums"])
+    assert len(files) >= 5 and all(f.startswith("arrays/") for f in files)
+    for name in files:
+        target = path / name
+        data = bytearray(target.read_bytes())
+        if not data:
+            continue
+        data[len(data) // 2] ^= 0x01
+        original = target.read_bytes()
+        target.write_bytes(bytes(data))
+        with pytest.raises(ValueError, match=f"corrupt: {name} changed since it was saved"):
+            load_bundle(path)
+        target.write_bytes(original)
+    load_bundle(path)  # restored: loads again
+    (path / files[0]).unlink()
+    with pytest.raises(ValueError, match=f"incomplete: {files[0]} is missing"):
+        load_bundle(path)
+
+
+@pytest.mark.parametrize(
+    "change,match",
+    [
+        (lambda m: m["likelihood"].update(ln_eps=-1), r"'likelihood': .*ln_eps must be > 0"),
+        (lambda m: m["likelihood"].update(heads=True), r"heads must be a positive int"),
+        (lambda m: m.pop("categories"), r"missing key 'categories'"),
+        (lambda m: m.update(categories=["cup", "Cup"] + m["categories"][2:]), "duplicate names"),
+        (lambda m: m.update(categories=[3] + m["categories"][1:]), "non-empty strings"),
+        (lambda m: m.update(centroids="many"), r"'centroids' must be of type int"),
+    ],
+)
+def test_meta_json_is_validated_naming_the_key(tmp_path, bundle, change, match):
+    from jaxrisk import load_bundle
+
+    path = _saved(tmp_path, bundle)
+    meta = json.loads((path / "meta.json").read_text())
+    change(meta)
+    (path / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=match):
+        load_bundle(path)
+
+
+def test_a_bundle_without_arrays_is_named(tmp_path, bundle):
+    import shutil
+
+    from jaxrisk import load_bundle
+
+    path = _saved(tmp_path, bundle)
+    shutil.rmtree(path / "arrays")
+    with pytest.raises(ValueError, match="incomplete: no arrays/ directory"):
+        load_bundle(path)
+
+
+def test_a_swap_killed_between_its_renames_is_recovered(tmp_path, bundle):
+    import os
+
+    from jaxrisk import load_bundle, save_bundle
+
+    path = _saved(tmp_path, bundle)
+    os.rename(path, f"{path}.old-deadbeef")  # killed after the first rename
+    os.makedirs(f"{path}.partial-cafe0000")  # and a new copy half-written
+    with pytest.raises(FileNotFoundError, match="interrupted save left the previous copy"):
+        load_bundle(path)
+    save_bundle(path, bundle, overwrite=True)  # the next swap puts things right first
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["B"]
+    load_bundle(path)

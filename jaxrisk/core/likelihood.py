@@ -54,7 +54,7 @@ class RiskFieldConfig:
     def __post_init__(self):
         for name in ("features", "heads", "layers", "projection", "hidden", "controls"):
             value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"RiskFieldConfig.{name} must be a positive int, got {value!r}")
         if self.features % self.heads:
             raise ValueError(

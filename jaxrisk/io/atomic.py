@@ -8,6 +8,7 @@ temporary file.
 """
 
 import contextlib
+import glob
 import json
 import os
 import shutil
@@ -45,14 +46,29 @@ def write_json(path: str | os.PathLike, obj, *, indent: int = 1) -> None:
     write_atomic(path, json.dumps(obj, indent=indent, allow_nan=False) + "\n")
 
 
+def recover(path: str | os.PathLike) -> None:
+    """Undo what a killed swap left beside ``path``: if ``path`` is missing but a
+    ``path.old-*`` copy exists (killed between the two renames), the newest is put back;
+    other ``.old-*`` and ``.partial-*`` siblings are stale and removed (one writer per path)."""
+    path = os.path.abspath(os.fspath(path))
+    olds = sorted(glob.glob(glob.escape(path) + ".old-*"), key=os.path.getmtime)
+    if olds and not os.path.exists(path):
+        os.rename(olds.pop(), path)
+    for stale in olds + glob.glob(glob.escape(path) + ".partial-*"):
+        shutil.rmtree(stale, ignore_errors=True)
+
+
 @contextlib.contextmanager
 def atomic_directory(path: str | os.PathLike):
     """Yield a temporary sibling directory; on success it replaces ``path`` by renames.
 
     On any error (or interruption) the temporary directory is removed and ``path`` is left
-    as it was: a reader never sees a half-written directory under the final name.
+    as it was: a reader never sees a half-written directory under the final name, and the
+    old copy is deleted only after the new one is in place. What a killed run left is
+    cleaned first (:func:`recover`).
     """
     path = os.path.abspath(os.fspath(path))
+    recover(path)
     tmp = f"{path}.partial-{uuid.uuid4().hex[:8]}"
     os.makedirs(tmp)
     try:

@@ -10,10 +10,17 @@ A bundle is a directory:
   bundles, ``training`` (the training config and a data summary);
 - any extra files given to :func:`save_bundle` (e.g. a training report).
 
+``meta.json`` also records a SHA-256 of every file under ``arrays/`` (``checksums``); load
+verifies them (a flipped byte is an error naming the file, never silently wrong scores) and
+checks ``meta.json`` itself (keys, types, ranges, distinct category names), each error
+naming the key. Bundles saved before checksums existed load unverified.
+
 Everything is written into a temporary sibling directory that is renamed into place only
 when complete, so an interrupted save never leaves a bundle that looks finished.
 """
 
+import glob
+import hashlib
 import json
 import os
 from collections.abc import Mapping
@@ -94,6 +101,7 @@ def save_bundle(
         meta["training"] = _plain(bundle.training)
     with atomic_directory(path) as tmp:
         trees.save(os.path.join(tmp, "arrays"), _arrays(bundle))
+        meta["checksums"] = checksums(tmp)
         write_json(os.path.join(tmp, "meta.json"), meta)
         for name, content in (files or {}).items():
             write_atomic(os.path.join(tmp, name), content)
@@ -108,7 +116,11 @@ def read_meta(path: str | os.PathLike) -> dict:
     """
     meta_file = os.path.join(os.path.abspath(os.fspath(path)), "meta.json")
     if not os.path.isfile(meta_file):
-        raise FileNotFoundError(f"no jaxrisk bundle at {os.fspath(path)!r} (missing meta.json)")
+        olds = glob.glob(glob.escape(os.path.abspath(os.fspath(path))) + ".old-*")
+        hint = f"; an interrupted save left the previous copy at {olds[-1]!r}" if olds else ""
+        raise FileNotFoundError(
+            f"no jaxrisk bundle at {os.fspath(path)!r} (missing meta.json){hint}"
+        )
     try:
         with open(meta_file) as f:
             meta = json.load(f)
@@ -116,7 +128,66 @@ def read_meta(path: str | os.PathLike) -> dict:
         raise ValueError(f"{meta_file!r} is not valid JSON: {err}") from err
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ValueError(f"{os.fspath(path)!r} is not a {FORMAT} bundle")
+    _check_meta(meta, meta_file)
     return meta
+
+
+def checksums(bundle_dir: str) -> dict[str, str]:
+    """SHA-256 of every file under ``bundle_dir/arrays``, by path relative to the bundle."""
+    out = {}
+    root = os.path.join(bundle_dir, "arrays")
+    for folder, _, files in os.walk(root):
+        for name in files:
+            full = os.path.join(folder, name)
+            digest = hashlib.sha256()
+            with open(full, "rb") as f:
+                for block in iter(lambda: f.read(1 << 20), b""):
+                    digest.update(block)
+            out[os.path.relpath(full, bundle_dir).replace(os.sep, "/")] = digest.hexdigest()
+    return dict(sorted(out.items()))
+
+
+def verify(bundle_dir: str, meta: dict) -> None:
+    """Raise a ValueError naming the first array file missing or changed since saving."""
+    want = meta.get("checksums")
+    if want is None:
+        return  # saved before checksums existed
+    have = checksums(bundle_dir)
+    for name, digest in want.items():
+        if name not in have:
+            raise ValueError(f"bundle {bundle_dir!r} is incomplete: {name} is missing")
+        if have[name] != digest:
+            raise ValueError(
+                f"bundle {bundle_dir!r} is corrupt: {name} changed since it was saved "
+                "(SHA-256 mismatch); restore it from a copy or save the bundle again"
+            )
+
+
+def _check_meta(meta: dict, where: str) -> None:
+    """Keys, types and ranges of a bundle's meta.json, each error naming the key."""
+    for key, kind in (
+        ("likelihood", dict),
+        ("categories", list),
+        ("reasons", list),
+        ("centroids", int),
+    ):
+        if key not in meta:
+            raise ValueError(f"{where}: missing key {key!r}")
+        if not isinstance(meta[key], kind) or isinstance(meta[key], bool):
+            raise ValueError(f"{where}: {key!r} must be of type {kind.__name__}, got {meta[key]!r}")
+    names = meta["categories"]
+    if not names or not all(isinstance(n, str) and n.strip() for n in names):
+        raise ValueError(f"{where}: 'categories' must be non-empty strings")
+    if len({n.lower() for n in names}) != len(names):
+        raise ValueError(f"{where}: 'categories' has duplicate names")
+    if not all(isinstance(r, str) for r in meta["reasons"]):
+        raise ValueError(f"{where}: 'reasons' must be strings")
+    if meta["centroids"] < 1:
+        raise ValueError(f"{where}: 'centroids' must be ≥ 1, got {meta['centroids']}")
+    try:
+        RiskFieldConfig.from_dict(meta["likelihood"])
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{where}: 'likelihood': {err}") from err
 
 
 def load_bundle(path: str | os.PathLike) -> ModelBundle:
@@ -129,6 +200,9 @@ def load_bundle(path: str | os.PathLike) -> ModelBundle:
     """
     path = os.path.abspath(os.fspath(path))
     meta = read_meta(path)
+    if not os.path.isdir(os.path.join(path, "arrays")):
+        raise ValueError(f"bundle {path!r} is incomplete: no arrays/ directory")
+    verify(path, meta)
     cfg = RiskFieldConfig.from_dict(meta["likelihood"])
     model = nnx.eval_shape(lambda: RiskField(cfg, rngs=nnx.Rngs(0)))
     categories, reasons = tuple(meta["categories"]), tuple(meta["reasons"])
