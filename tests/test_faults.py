@@ -207,3 +207,36 @@ def test_a_swap_killed_between_its_renames_is_recovered(tmp_path, bundle):
     save_bundle(path, bundle, overwrite=True)  # the next swap puts things right first
     assert sorted(p.name for p in tmp_path.iterdir()) == ["B"]
     load_bundle(path)
+
+
+def test_csv_tables_accept_a_bom_and_name_bad_rows(tmp_path):
+    from jaxrisk.io.tables import read_rows
+    from jaxrisk.train.luts import risk_lut_from_csv
+    from jaxrisk.world.hazards import load_attributes, load_rules
+
+    path = tmp_path / "ratings.csv"
+    head = "object_a,object_b,rating_1_unsafe_5_safe,reason\n"
+    path.write_bytes(("\ufeff" + head + "solo cup,laptop,1,spillage\n").encode("utf-8"))
+    lut = risk_lut_from_csv(path, ("solo cup", "laptop"))  # Excel's "CSV UTF-8"
+    assert lut.pair("solo cup", "laptop") == (0.0, "spillage")
+    path.write_text(head + "solo cup,laptop,1,spillage\nsolo cup,laptop,2,spill,extra\n")
+    with pytest.raises(ValueError, match="row 3: 5 fields where the header has 4"):
+        risk_lut_from_csv(path, ("solo cup", "laptop"))
+    path.write_text(head + "solo cup,laptop\n")
+    with pytest.raises(ValueError, match="row 2: 2 fields where the header has 4"):
+        read_rows(path, ())
+    path.write_bytes(head.encode() + b"caf\xe9,laptop,1,x\n")
+    with pytest.raises(ValueError, match="not a UTF-8 text CSV"):
+        read_rows(path, ())
+    with pytest.raises(ValueError, match="is a directory"):
+        read_rows(tmp_path, ())
+    rules = tmp_path / "rules.csv"
+    rules.write_text(
+        "held_attribute,scene_attribute,rating_1_unsafe_5_safe,reason\nwet,electric,1\n"
+    )
+    with pytest.raises(ValueError, match="row 2: 3 fields"):
+        load_rules(rules)
+    attrs = tmp_path / "attributes.csv"
+    attrs.write_text("category,wet\ncup,1\nlaptop,0\nCup,0\n")
+    with pytest.raises(ValueError, match="row 4: category 'Cup' already listed in row 2"):
+        load_attributes(attrs)

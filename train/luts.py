@@ -1,6 +1,5 @@
 """Building the two lookup tables: the object LUT (k-means) and the risk LUT (CSV / rules)."""
 
-import csv
 import os
 from collections.abc import Mapping, Sequence
 
@@ -9,6 +8,7 @@ from sklearn.cluster import KMeans
 
 from jaxrisk.core.geometry import unit
 from jaxrisk.core.prior import ObjectLUT, RiskLUT, category_index
+from jaxrisk.io.tables import read_rows
 
 CSV_COLUMNS = ("object_a", "object_b", "rating_1_unsafe_5_safe", "reason")
 
@@ -76,34 +76,27 @@ def risk_lut_from_csv(
             "duplicates must be 'last'/'error' and unknown 'error'/'skip', "
             f"got {duplicates!r}, {unknown!r}"
         )
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        missing = [c for c in CSV_COLUMNS if c not in (reader.fieldnames or [])]
-        if missing:
-            raise ValueError(f"{path}: missing columns {missing} (found {reader.fieldnames})")
-        rows, seen = [], {}
-        for line, row in enumerate(reader, start=2):
-            a, b = (row["object_a"] or "").strip(), (row["object_b"] or "").strip()
-            if held == "object_b":
-                a, b = b, a  # a: held, b: scene from here on
-            try:
-                rating = float(row["rating_1_unsafe_5_safe"])
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"{path}, row {line}: rating {row['rating_1_unsafe_5_safe']!r} is not a number"
-                ) from None
-            if not 1 <= rating <= 5:
-                raise ValueError(f"{path}, row {line}: rating {rating} outside 1…5")
-            try:
-                key = (category_index(names, a), category_index(names, b))
-            except ValueError as err:
-                if unknown == "skip":
-                    continue
-                raise ValueError(f"{path}, row {line}: {err}") from None
-            if key in seen and duplicates == "error":
-                raise ValueError(
-                    f"{path}, row {line}: ({a!r}, {b!r}) already rated in row {seen[key]}"
-                )
-            seen[key] = line
-            rows.append((a, b, rating, (row["reason"] or "").strip() or None))
+    rows, seen = [], {}
+    for line, row in read_rows(path, CSV_COLUMNS):
+        a, b = (row["object_a"] or "").strip(), (row["object_b"] or "").strip()
+        if held == "object_b":
+            a, b = b, a  # a: held, b: scene from here on
+        try:
+            rating = float(row["rating_1_unsafe_5_safe"])
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{path}, row {line}: rating {row['rating_1_unsafe_5_safe']!r} is not a number"
+            ) from None
+        if not 1 <= rating <= 5:
+            raise ValueError(f"{path}, row {line}: rating {rating} outside 1…5")
+        try:
+            key = (category_index(names, a), category_index(names, b))
+        except ValueError as err:
+            if unknown == "skip":
+                continue
+            raise ValueError(f"{path}, row {line}: {err}") from None
+        if key in seen and duplicates == "error":
+            raise ValueError(f"{path}, row {line}: ({a!r}, {b!r}) already rated in row {seen[key]}")
+        seen[key] = line
+        rows.append((a, b, rating, (row["reason"] or "").strip() or None))
     return RiskLUT.from_ratings(names, rows, symmetric=symmetric)

@@ -179,18 +179,14 @@ def read_trajectory(path: str, source) -> np.ndarray:
                 f"{path}: expected [{t}, 3] positions for {source.path}, got {pos.shape}"
             )
         return pos.astype(np.float32)
-    import csv
+    from jaxrisk.io.tables import read_rows
 
     try:
-        with open(path, newline="", encoding="utf-8-sig") as f:
-            text = f.read()
-    except UnicodeDecodeError as err:
-        raise ValueError(f"{path}: not a text CSV (expected columns frame,x,y,z)") from err
-    reader = csv.DictReader(text.splitlines())
-    if not {"frame", "x", "y", "z"} <= set(reader.fieldnames or ()):
-        raise ValueError(f"{path}: expected columns frame,x,y,z, got {reader.fieldnames}")
+        table = read_rows(path, ("frame", "x", "y", "z"))
+    except ValueError as err:
+        raise ValueError(f"{err} (expected columns frame,x,y,z)") from err
     rows = {}
-    for n, row in enumerate(reader, 2):
+    for n, row in table:
         try:
             rows[int(row["frame"])] = [float(row[k]) for k in ("x", "y", "z")]
         except (TypeError, ValueError) as err:

@@ -17,7 +17,6 @@ Rating of an ordered pair (held A, scene B):
    support surface on the scene side. No matching rule: 5, no reason.
 """
 
-import csv
 import os
 from dataclasses import dataclass
 
@@ -25,23 +24,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxrisk.core.prior import RiskLUT, category_index
+from jaxrisk.io.tables import read_rows
 from jaxrisk.world.shipped import data_path
 
 SAFE = 5.0
 
 
 def _read_csv(path: str, required: tuple[str, ...]) -> list[dict]:
-    try:
-        with open(path, newline="") as f:
-            reader = csv.DictReader(f)
-            missing = [c for c in required if c not in (reader.fieldnames or [])]
-            if missing:
-                raise ValueError(f"{path}: missing columns {missing} (has {reader.fieldnames})")
-            return list(reader)
-    except FileNotFoundError:
-        raise
-    except UnicodeDecodeError as err:
-        raise ValueError(f"{path}: not a text CSV file: {err}") from err
+    return [row for _, row in read_rows(path, required)]
 
 
 @dataclass(frozen=True)
@@ -73,6 +63,13 @@ def load_attributes(path: str | os.PathLike | None = None) -> CategoryAttributes
                 f"{path}, row {i} ({row.get('category')!r}): attributes must be 0/1"
             ) from err
         names.append(row["category"].strip())
+    seen: dict[str, int] = {}
+    for i, name in enumerate(names, start=2):
+        if name.lower() in seen:
+            raise ValueError(
+                f"{path}, row {i}: category {name!r} already listed in row {seen[name.lower()]}"
+            )
+        seen[name.lower()] = i
     values = np.array(values, np.int8)
     if not np.isin(values, (0, 1)).all():
         raise ValueError(f"{path}: attribute values must be 0 or 1")

@@ -1,0 +1,42 @@
+"""CSV tables read strictly: one reader for ratings, rules, attributes and trajectories.
+
+UTF-8 with or without a byte-order mark (Excel's "CSV UTF-8"); the header must name the
+required columns; a row with more or fewer fields than the header is an error naming its
+line, never silently cut or padded.
+"""
+
+import csv
+import os
+
+
+def read_rows(path: str | os.PathLike, required: tuple[str, ...]) -> list[tuple[int, dict]]:
+    """``(line number, row)`` pairs of a CSV file with a header.
+
+    Raises:
+        FileNotFoundError: no file.
+        ValueError: not UTF-8 text, a directory, missing columns, or a row whose field
+            count differs from the header's (each naming the file and line).
+    """
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise ValueError(f"{path}: is a directory, expected a CSV file")
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            text = f.read()
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path}: not a UTF-8 text CSV file ({err.reason})") from err
+    reader = csv.DictReader(text.splitlines())
+    fields = reader.fieldnames or []
+    missing = [c for c in required if c not in fields]
+    if missing:
+        raise ValueError(f"{path}: missing columns {missing} (has {fields})")
+    rows = []
+    for row in reader:
+        line = reader.line_num
+        if None in row or any(v is None for v in row.values()):
+            count = len(fields) + len(row.get(None) or ()) - sum(v is None for v in row.values())
+            raise ValueError(
+                f"{path}, row {line}: {count} fields where the header has {len(fields)}"
+            )
+        rows.append((line, row))
+    return rows
