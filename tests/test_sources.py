@@ -206,6 +206,8 @@ def test_held_positions_from_pose_streams(made, tmp_path):
     (tmp_path / "late.csv").write_text("t,x,y,z\n100.0,0,0,1\n")
     with pytest.raises(ValueError, match="no held pose within"):
         WithHeldPoses(open_recording(p["bag"]), read_stream(str(tmp_path / "late.csv")), T)
+    with pytest.raises(FileNotFoundError, match="not a topic of a ROS 2 bag input"):
+        read_stream("/mocap/cup", None)  # a topic given for a recording that is no bag
     with pytest.raises(ValueError, match="frames have no time stamps"):
         WithHeldPoses(open_recording(p["folder"]), read_stream(str(tmp_path / "late.csv")), T)
 

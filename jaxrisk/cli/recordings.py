@@ -43,8 +43,8 @@ def open_sources(args) -> list:
         sources = [
             WithHeldPoses(
                 s,
-                read_stream(h, s.path),
-                camera_poses(c, s.path),
+                read_stream(h, s.path if s.kind == "ros2-bag" else None),  # topics: bags only
+                camera_poses(c, s.path if s.kind == "ros2-bag" else None),
                 tolerance=args.pose_tolerance,
                 camera_frame=args.camera_frame,
             )

@@ -49,13 +49,15 @@ class RecordingOutputs:
     def __init__(
         self, out, sources, held_names, bundle, *, pictures=False, every=1, video=False, ply=()
     ):
-        self.out, self.sources, self.held = out, sources, [file_name(h) for h in held_names]
+        # file-name parts unique after sanitising ("cup?" and "cup!" would both be "cup")
+        self.out, self.sources = out, sources
+        self.held = _unique([file_name(h) for h in held_names])
         self.held_names = held_names
         self.categories = bundle.categories
         self.reasons = bundle.risk_lut.reasons
         self.colours = bundle.risk_lut.colours()
         self.pictures, self.every, self.video, self.ply = pictures, max(1, every), video, set(ply)
-        self.names = [file_name(s) for s in _unique([s.name for s in sources])]
+        self.names = _unique([file_name(s.name) for s in sources])
         self._writers: dict = {}
         self._seen = [0] * len(sources)  # frames of each source handled so far
         self.written_ply: list[str] = []
