@@ -103,3 +103,23 @@ def test_jax_model_weights_survive_export(rng):
     with torch.no_grad():
         ref = net(torch.tensor(a), torch.tensor(a[::-1].copy())).numpy()
     np.testing.assert_allclose(np.asarray(model(a, a[::-1])), ref, rtol=1e-5)
+
+
+def test_cfg_values_and_tensor_dtypes_are_checked(original, tmp_path):
+    net, _ = original
+    for cfg, match in (({"num_heads": True}, "heads must be"), ({"num_heads": -3}, "heads")):
+        path = tmp_path / "cfg.pt"
+        torch.save({"model": net.state_dict(), "cfg": cfg}, path)
+        with pytest.raises(ValueError, match=match):
+            load_original_checkpoint(path)
+    for dtype in (torch.int32, torch.complex64, torch.bool):
+        sd = dict(net.state_dict())
+        sd["input_proj.weight"] = sd["input_proj.weight"].to(dtype)
+        torch.save({"model": sd, "cfg": {"num_heads": 6}}, tmp_path / "dtype.pt")
+        with pytest.raises(ValueError, match=f"'input_proj.weight' is {dtype}"):
+            load_original_checkpoint(tmp_path / "dtype.pt")
+    sd = dict(net.state_dict())
+    sd["mlp.0.bias"] = torch.full_like(sd["mlp.0.bias"], float("nan"))
+    torch.save({"model": sd, "cfg": {"num_heads": 6}}, tmp_path / "nan.pt")
+    with pytest.raises(ValueError, match=r"NaN or inf: \['mlp.0.bias'\]"):
+        load_original_checkpoint(tmp_path / "nan.pt")

@@ -35,8 +35,14 @@ def test_directory_round_trip_in_millimetres(rec, tmp_path):
 
 def test_mismatched_frame_counts_name_the_file(rec, tmp_path):
     write_directory(tmp_path / "r", rec)
-    (tmp_path / "r" / "masks" / "000003.png").unlink()
-    with pytest.raises(ValueError, match=r"r/masks: 19 frames, meta.json 'held' has 20"):
+    (tmp_path / "r" / "masks" / "000019.png").unlink()
+    with pytest.raises(ValueError, match=r"frames \[19\] are in .*r/depth but not .*r/masks"):
+        read_recording(tmp_path / "r")
+    (tmp_path / "r" / "masks" / "000003.png").unlink()  # a gap: never filled by a neighbour
+    with pytest.raises(ValueError, match=r"r/masks: frame numbers jump from 2 .* to 4"):
+        read_recording(tmp_path / "r")
+    (tmp_path / "r" / "depth" / "000019.png").unlink()
+    with pytest.raises(ValueError, match=r"r/depth: 19 frames, meta.json 'held' has 20"):
         read_recording(tmp_path / "r")
     np.savez(
         tmp_path / "bad.npz",

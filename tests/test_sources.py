@@ -263,5 +263,5 @@ def test_an_8_bit_depth_picture_is_refused(made, tmp_path):
     shutil.copytree(p["folder"], bad)
     fx.png(str(bad / "depth_png_mm" / "000101.png"), np.full((fx.H, fx.W), 80, np.uint8))
     src = open_recording(str(bad))
-    with pytest.raises(ValueError, match=r"000101.png: depth is uint8 .* expected one 16-bit"):
+    with pytest.raises(ValueError, match=r"000101.png: depth is uint8 .* one channel of 16-bit"):
         src.read()

@@ -48,4 +48,6 @@ main = standalone("jaxrisk build-default", __doc__, add_arguments, run)
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from jaxrisk.cli.interrupts import run_command
+
+    run_command(main)

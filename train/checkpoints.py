@@ -7,7 +7,6 @@ optimizer; :func:`restore_state` restores a whole :class:`~.fit.TrainState` into
 structure of a fresh one (to resume).
 """
 
-import json
 import os
 
 import jax
@@ -17,6 +16,7 @@ from flax import nnx
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
 from jaxrisk.io import trees
 from jaxrisk.io.atomic import atomic_directory, write_json
+from jaxrisk.io.tables import read_json
 
 
 def exists(directory: str, name: str) -> bool:
@@ -33,9 +33,8 @@ def save_checkpoint(directory: str, name: str, state, meta: dict) -> None:
 
 def checkpoint_meta(path: str) -> dict:
     try:
-        with open(os.path.join(path, "meta.json")) as f:
-            return json.load(f)
-    except (OSError, json.JSONDecodeError) as err:
+        return read_json(os.path.join(path, "meta.json"))
+    except (OSError, ValueError) as err:
         raise ValueError(f"{path!r} is not a training checkpoint: {err}") from err
 
 

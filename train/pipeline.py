@@ -17,6 +17,7 @@ from tqdm import tqdm
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.likelihood import RiskFieldConfig
 from jaxrisk.core.prior import category_index
+from jaxrisk.io.atomic import check_output_set
 from jaxrisk.io.bundles import save_bundle
 from jaxrisk.io.recording import read_recording
 from jaxrisk.world.demonstrator import recording
@@ -48,10 +49,19 @@ def _record(cfg: fit.TrainConfig, history: list[dict], **data) -> dict:
     return dict(config=dataclasses.asdict(cfg), epochs_run=len(history), best_val_mse=best, **data)
 
 
-def check_output(out: str, overwrite: bool) -> None:
-    """Fail before any work if the bundle would be refused at the end."""
+def check_output(out: str, overwrite: bool, checkpoints: str | None = None) -> None:
+    """Fail before any work if the bundle (or a checkpoint) would be refused at the end:
+    ``out`` exists without ``overwrite``, is not a bundle, or cannot be written;
+    ``checkpoints`` is a file or cannot be written."""
     if os.path.exists(out) and not overwrite:
         raise FileExistsError(f"{out!r} exists; pass --overwrite to replace it")
+    check_output_set(out, "meta.json", "bundle")
+    if checkpoints is not None:
+        if os.path.exists(checkpoints) and not os.path.isdir(checkpoints):
+            raise ValueError(f"--checkpoints {checkpoints!r} is a file, expected a directory")
+        check_output_set(
+            os.path.join(checkpoints, "last"), "meta.json", "checkpoint", "--checkpoints"
+        )
 
 
 def train_on_recordings(
@@ -73,7 +83,7 @@ def train_on_recordings(
     ``ratings_held`` names the ratings CSV column of the held object (see
     :func:`jaxrisk.train.luts.risk_lut_from_csv`).
     """
-    check_output(out, overwrite)
+    check_output(out, overwrite, checkpoints)
     train_cfg = train_cfg or fit.TrainConfig()
     seed = train_cfg.seed
     recs = [read_recording(r) for r in tqdm(paths, desc="read", disable=not progress)]
@@ -82,6 +92,13 @@ def train_on_recordings(
     c = pairs.held.shape[1]
     if heads < 1 or c % heads:
         raise ValueError(f"--heads must be ≥ 1 and divide the feature width c = {c}, got {heads}")
+    seen = sorted({c for r in recs for c in r.categories})
+    if ratings:  # read before training: a bad table fails before the epochs, not after
+        risk = risk_lut_from_csv(ratings, tuple(seen), held=ratings_held)
+    else:
+        risk = offline_risk_lut()
+        for cat in seen:
+            category_index(risk.names, cat)  # unknown categories: error with close matches
     model_cfg = RiskFieldConfig(features=c, heads=heads, max_distance=max_distance)
     model, history = fit.train(
         model_cfg,
@@ -92,13 +109,6 @@ def train_on_recordings(
         resume=resume,
         progress=progress,
     )
-    seen = sorted({c for r in recs for c in r.categories})
-    if ratings:
-        risk = risk_lut_from_csv(ratings, tuple(seen), held=ratings_held)
-    else:
-        risk = offline_risk_lut()
-        for cat in seen:
-            category_index(risk.names, cat)  # unknown categories: error with close matches
     names = risk.names
     views = object_views(recs)
     canonical = {names[category_index(names, k)]: np.stack(v) for k, v in views.items()}

@@ -91,4 +91,6 @@ main = standalone("jaxrisk train", __doc__, add_arguments, run)
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from jaxrisk.cli.interrupts import run_command
+
+    run_command(main)

@@ -27,8 +27,13 @@ def read_safetensors(directory: str) -> dict[str, np.ndarray]:
 
     index = os.path.join(directory, _INDEX)
     if os.path.isfile(index):
-        with open(index) as f:
-            files = sorted(set(json.load(f)["weight_map"].values()))
+        doc = _json_file(index)
+        weight_map = doc.get("weight_map") if isinstance(doc, dict) else None
+        if not isinstance(weight_map, dict) or not all(
+            isinstance(v, str) and os.path.basename(v) == v for v in weight_map.values()
+        ):
+            raise ValueError(f"{index!r}: expected a 'weight_map' of tensor name → shard file name")
+        files = sorted(set(weight_map.values()))
     elif os.path.isfile(os.path.join(directory, _WEIGHTS)):
         files = [_WEIGHTS]
     else:
@@ -60,6 +65,14 @@ def _bf16(path: str, key: str) -> np.ndarray:
 
     with safe_open(path, framework="flax") as f:
         return np.asarray(f.get_tensor(key).astype(jnp.float32))
+
+
+def _json_file(path: str):
+    try:
+        with open(path, encoding="utf-8") as f:
+            return json.load(f)
+    except ValueError as err:  # not UTF-8, or not JSON
+        raise ValueError(f"{path!r} is not a UTF-8 JSON file: {err}") from err
 
 
 _HUB_ID = re.compile(r"^[A-Za-z0-9][\w.-]*/[\w.-]+$")
@@ -97,11 +110,9 @@ def read_config(directory: str) -> DINOv3Config:
     config_path = os.path.join(directory, "config.json")
     if not os.path.isfile(config_path):
         raise FileNotFoundError(f"no config.json in {directory!r}")
-    with open(config_path) as f:
-        try:
-            raw = json.load(f)
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{config_path!r} is not valid JSON: {err}") from err
+    raw = _json_file(config_path)
+    if not isinstance(raw, dict):
+        raise ValueError(f"{config_path!r}: expected a JSON object, got {type(raw).__name__}")
     try:
         return DINOv3Config.from_hf(raw)
     except (TypeError, ValueError) as err:

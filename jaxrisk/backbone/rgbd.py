@@ -73,6 +73,7 @@ def _rgb_shape(rgb, ndim: int, dims: str) -> tuple[int, ...]:
         raise ValueError(f"empty rgb input, shape {shape}")
     if dtype != np.uint8:
         checks.finite("rgb", rgb)  # colour has no invalid value
+        checks.unit_interval("rgb", rgb)
     return shape
 
 

@@ -7,8 +7,8 @@ Every user error ends in one ``error:`` line on stderr and exit code 2; Ctrl-C i
 import argparse
 import sys
 
-from jaxrisk.cli import bundles, planning, score, scoring, training
 from jaxrisk.cli.help import USER_ERRORS, Parser, one_line
+from jaxrisk.cli.interrupts import run_command
 
 EXAMPLES = """examples:
   jaxrisk demo --out out/                        # the embedded default on a synthetic scene
@@ -23,6 +23,10 @@ Every user error ends in one 'error:' line and exit code 2; Ctrl-C in exit code 
 
 
 def parser() -> argparse.ArgumentParser:
+    # the commands are imported here, not at import time: Ctrl-C handling is installed
+    # before anything slow runs (:func:`entry`)
+    from jaxrisk.cli import bundles, planning, score, scoring, training
+
     p = Parser(
         prog="jaxrisk",
         description="Semantic-metric Bayesian risk fields in JAX: score RGB-D recordings and "
@@ -50,5 +54,11 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def entry() -> None:
+    """The ``jaxrisk`` console command: :func:`main` with clean Ctrl-C handling
+    (:mod:`jaxrisk.cli.interrupts`)."""
+    run_command(main)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -1,7 +1,9 @@
 """Help text every ``jaxrisk`` command shares: defaults shown, examples kept as written."""
 
 import argparse
-import os
+import sys
+
+from jaxrisk.io.atomic import check_output_set  # noqa: F401  (re-exported)
 
 
 def terminal_text(doc: str | None) -> str | None:
@@ -13,7 +15,11 @@ USER_ERRORS = (ValueError, TypeError, OSError, ImportError)
 
 
 def one_line(err: BaseException) -> str:
-    """A user error as the single ``error:`` line a command ends with."""
+    """A user error as the single ``error:`` line a command ends with (progress bars still
+    open are closed first, so the line starts a line of its own)."""
+    tqdm = sys.modules.get("tqdm")
+    for bar in list(getattr(getattr(tqdm, "tqdm", None), "_instances", ())):
+        bar.close()
     return "error: " + " ".join(str(err).split())
 
 
@@ -32,6 +38,7 @@ def _bounded(kind, test, expected):
 
 
 positive_int = _bounded(int, lambda v: v >= 1, "an integer ≥ 1")
+at_least_two = _bounded(int, lambda v: v >= 2, "an integer ≥ 2")
 positive_float = _bounded(float, lambda v: v > 0 and v < float("inf"), "a number > 0")
 non_negative_float = _bounded(float, lambda v: 0 <= v < float("inf"), "a number ≥ 0")
 
@@ -67,16 +74,3 @@ class Parser(argparse.ArgumentParser):
         kwargs["epilog"] = terminal_text(kwargs.get("epilog"))
         super().__init__(*args, **kwargs)
         self.register("action", "parsers", _Commands)
-
-
-def check_output_set(path: str, marker: str, what: str) -> None:
-    """Refuse to replace ``path`` unless it is new, empty, or an earlier ``what`` output
-    (recognised by its ``marker`` file): an output set replaces the directory whole."""
-    if os.path.exists(path):
-        if not os.path.isdir(path):
-            raise ValueError(f"--out {path!r} exists and is not a directory")
-        if os.listdir(path) and not os.path.isfile(os.path.join(path, marker)):
-            raise ValueError(
-                f"--out {path!r} is a non-empty directory that is not a jaxrisk {what} output; "
-                "give a new or empty directory (the output set replaces it whole)"
-            )

@@ -5,11 +5,10 @@ import argparse
 import os
 import sys
 
-import numpy as np
-
-from jaxrisk.cli.help import non_negative_float, positive_float, positive_int
+from jaxrisk.cli.help import check_output_set, non_negative_float, positive_float, positive_int
 from jaxrisk.cli.models import bundle_from_args, config_from_args, held_from_args, rgbd_from_args
 from jaxrisk.cli.scoring import _run, _summary, write_result_set
+from jaxrisk.io.arrays import NpzArrays
 
 EXAMPLES = """examples:
   jaxrisk score --input batch.npz --out out/                      # features [b,t,h,w,c]
@@ -36,8 +35,9 @@ def cmd_score(args) -> int:
         raise FileNotFoundError(f"no input {path!r}")
     if args.held_image:
         raise ValueError("--held-image needs --backbone")
-    with np.load(path) as f:
-        batch = {k: f[k] for k in f.files}
+    check_output_set(args.out, "values.csv", "score")
+    with NpzArrays(path) as f:
+        batch = dict(f)
     missing = {"features", "depth"} - set(batch)
     if missing:
         hint = " (an rgb batch or recording needs --backbone)" if "rgb" in batch else ""
@@ -56,10 +56,10 @@ def _rgb_batch(paths: list[str]) -> dict | None:
     """The arrays of a single ``rgb [b, t, H, W, 3]`` batch file, else None."""
     if len(paths) != 1 or not paths[0].endswith(".npz") or not os.path.isfile(paths[0]):
         return None
-    with np.load(paths[0]) as f:
+    with NpzArrays(paths[0]) as f:
         if "rgb" not in f.files or f["rgb"].ndim != 5:
             return None
-        batch = {k: f[k] for k in f.files}
+        batch = dict(f)
     if "depth" not in batch:
         raise ValueError(f"{paths[0]!r} has rgb [b,t,H,W,3] but no depth [b,t,H,W]")
     return batch
@@ -72,6 +72,7 @@ def cmd_score_rgbd(args) -> int:
         from jaxrisk.cli.recordings import cmd_score_recordings
 
         return cmd_score_recordings(args)
+    check_output_set(args.out, "values.csv", "score")
     rgbd = rgbd_from_args(args)
     held = held_from_args(args, rgbd)
     b, t, height, width = batch["rgb"].shape[:4]

@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from jaxrisk.cli.help import check_output_set, positive_int
+from jaxrisk.cli.help import at_least_two, check_output_set, positive_int
 
 
 def _example_batch(bundle, b: int, t: int, height: int, width: int, seed: int) -> dict:
@@ -78,6 +78,7 @@ def cmd_example(args) -> int:
     from jaxrisk.core.scorer import Scorer
     from jaxrisk.world.shipped import categories
 
+    check_output_set(args.out, "values.csv", "score")
     bundle = random_bundle(RiskFieldConfig.small(), categories(), seed=args.seed)
     scorer = Scorer(bundle, ScoreConfig(outputs="images" if args.images else "values"))
     height, width = args.size
@@ -132,7 +133,9 @@ def add_parsers(sub) -> None:
     )
     de.add_argument("--out", required=True, help="output directory")
     de.add_argument("--bundle", help="model bundle directory (default: the embedded one)")
-    de.add_argument("--frames", type=positive_int, default=12, help="frames per rollout")
+    de.add_argument(
+        "--frames", type=at_least_two, default=12, help="frames per rollout (start to goal)"
+    )
     de.add_argument("--seed", type=int, default=0, help="scene and rollout seed")
     de.set_defaults(func=cmd_demo)
 

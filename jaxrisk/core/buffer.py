@@ -9,7 +9,8 @@ a trajectory must keep out of the union of the balls. The clearance of a positio
 positive outside every ball, and differentiable in x almost everywhere; the smooth option
 −s·log Σ_p e^{−(‖x − X_p‖ − ρ_p)/s} is differentiable everywhere and never above c(x), so
 a constraint c ≥ 0 on it stays safe. Points whose viability never reaches α (radius +∞)
-make every position infeasible (c = −∞); so do an empty map and a non-finite position.
+make every position infeasible (c = −∞); so do an empty map, a map built from corrupt
+(non-finite) features and a non-finite position.
 """
 
 from dataclasses import dataclass, field
@@ -112,7 +113,8 @@ def _step_clearance(rmap: RiskMap, buffer: Buffer, x: jax.Array, temperature) ->
     gap = d - radius  # [m, P]
     ok = used & (buffer.status != Crossing.NEVER)
     value = _minimum(gap, jnp.broadcast_to(ok, gap.shape), temperature, axis=-1)
-    feasible = finite & ~never & jnp.any(used)
+    sound = True if rmap.corrupt is None else ~rmap.corrupt
+    feasible = finite & ~never & jnp.any(used) & sound
     return jnp.where(feasible, value, -jnp.inf)
 
 

@@ -107,6 +107,17 @@ def category_ids(name: str, ids, count: int) -> None:
             raise ValueError(f"{name} must be −1 (unknown) or in [0, {count}), got {bad[0]}")
 
 
+def unit_interval(name: str, x, slack: float = 1e-3) -> None:
+    """Float colour must lie in [0, 1] (concrete inputs only): 0–255 floats are refused,
+    never taken as saturated white."""
+    if concrete(x):
+        x = np.asarray(x, np.float32)
+        lo, hi = float(np.min(x)), float(np.max(x))
+        if lo < -slack or hi > 1 + slack:
+            hint = " (0–255 values: pass uint8, or divide by 255)" if hi > 1.5 else ""
+            raise ValueError(f"{name} floats must lie in [0, 1], got {lo:g}…{hi:g}{hint}")
+
+
 def finite(name: str, x) -> None:
     """``x`` must hold no NaN or inf (concrete inputs only)."""
     if concrete(x) and not np.all(np.isfinite(np.asarray(x, np.float32))):

@@ -7,7 +7,8 @@ seen with the held object at x. Every function is pure and works under ``jax.jit
 
 Positions are in the map's world frame, metres. A non-finite position is a step of risk
 EMPTY_RISK (1): it is reported invalid, but still counted in its trajectory, so a corrupt
-rollout never looks safer than a clean one.
+rollout never looks safer than a clean one. A map built from an observation with a
+non-finite feature (``RiskMap.corrupt``) answers every query so.
 """
 
 from dataclasses import dataclass
@@ -71,10 +72,12 @@ def _step(rmap: RiskMap, position: jax.Array) -> dict:
     used = rmap.weight > 0
     values = jax.vmap(lambda x: rmap.config.frame_stat(x, used, rmap.weight))(r)
     nonempty = jnp.any(used)
+    sound = True if rmap.corrupt is None else ~rmap.corrupt
+    ok = finite & nonempty & sound
     return dict(
-        values=jnp.where(finite & nonempty, values, EMPTY_RISK),
-        valid=finite & nonempty,
-        counted=jnp.broadcast_to(nonempty, finite.shape),
+        values=jnp.where(ok, values, EMPTY_RISK),
+        valid=ok,
+        counted=jnp.broadcast_to(nonempty | ~sound, finite.shape),
     )
 
 

@@ -266,17 +266,19 @@ def prior(held: jax.Array, classes: Classes, lut: RiskLUT) -> tuple[jax.Array, j
     from the risk LUT counts 0.5 (the LUT's default, reason ``MISSING_PAIR``).
 
     Args:
-        held: ``[]`` int held-object category (−1 unknown).
+        held: ``[]`` int held-object category (−1, or any id outside ``[0, q)``: unknown;
+            the concrete-input wrappers refuse out-of-range ids).
         classes: :func:`classify` of the scene cells ``[...]``.
         lut: the risk LUT.
 
     Returns:
         ``(h[...], reason[...])``.
     """
-    row = jnp.maximum(held, 0)
+    known = (held >= 0) & (held < lut.p_safe.shape[0])  # out of range: unknown, not clamped
+    row = jnp.where(known, held, 0)
     p = lut.p_safe[row, jnp.maximum(classes.candidates, 0)]  # [..., k]
     h = jnp.sum(classes.weights * p, axis=-1)
-    h = jnp.where((held >= 0) & (classes.category >= 0), h, NEUTRAL)
-    ok = (held >= 0) & (classes.nearest >= 0)
+    h = jnp.where(known & (classes.category >= 0), h, NEUTRAL)
+    ok = known & (classes.nearest >= 0)
     reason = jnp.where(ok, lut.reason[row, jnp.maximum(classes.nearest, 0)], UNKNOWN_OBJECT)
     return h, reason

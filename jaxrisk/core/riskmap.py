@@ -34,6 +34,7 @@ from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.centroids import network_constants
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.modes import check_mode
+from jaxrisk.core.score import sound_grids
 from jaxrisk.core.stages import frame_fields
 
 PointKind = Literal["pixels", "cells", "voxels"]
@@ -107,6 +108,9 @@ class RiskMap:
         max_distance: D of the likelihood model (static).
         config: the :class:`ScoreConfig` queries use: modulation, λ, frame and trajectory
             statistics, ``queries_per_chunk`` (static).
+        corrupt: scalar bool, true when a frame of the observation held a non-finite
+            feature: the map then knows nothing reliable about the scene, so every query
+            is invalid with risk EMPTY_RISK (1), never a low risk. None: not known corrupt.
     """
 
     points: jax.Array
@@ -117,6 +121,7 @@ class RiskMap:
     weight: jax.Array
     max_distance: float = field(metadata=dict(static=True))
     config: ScoreConfig = field(default=ScoreConfig(), metadata=dict(static=True))
+    corrupt: jax.Array | None = None
 
     @property
     def size(self) -> int:
@@ -168,10 +173,10 @@ def build_map(
     model = bundle.model
     folded = model.folded_projection()
     curves = network_constants(bundle, held, config, folded)
-    fields = frame_fields(
-        bundle, held, observation.features, height, width, config, folded, curves
-    )  # ctrl [t, H, W, m, n]
+    grids, corrupt, usable = sound_grids(observation.features, height, width)
+    fields = frame_fields(bundle, held, grids, height, width, config, folded, curves)
     world, ok = scene_points.world_points(observation, t)  # [t, H, W, 3], [t, H, W]
+    ok = ok & usable  # pixels of dead (zero-norm) cells are no points
     m, n = held.features.shape[0], fields.ctrl.shape[-1]
     px = dict(
         points=world.reshape(-1, 3),
@@ -198,6 +203,7 @@ def build_map(
         weight=pooled["weight"],
         max_distance=float(model.cfg.max_distance),
         config=config,
+        corrupt=jnp.any(corrupt),
     )
 
 
@@ -240,6 +246,7 @@ def _observation_shapes(
             )
     checks.valid_mask(obs.valid, (t, height, width))
     checks.held(held.features, held.category, c)
+    checks.category_ids("held.category", held.category, len(bundle.categories))
     return t, h, w, height, width
 
 

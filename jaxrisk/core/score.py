@@ -211,6 +211,7 @@ def _shapes(bundle, batch, config, featurize) -> checks.Shapes:
     b, t, h, w = checks.grid(batch.features, c, featurize)
     height, width = checks.depth(batch.depth, b, t)
     m = checks.held(batch.held.features, batch.held.category, c)
+    checks.category_ids("held.category", batch.held.category, len(bundle.categories))
     checks.valid_mask(batch.valid, (b, t, height, width))
     if config.distance == "euclidean":
         checks.intrinsics(batch.intrinsics, b, t)

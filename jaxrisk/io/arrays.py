@@ -1,12 +1,104 @@
-"""Arrays read a frame at a time, and pairing two time-stamp streams.
+"""Array files read safely, arrays read a frame at a time, and pairing two time-stamp streams.
 
-:class:`ArrayFrames` reads rows of an ``.npy`` file (or of an uncompressed ``.npz`` member,
-as ``np.savez`` writes) with plain file reads, so memory holds one frame, not the file.
+:class:`NpzArrays`, :func:`load_npy` and :func:`load_image` turn every decode failure (a
+truncated archive, a pickle, a file that is not what its name says) into a ``ValueError``
+naming the file. :class:`ArrayFrames` reads rows of an ``.npy`` file (or of an uncompressed
+``.npz`` member, as ``np.savez`` writes) with plain file reads, so memory holds one frame,
+not the file.
 """
 
+import os
+import pickle
 import zipfile
+import zlib
+from collections.abc import Iterator, Mapping
 
 import numpy as np
+
+_DECODE = (ValueError, EOFError, OSError, zipfile.BadZipFile, zlib.error, pickle.UnpicklingError)
+
+
+def _why(err: BaseException) -> str:
+    return f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
+
+
+class NpzArrays(Mapping):
+    """The arrays of an ``.npz`` file, each read when first asked for (no pickles).
+
+    Use as a context manager (or call :meth:`close`). ``files`` lists the names.
+
+    Raises:
+        FileNotFoundError: no file.
+        ValueError: not a readable ``.npz`` archive, or an array in it that cannot be
+            decoded (naming the file and the array).
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = os.fspath(path)
+        try:
+            self._f = np.load(self.path, allow_pickle=False)
+        except FileNotFoundError:
+            raise
+        except _DECODE as err:
+            raise ValueError(f"{self.path}: not a readable .npz file ({_why(err)})") from err
+        if not isinstance(self._f, np.lib.npyio.NpzFile):
+            raise ValueError(f"{self.path}: expected an .npz archive, found a single .npy array")
+        self.files = list(self._f.files)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self.files:
+            raise KeyError(name)
+        try:
+            return self._f[name]
+        except _DECODE as err:
+            raise ValueError(f"{self.path}: array {name!r} cannot be read ({_why(err)})") from err
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.files)
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def close(self) -> None:
+        self._f.close()
+
+    def __enter__(self) -> "NpzArrays":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def load_npy(path: str | os.PathLike) -> np.ndarray:
+    """A whole ``.npy`` array (no pickles); a decode failure is a ValueError naming the file."""
+    path = os.fspath(path)
+    try:
+        array = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise
+    except _DECODE as err:
+        raise ValueError(f"{path}: not a readable .npy array ({_why(err)})") from err
+    if not isinstance(array, np.ndarray):
+        array.close()
+        raise ValueError(f"{path}: expected an .npy array, found an .npz archive")
+    return array
+
+
+def load_image(path: str, flags: int) -> np.ndarray:
+    """An image file (read by OpenCV with ``flags``) or an ``.npy`` array.
+
+    Raises:
+        ValueError: the file cannot be read or decoded (naming it).
+    """
+    if path.endswith(".npy"):
+        return load_npy(path)
+    import cv2
+
+    image = cv2.imread(path, flags)
+    if image is None:
+        state = "is missing" if not os.path.isfile(path) else "cannot be decoded as an image"
+        raise ValueError(f"{path}: {state}")
+    return image
 
 
 class ArrayFrames:
@@ -80,7 +172,7 @@ def npz_member(path: str, name: str):
                 f.seek(info.header_offset + 30 + int(lengths[0]) + int(lengths[1]))
                 shape, dtype = _header(f, f"{path} {name}")
                 return ArrayFrames(path, f.tell(), shape, dtype)
-    with np.load(path, allow_pickle=False) as f:
+    with NpzArrays(path) as f:
         return f[name]
 
 

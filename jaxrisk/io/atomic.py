@@ -23,10 +23,19 @@ def _umask() -> int:
 
 
 def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same directory and a rename."""
+    """Write ``data`` to ``path`` via a temporary file in the same directory and a rename.
+
+    A temporary file a killed earlier write of ``path`` left behind is removed first.
+    """
     path = os.fspath(path)
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
+    stale = os.path.join(
+        glob.escape(directory), ".tmp-" + "?" * 8 + glob.escape(os.path.basename(path))
+    )
+    for left in glob.glob(stale):
+        with contextlib.suppress(OSError):
+            os.unlink(left)
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=os.path.basename(path))
     try:
         with os.fdopen(fd, "wb") as f:
@@ -58,6 +67,49 @@ def recover(path: str | os.PathLike) -> None:
         shutil.rmtree(stale, ignore_errors=True)
 
 
+def check_output_set(path: str | os.PathLike, marker: str, what: str, option: str = "--out"):
+    """Refuse, before any work, an output set that could not replace ``path`` at the end.
+
+    ``path`` must be new, empty, or an earlier ``what`` output (recognised by its ``marker``
+    file), since the set replaces the directory whole; and its parent must take a new
+    directory (tried for real: permissions, read-only file systems and full disks all show).
+
+    Raises:
+        ValueError: ``path`` is a file, or a directory of something else.
+        PermissionError: ``path`` or its parent cannot be written.
+    """
+    path = os.path.abspath(os.fspath(path))
+    if os.path.exists(path):
+        if not os.path.isdir(path):
+            raise ValueError(f"{option} {path!r} exists and is not a directory")
+        if os.listdir(path) and not os.path.isfile(os.path.join(path, marker)):
+            raise ValueError(
+                f"{option} {path!r} is a non-empty directory that is not a jaxrisk {what} "
+                "output; give a new or empty directory (the output set replaces it whole)"
+            )
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise PermissionError(f"{option} {path!r} is not writable")
+    parent = os.path.dirname(path)
+    try:
+        os.makedirs(parent, exist_ok=True)
+        os.rmdir(tempfile.mkdtemp(dir=parent, prefix=os.path.basename(path) + ".partial-"))
+    except OSError as err:
+        raise PermissionError(
+            f"{option} {path!r}: cannot write in {parent!r} ({err.strerror or err})"
+        ) from err
+
+
+_IN_FLIGHT: set[str] = set()  # temporary directories of the output sets being built
+
+
+def discard_in_flight() -> None:
+    """Remove the temporary directories of every output set still being built (an
+    interrupted process ending at once: the previous sets stay as they were)."""
+    for tmp in list(_IN_FLIGHT):
+        shutil.rmtree(tmp, ignore_errors=True)
+        _IN_FLIGHT.discard(tmp)
+
+
 @contextlib.contextmanager
 def atomic_directory(path: str | os.PathLike):
     """Yield a temporary sibling directory; on success it replaces ``path`` by renames.
@@ -70,9 +122,11 @@ def atomic_directory(path: str | os.PathLike):
     path = os.path.abspath(os.fspath(path))
     recover(path)
     tmp = f"{path}.partial-{uuid.uuid4().hex[:8]}"
-    os.makedirs(tmp)
+    _IN_FLIGHT.add(tmp)
     try:
+        os.makedirs(tmp)
         yield tmp
+        _IN_FLIGHT.discard(tmp)  # complete: an exit from here on is finished by recover()
         if os.path.exists(path):
             old = f"{path}.old-{uuid.uuid4().hex[:8]}"
             os.rename(path, old)
@@ -83,3 +137,5 @@ def atomic_directory(path: str | os.PathLike):
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    finally:
+        _IN_FLIGHT.discard(tmp)

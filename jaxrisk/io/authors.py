@@ -17,8 +17,15 @@ import os
 import cv2
 import numpy as np
 
-from jaxrisk.io.arrays import ArrayFrames, nearest_pairs, npy_frames, npz_member
-from jaxrisk.io.frames import Frame, FrameSource, common_depth, numbered_files, same_numbers
+from jaxrisk.io.arrays import ArrayFrames, load_image, nearest_pairs, npy_frames, npz_member
+from jaxrisk.io.frames import (
+    Frame,
+    FrameSource,
+    common_depth,
+    depth_image,
+    numbered_files,
+    same_numbers,
+)
 from jaxrisk.io.intrinsics import check_size, read_intrinsics
 
 
@@ -50,10 +57,7 @@ def find_intrinsics(folder: str, given, size: tuple[int, int]) -> tuple[np.ndarr
 
 
 def _image(path: str, flags: int) -> np.ndarray:
-    image = np.load(path) if path.endswith(".npy") else cv2.imread(path, flags)
-    if image is None:
-        raise ValueError(f"{path}: cannot read image")
-    return image
+    return load_image(path, flags)
 
 
 def _rgb(path: str) -> np.ndarray:
@@ -98,13 +102,7 @@ class AuthorsFolder(FrameSource):
     def _frames(self, start: int):
         for i in range(start, len(self)):
             rgb = _rgb(self._rgb[i])
-            raw = _image(self._depth[i], cv2.IMREAD_UNCHANGED)
-            if raw.dtype == np.uint8 or raw.ndim != 2:
-                raise ValueError(
-                    f"{self._depth[i]}: depth is {raw.dtype} with shape {raw.shape}; expected "
-                    "one 16-bit channel of millimetres (an 8-bit picture of depth cannot be "
-                    "scored)"
-                )
+            raw = depth_image(_image(self._depth[i], cv2.IMREAD_UNCHANGED), self._depth[i])
             valid = None
             if self._mask is not None:
                 mask = _image(self._mask[i], cv2.IMREAD_UNCHANGED)

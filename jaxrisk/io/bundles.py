@@ -21,7 +21,6 @@ when complete, so an interrupted save never leaves a bundle that looks finished.
 
 import glob
 import hashlib
-import json
 import os
 from collections.abc import Mapping
 
@@ -32,10 +31,11 @@ from flax import nnx
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
-from jaxrisk.core.prior import ObjectLUT, PriorConfig, RiskLUT
+from jaxrisk.core.prior import MISSING_PAIR, ObjectLUT, PriorConfig, RiskLUT
 from jaxrisk.io import trees
-from jaxrisk.io.atomic import atomic_directory, write_atomic, write_json
+from jaxrisk.io.atomic import atomic_directory, check_output_set, write_atomic, write_json
 from jaxrisk.io.keys import mismatch_report
+from jaxrisk.io.tables import read_json
 
 FORMAT = "jaxrisk.bundle/1"
 
@@ -48,6 +48,31 @@ def _arrays(bundle: ModelBundle) -> dict:
         "p_safe": bundle.risk_lut.p_safe,
         "reason": bundle.risk_lut.reason,
     }
+
+
+def _check_values(arrays: dict, reasons: int, where: str) -> None:
+    """Weights finite, P(safe) in [0, 1], categories and reasons in range, each error
+    naming the array: a bundle that would score NaN or nonsense is never used or written."""
+    flat = jax.tree_util.tree_flatten_with_path(arrays)[0]
+    for key, value in flat:
+        value = np.asarray(value)
+        if np.issubdtype(value.dtype, np.floating) and not np.all(np.isfinite(value)):
+            name = "/".join(str(getattr(k, "key", k)) for k in key)
+            raise ValueError(f"{where}: array {name} holds NaN or inf")
+    p = np.asarray(arrays["p_safe"])
+    if p.size and not (p.min() >= 0 and p.max() <= 1):
+        raise ValueError(f"{where}: p_safe must lie in [0, 1], got {p.min():g}…{p.max():g}")
+    q = p.shape[0]
+    cat = np.asarray(arrays["centroid_category"])
+    if cat.size and not (cat.min() >= 0 and cat.max() < q):
+        raise ValueError(
+            f"{where}: centroid_category must lie in [0, {q}), got {cat.min()}…{cat.max()}"
+        )
+    r = np.asarray(arrays["reason"])
+    if r.size and not (r.min() >= MISSING_PAIR and r.max() < reasons):
+        raise ValueError(
+            f"{where}: reason ids must lie in [{MISSING_PAIR}, {reasons}), got {r.min()}…{r.max()}"
+        )
 
 
 def _plain(value):
@@ -86,6 +111,7 @@ def save_bundle(
     path = os.path.abspath(os.fspath(path))
     if os.path.exists(path) and not overwrite:
         raise FileExistsError(f"{path!r} exists; pass overwrite=True to replace it")
+    check_output_set(path, "meta.json", "bundle", option="path")
     meta = {
         "format": FORMAT,
         "likelihood": bundle.config.to_dict(),
@@ -99,8 +125,10 @@ def save_bundle(
         meta["prior"] = {"tau": float(prior.tau), "temperature": float(prior.temperature)}
     if bundle.training is not None:
         meta["training"] = _plain(bundle.training)
+    arrays = _arrays(bundle)
+    _check_values(arrays, len(bundle.risk_lut.reasons), f"cannot save bundle {path!r}")
     with atomic_directory(path) as tmp:
-        trees.save(os.path.join(tmp, "arrays"), _arrays(bundle))
+        trees.save(os.path.join(tmp, "arrays"), arrays)
         meta["checksums"] = checksums(tmp)
         write_json(os.path.join(tmp, "meta.json"), meta)
         for name, content in (files or {}).items():
@@ -121,11 +149,7 @@ def read_meta(path: str | os.PathLike) -> dict:
         raise FileNotFoundError(
             f"no jaxrisk bundle at {os.fspath(path)!r} (missing meta.json){hint}"
         )
-    try:
-        with open(meta_file) as f:
-            meta = json.load(f)
-    except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"{meta_file!r} is not valid JSON: {err}") from err
+    meta = read_json(meta_file)
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ValueError(f"{os.fspath(path)!r} is not a {FORMAT} bundle")
     _check_meta(meta, meta_file)
@@ -220,6 +244,7 @@ def load_bundle(path: str | os.PathLike) -> ModelBundle:
     if report:
         raise ValueError(f"bundle {path!r} does not fit its config: {report}")
     arrays = trees.restore(arrays_dir, expected)
+    _check_values(arrays, len(reasons), f"bundle {path!r}")
     nnx.update(model, nnx.State(trees.int_keys(arrays["params"])))
     lut = ObjectLUT(
         jnp.asarray(arrays["centroids"]), jnp.asarray(arrays["centroid_category"]), categories

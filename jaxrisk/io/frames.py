@@ -149,6 +149,18 @@ def stack(frames: list[Frame]) -> Chunk:
     )
 
 
+def depth_image(raw: np.ndarray, path: str) -> np.ndarray:
+    """``raw`` as read from a depth file, checked: one channel of 16-bit (or wider)
+    integers or floats. An 8-bit image (a picture of depth, not a measurement) or a colour
+    image is refused naming the file, never read as millimetres."""
+    if raw.ndim != 2 or raw.dtype.itemsize < 2 or raw.dtype == np.bool_ or raw.dtype.kind == "c":
+        raise ValueError(
+            f"{path}: depth is {raw.dtype} with shape {raw.shape}; expected one channel of "
+            "16-bit millimetres or float metres (an 8-bit picture of depth cannot be scored)"
+        )
+    return raw
+
+
 def common_depth(raw: np.ndarray, scale: float | None, valid: np.ndarray | None = None):
     """Raw depth → float32 metres with NaN where invalid.
 

@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from jaxrisk.core.geometry import back_project, valid_depth
+from jaxrisk.io.arrays import NpzArrays, load_npy
 from jaxrisk.io.recording import Recording, read_recording
 
 
@@ -51,9 +52,9 @@ def rgbd_batch(paths: list[str]) -> dict:
         if not os.path.exists(p):
             raise FileNotFoundError(f"no input {p!r}")
     if len(paths) == 1 and paths[0].endswith(".npz"):
-        with np.load(paths[0]) as f:
+        with NpzArrays(paths[0]) as f:
             if "rgb" in f.files and f["rgb"].ndim == 5:
-                batch = {k: f[k] for k in f.files}
+                batch = dict(f)
                 if "depth" not in batch:
                     raise ValueError(f"{paths[0]!r} has rgb [b,t,H,W,3] but no depth [b,t,H,W]")
                 return batch
@@ -110,9 +111,9 @@ def read_observation(path: str, frame: int | None = None) -> dict:
         raise FileNotFoundError(f"no observation at {path!r}")
     arrays = None
     if os.path.isfile(path):
-        with np.load(path, allow_pickle=False) as f:
+        with NpzArrays(path) as f:
             if "features" in f.files:
-                arrays = {k: f[k] for k in f.files}
+                arrays = dict(f)
     if arrays is None:
         rec = read_recording(path)
         if rec.feature_grid is None:
@@ -173,7 +174,7 @@ def read_trajectory(path: str, source) -> np.ndarray:
         raise FileNotFoundError(f"no trajectory file {path!r}")
     t = len(source)
     if path.endswith(".npy"):
-        pos = np.load(path, allow_pickle=False)
+        pos = load_npy(path)
         if pos.shape != (t, 3):
             raise ValueError(
                 f"{path}: expected [{t}, 3] positions for {source.path}, got {pos.shape}"

@@ -7,6 +7,7 @@ when present (else 8 heads and D = 0.5 m, the original training's values) or giv
 torch is needed only here.
 """
 
+import numbers
 import os
 import re
 from collections.abc import Mapping
@@ -78,6 +79,10 @@ def config_from_state_dict(
         if key not in state_dict:
             raise ValueError(f"not an original RiskField state dict: missing key {key!r}")
     layer_ids = {int(m.group(1)) for k in state_dict if (m := re.match(r"attn_layers\.(\d+)\.", k))}
+    if isinstance(heads, bool) or not isinstance(heads, numbers.Integral):
+        raise ValueError(f"heads must be a positive integer, got {heads!r}")
+    if isinstance(max_distance, bool) or not isinstance(max_distance, numbers.Real):
+        raise ValueError(f"max_distance must be a number of metres, got {max_distance!r}")
     return RiskFieldConfig(
         features=int(state_dict["attn_layers.0.Wq.weight"].shape[0]),
         heads=int(heads),
@@ -113,6 +118,13 @@ def riskfield_from_state_dict(
     )
     if report:
         raise ValueError(f"state dict does not fit RiskField({cfg}): {report}")
+    kinds = {k: np.asarray(state_dict[k]).dtype for k in names}
+    wrong = {k: str(d) for k, d in kinds.items() if not np.issubdtype(d, np.floating)}
+    if wrong:
+        raise ValueError(f"weights must be real floating point, got {wrong}")
+    broken = [k for k in names if not np.all(np.isfinite(state_dict[k]))]
+    if broken:
+        raise ValueError(f"weights hold NaN or inf: {broken}")
     for key, (layer, module, leaf) in names.items():
         value = np.asarray(state_dict[key], np.float32)
         value = value.T if leaf == "kernel" else value
@@ -170,6 +182,8 @@ def load_original_checkpoint(
     for key, value in state_dict.items():
         if not isinstance(value, torch.Tensor):
             raise ValueError(f"{path!r}: state dict entry {key!r} is not a tensor")
+        if not value.dtype.is_floating_point:  # integer, bool or complex: not weights
+            raise ValueError(f"{path!r}: tensor {key!r} is {value.dtype}, expected floating point")
         arrays[key] = value.detach().to(torch.float32).numpy()
     heads = heads if heads is not None else _cfg_value(cfg, _HEAD_KEYS, 8)
     max_distance = (

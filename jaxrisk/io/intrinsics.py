@@ -8,10 +8,11 @@ height}, ...]``, the first entry). ``width``/``height`` where given are checked 
 the frames: intrinsics of another image size are an error, never silently used.
 """
 
-import json
 import os
 
 import numpy as np
+
+from jaxrisk.io.tables import read_json
 
 
 def from_matrix(k, where: str) -> np.ndarray:
@@ -68,11 +69,7 @@ def read_intrinsics(source, where: str = "intrinsics"):
     """``source`` (a JSON path, ``"fx,fy,cx,cy"`` or numbers) → ``(k [4], (H, W) or None)``."""
     if isinstance(source, str | os.PathLike) and os.path.isfile(source):
         path = os.fspath(source)
-        try:
-            with open(path) as f:
-                doc = json.load(f)
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{path}: not JSON ({err})") from err
+        doc = read_json(path)
         k, size = _from_document(doc, path)
         return parse(k, path), size
     if isinstance(source, str) and (source.endswith(".json") or os.sep in source):

@@ -19,23 +19,20 @@ drops the reason of rating-3 pairs; here a rated pair keeps its reason, and a pa
 rated has reason id ``MISSING_PAIR`` (−2), distinct from ``NO_REASON`` (−1).
 """
 
-import json
 import os
 
 import numpy as np
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.prior import MISSING_PAIR, NEUTRAL, NO_REASON, ObjectLUT, PriorConfig, RiskLUT
+from jaxrisk.io.arrays import load_npy
+from jaxrisk.io.tables import read_json
 
 
-def _read_json(path: str):
+def _lut_json(path: str):
     if not os.path.isfile(path):
         raise FileNotFoundError(f"lut_model: missing {path}")
-    try:
-        with open(path, encoding="utf-8") as f:
-            return json.load(f)
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: not JSON ({err})") from err
+    return read_json(path)
 
 
 def _names(name2id, where: str) -> list[str]:
@@ -49,9 +46,9 @@ def _names(name2id, where: str) -> list[str]:
 
 def read_object_lut(folder: str) -> ObjectLUT:
     """``object_lut/`` → :class:`ObjectLUT` (prototypes unit-normalised)."""
-    names = _names(_read_json(os.path.join(folder, "name2id.json")), f"{folder}/name2id.json")
-    protos = np.load(os.path.join(folder, "prototypes.npy"), allow_pickle=False)
-    ids = np.load(os.path.join(folder, "proto_obj_ids.npy"), allow_pickle=False)
+    names = _names(_lut_json(os.path.join(folder, "name2id.json")), f"{folder}/name2id.json")
+    protos = load_npy(os.path.join(folder, "prototypes.npy"))
+    ids = load_npy(os.path.join(folder, "proto_obj_ids.npy"))
     if protos.ndim != 2 or ids.shape != protos.shape[:1]:
         raise ValueError(
             f"{folder}: prototypes {protos.shape} and proto_obj_ids {ids.shape} do not match "
@@ -65,10 +62,10 @@ def read_object_lut(folder: str) -> ObjectLUT:
 def read_pair_lut(folder: str, names: list[str]) -> tuple[RiskLUT, dict]:
     """``pair_lut/`` → :class:`RiskLUT` over ``names`` (row = held, column = scene) and a
     report (``pairs``, ``skipped``, ``symmetric``, ``conflict_policy``)."""
-    their = _names(_read_json(os.path.join(folder, "name2id.json")), f"{folder}/name2id.json")
+    their = _names(_lut_json(os.path.join(folder, "name2id.json")), f"{folder}/name2id.json")
     meta_path = os.path.join(folder, "meta.json")
-    meta = _read_json(meta_path) if os.path.isfile(meta_path) else {}
-    table = _read_json(os.path.join(folder, "pair_lut.json"))
+    meta = _lut_json(meta_path) if os.path.isfile(meta_path) else {}
+    table = _lut_json(os.path.join(folder, "pair_lut.json"))
     index = {n: i for i, n in enumerate(names)}
     reasons = [str(r) for r in meta.get("reasons", [])]
     q = len(names)
@@ -137,7 +134,7 @@ def import_original(
         raise FileNotFoundError(f"no lut_model directory at {lut_model!r}")
     objects = read_object_lut(os.path.join(lut_model, "object_lut"))
     risk, report = read_pair_lut(os.path.join(lut_model, "pair_lut"), list(objects.names))
-    config = _read_json(os.path.join(lut_model, "config.json"))
+    config = _lut_json(os.path.join(lut_model, "config.json"))
     prior = PriorConfig(
         tau=float(config.get("tau", 0.65)), temperature=float(config.get("temperature", 20.0))
     )

@@ -15,14 +15,14 @@ matrix (``.npy`` or JSON ``{"T_world_camera": [[...]]}`` / a bare nested list).
 """
 
 import csv
-import json
 import os
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from jaxrisk.io.arrays import nearest_pairs
+from jaxrisk.io.arrays import NpzArrays, load_npy, nearest_pairs
 from jaxrisk.io.frames import FrameSource
+from jaxrisk.io.tables import read_json
 
 ROS_TO_OPTICAL = np.array([[0, -1, 0], [0, 0, -1], [1, 0, 0]], np.float64)
 
@@ -76,10 +76,9 @@ def matrices(stream: PoseStream) -> np.ndarray:
 def read_static_pose(path: str) -> np.ndarray:
     """A 4 × 4 camera-to-world matrix from ``.npy`` or JSON."""
     if path.endswith(".npy"):
-        m = np.load(path, allow_pickle=False)
+        m = load_npy(path)
     else:
-        with open(path) as f:
-            doc = json.load(f)
+        doc = read_json(path)
         m = np.asarray(doc.get("T_world_camera", doc) if isinstance(doc, dict) else doc, float)
     m = np.asarray(m, np.float64)
     if m.shape != (4, 4) or not np.all(np.isfinite(m)) or not np.allclose(m[3], [0, 0, 0, 1]):
@@ -144,7 +143,7 @@ def read_stream(spec: str, bag: str | None = None) -> PoseStream:
     """A pose stream from a CSV, an authors' ``pose_data.npz``, or a topic of ``bag``."""
     if os.path.isfile(spec):
         if spec.endswith(".npz"):
-            with np.load(spec, allow_pickle=False) as f:
+            with NpzArrays(spec) as f:
                 missing = {"timestamps", "positions", "orientations"} - set(f.files)
                 if missing:
                     raise ValueError(f"{spec}: missing arrays {sorted(missing)}")

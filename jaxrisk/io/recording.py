@@ -23,13 +23,15 @@ ids), and optionally ``object_features.npy`` / ``feature_grid.npy``.
 """
 
 import io
-import json
 import os
 from dataclasses import dataclass
 
 import numpy as np
 
+from jaxrisk.io.arrays import NpzArrays, load_image, load_npy
 from jaxrisk.io.atomic import atomic_directory, write_atomic, write_json
+from jaxrisk.io.frames import depth_image, numbered_files, same_numbers
+from jaxrisk.io.tables import read_json
 
 
 @dataclass
@@ -75,8 +77,12 @@ class Recording:
             raise ValueError(
                 f"{where}: {len(self.object_ids)} object ids but {len(self.categories)} categories"
             )
-        if np.shape(self.intrinsics) != (4,) or not np.all(np.isfinite(self.intrinsics)):
-            raise ValueError(f"{where}: intrinsics must be 4 finite numbers, got {self.intrinsics}")
+        k = np.asarray(self.intrinsics)
+        if k.shape != (4,) or not np.all(np.isfinite(k)) or not (k[0] > 0 and k[1] > 0):
+            raise ValueError(
+                f"{where}: intrinsics must be 4 finite numbers fx, fy, cx, cy with fx, fy > 0, "
+                f"got {self.intrinsics}"
+            )
         bad = [i for i, x in enumerate(self.held) if x >= 0 and x not in self.object_ids]
         if bad:
             raise ValueError(f"{where}: frame {bad[0]} holds unknown object id {self.held[bad[0]]}")
@@ -96,6 +102,11 @@ class Recording:
 
 
 def _depth_metres(depth: np.ndarray, unit: str | None, where: str) -> np.ndarray:
+    if depth.dtype.itemsize < 2 or depth.dtype == np.bool_ or depth.dtype.kind == "c":
+        raise ValueError(
+            f"{where}: depth is {depth.dtype}; expected 16-bit millimetres or float metres "
+            "(an 8-bit picture of depth cannot be scored)"
+        )
     unit = unit or ("mm" if np.issubdtype(depth.dtype, np.integer) else "m")
     if unit not in ("m", "mm"):
         raise ValueError(f"{where}: depth_unit must be 'm' or 'mm', got {unit!r}")
@@ -105,7 +116,7 @@ def _depth_metres(depth: np.ndarray, unit: str | None, where: str) -> np.ndarray
 
 def read_npz(path: str | os.PathLike) -> Recording:
     path = os.fspath(path)
-    with np.load(path, allow_pickle=False) as f:
+    with NpzArrays(path) as f:
         need = ("depth", "masks", "intrinsics", "object_ids", "categories", "held")
         missing = [k for k in need if k not in f.files]
         if missing:
@@ -133,32 +144,33 @@ def read_directory(path: str | os.PathLike) -> Recording:
     meta_path = os.path.join(path, "meta.json")
     if not os.path.isfile(meta_path):
         raise ValueError(f"{path}: not a recording directory (no meta.json)")
-    with open(meta_path) as f:
-        meta = json.load(f)
+    meta = read_json(meta_path)
+    if not isinstance(meta, dict):
+        raise ValueError(f"{meta_path}: expected a JSON object")
+    missing = [k for k in ("intrinsics", "held", "objects") if k not in meta]
+    if missing:
+        raise ValueError(f"{meta_path}: missing keys {missing}")
     held = np.asarray(meta["held"], np.int32)
+    numbers, depth_files = numbered_files(os.path.join(path, "depth"))
+    if len(numbers) != len(held):
+        raise ValueError(f"{path}/depth: {len(numbers)} frames, meta.json 'held' has {len(held)}")
 
-    def frames(folder, flags):
-        files = sorted(os.listdir(os.path.join(path, folder)))
-        out = []
-        for name in files:
-            full = os.path.join(path, folder, name)
-            img = np.load(full) if name.endswith(".npy") else cv2.imread(full, flags)
-            if img is None:
-                raise ValueError(f"{full}: cannot read image")
-            out.append(img)
-        if len(out) != len(held):
-            raise ValueError(
-                f"{path}/{folder}: {len(out)} frames, meta.json 'held' has {len(held)}"
-            )
+    def frames(folder, flags, check=lambda raw, file: raw):
+        found, files = numbered_files(os.path.join(path, folder))
+        same_numbers(f"{path}/depth", numbers, f"{path}/{folder}", found)
+        out = [check(load_image(f, flags), f) for f in files]
+        shapes = {x.shape[:2] for x in out}
+        if len(shapes) > 1:
+            raise ValueError(f"{path}/{folder}: frames of different sizes {sorted(shapes)}")
         return np.stack(out)
 
-    depth = frames("depth", cv2.IMREAD_UNCHANGED)
+    depth = frames("depth", cv2.IMREAD_UNCHANGED, depth_image)
     masks = frames("masks", cv2.IMREAD_UNCHANGED).astype(np.int32)
     rgb = None
     if os.path.isdir(os.path.join(path, "rgb")):
         rgb = frames("rgb", cv2.IMREAD_COLOR)[..., ::-1].copy()
     load = lambda n: (
-        np.load(os.path.join(path, n)) if os.path.isfile(os.path.join(path, n)) else None
+        load_npy(os.path.join(path, n)) if os.path.isfile(os.path.join(path, n)) else None
     )  # noqa: E731
     objects = meta["objects"]
     return Recording(

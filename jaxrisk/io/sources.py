@@ -19,15 +19,23 @@ position per frame — the mean back-projected point of its mask, NaN where unse
 pixels are removed from the scene (their depth is invalid).
 """
 
-import json
 import os
 
 import cv2
 import numpy as np
 
 from jaxrisk.core.geometry import back_project, valid_depth
-from jaxrisk.io.frames import Frame, FrameSource, common_depth, numbered_files, same_numbers
+from jaxrisk.io.arrays import load_image
+from jaxrisk.io.frames import (
+    Frame,
+    FrameSource,
+    common_depth,
+    depth_image,
+    numbered_files,
+    same_numbers,
+)
 from jaxrisk.io.recording import read_npz
+from jaxrisk.io.tables import read_json
 from jaxrisk.io.video import VIDEO_EXTENSIONS
 
 
@@ -56,11 +64,7 @@ class ProjectSource(FrameSource):
         self._rec = None
         if os.path.isdir(path):
             meta_path = os.path.join(path, "meta.json")
-            try:
-                with open(meta_path) as f:
-                    meta = json.load(f)
-            except json.JSONDecodeError as err:
-                raise ValueError(f"{meta_path}: not JSON ({err})") from err
+            meta = read_json(meta_path)
             missing = [k for k in ("intrinsics", "held") if k not in meta]
             if missing:
                 raise ValueError(f"{meta_path}: missing {missing}")
@@ -78,7 +82,7 @@ class ProjectSource(FrameSource):
                 )
             self._unit = meta.get("depth_unit")
             k = np.asarray(meta["intrinsics"], np.float32)
-            size = cv2.imread(self._depth[0], cv2.IMREAD_UNCHANGED).shape[:2]
+            size = load_image(self._depth[0], cv2.IMREAD_UNCHANGED).shape[:2]
             has_rgb = self._rgb is not None
         else:
             self._rec = rec = read_npz(path)
@@ -115,17 +119,13 @@ class ProjectSource(FrameSource):
                 depth = common_depth(r.depth[i], 1.0)  # read_npz gives metres
                 yield _held_frame(i, stamp, rgb, depth, r.masks[i], r.held[i], k)
                 continue
-            raw = (
-                np.load(self._depth[i])
-                if self._depth[i].endswith(".npy")
-                else cv2.imread(self._depth[i], -1)
-            )
+            raw = depth_image(load_image(self._depth[i], cv2.IMREAD_UNCHANGED), self._depth[i])
             scale = {"m": 1.0, "mm": 0.001}.get(self._unit) if self._unit else None
             depth = common_depth(raw, scale)
-            mask = cv2.imread(self._masks[i], cv2.IMREAD_UNCHANGED).astype(np.int32)
+            mask = load_image(self._masks[i], cv2.IMREAD_UNCHANGED).astype(np.int32)
             rgb = None
             if self._rgb is not None:
-                rgb = cv2.imread(self._rgb[i], cv2.IMREAD_COLOR)[..., ::-1].copy()
+                rgb = load_image(self._rgb[i], cv2.IMREAD_COLOR)[..., ::-1].copy()
             yield _held_frame(int(self.numbers[i]), stamp, rgb, depth, mask, self._held[i], k)
 
 

@@ -1,4 +1,5 @@
-"""CSV tables read strictly: one reader for ratings, rules, attributes and trajectories.
+"""Text tables read strictly: one CSV reader for ratings, rules, attributes and trajectories,
+one JSON reader for every metadata file.
 
 UTF-8 with or without a byte-order mark (Excel's "CSV UTF-8"); the header must name the
 required columns; a row with more or fewer fields than the header is an error naming its
@@ -6,7 +7,27 @@ line, never silently cut or padded.
 """
 
 import csv
+import json
 import os
+
+
+def read_json(path: str | os.PathLike):
+    """A UTF-8 JSON document (a byte-order mark is accepted).
+
+    Raises:
+        FileNotFoundError: no file.
+        ValueError: a directory, not UTF-8 text, or not JSON (each naming the file).
+    """
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise ValueError(f"{path}: is a directory, expected a JSON file")
+    try:
+        with open(path, encoding="utf-8-sig") as f:
+            return json.load(f)
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path}: not UTF-8 text ({err.reason})") from err
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not valid JSON ({err})") from err
 
 
 def read_rows(path: str | os.PathLike, required: tuple[str, ...]) -> list[tuple[int, dict]]:

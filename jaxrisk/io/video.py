@@ -17,8 +17,8 @@ import os
 import cv2
 import numpy as np
 
-from jaxrisk.io.arrays import nearest_pairs
-from jaxrisk.io.frames import Frame, FrameSource, common_depth, numbered_files
+from jaxrisk.io.arrays import load_image, nearest_pairs
+from jaxrisk.io.frames import Frame, FrameSource, common_depth, depth_image, numbered_files
 from jaxrisk.io.intrinsics import check_size, read_intrinsics
 
 VIDEO_EXTENSIONS = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".webm")
@@ -102,10 +102,9 @@ class VideoSource(FrameSource):
                 depth = None
                 if self._depth is not None:
                     path = self._depth[i]
-                    raw = np.load(path) if path.endswith(".npy") else cv2.imread(path, -1)
-                    if raw is None or raw.shape[:2] != self.size:
-                        got = "unreadable" if raw is None else f"{raw.shape[:2]}"
-                        raise ValueError(f"{path}: depth {got}, video frames {self.size}")
+                    raw = depth_image(load_image(path, cv2.IMREAD_UNCHANGED), path)
+                    if raw.shape[:2] != self.size:
+                        raise ValueError(f"{path}: depth {raw.shape[:2]}, video frames {self.size}")
                     depth = common_depth(raw, self._scale)
                 rgb = bgr[..., ::-1].copy()
                 yield Frame(int(self.numbers[i]), float(self.stamps[i]), rgb, depth)
@@ -171,8 +170,9 @@ class TUMSource(FrameSource):
     def _frames(self, start: int):
         for n, i in enumerate(self._keep[start:], start):
             bgr = cv2.imread(self._rgb[i], cv2.IMREAD_COLOR)
-            raw = cv2.imread(self._depth[self._pair[i]], cv2.IMREAD_UNCHANGED)
-            for file, image in ((self._rgb[i], bgr), (self._depth[self._pair[i]], raw)):
+            depth_file = self._depth[self._pair[i]]
+            raw = depth_image(load_image(depth_file, cv2.IMREAD_UNCHANGED), depth_file)
+            for file, image in ((self._rgb[i], bgr), (depth_file, raw)):
                 if image is None or image.shape[:2] != self.size:
                     raise ValueError(f"{file}: unreadable or not {self.size}")
             rgb = bgr[..., ::-1].copy()

@@ -165,6 +165,7 @@ def held_object(rmap: RiskMap, index: int) -> RiskMap:
         weight=rmap.weight,
         max_distance=rmap.max_distance,
         config=rmap.config,
+        corrupt=rmap.corrupt,
     )
 
 

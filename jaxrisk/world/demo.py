@@ -16,7 +16,7 @@ from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.scorer import Scorer
 from jaxrisk.core.values import FrameQuantile
-from jaxrisk.io.atomic import write_atomic, write_json
+from jaxrisk.io.atomic import atomic_directory, check_output_set, write_atomic, write_json
 from jaxrisk.io.media import plot_curves, write_png
 from jaxrisk.io.outputs import ranking_json, values_csv
 from jaxrisk.io.pictures import frame_panel, rollout_strip
@@ -80,7 +80,20 @@ def rollouts(world: World, frames: int, extra: list[np.ndarray] = ()):
 
 
 def run(out_dir: str, bundle: ModelBundle, frames: int = 12, seed: int = 0) -> dict:
-    """Plan, render, score and write the demo into ``out_dir``; returns a summary."""
+    """Plan, render, score and write the demo into ``out_dir``; returns a summary.
+
+    The pictures, values, ranking and summary are one output set: built in a temporary
+    sibling directory and swapped in whole, so an interrupted run leaves the previous set
+    (or none), never a mix. ``out_dir`` must be new, empty or an earlier demo output.
+    """
+    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 2:
+        raise ValueError(f"frames must be an integer ≥ 2 (start and goal), got {frames!r}")
+    check_output_set(out_dir, "summary.json", "demo")
+    with atomic_directory(out_dir) as tmp:
+        return _demo(tmp, bundle, frames, seed)
+
+
+def _demo(out_dir: str, bundle: ModelBundle, frames: int, seed: int) -> dict:
     cfg = WorldConfig(
         height=192, width=256, focal=220.0, stride=16, features=bundle.config.features, seed=seed
     )
@@ -113,7 +126,6 @@ def run(out_dir: str, bundle: ModelBundle, frames: int = 12, seed: int = 0) -> d
     result = scorer(
         feats, depth, held, intrinsics=cfg.intrinsics, held_position=np.array(pos), valid=valid
     )  # the cup's own pixels are excluded
-    os.makedirs(out_dir, exist_ok=True)
     labels = [f"rollout {i} ({o:+.2f} m)" for i, o in enumerate(OFFSETS)]
     labels[STRAIGHT] += " straight"
     labels.append(f"rollout {len(OFFSETS)} (MPPI plan)")

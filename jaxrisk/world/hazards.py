@@ -118,6 +118,12 @@ def offline_risk_lut(
     rules = rules if rules is not None else load_rules(attributes=attributes.attributes)
     q = len(attributes.names)
     has = {a: attributes.values[:, j].astype(bool) for j, a in enumerate(attributes.attributes)}
+    for r in rules:
+        unknown = [a for a in (r.held, r.scene) if a not in has and a not in ("*", "support")]
+        if unknown:
+            raise ValueError(
+                f"rule {r}: unknown attribute {unknown[0]!r} (known: {list(attributes.attributes)})"
+            )
     everything = np.ones(q, bool)
     reasons = sorted({r.reason for r in rules if r.reason})
     rating = np.full((q, q), SAFE)
