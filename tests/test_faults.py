@@ -130,6 +130,37 @@ def test_fuzz_no_nan_and_corruption_never_helps(scorers, seed, kinds, stat):
         assert traj[1] >= traj[0] - 1e-6  # a corrupted copy never ranks safer
 
 
+@settings(
+    max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    shape=st.sampled_from([(2, 1, 3, 2), (3, 2, 2, 4), (2, 3, 4, 5)]),
+    seed=st.integers(0, 2**16),
+    share=st.floats(0.0, 1.0),
+)
+def test_fuzz_random_shapes_never_nan_and_never_safer(scorers, shape, seed, share):
+    b, t, gh, gw = shape
+    rng = np.random.default_rng(seed)
+    feats = rng.normal(size=(b, t, gh, gw, C)).astype(np.float32)
+    depth = rng.uniform(0.3, 1.0, (b, t, 2 * gh, 2 * gw)).astype(np.float32)
+    feats[1], depth[1] = feats[0], depth[0]
+    pick = rng.random(feats[1].shape) < share * 0.05  # NaN/inf/zero/huge entries in the copy
+    feats[1][pick] = rng.choice([np.nan, np.inf, -np.inf, 0.0, 1e30], size=int(pick.sum()))
+    pos = np.zeros((b, t, 1, 3), np.float32)
+    pos[..., 2] = 0.4
+    r = _score(scorers["quantile"], feats, depth, pos)
+    for name in ("frame_values", "trajectory_values"):
+        assert np.isfinite(np.asarray(getattr(r, name))).all(), name
+    bad = ~np.isfinite(feats[1]).all(axis=(1, 2, 3))
+    assert np.array_equal(np.asarray(r.frame_corrupt)[1, :, 0], bad)
+    assert not np.asarray(r.frame_valid)[1, bad].any()
+    traj = np.asarray(r.trajectory_values)[:, 0]
+    if bad.any():
+        assert traj[1] >= traj[0] - 1e-6
+        order = list(np.asarray(r.ranking)[:, 0])
+        assert order.index(0) < order.index(1) or traj[1] == traj[0]
+
+
 def _saved(tmp_path, bundle, name="B"):
     from jaxrisk import save_bundle
 

@@ -8,9 +8,10 @@ are live crashed with SIGSEGV in our probes. So a command run from the terminal
 (:func:`run_command`):
 
 * raises ``KeyboardInterrupt`` only when the main thread is outside JAX, Flax, orbax,
-  optax and tensorstore (and not in a weak-reference callback); elsewhere the interrupt is
-  held and retried every 50 ms until the stack is back in our code (a compiled call is
-  never torn);
+  optax and tensorstore, not in a weak-reference callback, not writing or reading arrays
+  (:mod:`jaxrisk.io.trees`, whose orbax threads must finish) and not swapping an output
+  set in (:mod:`jaxrisk.io.atomic`); elsewhere the interrupt is held and retried every
+  50 ms until the stack is back in our code (a compiled call is never torn);
 * on a second Ctrl-C, or 3 s without reaching such a point, removes the output sets in
   flight (:func:`jaxrisk.io.atomic.discard_in_flight`) and ends the process at once;
 * after an interrupt leaves with ``os._exit(130)`` once the error line is printed and the
@@ -29,7 +30,10 @@ from collections.abc import Callable
 RETRY_S = 0.05
 PATIENCE_S = 3.0
 _LIBRARIES = ("jax", "jaxlib", "flax", "orbax", "optax", "tensorstore")
-_CALLBACKS = ("weakref", "_weakrefset")
+# weak-reference callbacks swallow exceptions; orbax saves run in threads that the main
+# thread's ``with`` waits for, and a swap's renames belong together: ``jaxrisk.io.trees``
+# and ``jaxrisk.io.atomic`` are critical sections
+_CALLBACKS = ("weakref", "_weakrefset", "jaxrisk.io.trees", "jaxrisk.io.atomic")
 _pending: list[float] = []  # the time the interrupt came, while one is held
 _keep: list[socket.socket] = []  # the wake-up socket pair lives as long as the process
 _done = threading.Event()  # set when the command has returned
@@ -68,8 +72,9 @@ def safe_to_raise(frame) -> bool:
 def _leave_now() -> None:
     from jaxrisk.io.atomic import discard_in_flight
 
-    discard_in_flight()
-    print("error: interrupted", file=sys.stderr, flush=True)
+    discard_in_flight()  # (a thread still writing into one may leave a remnant: the next
+    # run's recover() removes it)
+    print("\nerror: interrupted", file=sys.stderr, flush=True)  # (a progress bar may be mid-line)
     os._exit(130)
 
 
