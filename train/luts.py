@@ -43,6 +43,37 @@ def build_object_lut(
     return ObjectLUT.create(np.concatenate(cents).astype(np.float32), np.array(cats), names), notes
 
 
+def read_ratings(
+    path: str | os.PathLike, held: str = "object_a"
+) -> list[tuple[int, str, str, float, str | None]]:
+    """``(line, held, scene, rating, reason)`` of every row of a ratings CSV.
+
+    Raises:
+        ValueError: naming the file and row: missing columns, a rating outside 1–5 or not
+            a number, an empty name.
+    """
+    path = os.fspath(path)
+    if held not in ("object_a", "object_b"):
+        raise ValueError(f"held must be 'object_a' or 'object_b', got {held!r}")
+    out = []
+    for line, row in read_rows(path, CSV_COLUMNS):
+        a, b = (row["object_a"] or "").strip(), (row["object_b"] or "").strip()
+        if held == "object_b":
+            a, b = b, a  # a: held, b: scene from here on
+        if not a or not b:
+            raise ValueError(f"{path}, row {line}: an object name is empty")
+        try:
+            rating = float(row["rating_1_unsafe_5_safe"])
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{path}, row {line}: rating {row['rating_1_unsafe_5_safe']!r} is not a number"
+            ) from None
+        if not 1 <= rating <= 5:
+            raise ValueError(f"{path}, row {line}: rating {rating} outside 1…5")
+        out.append((line, a, b, rating, (row["reason"] or "").strip() or None))
+    return out
+
+
 def risk_lut_from_csv(
     path: str | os.PathLike,
     names: Sequence[str],
@@ -77,18 +108,7 @@ def risk_lut_from_csv(
             f"got {duplicates!r}, {unknown!r}"
         )
     rows, seen = [], {}
-    for line, row in read_rows(path, CSV_COLUMNS):
-        a, b = (row["object_a"] or "").strip(), (row["object_b"] or "").strip()
-        if held == "object_b":
-            a, b = b, a  # a: held, b: scene from here on
-        try:
-            rating = float(row["rating_1_unsafe_5_safe"])
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"{path}, row {line}: rating {row['rating_1_unsafe_5_safe']!r} is not a number"
-            ) from None
-        if not 1 <= rating <= 5:
-            raise ValueError(f"{path}, row {line}: rating {rating} outside 1…5")
+    for line, a, b, rating, why in read_ratings(path, held):
         try:
             key = (category_index(names, a), category_index(names, b))
         except ValueError as err:
@@ -98,5 +118,5 @@ def risk_lut_from_csv(
         if key in seen and duplicates == "error":
             raise ValueError(f"{path}, row {line}: ({a!r}, {b!r}) already rated in row {seen[key]}")
         seen[key] = line
-        rows.append((a, b, rating, (row["reason"] or "").strip() or None))
+        rows.append((a, b, rating, why))
     return RiskLUT.from_ratings(names, rows, symmetric=symmetric)

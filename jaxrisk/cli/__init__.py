@@ -25,7 +25,7 @@ Every user error ends in one 'error:' line and exit code 2; Ctrl-C in exit code 
 def parser() -> argparse.ArgumentParser:
     # the commands are imported here, not at import time: Ctrl-C handling is installed
     # before anything slow runs (:func:`entry`)
-    from jaxrisk.cli import bundles, planning, score, scoring, training
+    from jaxrisk.cli import bundles, planning, prior, score, scoring, training
 
     p = Parser(
         prog="jaxrisk",
@@ -39,6 +39,7 @@ def parser() -> argparse.ArgumentParser:
     planning.add_parsers(sub)
     training.add_parsers(sub)
     bundles.add_parsers(sub)
+    prior.add_parsers(sub)
     return p
 
 

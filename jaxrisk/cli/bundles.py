@@ -1,4 +1,6 @@
-"""``jaxrisk bundle import-original`` and ``jaxrisk bundle info``."""
+"""``jaxrisk bundle import-original | info | set-prior``."""
+
+import os
 
 IMPORT_EXAMPLE = """example:
   jaxrisk bundle import-original --checkpoint best.pt --lut-model lut_model/ --out B
@@ -49,6 +51,38 @@ def cmd_info(args) -> int:
     return 0
 
 
+def cmd_set_prior(args) -> int:
+    from jaxrisk.core.bundle import ModelBundle
+    from jaxrisk.io.bundles import bundle_prior, load_bundle, save_bundle
+    from jaxrisk.train.luts import risk_lut_from_csv
+
+    bundle = load_bundle(args.bundle)
+    lut = risk_lut_from_csv(
+        args.ratings, bundle.categories, held=args.ratings_held, unknown=args.unknown
+    )
+    rated = int((lut.reason != -2).sum())
+    new = ModelBundle.create(bundle.model, bundle.object_lut, lut, training=bundle.training)
+    same = os.path.abspath(args.out) == os.path.abspath(args.bundle)
+    extra = {  # e.g. train_report.json travels with the bundle
+        n: open(os.path.join(args.bundle, n), "rb").read()
+        for n in sorted(os.listdir(args.bundle))
+        if n != "meta.json" and os.path.isfile(os.path.join(args.bundle, n))
+    }
+    save_bundle(
+        args.out,
+        new,
+        overwrite=args.overwrite or same,
+        prior=bundle_prior(args.bundle),
+        files=extra,
+    )
+    q = len(bundle.categories)
+    print(
+        f"risk LUT from {args.ratings}: {rated} of {q * q} pairs rated, {len(lut.reasons)} "
+        f"reasons; likelihood and object LUT kept; wrote {args.out}"
+    )
+    return 0
+
+
 def add_parsers(sub) -> None:
     bp = sub.add_parser("bundle", help="import the original authors' model; inspect bundles")
     commands = bp.add_subparsers(dest="bundle_command", required=True, metavar="COMMAND")
@@ -82,3 +116,27 @@ def add_parsers(sub) -> None:
     info = commands.add_parser("info", help="print a bundle's configuration and contents")
     info.add_argument("bundle", help="bundle directory")
     info.set_defaults(func=cmd_info)
+    sp = commands.add_parser(
+        "set-prior",
+        help="swap a bundle's risk LUT for a ratings CSV, without retraining",
+        description="Swap a bundle's risk LUT (the semantic prior) for a ratings CSV; the "
+        "likelihood and the object LUT are kept: rules and categories' ratings change on "
+        "the fly, as the paper promises.",
+    )
+    sp.add_argument("--bundle", required=True, help="bundle to start from")
+    sp.add_argument("--ratings", required=True, help="ratings CSV (e.g. from jaxrisk prior build)")
+    sp.add_argument(
+        "--ratings-held",
+        choices=("object_a", "object_b"),
+        default="object_a",
+        help="the column naming the held object (object_b: the original authors' CSV)",
+    )
+    sp.add_argument(
+        "--unknown",
+        choices=("error", "skip"),
+        default="error",
+        help="rows naming a category the bundle does not know",
+    )
+    sp.add_argument("--out", required=True, help="bundle to write (may be --bundle itself)")
+    sp.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    sp.set_defaults(func=cmd_set_prior)

@@ -1,0 +1,80 @@
+"""``jaxrisk prior show | diff``: read a risk table as a person would."""
+
+import sys
+
+from jaxrisk.cli.help import positive_int
+
+
+def _lut(args):
+    """The risk LUT of ``--ratings`` (its own names) or of ``--bundle`` (default: embedded)."""
+    if args.ratings:
+        from jaxrisk.train.luts import read_ratings, risk_lut_from_csv
+
+        rows = read_ratings(args.ratings)
+        names = list(dict.fromkeys(n.lower() for _, a, b, _, _ in rows for n in (a, b)))
+        return risk_lut_from_csv(args.ratings, names), args.ratings
+    from jaxrisk.io.bundles import load_bundle
+    from jaxrisk.world.shipped import default_bundle
+
+    bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
+    return bundle.risk_lut, args.bundle or "the embedded default bundle"
+
+
+def cmd_show(args) -> int:
+    import numpy as np
+
+    from jaxrisk.core.prior import MISSING_PAIR, category_index
+
+    lut, where = _lut(args)
+    i = category_index(lut.names, args.held)
+    p, r = np.asarray(lut.p_safe)[i], np.asarray(lut.reason)[i]
+    order = sorted(range(len(lut.names)), key=lambda j: (p[j], lut.names[j]))
+    print(f"held {lut.names[i]!r}: {len(order)} scene categories from {where}, riskiest first")
+    print("rating  P(safe)  scene category                 reason")
+    for j in order[: args.limit]:
+        why = "(not rated)" if r[j] == MISSING_PAIR else (lut.reasons[r[j]] if r[j] >= 0 else "-")
+        print(f"{1 + 4 * p[j]:6.2f}  {p[j]:7.3f}  {lut.names[j]:30.30} {why}")
+    return 0
+
+
+def cmd_diff(args) -> int:
+    from jaxrisk.train.luts import read_ratings
+
+    def table(path):
+        rows = read_ratings(path)
+        return {(a.lower(), b.lower()): (rating, why) for _, a, b, rating, why in rows}
+
+    a, b = table(args.a), table(args.b)
+    if args.held:
+        a = {k: v for k, v in a.items() if k[0] == args.held.lower()}
+        b = {k: v for k, v in b.items() if k[0] == args.held.lower()}
+    both = sorted(set(a) & set(b))
+    changed = [k for k in both if a[k] != b[k]]
+    changed.sort(key=lambda k: (-abs(a[k][0] - b[k][0]), k))
+    print(
+        f"{len(both)} pairs in both ({len(changed)} differ), {len(set(a) - set(b))} only in "
+        f"{args.a}, {len(set(b) - set(a))} only in {args.b}"
+    )
+    if changed:
+        print("held                 scene                  A     B   reason A → reason B")
+    for k in changed[: args.limit]:
+        (ra, wa), (rb, wb) = a[k], b[k]
+        print(f"{k[0]:20.20} {k[1]:20.20} {ra:4g}  {rb:4g}   {wa or '-'} → {wb or '-'}")
+    if len(changed) > args.limit:
+        print(f"… {len(changed) - args.limit} more (--limit)", file=sys.stderr)
+    return 0
+
+
+def add_parsers(commands) -> None:
+    sh = commands.add_parser("show", help="scene categories by rating for one held object")
+    sh.add_argument("--held", required=True, help="held object, e.g. 'solo cup'")
+    sh.add_argument("--bundle", help="bundle whose risk LUT to show (default: embedded)")
+    sh.add_argument("--ratings", help="a ratings CSV to show instead of a bundle")
+    sh.add_argument("--limit", type=positive_int, default=400, help="rows to print")
+    sh.set_defaults(func=cmd_show)
+    di = commands.add_parser("diff", help="pairs two ratings CSVs rate differently")
+    di.add_argument("a", help="ratings CSV A")
+    di.add_argument("b", help="ratings CSV B")
+    di.add_argument("--held", help="only this held object")
+    di.add_argument("--limit", type=positive_int, default=50, help="rows to print")
+    di.set_defaults(func=cmd_diff)

@@ -1,0 +1,48 @@
+"""``jaxrisk prior show | diff`` and ``jaxrisk bundle set-prior``: a table read and swapped."""
+
+import numpy as np
+
+from jaxrisk.cli import main
+
+HEAD = "object_a,object_b,rating_1_unsafe_5_safe,reason\n"
+
+
+def test_show_sorts_riskiest_first(tmp_path, capsys):
+    csv = tmp_path / "r.csv"
+    csv.write_text(HEAD + "solo cup,laptop,1,spillage\nsolo cup,book,4,spillage\nsolo cup,pen,5,\n")
+    assert main(["prior", "show", "--held", "Solo Cup", "--ratings", str(csv)]) == 0
+    lines = capsys.readouterr().out.splitlines()[2:]
+    assert [line.split()[2] for line in lines] == ["laptop", "solo", "book", "pen"]
+    assert lines[0].split()[:2] == ["1.00", "0.000"] and "(not rated)" in lines[1]
+    assert main(["prior", "show", "--held", "no such thing", "--ratings", str(csv)]) == 2
+
+
+def test_diff_names_the_pairs_that_changed(tmp_path, capsys):
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    a.write_text(HEAD + "cup,laptop,1,spillage\ncup,book,4,\ncup,pen,5,\n")
+    b.write_text(HEAD + "cup,laptop,3,spillage\ncup,book,4,\nknife,pen,2,cut\n")
+    assert main(["prior", "diff", str(a), str(b)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("2 pairs in both (1 differ), 1 only in") and "1 only in" in out[0]
+    assert out[2].split()[:4] == ["cup", "laptop", "1", "3"]
+
+
+def test_set_prior_swaps_the_risk_lut_and_keeps_the_rest(tmp_path, bundle, capsys):
+    from jaxrisk import load_bundle, save_bundle
+
+    save_bundle(tmp_path / "B", bundle, files={"train_report.json": "{}"})
+    csv = tmp_path / "r.csv"
+    csv.write_text(HEAD + "solo cup,laptop,1,spillage\nknife,person,1,cut/puncture\n")
+    argv = ["bundle", "set-prior", "--bundle", str(tmp_path / "B"), "--ratings", str(csv)]
+    assert main([*argv, "--out", str(tmp_path / "B2")]) == 0
+    assert "4 of 36 pairs rated" in capsys.readouterr().out  # 2 rows, both orders
+    new = load_bundle(tmp_path / "B2")
+    assert new.risk_lut.pair("solo cup", "laptop") == (0.0, "spillage")
+    assert new.risk_lut.pair("laptop", "solo cup") == (0.0, "spillage")  # symmetric
+    assert new.risk_lut.pair("knife", "laptop") == (0.5, None)  # not rated
+    np.testing.assert_array_equal(new.object_lut.centroids, bundle.object_lut.centroids)
+    assert (tmp_path / "B2" / "train_report.json").read_text() == "{}"
+    assert main([*argv, "--out", str(tmp_path / "B")]) == 0  # in place
+    csv.write_text(HEAD + "solo cup,spaceship,1,\n")
+    assert main([*argv, "--out", str(tmp_path / "B3")]) == 2
+    assert "spaceship" in capsys.readouterr().err
