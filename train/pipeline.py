@@ -3,7 +3,7 @@
 Steps: read → trajectories, central objects, distances, CDFs, exact Bézier fits, feature
 pairs (:mod:`.dataset`) → split by trajectory → train the likelihood (:mod:`.fit`) →
 object LUT by k-means over every seen object feature → risk LUT (a ratings CSV or the
-offline rule-based default) → save the bundle with its training record.
+graded offline default, :mod:`jaxrisk.world.grades`) → save the bundle with its training record.
 """
 
 import dataclasses
@@ -21,7 +21,7 @@ from jaxrisk.io.atomic import check_output_set
 from jaxrisk.io.bundles import save_bundle
 from jaxrisk.io.recording import read_recording
 from jaxrisk.world.demonstrator import recording
-from jaxrisk.world.hazards import offline_risk_lut
+from jaxrisk.world.grades import graded_risk_lut
 from jaxrisk.world.sim import World, WorldConfig
 
 from . import fit
@@ -96,7 +96,7 @@ def train_on_recordings(
     if ratings:  # read before training: a bad table fails before the epochs, not after
         risk = risk_lut_from_csv(ratings, tuple(seen), held=ratings_held)
     else:
-        risk = offline_risk_lut()
+        risk = graded_risk_lut()
         for cat in seen:
             category_index(risk.names, cat)  # unknown categories: error with close matches
     model_cfg = RiskFieldConfig(features=c, heads=heads, max_distance=max_distance)
@@ -146,7 +146,7 @@ def build_default(
 
     Holds out 10 % of category pairs and 20 % of the remaining trajectories, trains a small
     likelihood, builds the object LUT by k-means over synthetic views of all 338
-    categories, uses the offline rule-based risk LUT and writes ``train_report.json``
+    categories, uses the graded offline risk LUT and writes ``train_report.json``
     (timings, Spearman ρ, sizes) inside the bundle.
     """
     check_output(out, overwrite)
@@ -185,7 +185,9 @@ def build_default(
         held_out_pair_rows=int(held_out_pairs.sum()),
         data="synthetic world (jaxrisk.world), seed " + str(seed),
     )
-    bundle = ModelBundle.create(model, lut, world.risk, _record(cfg, history, **data))
+    # the world's demonstrations follow its coarse attribute table (world.risk); the bundle
+    # scores with the graded offline prior, as a bundle trained on real data would
+    bundle = ModelBundle.create(model, lut, graded_risk_lut(), _record(cfg, history, **data))
     report = dict(
         data,
         final_val_mse=history[-1]["val_mse"],

@@ -29,11 +29,20 @@ def cmd_show(args) -> int:
     i = category_index(lut.names, args.held)
     p, r = np.asarray(lut.p_safe)[i], np.asarray(lut.reason)[i]
     order = sorted(range(len(lut.names)), key=lambda j: (p[j], lut.names[j]))
+    explain = None
+    if args.why:
+        from jaxrisk.world.grades import explain, load_graded_rules, load_grades
+
+        grades = load_grades()
+        rules = load_graded_rules(columns=grades.columns)
     print(f"held {lut.names[i]!r}: {len(order)} scene categories from {where}, riskiest first")
     print("rating  P(safe)  scene category                 reason")
     for j in order[: args.limit]:
         why = "(not rated)" if r[j] == MISSING_PAIR else (lut.reasons[r[j]] if r[j] >= 0 else "-")
-        print(f"{1 + 4 * p[j]:6.2f}  {p[j]:7.3f}  {lut.names[j]:30.30} {why}")
+        line = f"{1 + 4 * p[j]:6.2f}  {p[j]:7.3f}  {lut.names[j]:30.30} {why}"
+        if explain is not None:
+            line += f"  — graded rule: {explain(lut.names[i], lut.names[j], grades, rules)[2]}"
+        print(line)
     return 0
 
 
@@ -71,6 +80,9 @@ def add_parsers(commands) -> None:
     sh.add_argument("--bundle", help="bundle whose risk LUT to show (default: embedded)")
     sh.add_argument("--ratings", help="a ratings CSV to show instead of a bundle")
     sh.add_argument("--limit", type=positive_int, default=400, help="rows to print")
+    sh.add_argument(
+        "--why", action="store_true", help="name the graded offline rule behind each pair"
+    )
     sh.set_defaults(func=cmd_show)
     di = commands.add_parser("diff", help="pairs two ratings CSVs rate differently")
     di.add_argument("a", help="ratings CSV A")

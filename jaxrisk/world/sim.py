@@ -3,16 +3,16 @@
 Boxes of the paper's categories stand on a table seen top-down by a pinhole camera; depth
 and instance masks are ray-cast (top faces), and every object gets "DINO-like" features:
 
-    φ = unit(A·attributes(category) + σ_c · z_category + σ_v · z_view)
+    φ = unit(A·grades(category)/3 + σ_c · z_category + σ_v · z_view)
 
-so categories that share hazard attributes have similar features (A: random attribute
+so categories with similar hazard degrees have similar features (A: random attribute
 directions; z_category fixed per category, z_view fresh per frame). A careful
 demonstrator picks an object, carries it from pick to place past *central* objects and
 keeps, at its closest approach, a 3-D clearance
 
     d_min = 0.08 m + 0.28 m · hazard(held, central) + 0.02 m · N(0, 1),
 
-with hazard = (5 − rating) / 4 from the offline rule-based risk LUT (``jaxrisk.world.hazards``):
+with hazard = (5 − rating) / 4 from the graded offline risk LUT (``jaxrisk.world.grades``):
 the ground truth a learned likelihood must recover (:mod:`jaxrisk.world.demonstrator`).
 Everything is deterministic given a seed.
 """
@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from jaxrisk.core.geometry import back_project
-from jaxrisk.world.hazards import load_attributes, offline_risk_lut
+from jaxrisk.world.grades import graded_risk_lut, load_grades
 
 TABLE = "table"
 
@@ -68,11 +68,11 @@ class World:
     cfg: WorldConfig = field(default_factory=WorldConfig)
 
     def __post_init__(self):
-        attrs = load_attributes()
-        self.names = attrs.names
-        self._support = attrs.attributes.index("support")  # support surfaces are never moved
-        self.attributes = attrs.values.astype(np.float32)
-        self.risk = offline_risk_lut(attrs)
+        grades = load_grades()
+        self.names = grades.names
+        self._support = grades.columns.index("support")  # support surfaces are never moved
+        self.attributes = grades.values.astype(np.float32) / 3.0  # degrees 0–3 → 0–1
+        self.risk = graded_risk_lut(grades)
         rng = np.random.default_rng(self.cfg.seed)
         c = self.cfg.features
         directions = rng.normal(size=(self.attributes.shape[1], c)) / np.sqrt(c)
