@@ -186,3 +186,14 @@ def test_the_parser_is_tolerant_of_form_and_strict_on_content():
     _, problems = parse_ratings('{"ratings": [{"object": "laptop", "rating": NaN}]}', scene)
     assert set(problems) == {"laptop", "book"}
     assert ratings_csv  # (the writer is covered end to end above)
+
+
+def test_a_held_object_named_twice_is_asked_once(fake, tmp_path):
+    table = build_prior(
+        _endpoint(fake),
+        NAMES[:4],
+        held=[NAMES[0], NAMES[0].upper()],
+        cache=PairCache(tmp_path / "c.jsonl"),
+        progress=False,
+    )
+    assert table.held == (NAMES[0],) and len(table.answers) == 4 and len(fake.requests) == 1

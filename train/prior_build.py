@@ -106,7 +106,11 @@ def build_prior(
         EndpointError: the endpoint kept failing; what was answered is in the cache.
     """
     names = check_names(names)
-    held = names if held is None else tuple(names[category_index(names, h)] for h in held)
+    held = (
+        names
+        if held is None
+        else tuple(dict.fromkeys(names[category_index(names, h)] for h in held))
+    )
     if batch < 1 or concurrency < 1 or attempts < 1:
         got = (batch, concurrency, attempts)
         raise ValueError(f"batch, concurrency and attempts must be ≥ 1, got {got}")
