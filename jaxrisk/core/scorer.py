@@ -32,11 +32,16 @@ class Scorer:
         result.trajectory_values, result.ranking      # [b, m], [b, m]
     """
 
-    def __init__(self, bundle: ModelBundle, config: ScoreConfig = ScoreConfig()):
+    def __init__(self, bundle: ModelBundle, config: ScoreConfig = ScoreConfig(), mesh=None):
+        """``mesh``: a :func:`~jaxrisk.core.sharding.rollout_mesh` to split the rollout axis
+        over its devices (:mod:`jaxrisk.core.sharding`); None: one device."""
         if not isinstance(bundle, ModelBundle):
             raise TypeError(f"bundle must be a jaxrisk.ModelBundle, got {type(bundle).__name__}")
+        if mesh is not None and not isinstance(mesh, jax.sharding.Mesh):
+            raise TypeError(f"mesh must be a jax.sharding.Mesh, got {type(mesh).__name__}")
         self.bundle = bundle
         self.config = config
+        self.mesh = mesh
         self._score = functools.partial(_SCORE, config=config)  # programs shared by Scorers
 
     def held(self, names: list[str] | str | None = None, features=None) -> HeldObjects:
@@ -112,4 +117,8 @@ class Scorer:
             held_position=held_position,
             valid=valid,
         )
+        if self.mesh is not None:
+            from jaxrisk.core.sharding import sharded_score
+
+            return sharded_score(self._score, self.bundle, batch, self.mesh)
         return self._score(self.bundle, batch)
