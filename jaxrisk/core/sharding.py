@@ -40,7 +40,7 @@ def rollout_mesh(devices=None) -> Mesh:
     return Mesh(np.asarray(devices), (ROLLOUTS,))
 
 
-def _pad(x, extra: int, fill=None):
+def _pad_rows(x, extra: int, fill=None):
     """``x`` with ``extra`` rows appended along axis 0: copies of its last row, or ``fill``."""
     if x is None or extra == 0:
         return x
@@ -64,16 +64,16 @@ def pad_rollouts(batch: FrameBatch, multiple: int) -> tuple[FrameBatch, int]:
     per_rollout_k = k is not None and jnp.ndim(k) >= 2
     padded = dataclasses.replace(
         batch,
-        features=_pad(batch.features, extra),
-        depth=_pad(depth, extra),
-        valid=_pad(jnp.asarray(valid, bool), extra, fill=False),
-        held_position=_pad(batch.held_position, extra),
-        intrinsics=_pad(k, extra) if per_rollout_k else k,
+        features=_pad_rows(batch.features, extra),
+        depth=_pad_rows(depth, extra),
+        valid=_pad_rows(jnp.asarray(valid, bool), extra, fill=False),
+        held_position=_pad_rows(batch.held_position, extra),
+        intrinsics=_pad_rows(k, extra) if per_rollout_k else k,
     )
     return padded, b
 
 
-def _specs(batch: FrameBatch) -> FrameBatch:
+def _rollout_specs(batch: FrameBatch) -> FrameBatch:
     """The partition of every leaf of ``batch``: per-rollout arrays split, the rest whole."""
     k = batch.intrinsics
     split = lambda x: None if x is None else P(ROLLOUTS)  # noqa: E731
@@ -91,7 +91,7 @@ def place(batch: FrameBatch, mesh: Mesh) -> FrameBatch:
     """Put every array of ``batch`` on ``mesh``: per-rollout ones split along the rollouts."""
     return jax.tree_util.tree_map(
         lambda spec, x: None if spec is None else jax.device_put(x, NamedSharding(mesh, spec)),
-        _specs(batch),
+        _rollout_specs(batch),
         batch,
         is_leaf=lambda x: x is None or isinstance(x, P),
     )
@@ -120,7 +120,7 @@ def sharded_map_values(rmap, trajectories, mesh: Mesh) -> ScoreResult:
     if x.ndim != 4:
         raise ValueError(f"trajectories must be [N, T, m, 3], got shape {tuple(x.shape)}")
     n = int(x.shape[0])
-    x = jax.device_put(_pad(x, -n % mesh.size), NamedSharding(mesh, P(ROLLOUTS)))
+    x = jax.device_put(_pad_rows(x, -n % mesh.size), NamedSharding(mesh, P(ROLLOUTS)))
     rmap = jax.device_put(rmap, NamedSharding(mesh, P()))
     if mesh not in _MAP_VALUES:
         local = jax.shard_map(
@@ -144,7 +144,7 @@ def sharded_score(score_fn, bundle, batch: FrameBatch, mesh: Mesh, gather: bool 
         gather: return arrays on one device (host-readable at once) rather than sharded.
     """
     padded, b = pad_rollouts(batch, mesh.size)
-    specs = _specs(padded)
+    specs = _rollout_specs(padded)
     key = (score_fn, mesh, str(specs))
     if key not in _SHARDED:  # one program per scorer, mesh and input layout
         local = jax.shard_map(
