@@ -46,3 +46,11 @@ def test_set_prior_swaps_the_risk_lut_and_keeps_the_rest(tmp_path, bundle, capsy
     csv.write_text(HEAD + "solo cup,spaceship,1,\n")
     assert main([*argv, "--out", str(tmp_path / "B3")]) == 2
     assert "spaceship" in capsys.readouterr().err
+
+
+def test_show_why_names_the_graded_rule(capsys):
+    assert main(["prior", "show", "--held", "solo cup", "--why", "--limit", "400"]) == 0
+    lines = {line.split()[2]: line for line in capsys.readouterr().out.splitlines()[2:]}
+    assert "[held.liquid>=3 & scene.wet_damage>=3]" in lines["laptop"]
+    assert "electrocution" in lines["surge"] and "scene.mains>=1" in lines["surge"]
+    assert "no rule applies" in lines["pens"]

@@ -39,3 +39,8 @@ def test_padding_rollouts_see_nothing_and_a_one_device_mesh_changes_nothing(bund
     np.testing.assert_allclose(
         np.asarray(many.trajectory_values), np.asarray(one.trajectory_values), atol=1e-6
     )
+    import jax
+    import pytest
+
+    with pytest.raises(ValueError, match="outside jit/vmap/grad"):
+        jax.jit(lambda f: meshed(f, depth, ["solo cup"]).trajectory_values)(feats)

@@ -31,17 +31,19 @@ def cmd_show(args) -> int:
     order = sorted(range(len(lut.names)), key=lambda j: (p[j], lut.names[j]))
     explain = None
     if args.why:
-        from jaxrisk.world.grades import explain, load_graded_rules, load_grades
+        from jaxrisk.world.grades import explain, load_graded_rules, load_grades, rule_tables
 
         grades = load_grades()
         rules = load_graded_rules(columns=grades.columns)
+        tables = rule_tables(grades, rules)
     print(f"held {lut.names[i]!r}: {len(order)} scene categories from {where}, riskiest first")
     print("rating  P(safe)  scene category                 reason")
     for j in order[: args.limit]:
         why = "(not rated)" if r[j] == MISSING_PAIR else (lut.reasons[r[j]] if r[j] >= 0 else "-")
         line = f"{1 + 4 * p[j]:6.2f}  {p[j]:7.3f}  {lut.names[j]:30.30} {why}"
         if explain is not None:
-            line += f"  — graded rule: {explain(lut.names[i], lut.names[j], grades, rules)[2]}"
+            why_graded = explain(lut.names[i], lut.names[j], grades, rules, tables)[2]
+            line += f"  — graded rule: {why_graded}"
         print(line)
     return 0
 

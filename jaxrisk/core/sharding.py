@@ -11,11 +11,12 @@ the single-device run: same values (to float tolerance), identical ranking.
 Example::
 
     mesh = rollout_mesh()                                  # every local device
-    scorer = Scorer(bundle, ScoreConfig(), mesh=mesh)      # or sharded_score(...)
+    scorer = Scorer(bundle, ScoreConfig(), mesh=mesh)      # or sharded_score(bundle, batch, ...)
     result = scorer(features, depth, held)                 # b split over the devices
 """
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -24,8 +25,10 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from jaxrisk.core.batch import FrameBatch
+from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.map_values import map_trajectory_values
 from jaxrisk.core.results import ScoreResult
+from jaxrisk.core.score import score
 from jaxrisk.core.values import ranking
 
 ROLLOUTS = "rollouts"
@@ -116,6 +119,8 @@ def sharded_map_values(rmap, trajectories, mesh: Mesh) -> ScoreResult:
     """:func:`~jaxrisk.core.map_values.map_trajectory_values` with the ``N`` candidate
     rollouts ``[N, T, m, 3]`` split over ``mesh`` (the map replicated); equal to the
     single-device result, ranking included."""
+    if isinstance(trajectories, jax.core.Tracer):
+        raise ValueError("sharded_map_values is a host-level call: call it outside jit/vmap/grad")
     x = jnp.asarray(trajectories)
     if x.ndim != 4:
         raise ValueError(f"trajectories must be [N, T, m, 3], got shape {tuple(x.shape)}")
@@ -134,21 +139,30 @@ def sharded_map_values(rmap, trajectories, mesh: Mesh) -> ScoreResult:
     return cut(_MAP_VALUES[mesh](rmap, x), n)
 
 
-def sharded_score(score_fn, bundle, batch: FrameBatch, mesh: Mesh, gather: bool = False):
-    """Score ``batch`` with its rollouts split over ``mesh``: every device runs
-    ``score_fn(bundle, its rollouts)`` (``jax.shard_map``), then the padding is cut and the
-    ranking taken over all rollouts.
+def sharded_score(
+    bundle, batch: FrameBatch, config: ScoreConfig, mesh: Mesh, gather: bool = False
+) -> ScoreResult:
+    """:func:`~jaxrisk.core.score.score` with the rollouts of ``batch`` split over ``mesh``:
+    every device scores its rollouts (``jax.shard_map``), then the padding is cut and the
+    ranking taken over all rollouts. A host-level call (it places data on devices).
 
     Args:
-        score_fn: a (jitted) ``score(bundle, batch)`` with its config bound.
         gather: return arrays on one device (host-readable at once) rather than sharded.
+
+    Raises:
+        ValueError: called on traced inputs (inside a ``jit``/``vmap``/``grad``).
     """
+    if isinstance(batch.features, jax.core.Tracer):
+        raise ValueError(
+            "a sharded score places its inputs on the mesh's devices: call it outside "
+            "jit/vmap/grad (inside them, use a Scorer without a mesh, or jaxrisk.score)"
+        )
     padded, b = pad_rollouts(batch, mesh.size)
     specs = _rollout_specs(padded)
-    key = (score_fn, mesh, str(specs))
-    if key not in _SHARDED:  # one program per scorer, mesh and input layout
+    key = (config, mesh, str(specs))
+    if key not in _SHARDED:  # one program per config, mesh and input layout, for all scorers
         local = jax.shard_map(
-            score_fn,
+            functools.partial(score, config=config),
             mesh=mesh,
             in_specs=(P(), specs),
             out_specs=P(ROLLOUTS),  # every output has the rollouts first; ranking redone

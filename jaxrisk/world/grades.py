@@ -123,7 +123,7 @@ def _side_mask(grades: CategoryGrades, rule: GradedRule, side: str) -> np.ndarra
     return mask
 
 
-def _tables(grades, rules):
+def rule_tables(grades: CategoryGrades, rules: list[GradedRule]):
     """``(rating [q, q], rule index [q, q] (−1: none or support))``."""
     q = len(grades.names)
     rating = np.full((q, q), 5.0)
@@ -149,7 +149,7 @@ def graded_risk_lut(
         unknown = [c for _, c, _, _ in rule.terms if c not in grades.columns]
         if unknown:
             raise ValueError(f"rule {rule.text!r}: unknown column {unknown[0]!r}")
-    rating, which = _tables(grades, rules)
+    rating, which = rule_tables(grades, rules)
     reasons = sorted({r.reason for r in rules if r.reason})
     ids = np.array([reasons.index(r.reason) if r.reason else -1 for r in rules] + [-1])
     reason = ids[which].astype(np.int32)  # which = −1 picks the trailing −1
@@ -162,12 +162,17 @@ def explain(
     scene: str,
     grades: CategoryGrades | None = None,
     rules: list[GradedRule] | None = None,
+    tables: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[float, str | None, str]:
-    """``(rating, reason, why)`` of one pair: the rule that decided it, in words."""
+    """``(rating, reason, why)`` of one pair: the rule that decided it, in words.
+
+    ``tables``: :func:`rule_tables` of ``grades`` and ``rules``, to explain many pairs
+    without recomputing them.
+    """
     grades = grades or load_grades()
     rules = rules if rules is not None else load_graded_rules(columns=grades.columns)
     i, j = category_index(grades.names, held), category_index(grades.names, scene)
-    rating, which = _tables(grades, rules)
+    rating, which = tables if tables is not None else rule_tables(grades, rules)
     k = int(which[i, j])
     if k < 0:
         support = grades.values[j, grades.columns.index("support")]
