@@ -132,3 +132,26 @@ def read_checkpoint(
     directory = resolve(name_or_path, revision)
     config = read_config(directory)
     return config, read_safetensors(directory), directory
+
+
+def random_checkpoint(directory: str, config: DINOv3Config, seed: int = 0) -> str:
+    """Write a checkpoint of random weights in ``save_pretrained``'s layout (``config.json``
+    and ``model.safetensors``, transformers' names) — for tests and benchmarks that must
+    not download; LayerNorm and LayerScale weights near 1, the rest small Gaussians."""
+    from safetensors.numpy import save_file
+
+    from jaxrisk.backbone.weights import expected_shapes
+    from jaxrisk.io.atomic import atomic_directory
+
+    rng = np.random.default_rng(seed)
+    state = {}
+    for name, shape in expected_shapes(config).items():
+        x = rng.normal(0.0, 0.02 if "token" in name else 0.3 / np.sqrt(shape[-1]), shape)
+        if name.endswith(("norm1.weight", "norm2.weight", "norm.weight", "lambda1")):
+            x += 1.0
+        state[name] = x.astype(np.float32)
+    with atomic_directory(directory) as tmp:
+        save_file(state, os.path.join(tmp, _WEIGHTS))
+        with open(os.path.join(tmp, "config.json"), "w") as f:
+            json.dump(dict(config.to_hf(), model_type="dinov3_vit"), f, indent=1)
+    return directory

@@ -1,4 +1,4 @@
-"""Command line: ``jaxrisk demo | example | score | plan | train | build-default | bundle``.
+"""Command line: ``jaxrisk demo | example | score | batch | plan | train | bundle | prior``.
 
 Every user error ends in one ``error:`` line on stderr and exit code 2; Ctrl-C in one
 ``error: interrupted`` line and exit code 130.
@@ -14,6 +14,7 @@ EXAMPLES = """examples:
   jaxrisk demo --out out/                        # the embedded default on a synthetic scene
   jaxrisk score --backbone facebook/dinov3-vitl16-pretrain-lvd1689m --bundle B \\
       --input scene/ --distance depth --out scores/   # any recording kind: see score --help
+  jaxrisk batch --backbone dino/ --manifest recordings.txt --distance depth --out scores/
   jaxrisk plan --input obs.npz --start 0 0 0.6 --goal 0.3 0 0.6 --out plan/
   jaxrisk train --recordings recs/*.npz --out B
   jaxrisk bundle import-original --checkpoint best.pt --lut-model lut_model/ --out B
@@ -25,7 +26,7 @@ Every user error ends in one 'error:' line and exit code 2; Ctrl-C in exit code 
 def parser() -> argparse.ArgumentParser:
     # the commands are imported here, not at import time: Ctrl-C handling is installed
     # before anything slow runs (:func:`entry`)
-    from jaxrisk.cli import bundles, planning, prior, score, scoring, training
+    from jaxrisk.cli import batch, bundles, planning, prior, score, scoring, training
 
     p = Parser(
         prog="jaxrisk",
@@ -36,6 +37,7 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     scoring.add_parsers(sub)
     score.add_parser(sub)
+    batch.add_parsers(sub)
     planning.add_parsers(sub)
     training.add_parsers(sub)
     bundles.add_parsers(sub)

@@ -5,8 +5,9 @@ import argparse
 import os
 import sys
 
-from jaxrisk.cli.help import check_output_set, non_negative_float, positive_float, positive_int
+from jaxrisk.cli.help import check_output_set, non_negative_float
 from jaxrisk.cli.models import bundle_from_args, config_from_args, held_from_args, rgbd_from_args
+from jaxrisk.cli.options import D, add_model_options, add_picture_options, add_reading_options
 from jaxrisk.cli.scoring import _run, _summary, write_result_set
 from jaxrisk.io.arrays import NpzArrays
 
@@ -100,7 +101,6 @@ def add_parser(sub) -> None:
         epilog=EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    D = " (default: %(default)s)"
     sc.add_argument(
         "--input",
         action="append",
@@ -109,89 +109,11 @@ def add_parser(sub) -> None:
         help="feature batch .npz; with --backbone an rgb batch .npz or a recording (repeatable)",
     )
     sc.add_argument("--out", required=True, help="output directory")
-    sc.add_argument("--bundle", help="model bundle directory (default: the embedded one)")
-    sc.add_argument(
-        "--held",
-        action="append",
-        default=None,
-        metavar="NAME",
-        help="held object category (repeatable; default: solo cup)",
-    )
-    sc.add_argument(
-        "--distance",
-        choices=("euclidean", "depth"),
-        default="euclidean",
-        help="euclidean: from the held object's position (needs it per frame); "
-        "depth: camera at the held object, d = z" + D,
-    )
     sc.add_argument("--images", action="store_true", help="also write images.npz (rgb batches)")
-    sc.add_argument(
-        "--backbone",
-        metavar="DIR_OR_HUB_ID",
-        help="DINOv3 ViT checkpoint (save_pretrained directory or hub id)",
-    )
-    sc.add_argument(
-        "--held-image",
-        action="append",
-        default=[],
-        metavar="PNG",
-        help="reference image of a held object (repeatable; with --held-mask)",
-    )
-    sc.add_argument(
-        "--held-mask",
-        action="append",
-        default=[],
-        metavar="PNG",
-        help="mask image (non-zero = object) for each --held-image (default: automatic, on a "
-        "uniform background or from a PNG's alpha)",
-    )
-    sc.add_argument(
-        "--height",
-        type=positive_int,
-        default=None,
-        help="network input height (default: the frames')",
-    )
-    sc.add_argument(
-        "--stride",
-        type=int,
-        default=None,
-        help="feature stride: 16 (default), 8 or 4 (shift trick)",
-    )
-    sc.add_argument(
-        "--matmul-dtype",
-        choices=("float32", "bfloat16"),
-        default="float32",
-        help="backbone matmuls" + D,
-    )
+    add_model_options(sc)
     rec = sc.add_argument_group("recordings")
-    rec.add_argument("--chunk", type=positive_int, default=16, help="frames per compiled call" + D)
-    rec.add_argument(
-        "--intrinsics",
-        metavar="JSON_OR_FX,FY,CX,CY",
-        help="camera intrinsics overriding the recording's",
-    )
+    add_reading_options(rec)
     rec.add_argument("--depth", metavar="DIR", help="numbered depth frames for a video")
-    rec.add_argument(
-        "--depth-scale",
-        type=positive_float,
-        default=None,
-        metavar="M_PER_UNIT",
-        help="metres per stored depth unit (default: per kind, e.g. 0.001 for "
-        "16-bit PNG, 1/5000 for TUM)",
-    )
-    rec.add_argument(
-        "--fps",
-        type=positive_float,
-        default=None,
-        help="frame rate for time stamps where the recording has none",
-    )
-    rec.add_argument(
-        "--tolerance",
-        type=non_negative_float,
-        default=0.02,
-        metavar="S",
-        help="colour/depth pairing tolerance in seconds" + D,
-    )
     rec.add_argument(
         "--held-trajectory",
         action="append",
@@ -200,12 +122,6 @@ def add_parser(sub) -> None:
         help="held positions per frame, camera frame, metres: CSV frame,x,y,z or "
         ".npy [t, 3] (one per --input)",
     )
-    for name, what in (("rgb", "colour"), ("depth", "depth"), ("info", "CameraInfo")):
-        rec.add_argument(
-            f"--{name}-topic",
-            metavar="TOPIC",
-            help=f"ROS 2 bag {what} topic (default: found by type)",
-        )
     rec.add_argument(
         "--held-masks",
         action="append",
@@ -244,28 +160,5 @@ def add_parser(sub) -> None:
         help="seconds between a frame and its nearest pose" + D,
     )
     out = sc.add_argument_group("outputs (recordings; values.csv, ranking.json, plots always)")
-    out.add_argument(
-        "--pictures",
-        action="store_true",
-        help="per frame and held object: risk with colour bar, overlay, reason and category "
-        "PNGs with legends",
-    )
-    out.add_argument(
-        "--every",
-        type=positive_int,
-        default=1,
-        metavar="N",
-        help="pictures of every N-th frame" + D,
-    )
-    out.add_argument(
-        "--video", action="store_true", help="an MP4 of the overlay per recording and held object"
-    )
-    out.add_argument(
-        "--ply",
-        type=int,
-        action="append",
-        default=[],
-        metavar="FRAME",
-        help="a PLY point cloud with per-point risk of this frame number (repeatable)",
-    )
+    add_picture_options(out)
     sc.set_defaults(func=cmd_score)

@@ -10,9 +10,40 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 
+def _checkpointer() -> ocp.StandardCheckpointer:
+    """A checkpointer of this process alone, also inside a ``jax.distributed`` job (where
+    each process reads its own copy of a bundle: no barrier with the others)."""
+    import jax
+
+    if jax.process_count() == 1:
+        return ocp.StandardCheckpointer()
+    me = jax.process_index()
+    local = ocp.options.MultiprocessingOptions(
+        primary_host=me, active_processes={me}, barrier_sync_key_prefix=f"jaxrisk-process-{me}"
+    )
+    return ocp.StandardCheckpointer(multiprocessing_options=local)
+
+
+def _local(target):
+    """``target``'s shape structs placed on this process's first device."""
+    import jax
+
+    if jax.process_count() == 1:
+        return target
+    device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+    return jax.tree.map(
+        lambda x: (
+            jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=device)
+            if isinstance(x, jax.ShapeDtypeStruct) and x.sharding is None
+            else x
+        ),
+        target,
+    )
+
+
 def save(directory: str | os.PathLike, tree: dict) -> None:
     """Write ``tree`` (nested dicts/lists of arrays) to ``directory``."""
-    with ocp.StandardCheckpointer() as ckptr:
+    with _checkpointer() as ckptr:
         ckptr.save(os.path.abspath(os.fspath(directory)), string_keys(tree))
 
 
@@ -23,12 +54,12 @@ def restore(directory: str | os.PathLike, target: dict | None = None):
         ValueError: the directory holds no readable orbax checkpoint.
     """
     directory = os.path.abspath(os.fspath(directory))
-    with ocp.StandardCheckpointer() as ckptr:
+    with _checkpointer() as ckptr:
         try:
             ckptr.metadata(directory)
         except Exception as err:
             raise ValueError(f"cannot read arrays at {directory!r}: {err}") from err
-        return ckptr.restore(directory, None if target is None else string_keys(target))
+        return ckptr.restore(directory, None if target is None else _local(string_keys(target)))
 
 
 def specs(directory: str | os.PathLike) -> dict[str, tuple[tuple[int, ...], str]]:
@@ -38,7 +69,7 @@ def specs(directory: str | os.PathLike) -> dict[str, tuple[tuple[int, ...], str]
         ValueError: the directory holds no readable orbax checkpoint.
     """
     directory = os.path.abspath(os.fspath(directory))
-    with ocp.StandardCheckpointer() as ckptr:
+    with _checkpointer() as ckptr:
         try:
             tree = ckptr.metadata(directory).item_metadata.tree
         except Exception as err:

@@ -1,0 +1,129 @@
+"""Options shared by ``jaxrisk score`` and ``jaxrisk batch``: the models, held objects,
+how recordings are read and which pictures are written."""
+
+from jaxrisk.cli.help import non_negative_float, positive_float, positive_int
+
+D = " (default: %(default)s)"
+
+
+def add_model_options(p, *, backbone_required: bool = False) -> None:
+    """``--bundle``, ``--held``, ``--distance``, the backbone and held reference images."""
+    p.add_argument("--bundle", help="model bundle directory (default: the embedded one)")
+    p.add_argument(
+        "--held",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="held object category (repeatable; default: solo cup)",
+    )
+    p.add_argument(
+        "--distance",
+        choices=("euclidean", "depth"),
+        default="euclidean",
+        help="euclidean: from the held object's position (needs it per frame); "
+        "depth: camera at the held object, d = z" + D,
+    )
+    p.add_argument(
+        "--backbone",
+        required=backbone_required,
+        metavar="DIR_OR_HUB_ID",
+        help="DINOv3 ViT checkpoint (save_pretrained directory or hub id)",
+    )
+    p.add_argument(
+        "--held-image",
+        action="append",
+        default=[],
+        metavar="PNG",
+        help="reference image of a held object (repeatable; with --held-mask)",
+    )
+    p.add_argument(
+        "--held-mask",
+        action="append",
+        default=[],
+        metavar="PNG",
+        help="mask image (non-zero = object) for each --held-image (default: automatic, on a "
+        "uniform background or from a PNG's alpha)",
+    )
+    p.add_argument(
+        "--height",
+        type=positive_int,
+        default=None,
+        help="network input height (default: the frames')",
+    )
+    p.add_argument(
+        "--stride",
+        type=int,
+        default=None,
+        help="feature stride: 16 (default), 8 or 4 (shift trick)",
+    )
+    p.add_argument(
+        "--matmul-dtype",
+        choices=("float32", "bfloat16"),
+        default="float32",
+        help="backbone matmuls" + D,
+    )
+
+
+def add_reading_options(rec) -> None:
+    """``--chunk``, ``--intrinsics``, ``--depth-scale``, ``--fps``, ``--tolerance``, topics."""
+    rec.add_argument("--chunk", type=positive_int, default=16, help="frames per compiled call" + D)
+    rec.add_argument(
+        "--intrinsics",
+        metavar="JSON_OR_FX,FY,CX,CY",
+        help="camera intrinsics overriding the recording's",
+    )
+    rec.add_argument(
+        "--depth-scale",
+        type=positive_float,
+        default=None,
+        metavar="M_PER_UNIT",
+        help="metres per stored depth unit (default: per kind, e.g. 0.001 for "
+        "16-bit PNG, 1/5000 for TUM)",
+    )
+    rec.add_argument(
+        "--fps",
+        type=positive_float,
+        default=None,
+        help="frame rate for time stamps where the recording has none",
+    )
+    rec.add_argument(
+        "--tolerance",
+        type=non_negative_float,
+        default=0.02,
+        metavar="S",
+        help="colour/depth pairing tolerance in seconds" + D,
+    )
+    for name, what in (("rgb", "colour"), ("depth", "depth"), ("info", "CameraInfo")):
+        rec.add_argument(
+            f"--{name}-topic",
+            metavar="TOPIC",
+            help=f"ROS 2 bag {what} topic (default: found by type)",
+        )
+
+
+def add_picture_options(out) -> None:
+    """``--pictures``, ``--every``, ``--video``, ``--ply``."""
+    out.add_argument(
+        "--pictures",
+        action="store_true",
+        help="per frame and held object: risk with colour bar, overlay, reason and category "
+        "PNGs with legends",
+    )
+    out.add_argument(
+        "--every",
+        type=positive_int,
+        default=1,
+        metavar="N",
+        help="pictures of every N-th frame" + D,
+    )
+    out.add_argument(
+        "--video", action="store_true", help="an MP4 of the overlay per recording and held object"
+    )
+    out.add_argument(
+        "--ply",
+        type=int,
+        action="append",
+        default=[],
+        metavar="FRAME",
+        help="a PLY point cloud with per-point risk of this frame number (repeatable)",
+    )
