@@ -145,3 +145,22 @@ def test_two_processes_killed_and_rerun_equal_one(job, reference):
     expected = json.load(open(os.path.join(reference[0], "merged", "ranking.json")))
     for held in ("solo cup", "knife"):
         assert [e["recording"] for e in ranking[held]] == [e["recording"] for e in expected[held]]
+
+
+def test_slurm_detection_with_distributed(job, reference):
+    """``srun jaxrisk batch --distributed``: JAX finds the coordinator, count and rank in
+    SLURM's variables (faked here for two tasks on this host)."""
+    root, argv = job
+    out = os.path.join(root, "slurm")
+    job_id = str(_port())  # the coordinator port is derived from the job id
+    procs = []
+    for i in range(2):
+        env = dict(_env(), SLURM_JOB_ID=job_id, SLURM_STEP_NODELIST="localhost")
+        env.update(SLURM_NTASKS="2", SLURM_PROCID=str(i), SLURM_LOCALID=str(i))
+        procs.append(subprocess.Popen([*argv, "--out", out, "--distributed"], env=env,
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                      text=True))  # fmt: skip
+    results = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [1, 0], results[0][1][-3000:]
+    assert "[process 1/2]" in results[1][1]
+    _same(_values(out), _values(reference[0]))
