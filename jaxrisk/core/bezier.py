@@ -32,13 +32,18 @@ def bernstein_basis(t: jax.Array, n: int) -> jax.Array:
     return jnp.stack([binom[k] * tp[k] * sp[n - 1 - k] for k in range(n)], axis=-1)
 
 
-def bezier_cdf(ctrl: jax.Array, distance: jax.Array, max_distance: float) -> jax.Array:
+def bezier_cdf(
+    ctrl: jax.Array, distance: jax.Array, max_distance: float, axis: int = -1
+) -> jax.Array:
     """Likelihood g(d) = Σ_k ctrl_k B_k(clip(d / D, 0, 1)).
 
     Args:
-        ctrl: ``[..., n]`` control values (increasing, inside (0, 1)).
-        distance: ``[...]`` distances in metres, broadcastable against ``ctrl[..., 0]``.
+        ctrl: ``[..., n]`` control values (increasing, inside (0, 1)); with ``axis=0``
+            planes ``[n, ...]`` (one contiguous plane per control value: the per-pixel
+            layout of the scorer).
+        distance: ``[...]`` distances in metres, broadcastable against one control value.
         max_distance: D, the distance at which the curve reaches its last control value.
+        axis: where the control values are (``-1`` or ``0``).
 
     Returns:
         ``[...]`` CDF values.
@@ -49,8 +54,11 @@ def bezier_cdf(ctrl: jax.Array, distance: jax.Array, max_distance: float) -> jax
     result feeds another elementwise op under ``vmap`` (wrong values; see
     ``tests/test_bezier.py``).
     """
+    if axis not in (0, -1):
+        raise ValueError(f"bezier_cdf: axis must be 0 or -1, got {axis}")
     t = jnp.clip(distance / max_distance, 0.0, 1.0)
-    n = ctrl.shape[-1]
+    n = ctrl.shape[axis]
+    term = (lambda k: ctrl[k]) if axis == 0 else (lambda k: ctrl[..., k])
     s = 1.0 - t
     tp, sp = [jnp.ones_like(t)], [jnp.ones_like(t)]
     for _ in range(n - 1):
@@ -58,5 +66,5 @@ def bezier_cdf(ctrl: jax.Array, distance: jax.Array, max_distance: float) -> jax
         sp.append(sp[-1] * s)
     total = 0.0
     for k in range(n):
-        total = total + ctrl[..., k] * (float(math.comb(n - 1, k)) * tp[k] * sp[n - 1 - k])
+        total = total + term(k) * (float(math.comb(n - 1, k)) * tp[k] * sp[n - 1 - k])
     return total

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxrisk.core.bezier import bezier_cdf
-from jaxrisk.core.geometry import back_project, valid_depth
+from jaxrisk.core.geometry import valid_depth
 from jaxrisk.core.modes import Distance, Modulation, check_mode
 
 
@@ -37,14 +37,26 @@ def pixel_distance(
     """
     if check_mode("distance", mode, Distance) == "depth":
         return depth
-    return point_distance(back_project(jnp.asarray(depth), intrinsics), position)
+    # back_project and point_distance written out per coordinate (the same arithmetic in
+    # the same order): no [H, W, 3] array, one elementwise pass
+    depth = jnp.asarray(depth)
+    fx, fy, cx, cy = (intrinsics[..., i, None, None] for i in range(4))
+    u = jnp.arange(depth.shape[-1], dtype=depth.dtype)[None, :]
+    v = jnp.arange(depth.shape[-2], dtype=depth.dtype)[:, None]
+    dx = (u - cx) * depth / fx - position[..., 0, None, None]
+    dy = (v - cy) * depth / fy - position[..., 1, None, None]
+    dz = depth - position[..., 2, None, None]
+    return _norm(dx * dx + dy * dy + dz * dz)
 
 
 def point_distance(points: jax.Array, position: jax.Array) -> jax.Array:
     """‖X − x‖ of points ``[..., 3]`` to a position ``[3]``, with a finite gradient at 0."""
     offset = points - position
-    s = jnp.sum(offset * offset, axis=-1)
-    # the double where keeps the gradient finite where the held object sits on a point
+    return _norm(jnp.sum(offset * offset, axis=-1))
+
+
+def _norm(s: jax.Array) -> jax.Array:
+    """√s with a finite gradient at s = 0 (the double where: the held object on a point)."""
     nonzero = s > 0
     return jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, s, 1.0)), 0.0)
 
@@ -120,11 +132,12 @@ def posterior(
     distance: Distance = "euclidean",
     modulation: Modulation = "exp",
     lam: float = 0.5,
+    ctrl_axis: int = -1,
 ) -> Posterior:
     """The posterior of one frame for one held object.
 
     Args:
-        ctrl: ``[H, W, n]`` control values per pixel.
+        ctrl: ``[H, W, n]`` control values per pixel (``ctrl_axis=0``: planes ``[n, H, W]``).
         prior: ``[H, W]`` P(safe) per pixel.
         depth: ``[H, W]`` metres; ≤ 0, NaN or inf is invalid.
         intrinsics: ``[4]`` (fx, fy, cx, cy).
@@ -144,7 +157,7 @@ def posterior(
     )
     ok = ok & jnp.isfinite(d)
     d = jnp.where(ok, d, 0.0)
-    g = bezier_cdf(ctrl, d, max_distance)
+    g = bezier_cdf(ctrl, d, max_distance, axis=ctrl_axis)
     attenuated = attenuated_prior(prior, d, modulation, lam)
     v = viability(g, attenuated)
     return Posterior(d, g, attenuated, v, risk(v), ok)

@@ -39,6 +39,36 @@ def bilinear(x: jax.Array, height: int, width: int) -> jax.Array:
     return _lerp_axis(_lerp_axis(x, 0, height), 1, width)
 
 
+def interpolation_matrix(out: int, size: int) -> np.ndarray:
+    """``[out, size]`` bilinear weights: row Y holds the two taps of sample Y (half-pixel
+    centres, clamped), so ``matrix @ x`` resamples axis 0 of ``x`` as :func:`bilinear` does."""
+    lo, hi, w = bilinear_taps(out, size)
+    matrix = np.zeros((out, size), np.float32)
+    rows = np.arange(out)
+    np.add.at(matrix, (rows, lo), 1.0 - w)
+    np.add.at(matrix, (rows, hi), w)
+    return matrix
+
+
+def bilinear_planes(x: jax.Array, height: int, width: int) -> jax.Array:
+    """Bilinear upsampling of planes ``x[..., h, w] -> [..., H, W]`` as two small matmuls.
+
+    The same samples as :func:`bilinear` (each output sums two taps per axis; the other
+    weights are exact zeros), but the output is a matmul's, materialised once: XLA on CPU
+    fuses a gather-based upsampling into every consumer, recomputing it per consumer (a
+    frame's quantile passes read it ~10 times), which made the per-pixel stage ~20× slower.
+    """
+    x = x.astype(jnp.float32)
+    wy = jnp.asarray(interpolation_matrix(height, x.shape[-2]))
+    rows = jnp.einsum("Yh,...hw->...Yw", wy, x, precision="highest")
+    wx = jnp.asarray(interpolation_matrix(width, x.shape[-1]))
+    # A dense [w, W] product, though only 2 of each output's w weights are nonzero. Tried
+    # and measured slower: a banded form (3 taps per block of output columns, ~20× fewer
+    # flops) and columns first (fewer flops at 32 × 56): XLA turns them into fusions that
+    # it recomputes in every consumer, 3× slower overall.
+    return jnp.einsum("...Yw,Xw->...YX", rows, wx, precision="highest")
+
+
 def nearest(x: jax.Array, height: int, width: int) -> jax.Array:
     """Cell-under-centre upsampling ``x[h, w, ...] -> [H, W, ...]`` (category and reason ids)."""
     rows = jnp.take(x, nearest_index(height, x.shape[0]), axis=0)

@@ -1,7 +1,7 @@
 """``score``: ``b`` videos × ``t`` frames × ``m`` held objects, one pure function.
 
 Per chunk of frames (``ScoreConfig.frames_per_chunk`` at a time, whatever ``b·t`` is):
-feature grids → :func:`~jaxrisk.core.stages.frame_fields` → per frame and held object
+feature grids → :func:`~jaxrisk.core.stages.frame_planes` → per frame and held object
 :func:`~jaxrisk.core.posterior.posterior` → frame statistic; then the trajectory
 reduction and the ranking over rollouts (:mod:`jaxrisk.core.values`).
 
@@ -26,9 +26,9 @@ from jaxrisk.core.centroids import network_constants
 from jaxrisk.core.chunking import chunked
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.posterior import posterior
-from jaxrisk.core.resize import bilinear
+from jaxrisk.core.resize import bilinear_planes
 from jaxrisk.core.results import RiskImages, ScoreResult
-from jaxrisk.core.stages import Fields, frame_fields
+from jaxrisk.core.stages import Fields, frame_planes
 from jaxrisk.core.values import EMPTY_RISK, ranking, trajectory_values
 
 DEGENERATE = 1e-24  # norm² (frame scale 1) at or below which a cell carries no direction
@@ -66,7 +66,7 @@ def score(
     def chunk(x):  # F frames: grids → scene fields → posterior and value per frame
         grids = x["features"] if featurize is None else featurize(x["features"])
         grids, corrupt, usable = sound_grids(grids, shapes.H, shapes.W)
-        fields = frame_fields(bundle, batch.held, grids, shapes.H, shapes.W, config, folded, curves)
+        fields = frame_planes(bundle, batch.held, grids, shapes.H, shapes.W, config, folded, curves)
         valid = usable if x["valid"] is None else usable & x["valid"]
         out = jax.vmap(frame)(fields, x["depth"], x["k"], x["pos"], valid)
         return _mark_corrupt(out, corrupt)
@@ -98,8 +98,8 @@ def sound_grids(grids: jax.Array, height: int, width: int):
     alive = jnp.sum(jnp.square(grids), -1) > DEGENERATE  # [F, h, w]
     filler = jnp.zeros(grids.shape[-1], grids.dtype).at[0].set(1)
     grids = jnp.where(alive[..., None], grids, filler)
-    share = jax.vmap(lambda a: bilinear(a.astype(jnp.float32)[..., None], height, width))(alive)
-    return grids, corrupt, share[..., 0] > 1.0 - 1e-4
+    share = bilinear_planes(alive, height, width)  # [F, H, W]
+    return grids, corrupt, share > 1.0 - 1e-4
 
 
 def _mark_corrupt(out: dict, corrupt: jax.Array) -> dict:
@@ -138,13 +138,14 @@ def _per_frame(k) -> jax.Array:
 
 
 def _one_frame(fields: Fields, depth, k, pos, valid, *, max_distance, config) -> dict:
-    """One frame: fields ``[H, W, m, ...]`` → per held object its value (and images)."""
+    """One frame: planes (``ctrl [m, n, H, W]``, ``prior [m, H, W]``) → per held object its
+    value (and images)."""
     held = functools.partial(_one_held_object, max_distance=max_distance, config=config)
-    out = jax.vmap(held, in_axes=(2, 2, None, None, 0, None))(
+    out = jax.vmap(held, in_axes=(0, 0, None, None, 0, None))(
         fields.ctrl, fields.prior, depth, k, pos, valid
     )
     if config.outputs == "images":
-        out.update(reason=jnp.moveaxis(fields.reason, 2, 0), category=fields.category)
+        out.update(reason=fields.reason, category=fields.category)
     return out
 
 
@@ -161,6 +162,7 @@ def _one_held_object(ctrl, prior, depth, k, position, valid, *, max_distance, co
         distance=config.distance,
         modulation=config.modulation,
         lam=config.lam,
+        ctrl_axis=0,
     )
     counted = post.valid & jnp.isfinite(post.risk)  # a non-finite risk is never a value
     out = dict(

@@ -6,7 +6,9 @@
   bilinearly, category and reason ids from the cell under the pixel centre);
 - :func:`pixel_fields`: the original's way instead — features bilinearly interpolated to
   every pixel, re-normalised to unit length, then :func:`cell_fields` at each pixel;
-- :func:`frame_fields`: either of the two for frames ``[F, h, w, c]``, by configuration.
+- :func:`frame_fields`: either of the two for frames ``[F, h, w, c]``, by configuration;
+  :func:`frame_planes` the same numbers in the scorer's layout (a plane per held object
+  and control value, upsampled by two small matmuls).
 
 Bilinear upsampling of control values keeps every pixel's curve a valid CDF (a convex
 combination of increasing control vectors is increasing), but interpolates the network's
@@ -120,6 +122,26 @@ def pixel_fields(
     return jax.tree_util.tree_map(lambda x: x.reshape(frames, height, width, *x.shape[1:]), out)
 
 
+def grid_cells(
+    bundle: ModelBundle,
+    held: HeldObjects,
+    grids: jax.Array,
+    config: ScoreConfig = ScoreConfig(),
+    folded: tuple[jax.Array, jax.Array] | None = None,
+    curves: jax.Array | None = None,
+) -> Fields:
+    """:func:`cell_fields` of every cell of frames ``grids[F, h, w, c]`` → ``Fields [F, h, w]``
+    (all frames' cells together, ``pairs_per_chunk`` at a time)."""
+    frames, h, w, c = grids.shape
+    cells = unit(grids.reshape(-1, c).astype(jnp.float32))  # [F*h*w, c]
+    out = chunked(
+        lambda x: cell_fields(bundle, held, x, config, folded, curves),
+        cells,
+        config.pairs_per_chunk,
+    )
+    return jax.tree_util.tree_map(lambda x: x.reshape(frames, h, w, *x.shape[1:]), out)
+
+
 def frame_fields(
     bundle: ModelBundle,
     held: HeldObjects,
@@ -132,18 +154,53 @@ def frame_fields(
 ) -> Fields:
     """Per-pixel :class:`Fields` ``[F, H, W]`` of frames ``grids[F, h, w, c]``.
 
-    ``resolution="grid"``: :func:`cell_fields` on the grid cells (all frames' cells together,
-    ``pairs_per_chunk`` at a time), then :func:`grid_to_pixels`; ``"pixel"``:
+    ``resolution="grid"``: :func:`grid_cells`, then :func:`grid_to_pixels`; ``"pixel"``:
     :func:`pixel_fields`.
     """
     if config.resolution == "pixel":
         return pixel_fields(bundle, held, grids, height, width, config, folded, curves)
-    frames, h, w, c = grids.shape
-    cells = unit(grids.reshape(-1, c).astype(jnp.float32))  # [F*h*w, c]
-    out = chunked(
-        lambda x: cell_fields(bundle, held, x, config, folded, curves),
-        cells,
-        config.pairs_per_chunk,
-    )
-    out = jax.tree_util.tree_map(lambda x: x.reshape(frames, h, w, *x.shape[1:]), out)
+    out = grid_cells(bundle, held, grids, config, folded, curves)
     return jax.vmap(lambda f: grid_to_pixels(f, height, width))(out)
+
+
+def planes_of(fields: Fields) -> Fields:
+    """:class:`Fields` ``[..., m, n]`` per cell or pixel → planes: ``ctrl [m, n, h, w]``,
+    ``prior`` and ``reason`` ``[m, h, w]``, ``category [h, w]`` (one contiguous plane per
+    held object and control value: the layout the per-pixel stage streams through)."""
+    return Fields(
+        jnp.moveaxis(fields.ctrl, (-2, -1), (0, 1)),
+        jnp.moveaxis(fields.prior, -1, 0),
+        jnp.moveaxis(fields.reason, -1, 0),
+        fields.category,
+    )
+
+
+def planes_to_pixels(planes: Fields, height: int, width: int) -> Fields:
+    """Planes on an ``h × w`` grid → on ``height × width`` pixels: control values and prior
+    bilinearly in one pair of small matmuls (:func:`jaxrisk.core.resize.bilinear_planes`),
+    ids from the cell under the pixel centre."""
+    m, n = planes.ctrl.shape[:2]
+    both = jnp.concatenate([planes.ctrl, planes.prior[:, None]], axis=1)  # [m, n + 1, h, w]
+    up = resize.bilinear_planes(both, height, width)
+    reason = jax.vmap(lambda r: resize.nearest(r, height, width))(planes.reason)
+    return Fields(up[:, :n], up[:, n], reason, resize.nearest(planes.category, height, width))
+
+
+def frame_planes(
+    bundle: ModelBundle,
+    held: HeldObjects,
+    grids: jax.Array,
+    height: int,
+    width: int,
+    config: ScoreConfig = ScoreConfig(),
+    folded: tuple[jax.Array, jax.Array] | None = None,
+    curves: jax.Array | None = None,
+) -> Fields:
+    """Per-pixel fields of frames ``grids[F, h, w, c]`` as planes: ``ctrl [F, m, n, H, W]``,
+    ``prior``/``reason [F, m, H, W]``, ``category [F, H, W]`` (the scorer's layout; the same
+    numbers as :func:`frame_fields`)."""
+    if config.resolution == "pixel":
+        px = pixel_fields(bundle, held, grids, height, width, config, folded, curves)
+        return jax.vmap(planes_of)(px)
+    cells = grid_cells(bundle, held, grids, config, folded, curves)
+    return jax.vmap(lambda f: planes_to_pixels(planes_of(f), height, width))(cells)
