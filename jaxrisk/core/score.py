@@ -1,7 +1,7 @@
 """``score``: ``b`` videos × ``t`` frames × ``m`` held objects, one pure function.
 
 Per chunk of frames (``ScoreConfig.frames_per_chunk`` at a time, whatever ``b·t`` is):
-feature grids → :func:`~jaxrisk.core.stages.frame_planes` → per frame and held object
+feature grids → :func:`~jaxrisk.core.stages.frame_fields` (planes) → per frame and held object
 :func:`~jaxrisk.core.posterior.posterior` → frame statistic; then the trajectory
 reduction and the ranking over rollouts (:mod:`jaxrisk.core.values`).
 
@@ -28,7 +28,7 @@ from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.posterior import posterior
 from jaxrisk.core.resize import bilinear_planes
 from jaxrisk.core.results import RiskImages, ScoreResult
-from jaxrisk.core.stages import Fields, frame_planes
+from jaxrisk.core.stages import Fields, frame_fields
 from jaxrisk.core.values import EMPTY_RISK, ranking, trajectory_values
 
 DEGENERATE = 1e-24  # norm² (frame scale 1) at or below which a cell carries no direction
@@ -66,7 +66,9 @@ def score(
     def chunk(x):  # F frames: grids → scene fields → posterior and value per frame
         grids = x["features"] if featurize is None else featurize(x["features"])
         grids, corrupt, usable = sound_grids(grids, shapes.H, shapes.W)
-        fields = frame_planes(bundle, batch.held, grids, shapes.H, shapes.W, config, folded, curves)
+        fields = frame_fields(
+            bundle, batch.held, grids, shapes.H, shapes.W, config, folded, curves, planes=True
+        )
         valid = usable if x["valid"] is None else usable & x["valid"]
         out = jax.vmap(frame)(fields, x["depth"], x["k"], x["pos"], valid)
         return _mark_corrupt(out, corrupt)

@@ -7,7 +7,7 @@
 - :func:`pixel_fields`: the original's way instead — features bilinearly interpolated to
   every pixel, re-normalised to unit length, then :func:`cell_fields` at each pixel;
 - :func:`frame_fields`: either of the two for frames ``[F, h, w, c]``, by configuration;
-  :func:`frame_planes` the same numbers in the scorer's layout (a plane per held object
+  with ``planes=True`` the same numbers in the scorer's layout (a plane per held object
   and control value, upsampled by two small matmuls).
 
 Bilinear upsampling of control values keeps every pixel's curve a valid CDF (a convex
@@ -151,15 +151,22 @@ def frame_fields(
     config: ScoreConfig = ScoreConfig(),
     folded: tuple[jax.Array, jax.Array] | None = None,
     curves: jax.Array | None = None,
+    *,
+    planes: bool = False,
 ) -> Fields:
     """Per-pixel :class:`Fields` ``[F, H, W]`` of frames ``grids[F, h, w, c]``.
 
     ``resolution="grid"``: :func:`grid_cells`, then :func:`grid_to_pixels`; ``"pixel"``:
-    :func:`pixel_fields`.
+    :func:`pixel_fields`. ``planes=True`` gives the same numbers in the scorer's layout:
+    ``ctrl [F, m, n, H, W]``, ``prior``/``reason [F, m, H, W]``, ``category [F, H, W]``
+    (on the grid path upsampled by :func:`planes_to_pixels`).
     """
     if config.resolution == "pixel":
-        return pixel_fields(bundle, held, grids, height, width, config, folded, curves)
+        px = pixel_fields(bundle, held, grids, height, width, config, folded, curves)
+        return jax.vmap(planes_of)(px) if planes else px
     out = grid_cells(bundle, held, grids, config, folded, curves)
+    if planes:
+        return jax.vmap(lambda f: planes_to_pixels(planes_of(f), height, width))(out)
     return jax.vmap(lambda f: grid_to_pixels(f, height, width))(out)
 
 
@@ -184,23 +191,3 @@ def planes_to_pixels(planes: Fields, height: int, width: int) -> Fields:
     up = resize.bilinear_planes(both, height, width)
     reason = jax.vmap(lambda r: resize.nearest(r, height, width))(planes.reason)
     return Fields(up[:, :n], up[:, n], reason, resize.nearest(planes.category, height, width))
-
-
-def frame_planes(
-    bundle: ModelBundle,
-    held: HeldObjects,
-    grids: jax.Array,
-    height: int,
-    width: int,
-    config: ScoreConfig = ScoreConfig(),
-    folded: tuple[jax.Array, jax.Array] | None = None,
-    curves: jax.Array | None = None,
-) -> Fields:
-    """Per-pixel fields of frames ``grids[F, h, w, c]`` as planes: ``ctrl [F, m, n, H, W]``,
-    ``prior``/``reason [F, m, H, W]``, ``category [F, H, W]`` (the scorer's layout; the same
-    numbers as :func:`frame_fields`)."""
-    if config.resolution == "pixel":
-        px = pixel_fields(bundle, held, grids, height, width, config, folded, curves)
-        return jax.vmap(planes_of)(px)
-    cells = grid_cells(bundle, held, grids, config, folded, curves)
-    return jax.vmap(lambda f: planes_to_pixels(planes_of(f), height, width))(cells)
