@@ -181,3 +181,27 @@ def test_one_run_per_process_and_one_manifest_for_all(env):
         batch_records.check_job(out, key, entries[:2])
     with pytest.raises(ValueError, match="every process must be given the same models"):
         batch_records.check_job(out, "0" * 16, entries)
+
+
+def test_a_frame_that_does_not_decode_fails_its_recording_at_decode(env):
+    from jaxrisk.io.manifest import parse_manifest
+    from jaxrisk.io.recording import read_npz, write_directory
+
+    root, rgbd, held = env
+    folder = os.path.join(root, "decode")
+    os.makedirs(folder)
+    npz = fx.recording(os.path.join(folder, "a.npz"), 6, seed=7)
+    write_directory(os.path.join(folder, "rec_dir"), read_npz(npz))
+    pngs = sorted(
+        os.path.join(d, f)
+        for d, _, files in os.walk(os.path.join(folder, "rec_dir"))
+        for f in files
+        if f.endswith(".png") and "rgb" in d
+    )
+    with open(pngs[4], "wb") as f:  # frame 4's colour: not an image any more
+        f.write(b"not a png")
+    entries = parse_manifest("rec_dir\na.npz\n", folder)
+    stats = run_batch(rgbd, held, entries, os.path.join(folder, "out"), OPTIONS, log=_quiet)
+    failed = stats["merged"]["failed"]
+    assert [(f["name"], f["stage"]) for f in failed] == [("rec_dir", "decode")]
+    assert stats["scored"] == ["a"]

@@ -137,7 +137,10 @@ def test_prefetcher_keeps_order_and_hands_over_failures():
         try:
             got.append([c for c in loaded.chunks()])
         except OSError as err:
+            assert loaded.decode_failed
             errors.append((loaded.item, str(err)))
+        else:
+            assert not loaded.decode_failed
     assert errors == [(3, "cannot open 3"), (5, "truncated")]
     assert got == [list(_decode(n)) for n in (1, 2, 4, 6, 7)]
 

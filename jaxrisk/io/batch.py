@@ -122,7 +122,7 @@ class _Job:
                 try:
                     record = self.score(rgbd, held, entry, loaded)
                 except Exception as err:  # isolated: reported, the job goes on
-                    self.fail(entry, "score", err)
+                    self.fail(entry, "decode" if loaded.decode_failed else "score", err)
                     continue
             finally:
                 loaded.close()

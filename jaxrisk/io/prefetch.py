@@ -40,6 +40,7 @@ class Loaded:
     _chunks: queue.Queue = field(default_factory=lambda: queue.Queue(), repr=False)
     _cancel: threading.Event = field(default_factory=threading.Event, repr=False)
     _release: Callable[[], None] | None = field(default=None, repr=False)
+    decode_failed: bool = False  # set when :meth:`chunks` raised what decoding raised
 
     def chunks(self) -> Iterator:
         """The decoded chunks in order; raises what decoding raised, where it did."""
@@ -48,6 +49,7 @@ class Loaded:
             if part is _END:
                 return
             if isinstance(part, BaseException):
+                self.decode_failed = True
                 raise part
             yield part
 
