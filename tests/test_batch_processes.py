@@ -164,3 +164,24 @@ def test_slurm_detection_with_distributed(job, reference):
     assert [p.returncode for p in procs] == [1, 0], results[0][1][-3000:]
     assert "[process 1/2]" in results[1][1]
     _same(_values(out), _values(reference[0]))
+
+
+def test_a_process_given_other_arguments_stops_the_job_without_a_hang(job):
+    root, argv = job
+    out = os.path.join(root, "mismatch")
+    port = _port()
+    first = _start(argv, out, port, 0)
+    other = [a if a != "knife" else "laptop" for a in argv]  # process 1: another held object
+    second = subprocess.Popen(
+        [*other, "--out", out, "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
+         "--process-id", "1", "--heartbeat-timeout", "5", "--init-timeout", "60"],
+        env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    out1, err1 = second.communicate(timeout=240)
+    out0, err0 = first.communicate(timeout=240)
+    assert second.returncode == 2 and "every process must be given the same" in err1
+    assert err1.count("error:") == 1 and "Traceback" not in err1
+    assert first.returncode == 1 and "process 1 stopped:" in err0
+    summary = json.load(open(os.path.join(out, "merged", "summary.json")))
+    assert {m["name"] for m in summary["missing"]} == {f"rec_{i:02d}" for i in range(1, 7, 2)}
+    assert summary["processes"][1]["error"].startswith("'")

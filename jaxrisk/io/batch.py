@@ -45,7 +45,7 @@ class _Job:
         self.rgbd, self.held, self.out, self.options = rgbd, held, out, options
         self.index, self.count, self.log = index, count, log
         self.held_names = tuple(unique_names(list(held.names)))
-        self.prefix = f"[process {index}/{count}] " if count > 1 else ""
+        self.prefix = _prefix(index, count)
         self.lock = threading.RLock()
         self.stats = dict(
             process=index, count=count, scored=[], skipped=[], failed=[], frames=0,
@@ -211,7 +211,9 @@ def run_batch(
         out: the job folder.
         options: :class:`BatchOptions`.
         process_index, process_count: this process's share (every ``count``-th recording).
-        sync: a barrier across the processes, called with a name (None: one process).
+        sync: a barrier across the processes, called with a name once the job folder is
+            prepared (None: one process); the end waits for every process's report in
+            ``processes/`` instead.
         restart: discard the results of a job with other settings in ``out``.
         devices: how many of this process's local devices score recordings side by side
             (one thread each; default all).
@@ -234,21 +236,34 @@ def run_batch(
         if process_index == 0:
             doc = records.prepare_job(out, settings, entries, restart=restart)
         sync("jaxrisk-batch-prepared")
-        if process_index != 0:
-            doc = records.check_job(out, records.settings_key(settings), entries)
-        key = doc["key"]
-        stats = _run_share(rgbd, held, out, options, mine, key, devices, log,
-                           process_index, process_count)  # fmt: skip
+        try:
+            if process_index != 0:
+                doc = records.check_job(out, records.settings_key(settings), entries)
+            stats = _run_share(rgbd, held, out, options, mine, doc["key"], devices, log,
+                               process_index, process_count)  # fmt: skip
+        except Exception as err:  # tell the others, who wait for every report, then stop
+            run = records.job_run(out)
+            if process_count > 1 and run is not None:
+                records.error_report(out, process_index, process_count, run, err)
+            raise
         stats["run"] = doc["run"]
-        write_json(os.path.join(out, "processes", f"{process_index}.json"), stats)
+        records.report(out, stats)
     finally:
         held_lock.close()
-    if process_count > 1:
-        records.wait_for_processes(out, process_count, doc["run"])  # no long collective wait
-    sync("jaxrisk-batch-scored")
+    if process_count > 1:  # every share done (or stopped) before the merge; on the file
+        # system, not in a collective, which would sit for as long as the slowest share
+        stopped = [r for r in records.wait_for_processes(out, process_count, doc["run"])
+                   if r.get("error")]  # fmt: skip
+        for r in stopped:
+            log(f"{_prefix(process_index, process_count)}process {r['process']} stopped: "
+                f"{r['error']}")  # fmt: skip
     if process_index == 0:
-        stats = dict(stats, merged=merge_job(out, entries, key, process_count))
+        stats = dict(stats, merged=merge_job(out, entries, doc["key"], process_count))
     return stats
+
+
+def _prefix(index: int, count: int) -> str:
+    return f"[process {index}/{count}] " if count > 1 else ""
 
 
 def _run_share(rgbd, held, out, options, mine, key, devices, log, index, count) -> dict:

@@ -58,6 +58,7 @@ def _process_stats(out: str, count: int) -> list[dict]:
                 wall_s=round(wall, 3),
                 frames_per_s=round(doc["frames"] / wall, 2),
                 seconds={k: round(v, 3) for k, v in doc["seconds"].items()},
+                **({"error": doc["error"]} if doc.get("error") else {}),
             )
         )
     return stats

@@ -157,11 +157,7 @@ def check_job(out: str, key: str, entries: list) -> dict:
             f"{path!r} is for job {doc.get('key')!r} but this process computed {key!r}: "
             "every process must be given the same models, held objects and options"
         )
-    listed = [dict(name=e.name, path=e.path, options=e.options) for e in entries]
-    if (
-        doc.get("manifest")
-        != hashlib.sha256(json.dumps(listed, sort_keys=True).encode()).hexdigest()
-    ):
+    if doc.get("manifest") != _digest(_listed(entries)):
         raise ValueError(
             f"{path!r} lists other recordings than this process's manifest: every process "
             "must read the same manifest"
@@ -191,19 +187,43 @@ def lock(out: str, index: int):
     return f
 
 
-def wait_for_processes(out: str, count: int, run: str, poll: float = 1.0) -> None:
+def job_run(out: str) -> str | None:
+    """The run token in ``out``'s job document, if it can be read."""
+    try:
+        doc = read_json(os.path.join(out, MARKER))
+    except (OSError, ValueError):
+        return None
+    return doc.get("run") if isinstance(doc, dict) else None
+
+
+def report(out: str, stats: dict) -> None:
+    """Write this process's report ``processes/<i>.json`` (``stats`` carries ``process``)."""
+    write_json(os.path.join(out, "processes", f"{stats['process']}.json"), stats)
+
+
+def error_report(out: str, index: int, count: int, run: str, err: BaseException) -> None:
+    """Report that process ``index`` stopped with ``err`` (so that the others stop waiting)."""
+    report(out, dict(process=index, count=count, run=run, scored=[], skipped=[], failed=[],
+                     frames=0, seconds={}, wall=0.0,
+                     error=" ".join(str(err).split()) or type(err).__name__))  # fmt: skip
+
+
+def wait_for_processes(out: str, count: int, run: str, poll: float = 1.0) -> list[dict]:
     """Wait until all ``count`` processes have reported this ``run`` in ``processes/``
-    (a process that is lost ends this one through JAX's coordination service)."""
-    left = set(range(count))
-    while left:
-        for i in sorted(left):
+    (done, or stopped with an error); returns the reports. A process that is lost ends
+    this one through JAX's coordination service."""
+    reports: dict[int, dict] = {}
+    while len(reports) < count:
+        for i in range(count):
             try:
-                if read_json(os.path.join(out, "processes", f"{i}.json")).get("run") == run:
-                    left.discard(i)
+                doc = read_json(os.path.join(out, "processes", f"{i}.json"))
             except (OSError, ValueError):
-                pass
-        if left:
+                continue
+            if isinstance(doc, dict) and doc.get("run") == run:
+                reports[i] = doc
+        if len(reports) < count:
             time.sleep(poll)
+    return [reports[i] for i in range(count)]
 
 
 def recording_dir(out: str, name: str) -> str:
