@@ -32,16 +32,18 @@ bundle = bc.paper_bundle(QUICK)
 size, grid = ((64, 112), (4, 7)) if QUICK else ((512, 896), (32, 56))
 names = ["solo cup", "knife", "laptop", "mug", "bowl", "scissors"]
 out = {}
-for m, outputs, t in ((1, "images", 3), (1, "values", 3), (6, "values", 2)):
+CASES = [(1, "images", 3, "float32"), (1, "values", 3, "float32"), (6, "values", 2, "float32"),
+         (6, "images", 2, "float32"), (1, "values", 3, "bfloat16"), (6, "values", 2, "bfloat16")]
+for m, outputs, t, dtype in CASES[:CASE_COUNT]:
     feats, depth, k, pos = bc.scene_batch(bundle, 1, t, grid, size, m)
-    scorer = Scorer(bundle, ScoreConfig(outputs=outputs))
+    scorer = Scorer(bundle, ScoreConfig(outputs=outputs, matmul_dtype=dtype))
     held = scorer.held(names=names[:m])
     dev = [jax.device_put(x) for x in (feats, depth, pos)]
     call = lambda: jax.block_until_ready(
         scorer(dev[0], dev[1], held, intrinsics=k, held_position=dev[2])
     )
     call()
-    out[f"m={m} {outputs}"] = t / bc.median_time(call, 3)
+    out[f"m={m} {outputs} {dtype}"] = t / bc.median_time(call, 3)
 print(json.dumps(out))
 """
 
@@ -54,12 +56,18 @@ def main():
     p.add_argument("b", help="checkout B")
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--quick", action="store_true", help="tiny shapes: check the script runs")
+    p.add_argument(
+        "--all",
+        action="store_true",
+        help="also m = 6 images and bfloat16 values (m = 1, 6); default: the first three",
+    )
     args = p.parse_args()
     roots = {"A": os.path.abspath(args.a), "B": os.path.abspath(args.b)}
     runs = {k: [] for k in roots}
     for r in range(args.rounds):
         for name, root in roots.items():
             code = CHILD.replace("ROOT", repr(root)).replace("QUICK", str(args.quick))
+            code = code.replace("CASE_COUNT", str(6 if args.all else 3))
             res = subprocess.run(
                 [sys.executable, "-c", code], capture_output=True, text=True, cwd="/", check=False
             )

@@ -13,7 +13,13 @@ bundle on the synthetic world at 96 × 128, P99 frame value), scored by the netw
 the centroid likelihood
 (``ScoreConfig(likelihood="centroids")``: the network once per (held object, centroid)
 pair, cells take their nearest centroid's curve, or a soft top-k mixture): frames/s, the
-error of frame values and the agreement of the rankings.
+error of frame values and the agreement of the rankings; the network with bfloat16
+matmuls is one more mode there.
+
+Part 3 — precision for planners: the cell map of part 1 built with float32 and with
+bfloat16 matmuls (``ScoreConfig(matmul_dtype=...)``): build time, the values of 1,024 × 16
+candidate rollouts on each, their ranking agreement, and MPPI's plan on each map scored on
+the float32 map.
 
     python benchmarks/bench_plan.py            # full run (~5 min on 2 cores)
     python benchmarks/bench_plan.py --quick    # small shapes, a smoke run of the script
@@ -178,6 +184,7 @@ def _compare_likelihoods(args, rows, bundle, label, feats, depth, valid, pos, k,
         "centroids, top-5 mixture": dataclasses.replace(
             base, likelihood="centroids", likelihood_top_k=5
         ),
+        "network, bfloat16": dataclasses.replace(base, matmul_dtype="bfloat16"),
     }
     results = {}
     for name, config in modes.items():
@@ -209,6 +216,65 @@ def _compare_likelihoods(args, rows, bundle, label, feats, depth, valid, pos, k,
         )
 
 
+def section_precision(args, bundle, rows) -> None:
+    """The cell map built with float32 and with bfloat16 matmuls: build time, the values
+    of N × 16 candidate rollouts, their ranking, and MPPI's plan on each map."""
+    import dataclasses
+
+    import jax
+    import jax.numpy as jnp
+    from bench_map import candidates
+
+    from jaxrisk import ScoreConfig, map_trajectory_values, risk_map
+    from jaxrisk.plan import MPPI, plan_path
+
+    size, grid = ((64, 112), (4, 7)) if args.quick else ((512, 896), (32, 56))
+    feats, depth, k, _ = scene_batch(bundle, 1, 1, grid, size, 1)
+    n = 64 if args.quick else 1024
+    traj = jnp.asarray(candidates(n, 16, 1))
+    start, goal = np.array([-0.35, 0.0, 0.6]), np.array([0.35, 0.05, 0.6])
+    maps, values = {}, {}
+    for dtype in ("float32", "bfloat16"):
+        config = dataclasses.replace(ScoreConfig(), matmul_dtype=dtype)
+
+        def build(config=config):
+            m = risk_map(
+                bundle, feats[0, 0], depth[0, 0], ["solo cup"], intrinsics=k, config=config
+            )
+            return jax.block_until_ready(m)
+
+        compile_s, secs = timed(build, args.repeats)
+        maps[dtype] = build()
+        values[dtype] = np.asarray(map_trajectory_values(maps[dtype], traj).trajectory_values)[:, 0]
+        rows.append(
+            (f"cell map, {dtype} matmuls", f"build {secs:.2f} s", f"compile {compile_s:.1f} s", "")
+        )
+    err = np.abs(values["bfloat16"] - values["float32"])
+    rows.append(
+        (
+            f"{n} × 16 candidates on the bfloat16 map vs the float32 map",
+            "",
+            "",
+            f"value error max {err.max():.4f} mean {err.mean():.5f}; "
+            + _rank_agreement(values["float32"], values["bfloat16"])
+            + f"; top-10 overlap {_top_overlap(values['float32'], values['bfloat16'], 10)}/10",
+        )
+    )
+    planner = MPPI(samples=32 if args.quick else 256, iterations=3 if args.quick else 10)
+    value = jax.jit(
+        lambda x: map_trajectory_values(maps["float32"], x[None, :, None]).trajectory_values
+    )
+    for dtype, m in maps.items():
+        out = jax.block_until_ready(plan_path(m, start, goal, planner=planner, horizon=16))
+        risk = float(value(out.states)[0, 0])
+        rows.append((f"MPPI on the {dtype} map", "", "", f"P75 risk on the float32 map {risk:.3f}"))
+
+
+def _top_overlap(ref: np.ndarray, got: np.ndarray, k: int) -> int:
+    """How many of the k safest rollouts by ``ref`` are among the k safest by ``got``."""
+    return len(set(np.argsort(ref)[:k]) & set(np.argsort(got)[:k]))
+
+
 def _rank_agreement(ref: np.ndarray, got: np.ndarray) -> str:
     """Spearman's ρ of two rollout scorings and whether they pick the same safest rollout."""
     from scipy.stats import spearmanr
@@ -222,7 +288,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small shapes (smoke run)")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--only", choices=("planners", "fast"), default=None)
+    parser.add_argument("--only", choices=("planners", "fast", "precision"), default=None)
     args = parser.parse_args()
 
     import jax
@@ -233,6 +299,8 @@ def main():
         section_planners(args, bundle, rows)
     if args.only in (None, "fast"):
         section_fast(args, bundle, rows)
+    if args.only in (None, "precision"):
+        section_precision(args, bundle, rows)
     print(
         f"# planners and the fast likelihood — {cpu_name()}, jax {jax.__version__}, "
         f"{jax.devices()[0].platform}, float32, weights {'tiny' if args.quick else 'paper()'}"

@@ -175,3 +175,17 @@ def test_ctrl_c_is_one_line_and_leaves_no_output(observation, tmp_path, capsys, 
     assert main(args(observation, tmp_path / "out")) == 130
     assert capsys.readouterr().err.strip() == "error: interrupted"
     assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
+def test_matmul_dtype_is_one_switch_for_both_networks(dtype, tmp_path):
+    from jaxrisk.cli import parser
+    from jaxrisk.cli.models import config_from_args
+
+    common = ["--out", str(tmp_path), "--matmul-dtype", dtype]
+    score = parser().parse_args(["score", "--input", "x", "--backbone", "b", *common])
+    batch = parser().parse_args(["batch", "--manifest", "m", "--backbone", "b", *common])
+    for args in (score, batch):
+        assert config_from_args(args, images=False).matmul_dtype == dtype
+    plan = parser().parse_args(["plan", "--input", "x", *common])
+    assert plan.matmul_dtype == dtype

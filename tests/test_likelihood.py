@@ -3,6 +3,7 @@
 import dataclasses
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import torch
@@ -120,3 +121,17 @@ def test_cross_equals_pairs_per_held_object(rng):
     assert cross.shape == (3, 11, 10)
     for k in range(3):
         np.testing.assert_allclose(cross[k], np.asarray(model.pairs(a[k : k + 1], b)), rtol=1e-6)
+
+
+def test_prepared_weights_are_reused_and_checked(rng):
+    model = RiskField(tiny(), rngs=nnx.Rngs(8))
+    a, b = inputs(rng, 32, batch=5)
+    weights = model.inference_weights("bfloat16")
+    assert all(k[0].dtype == jnp.bfloat16 for k in (weights.blocks[0]["wq"],))
+    got = model.cross(a[:2], b, matmul_dtype="bfloat16", weights=weights)
+    np.testing.assert_array_equal(got, model.cross(a[:2], b, matmul_dtype="bfloat16"))
+    with pytest.raises(ValueError, match="prepared for matmul_dtype='bfloat16'"):
+        model.cross(a[:2], b, weights=weights)
+    # a pytree: through jit as an argument, cfg and dtype static
+    f = jax.jit(lambda w, x, y: model.cross(x, y, matmul_dtype="bfloat16", weights=w))
+    np.testing.assert_allclose(f(weights, a[:2], b), got, rtol=1e-6, atol=1e-7)

@@ -157,3 +157,19 @@ def test_dense_features_of_the_pipeline_match_dense_module(backbone, batch):
     )
     b = dense_features(backbone.patch_features, preprocess(frames, (H, W)), (8, 8), 4, 5)
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=2e-6)
+
+
+def test_one_matmul_switch_for_both_networks(backbone, bundle, batch):
+    """ScoreConfig.matmul_dtype sets the backbone's too, unless DenseConfig names its own."""
+    fast = RGBDScorer(backbone, bundle, ScoreConfig(matmul_dtype="bfloat16"), DenseConfig())
+    assert fast.dense.matmul_dtype == "bfloat16"
+    pinned = DenseConfig(matmul_dtype="float32")
+    kept = RGBDScorer(backbone, bundle, ScoreConfig(matmul_dtype="bfloat16"), pinned)
+    assert kept.dense == pinned
+    x = preprocess(batch["rgb"][0, :1], (H, W))
+    want = np.asarray(backbone.patch_features(x, matmul_dtype="bfloat16"))
+    want = want / np.linalg.norm(want, axis=-1, keepdims=True)
+    got = np.asarray(fast.features(batch["rgb"][:1, :1]))[0]
+    np.testing.assert_allclose(got, want, atol=2e-6)
+    f32 = np.asarray(RGBDScorer(backbone, bundle).features(batch["rgb"][:1, :1]))[0]
+    assert not np.allclose(got, f32, atol=1e-5)  # the bfloat16 backbone really ran

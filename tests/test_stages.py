@@ -7,11 +7,13 @@
 - ``posterior``: NumPy float64 back-projection, Bernstein CDF and attenuated prior.
 """
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import torch
 
 from jaxrisk import PriorConfig, ScoreConfig
+from jaxrisk.core.batch import HeldObjects
 from jaxrisk.core.posterior import posterior
 from jaxrisk.core.stages import Fields, cell_fields, grid_to_pixels, pixel_fields
 from tests.scorer_reference import _up
@@ -150,3 +152,23 @@ def test_posterior_stage(mode, modulation):
         assert np.isfinite(np.asarray(getattr(post, name))).all()  # placeholders, never NaN
     gone = posterior(ctrl, h, depth, k, np.full(3, np.nan, np.float32), max_distance=D)
     assert not np.asarray(gone.valid).any() and np.isfinite(np.asarray(gone.risk)).all()
+
+
+def test_chunks_are_evened_out_and_sized_in_pairs():
+    from jaxrisk.core.chunking import chunked
+    from jaxrisk.core.stages import cells_per_call
+
+    seen = []
+
+    def f(x):
+        seen.append(x.shape[0])
+        return x * 2
+
+    x = jnp.arange(1792.0)
+    np.testing.assert_array_equal(chunked(f, x, 1024), 2 * x)
+    assert seen == [896, 896]  # eval_shape + the loop body: two chunks of 896, no overlap
+    np.testing.assert_array_equal(chunked(f, jnp.arange(7.0), 3), 2 * jnp.arange(7.0))
+    held = lambda m: HeldObjects(jnp.zeros((m, 4)), jnp.zeros(m, jnp.int32))  # noqa: E731
+    assert cells_per_call(ScoreConfig(pairs_per_chunk=2048), held(1)) == 2048
+    assert cells_per_call(ScoreConfig(pairs_per_chunk=2048), held(6)) == 341
+    assert cells_per_call(ScoreConfig(pairs_per_chunk=4), held(6)) == 1

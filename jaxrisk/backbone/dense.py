@@ -12,6 +12,7 @@ the backbone as one batch (``images_per_chunk`` at a time, in a fixed-size loop)
 reshape assembles ``[k, k, h, w, c] → [k·h, k·w, c]``. Cost: k² backbone passes.
 """
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -35,13 +36,15 @@ class DenseConfig:
             of it with ``(patch − stride)`` even (16 → 8 or 4: 4 or 16 backbone passes).
         images_per_chunk: backbone batch inside the loop; bounds activation memory.
         matmul_dtype: the backbone's matmul inputs, ``float32`` (transformers parity) or
-            ``bfloat16`` (about 2× faster here, per-token relative error ~6e-3).
+            ``bfloat16`` (about 2× faster here, per-token relative error ~6e-3); ``None``
+            (default) follows ``ScoreConfig.matmul_dtype``, the one switch for the whole
+            program.
     """
 
     target_height: int | None = None
     stride: int | None = None
     images_per_chunk: int = 2
-    matmul_dtype: MatmulDtype = "float32"
+    matmul_dtype: MatmulDtype | None = None
 
     def __post_init__(self):
         if self.target_height is not None and self.target_height < 1:
@@ -52,7 +55,14 @@ class DenseConfig:
             raise ValueError(
                 f"DenseConfig.images_per_chunk must be ≥ 1, got {self.images_per_chunk}"
             )
-        check_mode("DenseConfig.matmul_dtype", self.matmul_dtype, MatmulDtype)
+        if self.matmul_dtype is not None:
+            check_mode("DenseConfig.matmul_dtype", self.matmul_dtype, MatmulDtype)
+
+    def following(self, matmul_dtype: MatmulDtype) -> "DenseConfig":
+        """This config with ``matmul_dtype`` filled in where it follows the scoring's."""
+        if self.matmul_dtype is not None:
+            return self
+        return dataclasses.replace(self, matmul_dtype=matmul_dtype)
 
 
 def shift_offsets(patch: int, stride: int) -> tuple[int, ...]:

@@ -29,12 +29,10 @@ from jaxrisk.backbone.config import DINOv3Config
 from jaxrisk.backbone.loading import read_checkpoint
 from jaxrisk.backbone.weights import load_state
 from jaxrisk.core.modes import MatmulDtype
-from jaxrisk.core.nn import dot, layer_norm
+from jaxrisk.core.nn import dot, gelu, layer_norm
 
 _ACT = {
-    # erf form: ≤ 1e-6 from float64 GELU (torch's float32 GELU: 1.2e-6), 3x faster on CPU
-    # than jax.nn.gelu(approximate=False), which goes through erfc
-    "gelu": lambda x: 0.5 * x * (1.0 + jax.lax.erf(x * (2.0**-0.5))),
+    "gelu": gelu,  # erf form: ≤ 1e-6 from float64 (torch's float32 GELU: 1.2e-6)
     "gelu_pytorch_tanh": lambda x: jax.nn.gelu(x, approximate=True),
     "gelu_new": lambda x: jax.nn.gelu(x, approximate=True),
     "silu": jax.nn.silu,

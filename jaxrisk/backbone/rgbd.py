@@ -35,7 +35,7 @@ def rgb_features(
     """Unit feature grids ``[N, h, w, c]`` of raw ``frames[N, H, W, 3]`` (network input size)."""
     model = backbone.module()
     return dense_features(
-        functools.partial(model.patch_features, matmul_dtype=dense.matmul_dtype),
+        functools.partial(model.patch_features, matmul_dtype=dense.matmul_dtype or "float32"),
         frames,
         model.config.patch_size,
         dense.stride,
@@ -56,6 +56,7 @@ def score_rgbd(
     Pure like ``score``: jit it with ``config`` and ``dense`` static.
     """
     _rgb_shape(batch.features, 5, "[b, t, H, W, 3]")
+    dense = dense.following(config.matmul_dtype)
     patch = backbone.module().config.patch_size
     size = target_size(*batch.features.shape[2:4], patch, dense.target_height)
     featurize = functools.partial(rgb_features, backbone, dense=dense, size=size)
@@ -114,10 +115,11 @@ class RGBDScorer:
                 (split once here).
             bundle: likelihood + LUTs; its feature width must be the backbone's.
             config: scoring options (default ``ScoreConfig()``).
-            dense: image size, shift trick and backbone matmul dtype (default ``DenseConfig()``).
+            dense: image size, shift trick and backbone matmul dtype (default ``DenseConfig()``:
+                the backbone's matmuls in ``config.matmul_dtype``, as the likelihood's).
         """
         config = config or ScoreConfig()
-        dense = dense or DenseConfig()
+        dense = (dense or DenseConfig()).following(config.matmul_dtype)
         c = backbone.config.hidden_size
         if c != bundle.config.features:
             raise ValueError(

@@ -23,7 +23,10 @@ def config_from_args(args, images: bool | None = None):
     prior = (bundle_prior(args.bundle) if args.bundle else None) or PriorConfig()
     images = args.images if images is None else images
     return ScoreConfig(
-        distance=args.distance, outputs="images" if images else "values", prior=prior
+        distance=args.distance,
+        outputs="images" if images else "values",
+        prior=prior,
+        matmul_dtype=args.matmul_dtype,
     )
 
 
@@ -64,7 +67,5 @@ def rgbd_from_args(args, images: bool | None = None):
         file=sys.stderr,
     )
     cfg = config_from_args(args, images)
-    dense = DenseConfig(
-        target_height=args.height, stride=args.stride, matmul_dtype=args.matmul_dtype
-    )
+    dense = DenseConfig(target_height=args.height, stride=args.stride)  # cfg's matmul dtype
     return RGBDScorer(backbone, bundle_from_args(args.bundle), cfg, dense)

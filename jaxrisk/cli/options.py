@@ -56,11 +56,17 @@ def add_model_options(p, *, backbone_required: bool = False) -> None:
         default=None,
         help="feature stride: 16 (default), 8 or 4 (shift trick)",
     )
+    add_matmul_option(p)
+
+
+def add_matmul_option(p) -> None:
+    """``--matmul-dtype``: the one switch for both networks' matmul inputs."""
     p.add_argument(
         "--matmul-dtype",
         choices=("float32", "bfloat16"),
         default="float32",
-        help="backbone matmuls" + D,
+        help="matmul inputs of the backbone and the likelihood network (bfloat16: ~2-4x "
+        "faster on CPUs with AMX/AVX-512-BF16, approximate; README: 'float32 or bfloat16')" + D,
     )
 
 

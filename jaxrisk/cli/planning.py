@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from jaxrisk.cli.help import check_output_set, positive_int
+from jaxrisk.cli.options import add_matmul_option
 
 PLANNERS = ("mppi", "cem", "gradient")
 
@@ -55,7 +56,7 @@ def cmd_plan(args) -> int:
         raise ValueError(f"--quantile must be in [0, 1], got {args.quantile}")
     obs = read_observation(args.input, args.frame)
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
-    config = ScoreConfig(frame_stat=FrameQuantile(args.quantile))
+    config = ScoreConfig(frame_stat=FrameQuantile(args.quantile), matmul_dtype=args.matmul_dtype)
     held = held_objects(bundle, names=[args.held], prior=config.prior)
     points = PointSet.voxels(args.voxel_size) if args.points == "voxels" else PointSet(args.points)
     t0 = time.perf_counter()
@@ -200,6 +201,7 @@ def add_parsers(sub) -> None:
     )
     pl.add_argument("--voxel-size", type=float, default=0.01, help="metres (--points voxels)")
     pl.add_argument("--quantile", type=float, default=0.75, help="frame statistic: risk quantile")
+    add_matmul_option(pl)
     pl.add_argument(
         "--frame", type=int, default=None, help="view to use without poses (default: 0)"
     )

@@ -20,30 +20,31 @@ import jax.numpy as jnp
 from jaxrisk.core.batch import HeldObjects
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.inference import RiskFieldWeights
 
 
 def centroid_curves(
     bundle: ModelBundle,
     held: HeldObjects,
     config: ScoreConfig = ScoreConfig(),
-    folded: tuple[jax.Array, jax.Array] | None = None,
+    weights: RiskFieldWeights | None = None,
 ) -> jax.Array:
     """The network's control values for every held object × LUT centroid: ``[m, Q, n]``."""
     return bundle.model.cross(
         held.features,
         bundle.object_lut.centroids,
         matmul_dtype=config.matmul_dtype,
-        folded=folded,
+        weights=weights,
     )
 
 
 def network_constants(
-    bundle: ModelBundle, held: HeldObjects, config: ScoreConfig, folded
+    bundle: ModelBundle, held: HeldObjects, config: ScoreConfig, weights
 ) -> jax.Array | None:
     """The centroid curves when ``config`` asks for them (once per program), else None."""
     if config.likelihood != "centroids":
         return None
-    return centroid_curves(bundle, held, config, folded)
+    return centroid_curves(bundle, held, config, weights)
 
 
 def mixture_likelihood(

@@ -7,8 +7,9 @@ per token, and a head MLP applied to [p₀, p₁] and [p₁, p₀] and averaged,
 ``model(a, b) == model(b, a)`` exactly. The output is made strictly increasing in (0, 1):
 ctrl = cumsum(softplus(z)) / (1 + Σ softplus(z)).
 
-With two tokens, softmax attention is a sigmoid of a score difference; the held token's
-first LayerNorm and Q/K/V are computed once for all scene cells (``pairs``, ``cross``).
+Inference (``pairs``, ``cross``, calling) runs :mod:`jaxrisk.core.inference` on weights
+prepared once; training (``pairs(..., rngs=...)``) the plain composition of the blocks with
+dropout.
 """
 
 import dataclasses
@@ -19,8 +20,10 @@ import jax.numpy as jnp
 import numpy as np
 from flax import nnx
 
+from jaxrisk.core import inference
+from jaxrisk.core.inference import RiskFieldWeights, monotone
 from jaxrisk.core.modes import MatmulDtype
-from jaxrisk.core.nn import dense, dot, layer_norm
+from jaxrisk.core.nn import dense, gelu, layer_norm
 
 
 @dataclass(frozen=True)
@@ -124,24 +127,17 @@ class Block(nnx.Module):
         shape = (*x.shape[:-1], self.heads, x.shape[-1] // self.heads)
         return tuple(dense(a, w, matmul_dtype).reshape(shape) for w in (self.wq, self.wk, self.wv))
 
-    def attention(
-        self, x0, x1, *, matmul_dtype: MatmulDtype = "float32", rngs=None, qkv0=None, qkv1=None
-    ):
-        """y = x + Wo·MHA(LN₁(x)) for tokens ``x0[B0, c]``, ``x1[B, c]`` (B0 ∈ {1, B}).
-
-        A ``[1, c]`` token 0 (the held object, shared by every scene cell) has its
-        LayerNorm and Q/K/V computed once, then broadcast; ``qkv0``/``qkv1`` pass them
-        precomputed (see :meth:`RiskField.cross`).
-        """
+    def attention(self, x0, x1, *, matmul_dtype: MatmulDtype = "float32", rngs=None):
+        """y = x + Wo·MHA(LN₁(x)) for tokens ``x0[B, c]``, ``x1[B, c]``, dropout on the
+        attention weights as the original's (training; inference is
+        :func:`jaxrisk.core.inference.pairs`)."""
         c = x1.shape[-1]
-        dh = c // self.heads
-        q0, k0, v0 = self.qkv(x0, matmul_dtype=matmul_dtype) if qkv0 is None else qkv0
-        q1, k1, v1 = self.qkv(x1, matmul_dtype=matmul_dtype) if qkv1 is None else qkv1
-        scale = dh**-0.5
+        q0, k0, v0 = self.qkv(x0, matmul_dtype=matmul_dtype)
+        q1, k1, v1 = self.qkv(x1, matmul_dtype=matmul_dtype)
+        scale = (c // self.heads) ** -0.5
 
         def attend(q):
-            # Softmax over two keys is a sigmoid of the score difference; both weights
-            # from the same formula keep model(a, b) == model(b, a) bitwise.
+            # Softmax over two keys is a sigmoid of the score difference.
             s0 = jnp.sum(q * k0, axis=-1) * scale
             s1 = jnp.sum(q * k1, axis=-1) * scale
             w0 = self._dropout(jax.nn.sigmoid(s0 - s1)[..., None], rngs)
@@ -153,16 +149,11 @@ class Block(nnx.Module):
             for x, q in ((x0, q0), (x1, q1))
         ]
 
-    def ffn_hidden(self, y, *, matmul_dtype: MatmulDtype = "float32", rngs=None):
-        """f = GELU(W₁·LN₂(y)), with dropout in training."""
-        f = jax.nn.gelu(dense(self.ff_norm(y), self.ff1, matmul_dtype), approximate=False)
-        return self._dropout(f, rngs)
-
-    def __call__(self, x0, x1, *, matmul_dtype: MatmulDtype = "float32", rngs=None, **qkv):
-        """One block: z = y + W₂·f; returns ``[B, c]`` for each token."""
+    def __call__(self, x0, x1, *, matmul_dtype: MatmulDtype = "float32", rngs=None):
+        """One block: z = y + W₂·GELU(W₁·LN₂(y)); returns ``[B, c]`` for each token."""
         out = []
-        for y in self.attention(x0, x1, matmul_dtype=matmul_dtype, rngs=rngs, **qkv):
-            f = self.ffn_hidden(y, matmul_dtype=matmul_dtype, rngs=rngs)
+        for y in self.attention(x0, x1, matmul_dtype=matmul_dtype, rngs=rngs):
+            f = self._dropout(gelu(dense(self.ff_norm(y), self.ff1, matmul_dtype)), rngs)
             out.append(y + self._dropout(dense(f, self.ff2, matmul_dtype), rngs))
         return out
 
@@ -189,7 +180,7 @@ class RiskField(nnx.Module):
         *,
         matmul_dtype: MatmulDtype = "float32",
         rngs: nnx.Rngs | None = None,
-        folded: tuple[jax.Array, jax.Array] | None = None,
+        weights: RiskFieldWeights | None = None,
     ) -> jax.Array:
         """Control values for ``held[B0, c]`` (B0 = 1 shares one held token) × ``scene[B, c]``.
 
@@ -199,13 +190,15 @@ class RiskField(nnx.Module):
             matmul_dtype: ``float32`` or ``bfloat16`` matmul inputs (fast, approximate);
                 accumulation, LayerNorm and softmax stay float32.
             rngs: dropout keys for training; ``None`` is inference (no dropout).
-            folded: :meth:`folded_projection`, precomputed by callers that call this
-                repeatedly (the scorer's chunk loop); computed here when ``None``.
+            weights: :meth:`inference_weights`, prepared once by callers that call this
+                repeatedly (the scorer's chunk loop); prepared here when ``None``.
 
         Returns:
             ``[B, n]`` strictly increasing control values in (0, 1).
         """
-        return self._pairs(held, scene, matmul_dtype=matmul_dtype, rngs=rngs, folded=folded)
+        if rngs is None:
+            return inference.pairs(self._weights(weights, matmul_dtype), held, scene)
+        return self._train_pairs(held, scene, matmul_dtype=matmul_dtype, rngs=rngs)
 
     def cross(
         self,
@@ -213,72 +206,45 @@ class RiskField(nnx.Module):
         scene: jax.Array,
         *,
         matmul_dtype: MatmulDtype = "float32",
-        folded: tuple[jax.Array, jax.Array] | None = None,
+        weights: RiskFieldWeights | None = None,
     ) -> jax.Array:
         """Inference on all m × B pairs of ``held[m, c]`` and ``scene[B, c]`` → ``[m, B, n]``.
 
         The first block's LayerNorm and Q/K/V are computed once per held object and once
         per scene cell, not once per pair (exact).
         """
-        held, scene = held.astype(jnp.float32), scene.astype(jnp.float32)
-        first = self.blocks[0]
-        qkv_scene = first.qkv(scene, matmul_dtype=matmul_dtype)
-        qkv_held = first.qkv(held, matmul_dtype=matmul_dtype)
-        folded = self.folded_projection() if folded is None else folded
+        return inference.cross(self._weights(weights, matmul_dtype), held, scene)
 
-        def one(x0, qkv0):
-            qkv0 = tuple(a[None] for a in qkv0)
-            return self._pairs(
-                x0[None],
-                scene,
-                matmul_dtype=matmul_dtype,
-                folded=folded,
-                qkv0=qkv0,
-                qkv1=qkv_scene,
+    def inference_weights(self, matmul_dtype: MatmulDtype = "float32") -> RiskFieldWeights:
+        """This network's weights prepared for inference (kernels cast, W₂ folded): once per
+        program, then passed as ``weights=`` to :meth:`pairs`/:meth:`cross`."""
+        return inference.inference_weights(self, matmul_dtype)
+
+    def _weights(self, weights, matmul_dtype):
+        if weights is None:
+            return self.inference_weights(matmul_dtype)
+        if weights.matmul_dtype != matmul_dtype:
+            raise ValueError(
+                f"weights were prepared for matmul_dtype={weights.matmul_dtype!r}, "
+                f"got matmul_dtype={matmul_dtype!r}"
             )
+        return weights
 
-        return jax.vmap(one)(held, qkv_held)
-
-    def _pairs(self, held, scene, *, matmul_dtype, rngs=None, folded=None, qkv0=None, qkv1=None):
+    def _train_pairs(self, held, scene, *, matmul_dtype, rngs):
+        """The plain composition of the blocks, with dropout everywhere (training)."""
         x0, x1 = held.astype(jnp.float32), scene.astype(jnp.float32)
-        *blocks, last = self.blocks
-        first_qkv = dict(qkv0=qkv0, qkv1=qkv1)
-        for block in blocks:
-            y0, y1 = block(x0, x1, matmul_dtype=matmul_dtype, rngs=rngs, **first_qkv)
-            first_qkv = {}
+        for block in self.blocks:
+            y0, y1 = block(x0, x1, matmul_dtype=matmul_dtype, rngs=rngs)
             if self.cfg.double_residual:
                 y0, y1 = y0 + x0, y1 + x1
             x0, x1 = y0, y1
-        skip = (lambda y, x: y + x) if self.cfg.double_residual else (lambda y, x: y)
-        proj = self.input_proj
-        if rngs is not None:  # training: the plain composition, dropout everywhere
-            y0, y1 = last(x0, x1, matmul_dtype=matmul_dtype, rngs=rngs, **first_qkv)
-            p0, p1 = (dense(skip(y, x), proj, matmul_dtype) for y, x in ((y0, x0), (y1, x1)))
-        else:
-            # Inference: the last FFN output only feeds the c → p projection, so W₂ and
-            # W_p fold into one c → p matrix (exact up to float rounding).
-            kernel, bias = self.folded_projection() if folded is None else folded
-            ys = last.attention(x0, x1, matmul_dtype=matmul_dtype, **first_qkv)
-            p0, p1 = (
-                dot(skip(y, x), proj.kernel[...], matmul_dtype)
-                + dot(last.ffn_hidden(y, matmul_dtype=matmul_dtype), kernel, matmul_dtype)
-                + bias
-                for y, x in zip(ys, (x0, x1), strict=True)
-            )
+        p0, p1 = (dense(x, self.input_proj, matmul_dtype) for x in (x0, x1))
 
         def head(a, b):
             z = dense(jnp.concatenate([a, b], axis=-1), self.mlp_in, matmul_dtype)
             return dense(jax.nn.relu(self.mlp_norm(z)), self.mlp_out, matmul_dtype)
 
-        z = 0.5 * (head(p0, p1) + head(p1, p0))
-        return monotone(z)
-
-    def folded_projection(self) -> tuple[jax.Array, jax.Array]:
-        """(W₂ W_p, b₂ W_p + b_p) of the last block's FFN output and the projection."""
-        ff2, proj = self.blocks[-1].ff2, self.input_proj
-        kernel = jnp.dot(ff2.kernel[...], proj.kernel[...], precision="highest")
-        bias = jnp.dot(ff2.bias[...], proj.kernel[...], precision="highest") + proj.bias[...]
-        return kernel, bias
+        return monotone(0.5 * (head(p0, p1) + head(p1, p0)))
 
     def __call__(self, held: jax.Array, scene: jax.Array, **kwargs) -> jax.Array:
         """Control values for broadcastable ``held[..., c]`` and ``scene[..., c]``."""
@@ -292,9 +258,3 @@ class RiskField(nnx.Module):
         swap = (a @ key > b @ key)[:, None]
         ctrl = self.pairs(jnp.where(swap, b, a), jnp.where(swap, a, b), **kwargs)
         return ctrl.reshape(*batch, self.cfg.controls)
-
-
-def monotone(z: jax.Array) -> jax.Array:
-    """ctrl = cumsum(softplus(z)) / (1 + Σ softplus(z)): strictly increasing in (0, 1)."""
-    cum = jnp.cumsum(jax.nn.softplus(z), axis=-1)
-    return cum / (1.0 + cum[..., -1:])

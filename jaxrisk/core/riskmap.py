@@ -171,10 +171,10 @@ def build_map(
         )
     t, h, w, height, width = _observation_shapes(bundle, observation, held)
     model = bundle.model
-    folded = model.folded_projection()
-    curves = network_constants(bundle, held, config, folded)
+    weights = model.inference_weights(config.matmul_dtype)
+    curves = network_constants(bundle, held, config, weights)
     grids, corrupt, usable = sound_grids(observation.features, height, width)
-    fields = frame_fields(bundle, held, grids, height, width, config, folded, curves)
+    fields = frame_fields(bundle, held, grids, height, width, config, weights, curves)
     world, ok = scene_points.world_points(observation, t)  # [t, H, W, 3], [t, H, W]
     ok = ok & usable  # pixels of dead (zero-norm) cells are no points
     m, n = held.features.shape[0], fields.ctrl.shape[-1]

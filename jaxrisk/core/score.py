@@ -59,15 +59,15 @@ def score(
     """
     shapes = _shapes(bundle, batch, config, featurize)
     model = bundle.model
-    folded = model.folded_projection()  # once per program, not once per chunk
-    curves = network_constants(bundle, batch.held, config, folded)
+    weights = model.inference_weights(config.matmul_dtype)  # once per program
+    curves = network_constants(bundle, batch.held, config, weights)
     frame = functools.partial(_one_frame, max_distance=model.cfg.max_distance, config=config)
 
     def chunk(x):  # F frames: grids → scene fields → posterior and value per frame
         grids = x["features"] if featurize is None else featurize(x["features"])
         grids, corrupt, usable = sound_grids(grids, shapes.H, shapes.W)
         fields = frame_fields(
-            bundle, batch.held, grids, shapes.H, shapes.W, config, folded, curves, planes=True
+            bundle, batch.held, grids, shapes.H, shapes.W, config, weights, curves, planes=True
         )
         valid = usable if x["valid"] is None else usable & x["valid"]
         out = jax.vmap(frame)(fields, x["depth"], x["k"], x["pos"], valid)

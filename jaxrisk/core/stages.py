@@ -28,6 +28,7 @@ from jaxrisk.core.centroids import centroid_curves, mixture_likelihood
 from jaxrisk.core.chunking import chunked
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.geometry import unit
+from jaxrisk.core.inference import RiskFieldWeights
 from jaxrisk.core.prior import classify, prior
 
 
@@ -54,25 +55,25 @@ def cell_fields(
     held: HeldObjects,
     cells: jax.Array,
     config: ScoreConfig = ScoreConfig(),
-    folded: tuple[jax.Array, jax.Array] | None = None,
+    weights: RiskFieldWeights | None = None,
     curves: jax.Array | None = None,
 ) -> Fields:
     """Likelihood and prior of unit feature cells ``cells[N, c]`` → :class:`Fields` ``[N]``.
 
-    ``folded`` passes :meth:`RiskField.folded_projection` and ``curves`` the
+    ``weights`` passes :meth:`RiskField.inference_weights` and ``curves`` the
     :func:`~jaxrisk.core.centroids.centroid_curves` (``likelihood="centroids"``)
     precomputed: the scorer computes them once per program rather than once per chunk.
     """
     cos = cells @ bundle.object_lut.centroids.T  # [N, Q]
     if config.likelihood == "centroids":
         if curves is None:
-            curves = centroid_curves(bundle, held, config, folded)
+            curves = centroid_curves(bundle, held, config, weights)
         ctrl = mixture_likelihood(
             curves, cos, config.likelihood_top_k, config.prior.temperature
         )  # [m, N, n]
     else:
         ctrl = bundle.model.cross(
-            held.features, cells, matmul_dtype=config.matmul_dtype, folded=folded
+            held.features, cells, matmul_dtype=config.matmul_dtype, weights=weights
         )  # [m, N, n]
     classes = classify(cells, bundle.object_lut, config.prior, cos)
     h, reason = jax.vmap(lambda c: prior(c, classes, bundle.risk_lut))(held.category)
@@ -96,7 +97,7 @@ def pixel_fields(
     height: int,
     width: int,
     config: ScoreConfig = ScoreConfig(),
-    folded: tuple[jax.Array, jax.Array] | None = None,
+    weights: RiskFieldWeights | None = None,
     curves: jax.Array | None = None,
 ) -> Fields:
     """Network and prior at every pixel of frames ``grids[F, h, w, c]`` → ``Fields [F, H, W]``.
@@ -116,10 +117,15 @@ def pixel_fields(
         sample = jax.vmap(
             lambda i, y, x: resize.bilinear_at(grids[i], y[None], x[None], height, width)[0]
         )
-        return cell_fields(bundle, held, unit(sample(f, r, c)), config, folded, curves)
+        return cell_fields(bundle, held, unit(sample(f, r, c)), config, weights, curves)
 
-    out = chunked(at_pixels, (frame, rows, cols), config.pairs_per_chunk)
+    out = chunked(at_pixels, (frame, rows, cols), cells_per_call(config, held))
     return jax.tree_util.tree_map(lambda x: x.reshape(frames, height, width, *x.shape[1:]), out)
+
+
+def cells_per_call(config: ScoreConfig, held: HeldObjects) -> int:
+    """Cells per network call: ``pairs_per_chunk`` (held, cell) pairs over the m held objects."""
+    return max(1, config.pairs_per_chunk // held.features.shape[0])
 
 
 def grid_cells(
@@ -127,7 +133,7 @@ def grid_cells(
     held: HeldObjects,
     grids: jax.Array,
     config: ScoreConfig = ScoreConfig(),
-    folded: tuple[jax.Array, jax.Array] | None = None,
+    weights: RiskFieldWeights | None = None,
     curves: jax.Array | None = None,
 ) -> Fields:
     """:func:`cell_fields` of every cell of frames ``grids[F, h, w, c]`` → ``Fields [F, h, w]``
@@ -135,9 +141,9 @@ def grid_cells(
     frames, h, w, c = grids.shape
     cells = unit(grids.reshape(-1, c).astype(jnp.float32))  # [F*h*w, c]
     out = chunked(
-        lambda x: cell_fields(bundle, held, x, config, folded, curves),
+        lambda x: cell_fields(bundle, held, x, config, weights, curves),
         cells,
-        config.pairs_per_chunk,
+        cells_per_call(config, held),
     )
     return jax.tree_util.tree_map(lambda x: x.reshape(frames, h, w, *x.shape[1:]), out)
 
@@ -149,7 +155,7 @@ def frame_fields(
     height: int,
     width: int,
     config: ScoreConfig = ScoreConfig(),
-    folded: tuple[jax.Array, jax.Array] | None = None,
+    weights: RiskFieldWeights | None = None,
     curves: jax.Array | None = None,
     *,
     planes: bool = False,
@@ -162,9 +168,9 @@ def frame_fields(
     (on the grid path upsampled by :func:`planes_to_pixels`).
     """
     if config.resolution == "pixel":
-        px = pixel_fields(bundle, held, grids, height, width, config, folded, curves)
+        px = pixel_fields(bundle, held, grids, height, width, config, weights, curves)
         return jax.vmap(planes_of)(px) if planes else px
-    out = grid_cells(bundle, held, grids, config, folded, curves)
+    out = grid_cells(bundle, held, grids, config, weights, curves)
     if planes:
         return jax.vmap(lambda f: planes_to_pixels(planes_of(f), height, width))(out)
     return jax.vmap(lambda f: grid_to_pixels(f, height, width))(out)
@@ -186,8 +192,9 @@ def planes_to_pixels(planes: Fields, height: int, width: int) -> Fields:
     """Planes on an ``h × w`` grid → on ``height × width`` pixels: control values and prior
     bilinearly in one pair of small matmuls (:func:`jaxrisk.core.resize.bilinear_planes`),
     ids from the cell under the pixel centre."""
-    m, n = planes.ctrl.shape[:2]
-    both = jnp.concatenate([planes.ctrl, planes.prior[:, None]], axis=1)  # [m, n + 1, h, w]
-    up = resize.bilinear_planes(both, height, width)
+    # control values and prior apart: slicing them out of one upsampled block would copy
+    # the n planes (XLA materialises slices)
+    ctrl = resize.bilinear_planes(planes.ctrl, height, width)
+    prior = resize.bilinear_planes(planes.prior, height, width)
     reason = jax.vmap(lambda r: resize.nearest(r, height, width))(planes.reason)
-    return Fields(up[:, :n], up[:, n], reason, resize.nearest(planes.category, height, width))
+    return Fields(ctrl, prior, reason, resize.nearest(planes.category, height, width))
