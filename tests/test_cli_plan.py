@@ -187,5 +187,6 @@ def test_matmul_dtype_is_one_switch_for_both_networks(dtype, tmp_path):
     batch = parser().parse_args(["batch", "--manifest", "m", "--backbone", "b", *common])
     for args in (score, batch):
         assert config_from_args(args, images=False).matmul_dtype == dtype
-    plan = parser().parse_args(["plan", "--input", "x", *common])
+    ends = ["--start", "0", "0", "1", "--goal", "1", "0", "1"]
+    plan = parser().parse_args(["plan", "--input", "x", *ends, *common])
     assert plan.matmul_dtype == dtype
