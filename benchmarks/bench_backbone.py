@@ -10,8 +10,9 @@ drift hits all of them alike; the median of ``--repeats`` rounds is reported.
     python benchmarks/bench_backbone.py --quick    # ViT-S only, smoke run
 
 Sections:
-  backbone    images/s, JAX f32 and bf16-matmul vs PyTorch f32, with each one's max per-token
-              relative error against PyTorch
+  backbone    images/s, JAX f32 vs PyTorch f32 and JAX bf16-matmul vs PyTorch under
+              torch.autocast (bfloat16), with each one's max per-token relative error
+              against PyTorch f32
   end_to_end  RGB [b,t,512,896,3] + depth → frame values (ViT-S + small() likelihood,
               ViT-L + paper()), stride 16, and the shift trick at stride 8 and 4 for ViT-S:
               its cost and how much it changes features, risk images and frame values
@@ -65,6 +66,7 @@ def section_backbone(args, rows):
     from flax import nnx
 
     from jaxrisk.backbone import DINOv3, DINOv3Config
+    from jaxrisk.core.nn import Network, cast_kernels
 
     vits16, vitl16 = DINOv3Config.vits16(), DINOv3Config.vitl16()
     cases = [("ViT-S/16", vits16, (224, 224), 8), ("ViT-S/16", vits16, (512, 896), 1)]
@@ -80,8 +82,12 @@ def section_backbone(args, rows):
         with torch.inference_mode():
             ref = tm(pixel_values=xt).last_hidden_state.numpy()
         fns, compile_s, err = {}, {}, {}
-        graphdef, state = nnx.split(model)
         for dtype in ("float32", "bfloat16"):
+            # as RGBDScorer runs it: bfloat16 kernels cast once, outside the program
+            net = (
+                Network.of(model) if dtype == "float32" else cast_kernels(Network.of(model), dtype)
+            )
+            graphdef, state = net.graphdef, net.params
             fn = jax.jit(lambda s, x, g=graphdef, d=dtype: nnx.merge(g, s)(x, matmul_dtype=d))
             start = time.perf_counter()
             compiled = fn.lower(state, x).compile()
@@ -95,14 +101,24 @@ def section_backbone(args, rows):
             with torch.inference_mode():
                 tm(pixel_values=xt)
 
+        def torch_bf16(tm=tm, xt=xt):
+            with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16):
+                return tm(pixel_values=xt).last_hidden_state
+
         fns["torch"] = torch_call
+        fns["torch_bf16"] = torch_bf16
+        auto = torch_bf16().float().numpy()
+        err["torch_bf16"] = float(
+            (np.linalg.norm(auto - ref, axis=-1) / np.linalg.norm(ref, axis=-1)).max()
+        )
         secs = interleaved(fns, args.repeats)
         ips = {k: b / v for k, v in secs.items()}
         rows.append(
             f"| {name} | {height}×{width} | {b} | {ips['torch']:.3g} | {ips['float32']:.3g} | "
-            f"{ips['float32'] / ips['torch']:.2f}× | {ips['bfloat16']:.3g} | "
-            f"{ips['bfloat16'] / ips['torch']:.2f}× | {compile_s['float32']:.1f} | "
-            f"{err['float32']:.1e} | {err['bfloat16']:.1e} |"
+            f"{ips['float32'] / ips['torch']:.2f}× | {ips['torch_bf16']:.3g} | "
+            f"{ips['bfloat16']:.3g} | {ips['bfloat16'] / ips['torch_bf16']:.2f}× | "
+            f"{compile_s['float32']:.1f} | {err['float32']:.1e} | {err['bfloat16']:.1e} | "
+            f"{err['torch_bf16']:.1e} |"
         )
         print(rows[-1], flush=True)
         del tm, model, fns
@@ -200,9 +216,10 @@ def main():
     sections = args.sections.split(",")
     if "backbone" in sections:
         rows = [
-            "| model | image | batch | PyTorch f32 img/s | JAX f32 img/s | JAX/PT | "
-            "JAX bf16 img/s | bf16/PT f32 | JAX compile s | rel err f32 | rel err bf16 |",
-            "|---|---|---|---|---|---|---|---|---|---|---|",
+            "| model | image | batch | PyTorch f32 img/s | JAX f32 img/s | JAX/PT f32 | "
+            "PyTorch bf16 autocast img/s | JAX bf16 img/s | JAX/PT bf16 | JAX compile s | "
+            "rel err f32 | rel err bf16 | rel err PT autocast |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         print("\n".join(rows), flush=True)
         section_backbone(args, rows)

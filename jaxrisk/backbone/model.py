@@ -29,7 +29,7 @@ from jaxrisk.backbone.config import DINOv3Config
 from jaxrisk.backbone.loading import read_checkpoint
 from jaxrisk.backbone.weights import load_state
 from jaxrisk.core.modes import MatmulDtype
-from jaxrisk.core.nn import dot, gelu, layer_norm
+from jaxrisk.core.nn import DTYPES, dot, gelu, layer_norm
 
 _ACT = {
     "gelu": gelu,  # erf form: ≤ 1e-6 from float64 (torch's float32 GELU: 1.2e-6)
@@ -89,8 +89,11 @@ def softmax_attention(q: jax.Array, k: jax.Array, v: jax.Array, dtype: MatmulDty
     float32 whatever the matmul dtype.
     """
     scores = dot(q, k, dtype, "...qd,...kd->...qk")
-    e = jnp.exp(scores - scores.max(-1, keepdims=True))
-    return dot(e, v, dtype, "...qk,...kd->...qd") / e.sum(-1, keepdims=True)
+    # e in the matmul dtype straight from the exp (one bfloat16 pass, no float32 copy to
+    # convert); its row sums from the same rounded weights the value product uses
+    e = jnp.exp(scores - scores.max(-1, keepdims=True)).astype(DTYPES[dtype])
+    total = jnp.sum(e, axis=-1, keepdims=True, dtype=jnp.float32)
+    return dot(e, v, dtype, "...qk,...kd->...qd") / total
 
 
 def attend(q: jax.Array, k: jax.Array, v: jax.Array, dtype: MatmulDtype = "float32") -> jax.Array:
@@ -103,6 +106,7 @@ def attend(q: jax.Array, k: jax.Array, v: jax.Array, dtype: MatmulDtype = "float
         return softmax_attention(q, k, v, dtype)
     block = int(min(n, max(64, _BLOCK_BYTES // (4 * n))))
     count = -(-n // block)
+    block = -(-n // count)  # evened out: 1,797 queries are 4 blocks of 450, not of 583
     pad = count * block - n
     qb = jnp.pad(q, ((0, 0), (0, 0), (0, pad), (0, 0))).reshape(b * heads, count, block, d)
     kv = (k.reshape(b * heads, n, d), v.reshape(b * heads, n, d))

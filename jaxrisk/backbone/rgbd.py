@@ -23,7 +23,7 @@ from jaxrisk.core import checks
 from jaxrisk.core.batch import FrameBatch, HeldObjects
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
-from jaxrisk.core.nn import Network
+from jaxrisk.core.nn import Network, cast_kernels
 from jaxrisk.core.results import ScoreResult
 from jaxrisk.core.score import score
 from jaxrisk.core.scorer import Scorer
@@ -128,6 +128,8 @@ class RGBDScorer:
             )
         fine_factor(backbone.config.patch_size, dense.stride)  # a bad stride fails here
         self.backbone = Network.of(backbone)
+        if dense.matmul_dtype != "float32":  # kernels cast once, not in every call
+            self.backbone = cast_kernels(self.backbone, dense.matmul_dtype)
         self.backbone_config = backbone.config
         self.dense = dense
         self.scorer = Scorer(bundle, config)

@@ -73,3 +73,19 @@ class Network:
     def module(self) -> nnx.Module:
         """The module holding these parameters (tracers inside a transformation)."""
         return nnx.merge(self.graphdef, self.params)
+
+
+def cast_kernels(network: Network, matmul_dtype: MatmulDtype) -> Network:
+    """``network`` with every matmul kernel (a parameter named ``*kernel``) stored in
+    ``matmul_dtype``; biases, norms and tokens stay float32.
+
+    Cast once, outside the program: a bfloat16 program then never converts its weights per
+    call (for ViT-S at 224², batch 8, the per-call casts were a quarter of the time).
+    """
+    dt = DTYPES[check_mode("matmul_dtype", matmul_dtype, MatmulDtype)]
+
+    def cast(path, x):
+        names = [str(getattr(k, "key", getattr(k, "name", ""))) for k in path]
+        return x.astype(dt) if any(n.endswith("kernel") for n in names) else x
+
+    return Network(jax.tree_util.tree_map_with_path(cast, network.params), network.graphdef)
