@@ -132,6 +132,9 @@ def test_prepared_weights_are_reused_and_checked(rng):
     np.testing.assert_array_equal(got, model.cross(a[:2], b, matmul_dtype="bfloat16"))
     with pytest.raises(ValueError, match="prepared for matmul_dtype='bfloat16'"):
         model.cross(a[:2], b, weights=weights)
+    other = RiskField(dataclasses.replace(tiny(), layers=3), rngs=nnx.Rngs(8))
+    with pytest.raises(ValueError, match="prepared from a network with"):
+        other.cross(a[:2], b, matmul_dtype="bfloat16", weights=weights)
     # a pytree: through jit as an argument, cfg and dtype static
     f = jax.jit(lambda w, x, y: model.cross(x, y, matmul_dtype="bfloat16", weights=w))
     np.testing.assert_allclose(f(weights, a[:2], b), got, rtol=1e-6, atol=1e-7)

@@ -223,6 +223,11 @@ class RiskField(nnx.Module):
     def _weights(self, weights, matmul_dtype):
         if weights is None:
             return self.inference_weights(matmul_dtype)
+        if weights.cfg != self.cfg:
+            raise ValueError(
+                f"weights were prepared from a network with {weights.cfg}, this one has "
+                f"{self.cfg}"
+            )
         if weights.matmul_dtype != matmul_dtype:
             raise ValueError(
                 f"weights were prepared for matmul_dtype={weights.matmul_dtype!r}, "
