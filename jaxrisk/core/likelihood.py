@@ -225,8 +225,7 @@ class RiskField(nnx.Module):
             return self.inference_weights(matmul_dtype)
         if weights.cfg != self.cfg:
             raise ValueError(
-                f"weights were prepared from a network with {weights.cfg}, this one has "
-                f"{self.cfg}"
+                f"weights were prepared from a network with {weights.cfg}, this one has {self.cfg}"
             )
         if weights.matmul_dtype != matmul_dtype:
             raise ValueError(
