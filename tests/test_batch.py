@@ -2,6 +2,7 @@
 failures isolated, reruns that skip what is done and redo what changed."""
 
 import csv
+import dataclasses
 import json
 import os
 import shutil
@@ -141,6 +142,16 @@ def test_other_settings_are_refused_unless_restarted(env):
     # chunk and loader threads do not change the values: the same job
     stats = run_batch(rgbd, other, entries[:1], out, BatchOptions(chunk=2), log=_quiet)
     assert stats["skipped"] == ["rec_00"]
+    # bfloat16 matmuls are other values: refused before anything is scored
+    fast = RGBDScorer(
+        rgbd.backbone.module(),
+        rgbd.scorer.bundle,
+        dataclasses.replace(rgbd.scorer.config, matmul_dtype="bfloat16"),
+        dataclasses.replace(rgbd.dense, matmul_dtype=None),
+    )
+    assert fast.dense.matmul_dtype == "bfloat16"
+    with pytest.raises(ValueError, match="other settings"):
+        run_batch(fast, other, entries[:1], out, OPTIONS, log=_quiet)
 
 
 def test_pictures_and_a_foreign_out_folder(env):

@@ -60,6 +60,7 @@ def test_plan_writes_every_file_and_they_parse_back(observation, single_plan, ca
     doc = json.loads((out / "plan.json").read_text())
     assert doc["planner"]["name"] == "mppi" and doc["planner"]["samples"] == 32
     assert doc["horizon"] == HORIZON and doc["alpha"] == 0.1 and doc["map"]["points"] > 0
+    assert doc["map"]["matmul_dtype"] == "float32"
     steps = doc["plan"]["steps"]
     assert len(steps) == HORIZON + 1 and steps[0]["position"] == pytest.approx(doc["start"])
     assert doc["plan"]["goal_miss"] < 0.02
@@ -190,3 +191,14 @@ def test_matmul_dtype_is_one_switch_for_both_networks(dtype, tmp_path):
     ends = ["--start", "0", "0", "1", "--goal", "1", "0", "1"]
     plan = parser().parse_args(["plan", "--input", "x", *ends, *common])
     assert plan.matmul_dtype == dtype
+
+
+def test_a_bfloat16_plan_records_its_precision(observation, single_plan, tmp_path):
+    out = tmp_path / "plan"
+    assert main(args(observation, out, "--alpha", "0.1", "--matmul-dtype", "bfloat16")) == 0
+    doc = json.loads((out / "plan.json").read_text())
+    ref = json.loads((single_plan / "plan.json").read_text())
+    assert doc["map"]["matmul_dtype"] == "bfloat16"
+    assert doc["map"]["points"] == ref["map"]["points"]
+    assert doc["straight_line"]["risk"] == pytest.approx(ref["straight_line"]["risk"], abs=5e-3)
+    assert doc["plan"]["risk"] <= doc["straight_line"]["risk"] + 1e-6

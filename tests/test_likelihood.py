@@ -138,3 +138,26 @@ def test_prepared_weights_are_reused_and_checked(rng):
     # a pytree: through jit as an argument, cfg and dtype static
     f = jax.jit(lambda w, x, y: model.cross(x, y, matmul_dtype="bfloat16", weights=w))
     np.testing.assert_allclose(f(weights, a[:2], b), got, rtol=1e-6, atol=1e-7)
+
+
+def test_inference_composes_with_grad_and_vmap(rng):
+    """jax.grad through the inference path equals the gradient of the plain composition of
+    the blocks (the training path without dropout: the original attention formula)."""
+    model = RiskField(dataclasses.replace(tiny(), dropout=0.0), rngs=nnx.Rngs(9))
+    a, b = inputs(rng, 32, batch=6)
+    weights = model.inference_weights()
+
+    def inferred(scene):
+        return model.cross(a[:2], scene, weights=weights).sum()
+
+    def composed(scene):
+        return sum(
+            model.pairs(a[k : k + 1], scene, rngs=nnx.Rngs(dropout=0)).sum() for k in range(2)
+        )
+
+    grad = np.asarray(jax.jit(jax.grad(inferred))(jnp.asarray(b)))
+    assert np.isfinite(grad).all() and np.abs(grad).max() > 1e-3
+    want = np.asarray(jax.jit(jax.grad(composed))(jnp.asarray(b)))
+    np.testing.assert_allclose(grad, want, atol=2e-6)
+    per_held = jax.vmap(lambda h: model.cross(h[None], b, weights=weights)[0])(a[:3])
+    np.testing.assert_allclose(per_held, model.cross(a[:3], b, weights=weights), atol=1e-6)

@@ -111,6 +111,7 @@ def cmd_plan(args) -> int:
             frame_quantile=args.quantile,
             trajectory_stat="mean",
             frames=int(len(obs["features"])),
+            matmul_dtype=args.matmul_dtype,
         ),
         cost=report["cost"],
         plan=path_document(report["plan"], args.goal),
