@@ -150,14 +150,14 @@ def test_inference_composes_with_grad_and_vmap(rng):
     def inferred(scene):
         return model.cross(a[:2], scene, weights=weights).sum()
 
-    def composed(scene):
-        return sum(
-            model.pairs(a[k : k + 1], scene, rngs=nnx.Rngs(dropout=0)).sum() for k in range(2)
-        )
+    def composed(scene):  # every (held, scene) pair as its own row
+        rows = (jnp.repeat(a[:2], len(b), axis=0), jnp.tile(scene, (2, 1)))
+        return model.pairs(*rows, rngs=nnx.Rngs(dropout=0)).sum()
 
     grad = np.asarray(jax.jit(jax.grad(inferred))(jnp.asarray(b)))
     assert np.isfinite(grad).all() and np.abs(grad).max() > 1e-3
     want = np.asarray(jax.jit(jax.grad(composed))(jnp.asarray(b)))
     np.testing.assert_allclose(grad, want, atol=2e-6)
-    per_held = jax.vmap(lambda h: model.cross(h[None], b, weights=weights)[0])(a[:3])
-    np.testing.assert_allclose(per_held, model.cross(a[:3], b, weights=weights), atol=1e-6)
+    per_held = jax.jit(jax.vmap(lambda h: model.cross(h[None], b, weights=weights)[0]))(a[:3])
+    together = jax.jit(lambda h: model.cross(h, b, weights=weights))(a[:3])
+    np.testing.assert_allclose(per_held, together, atol=1e-6)

@@ -118,6 +118,7 @@ def _mix(q, k0, k1, v0, v1, heads: int) -> jax.Array:
     return (v1.reshape(*v1.shape[:-1], heads, dh) + w0 * dv).reshape(*rows, c)
 
 
+@jax.jit
 def pairs(
     w: RiskFieldWeights,
     held: jax.Array,
@@ -129,6 +130,8 @@ def pairs(
     """Control values ``[B, n]`` for ``held[B0, c]`` (B0 ∈ {1, B}) × ``scene[B, c]``.
 
     ``qkv_held``/``qkv_scene`` pass the first block's :func:`block_qkv`, precomputed.
+    Jitted (a called-alone network compiles once per shape instead of dispatching ~100 ops;
+    inside a caller's ``jit``/``vmap``/``grad`` it is simply inlined).
     """
     cfg, fast = w.cfg, w.matmul_dtype != "float32"
     x0, x1 = held.astype(jnp.float32), scene.astype(jnp.float32)
@@ -160,6 +163,7 @@ def pairs(
     return monotone(0.5 * (mlp(p0, p1) + mlp(p1, p0)))
 
 
+@jax.jit
 def cross(w: RiskFieldWeights, held: jax.Array, scene: jax.Array) -> jax.Array:
     """All m × B pairs of ``held[m, c]`` and ``scene[B, c]`` → ``[m, B, n]``.
 
