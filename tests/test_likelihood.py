@@ -90,8 +90,21 @@ def test_bfloat16_matmuls_are_close(rng):
     a, b = inputs(rng, 32, batch=64)
     f32 = np.asarray(model.pairs(a, b))
     bf16 = np.asarray(model.pairs(a, b, matmul_dtype="bfloat16"))
-    assert np.abs(bf16 - f32).max() < 2e-2
+    # measured on tiny() over 6 seeds: max 0.85-1.3e-3, mean 1.6-2.1e-4
+    assert np.abs(bf16 - f32).max() < 5e-3 and np.abs(bf16 - f32).mean() < 1e-3
     assert not np.array_equal(bf16, f32)
+
+
+@pytest.mark.parametrize("one_pass", [False, True])
+def test_layer_norm_of_inference_matches_float64(rng, one_pass):
+    from jaxrisk.core.inference import normalise
+
+    x = (3.0 + rng.normal(size=(64, 48))).astype(np.float32)  # an offset: the hard case
+    scale, bias = rng.normal(size=48).astype(np.float32), rng.normal(size=48).astype(np.float32)
+    x64 = x.astype(np.float64)
+    want = (x64 - x64.mean(-1, keepdims=True)) / np.sqrt(x64.var(-1, keepdims=True) + 1e-5)
+    got = np.asarray(normalise(jnp.asarray(x), (scale, bias), 1e-5, one_pass))
+    np.testing.assert_allclose(got, want * scale + bias, rtol=0, atol=2e-5 if one_pass else 3e-6)
 
 
 def test_parameter_counts():
@@ -127,7 +140,8 @@ def test_prepared_weights_are_reused_and_checked(rng):
     model = RiskField(tiny(), rngs=nnx.Rngs(8))
     a, b = inputs(rng, 32, batch=5)
     weights = model.inference_weights("bfloat16")
-    assert all(k[0].dtype == jnp.bfloat16 for k in (weights.blocks[0]["wq"],))
+    assert weights.blocks[0]["wq"][0].dtype == jnp.bfloat16  # kernel cast, bias float32
+    assert weights.blocks[0]["wq"][1].dtype == jnp.float32
     got = model.cross(a[:2], b, matmul_dtype="bfloat16", weights=weights)
     np.testing.assert_array_equal(got, model.cross(a[:2], b, matmul_dtype="bfloat16"))
     with pytest.raises(ValueError, match="prepared for matmul_dtype='bfloat16'"):

@@ -103,8 +103,9 @@ def pixel_fields(
     """Network and prior at every pixel of frames ``grids[F, h, w, c]`` → ``Fields [F, H, W]``.
 
     Each pixel's feature is the bilinear interpolation of the grid (half-pixel centres)
-    re-normalised to unit length; pixels go through the network ``pairs_per_chunk`` at a
-    time, so the interpolated features never exist for the whole frame at once.
+    re-normalised to unit length; pixels go through the network :func:`cells_per_call` at
+    a time (``pairs_per_chunk`` held-pixel pairs), so the interpolated features never exist
+    for the whole frame at once.
     """
     grids = jnp.asarray(grids, jnp.float32)
     frames = grids.shape[0]
@@ -137,7 +138,7 @@ def grid_cells(
     curves: jax.Array | None = None,
 ) -> Fields:
     """:func:`cell_fields` of every cell of frames ``grids[F, h, w, c]`` → ``Fields [F, h, w]``
-    (all frames' cells together, ``pairs_per_chunk`` at a time)."""
+    (all frames' cells together, :func:`cells_per_call` at a time)."""
     frames, h, w, c = grids.shape
     cells = unit(grids.reshape(-1, c).astype(jnp.float32))  # [F*h*w, c]
     out = chunked(
