@@ -66,6 +66,7 @@ def section_backbone(args, rows):
     from flax import nnx
 
     from jaxrisk.backbone import DINOv3, DINOv3Config
+    from jaxrisk.core.hardware import native_bfloat16
     from jaxrisk.core.nn import Network, cast_kernels
 
     vits16, vitl16 = DINOv3Config.vits16(), DINOv3Config.vitl16()
@@ -106,19 +107,28 @@ def section_backbone(args, rows):
                 return tm(pixel_values=xt).last_hidden_state
 
         fns["torch"] = torch_call
-        fns["torch_bf16"] = torch_bf16
-        auto = torch_bf16().float().numpy()
-        err["torch_bf16"] = float(
-            (np.linalg.norm(auto - ref, axis=-1) / np.linalg.norm(ref, axis=-1)).max()
-        )
+        # torch's emulated bfloat16 matmuls run at ~1 GFLOP/s (AVX2 EPYC): minutes per call
+        autocast = native_bfloat16("cpu") is not False
+        if autocast:
+            fns["torch_bf16"] = torch_bf16
+            auto = torch_bf16().float().numpy()
+            err["torch_bf16"] = float(
+                (np.linalg.norm(auto - ref, axis=-1) / np.linalg.norm(ref, axis=-1)).max()
+            )
         secs = interleaved(fns, args.repeats)
         ips = {k: b / v for k, v in secs.items()}
+        pt16 = (
+            f"{ips['torch_bf16']:.3g} | {ips['bfloat16']:.3g} | "
+            f"{ips['bfloat16'] / ips['torch_bf16']:.2f}×"
+            if autocast
+            else f"skipped (emulated) | {ips['bfloat16']:.3g} | n/a"
+        )
+        pt_err = f"{err['torch_bf16']:.1e}" if autocast else "n/a"
         rows.append(
             f"| {name} | {height}×{width} | {b} | {ips['torch']:.3g} | {ips['float32']:.3g} | "
-            f"{ips['float32'] / ips['torch']:.2f}× | {ips['torch_bf16']:.3g} | "
-            f"{ips['bfloat16']:.3g} | {ips['bfloat16'] / ips['torch_bf16']:.2f}× | "
+            f"{ips['float32'] / ips['torch']:.2f}× | {pt16} | "
             f"{compile_s['float32']:.1f} | {err['float32']:.1e} | {err['bfloat16']:.1e} | "
-            f"{err['torch_bf16']:.1e} |"
+            f"{pt_err} |"
         )
         print(rows[-1], flush=True)
         del tm, model, fns

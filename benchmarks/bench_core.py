@@ -42,14 +42,20 @@ def median_time(fn, repeats: int) -> float:
 
 
 def cpu_name() -> str:
+    """The CPU's model name and whether it multiplies bfloat16 natively."""
+    from jaxrisk.core.hardware import native_bfloat16
+
+    name = platform.processor() or "unknown"
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
                 if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
+                    name = line.split(":", 1)[1].strip()
+                    break
     except OSError:
         pass
-    return platform.processor() or "unknown"
+    bf16 = {True: "bfloat16 units", False: "no bfloat16 units (emulated)", None: "bfloat16 ?"}
+    return f"{name} ({bf16[native_bfloat16('cpu')]})"
 
 
 def flops_per_pair(cfg) -> tuple[float, float]:

@@ -7,7 +7,9 @@ each round), ``paper()`` RiskField inference on
 4096 (held, scene) pairs in float32 and bfloat16 (the scorer's way: chunks of
 ``--chunk`` pairs, weights prepared once), and the PyTorch module of the original
 architecture with the same weights in float32 and under ``torch.autocast`` (bfloat16).
-Medians of ``--rounds`` rounds; compilation is timed separately.
+Medians of ``--rounds`` rounds (the % of a dot rate: the median of each round's ratio);
+compilation is timed separately. Where the CPU has no bfloat16 units (emulated: torch's
+bfloat16 matmuls then run at ~1 GFLOP/s) the autocast column is skipped (NaN).
 
     python benchmarks/bench_likelihood.py                    # this checkout
     git worktree add /tmp/base <commit>
@@ -36,6 +38,11 @@ from jaxrisk.core.chunking import chunked
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
 from tests.torch_reference import twin_of
 from bench_core import flops_per_pair
+try:  # this checkout's; an older one under --ab has neither
+    from bench_core import cpu_name
+    from jaxrisk.core.hardware import native_bfloat16
+except ImportError:
+    cpu_name, native_bfloat16 = (lambda: "?"), (lambda platform: None)
 
 cfg = RiskFieldConfig.tiny(64) if QUICK else RiskFieldConfig.paper()
 pairs = 512 if QUICK else 4096
@@ -99,8 +106,13 @@ def torch_bf16():
         return net(t_held, t_scene)
 
 ctrl["torch_f32"] = torch_f32().float().numpy()
-ctrl["torch_bf16"] = torch_bf16().float().numpy()
-fns["torch_f32"], fns["torch_bf16"] = torch_f32, torch_bf16
+fns["torch_f32"] = torch_f32
+# where bfloat16 is emulated torch's matmuls run at ~1 GFLOP/s (AVX2 EPYC): minutes per call
+AUTOCAST = native_bfloat16("cpu") is not False
+if AUTOCAST:
+    ctrl["torch_bf16"] = torch_bf16().float().numpy()
+    fns["torch_bf16"] = torch_bf16
+out["machine"] = cpu_name()
 times = {k: [] for k in fns}
 for fn in fns.values():
     fn()
@@ -113,13 +125,19 @@ secs = {k: float(np.median(v)) for k, v in times.items()}
 flops = flops_per_pair(cfg)[1]
 out["gflops_dot_f32"] = 2 * 2048**3 / secs["dot_f32"] / 1e9
 out["gflops_dot_bf16"] = 2 * 2048**3 / secs["dot_bf16"] / 1e9
+# % of the dot rate: the median of each round's ratio (the host drifts between rounds)
+for k, ref in (("jax_f32", "dot_f32"), ("jax_bf16", "dot_bf16")):
+    ratios = [pairs * flops / t / (2 * 2048**3 / r) for t, r in zip(times[k], times[ref])]
+    out[f"pct_of_dot_{k}"] = 100 * float(np.median(ratios))
 for k in ("jax_f32", "jax_bf16", "torch_f32", "torch_bf16"):
-    out[f"pairs_per_s_{k}"] = pairs / secs[k]
-    out[f"gflops_{k}"] = pairs * flops / secs[k] / 1e9
+    out[f"pairs_per_s_{k}"] = pairs / secs[k] if k in secs else float("nan")
+    out[f"gflops_{k}"] = pairs * flops / secs[k] / 1e9 if k in secs else float("nan")
 diff = lambda a, b: (float(np.abs(a - b).max()), float(np.abs(a - b).mean()))
 out["err_jax_f32_vs_torch_f32"] = diff(ctrl["jax_f32"], ctrl["torch_f32"])
 out["err_jax_bf16_vs_jax_f32"] = diff(ctrl["jax_bf16"], ctrl["jax_f32"])
-out["err_torch_bf16_vs_torch_f32"] = diff(ctrl["torch_bf16"], ctrl["torch_f32"])
+out["err_torch_bf16_vs_torch_f32"] = (
+    diff(ctrl["torch_bf16"], ctrl["torch_f32"]) if AUTOCAST else (float("nan"),) * 2
+)
 print(json.dumps(out))
 """
 
@@ -147,6 +165,7 @@ def main():
     args = p.parse_args()
     here = os.path.dirname(HERE)
     roots = {"this": here} if not args.ab else {"A (other)": os.path.abspath(args.ab), "B": here}
+    first = True
     print(
         "| checkout | dot f32 | dot bf16 | JAX f32 pairs/s (% of f32 dot) | "
         "JAX bf16 pairs/s (% of bf16 dot) | torch f32 | torch bf16 autocast | "
@@ -156,13 +175,16 @@ def main():
     for _ in range(args.runs):
         for name, root in roots.items():
             r = child(root, args.quick, args.rounds, args.chunk)
+            if first:
+                print(f"<!-- machine: {r['machine']}; NaN: torch autocast skipped -->")
+                first = False
             e = r["err_jax_bf16_vs_jax_f32"]
             print(
                 f"| {name} | {r['gflops_dot_f32']:.0f} GFLOP/s | {r['gflops_dot_bf16']:.0f} "
                 f"GFLOP/s | {r['pairs_per_s_jax_f32']:.0f} "
-                f"({100 * r['gflops_jax_f32'] / r['gflops_dot_f32']:.0f} %) | "
+                f"({r['pct_of_dot_jax_f32']:.0f} %) | "
                 f"{r['pairs_per_s_jax_bf16']:.0f} "
-                f"({100 * r['gflops_jax_bf16'] / r['gflops_dot_bf16']:.0f} %) | "
+                f"({r['pct_of_dot_jax_bf16']:.0f} %) | "
                 f"{r['pairs_per_s_torch_f32']:.0f} | {r['pairs_per_s_torch_bf16']:.0f} | "
                 f"{r['pairs_per_s_jax_f32'] / r['pairs_per_s_torch_f32']:.2f}× | "
                 f"{r['pairs_per_s_jax_bf16'] / r['pairs_per_s_torch_bf16']:.2f}× | "

@@ -193,9 +193,16 @@ def test_matmul_dtype_is_one_switch_for_both_networks(dtype, tmp_path):
     assert plan.matmul_dtype == dtype
 
 
-def test_a_bfloat16_plan_records_its_precision(observation, single_plan, tmp_path):
+def test_a_bfloat16_plan_records_its_precision(
+    observation, single_plan, tmp_path, monkeypatch, capsys
+):
+    from jaxrisk.core import hardware
+
+    monkeypatch.setattr(hardware, "native_bfloat16", lambda: False)  # an emulating CPU
     out = tmp_path / "plan"
     assert main(args(observation, out, "--alpha", "0.1", "--matmul-dtype", "bfloat16")) == 0
+    warned = [x for x in capsys.readouterr().err.splitlines() if x.startswith("warning:")]
+    assert len(warned) == 1 and "bfloat16 matmul units" in warned[0], warned
     doc = json.loads((out / "plan.json").read_text())
     ref = json.loads((single_plan / "plan.json").read_text())
     assert doc["map"]["matmul_dtype"] == "bfloat16"

@@ -1,11 +1,13 @@
 """Command line: ``jaxrisk demo | example | score | batch | plan | train | bundle | prior``.
 
 Every user error ends in one ``error:`` line on stderr and exit code 2; Ctrl-C in one
-``error: interrupted`` line and exit code 130.
+``error: interrupted`` line and exit code 130; jaxrisk's own warnings (e.g. bfloat16 asked
+for on a CPU that emulates it) in one ``warning:`` line.
 """
 
 import argparse
 import sys
+import warnings
 
 from jaxrisk.cli.help import USER_ERRORS, Parser, one_line
 from jaxrisk.cli.interrupts import run_command
@@ -45,10 +47,20 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None, *, shown):
+    if category.__module__.startswith("jaxrisk."):
+        print(f"warning: {message}", file=sys.stderr)
+    else:
+        shown(message, category, filename, lineno, file, line)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            shown = warnings.showwarning
+            warnings.showwarning = lambda *a, **k: _show_warning(*a, **k, shown=shown)
+            return args.func(args)
     except USER_ERRORS as err:
         print(one_line(err), file=sys.stderr)
         return 2

@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxrisk.core.hardware import warn_if_emulated
 from jaxrisk.core.modes import MatmulDtype, check_mode
 from jaxrisk.core.nn import DTYPES, dot, gelu
 
@@ -52,6 +53,7 @@ class RiskFieldWeights:
 def inference_weights(model, matmul_dtype: MatmulDtype = "float32") -> RiskFieldWeights:
     """The weights of ``model`` (a ``RiskField``) prepared for :func:`pairs`/:func:`cross`."""
     dt = DTYPES[check_mode("matmul_dtype", matmul_dtype, MatmulDtype)]
+    warn_if_emulated(matmul_dtype)
 
     def linear(layer):
         return layer.kernel[...].astype(dt), layer.bias[...]

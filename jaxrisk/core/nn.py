@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import nnx
 
+from jaxrisk.core.hardware import warn_if_emulated
 from jaxrisk.core.modes import MatmulDtype, check_mode
 
 DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
@@ -22,7 +23,8 @@ def dot(x: jax.Array, y: jax.Array, matmul_dtype: MatmulDtype = "float32", spec:
     """``x @ y`` (or ``einsum(spec, x, y)``) with inputs in ``matmul_dtype``, float32 out.
 
     ``bfloat16`` inputs keep float32 accumulation (``preferred_element_type``): on CPUs
-    with AVX-512-BF16/AMX about 2× faster than float32, approximate.
+    with AVX-512-BF16/AMX about 2× faster than float32, approximate; emulated and slower
+    elsewhere (:mod:`jaxrisk.core.hardware`).
     """
     dt = DTYPES[check_mode("matmul_dtype", matmul_dtype, MatmulDtype)]
     x, y = x.astype(dt), y.astype(dt)
@@ -83,6 +85,7 @@ def cast_kernels(network: Network, matmul_dtype: MatmulDtype) -> Network:
     call (for ViT-S at 224², batch 8, the per-call casts were a quarter of the time).
     """
     dt = DTYPES[check_mode("matmul_dtype", matmul_dtype, MatmulDtype)]
+    warn_if_emulated(matmul_dtype)
 
     def cast(path, x):
         names = [str(getattr(k, "key", getattr(k, "name", ""))) for k in path]
