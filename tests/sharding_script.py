@@ -1,5 +1,6 @@
 """Run by tests/test_sharding.py in a subprocess with 8 virtual CPU devices: sharded scoring
-and ranking equal the single-device run, for b divisible and not divisible by 8."""
+and ranking equal the single-device run, for b divisible and not divisible by 8 (one
+compile per case and path: JAX compilation dominates this test's time)."""
 
 import os
 
@@ -24,7 +25,8 @@ bundle = random_bundle(RiskFieldConfig.tiny(), ("solo cup", "laptop", "table", "
 mesh = rollout_mesh()
 rng = np.random.default_rng(0)
 K = np.array([8.0, 8.0, 4.0, 3.0], np.float32)
-for b, cfg in ((8, ScoreConfig()), (5, ScoreConfig()), (11, ScoreConfig(outputs="images"))):
+# 16: two rollouts per device; 5: fewer rollouts than devices, padded (with images)
+for b, cfg in ((16, ScoreConfig()), (5, ScoreConfig(outputs="images"))):
     feats = rng.normal(size=(b, 2, 3, 4, bundle.config.features)).astype(np.float32)
     feats[b // 2, 1, 0, 0, 0] = np.nan  # a corrupt frame keeps its place
     depth = rng.uniform(0.3, 1.0, (b, 2, 6, 8)).astype(np.float32)
@@ -43,7 +45,7 @@ for b, cfg in ((8, ScoreConfig()), (5, ScoreConfig()), (11, ScoreConfig(outputs=
     if cfg.outputs == "images":
         risk = np.asarray(one.images.risk)
         np.testing.assert_allclose(np.asarray(many.images.risk), risk, atol=1e-6)
-    if b == 8:
+    if b == 16:
         assert many.trajectory_values.sharding.spec == jax.sharding.PartitionSpec("rollouts")
     print("scorer", b, cfg.outputs, "equal")
 obs = Observation(

@@ -37,8 +37,9 @@ def test_an_interrupted_run_leaves_a_complete_set(tmp_path):
     p = _start(out, "--seed", "1")
     assert p.wait(timeout=300) == 0, p.stderr.read()
     seconds = time.perf_counter() - begin
-    for how, share in [(signal.SIGINT, s) for s in (0.15, 0.4, 0.8)] + [
-        (signal.SIGKILL, s) for s in (0.3, 0.6, 0.9)
+    # early, late for each signal (interleaved points: together they cover the run)
+    for how, share in [(signal.SIGINT, s) for s in (0.2, 0.75)] + [
+        (signal.SIGKILL, s) for s in (0.45, 0.9)
     ]:
         before = _snapshot(out)
         p = _start(out)
