@@ -70,11 +70,13 @@ def warn_if_emulated(matmul_dtype: str) -> None:
     """Warn (:class:`Bfloat16Warning`, once per process) when ``matmul_dtype`` is
     ``"bfloat16"`` and :func:`native_bfloat16` says the default backend lacks the units."""
     if matmul_dtype == "bfloat16" and native_bfloat16() is False:
+        backend = jax.default_backend()
+        hint = " (x86: no AMX or AVX-512-BF16)" if backend == "cpu" else ""
         warnings.warn(
             Bfloat16Warning(
-                f"matmul_dtype='bfloat16' on a {jax.default_backend()} device without "
-                "bfloat16 matmul units (x86: no AMX or AVX-512-BF16): they are emulated, "
-                "usually slower than float32 here (README: 'float32 or bfloat16')"
+                f"matmul_dtype='bfloat16' on a {backend} device without bfloat16 matmul "
+                f"units{hint}: they are emulated, usually slower than float32 here "
+                "(README: 'float32 or bfloat16')"
             ),
             stacklevel=1,  # one location: Python's default filter shows it once per process
         )
