@@ -163,7 +163,7 @@ def test_map_points_and_balls_round_trip(rmap, tmp_path):
 def test_export_map_writes_the_set_whole(rmap, tmp_path):
     out = tmp_path / "map"
     paths = export_map(out, rmap, held=1, max_balls=3)
-    assert sorted(p.name for p in out.iterdir()) == ["buffers.ply", "points.ply"]
+    assert sorted(p.name for p in out.iterdir()) == ["buffers.ply", "map.json", "points.ply"]
     assert len(read_ply(paths["points"]).vertex["x"]) == rmap.size
     with pytest.raises(ValueError, match="held"):
         export_map(out, rmap, held=5)

@@ -10,6 +10,7 @@ import pytest
 
 from jaxrisk import ModelBundle, ScoreConfig, Scorer, load_bundle, save_bundle
 from jaxrisk.io.atomic import atomic_directory, write_atomic, write_json
+from jaxrisk.io.bundles import BundleFormatWarning, seal
 
 
 def leaves(bundle):
@@ -48,6 +49,7 @@ def test_missing_and_mismatched_bundles(bundle, tmp_path):
     meta = json.loads((tmp_path / "b" / "meta.json").read_text())
     meta["likelihood"]["features"] = 64
     meta["likelihood"]["heads"] = 4
+    meta["seal"] = seal(meta)  # an edit that keeps the seal: the arrays no longer fit
     (tmp_path / "b" / "meta.json").write_text(json.dumps(meta))
     with pytest.raises(
         ValueError,
@@ -61,7 +63,8 @@ def test_missing_and_mismatched_bundles(bundle, tmp_path):
 
 def test_bundle_written_by_the_previous_layout_still_loads(bundle):
     """A bundle saved before the package was reorganised (tests/data, made by 0.1 code)."""
-    old = load_bundle(os.path.join(os.path.dirname(__file__), "data", "bundle_v1_tiny"))
+    with pytest.warns(BundleFormatWarning, match="without array checksums"):
+        old = load_bundle(os.path.join(os.path.dirname(__file__), "data", "bundle_v1_tiny"))
     assert old.training is None and old.categories == bundle.categories
     for a, b in zip(leaves(bundle), leaves(old), strict=True):
         assert np.array_equal(a, b)
@@ -83,7 +86,7 @@ def test_files_get_the_users_umask_and_invalid_json_is_refused(tmp_path):
     old = os.umask(0o027)
     try:
         write_atomic(tmp_path / "a.txt", "x")
-        with atomic_directory(tmp_path / "d") as tmp:
+        with atomic_directory(tmp_path / "d", marker="b.txt", what="test") as tmp:
             write_atomic(os.path.join(tmp, "b.txt"), b"y")
     finally:
         os.umask(old)
@@ -99,7 +102,7 @@ def test_an_interrupted_directory_leaves_the_old_one(tmp_path):
     (tmp_path / "d").mkdir()
     (tmp_path / "d" / "old.txt").write_text("old")
     with pytest.raises(KeyboardInterrupt):
-        with atomic_directory(tmp_path / "d") as tmp:
+        with atomic_directory(tmp_path / "d", marker="old.txt", what="test") as tmp:
             write_atomic(os.path.join(tmp, "new.txt"), "new")
             raise KeyboardInterrupt
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]

@@ -67,7 +67,7 @@ def test_zero_and_tiny_cells_are_invalid_pixels_and_scale_does_not_matter(scorer
             np.asarray(other.frame_values), np.asarray(base.frame_values), atol=1e-5
         )
     feats[0, 0, 0, :] = 0.0  # padding: a zero row of cells
-    feats[0, 0, 3, 4] *= 1e-20  # one cell 1e-20 of its frame's scale: no direction
+    feats[0, 0, 3, 4] *= 1e-31  # one cell below DEAD_CELL (1e-30): no direction
     images = Scorer(bundle, ScoreConfig(outputs="images"))
     r = _score(images, feats, depth, pos)
     ok = np.asarray(r.images.valid)[0, 0, 0]
@@ -75,6 +75,59 @@ def test_zero_and_tiny_cells_are_invalid_pixels_and_scale_does_not_matter(scorer
     assert not ok[-1, -1] and ok[4, 3]
     assert np.asarray(r.frame_valid)[0, 0, 0] and not np.asarray(r.frame_corrupt)[0, 0, 0]
     assert np.isfinite(np.asarray(r.images.risk)).all()
+
+
+def _footprint(cell: int, cells: int, pixels: int) -> np.ndarray:
+    """Pixels whose half-pixel bilinear interpolation may use ``cell`` (either tap)."""
+    s = np.clip((np.arange(pixels) + 0.5) * cells / pixels - 0.5, 0, cells - 1)
+    lo = np.floor(s).astype(int)
+    return (lo == cell) | (np.minimum(lo + 1, cells - 1) == cell)
+
+
+@pytest.fixture(scope="module")
+def image_scorers(bundle):
+    return {
+        res: Scorer(bundle, ScoreConfig(outputs="images", resolution=res))
+        for res in ("grid", "pixel")
+    }
+
+
+@settings(
+    max_examples=16, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    seed=st.integers(0, 2**16),
+    exponent=st.floats(-29.0, 38.5),
+    whole_cell=st.booleans(),
+    resolution=st.sampled_from(["grid", "pixel"]),
+)
+def test_one_finite_cell_changes_nothing_outside_its_footprint(
+    image_scorers, seed, exponent, whole_cell, resolution
+):
+    """Locality: any finite value in one cell (1e-29 … 3e38, one component or the whole
+    cell rescaled) leaves every pixel outside that cell's bilinear footprint, and every other
+    frame, exactly as it was; the frame is not corrupt."""
+    rng = np.random.default_rng(seed)
+    feats, depth, pos = _batch(seed)
+    scorer = image_scorers[resolution]
+    base = _score(scorer, feats, depth, pos)
+    f, i, j = rng.integers(0, T), rng.integers(0, h), rng.integers(0, w)
+    value = np.float32(min(10.0**exponent, 3.4e38))
+    if whole_cell:
+        feats[0, f, i, j] = np.sign(feats[0, f, i, j]) * value
+    else:
+        feats[0, f, i, j, rng.integers(0, C)] = value
+    got = _score(scorer, feats, depth, pos)
+    assert not np.asarray(got.frame_corrupt).any()
+    outside = ~(_footprint(i, h, HH)[:, None] & _footprint(j, w, WW)[None, :])
+    before, after = np.asarray(base.images.risk), np.asarray(got.images.risk)
+    np.testing.assert_allclose(after[0, f, 0][outside], before[0, f, 0][outside], atol=1e-6)
+    others = np.ones((B, T), bool)
+    others[0, f] = False
+    np.testing.assert_allclose(
+        np.asarray(got.frame_values)[others], np.asarray(base.frame_values)[others], atol=1e-6
+    )
+    assert np.isfinite(after).all()
 
 
 def test_files_never_hold_nan(tmp_path):
@@ -164,32 +217,121 @@ def test_fuzz_random_shapes_never_nan_and_never_safer(scorers, shape, seed, shar
 def _saved(tmp_path, bundle, name="B"):
     from jaxrisk import save_bundle
 
-    save_bundle(tmp_path / name, bundle)
+    save_bundle(tmp_path / name, bundle, files={"train_report.json": '{"epochs": 3}\n'})
     return tmp_path / name
 
 
-def test_a_flipped_byte_in_any_array_file_is_named(tmp_path, bundle):
+@pytest.fixture(scope="module")
+def saved_bundle(tmp_path_factory, bundle):
+    path = _saved(tmp_path_factory.mktemp("sealed"), bundle)
+    files = sorted(p.relative_to(path).as_posix() for p in path.rglob("*") if p.is_file())
+    return path, files
+
+
+def _same_bundle(a, b) -> bool:
+    import jax
+
+    la, lb = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
+    same = all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb, strict=True))
+    return same and a.categories == b.categories and a.config == b.config
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    pick=st.integers(0, 10**6), where=st.floats(0.0, 1.0, exclude_max=True), bit=st.integers(0, 7)
+)
+def test_a_flipped_bit_in_any_bundle_file_is_refused_or_harmless(
+    saved_bundle, bundle, pick, where, bit
+):
+    """Integrity: a bit flipped in any file of a saved bundle (meta.json, the arrays, the
+    extra files) makes load fail with an error naming the bundle, or — a flip JSON cannot
+    see, such as the case of a hex digit in an escape — loads exactly the saved bundle."""
+    from jaxrisk import load_bundle
+
+    path, files = saved_bundle
+    assert "meta.json" in files and "train_report.json" in files
+    name = files[pick % len(files)]
+    target = path / name
+    original = target.read_bytes()
+    if not original:
+        return
+    data = bytearray(original)
+    data[int(where * len(data))] ^= 1 << bit
+    target.write_bytes(bytes(data))
+    try:
+        try:
+            loaded = load_bundle(path)
+        except ValueError as err:
+            assert str(path) in str(err)
+        else:
+            assert _same_bundle(loaded, bundle), name
+    finally:
+        target.write_bytes(original)
+
+
+def test_a_changed_or_missing_file_is_named(tmp_path, bundle):
     from jaxrisk import load_bundle
 
     path = _saved(tmp_path, bundle)
     meta = json.loads((path / "meta.json").read_text())
     files = sorted(meta["checksums"])
-    assert len(files) >= 5 and all(f.startswith("arrays/") for f in files)
-    for name in files:
-        target = path / name
-        data = bytearray(target.read_bytes())
-        if not data:
-            continue
-        data[len(data) // 2] ^= 0x01
-        original = target.read_bytes()
-        target.write_bytes(bytes(data))
+    assert "train_report.json" in files and "meta.json" not in files
+    for name in (files[0], "train_report.json"):
+        original = (path / name).read_bytes()
+        (path / name).write_bytes(original + b" ")
         with pytest.raises(ValueError, match=f"corrupt: {name} changed since it was saved"):
             load_bundle(path)
-        target.write_bytes(original)
+        (path / name).write_bytes(original)
     load_bundle(path)  # restored: loads again
     (path / files[0]).unlink()
     with pytest.raises(ValueError, match=f"incomplete: {files[0]} is missing"):
         load_bundle(path)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        lambda m: m["likelihood"].update(heads=m["likelihood"]["heads"] * 2),
+        lambda m: m["likelihood"].update(max_distance=5.0),
+        lambda m: m.update(
+            categories=[m["categories"][1], m["categories"][0], *m["categories"][2:]]
+        ),
+        lambda m: m["checksums"].popitem(),
+    ],
+)
+def test_a_hand_edited_meta_json_is_refused(tmp_path, bundle, change):
+    from jaxrisk import load_bundle
+    from jaxrisk.cli import main
+
+    path = _saved(tmp_path, bundle)
+    meta = json.loads((path / "meta.json").read_text())
+    change(meta)
+    (path / "meta.json").write_text(json.dumps(meta, indent=1))
+    with pytest.raises(ValueError, match="corrupt: meta.json changed since it was saved"):
+        load_bundle(path)
+    assert main(["bundle", "info", str(path)]) == 2  # not a silent exit 0
+
+
+def test_a_format_1_bundle_loads_with_a_warning_until_saved_again(tmp_path, bundle):
+    from jaxrisk import load_bundle, save_bundle
+    from jaxrisk.io.bundles import BundleFormatWarning, checksums
+
+    path = _saved(tmp_path, bundle)
+    meta = json.loads((path / "meta.json").read_text())
+    meta.pop("seal")
+    meta.update(format="jaxrisk.bundle/1", checksums=checksums(str(path), arrays_only=True))
+    (path / "meta.json").write_text(json.dumps(meta))
+    with pytest.warns(BundleFormatWarning, match="save it again"):
+        old = load_bundle(path)
+    assert _same_bundle(old, bundle)
+    save_bundle(path, old, overwrite=True)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert _same_bundle(load_bundle(path), bundle)
 
 
 @pytest.mark.parametrize(
@@ -207,8 +349,11 @@ def test_meta_json_is_validated_naming_the_key(tmp_path, bundle, change, match):
     from jaxrisk import load_bundle
 
     path = _saved(tmp_path, bundle)
+    from jaxrisk.io.bundles import seal
+
     meta = json.loads((path / "meta.json").read_text())
     change(meta)
+    meta["seal"] = seal(meta)  # sealed again: what the checks see past the seal
     (path / "meta.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match=match):
         load_bundle(path)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from jaxrisk.cli import main
+from jaxrisk.io.bundles import seal
 from jaxrisk.io.recording import write_npz
 from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.sim import World, WorldConfig
@@ -77,6 +78,7 @@ def test_bad_files_name_themselves(files, capsys):
     b = _bundle_copy(files, "latin1", b"\xff\xfe{")
     _one_error(capsys, ["bundle", "info", b], "meta.json: not UTF-8 text")
     del meta["likelihood"]
+    meta["seal"] = seal(meta)  # past the seal: the key checks
     b = _bundle_copy(files, "nolik", json.dumps(meta).encode())
     _one_error(capsys, ["bundle", "info", b], "missing key 'likelihood'")
 

@@ -70,17 +70,23 @@ def test_backbone_files_are_checked(tmp_path):
 
 def test_an_interrupted_set_leaves_the_old_one_and_nothing_else(tmp_path):
     out = tmp_path / "out"
-    with atomic.atomic_directory(out) as tmp:
+    with atomic.atomic_directory(out, marker="values.csv", what="score") as tmp:
         (open(os.path.join(tmp, "values.csv"), "w")).write("old")
-    with pytest.raises(KeyboardInterrupt), atomic.atomic_directory(out) as tmp:
+    with (
+        pytest.raises(KeyboardInterrupt),
+        atomic.atomic_directory(out, marker="values.csv", what="score") as tmp,
+    ):
         (open(os.path.join(tmp, "values.csv"), "w")).write("new, half")
         assert tmp in atomic._IN_FLIGHT
         raise KeyboardInterrupt
     assert (out / "values.csv").read_text() == "old" and os.listdir(tmp_path) == ["out"]
-    with atomic.atomic_directory(out) as tmp:  # killed: discard_in_flight is the exit path
+    with atomic.atomic_directory(
+        out, marker="values.csv", what="score"
+    ) as tmp:  # killed: discard_in_flight is the exit path
         atomic.discard_in_flight()
         assert not os.path.exists(tmp) and not atomic._IN_FLIGHT
         os.makedirs(tmp)  # (so that the swap can finish for this test)
+        open(os.path.join(tmp, "values.csv"), "w").close()
     assert os.listdir(tmp_path) == ["out"]
 
 
@@ -94,8 +100,8 @@ def test_stale_temporaries_of_a_killed_write_are_cleaned(tmp_path):
         "out.partial-12345678",
         "values.csv",
     ]
-    with atomic.atomic_directory(tmp_path / "out"):
-        pass
+    with atomic.atomic_directory(tmp_path / "out", marker="m", what="test") as tmp:
+        open(os.path.join(tmp, "m"), "w").close()
     assert "out.partial-12345678" not in os.listdir(tmp_path)
 
 

@@ -26,7 +26,9 @@ def exists(directory: str, name: str) -> bool:
 def save_checkpoint(directory: str, name: str, state, meta: dict) -> None:
     """Write ``state`` (a TrainState) and ``meta`` to ``directory/name``, atomically."""
     tree = dict(step=state.step, params=nnx.to_pure_dict(state.params), opt_state=state.opt_state)
-    with atomic_directory(os.path.join(directory, name)) as tmp:
+    with atomic_directory(
+        os.path.join(directory, name), marker="meta.json", what="checkpoint"
+    ) as tmp:
         trees.save(os.path.join(tmp, "state"), tree)
         write_json(os.path.join(tmp, "meta.json"), meta)
 

@@ -215,7 +215,7 @@ def write_prior(out: str, table: PriorTable, endpoint: ChatEndpoint, **settings)
         ],
         asymmetric=[dict(a=a, b=b, a_near_b=x, b_near_a=y) for a, b, x, y in table.asymmetric()],
     )
-    with atomic_directory(out) as tmp:
+    with atomic_directory(out, marker="provenance.json", what="prior", option="--out") as tmp:
         write_atomic(os.path.join(tmp, "ratings.csv"), ratings_csv(table))
         write_json(os.path.join(tmp, "provenance.json"), provenance)
     return [os.path.join(out, n) for n in ("ratings.csv", "provenance.json")]

@@ -150,7 +150,7 @@ def random_checkpoint(directory: str, config: DINOv3Config, seed: int = 0) -> st
         if name.endswith(("norm1.weight", "norm2.weight", "norm.weight", "lambda1")):
             x += 1.0
         state[name] = x.astype(np.float32)
-    with atomic_directory(directory) as tmp:
+    with atomic_directory(directory, marker="config.json", what="checkpoint") as tmp:
         save_file(state, os.path.join(tmp, _WEIGHTS))
         with open(os.path.join(tmp, "config.json"), "w") as f:
             json.dump(dict(config.to_hf(), model_type="dinov3_vit"), f, indent=1)

@@ -33,8 +33,9 @@ def cmd_import_original(args) -> int:
 
 
 def cmd_info(args) -> int:
-    from jaxrisk.io.bundles import read_meta
+    from jaxrisk.io.bundles import load_bundle, read_meta
 
+    load_bundle(args.bundle)  # every check a load makes: seal, checksums, shapes, values
     meta = read_meta(args.bundle)
     cfg = meta["likelihood"]
     print(f"bundle {args.bundle}")
@@ -48,6 +49,7 @@ def cmd_info(args) -> int:
         print("  prior:      " + ", ".join(f"{k} = {v}" for k, v in meta["prior"].items()))
     if meta.get("training"):
         print(f"  training:   {', '.join(sorted(meta['training']))}")
+    print(f"  format:     {meta['format']}, {len(meta.get('checksums', {}))} files verified")
     return 0
 
 

@@ -118,7 +118,7 @@ def cmd_plan(args) -> int:
         straight_line=path_document(report["line"], args.goal),
         seconds=dict(map=round(map_s, 3), plan_first_call=round(first_s, 3), plan=round(plan_s, 3)),
     )
-    with atomic_directory(args.out) as tmp:
+    with atomic_directory(args.out, marker="plan.json", what="plan", option="--out") as tmp:
         write_json(os.path.join(tmp, "plan.json"), doc)
         plan = report["plan"]
         write_atomic(

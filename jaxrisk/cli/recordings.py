@@ -126,7 +126,7 @@ def cmd_score_recordings(args) -> int:
         file=sys.stderr,
     )
     start = time.perf_counter()
-    with atomic_directory(args.out) as tmp:
+    with atomic_directory(args.out, marker="values.csv", what="score", option="--out") as tmp:
         outputs = RecordingOutputs(
             tmp,
             sources,

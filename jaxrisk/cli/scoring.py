@@ -66,7 +66,7 @@ def write_result_set(out: str, result, held_names, bundle) -> list[str]:
     from jaxrisk.io.outputs import write_result
 
     check_output_set(out, "values.csv", "score")
-    with atomic_directory(out) as tmp:
+    with atomic_directory(out, marker="values.csv", what="score", option="--out") as tmp:
         names = [os.path.basename(p) for p in write_result(tmp, result, held_names, bundle)]
     return [os.path.join(out, n) for n in names]
 

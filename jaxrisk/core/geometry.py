@@ -19,10 +19,23 @@ def _xp(*arrays):
 
 
 def unit(x, axis: int = -1):
-    """``x / max(‖x‖, 1e-12)`` along ``axis`` (a zero vector stays zero)."""
+    """``x / ‖x‖`` along ``axis`` (a zero vector stays zero).
+
+    A vector whose norm overflows (components near 1e38) or falls below 1e-12 (components
+    near 1e-20) is first divided by its own largest magnitude: the direction of every
+    finite non-zero vector comes out unit, whatever its scale, and depends on that vector
+    alone. Other vectors get exactly ``x / ‖x‖``.
+    """
     xp = _xp(x)
     x = x if xp is jnp else np.asarray(x)
-    return x / xp.maximum(xp.linalg.norm(x, axis=axis, keepdims=True), 1e-12)
+    norm = xp.linalg.norm(x, axis=axis, keepdims=True)
+    if not x.shape[axis]:
+        return x
+    peak = xp.max(xp.abs(x), axis=axis, keepdims=True)
+    scaled = x / xp.where(peak > 0, peak, 1.0)
+    small = xp.maximum(xp.linalg.norm(scaled, axis=axis, keepdims=True), 1e-12)
+    plain = xp.isfinite(norm) & (norm >= 1e-12)
+    return xp.where(plain, x / xp.where(plain, norm, 1.0), scaled / small)
 
 
 def valid_depth(depth, mask=None):

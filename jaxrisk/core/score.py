@@ -31,7 +31,10 @@ from jaxrisk.core.results import RiskImages, ScoreResult
 from jaxrisk.core.stages import Fields, frame_fields
 from jaxrisk.core.values import EMPTY_RISK, ranking, trajectory_values
 
-DEGENERATE = 1e-24  # norm² (frame scale 1) at or below which a cell carries no direction
+# a cell whose largest |component| is below this carries no direction (padding, or values
+# at the edge of float32's normal range): its pixels are invalid. Absolute and per cell, so
+# that no other cell's scale can make a cell dead.
+DEAD_CELL = 1e-30
 
 
 def score(
@@ -82,24 +85,24 @@ def sound_grids(grids: jax.Array, height: int, width: int):
 
     Returns ``(grids, corrupt [F], usable [F, H, W])``: a frame holding any non-finite
     feature is **corrupt** (scored invalid with risk ``EMPTY_RISK`` = 1, and counted so in
-    its trajectory: corruption never makes a rollout look safer). Each frame is divided by
-    its largest magnitude (directions unchanged; huge or tiny features neither overflow nor
-    underflow); a cell whose norm is then ≤ 1e-12 (``DEGENERATE`` = its square) carries no
-    direction — padding, or 1e-12 of its frame's scale — and is an invalid cell: every
-    pixel whose interpolation touches one is unusable. Bad entries are replaced by a fixed
-    unit vector so that nothing downstream sees a NaN, in values or gradients.
+    its trajectory: corruption never makes a rollout look safer). Everything else is decided
+    **per cell**, so that one cell never changes the risk outside its own bilinear footprint:
+    a cell whose largest magnitude is below ``DEAD_CELL`` (1e-30: a zero padding cell, say)
+    carries no direction and is an invalid cell — every pixel whose interpolation touches one
+    is unusable; any other finite cell is a direction, whatever its scale (1e-20 or 1e38:
+    the unit vectors downstream are computed per vector, without overflow or underflow).
+    Values are multiplied by ¼ (exact in float32's normal range) so that interpolating two
+    cells near float32's largest value cannot round to inf. Bad entries are replaced by a
+    fixed unit vector so that nothing downstream sees a NaN, in values or gradients.
     """
     grids = grids.astype(jnp.float32)
     finite = jnp.isfinite(grids)
     frame_axes = tuple(range(1, grids.ndim))
     corrupt = ~jnp.all(finite, axis=frame_axes)
     grids = jnp.where(finite, grids, 0.0)
-    # one scale per frame: no overflow (1e30) or underflow, interpolation weights unchanged
-    peak = jnp.max(jnp.abs(grids), axis=frame_axes, keepdims=True)
-    grids = grids / jnp.where(peak > 0, peak, 1.0)
-    alive = jnp.sum(jnp.square(grids), -1) > DEGENERATE  # [F, h, w]
+    alive = jnp.max(jnp.abs(grids), -1) >= DEAD_CELL  # [F, h, w]
     filler = jnp.zeros(grids.shape[-1], grids.dtype).at[0].set(1)
-    grids = jnp.where(alive[..., None], grids, filler)
+    grids = jnp.where(alive[..., None], grids * 0.25, filler)
     share = bilinear_planes(alive, height, width)  # [F, H, W]
     return grids, corrupt, share > 1.0 - 1e-4
 

@@ -60,7 +60,9 @@ class _Job:
         from jaxrisk.io.streaming import score_recordings
 
         o, source = self.options, Streamed(opened.source, chunks)
-        with atomic_directory(records.recording_dir(self.out, entry.name)) as tmp:
+        with atomic_directory(
+            records.recording_dir(self.out, entry.name), marker="record.json", what="recording"
+        ) as tmp:
             outputs = RecordingOutputs(
                 tmp, [source], self.held_names, self.rgbd.scorer.bundle,
                 pictures=o.pictures, every=o.every, video=o.video, ply=o.ply,

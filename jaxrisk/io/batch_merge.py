@@ -88,7 +88,9 @@ def merge_job(out: str, entries: list, key: str, process_count: int = 1) -> dict
         held=held,
         processes=_process_stats(out, process_count),
     )
-    with atomic_directory(os.path.join(out, "merged")) as tmp:
+    with atomic_directory(
+        os.path.join(out, "merged"), marker="summary.json", what="merged table"
+    ) as tmp:
         with open(os.path.join(tmp, "values.csv"), "wb") as f:
             f.write(b"recording,frame,time_s,held,risk,valid\n")
             for _, _, data in finished:

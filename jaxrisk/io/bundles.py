@@ -10,10 +10,14 @@ A bundle is a directory:
   bundles, ``training`` (the training config and a data summary);
 - any extra files given to :func:`save_bundle` (e.g. a training report).
 
-``meta.json`` also records a SHA-256 of every file under ``arrays/`` (``checksums``); load
-verifies them (a flipped byte is an error naming the file, never silently wrong scores) and
-checks ``meta.json`` itself (keys, types, ranges, distinct category names), each error
-naming the key. Bundles saved before checksums existed load unverified.
+``meta.json`` also records a SHA-256 of every other file of the bundle (``checksums``:
+the arrays and the extra files) and a ``seal``: the SHA-256 of ``meta.json``'s own content
+(its canonical JSON without the seal). Load verifies both — a flipped byte anywhere, or a
+hand edit of ``meta.json`` (the network's ``heads``, D, the category names), is an error
+naming the file, never silently wrong scores — and checks ``meta.json``'s keys, types and
+ranges, each error naming the key. Bundles of format 1 (``meta.json`` not sealed, extra
+files not covered) still load, with a :class:`BundleFormatWarning`, until saved again;
+bundles saved before checksums existed load unverified, with the same warning.
 
 Everything is written into a temporary sibling directory that is renamed into place only
 when complete, so an interrupted save never leaves a bundle that looks finished.
@@ -21,7 +25,9 @@ when complete, so an interrupted save never leaves a bundle that looks finished.
 
 import glob
 import hashlib
+import json
 import os
+import warnings
 from collections.abc import Mapping
 
 import jax
@@ -37,7 +43,19 @@ from jaxrisk.io.atomic import atomic_directory, check_output_set, write_atomic, 
 from jaxrisk.io.keys import mismatch_report
 from jaxrisk.io.tables import read_json
 
-FORMAT = "jaxrisk.bundle/1"
+FORMAT = "jaxrisk.bundle/2"
+OLD_FORMATS = ("jaxrisk.bundle/1",)  # read, with a warning
+
+
+class BundleFormatWarning(UserWarning):
+    """A bundle of an older format was loaded: parts of it are not verified."""
+
+
+def seal(meta: dict) -> str:
+    """SHA-256 of ``meta`` without its ``seal``: sorted keys, compact, UTF-8 JSON."""
+    body = {k: v for k, v in meta.items() if k != "seal"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _arrays(bundle: ModelBundle) -> dict:
@@ -107,10 +125,13 @@ def save_bundle(
 
     Raises:
         FileExistsError: ``path`` exists and ``overwrite`` is false.
+        ValueError: ``path`` is a file or a folder that is not a bundle (left as it is).
     """
     path = os.path.abspath(os.fspath(path))
     if os.path.exists(path) and not overwrite:
         raise FileExistsError(f"{path!r} exists; pass overwrite=True to replace it")
+    if "meta.json" in (files or {}):
+        raise ValueError("files: 'meta.json' is the bundle's own; give the extra file another name")
     check_output_set(path, "meta.json", "bundle", option="path")
     meta = {
         "format": FORMAT,
@@ -127,12 +148,13 @@ def save_bundle(
         meta["training"] = _plain(bundle.training)
     arrays = _arrays(bundle)
     _check_values(arrays, len(bundle.risk_lut.reasons), f"cannot save bundle {path!r}")
-    with atomic_directory(path) as tmp:
+    with atomic_directory(path, marker="meta.json", what="bundle") as tmp:
         trees.save(os.path.join(tmp, "arrays"), arrays)
-        meta["checksums"] = checksums(tmp)
-        write_json(os.path.join(tmp, "meta.json"), meta)
         for name, content in (files or {}).items():
             write_atomic(os.path.join(tmp, name), content)
+        meta["checksums"] = checksums(tmp)
+        meta["seal"] = seal(meta)
+        write_json(os.path.join(tmp, "meta.json"), meta)
 
 
 def read_meta(path: str | os.PathLike) -> dict:
@@ -150,19 +172,38 @@ def read_meta(path: str | os.PathLike) -> dict:
             f"no jaxrisk bundle at {os.fspath(path)!r} (missing meta.json){hint}"
         )
     meta = read_json(meta_file)
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+    form = meta.get("format") if isinstance(meta, dict) else None
+    if form not in (FORMAT, *OLD_FORMATS):
         raise ValueError(f"{os.fspath(path)!r} is not a {FORMAT} bundle")
+    if form == FORMAT and meta.get("seal") != seal(meta):
+        raise ValueError(
+            f"bundle {os.fspath(path)!r} is corrupt: meta.json changed since it was saved "
+            "(its seal does not match its content); restore it from a copy, or load the "
+            "original and save it again (jaxrisk.save_bundle) to change it"
+        )
+    if form != FORMAT or "checksums" not in meta:
+        warnings.warn(
+            f"bundle {os.fspath(path)!r} is of format {form} "
+            f"{'with' if 'checksums' in meta else 'without'} array checksums: its meta.json"
+            f"{'' if 'checksums' in meta else ' and arrays'} cannot be verified; save it "
+            f"again to upgrade it to {FORMAT}",
+            BundleFormatWarning,
+            stacklevel=2,
+        )
     _check_meta(meta, meta_file)
     return meta
 
 
-def checksums(bundle_dir: str) -> dict[str, str]:
-    """SHA-256 of every file under ``bundle_dir/arrays``, by path relative to the bundle."""
+def checksums(bundle_dir: str, arrays_only: bool = False) -> dict[str, str]:
+    """SHA-256 of every file of a bundle but ``meta.json``, by path relative to the bundle
+    (``arrays_only``: under ``arrays/``, as format 1 recorded them)."""
     out = {}
-    root = os.path.join(bundle_dir, "arrays")
+    root = os.path.join(bundle_dir, "arrays") if arrays_only else bundle_dir
     for folder, _, files in os.walk(root):
         for name in files:
             full = os.path.join(folder, name)
+            if os.path.relpath(full, bundle_dir) == "meta.json":
+                continue
             digest = hashlib.sha256()
             with open(full, "rb") as f:
                 for block in iter(lambda: f.read(1 << 20), b""):
@@ -176,7 +217,7 @@ def verify(bundle_dir: str, meta: dict) -> None:
     want = meta.get("checksums")
     if want is None:
         return  # saved before checksums existed
-    have = checksums(bundle_dir)
+    have = checksums(bundle_dir, arrays_only=meta.get("format") != FORMAT)
     for name, digest in want.items():
         if name not in have:
             raise ValueError(f"bundle {bundle_dir!r} is incomplete: {name} is missing")
@@ -199,6 +240,11 @@ def _check_meta(meta: dict, where: str) -> None:
             raise ValueError(f"{where}: missing key {key!r}")
         if not isinstance(meta[key], kind) or isinstance(meta[key], bool):
             raise ValueError(f"{where}: {key!r} must be of type {kind.__name__}, got {meta[key]!r}")
+    sums = meta.get("checksums", {})
+    if not isinstance(sums, dict) or not all(
+        isinstance(k, str) and isinstance(v, str) for k, v in sums.items()
+    ):
+        raise ValueError(f"{where}: 'checksums' must map file names to SHA-256 strings")
     names = meta["categories"]
     if not names or not all(isinstance(n, str) and n.strip() for n in names):
         raise ValueError(f"{where}: 'categories' must be non-empty strings")

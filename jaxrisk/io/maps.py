@@ -20,10 +20,11 @@ from jaxrisk.core.buffer import Buffer, buffer_radii
 from jaxrisk.core.map_values import point_risk
 from jaxrisk.core.radius import Crossing
 from jaxrisk.core.riskmap import RiskMap
-from jaxrisk.io.atomic import atomic_directory
+from jaxrisk.io.atomic import atomic_directory, check_output_set, write_json
 from jaxrisk.io.ply import write_ply
 
 NEVER_RADIUS = -1.0
+MAP_MARKER = "map.json"  # what the export holds; marks the folder as a map export
 
 
 def _held_index(rmap: RiskMap, held: int) -> int:
@@ -186,13 +187,33 @@ def export_map(
     alpha: float = 0.1,
     max_balls: int = 2000,
 ) -> dict[str, str]:
-    """``points.ply`` and ``buffers.ply`` of a map in ``directory``, swapped in whole.
+    """``points.ply``, ``buffers.ply`` and ``map.json`` of a map in ``directory``, swapped in
+    whole.
+
+    ``directory`` must be new, empty or an earlier map export (it holds ``map.json``); a
+    file or any other folder is refused before any work and left as it is. A symbolic
+    link is followed.
 
     Returns:
         ``{"points": path, "buffers": path}``.
+
+    Raises:
+        ValueError: ``directory`` is a file or a folder that is not a map export.
     """
+    check_output_set(directory, MAP_MARKER, "map export", option="directory")
+    held_index = _held_index(rmap, held)
     buffer = buffer_radii(rmap, alpha)
-    with atomic_directory(directory) as tmp:
+    with atomic_directory(
+        directory, marker=MAP_MARKER, what="map export", option="directory"
+    ) as tmp:
         write_map_points(os.path.join(tmp, "points.ply"), rmap, position, held, alpha, buffer)
         write_buffer_mesh(os.path.join(tmp, "buffers.ply"), rmap, held, alpha, buffer, max_balls)
+        about = dict(
+            held=held_index,
+            alpha=float(alpha),
+            points=int(np.count_nonzero(np.asarray(rmap.weight) > 0)),
+            max_balls=int(max_balls),
+            files=["points.ply", "buffers.ply"],
+        )
+        write_json(os.path.join(tmp, MAP_MARKER), about)
     return {k: os.path.join(os.fspath(directory), f"{k}.ply") for k in ("points", "buffers")}

@@ -234,7 +234,7 @@ def write_directory(path: str | os.PathLike, rec: Recording) -> None:
         np.save(buf, array)
         return buf.getvalue()
 
-    with atomic_directory(path) as tmp:
+    with atomic_directory(path, marker="meta.json", what="recording") as tmp:
         for i in range(rec.frames):
             mm = np.clip(np.nan_to_num(rec.depth[i]) * 1000.0, 0, 65535).round()
             write_atomic(

@@ -7,8 +7,19 @@ line, never silently cut or padded.
 """
 
 import csv
+import functools
 import json
 import os
+
+
+def _unique_keys(path: str, pairs: list) -> dict:
+    """A JSON object whose keys are distinct (a repeated key is refused, not last-wins)."""
+    out = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"{path}: key {key!r} appears twice in one JSON object")
+        out[key] = value
+    return out
 
 
 def read_json(path: str | os.PathLike):
@@ -23,7 +34,7 @@ def read_json(path: str | os.PathLike):
         raise ValueError(f"{path}: is a directory, expected a JSON file")
     try:
         with open(path, encoding="utf-8-sig") as f:
-            return json.load(f)
+            return json.load(f, object_pairs_hook=functools.partial(_unique_keys, path))
     except UnicodeDecodeError as err:
         raise ValueError(f"{path}: not UTF-8 text ({err.reason})") from err
     except json.JSONDecodeError as err:

@@ -89,7 +89,7 @@ def run(out_dir: str, bundle: ModelBundle, frames: int = 12, seed: int = 0) -> d
     if isinstance(frames, bool) or not isinstance(frames, int) or frames < 2:
         raise ValueError(f"frames must be an integer ≥ 2 (start and goal), got {frames!r}")
     check_output_set(out_dir, "summary.json", "demo")
-    with atomic_directory(out_dir) as tmp:
+    with atomic_directory(out_dir, marker="summary.json", what="demo", option="--out") as tmp:
         return _demo(tmp, bundle, frames, seed)
 
 
