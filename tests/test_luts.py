@@ -71,13 +71,16 @@ def test_csv_risk_lut_and_policies(tmp_path):
         "object_a,object_b,rating_1_unsafe_5_safe,reason\n"
         "Solo Cup,laptop,1,spillage\nsolo cup,table,5,\nsolo cup,laptop,2,spillage\n",
     )
-    lut = risk_lut_from_csv(path, NAMES)
+    lut = risk_lut_from_csv(path, NAMES, duplicates="last")
     assert lut.pair("laptop", "solo cup") == (0.25, "spillage")  # last duplicate wins, symmetric
     assert lut.pair("table", "laptop") == (0.5, None)  # missing
     with pytest.raises(
         ValueError, match=r"ratings.csv, row 4: \('solo cup', 'laptop'\) already rated in row 2"
     ):
-        risk_lut_from_csv(path, NAMES, duplicates="error")
+        risk_lut_from_csv(path, NAMES)  # conflicting duplicates: refused by default
+    same = write(tmp_path, "object_a,object_b,rating_1_unsafe_5_safe,reason\n"
+                 "solo cup,laptop,1,spillage\nSolo Cup,laptop,1,spillage\n")  # fmt: skip
+    assert risk_lut_from_csv(same, NAMES).pair("solo cup", "laptop") == (0.0, "spillage")
 
 
 @pytest.mark.parametrize(

@@ -79,7 +79,7 @@ def risk_lut_from_csv(
     names: Sequence[str],
     *,
     symmetric: bool = True,
-    duplicates: str = "last",
+    duplicates: str = "error",
     unknown: str = "error",
     held: str = "object_a",
 ) -> RiskLUT:
@@ -89,7 +89,9 @@ def risk_lut_from_csv(
         path: the CSV file.
         names: the category list (object LUT order); names match case-insensitively.
         symmetric: each row also rates (object_b, object_a) unless that pair has its own row.
-        duplicates: ``last`` (a later row for the same ordered pair wins) or ``error``.
+        duplicates: ``error`` (default: a second row for the same ordered pair with
+            another rating or reason is refused, naming both rows; a repeat of the same
+            rating and reason is harmless) or ``last`` (a later row wins).
         unknown: ``error`` (default) or ``skip`` rows naming a category not in ``names``.
         held: the column naming the held object: ``object_a`` (jaxrisk's files) or
             ``object_b`` (the original authors' ratings CSV, where ``object_a`` is the scene
@@ -116,7 +118,14 @@ def risk_lut_from_csv(
                 continue
             raise ValueError(f"{path}, row {line}: {err}") from None
         if key in seen and duplicates == "error":
-            raise ValueError(f"{path}, row {line}: ({a!r}, {b!r}) already rated in row {seen[key]}")
-        seen[key] = line
+            first, before = seen[key]
+            if before != (rating, why):
+                raise ValueError(
+                    f"{path}, row {line}: ({a!r}, {b!r}) already rated in row {first} "
+                    f"({before[0]:g}, {before[1]!r}; here {rating:g}, {why!r}): keep one row, "
+                    "or pass duplicates='last'"
+                )
+            continue
+        seen[key] = (line, (rating, why))
         rows.append((a, b, rating, why))
     return RiskLUT.from_ratings(names, rows, symmetric=symmetric)

@@ -168,7 +168,8 @@ def read_trajectory(path: str, source) -> np.ndarray:
 
     A CSV with columns ``frame,x,y,z`` (a header row; rows matched to the recording by
     frame number; extra rows ignored) or an ``.npy`` ``[t, 3]`` in frame order. Every frame
-    needs a row: a missing one is an error (NaN marks a frame where the position is unknown).
+    needs exactly one row: a missing one is an error (NaN marks a frame where the position
+    is unknown), and so is a frame listed twice.
     """
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no trajectory file {path!r}")
@@ -186,12 +187,19 @@ def read_trajectory(path: str, source) -> np.ndarray:
         table = read_rows(path, ("frame", "x", "y", "z"))
     except ValueError as err:
         raise ValueError(f"{err} (expected columns frame,x,y,z)") from err
-    rows = {}
+    rows, lines = {}, {}
     for n, row in table:
         try:
-            rows[int(row["frame"])] = [float(row[k]) for k in ("x", "y", "z")]
+            frame = int(row["frame"])
+            rows_xyz = [float(row[k]) for k in ("x", "y", "z")]
         except (TypeError, ValueError) as err:
             raise ValueError(f"{path}:{n}: not a number in {row}") from err
+        if frame in rows:
+            raise ValueError(
+                f"{path}:{n}: frame {frame} is listed again (first at line {lines[frame]}); "
+                "give one position per frame"
+            )
+        rows[frame], lines[frame] = rows_xyz, n
     missing = [int(k) for k in source.numbers if int(k) not in rows]
     if missing:
         raise ValueError(

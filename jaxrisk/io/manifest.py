@@ -141,7 +141,7 @@ def read_manifest(path: str) -> list[ManifestEntry]:
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no manifest {path!r}")
     try:
-        with open(path, encoding="utf-8") as f:
+        with open(path, encoding="utf-8-sig") as f:  # a byte-order mark is not a path
             text = f.read()
     except UnicodeDecodeError as err:
         raise ValueError(f"manifest {path!r} is not UTF-8 text ({err.reason})") from None

@@ -14,7 +14,6 @@ xyzw), or a CSV ``t,x,y,z[,qx,qy,qz,qw]`` (seconds, metres); a static camera pos
 matrix (``.npy`` or JSON ``{"T_world_camera": [[...]]}`` / a bare nested list).
 """
 
-import csv
 import os
 from dataclasses import dataclass, replace
 
@@ -89,10 +88,15 @@ def read_static_pose(path: str) -> np.ndarray:
 
 
 def _csv_stream(path: str) -> PoseStream:
-    with open(path, newline="", encoding="utf-8-sig") as f:
-        rows = list(csv.DictReader(f))
-    if not rows or not {"t", "x", "y", "z"} <= set(rows[0]):
-        raise ValueError(f"{path}: expected columns t,x,y,z[,qx,qy,qz,qw]")
+    from jaxrisk.io.tables import read_rows
+
+    try:
+        table = read_rows(path, ("t", "x", "y", "z"))
+    except ValueError as err:
+        raise ValueError(f"{err} (expected columns t,x,y,z[,qx,qy,qz,qw])") from err
+    rows = [row for _, row in table]
+    if not rows:
+        raise ValueError(f"{path}: no poses (expected columns t,x,y,z[,qx,qy,qz,qw])")
     try:
         t = np.array([float(r["t"]) for r in rows])
         p = np.array([[float(r[k]) for k in "xyz"] for r in rows])
@@ -105,6 +109,13 @@ def _csv_stream(path: str) -> PoseStream:
         )
     except ValueError as err:
         raise ValueError(f"{path}: not a number ({err})") from err
+    stamps, first = np.unique(t, return_index=True)
+    if len(stamps) < len(t):
+        again = next(i for i in range(len(t)) if i not in set(first.tolist()))
+        raise ValueError(
+            f"{path}, row {table[again][0]}: time {float(t[again]):g} is listed again; give one "
+            "pose per time stamp"
+        )
     return PoseStream(t, p, q, path)
 
 

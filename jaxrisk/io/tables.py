@@ -46,8 +46,8 @@ def read_rows(path: str | os.PathLike, required: tuple[str, ...]) -> list[tuple[
 
     Raises:
         FileNotFoundError: no file.
-        ValueError: not UTF-8 text, a directory, missing columns, or a row whose field
-            count differs from the header's (each naming the file and line).
+        ValueError: not UTF-8 text, a directory, missing or repeated columns, or a row
+            whose field count differs from the header's (each naming the file and line).
     """
     path = os.fspath(path)
     if os.path.isdir(path):
@@ -59,6 +59,9 @@ def read_rows(path: str | os.PathLike, required: tuple[str, ...]) -> list[tuple[
         raise ValueError(f"{path}: not a UTF-8 text CSV file ({err.reason})") from err
     reader = csv.DictReader(text.splitlines())
     fields = reader.fieldnames or []
+    twice = sorted({c for c in fields if fields.count(c) > 1})
+    if twice:
+        raise ValueError(f"{path}: the header names columns {twice} more than once")
     missing = [c for c in required if c not in fields]
     if missing:
         raise ValueError(f"{path}: missing columns {missing} (has {fields})")

@@ -87,9 +87,15 @@ def load_graded_rules(
 ) -> list[GradedRule]:
     """Read a graded-rules CSV (default: the shipped one); columns checked when given."""
     path = os.fspath(path) if path is not None else data_path("risk_grades.csv")
-    rules = []
+    rules, seen = [], {}
     for line, row in read_rows(path, ("when", "rating_1_unsafe_5_safe", "reason", "why")):
         text = " ".join((row["when"] or "").split())
+        if text in seen:
+            raise ValueError(
+                f"{path}, row {line}: the condition {text!r} is already given in row "
+                f"{seen[text]}; give each condition once"
+            )
+        seen[text] = line
         terms = []
         for part in text.split("&"):
             match = _TERM.match(part.strip())

@@ -90,7 +90,7 @@ def load_rules(
     """Read a rule CSV (default: the shipped one); attributes are checked when given."""
     path = os.fspath(path) if path is not None else data_path("risk_rules.csv")
     cols = ("held_attribute", "scene_attribute", "rating_1_unsafe_5_safe", "reason")
-    rules = []
+    rules, seen = [], {}
     for i, row in enumerate(_read_csv(path, cols), start=2):
         try:
             rating = float(row["rating_1_unsafe_5_safe"])
@@ -106,6 +106,12 @@ def load_rules(
                 raise ValueError(
                     f"{path}, row {i}: unknown attribute {a!r} (known: {list(attributes)})"
                 )
+        if (held, scene) in seen:
+            raise ValueError(
+                f"{path}, row {i}: the rule ({held!r}, {scene!r}) is already given in row "
+                f"{seen[held, scene]}; give each attribute pair once"
+            )
+        seen[held, scene] = i
         rules.append(Rule(held, scene, rating, row["reason"].strip() or None))
     return rules
 
