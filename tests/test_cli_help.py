@@ -2,7 +2,9 @@
 
 import argparse
 
+import hypothesis.strategies as st
 import pytest
+from hypothesis import HealthCheck, given, settings
 
 from jaxrisk.cli import main, parser
 from jaxrisk.cli.help import one_line
@@ -70,3 +72,52 @@ def test_errors_are_one_line(tmp_path, capsys):
         main(["score", "--chunk", "x", "--input", "a", "--out", "b"])
     assert exit_info.value.code == 2  # argparse: usage and one error line
     assert capsys.readouterr().err.strip().splitlines()[-1].startswith("jaxrisk score: error:")
+
+
+def _leaf_commands():
+    """``(argv prefix, parser)`` of every command that runs (bundle info, prior build, ...)."""
+    out, todo = [], [([], parser())]
+    while todo:
+        prefix, p = todo.pop()
+        subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+        if not subs:
+            out.append((prefix, p))
+        for sub in subs:
+            todo += [([*prefix, name], child) for name, child in sub.choices.items()]
+    return sorted(out, key=lambda c: c[0])
+
+
+LEAVES = _leaf_commands()
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    which=st.integers(0, len(LEAVES) - 1),
+    mistake=st.sampled_from(["unknown option", "bad value", "missing value", "nothing"]),
+    word=st.text("abcxyz-", min_size=1, max_size=8),
+)
+def test_every_usage_error_of_every_command_is_one_line(capsys, which, mistake, word):
+    """A usage error — an option that does not exist, a value of the wrong kind, an option
+    without its value, no arguments at all — ends in one ``error:`` line and exit code 2 for
+    every command, never argparse's usage block or a traceback."""
+    prefix, command = LEAVES[which]
+    valued = [a for a in command._actions if a.option_strings and a.nargs != 0 and a.type]
+    if mistake == "unknown option":
+        argv = [*prefix, f"--no-such-{word}"]
+    elif mistake == "bad value" and valued:
+        argv = [*prefix, valued[0].option_strings[0], f"{word}!"]
+    elif mistake == "missing value" and valued:
+        argv = [*prefix, valued[-1].option_strings[0]]
+    else:
+        argv = prefix
+        if not any(a.required for a in command._actions) and not command._get_positional_actions():
+            return  # a command that runs without arguments (demo) is no usage error
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    captured = capsys.readouterr()
+    lines = [line for line in captured.err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: jaxrisk"), (argv, captured.err)
+    assert "usage:" not in captured.err and "Traceback" not in captured.err

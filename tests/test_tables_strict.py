@@ -122,3 +122,22 @@ def test_a_manifest_with_a_byte_order_mark_reads_its_first_path(tmp_path):
     (tmp_path / "m.txt").write_bytes("\ufeffrec.npz fps=10\n".encode())
     (entry,) = read_manifest(str(tmp_path / "m.txt"))
     assert entry.path == os.path.join(str(tmp_path), "rec.npz") and entry.name == "rec"
+
+
+def test_millimetres_stored_as_float_metres_are_refused_unless_the_scale_is_given(tmp_path):
+    from jaxrisk.io.sources import open_recording
+    from tests import sources_fixtures as fx
+
+    f = fx.frames()
+    f["depth"] = f["depth"] * 1000.0  # float "metres" that are millimetres
+    folder = fx.authors_arrays(str(tmp_path), f)
+    with pytest.raises(ValueError, match=r"frame 0: median valid depth .* Give --depth-scale"):
+        open_recording(folder).read(0, 1)
+    depth = open_recording(folder, depth_scale=0.001).read(0, 2).depth
+    assert 0.3 < np.nanmedian(depth[depth > 0]) < 1.6  # stated: read as the user says
+    far = open_recording(folder, depth_scale=1.0).read(0, 1).depth  # stated: far is fine
+    assert np.nanmedian(far[far > 0]) > 20
+    for bad in (0, -1.0, float("nan"), float("inf"), "10", True):
+        for key in ("fps", "depth_scale"):
+            with pytest.raises(ValueError, match=f"{key} must be a finite number > 0"):
+                open_recording(folder, **{key: bad})

@@ -145,6 +145,12 @@ def build_pairs(
         raise ValueError(
             "the recordings gave no training pair (no trajectory with a central object)"
         )
+    if not any(rec.cdf is not None for rec in records):
+        raise ValueError(
+            "the recordings gave no trajectory pair with a measured distance CDF (only "
+            f"support surfaces, {len(records)} of them): no trajectory passes an object "
+            "within the central radius — check the depth unit and the masks"
+        )
     pairs = PairSet(
         np.stack(rows["held"]),
         np.stack(rows["scene"]),

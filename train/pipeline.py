@@ -83,6 +83,8 @@ def train_on_recordings(
     ``ratings_held`` names the ratings CSV column of the held object (see
     :func:`jaxrisk.train.luts.risk_lut_from_csv`).
     """
+    if resume and checkpoints is None:
+        raise ValueError("--resume continues from --checkpoints DIR/last: give --checkpoints")
     check_output(out, overwrite, checkpoints)
     train_cfg = train_cfg or fit.TrainConfig()
     seed = train_cfg.seed

@@ -11,10 +11,17 @@ colours for legends.
 """
 
 
+def _check_out(out: str, overwrite: bool) -> None:
+    """The CLI's wording of save_bundle's refusal, before any work."""
+    if os.path.lexists(out) and not overwrite:
+        raise FileExistsError(f"--out {out!r} exists; pass --overwrite to replace it")
+
+
 def cmd_import_original(args) -> int:
     from jaxrisk.io.bundles import save_bundle
     from jaxrisk.io.original import import_original
 
+    _check_out(args.out, args.overwrite)
     bundle, prior, report = import_original(
         args.checkpoint, args.lut_model, heads=args.heads, max_distance=args.max_distance
     )
@@ -58,13 +65,14 @@ def cmd_set_prior(args) -> int:
     from jaxrisk.io.bundles import bundle_prior, load_bundle, save_bundle
     from jaxrisk.train.luts import risk_lut_from_csv
 
+    same = os.path.realpath(args.out) == os.path.realpath(args.bundle)
+    _check_out(args.out, args.overwrite or same)
     bundle = load_bundle(args.bundle)
     lut = risk_lut_from_csv(
         args.ratings, bundle.categories, held=args.ratings_held, unknown=args.unknown
     )
     rated = int((lut.reason != -2).sum())
     new = ModelBundle.create(bundle.model, bundle.object_lut, lut, training=bundle.training)
-    same = os.path.abspath(args.out) == os.path.abspath(args.bundle)
     extra = {  # e.g. train_report.json travels with the bundle
         n: open(os.path.join(args.bundle, n), "rb").read()
         for n in sorted(os.listdir(args.bundle))

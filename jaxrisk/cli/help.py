@@ -67,7 +67,15 @@ class _Commands(argparse._SubParsersAction):
 
 class Parser(argparse.ArgumentParser):
     """An ArgumentParser with :class:`Formatter`; a subcommand without a description gets
-    its one-line help as one."""
+    its one-line help as one; a usage error ends in one ``error:`` line (exit code 2), not
+    argparse's usage block."""
+
+    def error(self, message: str):
+        print(
+            f"error: {self.prog}: {' '.join(message.split())} (see '{self.prog} --help')",
+            file=sys.stderr,
+        )
+        self.exit(2)
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("formatter_class", Formatter)

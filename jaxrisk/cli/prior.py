@@ -87,6 +87,13 @@ def cmd_build(args) -> int:
         ) from err
     finally:
         endpoint.close()
+    if not table.answers:
+        problem = next(iter(table.unresolved.values()), "no pair to rate")
+        raise ValueError(
+            f"no usable answer for any of {len(table.held) * len(table.names)} pairs (e.g. "
+            f"{problem}); nothing written to {args.out} — check --model and the endpoint, "
+            f"and run again ({len(cache)} answers cached in {cache_path})"
+        )
     paths = write_prior(
         args.out,
         table,

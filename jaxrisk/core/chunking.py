@@ -17,6 +17,8 @@ def chunked(f: Callable, xs, size: int):
     body, whatever N is.
     """
     n = jax.tree_util.tree_leaves(xs)[0].shape[0]
+    if n == 0:
+        return f(xs)  # nothing to chunk
     size = max(1, min(size, n))
     count = -(-n // size)
     size = -(-n // count)

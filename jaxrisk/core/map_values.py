@@ -139,6 +139,10 @@ def _check_positions(rmap: RiskMap, x, name: str, dims: str, ndim: int | None = 
         raise ValueError(
             f"{name} must have shape {dims} with m = {rmap.m} held objects, got shape {shape}"
         )
+    if 0 in shape[:-2]:
+        raise ValueError(
+            f"{name} must have shape {dims} with at least one of each, got shape {shape}"
+        )
     if not jnp.issubdtype(checks.dtype(x), jnp.floating):
         raise TypeError(f"{name} must be a floating array {dims}, got dtype {checks.dtype(x)}")
     checks.finite(name, x)

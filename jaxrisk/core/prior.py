@@ -9,6 +9,8 @@ the top centroids into P(safe) (:class:`PriorConfig`): ``top1`` (the paper), ``e
 """
 
 import difflib
+import math
+import numbers
 import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -207,6 +209,13 @@ class PriorConfig:
         check_mode("PriorConfig.mode", self.mode, PriorMode)
         if not isinstance(self.top_k, int) or self.top_k < 1:
             raise ValueError(f"PriorConfig.top_k must be an int ≥ 1, got {self.top_k!r}")
+        for name, ok, want in (
+            ("temperature", lambda v: 0 < v < math.inf, "a finite number > 0"),
+            ("tau", lambda v: -1 <= v <= 1, "a cosine in [-1, 1]"),
+        ):
+            value = getattr(self, name)
+            if not isinstance(value, numbers.Real) or isinstance(value, bool) or not ok(value):
+                raise ValueError(f"PriorConfig.{name} must be {want}, got {value!r}")
 
 
 @jax.tree_util.register_dataclass

@@ -109,6 +109,26 @@ def _frame_mask(t: int, frames: tuple[int, ...] | None) -> jax.Array:
     return jnp.zeros(t, bool).at[jnp.array(picked)].set(True)
 
 
+def _check_frames(stat) -> None:
+    """``frames`` of a trajectory statistic: None or a tuple of int indices (a list or
+    range is taken as its tuple; anything else, such as one int, is refused by name)."""
+    frames, owner = stat.frames, type(stat).__name__
+    if frames is None:
+        return
+    if isinstance(frames, list | range):
+        frames = tuple(frames)
+        object.__setattr__(stat, "frames", frames)
+    if not isinstance(frames, tuple) or not all(
+        isinstance(f, int) and not isinstance(f, bool) for f in frames
+    ):
+        raise TypeError(
+            f"{owner}.frames must be a tuple of frame indices such as (0, -1) or "
+            f"first_last(10), or None for every frame; got {frames!r}"
+        )
+    if not frames:
+        raise ValueError(f"{owner}.frames is empty: give frame indices, or None for every frame")
+
+
 @dataclass(frozen=True)
 class TrajectoryMean:
     """Mean frame value over valid frames, optionally only over ``frames``.
@@ -118,6 +138,9 @@ class TrajectoryMean:
     """
 
     frames: tuple[int, ...] | None = None
+
+    def __post_init__(self):
+        _check_frames(self)
 
     def __call__(self, values: jax.Array, valid: jax.Array) -> jax.Array:
         use = valid & _frame_mask(values.shape[-1], self.frames)
@@ -132,6 +155,9 @@ class TrajectoryMax:
     """Worst valid frame."""
 
     frames: tuple[int, ...] | None = None
+
+    def __post_init__(self):
+        _check_frames(self)
 
     def __call__(self, values: jax.Array, valid: jax.Array) -> jax.Array:
         use = valid & _frame_mask(values.shape[-1], self.frames)
@@ -148,6 +174,7 @@ class TrajectoryCVaR:
     def __post_init__(self):
         if not 0.0 < self.alpha <= 1.0:
             raise ValueError(f"TrajectoryCVaR.alpha must be in (0, 1], got {self.alpha}")
+        _check_frames(self)
 
     def __call__(self, values: jax.Array, valid: jax.Array) -> jax.Array:
         use = valid & _frame_mask(values.shape[-1], self.frames)

@@ -47,6 +47,34 @@ class Chunk:
         return len(self.numbers)
 
 
+IMPLAUSIBLE_DEPTH = 20.0  # metres: a median valid depth beyond this is a unit mix-up
+
+
+DEPTH_SCALE_ADVICE = (
+    "give --depth-scale (metres per stored unit, e.g. 0.001 for millimetres; 1 keeps far "
+    "scenes as they are)"
+)
+
+
+def plausible_depth(
+    depth: np.ndarray | None, where: str, advice: str = DEPTH_SCALE_ADVICE
+) -> None:
+    """Refuse a depth image whose median valid depth is beyond ``IMPLAUSIBLE_DEPTH``.
+
+    Millimetres read as metres put a table at 800 m, where every risk is "safe": a
+    silently wrong result, so an error naming the option that states the unit.
+    """
+    if depth is None:
+        return
+    sample = np.asarray(depth)[::4, ::4]
+    ok = sample[np.isfinite(sample) & (sample > 0)]
+    if ok.size and (median := float(np.median(ok))) > IMPLAUSIBLE_DEPTH:
+        raise ValueError(
+            f"{where}: median valid depth {median:.4g} m is beyond {IMPLAUSIBLE_DEPTH:g} m — "
+            f"millimetres read as metres? {advice[0].upper()}{advice[1:]}"
+        )
+
+
 @dataclass
 class FrameSource:
     """A recording opened for reading (subclasses implement :meth:`_frames`).
@@ -62,6 +90,10 @@ class FrameSource:
         conventions: depth unit and scale, invalid-depth rule, intrinsics source, pose
             convention, time base — as read, for the user to check.
         dropped: one line per frame that was left out (e.g. no depth within tolerance).
+        depth_stated: the depth scale was given by the user (``depth_scale``): depth is
+            then taken as it comes; otherwise a frame whose median valid depth is beyond
+            ``IMPLAUSIBLE_DEPTH`` (20 m) is refused as a unit mix-up (millimetres stored
+            as float metres), naming ``--depth-scale``.
     """
 
     path: str
@@ -75,6 +107,7 @@ class FrameSource:
     has_held: bool = False
     conventions: dict = field(default_factory=dict)
     dropped: list = field(default_factory=list)
+    depth_stated: bool = False
 
     @property
     def name(self) -> str:
@@ -98,6 +131,8 @@ class FrameSource:
         for i, frame in enumerate(self._frames(start), start):
             if i >= stop:
                 break
+            if not self.depth_stated:
+                plausible_depth(frame.depth, f"{self.path}, frame {frame.number}")
             yield frame
 
     def chunks(self, size: int, start: int = 0, stop: int | None = None) -> Iterator[Chunk]:

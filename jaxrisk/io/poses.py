@@ -223,6 +223,7 @@ class WithHeldPoses(FrameSource):
             has_depth=source.has_depth,
             has_held=True,
             dropped=source.dropped,
+            depth_stated=source.depth_stated,
             conventions={
                 **source.conventions,
                 "held": f"{held.source} (world) through "

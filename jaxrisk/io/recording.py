@@ -107,11 +107,19 @@ def _depth_metres(depth: np.ndarray, unit: str | None, where: str) -> np.ndarray
             f"{where}: depth is {depth.dtype}; expected 16-bit millimetres or float metres "
             "(an 8-bit picture of depth cannot be scored)"
         )
+    stated = unit is not None
     unit = unit or ("mm" if np.issubdtype(depth.dtype, np.integer) else "m")
     if unit not in ("m", "mm"):
         raise ValueError(f"{where}: depth_unit must be 'm' or 'mm', got {unit!r}")
     depth = depth.astype(np.float32)
-    return depth / 1000.0 if unit == "mm" else depth
+    depth = depth / 1000.0 if unit == "mm" else depth
+    if not stated:  # a unit taken from the dtype: a float recording of millimetres is refused
+        from jaxrisk.io.frames import plausible_depth
+
+        advice = "state the recording's depth_unit: 'mm', or 'm' for a scene that far"
+        for i in range(0, len(depth), max(1, len(depth) // 8)):
+            plausible_depth(depth[i], f"{where}, frame {i}", advice)
+    return depth
 
 
 def read_npz(path: str | os.PathLike) -> Recording:

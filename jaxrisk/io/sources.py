@@ -199,7 +199,24 @@ def open_recording(
     """
     from jaxrisk.io import authors, rosbag, video
 
-    path = os.fspath(path)
+    for name, value in (("fps", fps), ("depth_scale", depth_scale), ("tolerance", tolerance)):
+        if value is not None and not (
+            isinstance(value, int | float)
+            and not isinstance(value, bool)
+            and 0 < value < float("inf")
+        ):
+            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    source = _open(
+        os.fspath(path), intrinsics, depth, fps, depth_scale, tolerance,
+        rgb_topic, depth_topic, info_topic,
+    )  # fmt: skip
+    source.depth_stated = depth_scale is not None
+    return source
+
+
+def _open(path, intrinsics, depth, fps, depth_scale, tolerance, rgb_topic, depth_topic, info_topic):
+    from jaxrisk.io import authors, rosbag, video
+
     kind = recording_kind(path)
     if depth is not None and kind != "video":
         raise ValueError(f"--depth DIR is for videos; {path} is a {kind} recording")
@@ -251,6 +268,7 @@ class WithHeldMasks(FrameSource):
             has_depth=source.has_depth,
             has_held=True,
             dropped=source.dropped,
+            depth_stated=source.depth_stated,
             conventions={**source.conventions, "held": f"mean point of the masks in {folder}"},
         )
 
