@@ -70,8 +70,11 @@ def test_errors_are_one_line(tmp_path, capsys):
     assert err.count("\n") == 1 and err.startswith("error:")
     with pytest.raises(SystemExit) as exit_info:
         main(["score", "--chunk", "x", "--input", "a", "--out", "b"])
-    assert exit_info.value.code == 2  # argparse: usage and one error line
-    assert capsys.readouterr().err.strip().splitlines()[-1].startswith("jaxrisk score: error:")
+    assert exit_info.value.code == 2  # argparse's errors too: one line, no usage block
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "error: jaxrisk score: argument --chunk: expected an integer ≥ 1, got 'x' "
+        "(see 'jaxrisk score --help')"
+    ]
 
 
 def _leaf_commands():

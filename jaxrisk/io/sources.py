@@ -197,7 +197,6 @@ def open_recording(
     Returns:
         A :class:`jaxrisk.io.frames.FrameSource`.
     """
-    from jaxrisk.io import authors, rosbag, video
 
     for name, value in (("fps", fps), ("depth_scale", depth_scale), ("tolerance", tolerance)):
         if value is not None and not (
