@@ -1,5 +1,7 @@
 """Bad input: clear errors naming the argument, what was seen and what was expected."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -125,3 +127,57 @@ def test_held_category_out_of_range(scorer, good):
         scorer(
             good["features"], good["depth"], bad, intrinsics=K, held_position=good["held_position"]
         )
+
+
+@pytest.mark.parametrize(
+    "make,error,match",
+    [
+        (lambda: __import__("jaxrisk").PriorConfig(tau=2.0), ValueError, r"tau must be a cosine"),
+        (
+            lambda: __import__("jaxrisk").PriorConfig(tau=float("nan")),
+            ValueError,
+            r"tau must be a cosine in \[-1, 1\], got nan",
+        ),
+        (
+            lambda: __import__("jaxrisk").PriorConfig(temperature=0),
+            ValueError,
+            r"temperature must be a finite number > 0, got 0",
+        ),
+        (
+            lambda: __import__("jaxrisk").TrajectoryMean(99),
+            TypeError,
+            r"TrajectoryMean.frames must be a tuple of frame indices .* got 99",
+        ),
+        (lambda: __import__("jaxrisk").TrajectoryMax(()), ValueError, r"frames is empty"),
+        (
+            lambda: __import__("jaxrisk").TrajectoryCVaR(0.5, frames=(1.5,)),
+            TypeError,
+            r"TrajectoryCVaR.frames must be a tuple",
+        ),
+    ],
+)
+def test_configs_refuse_bad_values_by_name(make, error, match):
+    with pytest.raises(error, match=match):
+        make()
+
+
+def test_frame_selections_as_lists_become_tuples():
+    from jaxrisk import TrajectoryMean, first_last
+
+    assert TrajectoryMean([0, -1]) == TrajectoryMean((0, -1))
+    assert hash(TrajectoryMean(first_last(2))) == hash(TrajectoryMean((0, 1, -2, -1)))
+
+
+def test_empty_map_queries_are_named(bundle):
+    from jaxrisk import PointSet, map_frame_values, map_trajectory_values, risk_map
+
+    rng = np.random.default_rng(0)
+    rmap = risk_map(
+        bundle, rng.normal(size=(2, 2, 32)).astype(np.float32), np.ones((4, 4), np.float32),
+        ["solo cup"], intrinsics=K, points=PointSet.pixels(), config=ScoreConfig(),
+    )  # fmt: skip
+    for shape in ((0, 4, 1, 3), (3, 0, 1, 3)):
+        with pytest.raises(ValueError, match=rf"trajectories .* got shape {re.escape(str(shape))}"):
+            map_trajectory_values(rmap, np.zeros(shape, np.float32))
+    with pytest.raises(ValueError, match=r"positions must have shape .* got shape \(0, 1, 3\)"):
+        map_frame_values(rmap, np.zeros((0, 1, 3), np.float32))

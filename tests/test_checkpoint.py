@@ -10,7 +10,7 @@ import pytest
 
 from jaxrisk import ModelBundle, ScoreConfig, Scorer, load_bundle, save_bundle
 from jaxrisk.io.atomic import atomic_directory, write_atomic, write_json
-from jaxrisk.io.bundles import BundleFormatWarning, seal
+from jaxrisk.io.bundle_integrity import BundleFormatWarning, seal
 
 
 def leaves(bundle):

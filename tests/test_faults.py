@@ -316,7 +316,7 @@ def test_a_hand_edited_meta_json_is_refused(tmp_path, bundle, change):
 
 def test_a_format_1_bundle_loads_with_a_warning_until_saved_again(tmp_path, bundle):
     from jaxrisk import load_bundle, save_bundle
-    from jaxrisk.io.bundles import BundleFormatWarning, checksums
+    from jaxrisk.io.bundle_integrity import BundleFormatWarning, checksums
 
     path = _saved(tmp_path, bundle)
     meta = json.loads((path / "meta.json").read_text())
@@ -349,7 +349,7 @@ def test_meta_json_is_validated_naming_the_key(tmp_path, bundle, change, match):
     from jaxrisk import load_bundle
 
     path = _saved(tmp_path, bundle)
-    from jaxrisk.io.bundles import seal
+    from jaxrisk.io.bundle_integrity import seal
 
     meta = json.loads((path / "meta.json").read_text())
     change(meta)

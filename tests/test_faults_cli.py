@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from jaxrisk.cli import main
-from jaxrisk.io.bundles import seal
+from jaxrisk.io.bundle_integrity import seal
 from jaxrisk.io.recording import write_npz
 from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.sim import World, WorldConfig
@@ -104,3 +104,29 @@ def test_argument_values_are_refused_by_the_parser(capsys):
             main(argv)
         assert exit_.value.code == 2
         assert "expected an integer ≥ 2" in capsys.readouterr().err
+
+
+def test_second_pass_probes_end_in_one_error_line(files, capsys):
+    """--resume without --checkpoints, set-prior onto an existing bundle (the CLI's words,
+    not Python's), bundle info on a bundle with a flipped array byte, float depth that is
+    millimetres."""
+    d = str(files)
+    t = ["train", "--recordings", f"{d}/rec.npz", "--epochs", "1", "--out", f"{d}/t9"]
+    _one_error(capsys, [*t, "--resume"], "--resume continues from --checkpoints DIR/last")
+    (files / "r.csv").write_text("object_a,object_b,rating_1_unsafe_5_safe,reason\n")
+    sp = ["bundle", "set-prior", "--bundle", f"{d}/B", "--ratings", f"{d}/r.csv"]
+    line = _one_error(capsys, [*sp, "--out", f"{d}/other"], "exists; pass --overwrite")
+    assert "overwrite=True" not in line
+    b = _bundle_copy(files, "flipped", (files / "B" / "meta.json").read_bytes())
+    meta = json.loads((files / "B" / "meta.json").read_text())
+    name = next(n for n in sorted(meta["checksums"]) if "/d/" in n)
+    data = bytearray((files / "flipped" / name).read_bytes())
+    data[0] ^= 0x10
+    (files / "flipped" / name).write_bytes(bytes(data))
+    _one_error(capsys, ["bundle", "info", b], f"corrupt: {name} changed since it was saved")
+    arrays = dict(np.load(files / "rec.npz"))
+    arrays["depth"] = arrays["depth"] * np.float32(1000.0)  # millimetres, as float
+    del arrays["depth_unit"]  # the unit is then taken from the dtype: metres
+    np.savez(files / "mm_as_m.npz", **arrays)
+    tm = ["train", "--recordings", f"{d}/mm_as_m.npz", "--epochs", "1", "--out", f"{d}/t8"]
+    _one_error(capsys, tm, "median valid depth")

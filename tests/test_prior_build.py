@@ -197,3 +197,17 @@ def test_a_held_object_named_twice_is_asked_once(fake, tmp_path):
         progress=False,
     )
     assert table.held == (NAMES[0],) and len(table.answers) == 4 and len(fake.requests) == 1
+
+
+def test_a_build_without_one_usable_answer_writes_nothing_and_fails(fake, tmp_path, capsys):
+    from jaxrisk.cli import main
+
+    fake.faults = [_edited(lambda e: [x.update(rating=0) for x in e])] * 50
+    cats = tmp_path / "cats.txt"
+    cats.write_text("\n".join(NAMES[:3]) + "\n")
+    out = tmp_path / "prior"
+    argv = ["prior", "build", "--url", fake.url, "--model", "fake", "--categories", str(cats)]
+    assert main([*argv, "--attempts", "2", "--out", str(out)]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
+    assert len(err) == 1 and "no usable answer for any of 9 pairs" in err[0], err
+    assert "not a whole number in 1-5" in err[0] and not out.exists()

@@ -256,3 +256,31 @@ def test_bad_input_is_named(bundle, scene, pixel_map):
         compact(empty)
     out = jax.jit(map_frame_values)(empty, jnp.asarray(scene["pos"][0]))
     assert np.all(np.asarray(out.values) == 1.0) and not np.any(out.valid)
+
+
+@pytest.mark.parametrize("value", [1e13, 3e38, 1e-29])
+def test_one_cell_of_a_map_changes_only_its_own_footprint(bundle, scene, value):
+    """The map's per-point fields outside one cell's bilinear footprint do not move when
+    that cell holds any finite value (huge, tiny); the map is not corrupt."""
+    from tests.test_faults import _footprint
+
+    depth = np.nan_to_num(scene["depth"], nan=0.9)
+    depth[depth <= 0] = 0.9  # every pixel a point, in raster order
+
+    def fields(feats):
+        rmap = risk_map(
+            bundle, feats, depth, NAMES, intrinsics=K, points=PointSet.pixels(), config=CONFIG
+        )
+        assert not bool(rmap.corrupt)
+        return np.asarray(rmap.ctrl).reshape(2, H, W, -1), np.asarray(rmap.prior).reshape(2, H, W)
+
+    base_ctrl, base_prior = fields(scene["features"])
+    feats = scene["features"].copy()
+    feats[1, 2, 5] = value  # one component: the cell's direction changes
+    ctrl, prior = fields(feats)
+    outside = ~(_footprint(1, h, H)[:, None] & _footprint(2, w, W)[None, :])
+    np.testing.assert_allclose(ctrl[:, outside], base_ctrl[:, outside], atol=1e-6)
+    np.testing.assert_allclose(prior[:, outside], base_prior[:, outside], atol=1e-6)
+    assert not np.allclose(ctrl, base_ctrl, atol=1e-6) or value < 1  # the cell did change
+    feats[1, 2] = scene["features"][1, 2] * np.float32(1e-25)  # a rescaled cell: same fields
+    np.testing.assert_allclose(fields(feats)[0], base_ctrl, atol=1e-6)

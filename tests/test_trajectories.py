@@ -82,3 +82,20 @@ def test_recording_validation_names_the_problem():
         Recording(**{**ok, "held": np.array([0, 7, 0])})
     with pytest.raises(ValueError, match="rgb has 2 frames, depth has 3"):
         Recording(**{**ok, "rgb": np.zeros((2, 4, 4, 3), np.uint8)})
+
+
+def test_pairs_from_support_surfaces_alone_are_no_training_data(rec):
+    """With no object near the path (the laptop beside it removed), only the
+    table's "safe at any distance" pairs would remain: building pairs is refused, naming
+    the depth unit and the masks, rather than training on nothing learned."""
+    from jaxrisk.train.dataset import build_pairs
+
+    masks = rec.masks.copy()
+    masks[masks == 2] = 0  # the laptop beside the path is gone: table (id 0) there
+    far = Recording(
+        depth=rec.depth, masks=masks, intrinsics=rec.intrinsics, object_ids=rec.object_ids,
+        categories=rec.categories, held=rec.held,
+        object_features=np.random.default_rng(0).normal(size=(5, 4, 8)).astype(np.float32),
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="no trajectory pair with a measured distance CDF"):
+        build_pairs([far], max_distance=0.5, progress=False)

@@ -11,7 +11,7 @@ colours for legends.
 """
 
 
-def _check_out(out: str, overwrite: bool) -> None:
+def _refuse_existing_out(out: str, overwrite: bool) -> None:
     """The CLI's wording of save_bundle's refusal, before any work."""
     if os.path.lexists(out) and not overwrite:
         raise FileExistsError(f"--out {out!r} exists; pass --overwrite to replace it")
@@ -21,7 +21,7 @@ def cmd_import_original(args) -> int:
     from jaxrisk.io.bundles import save_bundle
     from jaxrisk.io.original import import_original
 
-    _check_out(args.out, args.overwrite)
+    _refuse_existing_out(args.out, args.overwrite)
     bundle, prior, report = import_original(
         args.checkpoint, args.lut_model, heads=args.heads, max_distance=args.max_distance
     )
@@ -66,7 +66,7 @@ def cmd_set_prior(args) -> int:
     from jaxrisk.train.luts import risk_lut_from_csv
 
     same = os.path.realpath(args.out) == os.path.realpath(args.bundle)
-    _check_out(args.out, args.overwrite or same)
+    _refuse_existing_out(args.out, args.overwrite or same)
     bundle = load_bundle(args.bundle)
     lut = risk_lut_from_csv(
         args.ratings, bundle.categories, held=args.ratings_held, unknown=args.unknown

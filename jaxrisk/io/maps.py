@@ -5,7 +5,8 @@
 its α-buffer, ``prior``, ``category``, ``reason`` and ``weight``. :func:`write_buffer_mesh`:
 the union of balls the paper's planner avoids (SplatNav), as one triangle mesh of
 icospheres — the ``max_balls`` largest finite balls, so a large map stays viewable.
-:func:`export_map` writes both into a directory that appears whole or not at all.
+:func:`export_map` writes both, with a ``map.json`` that describes them and marks the
+folder as a map export, into a directory that appears whole or not at all.
 
 A radius of −1 marks a point that is never safe (status 2, an infinite ball); viewers
 cannot draw infinity.
