@@ -50,11 +50,14 @@ def _lay(root, state: str, name: str, marker: str) -> str:
         os.symlink(os.path.basename(target), path)
     elif state == "dangling":
         os.symlink(name + "-nowhere", path)
+    elif state == "loop":
+        os.symlink(name, path)
     return path
 
 
-STATES = ["missing", "empty", "foreign", "own", "file", "link-empty", "link-foreign", "link-own"]
-REFUSED = {"foreign", "file", "link-foreign"}
+STATES = ["missing", "empty", "foreign", "own", "file"]
+STATES += ["link-empty", "link-foreign", "link-own", "link-file"]
+REFUSED = {"foreign", "file", "link-foreign", "link-file", "loop"}
 
 
 def _check(root, path, state, before, write, marker):
@@ -77,7 +80,7 @@ def _check(root, path, state, before, write, marker):
 @settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
-@given(state=st.sampled_from([*STATES, "dangling"]), fail=st.booleans())
+@given(state=st.sampled_from([*STATES, "dangling", "loop"]), fail=st.booleans())
 def test_the_output_set_rule(tmp_path_factory, state, fail):
     root = str(tmp_path_factory.mktemp("sets"))
     path = _lay(root, state, "out", "m.json")
@@ -178,7 +181,7 @@ def _writers(bundle, small_map):
 
 
 @pytest.mark.parametrize("writer", ["bundle", "map", "recording", "backbone", "example"])
-@pytest.mark.parametrize("state", ["foreign", "file", "link-empty", "link-own", "own"])
+@pytest.mark.parametrize("state", ["foreign", "file", "link-file", "link-empty", "link-own", "own"])
 def test_every_writer_follows_the_rule(tmp_path, bundle, small_map, writer, state, capsys):
     marker, write = _writers(bundle, small_map)[writer]
     path = _lay(str(tmp_path), state, "out", marker)

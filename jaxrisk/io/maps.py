@@ -201,11 +201,11 @@ def export_map(
     Raises:
         ValueError: ``directory`` is a file or a folder that is not a map export.
     """
-    check_output_set(directory, MAP_MARKER, "map export", option="directory")
+    check_output_set(directory, MAP_MARKER, "map export", option="export_map:")
     held_index = _held_index(rmap, held)
     buffer = buffer_radii(rmap, alpha)
     with atomic_directory(
-        directory, marker=MAP_MARKER, what="map export", option="directory"
+        directory, marker=MAP_MARKER, what="map export", option="export_map:"
     ) as tmp:
         write_map_points(os.path.join(tmp, "points.ply"), rmap, position, held, alpha, buffer)
         write_buffer_mesh(os.path.join(tmp, "buffers.ply"), rmap, held, alpha, buffer, max_balls)
