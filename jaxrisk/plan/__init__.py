@@ -1,4 +1,4 @@
-"""Planners on the risk field: MPPI, CEM and a gradient planner, pure and jittable.
+"""Planners on the risk field: MPPI, CEM, a gradient planner and the corridor planner.
 
 - :mod:`jaxrisk.plan.problem` — the interface: a :class:`Problem` of pure ``cost`` /
   ``dynamics`` / ``project`` functions of a params pytree, :class:`PlanResult`;
@@ -6,9 +6,13 @@
 - :mod:`jaxrisk.plan.gradient` — :class:`GradientPlanner` (optax);
 - :mod:`jaxrisk.plan.costs` — the held-object path on a risk map: :class:`PathCost`,
   :class:`PathParams`, :class:`ClearProjection`;
-- :mod:`jaxrisk.plan.paths` — :func:`plan_path`, the checked entry point.
+- :mod:`jaxrisk.plan.paths` — :func:`plan_path`, the checked entry point;
+- :mod:`jaxrisk.plan.corridor_planner` — the paper's planner: :func:`plan_corridor`, a
+  smooth curve certified outside the α-balls (:mod:`~jaxrisk.plan.corridor` polytopes,
+  :mod:`~jaxrisk.plan.smooth` QP, :mod:`~jaxrisk.plan.curves`, :mod:`~jaxrisk.plan.seeds`).
 """
 
+from jaxrisk.plan.corridor_planner import CorridorPlan, CorridorPlanner, plan_corridor
 from jaxrisk.plan.costs import ClearProjection, PathCost, PathParams, held_object, map_bounds
 from jaxrisk.plan.gradient import GradientPlanner
 from jaxrisk.plan.paths import path_problem, plan_path
@@ -23,11 +27,15 @@ from jaxrisk.plan.problem import (
     waypoints,
 )
 from jaxrisk.plan.sampling import CEM, MPPI
+from jaxrisk.plan.smooth import CurveConfig
 
 __all__ = [
     "CEM",
     "MPPI",
     "ClearProjection",
+    "CorridorPlan",
+    "CorridorPlanner",
+    "CurveConfig",
     "GradientPlanner",
     "PathCost",
     "PathParams",
@@ -38,6 +46,7 @@ __all__ = [
     "integrator",
     "map_bounds",
     "path_problem",
+    "plan_corridor",
     "plan_path",
     "rollout",
     "straight_line",
