@@ -209,3 +209,37 @@ def test_a_bfloat16_plan_records_its_precision(
     assert doc["map"]["points"] == ref["map"]["points"]
     assert doc["straight_line"]["risk"] == pytest.approx(ref["straight_line"]["risk"], abs=5e-3)
     assert doc["plan"]["risk"] <= doc["straight_line"]["risk"] + 1e-6
+
+
+def test_the_corridor_planner_writes_a_certified_curve(observation, tmp_path, capsys):
+    out = tmp_path / "corridor"
+    assert main(args(observation, out, "--planner", "corridor", "--pieces", "8")) == 0
+    assert "certified outside the α = 0.1 balls" in capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == [
+        "corridor.ply", "curve.ply", "map", "plan.csv", "plan.json", "plan.png",
+    ]  # fmt: skip
+    doc = json.loads((out / "plan.json").read_text())
+    cert = doc["corridor"]
+    assert cert["certified"] and cert["clearance_bound_m"] >= 0 and cert["pieces"] == 8
+    assert cert["clearance_sampled_m"] >= cert["clearance_bound_m"] - 1e-9
+    rows = (out / "plan.csv").read_text().splitlines()
+    assert rows[0] == "time_s,x,y,z,vx,vy,vz,ax,ay,az,clearance"
+    table = np.array([[float(v) for v in r.split(",")] for r in rows[1:]])
+    np.testing.assert_allclose(np.diff(table[:-1, 0]), cert["dt_s"], atol=1e-6)
+    np.testing.assert_allclose(table[0, 1:4], observation[1], atol=1e-5)
+    np.testing.assert_allclose(table[-1, 1:4], observation[2], atol=1e-5)
+    assert table[:, 10].min() >= -1e-6  # every sample outside every ball
+    corridor = read_ply(out / "corridor.ply")
+    assert len(corridor.vertex["x"]) > 0 and corridor.faces.shape[1] == 3
+    assert len(read_ply(out / "curve.ply").vertex["x"]) == len(rows) - 1
+
+
+def test_the_corridor_planner_names_a_start_inside_a_ball(observation, tmp_path, capsys):
+    path, start, goal = observation
+    inside = [0.02, -0.02, start[2] + 0.1]  # under the cup's path: the laptop's ball
+    argv = args((path, inside, goal), tmp_path / "c", "--planner", "corridor", "--pieces", "8")
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is inside the α-ball of point" in err[0], err
+    assert main([*argv, "--snap"]) == 0
+    assert json.loads((tmp_path / "c" / "plan.json").read_text())["corridor"]["notes"]

@@ -2,7 +2,8 @@
 
 Builds the observation's risk map, plans with MPPI, CEM or the gradient planner, and
 writes one output set (swapped in whole): ``plan.json``, ``plan.csv``, ``plan.png`` and
-``map/points.ply``, ``map/buffers.ply``.
+``map/points.ply``, ``map/buffers.ply``; ``--planner corridor`` is the paper's planner
+(:mod:`jaxrisk.cli.corridor`).
 """
 
 import argparse
@@ -14,7 +15,7 @@ import numpy as np
 from jaxrisk.cli.help import check_output_set, positive_int
 from jaxrisk.cli.options import add_matmul_option
 
-PLANNERS = ("mppi", "cem", "gradient")
+PLANNERS = ("mppi", "cem", "gradient", "corridor")
 
 
 def make_planner(args):
@@ -72,6 +73,10 @@ def cmd_plan(args) -> int:
         config=config,
     )
     map_s = time.perf_counter() - t0
+    if args.planner == "corridor":
+        from jaxrisk.cli.corridor import cmd_corridor
+
+        return cmd_corridor(args, rmap, map_s)
     planner = make_planner(args)
     kwargs = dict(
         planner=planner,
@@ -187,7 +192,9 @@ def add_parsers(sub) -> None:
         "--iterations", type=positive_int, default=10, help="iterations (gradient: ×10 steps)"
     )
     pl.add_argument("--horizon", type=positive_int, default=16, help="waypoints after the start")
-    pl.add_argument("--alpha", type=float, default=None, help="keep out of the α-balls")
+    pl.add_argument(
+        "--alpha", type=float, default=None, help="keep out of the α-balls (corridor: 0.1)"
+    )
     pl.add_argument(
         "--constraint",
         choices=("penalty", "projection"),
@@ -207,4 +214,7 @@ def add_parsers(sub) -> None:
         "--frame", type=int, default=None, help="view to use without poses (default: 0)"
     )
     pl.add_argument("--seed", type=int, default=0, help="planner seed")
+    from jaxrisk.cli.corridor import add_options
+
+    add_options(pl)
     pl.set_defaults(func=cmd_plan)

@@ -56,9 +56,7 @@ DEPTH_SCALE_ADVICE = (
 )
 
 
-def plausible_depth(
-    depth: np.ndarray | None, where: str, advice: str = DEPTH_SCALE_ADVICE
-) -> None:
+def plausible_depth(depth: np.ndarray | None, where: str, advice: str = DEPTH_SCALE_ADVICE) -> None:
     """Refuse a depth image whose median valid depth is beyond ``IMPLAUSIBLE_DEPTH``.
 
     Millimetres read as metres put a table at 800 m, where every risk is "safe": a

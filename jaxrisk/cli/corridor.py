@@ -1,0 +1,108 @@
+"""``jaxrisk plan --planner corridor``: the paper's planner on one observation's risk map.
+
+Writes one output set (swapped in whole): ``plan.json`` (settings, the certificate: the
+curve's hull-bound and sampled clearance to the α-balls, the map risk, timings),
+``plan.csv`` (the curve every ``--dt`` seconds: time, position, velocity, acceleration,
+clearance), ``plan.png`` (a section through the balls, the corridor and the curve),
+``curve.ply``, ``corridor.ply`` and ``map/`` (points and balls).
+"""
+
+import os
+import time
+
+import numpy as np
+
+
+def add_options(pl) -> None:
+    """The corridor planner's options on the ``plan`` parser."""
+    from jaxrisk.cli.help import non_negative_float, positive_float, positive_int
+
+    group = pl.add_argument_group("corridor planner (--planner corridor)")
+    group.add_argument("--pieces", type=positive_int, default=16, help="Bézier pieces")
+    group.add_argument(
+        "--margin", type=non_negative_float, default=0.0, help="metres beyond the α-balls"
+    )
+    group.add_argument("--speed", type=positive_float, default=0.2, help="mean speed, m/s")
+    group.add_argument(
+        "--dt", type=positive_float, default=0.02, help="seconds between plan.csv rows"
+    )
+    group.add_argument(
+        "--snap", action="store_true", help="move a start or goal inside a ball out of it"
+    )
+    group.add_argument(
+        "--risk-weight",
+        type=non_negative_float,
+        default=0.0,
+        help="weigh the map risk beyond the hard constraint (0: the paper's planner)",
+    )
+
+
+def cmd_corridor(args, rmap, map_s: float) -> int:
+    """Plan, write the set, print a summary (the map is built by ``cmd_plan``)."""
+    from jaxrisk.core.buffer import buffer_radii
+    from jaxrisk.io.atomic import atomic_directory, write_atomic, write_json
+    from jaxrisk.io.corridor_picture import corridor_figure, section
+    from jaxrisk.io.corridors import (
+        corridor_document,
+        curve_csv,
+        sample_clearance,
+        write_corridor_ply,
+        write_curve_ply,
+    )
+    from jaxrisk.io.maps import export_map
+    from jaxrisk.io.media import write_png
+    from jaxrisk.plan.corridor import balls_of
+    from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
+    from jaxrisk.plan.costs import held_object
+    from jaxrisk.plan.smooth import CurveConfig
+
+    alpha = 0.1 if args.alpha is None else args.alpha
+    planner = CorridorPlanner(
+        pieces=args.pieces, margin=args.margin, speed=args.speed, dt=args.dt, snap=args.snap,
+        curve=CurveConfig(risk_weight=args.risk_weight),
+    )  # fmt: skip
+    t0 = time.perf_counter()
+    plan = plan_corridor(rmap, args.start, args.goal, planner=planner, alpha=alpha)
+    first_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    plan = plan_corridor(rmap, args.start, args.goal, planner=planner, alpha=alpha)
+    plan_s = time.perf_counter() - t0
+    one = held_object(rmap, 0)
+    balls = balls_of(one, buffer_radii(one, alpha))
+    clearance = sample_clearance(plan, balls)
+    doc = dict(
+        held=args.held,
+        planner=dict(
+            name="corridor", pieces=args.pieces, margin=args.margin, speed=args.speed,
+            dt=args.dt, snap=args.snap, risk_weight=args.risk_weight,
+        ),
+        start=list(args.start), goal=list(args.goal),
+        map=dict(points=rmap.size, point_set=args.points, frame_quantile=args.quantile,
+                 matmul_dtype=args.matmul_dtype),
+        corridor=corridor_document(plan),
+        seconds=dict(map=round(map_s, 3), plan_first_call=round(first_s, 3), plan=round(plan_s, 3)),
+    )  # fmt: skip
+    title = f"corridor plan for {args.held}, alpha {alpha:g}"
+    picture = corridor_figure(
+        section(plan, balls, np.asarray(one.points)[np.asarray(one.weight) > 0]), title
+    )
+    with atomic_directory(args.out, marker="plan.json", what="plan", option="--out") as tmp:
+        write_json(os.path.join(tmp, "plan.json"), doc)
+        write_atomic(os.path.join(tmp, "plan.csv"), curve_csv(plan, clearance))
+        write_png(os.path.join(tmp, "plan.png"), picture)
+        write_curve_ply(os.path.join(tmp, "curve.ply"), plan, clearance)
+        write_corridor_ply(os.path.join(tmp, "corridor.ply"), plan)
+        export_map(os.path.join(tmp, "map"), one, alpha=alpha)
+    verdict = "certified" if plan.certified else "NOT certified"
+    print(
+        f"map: {rmap.size:,} points ({args.points}) in {map_s:.2f} s; corridor plan "
+        f"({plan.seed_kind} seed, {plan.ctrl.shape[0]} pieces) in {plan_s:.3f} s "
+        f"({first_s:.1f} s with compilation)"
+    )
+    print(
+        f"curve {verdict} outside the α = {alpha:g} balls: clearance ≥ {plan.clearance_bound:.4f}"
+        f" m (hull bound), {plan.clearance_sampled:.4f} m sampled; length {plan.length:.2f} m, "
+        f"{float(np.sum(plan.durations)):.2f} s; map risk {plan.risk:.3f}"
+    )
+    print(f"wrote plan.json, plan.csv, plan.png, curve.ply, corridor.ply, map/ to {args.out}")
+    return 0
