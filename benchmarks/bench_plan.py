@@ -16,6 +16,10 @@ pair, cells take their nearest centroid's curve, or a soft top-k mixture): frame
 error of frame values and the agreement of the rankings; the network with bfloat16
 matmuls is one more mode there.
 
+Part 1b — the corridor planner (the paper's: a smooth curve outside the α-balls) beside
+the three on the demo's map and on part 1's map: time, length, jerk, continuous clearance
+and map risk (``benchmarks/bench_corridor.py``; ``--only corridor``).
+
 Part 3 — precision for planners: the cell map of part 1 built with float32 and with
 bfloat16 matmuls (``ScoreConfig(matmul_dtype=...)``): build time, the values of 1,024 × 16
 candidate rollouts on each, their ranking agreement, and MPPI's plan on each map scored on
@@ -50,17 +54,25 @@ def planners(quick: bool) -> dict:
     }
 
 
-def section_planners(args, bundle, rows) -> None:
-    import jax
-    import jax.numpy as jnp
-
-    from jaxrisk import FrameMean, FrameSmoothQuantile, ScoreConfig, map_trajectory_values, risk_map
-    from jaxrisk.plan import MPPI, GradientPlanner, plan_path, straight_line
+def part1_map(args, bundle):
+    """Part 1's cell map, start and goal (also the corridor section's second map)."""
+    from jaxrisk import risk_map
 
     size, grid = ((64, 112), (4, 7)) if args.quick else ((512, 896), (32, 56))
     feats, depth, k, _ = scene_batch(bundle, 1, 1, grid, size, 1)
     rmap = risk_map(bundle, feats[0, 0], depth[0, 0], ["solo cup"], intrinsics=k)
-    start, goal = np.array([-0.35, 0.0, 0.6]), np.array([0.35, 0.05, 0.6])
+    return rmap, np.array([-0.35, 0.0, 0.6]), np.array([0.35, 0.05, 0.6])
+
+
+def section_planners(args, bundle, rows) -> None:
+    import jax
+    import jax.numpy as jnp
+
+    from jaxrisk import FrameMean, FrameSmoothQuantile, ScoreConfig, map_trajectory_values
+    from jaxrisk.plan import MPPI, GradientPlanner, plan_path, straight_line
+
+    size = (64, 112) if args.quick else (512, 896)
+    rmap, start, goal = part1_map(args, bundle)
     horizon = 16
     line = straight_line(jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32), horizon)
     value = jax.jit(lambda x: map_trajectory_values(rmap, x[None, :, None]).trajectory_values)
@@ -288,7 +300,9 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small shapes (smoke run)")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--only", choices=("planners", "fast", "precision"), default=None)
+    parser.add_argument(
+        "--only", choices=("planners", "corridor", "fast", "precision"), default=None
+    )
     args = parser.parse_args()
 
     import jax
@@ -297,6 +311,10 @@ def main():
     rows = []
     if args.only in (None, "planners"):
         section_planners(args, bundle, rows)
+    if args.only in (None, "corridor"):
+        from bench_corridor import section_corridor
+
+        section_corridor(args, bundle, rows, part1_map(args, bundle))
     if args.only in (None, "fast"):
         section_fast(args, bundle, rows)
     if args.only in (None, "precision"):

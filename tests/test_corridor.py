@@ -78,8 +78,8 @@ def test_jerk_energy_and_continuity_against_numerical_integration():
     s = np.linspace(0, 1, 4001)
     total = 0.0
     for i, t in enumerate(times):
-        jerk = np.asarray(curves.evaluate(jnp.asarray(np.stack([ctrl[i]] * 3, -1), jnp.float32),
-                                          jnp.asarray(s), 3))[:, 0] / t**3  # fmt: skip
+        three = jnp.asarray(np.stack([ctrl[i]] * 3, -1), jnp.float32)
+        jerk = np.asarray(curves.bezier_points(three, jnp.asarray(s), 3))[:, 0] / t**3
         total += np.trapezoid(jerk.astype(np.float64) ** 2, s) * t
     z = ctrl.reshape(-1)
     np.testing.assert_allclose(z @ q @ z, total, rtol=2e-3)
@@ -124,7 +124,8 @@ def test_random_scenes_give_curves_outside_every_ball(seed, count):
     ctrl = out["ctrl"]
     np.testing.assert_allclose(ctrl[0, 0], start, atol=1e-6)
     np.testing.assert_allclose(ctrl[-1, -1], goal, atol=1e-6)
-    dense = np.asarray(curves.evaluate(jnp.asarray(ctrl, jnp.float32), jnp.linspace(0, 1, 200)))
+    ctrl32 = jnp.asarray(ctrl, jnp.float32)
+    dense = np.asarray(curves.bezier_points(ctrl32, jnp.linspace(0, 1, 200)))
     clearance = seeds.clearance_at(dense.reshape(-1, 3), balls)
     assert clearance.min() >= -1e-6
     host = Balls(*(np.asarray(x, np.float64) for x in (balls.centres, balls.radii)),

@@ -20,6 +20,7 @@ def test_demo_writes_images_values_curves_and_ranking(tmp_path, capsys):
     names = {p.name for p in tmp_path.iterdir()}
     assert {"values.csv", "ranking.json", "value_curves.png", "risk_rollout_0.png"} <= names
     assert {"plan.png", "risk_rollout_5.png", "frame_pictures.png"} <= names
+    assert {"corridor.png", "risk_rollout_6.png"} <= names
     img = cv2.imread(str(tmp_path / "risk_rollout_0.png"))
     assert img is not None and img.shape[2] == 3 and img.std() > 0
     # the colour bar at the right: turbo from red (1, risky, top) to dark blue (0, bottom)
@@ -30,7 +31,7 @@ def test_demo_writes_images_values_curves_and_ranking(tmp_path, capsys):
     doc = json.loads((tmp_path / "ranking.json").read_text())
     ranking = doc["solo cup"]
     risks = [r["risk"] for r in ranking]
-    assert risks == sorted(risks) and all(np.isfinite(risks)) and len(ranking) == 6
+    assert risks == sorted(risks) and all(np.isfinite(risks)) and len(ranking) == 7
     # the straight path over the laptop is not the safest
     assert ranking[0]["rollout"] != 2 and "straight" in ranking_entry(ranking, 2)["label"]
     # the planning scene: MPPI beats the straight line on the map and, rendered and
@@ -41,6 +42,15 @@ def test_demo_writes_images_values_curves_and_ranking(tmp_path, capsys):
     assert planning["plan"]["goal_miss"] < 0.01
     assert ranking_entry(ranking, 5)["risk"] < ranking_entry(ranking, 2)["risk"]
     assert ranking_entry(ranking, 5)["label"].endswith("(MPPI plan)")
+    # the paper's planner on the same map: certified outside the α-balls, and ranked
+    # safer than the straight line by the scorer
+    corridor = planning["corridor"]
+    assert corridor["certified"] and corridor["clearance_bound_m"] >= 0
+    assert corridor["rollout"] == 6 and corridor["pieces"] == 16
+    assert ranking_entry(ranking, 6)["risk"] < ranking_entry(ranking, 2)["risk"]
+    assert ranking_entry(ranking, 6)["label"].endswith("(corridor plan)")
+    section = cv2.imread(str(tmp_path / "corridor.png"))
+    assert section is not None and section.shape[1] > 600 and section.std() > 0
     plan = cv2.imread(str(tmp_path / "plan.png"))
     assert plan is not None and plan.shape[1] > 400 and plan.std() > 0
     assert "ranking, safest first" in capsys.readouterr().out

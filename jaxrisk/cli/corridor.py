@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 
-def add_options(pl) -> None:
+def add_corridor_options(pl) -> None:
     """The corridor planner's options on the ``plan`` parser."""
     from jaxrisk.cli.help import non_negative_float, positive_float, positive_int
 

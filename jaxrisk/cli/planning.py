@@ -214,7 +214,7 @@ def add_parsers(sub) -> None:
         "--frame", type=int, default=None, help="view to use without poses (default: 0)"
     )
     pl.add_argument("--seed", type=int, default=0, help="planner seed")
-    from jaxrisk.cli.corridor import add_options
+    from jaxrisk.cli.corridor import add_corridor_options
 
-    add_options(pl)
+    add_corridor_options(pl)
     pl.set_defaults(func=cmd_plan)

@@ -17,7 +17,7 @@ CURVE_RGB = (0, 0, 0)
 SEED_RGB = (255, 0, 255)
 
 
-def _cut(plan, balls, origin, u, v) -> dict:
+def _plane_cut(plan, balls, origin, u, v) -> dict:
     """Discs, polygons and paths in the plane through ``origin`` spanned by unit ``u, v``:
     coordinates (a, b) = ((x − o)·u, (x − o)·v); paths are projected into it."""
     from scipy.spatial import HalfspaceIntersection, QhullError
@@ -66,14 +66,16 @@ def section(plan, balls, points) -> dict:
     along = along - (along @ normal) * normal
     along = along / np.linalg.norm(along) if np.linalg.norm(along) > 1e-9 else np.eye(3)[keep[0]]
     names = "xyz"
-    top = _cut(plan, balls, plan.start, np.eye(3)[keep[0]], np.eye(3)[keep[1]])
-    side = _cut(plan, balls, plan.start, along, normal)
+    top = _plane_cut(plan, balls, plan.start, np.eye(3)[keep[0]], np.eye(3)[keep[1]])
+    side = _plane_cut(plan, balls, plan.start, along, normal)
     top.update(points=np.stack([points[:, keep[0]], points[:, keep[1]]], -1) - plan.start[keep],
                label=f"{names[axis]} = {plan.start[axis]:.3f} m: {names[keep[0]]} right, "
                f"{names[keep[1]]} down")  # fmt: skip
     rel = points - plan.start
-    side.update(points=np.stack([rel @ along, rel @ normal], -1),
-                label=f"through start and goal: along the path right, {names[axis]} down")
+    side.update(
+        points=np.stack([rel @ along, rel @ normal], -1),
+        label=f"through start and goal: along the path right, {names[axis]} down",
+    )
     return dict(top=top, side=side)
 
 

@@ -103,8 +103,8 @@ def corridor_document(plan) -> dict:
         alpha=plan.alpha,
         margin_m=plan.margin,
         certified=plan.certified,
-        clearance_bound_m=_finite(plan.clearance_bound),
-        clearance_sampled_m=_finite(plan.clearance_sampled),
+        clearance_bound_m=_json_or_none(plan.clearance_bound),
+        clearance_sampled_m=_json_or_none(plan.clearance_sampled),
         seed=plan.seed_kind,
         pieces=int(plan.ctrl.shape[0]),
         degree=int(plan.ctrl.shape[1] - 1),
@@ -119,5 +119,5 @@ def corridor_document(plan) -> dict:
     )
 
 
-def _finite(x: float):
+def _json_or_none(x: float):
     return float(x) if np.isfinite(x) else None  # no ball: +inf, not JSON

@@ -73,14 +73,14 @@ def segment_gaps(a: jax.Array, b: jax.Array, balls: Balls) -> jax.Array:
     return jnp.where(balls.usable, d - balls.radii, jnp.inf)
 
 
-def _xp(*arrays):
+def _array_module(*arrays):
     return jnp if any(isinstance(a, jax.Array | jax.core.Tracer) for a in arrays) else np
 
 
 def point_clearance(x, balls: Balls):
     """min_j ‖x − c_j‖ − ρ_j of positions ``x [..., 3]`` (+inf without balls); NumPy in
     (float64 on the host), NumPy out; JAX in, JAX out (traceable)."""
-    xp = _xp(x, balls.centres)
+    xp = _array_module(x, balls.centres)
     d = xp.linalg.norm(x[..., None, :] - balls.centres, axis=-1)
     return xp.min(xp.where(balls.usable, d - balls.radii, xp.inf), axis=-1)
 
@@ -181,7 +181,7 @@ def hull_bound(corridor: Corridor, ctrl, balls: Balls):
     is at least s_k = d_k − max_i n_k·P_i inside the plane and the ball at least
     g_kj = n_k·c_j − ρ_j − d_k beyond it, so its distance is ≥ max_k (s_k + g_kj).
     NumPy in (float64: the host's certificate), NumPy out; JAX in, JAX out."""
-    xp = _xp(ctrl, corridor.normals, balls.centres)
+    xp = _array_module(ctrl, corridor.normals, balls.centres)
     normals, offsets = corridor.normals, corridor.offsets  # [S, K, 3], [S, K]
     used = corridor.ball >= 0  # ball planes (box planes separate no ball)
     slack = offsets - xp.max(xp.einsum("sid,skd->sik", ctrl, normals), axis=1)  # [S, K]

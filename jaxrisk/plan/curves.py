@@ -84,7 +84,7 @@ def bernstein_row(n: int, s: float) -> np.ndarray:
     return np.array([comb(n, i) for i in k], np.float64) * s**k * (1.0 - s) ** (n - k)
 
 
-def evaluate(ctrl: jax.Array, s: jax.Array, r: int = 0) -> jax.Array:
+def bezier_points(ctrl: jax.Array, s: jax.Array, r: int = 0) -> jax.Array:
     """Σ_k Δʳ P_k B_k^{n−r}(s) · n!/(n − r)! of control points ``ctrl [..., n + 1, 3]`` at
     parameters ``s [M]`` → ``[..., M, 3]`` (a derivative in s; divide by Tʳ for time)."""
     n = ctrl.shape[-2] - 1
@@ -106,7 +106,7 @@ def sample(ctrl: jax.Array, durations: jax.Array, per_piece: int) -> dict:
     t = start[:, None] + durations[:, None] * s[None]
     out = dict(time=t.reshape(-1))
     for name, r in (("position", 0), ("velocity", 1), ("acceleration", 2)):
-        x = evaluate(ctrl, s, r) / durations[:, None, None] ** r
+        x = bezier_points(ctrl, s, r) / durations[:, None, None] ** r
         out[name] = x.reshape(-1, 3)
     return out
 
@@ -121,6 +121,6 @@ def at_times(ctrl: jax.Array, durations: jax.Array, t: jax.Array) -> dict:
     s = jnp.clip((t - starts[piece]) / durations[piece], 0.0, 1.0)
     out = dict(time=t)
     for name, r in (("position", 0), ("velocity", 1), ("acceleration", 2)):
-        one = jax.vmap(lambda c, si, r=r: evaluate(c, si[None], r)[0])(ctrl[piece], s)
+        one = jax.vmap(lambda c, si, r=r: bezier_points(c, si[None], r)[0])(ctrl[piece], s)
         out[name] = one / durations[piece][:, None] ** r
     return out

@@ -27,7 +27,7 @@ import jax
 import numpy as np
 import scipy.sparse as sp
 
-from jaxrisk.plan import curves
+import jaxrisk.plan.curves as curves
 from jaxrisk.plan.corridor import Corridor
 
 

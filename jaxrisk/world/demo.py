@@ -17,6 +17,7 @@ from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.scorer import Scorer
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.io.atomic import atomic_directory, check_output_set, write_atomic, write_json
+from jaxrisk.io.corridors import corridor_document
 from jaxrisk.io.media import plot_curves, write_png
 from jaxrisk.io.outputs import ranking_json, values_csv
 from jaxrisk.io.pictures import frame_panel, rollout_strip
@@ -24,6 +25,9 @@ from jaxrisk.io.plans import plan_figure
 from jaxrisk.plan.report import HAZARD_DISTANCE, picture_data, plan_report
 from jaxrisk.world.demo_plan import (
     PLANNER,
+    corridor_picture,
+    corridor_rollout,
+    plan_corridor_crossing,
     plan_crossing,
     planning_summary,
     scene_observation,
@@ -58,7 +62,9 @@ def carry_z(world: World) -> float:
 def rollouts(world: World, frames: int, extra: list[np.ndarray] = ()):
     """Per rollout: frames of boxes and the held cup's top-face centre per frame.
 
-    The five detours of ``OFFSETS``, then each path ``[frames, 2]`` of ``extra``.
+    The five detours of ``OFFSETS``, then each path of ``extra``: ``[frames, 2]`` (x, y)
+    in the carry plane, or ``[frames, 3]`` with the held position's z (the cup lifted
+    higher where z is smaller: the camera looks down).
     """
     names = world.names
     scene = table_scene(world)
@@ -72,7 +78,10 @@ def rollouts(world: World, frames: int, extra: list[np.ndarray] = ()):
     for path in [*paths, *extra]:
         boxes_t, pos = [], []
         for p in path:
-            cup = Box(names.index(HELD), p.copy(), CUP, lift=world.cfg.carry_height)
+            lift = world.cfg.carry_height
+            if len(p) == 3:  # z of the cup's top face → its lift above the table
+                lift += carry_z(world) - float(p[2])
+            cup = Box(names.index(HELD), p[:2].copy(), CUP, lift=lift)
             boxes_t.append(scene + [cup])
             pos.append([p[0], p[1], cup.top(world.cfg.camera_height)])
         out.append((boxes_t, np.array(pos, np.float32)))
@@ -109,8 +118,10 @@ def _demo(out_dir: str, bundle: ModelBundle, frames: int, seed: int) -> dict:
     start, goal = np.array([*START, z]), np.array([*GOAL, z])
     plan, info = plan_crossing(bundle, observation, held, config, start, goal, frames - 1, seed)
     plan_xy = np.concatenate([START[None], np.asarray(plan.states)[:, :2]])
+    corridor, corridor_s = plan_corridor_crossing(info["rmap"], start, goal)
+    curve = corridor_rollout(corridor, frames)
     feats, depth, valid, rgb, pos = [], [], [], [], []
-    for boxes_t, p in rollouts(world, frames, [plan_xy]):
+    for boxes_t, p in rollouts(world, frames, [plan_xy, curve]):
         fr, dr, vr, cr = [], [], [], []
         for boxes in boxes_t:
             d, m = world.render(boxes, rng)
@@ -129,6 +140,7 @@ def _demo(out_dir: str, bundle: ModelBundle, frames: int, seed: int) -> dict:
     labels = [f"rollout {i} ({o:+.2f} m)" for i, o in enumerate(OFFSETS)]
     labels[STRAIGHT] += " straight"
     labels.append(f"rollout {len(OFFSETS)} (MPPI plan)")
+    labels.append(f"rollout {len(OFFSETS) + 1} (corridor plan)")
     risk = np.asarray(result.images.risk)[:, :, 0]
     ok = np.asarray(result.images.valid)[:, :, 0]
     picks = np.linspace(0, frames - 1, 4).round().astype(int)
@@ -156,6 +168,13 @@ def _demo(out_dir: str, bundle: ModelBundle, frames: int, seed: int) -> dict:
     report = plan_report(info["rmap"], plan, start, goal)
     planning = planning_summary(report, info, goal, PLANNER)
     planning.update(plan_rollout=len(OFFSETS), straight_line_rollout=STRAIGHT)
+    planning["corridor"] = dict(
+        corridor_document(corridor), rollout=len(OFFSETS) + 1, seconds=round(corridor_s, 4)
+    )
+    write_png(
+        os.path.join(out_dir, "corridor.png"),
+        corridor_picture(corridor, info["rmap"], f"corridor plan for {HELD}, alpha 0.1"),
+    )
     ranking = json.loads(ranking_json(result, held.names))
     for entry in ranking[HELD]:
         entry["label"] = labels[entry["rollout"]]

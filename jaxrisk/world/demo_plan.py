@@ -8,6 +8,8 @@ The demo renders and scores the plan like every other rollout, so it is ranked a
 the straight line by the scorer itself.
 """
 
+import time
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -16,6 +18,7 @@ from jaxrisk.core.batch import HeldObjects
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.mapper import risk_map
+from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
 from jaxrisk.plan.costs import PathCost, PathParams, held_object
 from jaxrisk.plan.problem import PlanResult, Problem
 from jaxrisk.plan.sampling import MPPI
@@ -98,3 +101,33 @@ def planning_summary(report: dict, info: dict, goal, planner) -> dict:
             goal_miss=float(np.linalg.norm(path["positions"][-1] - np.asarray(goal))),
         )
     return out
+
+
+CORRIDOR = CorridorPlanner(pieces=16)  # the paper's planner: hard α = 0.1 balls, min jerk
+
+
+def plan_corridor_crossing(rmap, start, goal) -> tuple:
+    """The corridor planner on the demo's map (3-D: the cup may rise over a ball), and the
+    seconds it took after compilation (a first call compiles; the second is timed)."""
+    plan_corridor(rmap, start, goal, planner=CORRIDOR)
+    t0 = time.perf_counter()
+    plan = plan_corridor(rmap, start, goal, planner=CORRIDOR)
+    return plan, time.perf_counter() - t0
+
+
+def corridor_rollout(plan, frames: int) -> np.ndarray:
+    """The corridor curve at ``frames`` evenly timed points ``[frames, 3]`` (start first)."""
+    t = plan.samples["time"]
+    at = np.linspace(0.0, t[-1], frames)
+    return np.stack([np.interp(at, t, plan.samples["position"][:, d]) for d in range(3)], -1)
+
+
+def corridor_picture(plan, rmap, title: str) -> np.ndarray:
+    """:func:`~jaxrisk.io.corridor_picture.corridor_figure` of a plan on ``rmap``."""
+    from jaxrisk.core.buffer import buffer_radii
+    from jaxrisk.io.corridor_picture import corridor_figure, section
+    from jaxrisk.plan.corridor import balls_of
+
+    balls = balls_of(rmap, buffer_radii(rmap, plan.alpha))
+    points = np.asarray(rmap.points)[np.asarray(rmap.weight) > 0]
+    return corridor_figure(section(plan, balls, points), title)
