@@ -221,3 +221,36 @@ def test_risk_in_the_loop_never_takes_a_riskier_curve(small_map):
     r_paper = risk(paper.ctrl, durations(paper.seed))[0]
     r_aware = risk(aware.ctrl, durations(aware.seed))[0]
     assert r_aware < r_paper
+
+
+def test_the_corridor_stages_compose_with_jit():
+    """corridor → certify is one jittable program of pytrees, and equals the host's
+    float64 certificate to float32 precision."""
+    import jax
+
+    from jaxrisk.plan.corridor_plan import certify
+
+    rng = np.random.default_rng(5)
+    balls = _balls(rng, 30)
+    path = np.array([[-0.5, -0.5, 0.25], [0.0, 0.4, 0.5], [0.5, 0.5, 1.35]])
+    if seeds.blocked(path, balls, 0.0) is not None:
+        path, _ = seeds.seed_path(path[0], path[-1], balls, LO, HI, 2, 0.0, 16)
+    lo, hi = jnp.asarray(LO, jnp.float32), jnp.asarray(HI, jnp.float32)
+
+    @jax.jit
+    def program(path, ctrl):
+        polytopes = corridor(path, balls, lo, hi, 48, 0.0)
+        return certify(polytopes, ctrl, balls)
+
+    cor = corridor(jnp.asarray(path, jnp.float32), balls, lo, hi, 48, 0.0)
+    ctrl = solve(cor, path)["ctrl"]
+    traced = program(jnp.asarray(path, jnp.float32), jnp.asarray(ctrl, jnp.float32))
+    host = Balls(*(np.asarray(x, np.float64) for x in (balls.centres, balls.radii)),
+                 np.asarray(balls.usable))  # fmt: skip
+    exact = dataclasses.replace(
+        cor, normals=np.asarray(cor.normals, np.float64),
+        offsets=np.asarray(cor.offsets, np.float64), ball=np.asarray(cor.ball),
+    )  # fmt: skip
+    reference = certify(exact, ctrl, host)
+    for key in ("bound", "sampled"):
+        np.testing.assert_allclose(np.asarray(traced[key]), reference[key], atol=2e-5)

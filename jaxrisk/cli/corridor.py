@@ -94,14 +94,19 @@ def cmd_corridor(args, rmap, map_s: float) -> int:
         write_corridor_ply(os.path.join(tmp, "corridor.ply"), plan)
         export_map(os.path.join(tmp, "map"), one, alpha=alpha)
     verdict = "certified" if plan.certified else "NOT certified"
+    gaps = (
+        f"clearance ≥ {plan.clearance_bound:.4f} m (hull bound), {plan.clearance_sampled:.4f} m"
+        " sampled"
+        if np.isfinite(plan.clearance_bound)
+        else "no point of the map has a ball at this α"
+    )
     print(
         f"map: {rmap.size:,} points ({args.points}) in {map_s:.2f} s; corridor plan "
         f"({plan.seed_kind} seed, {plan.ctrl.shape[0]} pieces) in {plan_s:.3f} s "
         f"({first_s:.1f} s with compilation)"
     )
     print(
-        f"curve {verdict} outside the α = {alpha:g} balls: clearance ≥ {plan.clearance_bound:.4f}"
-        f" m (hull bound), {plan.clearance_sampled:.4f} m sampled; length {plan.length:.2f} m, "
+        f"curve {verdict} outside the α = {alpha:g} balls: {gaps}; length {plan.length:.2f} m, "
         f"{float(np.sum(plan.durations)):.2f} s; map risk {plan.risk:.3f}"
     )
     print(f"wrote plan.json, plan.csv, plan.png, curve.ply, corridor.ply, map/ to {args.out}")

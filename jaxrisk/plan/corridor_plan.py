@@ -72,10 +72,10 @@ def certify(polytopes: Corridor, ctrl, balls: Balls) -> dict:
     convex-hull lower bound per piece, and ``sampled [S]``, the exact clearance's minimum
     over 64 samples per piece. NumPy float64 in (as the planner calls it), NumPy out; JAX
     in, JAX out (pure, jittable)."""
-    xp = jnp if isinstance(ctrl, jax.Array) else np
-    s = xp.linspace(0.0, 1.0, CERTIFY_SAMPLES)
-    basis = np.stack([bernstein_row(ctrl.shape[-2] - 1, float(t)) for t in np.asarray(s)])
-    dense = xp.einsum("mk,skd->smd", xp.asarray(basis), ctrl)  # [S, M, 3]
+    xp = jnp if isinstance(ctrl, jax.Array | jax.core.Tracer) else np
+    n = ctrl.shape[-2] - 1
+    basis = np.stack([bernstein_row(n, t) for t in np.linspace(0.0, 1.0, CERTIFY_SAMPLES)])
+    dense = xp.einsum("mk,skd->smd", xp.asarray(basis, ctrl.dtype), ctrl)  # [S, M, 3]
     return dict(
         bound=hull_bound(polytopes, ctrl, balls),
         sampled=xp.min(point_clearance(dense, balls), axis=-1),

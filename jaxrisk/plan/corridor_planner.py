@@ -142,6 +142,11 @@ def plan_corridor(
         raise TypeError(f"planner must be a CorridorPlanner, got {type(planner).__name__}")
     if not (isinstance(alpha, int | float) and 0 < alpha < 1):
         raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
+    if rmap.corrupt is not None and bool(rmap.corrupt):
+        raise ValueError(
+            "the risk map was built from corrupt (non-finite) features: every position is "
+            "unsafe on it, so there is no plan — rebuild it from sound features"
+        )
     bounds = map_bounds(rmap)
     start = check_endpoint("start", start, bounds).astype(np.float64)
     goal = check_endpoint("goal", goal, bounds).astype(np.float64)
@@ -170,11 +175,13 @@ def plan_corridor(
             near = _snap(x, balls, margin, lo, hi) if planner.snap else None
             if near is None:
                 pos = np.round(np.asarray(rmap.points[ball]), 3).tolist()
+                where = "inside" if gap <= 0 else f"within the margin {margin:g} m of"
                 raise ValueError(
-                    f"{name} {np.round(x, 3).tolist()} is inside the α-ball of point {ball} "
+                    f"{name} {np.round(x, 3).tolist()} is {where} the α-ball of point {ball} "
                     f"({pos}, radius {float(balls.radii[ball]):.3f} m; clearance {gap:.3f} m)"
-                    + ("" if planner.snap else ": move it, or ask for snap=True (--snap)")
-                )
+                    + (": no safe point near it" if planner.snap else
+                       ": move it, or ask for snap=True (--snap)")
+                )  # fmt: skip
             notes.append(f"{name} moved {np.linalg.norm(near - x):.3f} m out of ball {ball}")
             x = near
         ends[name] = x
