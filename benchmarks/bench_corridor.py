@@ -87,6 +87,7 @@ def map_rows(args, rows, label, rmap, start, goal, waypoint) -> None:
     from jaxrisk.plan import plan_path
     from jaxrisk.plan.corridor import balls_of
     from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
+    from jaxrisk.plan.smooth import CurveConfig
 
     balls = balls_of(rmap, buffer_radii(rmap, 0.1))
     value = jax.jit(lambda x: map_trajectory_values(rmap, x[None, :, None]).trajectory_values)
@@ -108,22 +109,32 @@ def map_rows(args, rows, label, rmap, start, goal, waypoint) -> None:
             f"{segment_clearance(path, balls) * 100:+.2f} cm (segments), "
             f"map risk {float(value(jnp.asarray(states, jnp.float32))[0, 0]):.3f}",
         ))  # fmt: skip
-    corridor = CorridorPlanner(pieces=16, speed=SPEED)
+    for name, corridor in (
+        ("corridor (16 pieces", CorridorPlanner(pieces=16, speed=SPEED)),
+        (
+            "corridor, risk_weight 100 (16 pieces, 8 steps",
+            CorridorPlanner(
+                pieces=16,
+                speed=SPEED,
+                curve=CurveConfig(risk_weight=100.0, risk_steps=8, trust=0.1),
+            ),
+        ),
+    ):
 
-    def run():
-        return plan_corridor(rmap, start, goal, planner=corridor, alpha=0.1)
+        def run(corridor=corridor):
+            return plan_corridor(rmap, start, goal, planner=corridor, alpha=0.1)
 
-    try:
-        compile_s, secs = timed(run, args.repeats)
-    except ValueError as err:
-        rows.append(("  corridor (16 pieces)", "refused", "", str(err)[:90]))
-        return
-    plan = run()
-    risk = float(value(jnp.asarray(plan.result.states, jnp.float32))[0, 0])
-    rows.append((
-        f"  corridor (16 pieces, {plan.seed_kind} seed)", f"{secs * 1e3:.0f} ms",
-        f"compile {compile_s:.1f} s",
-        f"length {plan.length:.3f} m, jerk {plan.jerk:.3g} m²/s⁵, clearance "
-        f"≥ {plan.clearance_bound * 100:+.3f} cm (hull bound), "
-        f"{plan.clearance_sampled * 100:+.2f} cm sampled, map risk {risk:.3f}",
-    ))  # fmt: skip
+        try:
+            compile_s, secs = timed(run, args.repeats)
+        except ValueError as err:
+            rows.append((f"  {name})", "refused", "", str(err)[:90]))
+            continue
+        plan = run()
+        risk = float(value(jnp.asarray(plan.result.states, jnp.float32))[0, 0])
+        rows.append((
+            f"  {name}, {plan.seed_kind} seed)", f"{secs * 1e3:.0f} ms",
+            f"compile {compile_s:.1f} s",
+            f"length {plan.length:.3f} m, jerk {plan.jerk:.3g} m²/s⁵, clearance "
+            f"≥ {plan.clearance_bound * 100:+.3f} cm (hull bound), "
+            f"{plan.clearance_sampled * 100:+.2f} cm sampled, map risk {risk:.3f}",
+        ))  # fmt: skip
