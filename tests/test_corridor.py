@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from jaxrisk.plan import curves, seeds
-from jaxrisk.plan.corridor import Balls, corridor, hull_bound
+from jaxrisk.plan.corridor import Balls, corridor, host_float64, hull_bound
 from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
 from jaxrisk.plan.smooth import CurveConfig, solve
 
@@ -128,13 +128,7 @@ def test_random_scenes_give_curves_outside_every_ball(seed, count):
     dense = np.asarray(curves.bezier_points(ctrl32, jnp.linspace(0, 1, 200)))
     clearance = seeds.clearance_at(dense.reshape(-1, 3), balls)
     assert clearance.min() >= -1e-6
-    host = Balls(*(np.asarray(x, np.float64) for x in (balls.centres, balls.radii)),
-                 np.asarray(balls.usable))  # fmt: skip
-    exact = dataclasses.replace(
-        cor, normals=np.asarray(cor.normals, np.float64),
-        offsets=np.asarray(cor.offsets, np.float64), ball=np.asarray(cor.ball),
-    )  # fmt: skip
-    bound = hull_bound(exact, ctrl, host)
+    bound = hull_bound(host_float64(cor), ctrl, host_float64(balls))
     assert bound.min() >= 0 and bound.min() <= clearance.min() + 1e-6  # a true lower bound
 
 
@@ -245,12 +239,6 @@ def test_the_corridor_stages_compose_with_jit():
     cor = corridor(jnp.asarray(path, jnp.float32), balls, lo, hi, 48, 0.0)
     ctrl = solve(cor, path)["ctrl"]
     traced = program(jnp.asarray(path, jnp.float32), jnp.asarray(ctrl, jnp.float32))
-    host = Balls(*(np.asarray(x, np.float64) for x in (balls.centres, balls.radii)),
-                 np.asarray(balls.usable))  # fmt: skip
-    exact = dataclasses.replace(
-        cor, normals=np.asarray(cor.normals, np.float64),
-        offsets=np.asarray(cor.offsets, np.float64), ball=np.asarray(cor.ball),
-    )  # fmt: skip
-    reference = certify(exact, ctrl, host)
+    reference = certify(host_float64(cor), ctrl, host_float64(balls))
     for key in ("bound", "sampled"):
         np.testing.assert_allclose(np.asarray(traced[key]), reference[key], atol=2e-5)

@@ -45,6 +45,17 @@ class Balls:
     usable: jax.Array
 
 
+def host_float64(tree):
+    """A pytree (:class:`Balls`, :class:`Corridor`) as NumPy arrays, floats in float64: the
+    host's exact certificate (:func:`hull_bound`) is computed on it."""
+
+    def host(x):
+        x = np.asarray(x)
+        return x.astype(np.float64) if np.issubdtype(x.dtype, np.floating) else x
+
+    return jax.tree_util.tree_map(host, tree)
+
+
 def balls_of(rmap: RiskMap, buffer: Buffer, held: int = 0) -> Balls:
     """The α-balls of a map's points for held object ``held``.
 

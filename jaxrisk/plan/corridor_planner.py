@@ -24,13 +24,7 @@ import numpy as np
 import jaxrisk.plan.seeds as seeds
 from jaxrisk.core.buffer import buffer_radii
 from jaxrisk.core.riskmap import RiskMap
-from jaxrisk.plan.corridor import (
-    Balls,
-    Corridor,
-    balls_of,
-    corridor,
-    trim,
-)
+from jaxrisk.plan.corridor import Balls, balls_of, corridor, host_float64, trim
 from jaxrisk.plan.corridor_plan import CorridorPlan, certify, curve_plan, stay_plan
 from jaxrisk.plan.costs import check_endpoint, held_object, map_bounds
 from jaxrisk.plan.smooth import CurveConfig, curve_risk, solve
@@ -205,12 +199,6 @@ def plan_corridor(
     cfg = planner.curve
     risk = curve_risk(one, cfg.samples) if cfg.risk_weight > 0 else None
     out = solve(polytopes, seed, cfg, risk)
-    host = Balls(*(np.asarray(x, np.float64) for x in (balls.centres, balls.radii)),
-                 np.asarray(balls.usable))  # fmt: skip
-    exact = Corridor(
-        np.asarray(polytopes.normals, np.float64), np.asarray(polytopes.offsets, np.float64),
-        *(np.asarray(x) for x in (polytopes.ball, polytopes.planes, polytopes.left,
-                                  polytopes.gap, polytopes.nearest)), polytopes.margin,
-    )  # fmt: skip
-    out.update(certify(exact, out["ctrl"], host), corridor=polytopes)
+    exact = certify(host_float64(polytopes), out["ctrl"], host_float64(balls))
+    out.update(exact, corridor=polytopes)
     return curve_plan(one, balls, out, seed, kind, start, goal, alpha, margin, planner, notes)
