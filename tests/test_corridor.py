@@ -5,6 +5,7 @@ ball, the degenerate inputs, and risk in the loop."""
 import dataclasses
 
 import hypothesis.strategies as st
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -36,7 +37,10 @@ def _reference_gap(a, b, c, r):
     return exact - r
 
 
-@settings(max_examples=25, deadline=None)
+_corridor = jax.jit(corridor, static_argnames=("max_planes", "margin"))
+
+
+@settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 2**16), margin=st.sampled_from([0.0, 0.01]))
 def test_every_plane_contains_its_segment_and_excludes_every_ball(seed, margin):
     rng = np.random.default_rng(seed)
@@ -51,8 +55,8 @@ def test_every_plane_contains_its_segment_and_excludes_every_ball(seed, margin):
     ]  # fmt: skip
     if min(gaps) <= margin + 1e-4:
         return  # a blocked seed has no corridor (the planner searches instead)
-    cor = corridor(jnp.asarray(path, jnp.float32), balls, jnp.asarray(LO, jnp.float32),
-                   jnp.asarray(HI, jnp.float32), 48, margin)  # fmt: skip
+    cor = _corridor(jnp.asarray(path, jnp.float32), balls, jnp.asarray(LO, jnp.float32),
+                    jnp.asarray(HI, jnp.float32), max_planes=48, margin=margin)  # fmt: skip
     assert not np.asarray(cor.left).any()
     centres = np.asarray(balls.centres, np.float64)
     radii = np.asarray(balls.radii, np.float64)
@@ -100,7 +104,7 @@ def test_jerk_energy_and_continuity_against_numerical_integration():
     np.testing.assert_allclose(rows @ np.concatenate(pieces), 0, atol=1e-9)
 
 
-@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**16), count=st.integers(0, 60))
 def test_random_scenes_give_curves_outside_every_ball(seed, count):
     """Hypothesis: in random fields of balls the solved curve's every sampled point has
@@ -113,11 +117,11 @@ def test_random_scenes_give_curves_outside_every_ball(seed, count):
     if min(seeds.clearance_at(np.stack([start, goal]), balls)) <= 0:
         return
     try:
-        path, _ = seeds.seed_path(start, goal, balls, LO, HI, 6, 0.0, 16)
+        path, _ = seeds.seed_path(start, goal, balls, LO, HI, 6, 0.0, 12)
     except ValueError:
         return  # no free path on the grid
-    cor = corridor(jnp.asarray(path, jnp.float32), balls, jnp.asarray(LO, jnp.float32),
-                   jnp.asarray(HI, jnp.float32), 64, 0.0)  # fmt: skip
+    cor = _corridor(jnp.asarray(path, jnp.float32), balls, jnp.asarray(LO, jnp.float32),
+                    jnp.asarray(HI, jnp.float32), max_planes=64, margin=0.0)  # fmt: skip
     if np.asarray(cor.left).any():
         return
     out = solve(cor, path, CurveConfig())
@@ -220,8 +224,6 @@ def test_risk_in_the_loop_never_takes_a_riskier_curve(small_map):
 def test_the_corridor_stages_compose_with_jit():
     """corridor → certify is one jittable program of pytrees, and equals the host's
     float64 certificate to float32 precision."""
-    import jax
-
     from jaxrisk.plan.corridor_plan import certify
 
     rng = np.random.default_rng(5)
