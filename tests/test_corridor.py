@@ -3,6 +3,7 @@ against numerical integration, random scenes where the continuous curve stays ou
 ball, the degenerate inputs, and risk in the loop."""
 
 import dataclasses
+import math
 
 import hypothesis.strategies as st
 import jax
@@ -98,7 +99,9 @@ def test_jerk_energy_and_continuity_against_numerical_integration():
     for i in range(3):
         # control points of the restriction: fit the degree-5 Bernstein form
         u = np.linspace(0, 1, 12)
-        basis = np.stack([curves.bernstein_row(n, x) for x in u])
+        k = np.arange(n + 1)  # float64 Bernstein basis, written out
+        binom = np.array([math.comb(n, i) for i in k], np.float64)
+        basis = binom * u[:, None] ** k * (1 - u[:, None]) ** (n - k)
         values = poly((span[i] + u * times[i]) / total_t)
         pieces.append(np.linalg.lstsq(basis, values, rcond=None)[0])
     np.testing.assert_allclose(rows @ np.concatenate(pieces), 0, atol=1e-9)
@@ -244,3 +247,35 @@ def test_the_corridor_stages_compose_with_jit():
     reference = certify(host_float64(cor), ctrl, host_float64(balls))
     for key in ("bound", "sampled"):
         np.testing.assert_allclose(np.asarray(traced[key]), reference[key], atol=2e-5)
+
+
+def test_the_corridor_stages_vmap_and_differentiate():
+    """corridor vmaps over a batch of seed paths (each equal to its own call), and the hull
+    bound has a finite gradient in the control points (it is a max/min of affine terms)."""
+    import jax
+
+    rng = np.random.default_rng(7)
+    balls = _balls(rng, 20)
+    lo, hi = jnp.asarray(LO, jnp.float32), jnp.asarray(HI, jnp.float32)
+    paths = jnp.asarray(rng.uniform(LO + 0.05, HI - 0.05, size=(3, 4, 3)), jnp.float32)
+    many = jax.vmap(lambda p: corridor(p, balls, lo, hi, 16, 0.0))(paths)
+    for i in range(3):
+        one = corridor(paths[i], balls, lo, hi, 16, 0.0)
+        np.testing.assert_allclose(np.asarray(many.offsets[i]), np.asarray(one.offsets), atol=1e-6)
+        np.testing.assert_array_equal(np.asarray(many.ball[i]), np.asarray(one.ball))
+    cor = corridor(paths[0], balls, lo, hi, 16, 0.0)
+    ctrl = jnp.broadcast_to(paths[0][:-1, None], (3, 6, 3)) + 0.01
+    grad = jax.grad(lambda c: jnp.min(hull_bound(cor, c, balls)))(ctrl)
+    assert grad.shape == ctrl.shape and np.isfinite(np.asarray(grad)).all()
+    assert np.abs(np.asarray(grad)).max() > 0  # the binding control point moves the bound
+
+
+def test_a_corrupt_map_has_no_safe_position(small_map):
+    from jaxrisk.core.buffer import buffer_radii
+    from jaxrisk.plan.corridor import balls_of
+
+    bad = dataclasses.replace(small_map, corrupt=jnp.asarray(True))
+    balls = balls_of(bad, buffer_radii(bad, 0.1))
+    assert np.isinf(np.asarray(balls.radii)[np.asarray(bad.weight) > 0]).all()
+    with pytest.raises(ValueError, match="corrupt"):
+        plan_corridor(bad, np.array([-0.4, -0.3, 0.62]), np.array([0.4, 0.3, 0.65]))

@@ -61,10 +61,13 @@ def balls_of(rmap: RiskMap, buffer: Buffer, held: int = 0) -> Balls:
 
     A point safe at contact (radius 0) is no obstacle; a never-safe point (radius +∞) is
     kept with an infinite radius, so that every position is inside it (the planner then
-    refuses the map, naming the point).
+    refuses the map, naming the point); so is every point of a map built from corrupt
+    features (as :func:`~jaxrisk.clearance` has it: corruption never looks safe).
     """
     radius = buffer.radius[held]
     never = buffer.status[held] == Crossing.NEVER
+    if rmap.corrupt is not None:
+        never = never | rmap.corrupt
     usable = (rmap.weight > 0) & ((radius > 0) | never)
     radius = jnp.where(never, jnp.inf, radius)
     return Balls(rmap.points, jnp.where(usable, radius, 0.0), usable)
@@ -75,13 +78,6 @@ def nearest_on_segment(a: jax.Array, b: jax.Array, points: jax.Array) -> jax.Arr
     ab = b - a
     t = jnp.clip((points - a) @ ab / jnp.maximum(ab @ ab, 1e-30), 0.0, 1.0)
     return a + t[:, None] * ab
-
-
-def segment_gaps(a: jax.Array, b: jax.Array, balls: Balls) -> jax.Array:
-    """‖segment − c_j‖ − ρ_j for every ball ``[P]`` (+inf where not usable): the exact
-    clearance of the segment [a, b] to each ball."""
-    d = jnp.linalg.norm(balls.centres - nearest_on_segment(a, b, balls.centres), axis=-1)
-    return jnp.where(balls.usable, d - balls.radii, jnp.inf)
 
 
 def _array_module(*arrays):

@@ -8,10 +8,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxrisk.core.bezier import bernstein_basis
 from jaxrisk.core.map_values import map_trajectory_values
 from jaxrisk.core.riskmap import RiskMap
 from jaxrisk.plan.corridor import Balls, Corridor, hull_bound, point_clearance
-from jaxrisk.plan.curves import at_times, bernstein_row
+from jaxrisk.plan.curves import at_times
 from jaxrisk.plan.problem import PlanResult
 from jaxrisk.plan.seeds import clearance_at
 
@@ -74,7 +75,8 @@ def certify(polytopes: Corridor, ctrl, balls: Balls) -> dict:
     in, JAX out (pure, jittable)."""
     xp = jnp if isinstance(ctrl, jax.Array | jax.core.Tracer) else np
     n = ctrl.shape[-2] - 1
-    basis = np.stack([bernstein_row(n, t) for t in np.linspace(0.0, 1.0, CERTIFY_SAMPLES)])
+    with jax.ensure_compile_time_eval():  # a constant, also while tracing
+        basis = np.asarray(bernstein_basis(jnp.linspace(0.0, 1.0, CERTIFY_SAMPLES), n + 1))
     dense = xp.einsum("mk,skd->smd", xp.asarray(basis, ctrl.dtype), ctrl)  # [S, M, 3]
     return dict(
         bound=hull_bound(polytopes, ctrl, balls),

@@ -62,11 +62,13 @@ class CorridorPlanner:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"CorridorPlanner.{name} must be an int ≥ 1, got {value!r}")
-        for name, low in (("margin", 0.0), ("speed", None), ("dt", None)):
+        for name, want, ok in (
+            ("margin", "≥ 0", lambda v: 0 <= v < np.inf),
+            ("speed", "> 0", lambda v: 0 < v < np.inf),
+            ("dt", "> 0", lambda v: 0 < v < np.inf),
+        ):
             value = getattr(self, name)
-            ok = isinstance(value, int | float) and np.isfinite(value)
-            if not ok or (value < 0 if low is not None else value <= 0):
-                want = "≥ 0" if low is not None else "> 0"
+            if not isinstance(value, int | float) or isinstance(value, bool) or not ok(value):
                 raise ValueError(f"CorridorPlanner.{name} must be a number {want}, got {value!r}")
         if not isinstance(self.curve, CurveConfig):
             raise TypeError(f"CorridorPlanner.curve must be a CurveConfig, got {self.curve!r}")

@@ -15,6 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxrisk.core.bezier import bernstein_basis
+
 
 def difference(n: int, r: int) -> np.ndarray:
     """``[n + 1 − r, n + 1]``: the r-th forward difference of n + 1 control points."""
@@ -78,23 +80,13 @@ def endpoints(n: int, pieces: int) -> np.ndarray:
     return out
 
 
-def bernstein_row(n: int, s: float) -> np.ndarray:
-    """``[n + 1]``: B_k^n(s), k = 0 … n (float64)."""
-    k = np.arange(n + 1)
-    return np.array([comb(n, i) for i in k], np.float64) * s**k * (1.0 - s) ** (n - k)
-
-
 def bezier_points(ctrl: jax.Array, s: jax.Array, r: int = 0) -> jax.Array:
     """Σ_k Δʳ P_k B_k^{n−r}(s) · n!/(n − r)! of control points ``ctrl [..., n + 1, 3]`` at
     parameters ``s [M]`` → ``[..., M, 3]`` (a derivative in s; divide by Tʳ for time)."""
     n = ctrl.shape[-2] - 1
     d = jnp.asarray(difference(n, r), ctrl.dtype)
     pts = jnp.einsum("jk,...kd->...jd", d, ctrl) * (factorial(n) / factorial(n - r))
-    m = n - r
-    k = jnp.arange(m + 1)
-    binom = jnp.asarray([comb(m, i) for i in range(m + 1)], ctrl.dtype)
-    s = jnp.asarray(s, ctrl.dtype)[:, None]
-    basis = binom * s**k * (1.0 - s) ** (m - k)  # [M, m + 1]
+    basis = bernstein_basis(jnp.asarray(s, ctrl.dtype), n - r + 1)  # [M, n − r + 1]
     return jnp.einsum("mj,...jd->...md", basis, pts)
 
 

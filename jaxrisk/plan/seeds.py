@@ -13,7 +13,7 @@ of fixed shape.
 
 import numpy as np
 
-from jaxrisk.plan.corridor import Balls
+from jaxrisk.plan.corridor import Balls, host_float64, point_clearance
 
 _CHUNK = 1 << 22  # (cell, ball) pairs per clearance query
 
@@ -24,17 +24,15 @@ def _numpy_balls(balls: Balls) -> tuple[np.ndarray, np.ndarray]:
 
 
 def clearance_at(x: np.ndarray, balls: Balls) -> np.ndarray:
-    """min_j ‖x − c_j‖ − ρ_j of points ``x [N, 3]`` in float64 (+inf without balls)."""
-    centres, radii = _numpy_balls(balls)
+    """min_j ‖x − c_j‖ − ρ_j of points ``x [N, 3]`` in float64 (+inf without balls):
+    :func:`~jaxrisk.plan.corridor.point_clearance` in bounded chunks."""
+    host = host_float64(balls)
     x = np.asarray(x, np.float64).reshape(-1, 3)
-    if not len(centres):
+    if not host.usable.any():
         return np.full(len(x), np.inf)
-    out = np.empty(len(x))
-    step = max(1, _CHUNK // len(centres))
-    for i in range(0, len(x), step):
-        d = np.linalg.norm(x[i : i + step, None] - centres[None], axis=-1) - radii
-        out[i : i + step] = d.min(axis=1)
-    return out
+    step = max(1, _CHUNK // len(host.radii))
+    parts = [point_clearance(x[i : i + step], host) for i in range(0, len(x), step)]
+    return np.concatenate(parts) if parts else np.zeros(0)
 
 
 def segment_clearance(a, b, balls: Balls) -> tuple[float, int]:

@@ -95,19 +95,15 @@ def problem(polytopes: Corridor, path: np.ndarray, degree: int) -> dict:
     normals = np.asarray(polytopes.normals, np.float64)  # [S, K, 3]
     offsets = np.asarray(polytopes.offsets, np.float64) - normals @ centre
     real = np.any(normals != 0, axis=-1)  # unused slots: 0 · x ≤ 1
-    piece, plane = np.nonzero(real)
-    rows, cols, vals, h = [], [], [], []
-    row = 0
-    for i, k in zip(piece, plane, strict=True):
-        for j in range(n + 1):  # every control point of piece i in plane k
-            base = (i * (n + 1) + j) * 3
-            rows += [row] * 3
-            cols += [base, base + 1, base + 2]
-            vals += list(normals[i, k])
-            h.append(offsets[i, k])
-            row += 1
-    g = sp.csc_matrix((vals, (rows, cols)), shape=(row, s * (n + 1) * 3))
-    return dict(energy=energy, a=a, b=b, g=g, h=np.array(h), times=times, centre=centre)
+    piece, plane = np.nonzero(real)  # one row per (real plane, control point of its piece)
+    point = np.arange(n + 1)
+    first = (piece[:, None] * (n + 1) + point[None]) * 3  # [R, n + 1]: x of each point
+    rows = np.repeat(np.arange(first.size), 3)
+    cols = (first.reshape(-1, 1) + np.arange(3)).reshape(-1)
+    vals = np.repeat(normals[piece, plane], n + 1, axis=0).reshape(-1)
+    g = sp.csc_matrix((vals, (rows, cols)), shape=(first.size, s * (n + 1) * 3))
+    h = np.repeat(offsets[piece, plane], n + 1)
+    return dict(energy=energy, a=a, b=b, g=g, h=h, times=times, centre=centre)
 
 
 def _clarabel(q, linear, a, b, g, h, config: CurveConfig):
@@ -173,6 +169,7 @@ def solve(
     use_risk = risk is not None and config.risk_weight > 0
     history, best, best_value = [], x, None
     current = x
+    box = sp.vstack([data["g"], sp.eye(size), -sp.eye(size)]).tocsc()  # polytopes + trust
     for step in range(config.risk_steps + 1 if use_risk else 1):
         value = current @ q @ current / first
         if use_risk:
@@ -184,12 +181,10 @@ def solve(
         if not use_risk or step == config.risk_steps:
             break
         grad = np.where(np.isfinite(grad), grad, 0.0).reshape(-1)
-        box = sp.vstack([sp.eye(size), -sp.eye(size)]).tocsc()
-        g = sp.vstack([data["g"], box]).tocsc()
         h = np.concatenate([data["h"], current + config.trust, config.trust - current])
         # min zᵀqz/first + w·gradᵀz  ⇔  min ½zᵀ(2q)z + first·w·gradᵀz
         new, ok, _, _ = _clarabel(
-            2.0 * q, first * config.risk_weight * grad, data["a"], data["b"], g, h, config
+            2.0 * q, first * config.risk_weight * grad, data["a"], data["b"], box, h, config
         )
         if not ok or not np.all(np.isfinite(new)):
             break
