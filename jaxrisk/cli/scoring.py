@@ -112,7 +112,7 @@ def cmd_demo(args) -> int:
         print(f"  {summary['labels'][i]:24} {summary['trajectory_risk'][i]:.3f}")
     print(
         f"done in {time.perf_counter() - start:.1f} s; wrote risk_rollout_*.png, values.csv, "
-        f"value_curves.png, plan.png, frame_pictures.png, ranking.json to {args.out}"
+        f"value_curves.png, plan.png, corridor.png, frame_pictures.png, ranking.json to {args.out}"
     )
     return 0
 
