@@ -1,4 +1,5 @@
-"""Command line: ``jaxrisk demo | example | score | batch | plan | train | bundle | prior``.
+"""Command line: ``jaxrisk demo | example | score | batch | plan | train | evaluate | bundle |
+prior``.
 
 Every user error ends in one ``error:`` line on stderr and exit code 2; Ctrl-C in one
 ``error: interrupted`` line and exit code 130; jaxrisk's own warnings (e.g. bfloat16 asked
@@ -19,6 +20,7 @@ EXAMPLES = """examples:
   jaxrisk batch --backbone dino/ --manifest recordings.txt --distance depth --out scores/
   jaxrisk plan --input obs.npz --start 0 0 0.6 --goal 0.3 0 0.6 --out plan/
   jaxrisk train --recordings recs/*.npz --out B
+  jaxrisk evaluate --out eval/                     # the paper's experiments, held-out scenes
   jaxrisk bundle import-original --checkpoint best.pt --lut-model lut_model/ --out B
 
 Every user error ends in one 'error:' line and exit code 2; Ctrl-C in exit code 130.
@@ -28,7 +30,7 @@ Every user error ends in one 'error:' line and exit code 2; Ctrl-C in exit code 
 def parser() -> argparse.ArgumentParser:
     # the commands are imported here, not at import time: Ctrl-C handling is installed
     # before anything slow runs (:func:`entry`)
-    from jaxrisk.cli import batch, bundles, planning, prior, score, scoring, training
+    from jaxrisk.cli import batch, bundles, evaluate, planning, prior, score, scoring, training
 
     p = Parser(
         prog="jaxrisk",
@@ -42,6 +44,7 @@ def parser() -> argparse.ArgumentParser:
     batch.add_parsers(sub)
     planning.add_parsers(sub)
     training.add_parsers(sub)
+    evaluate.add_parsers(sub)
     bundles.add_parsers(sub)
     prior.add_parsers(sub)
     return p

@@ -78,6 +78,25 @@ _polytopes = jax.jit(corridor, static_argnames=("max_planes", "margin"))
 _buffers = jax.jit(buffer_radii, static_argnames=("alpha",))
 
 
+def _workspace(bounds, box) -> tuple[np.ndarray, np.ndarray]:
+    """The map's bounds, intersected with a user's ``(lo, hi)`` box when given."""
+    if box is None:
+        return bounds
+    try:
+        lo, hi = (np.asarray(b, np.float64) for b in box)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"bounds must be (lo [3], hi [3]) in metres, got {box!r}") from err
+    if lo.shape != (3,) or hi.shape != (3,) or np.isnan([lo, hi]).any():
+        raise ValueError(f"bounds must be two [3] corners (±inf: no limit), got {box!r}")
+    lo, hi = np.maximum(lo, bounds[0]), np.minimum(hi, bounds[1])
+    if np.any(lo > hi):
+        raise ValueError(
+            f"bounds {np.round(box, 3).tolist()} do not overlap the map's bounds "
+            f"{np.round(bounds, 3).tolist()}"
+        )
+    return lo.astype(np.float32), hi.astype(np.float32)
+
+
 def _inside(name: str, x: np.ndarray, balls: Balls, margin: float) -> tuple[float, int]:
     gap = seeds.clearance_at(x[None], balls)[0]
     if gap > margin:
@@ -112,6 +131,8 @@ def plan_corridor(
     planner: CorridorPlanner = CorridorPlanner(),
     alpha: float = 0.1,
     held: int = 0,
+    bounds=None,
+    balls: Balls | None = None,
 ) -> CorridorPlan:
     """Plan a smooth curve for held object ``held`` from ``start`` to ``goal`` outside every
     α-ball of ``rmap`` (the paper's risk-aware trajectory optimisation).
@@ -122,6 +143,11 @@ def plan_corridor(
         planner: :class:`CorridorPlanner` settings.
         alpha: the buffer level α (the paper: 0.1).
         held: which of the map's held objects is carried.
+        bounds: optional workspace box ``(lo [3], hi [3])``, intersected with the map's
+            bounds (its points ± the likelihood range), e.g. a slab around a carry height.
+        balls: optional obstacles to use instead of the map's α-balls (e.g. one uniform
+            radius around every point: a geometric baseline); the map still scores the
+            curve.
 
     Returns:
         A :class:`CorridorPlan`.
@@ -143,12 +169,18 @@ def plan_corridor(
             "the risk map was built from corrupt (non-finite) features: every position is "
             "unsafe on it, so there is no plan — rebuild it from sound features"
         )
-    bounds = map_bounds(rmap)
+    bounds = _workspace(map_bounds(rmap), bounds)
     start = check_endpoint("start", start, bounds).astype(np.float64)
     goal = check_endpoint("goal", goal, bounds).astype(np.float64)
     one = held_object(rmap, held)
-    buffer = _buffers(one, alpha=float(alpha))
-    balls = balls_of(one, buffer)
+    if balls is None:
+        balls = balls_of(one, _buffers(one, alpha=float(alpha)))
+    elif not isinstance(balls, Balls) or np.shape(balls.centres) != np.shape(one.points):
+        raise ValueError(
+            f"balls must be a jaxrisk Balls with one ball per map point ({np.shape(one.points)}"
+            f" centres), got {type(balls).__name__}"
+            + (f" with {np.shape(balls.centres)}" if isinstance(balls, Balls) else "")
+        )
     radii = np.asarray(balls.radii)[np.asarray(balls.usable)]
     if len(radii) and not np.isfinite(radii).any():
         raise ValueError(

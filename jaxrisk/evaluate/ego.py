@@ -1,0 +1,52 @@
+"""Streams for the value protocol, seen by a camera that travels with the held object.
+
+The paper's value streams are filmed close to what the held object approaches, so the
+approached object fills a good part of the last frames (and P75 of a frame sees it). The
+synthetic world's camera looks straight down; here it rides above the held object,
+``look_ahead`` metres ahead of it along its motion, ``camera_height`` above the table.
+"""
+
+import numpy as np
+
+from jaxrisk.world.sim import Box, World, WorldConfig
+
+
+def ego_world(world: World, camera_height: float) -> World:
+    """The same categories and features as ``world``, the camera ``camera_height`` above
+    the table."""
+    cfg = world.cfg
+    ego = World(WorldConfig(**{**cfg.__dict__, "camera_height": camera_height}))
+    return ego
+
+
+def stream(
+    ego: World,
+    boxes: list[Box],
+    held: Box,
+    path: np.ndarray,
+    rng: np.random.Generator,
+    look_ahead: float,
+) -> dict:
+    """Render ``held`` carried along ``path [T, 2]`` among ``boxes``.
+
+    Returns:
+        ``features [T, h, w, c]``, ``depth [T, H, W]``, ``valid [T, H, W]`` (the held
+        object's own pixels excluded), ``position [T, 3]`` (its top-face centre in each
+        frame's camera frame).
+    """
+    motion = np.asarray(path[-1] - path[0], np.float64)
+    norm = np.linalg.norm(motion)
+    ahead = motion / norm * look_ahead if norm > 0 else np.zeros(2)
+    out = dict(features=[], depth=[], valid=[], position=[])
+    z = ego.cfg.camera_height
+    for p in path:
+        eye = p + ahead
+        frame = [Box(b.category, b.center - eye, b.size, b.lift) for b in boxes]
+        frame.append(Box(held.category, p - eye, held.size, held.lift))
+        depth, mask = ego.render(frame, rng)
+        _, grid = ego.frame_features(frame, mask, rng)
+        out["features"].append(grid)
+        out["depth"].append(depth)
+        out["valid"].append(mask != len(frame))
+        out["position"].append([*(p - eye), frame[-1].top(z)])
+    return {k: np.asarray(v, np.float32 if k != "valid" else bool) for k, v in out.items()}

@@ -1,0 +1,155 @@
+"""The evaluation's outputs: ``report.md`` tables in the paper's form, CSVs and pictures."""
+
+import csv
+import io
+
+import cv2
+import numpy as np
+
+from jaxrisk.io.pictures import hue
+
+COLUMNS_VALUE = ("least-risky hits", "most-risky hits", "Spearman ρ", "Kendall τ")
+
+
+def value_table(value: dict) -> str:
+    """Table 1's form: one row per model / ablation."""
+    rows = ["| model | " + " | ".join(COLUMNS_VALUE) + " |", "|---" * 5 + "|"]
+    for name, s in value["methods"].items():
+        rows.append(
+            f"| {name} | {s['least_hits']}/{s['scenes']} ({s['least_rate']:.0f} %) | "
+            f"{s['most_hits']}/{s['scenes']} ({s['most_rate']:.0f} %) | "
+            f"{s['spearman']:.3f} | {s['kendall']:.3f} |"
+        )
+    return "\n".join(rows)
+
+
+def _cell(x, fmt: str) -> str:
+    return "—" if x is None else format(x, fmt)
+
+
+def trajectory_table(trajectory: dict) -> str:
+    """Table 2's form: DTW to the demonstration and the raters' judgement, per method."""
+    head = ("method", "DTW median (cm)", "DTW mean, best 95 % (cm)", "hazard cost (mean)",
+            "min clearance to hazardous, median (m)", "collisions", "length (m)", "reached",
+            "failed")  # fmt: skip
+    rows = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
+    for name, s in trajectory["methods"].items():
+        rows.append(
+            f"| {name} | {s['dtw_median_cm']:.1f} | {s['dtw_mean_best95_cm']:.1f} | "
+            f"{s['hazard_cost_mean']:.3f} | {_cell(s['min_clearance_hazardous_median_m'], '+.3f')}"
+            f" | {s['collisions']} | {s['length_mean_m']:.3f} | {s['reached']}/{s['scenes']} | "
+            f"{s['failed']} |"
+        )
+    return "\n".join(rows)
+
+
+def report_markdown(summary: dict) -> str:
+    """The whole ``report.md``."""
+    v, t = summary.get("value"), summary.get("trajectory")
+    parts = [
+        "# jaxrisk evaluate",
+        "",
+        f"Bundle: `{summary['bundle']}`; world seed {summary['world_seed']}, evaluation seed "
+        f"{summary['seed']}; {summary['seconds']:.0f} s. Held-out scenes of the synthetic "
+        "world: the demonstrator's own hazard model is the raters.",
+    ]
+    if v:
+        c = v["config"]
+        parts += [
+            "",
+            "## Value protocol (the paper's Table 1)",
+            "",
+            f"{c['scenes']} scenes × 5 candidate streams; first and last {c['first_last']} of "
+            f"{c['frames']} frames, P{100 * c['quantile']:.0f} frame value, mean; raters: "
+            "the demonstrator's hazard of the object approached, less the distance kept.",
+            "",
+            value_table(v),
+        ]
+    if t:
+        c = t["config"]
+        parts += [
+            "",
+            "## Trajectory protocol (the paper's Table 2)",
+            "",
+            f"{c['scenes']} scenes; α = {c['alpha']}; DTW in the top view, each path "
+            f"resampled to {c['dtw_points']} points by arc length; uniform radius "
+            f"{c['uniform_radius']} m.",
+            "",
+            trajectory_table(t),
+        ]
+    return "\n".join(parts) + "\n"
+
+
+def stream_risks_csv(value: dict) -> str:
+    """One row per (scene, candidate): raters and every method's stream risk."""
+    methods = list(value["methods"])
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["scene", "held", "candidate", "category", "hazard", "raters", *methods])
+    for s in value["scenes"]:
+        for k, cat in enumerate(s["categories"]):
+            risks = [f"{s['methods'][m]['risk'][k]:.6f}" for m in methods]
+            w.writerow([s["scene"], s["held"], k, cat, f"{s['hazard'][k]:.2f}",
+                        f"{s['raters'][k]:.6f}", *risks])  # fmt: skip
+    return buf.getvalue()
+
+
+def trajectories_csv(trajectory: dict) -> str:
+    """One row per path point: scene, method, index, x, y, z (camera frame, metres)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["scene", "method", "index", "x", "y", "z"])
+    for s in trajectory["scenes"]:
+        for method, m in s["methods"].items():
+            for i, p in enumerate(m["path"]):
+                w.writerow([s["scene"], method, i, *(f"{x:.5f}" for x in p)])
+    return buf.getvalue()
+
+
+def _caption(img, text, xy, scale=0.42):
+    cv2.putText(img, text, xy, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
+
+
+def dtw_boxplot(trajectory: dict, size=(360, 640)) -> np.ndarray:
+    """Per method a box (quartiles), whiskers (min–max) and median of DTW (cm)."""
+    methods = [m for m in trajectory["methods"] if m != "demonstration"]
+    data = {m: [s["methods"][m]["dtw_cm"] for s in trajectory["scenes"]] for m in methods}
+    h, w = size
+    img = np.full((h, w, 3), 255, np.uint8)
+    top = max(max(v) for v in data.values()) * 1.05 or 1.0
+    y = lambda v: int(h - 40 - (h - 80) * v / top)  # noqa: E731
+    _caption(img, "DTW to the demonstration (cm), per scene", (10, 20), 0.5)
+    for tick in np.linspace(0, top, 5):
+        cv2.line(img, (50, y(tick)), (w - 10, y(tick)), (225, 225, 225), 1)
+        _caption(img, f"{tick:.0f}", (8, y(tick) + 4), 0.35)
+    step = (w - 70) / len(methods)
+    for i, m in enumerate(methods):
+        x = int(60 + step * (i + 0.5))
+        q0, q1, q2, q3, q4 = np.percentile(data[m], [0, 25, 50, 75, 100])
+        colour = hue(i)
+        cv2.line(img, (x, y(q0)), (x, y(q4)), colour, 1)
+        cv2.rectangle(img, (x - 18, y(q3)), (x + 18, y(q1)), colour, 2)
+        cv2.line(img, (x - 18, y(q2)), (x + 18, y(q2)), (0, 0, 0), 2)
+        _caption(img, m, (x - 4 * len(m), h - 18), 0.38)
+    return img
+
+
+def top_view(scene: dict, half: np.ndarray, hazard: list[float], size: int = 420) -> np.ndarray:
+    """One trajectory scene from above: objects (red: hazardous for the held object),
+    the demonstration (black) and every method's path (coloured, legend)."""
+    h = int(size * half[1] / half[0])
+    img = np.full((h + 40, size, 3), 255, np.uint8)
+    to_px = lambda p: (int((p[0] + half[0]) / (2 * half[0]) * size),  # noqa: E731
+                       int((p[1] + half[1]) / (2 * half[1]) * h) + 30)  # fmt: skip
+    for obj, hz in zip(scene["objects"], hazard, strict=True):
+        c, s = np.array(obj["centre"]), np.array(obj["size"][:2])
+        colour = (int(255 * hz), int(200 * (1 - hz)), 60)
+        cv2.rectangle(img, to_px(c - s / 2), to_px(c + s / 2), colour, -1)
+    for i, (method, m) in enumerate(scene["methods"].items()):
+        colour = (0, 0, 0) if method == "demonstration" else hue(i - 1)
+        pts = np.array([to_px(p) for p in m["path"]], np.int32)
+        cv2.polylines(img, [pts], False, colour, 2 if method == "demonstration" else 1)
+        _caption(img, method, (8 + 100 * (i % 4), 14 + 12 * (i // 4)), 0.35)
+        cv2.line(img, (8 + 100 * (i % 4) - 6, 10 + 12 * (i // 4)),
+                 (8 + 100 * (i % 4) - 1, 10 + 12 * (i // 4)), colour, 2)  # fmt: skip
+    return img

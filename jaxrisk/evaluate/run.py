@@ -1,0 +1,99 @@
+"""``evaluate``: both protocols on held-out synthetic scenes, written as one output set.
+
+The set (``summary.json`` is its marker; built beside ``out`` and swapped in whole):
+``report.md`` (the tables), ``summary.json`` (every number and setting, the seeds),
+``values.csv`` (every stream's risk per model / ablation), ``trajectories.csv`` (every
+path), ``dtw.png`` (DTW box plots per method) and ``scenes/scene_XXX.png`` (top views).
+"""
+
+import dataclasses
+import os
+import time
+
+import numpy as np
+
+from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.evaluate.report import (
+    dtw_boxplot,
+    report_markdown,
+    stream_risks_csv,
+    top_view,
+    trajectories_csv,
+)
+from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol, trajectory_protocol
+from jaxrisk.evaluate.value_protocol import ValueProtocol, value_protocol
+from jaxrisk.io.atomic import atomic_directory, check_output_set, write_atomic, write_json
+from jaxrisk.io.media import write_png
+from jaxrisk.world.sim import World, WorldConfig
+
+QUICK = dict(value=ValueProtocol(scenes=3), trajectory=TrajectoryProtocol(scenes=2, pieces=8))
+
+
+def evaluate_bundle(
+    bundle: ModelBundle,
+    out: str | os.PathLike,
+    *,
+    value: ValueProtocol | None = ValueProtocol(),
+    trajectory: TrajectoryProtocol | None = TrajectoryProtocol(),
+    world_seed: int = 0,
+    seed: int = 0,
+    bundle_name: str = "bundle",
+    progress: bool = True,
+) -> dict:
+    """Run the value and the trajectory protocol (either may be None) and write the set.
+
+    Args:
+        bundle: the model to evaluate; its feature width must be the synthetic world's.
+        out: the output folder (new, empty or an earlier evaluation).
+        world_seed: the synthetic world (its categories' features) the bundle was trained in.
+        seed: the evaluation's own randomness (renders, MPPI, the random ablation).
+
+    Returns:
+        The summary (what ``summary.json`` holds).
+    """
+    if not isinstance(bundle, ModelBundle):
+        raise TypeError(f"bundle must be a jaxrisk.ModelBundle, got {type(bundle).__name__}")
+    if value is None and trajectory is None:
+        raise ValueError("nothing to evaluate: give a value or a trajectory protocol")
+    check_output_set(out, "summary.json", "evaluation")
+    world = World(WorldConfig(features=bundle.config.features, seed=world_seed))
+    t0 = time.perf_counter()
+    summary = dict(bundle=bundle_name, world_seed=world_seed, seed=seed)
+    if value is not None:
+        summary["value"] = value_protocol(bundle, world, value, seed=seed, progress=progress)
+    if trajectory is not None:
+        summary["trajectory"] = trajectory_protocol(
+            bundle, world, trajectory, seed=seed, progress=progress
+        )
+    summary["seconds"] = time.perf_counter() - t0
+    with atomic_directory(out, marker="summary.json", what="evaluation", option="--out") as tmp:
+        write_atomic(os.path.join(tmp, "report.md"), report_markdown(summary))
+        if value is not None:
+            write_atomic(os.path.join(tmp, "values.csv"), stream_risks_csv(summary["value"]))
+        if trajectory is not None:
+            t = summary["trajectory"]
+            write_atomic(os.path.join(tmp, "trajectories.csv"), trajectories_csv(t))
+            write_png(os.path.join(tmp, "dtw.png"), dtw_boxplot(t))
+            os.makedirs(os.path.join(tmp, "scenes"))
+            half = 1.25 * world.half_extent()
+            for s in t["scenes"]:
+                held = world.names.index(s["held"])
+                hazard = [world.hazard[held, world.names.index(o["category"])]
+                          for o in s["objects"]]  # fmt: skip
+                write_png(os.path.join(tmp, "scenes", f"scene_{s['scene']:03d}.png"),
+                          top_view(s, half, hazard))  # fmt: skip
+        write_json(os.path.join(tmp, "summary.json"), _json_ready(summary))
+    return summary
+
+
+def _json_ready(x):
+    """JSON-ready: dataclasses and tuples to lists, NumPy scalars to numbers."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return _json_ready(dataclasses.asdict(x))
+    if isinstance(x, dict):
+        return {str(k): _json_ready(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_ready(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    return x

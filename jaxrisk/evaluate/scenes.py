@@ -1,0 +1,150 @@
+"""Held-out scenes of the synthetic world for the two protocols of :mod:`jaxrisk.evaluate`.
+
+Every scene is drawn from its own random stream ``[world seed, HELD_OUT, protocol, i]``,
+disjoint from the streams the training recordings use (``[world seed, i]``), so layouts,
+object mixes and start/goal pairs are new to any bundle trained on the world.
+
+- **Value scenes** (the paper's Table 1): one held object and five objects around its
+  start, one at each of the five hazard levels of the held object (0, ¼, ½, ¾, 1: the graded
+  prior's ratings 5…1). Candidate k carries the held object from the start to a random gap
+  (2–20 cm) short of object k. The raters judge a stream by how much closer than the
+  demonstrator's own clearance it comes (:func:`~jaxrisk.evaluate.raters.shortfall`), so
+  both what is approached and how closely decide the order.
+- **Trajectory scenes** (the paper's Table 2): a scene as the training recordings have it,
+  a hazardous (held, via) pair and a place beyond "via"; the demonstrator's own carry from
+  pick to place is the reference.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from jaxrisk.evaluate.raters import carried_positions, shortfall
+from jaxrisk.world.demonstrator import clear_path, demonstration
+from jaxrisk.world.sim import Box, World
+
+HELD_OUT = 0x4E57  # the evaluation's stream tag: never a training seed's stream
+HELD_SIZE = np.array([0.07, 0.07, 0.1])  # the carried object in value scenes (a cup)
+
+
+def held_out_rng(world: World, protocol: int, i: int) -> np.random.Generator:
+    return np.random.default_rng([world.cfg.seed, HELD_OUT, protocol, i])
+
+
+def movable(world: World) -> np.ndarray:
+    """Categories that are not support surfaces (tables, shelves: never carried or passed)."""
+    return np.flatnonzero(~world.attributes[:, world._support].astype(bool))
+
+
+def five_level_held(world: World) -> np.ndarray:
+    """Held categories with a movable partner at each of the five hazard levels."""
+    mov = movable(world)
+    levels = np.unique(world.hazard[np.ix_(mov, mov)])
+    return np.array([k for k in mov if len(np.unique(world.hazard[k, mov])) == len(levels)])
+
+
+@dataclass
+class ValueScene:
+    """One value scene: ``boxes`` (five objects), the held category, its start ``[2]``,
+    the five candidates' end points ``[5, 2]``, ``hazard [5]`` (the demonstrator's hazard
+    of the object each candidate ends beside) and ``raters [5]`` (the raters' risk of each
+    candidate: its shortfall, metres)."""
+
+    held: int
+    boxes: list[Box]
+    start: np.ndarray
+    ends: np.ndarray
+    hazard: np.ndarray
+    raters: np.ndarray
+
+
+def value_scene(world: World, i: int, gaps: tuple[float, float] = (0.02, 0.2)) -> ValueScene:
+    """Held-out value scene ``i``: the five objects on a ring 0.45–0.6 m around the start
+    (one per 72°), 0.16–0.24 m across; candidate k ends a uniform random gap in ``gaps``
+    (metres) short of object k's nearest face."""
+    rng = held_out_rng(world, 0, i)
+    held = int(rng.choice(five_level_held(world)))
+    mov = movable(world)
+    row = world.hazard[held, mov]
+    cats = [int(rng.choice(mov[row == level])) for level in np.unique(row)]
+    rng.shuffle(cats)
+    start, turn = np.zeros(2), rng.uniform(0, 2 * np.pi)
+    boxes, ends = [], []
+    for k, cat in enumerate(cats):
+        angle = turn + 2 * np.pi * k / len(cats) + rng.uniform(-0.2, 0.2)
+        direction = np.array([np.cos(angle), np.sin(angle)])
+        size = np.array([*rng.uniform(0.16, 0.24, 2), rng.uniform(0.04, 0.15)])
+        centre = start + rng.uniform(0.45, 0.6) * direction
+        boxes.append(Box(cat, centre, size))
+        ends.append(centre - (0.5 * size[:2].max() + rng.uniform(*gaps)) * direction)
+    ends = np.array(ends)
+    lift = world.cfg.carry_height
+    reach = shortfall(world, held, boxes, carried_positions(world, ends, lift, HELD_SIZE[2]))
+    return ValueScene(held, boxes, start, ends, world.hazard[held, cats], reach)
+
+
+def candidate_path(scene: ValueScene, k: int, frames: int) -> np.ndarray:
+    """Candidate ``k``: ``[frames, 2]`` evenly from the start to beside object k."""
+    s = np.linspace(0.0, 1.0, frames)[:, None]
+    return scene.start + s * (scene.ends[k] - scene.start)
+
+
+@dataclass
+class TrajectoryScene:
+    """One trajectory scene: the static ``boxes`` (the held one among them, at its pick),
+    the held index, ``pick``/``place`` ``[2]``, the demonstration ``path [T, 2]`` with its
+    ``lift [T]`` (metres above the table) and the central objects it passed."""
+
+    boxes: list[Box]
+    held: int
+    pick: np.ndarray
+    place: np.ndarray
+    path: np.ndarray
+    lift: np.ndarray
+    central: list[int]
+
+    def others(self) -> list[Box]:
+        """The scene without the held object: what a camera sees before the pick."""
+        return [b for j, b in enumerate(self.boxes) if j != self.held]
+
+
+def trajectory_scene(world: World, i: int) -> TrajectoryScene:
+    """Held-out trajectory scene ``i``: a hazardous (held, via) pair where the scene has
+    one (as the training recordings, the place beyond "via"), the demonstrator's carry."""
+    rng = held_out_rng(world, 1, i)
+    while True:
+        boxes = world.scene(rng)
+        cats = [b.category for b in boxes]
+        risky = [
+            (a, b)
+            for a in range(len(boxes))
+            for b in range(len(boxes))
+            if a != b and world.hazard[cats[a], cats[b]] > 0
+        ]
+        if risky:
+            break
+    half = world.half_extent()
+    for _ in range(100):
+        held, via = risky[int(rng.integers(len(risky)))]
+        start = boxes[held].center
+        place = start + (boxes[via].center - start) * rng.uniform(1.7, 2.3)
+        place = place + rng.normal(scale=0.02, size=2)
+        if np.all(np.abs(place) <= half) and np.linalg.norm(place - start) > 0.3:
+            break
+    place = np.clip(place, -half, half)
+    straight = np.stack([boxes[held].center, place])
+    clear_path(world, boxes, {held, via}, straight, rng, margin=0.2)
+    path, lift, central = demonstration(world, boxes, held, place, rng)
+    clear_path(world, boxes, {held, *central}, path, rng)
+    held_box, central_boxes = boxes[held], [boxes[c] for c in central]
+    kept = [b for b in boxes if np.all(np.abs(b.center) < 10)]  # bystanders off the table
+    index = {id(b): j for j, b in enumerate(kept)}
+    return TrajectoryScene(
+        kept,
+        index[id(held_box)],
+        path[0].copy(),
+        np.asarray(place, np.float64),
+        path,
+        lift,
+        [index[id(b)] for b in central_boxes],
+    )

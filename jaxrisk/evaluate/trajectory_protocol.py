@@ -1,0 +1,193 @@
+"""The paper's trajectory protocol on held-out scenes: plans against the demonstrator.
+
+Per held-out scene (:func:`~jaxrisk.evaluate.scenes.trajectory_scene`) the static scene
+(without the held object) is seen once from above, a risk map is built for the held
+object, and each method plans from the pick to the place at the carry height:
+
+- ``corridor``: the paper's planner — α = 0.1 balls, safe polytopes, minimum-jerk curve
+  (:func:`~jaxrisk.plan.corridor_planner.plan_corridor`, in a 2 cm slab at the carry height);
+- ``mppi``: MPPI on the risk map's trajectory value (planar, as the demo's);
+- ``straight``: the straight line;
+- ``uniform radius``: the corridor planner around one radius for every object point
+  (points above the table plane), no semantics — geometric avoidance.
+
+Each path is compared with the demonstrator's own carry (DTW in the top view,
+:mod:`.dtw`) and judged by the raters (:func:`~jaxrisk.evaluate.raters.path_metrics`).
+A method that fails on a scene stays at the start there (never a better score).
+"""
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.mapper import risk_map
+from jaxrisk.core.values import FrameQuantile
+from jaxrisk.evaluate.dtw import best_share, dtw_cm
+from jaxrisk.evaluate.raters import carried_positions, path_metrics
+from jaxrisk.evaluate.scenes import trajectory_scene
+from jaxrisk.plan.corridor import Balls
+from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
+from jaxrisk.plan.costs import PathCost, PathParams, held_object
+from jaxrisk.plan.problem import Problem
+from jaxrisk.world.demo_plan import PLANNER, planar, scene_observation
+from jaxrisk.world.sim import World
+
+METHODS = ("corridor", "mppi", "straight", "uniform radius")
+RISK_METHODS = ("corridor", "mppi")
+
+
+@dataclass(frozen=True)
+class TrajectoryProtocol:
+    """Settings of the trajectory protocol."""
+
+    scenes: int = 50
+    alpha: float = 0.1
+    pieces: int = 12
+    uniform_radius: float = 0.1
+    dtw_points: int = 64
+    quantile: float = 0.99  # the map's frame statistic (the top view is mostly table)
+
+    def __post_init__(self):
+        if not isinstance(self.scenes, int) or self.scenes < 1:
+            raise ValueError(f"scenes must be an int ≥ 1, got {self.scenes!r}")
+        if not 0 < self.alpha < 1:
+            raise ValueError(f"alpha must be in (0, 1), got {self.alpha!r}")
+        if not self.uniform_radius >= 0:
+            raise ValueError(f"uniform_radius must be ≥ 0 m, got {self.uniform_radius!r}")
+
+
+def uniform_balls(rmap, radius: float, table_depth: float) -> Balls:
+    """One ``radius`` around every map point higher than 1 cm above the table plane."""
+    points = jnp.asarray(rmap.points)
+    usable = (jnp.asarray(rmap.weight) > 0) & (points[:, 2] < table_depth - 0.01)
+    return Balls(points, jnp.where(usable, radius, 0.0), usable)
+
+
+def observer(world: World) -> World:
+    """The camera above the table that builds each scene's map: the training world's view
+    at twice the resolution with 3.6 cm feature cells (the training camera's 7 cm cells
+    miss most 4–7 cm objects)."""
+    cfg = world.cfg
+    fields = dict(cfg.__dict__, height=2 * cfg.height, width=2 * cfg.width,
+                  focal=2 * cfg.focal, stride=cfg.stride)  # fmt: skip
+    return World(type(cfg)(**fields))
+
+
+def _mppi(one, start, goal, steps: int, seed: int) -> np.ndarray:
+    params = PathParams(one, jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32))
+    problem = Problem(PathCost(), dynamics=planar(float(start[2])))
+    s = jnp.arange(1, steps + 1, dtype=jnp.float32)[:, None] / steps
+    controls = params.start[:2] + s * (params.goal[:2] - params.start[:2])
+    plan = _MPPI(problem, params, params.start, controls, jax.random.key(seed))
+    return np.concatenate([np.asarray(start)[None], np.asarray(plan.states)], 0)
+
+
+_MPPI = jax.jit(PLANNER.plan)
+
+
+def plan_methods(world, bundle, scene, protocol: TrajectoryProtocol, seed: int) -> dict:
+    """Every method's path ``[T, 3]`` (top-face centres) and failures, on one scene."""
+    held = scene.boxes[scene.held]
+    rng = np.random.default_rng([seed, 7])
+    obs = scene_observation(observer(world), scene.others(), rng)
+    config = ScoreConfig(frame_stat=FrameQuantile(protocol.quantile))
+    name = world.names[held.category]
+    rmap = risk_map(bundle, obs["features"], obs["depth"], [name],
+                    intrinsics=obs["intrinsics"], config=config)  # fmt: skip
+    one = held_object(rmap, 0)
+    z = world.cfg.camera_height - held.size[2]  # resting height: objects are passed level
+    start, goal = np.array([*scene.pick, z]), np.array([*scene.place, z])
+    slab = (np.array([-np.inf, -np.inf, z - 0.01]), np.array([np.inf, np.inf, z + 0.01]))
+    planner = CorridorPlanner(pieces=protocol.pieces, snap=True)
+    paths, failed = {}, {}
+
+    def corridor_path(balls=None):
+        plan = plan_corridor(one, start, goal, planner=planner, alpha=protocol.alpha,
+                             bounds=slab, balls=balls)  # fmt: skip
+        return np.asarray(plan.samples["position"], np.float64)
+
+    attempts = dict(
+        corridor=corridor_path,
+        mppi=lambda: _mppi(one, start, goal, len(scene.path) - 1, seed),
+        straight=lambda: start + np.linspace(0, 1, len(scene.path))[:, None] * (goal - start),
+        **{"uniform radius": lambda: corridor_path(
+            uniform_balls(one, protocol.uniform_radius, world.cfg.camera_height))},
+    )  # fmt: skip
+    for method, attempt in attempts.items():
+        try:
+            path = np.asarray(attempt(), np.float64)
+            if not np.all(np.isfinite(path)):
+                raise ValueError("the plan holds non-finite positions")
+        except ValueError as err:
+            failed[method] = str(err)
+            path = start[None]  # a failed plan stays at the start: never a better score
+        paths[method] = path
+    return dict(paths=paths, failed=failed, start=start, goal=goal)
+
+
+def trajectory_protocol(
+    bundle: ModelBundle,
+    world: World,
+    protocol: TrajectoryProtocol = TrajectoryProtocol(),
+    *,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict:
+    """Run the trajectory protocol; returns ``dict(config, methods={name: summary},
+    scenes=[per scene: objects, demonstration, per method path, DTW and metrics])``."""
+    scenes, per_method = [], {m: [] for m in (*METHODS, "demonstration")}
+    for i in tqdm(range(protocol.scenes), desc="trajectory scenes", disable=not progress):
+        scene = trajectory_scene(world, i)
+        held = scene.boxes[scene.held]
+        others = scene.others()
+        reference = carried_positions(world, scene.path, scene.lift, held.size[2])
+        planned = plan_methods(world, bundle, scene, protocol, seed)
+        entry = dict(
+            scene=i,
+            held=world.names[held.category],
+            objects=[
+                dict(
+                    category=world.names[b.category], centre=b.center.tolist(), size=b.size.tolist()
+                )
+                for b in others
+            ],  # fmt: skip
+            central=[world.names[scene.boxes[c].category] for c in scene.central],
+            failed=planned["failed"],
+            methods={},
+        )
+        for method, path in (("demonstration", reference), *planned["paths"].items()):
+            metrics = path_metrics(world, held, others, path, scene.place)
+            metrics["dtw_cm"] = dtw_cm(path, reference, protocol.dtw_points)
+            metrics["failed"] = method in planned["failed"]
+            per_method[method].append(metrics)
+            entry["methods"][method] = dict(metrics, path=np.round(path, 5).tolist())
+        scenes.append(entry)
+    return dict(
+        config=dict(protocol.__dict__, seed=seed),
+        methods={m: trajectory_summary(v) for m, v in per_method.items()},
+        scenes=scenes,
+    )
+
+
+def trajectory_summary(rows: list[dict]) -> dict:
+    """DTW median / mean of the best 95 %, hazard cost, clearance, length, goal reached."""
+    dtw = [r["dtw_cm"] for r in rows]
+    hazardous = [r["min_clearance_hazardous"] for r in rows if r["min_clearance_hazardous"]
+                 is not None]  # fmt: skip
+    return dict(
+        scenes=len(rows),
+        dtw_median_cm=float(np.median(dtw)),
+        dtw_mean_best95_cm=float(np.mean(best_share(dtw))),
+        hazard_cost_mean=float(np.mean([r["hazard_cost"] for r in rows])),
+        hazard_cost_median=float(np.median([r["hazard_cost"] for r in rows])),
+        min_clearance_hazardous_median_m=float(np.median(hazardous)) if hazardous else None,
+        collisions=int(sum(r["collisions"] for r in rows)),
+        length_mean_m=float(np.mean([r["length"] for r in rows])),
+        reached=int(sum(r["reached"] for r in rows)),
+        failed=int(sum(r["failed"] for r in rows)),
+    )

@@ -1,0 +1,193 @@
+"""The paper's value protocol on held-out scenes, with ablations.
+
+Per scene: five candidate streams (:func:`~jaxrisk.evaluate.scenes.value_scene`), the
+first and the last ``k`` frames of each, the P75 frame value, their mean → the stream's
+risk; the order of the five is compared with the raters' (the demonstrator's hazard of
+the object each stream ends beside, less the distance it keeps: :mod:`.raters`):
+least-risky hit, most-risky hit, Spearman ρ, Kendall τ.
+
+Ablations, from the same per-pixel likelihood g(d), prior h and distance d:
+
+- ``full``: r = 1 − g(d) · h'(d; h), the model (equal to the scorer's own values);
+- ``likelihood only``: h = ½ everywhere, r = 1 − g(d) · h'(d; ½);
+- ``prior only``: no distance, r = 1 − h;
+- ``distance only``: no semantics — every feature replaced by one generic feature (the
+  mean of the object LUT's centroids), so g is one curve of distance alone, and h = ½;
+- ``random``: uniform random stream risks.
+"""
+
+import functools
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.stats import kendalltau, spearmanr
+from tqdm import tqdm
+
+from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.posterior import attenuated_prior, pixel_distance
+from jaxrisk.core.scorer import Scorer
+from jaxrisk.core.values import FrameQuantile, TrajectoryMean, first_last, trajectory_values
+from jaxrisk.evaluate.ego import ego_world, stream
+from jaxrisk.evaluate.scenes import HELD_SIZE, candidate_path, value_scene
+from jaxrisk.world.sim import Box, World
+
+ABLATIONS = ("full", "likelihood only", "prior only", "distance only", "random")
+
+
+@dataclass(frozen=True)
+class ValueProtocol:
+    """Settings of the value protocol (the paper's: 10 + 10 frames, P75, the mean)."""
+
+    scenes: int = 50
+    frames: int = 30
+    first_last: int = 10
+    quantile: float = 0.75
+    camera_height: float = 0.4
+    look_ahead: float = 0.15
+    gaps: tuple[float, float] = (0.02, 0.2)
+
+    def __post_init__(self):
+        if not isinstance(self.scenes, int) or self.scenes < 1:
+            raise ValueError(f"scenes must be an int ≥ 1, got {self.scenes!r}")
+        if not isinstance(self.first_last, int) or self.first_last < 1:
+            raise ValueError(f"first_last must be an int ≥ 1, got {self.first_last!r}")
+        if not isinstance(self.frames, int) or self.frames < self.first_last:
+            raise ValueError(
+                f"frames must be an int ≥ first_last = {self.first_last}, got {self.frames!r}"
+            )
+        if not 0.0 <= self.quantile <= 1.0:
+            raise ValueError(f"quantile must be in [0, 1], got {self.quantile!r}")
+
+    def score_config(self) -> ScoreConfig:
+        return ScoreConfig(
+            outputs="images",
+            frame_stat=FrameQuantile(self.quantile),
+            trajectory_stat=TrajectoryMean(first_last(self.first_last)),
+        )
+
+
+def generic_feature(bundle: ModelBundle) -> np.ndarray:
+    """One feature with no semantics: the unit mean of the object LUT's centroids."""
+    mean = np.asarray(bundle.object_lut.centroids, np.float64).mean(0)
+    return (mean / np.linalg.norm(mean)).astype(np.float32)
+
+
+def ablation_risks(result, generic, depth, intrinsics, position, config: ScoreConfig):
+    """Stream risks ``{ablation: [n]}`` (all but ``random``) from the scorer's images.
+
+    Args:
+        result: the scorer's result (images) on the streams ``[n, T, ...]``.
+        generic: the result on the same streams with every feature the generic one.
+        depth: ``[n, T, H, W]``; intrinsics ``[4]``; position ``[n, T, 3]``.
+    """
+    return {k: np.asarray(v) for k, v in _ablation_program(
+        result.images, generic.images, depth, intrinsics, position, config).items()}  # fmt: skip
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _ablation_program(im, generic, depth, intrinsics, position, config: ScoreConfig):
+    g, h, ok = im.likelihood[:, :, 0], im.prior[:, :, 0], im.valid[:, :, 0]
+    d = jax.vmap(jax.vmap(lambda z, p: pixel_distance(z, intrinsics, p)))(depth, position)
+    att = lambda prior: attenuated_prior(prior, d, config.modulation, config.lam)  # noqa: E731
+    risks = {
+        "full": 1.0 - g * att(h),
+        "likelihood only": 1.0 - g * att(jnp.full_like(h, 0.5)),
+        "prior only": 1.0 - h,
+        "distance only": 1.0 - generic.likelihood[:, :, 0] * att(jnp.full_like(h, 0.5)),
+    }
+    frame = jax.vmap(jax.vmap(lambda r, v: config.frame_stat(r.reshape(-1), v.reshape(-1))))
+    out = {}
+    for name, r in risks.items():
+        values = frame(r, ok)[..., None]  # [n, T, 1]
+        valid = jnp.any(ok, axis=(-2, -1))[..., None]
+        out[name] = trajectory_values(values, valid, config.trajectory_stat)[:, 0]
+    return out
+
+
+def agreement(risk: np.ndarray, raters: np.ndarray) -> dict:
+    """How one scene's stream risks agree with the raters' (strict) order."""
+    rho = spearmanr(raters, risk).statistic if np.ptp(risk) > 0 else 0.0
+    tau = kendalltau(raters, risk).statistic if np.ptp(risk) > 0 else 0.0
+    return dict(
+        least=bool(np.argmin(risk) == np.argmin(raters)),
+        most=bool(np.argmax(risk) == np.argmax(raters)),
+        spearman=float(rho) if np.isfinite(rho) else 0.0,
+        kendall=float(tau) if np.isfinite(tau) else 0.0,
+    )
+
+
+def value_summary(per_scene: list[dict]) -> dict:
+    """Hit rates (%), mean ρ and τ over scenes, for one method."""
+    n = len(per_scene)
+    return dict(
+        scenes=n,
+        least_hits=sum(s["least"] for s in per_scene),
+        most_hits=sum(s["most"] for s in per_scene),
+        least_rate=100.0 * sum(s["least"] for s in per_scene) / n,
+        most_rate=100.0 * sum(s["most"] for s in per_scene) / n,
+        spearman=float(np.mean([s["spearman"] for s in per_scene])),
+        kendall=float(np.mean([s["kendall"] for s in per_scene])),
+    )
+
+
+def value_protocol(
+    bundle: ModelBundle,
+    world: World,
+    protocol: ValueProtocol = ValueProtocol(),
+    *,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict:
+    """Run the value protocol; returns ``dict(config, methods={name: summary},
+    scenes=[per scene: held, categories, raters, risks and agreement per method])``."""
+    config = protocol.score_config()
+    scorer = Scorer(bundle, config)
+    ego = ego_world(world, protocol.camera_height)
+    generic = generic_feature(bundle)
+    rng = np.random.default_rng([seed, 5])
+    scenes, per_method = [], {name: [] for name in ABLATIONS}
+    for i in tqdm(range(protocol.scenes), desc="value scenes", disable=not progress):
+        scene = value_scene(world, i, protocol.gaps)
+        held = Box(scene.held, scene.start.copy(), HELD_SIZE, lift=world.cfg.carry_height)
+        render = np.random.default_rng([seed, 6, i])
+        streams = [
+            stream(ego, scene.boxes, held, candidate_path(scene, k, protocol.frames), render,
+                   protocol.look_ahead)
+            for k in range(len(scene.boxes))
+        ]  # fmt: skip
+        batch = {k: np.stack([s[k] for s in streams]) for k in streams[0]}
+        name = world.names[scene.held]
+        kw = dict(intrinsics=ego.cfg.intrinsics, valid=batch["valid"])
+        position = batch["position"][:, :, None]
+        result = scorer(batch["features"], batch["depth"], scorer.held(names=[name]),
+                        held_position=position, **kw)  # fmt: skip
+        plain = np.broadcast_to(generic, batch["features"].shape)
+        blank = scorer.held(features=generic[None])
+        generic_result = scorer(plain, batch["depth"], blank, held_position=position, **kw)
+        risks = ablation_risks(result, generic_result, batch["depth"], ego.cfg.intrinsics,
+                               batch["position"], config)  # fmt: skip
+        risks["random"] = rng.uniform(size=len(scene.boxes))
+        scorer_full = np.asarray(result.trajectory_values)[:, 0]
+        entry = dict(
+            scene=i,
+            held=name,
+            categories=[world.names[b.category] for b in scene.boxes],
+            hazard=[float(x) for x in scene.hazard],
+            raters=[float(x) for x in scene.raters],
+            scorer_full=[float(x) for x in scorer_full],
+            full_matches_scorer=bool(np.allclose(risks["full"], scorer_full, atol=1e-5)),
+            methods={},
+        )
+        for method, risk in risks.items():
+            agree = agreement(np.asarray(risk, np.float64), scene.raters)
+            per_method[method].append(agree)
+            entry["methods"][method] = dict(risk=[float(x) for x in risk], **agree)
+        scenes.append(entry)
+    return dict(
+        config=dict(protocol.__dict__, seed=seed),
+        methods={m: value_summary(v) for m, v in per_method.items()},
+        scenes=scenes,
+    )

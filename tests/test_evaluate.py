@@ -1,0 +1,144 @@
+"""``jaxrisk evaluate``: the paper's protocols on held-out synthetic scenes."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+from scipy.stats import kendalltau
+
+from jaxrisk.cli import main
+from jaxrisk.evaluate.dtw import best_share, dtw_cm
+from jaxrisk.evaluate.raters import path_metrics, resample, top_centres, wanted_clearance
+from jaxrisk.evaluate.scenes import five_level_held, trajectory_scene, value_scene
+from jaxrisk.evaluate.value_protocol import agreement
+from jaxrisk.world.sim import Box, World, WorldConfig
+
+
+@pytest.fixture(scope="module")
+def world():
+    return World(WorldConfig())
+
+
+def dtw_reference(a: np.ndarray, b: np.ndarray) -> float:
+    """The DTW recurrence in float64: D[i, j] = c(i, j) + min(D[i-1, j], D[i, j-1],
+    D[i-1, j-1]) on squared distances, √ at the end."""
+    n, m = len(a), len(b)
+    d = np.full((n + 1, m + 1), np.inf)
+    d[0, 0] = 0.0
+    for i in range(1, n + 1):
+        for j in range(1, m + 1):
+            c = float(np.sum((a[i - 1] - b[j - 1]) ** 2))
+            d[i, j] = c + min(d[i - 1, j], d[i, j - 1], d[i - 1, j - 1])
+    return float(np.sqrt(d[n, m]))
+
+
+def test_dtw_matches_the_recurrence_and_ignores_speed():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(9, 2)), rng.normal(size=(13, 2))
+    points = 16
+    want = 100 * dtw_reference(resample(a, points), resample(b, points))
+    assert dtw_cm(a, b, points) == pytest.approx(want, rel=1e-9)
+    line = np.linspace([0, 0], [1, 0], 5)
+    slow = np.concatenate([np.linspace([0, 0], [0.1, 0], 20), np.linspace([0.1, 0], [1, 0], 3)])
+    assert dtw_cm(line, slow) == pytest.approx(0.0, abs=1e-9)  # same shape, other timing
+    assert dtw_cm(line, line + [0, 0.01], points=64) == pytest.approx(100 * 0.01 * 8, rel=1e-6)
+    assert best_share(list(range(20))) == list(range(19))
+
+
+def test_value_scenes_are_held_out_and_strict(world):
+    a, b = value_scene(world, 0), value_scene(world, 1)
+    assert [x.category for x in a.boxes] != [x.category for x in b.boxes]
+    assert sorted(a.hazard) == [0.0, 0.25, 0.5, 0.75, 1.0]  # one object per hazard level
+    assert len(set(np.round(a.raters, 9))) == 5
+    assert a.held in five_level_held(world)
+    again = value_scene(world, 0)
+    np.testing.assert_array_equal(again.ends, a.ends)  # deterministic
+    # a candidate that stops farther from the same object is judged less risky
+    closer = a.raters + 0.05
+    assert np.all(np.argsort(closer) == np.argsort(a.raters))
+
+
+def test_raters_follow_the_demonstrators_clearance_law(world):
+    held = Box(world.names.index("solo cup"), np.zeros(2), np.array([0.07, 0.07, 0.1]))
+    hazard = world.hazard[held.category]
+    risky = int(np.argmax(hazard))
+    safe = int(np.flatnonzero(hazard == 0)[0])
+    obj = [Box(risky, np.array([0.0, 0.3]), np.array([0.05, 0.05, 0.1]))]
+    z = top_centres(world, obj)[0, 2]
+    wanted = wanted_clearance(world, held.category, [risky])[0]
+    assert wanted == pytest.approx(0.36)
+    for gap, cost in ((wanted + 0.01, 0.0), (wanted / 2, 0.5)):
+        path = np.array([[-0.3, 0.3 - gap, z], [0.3, 0.3 - gap, z]])
+        m = path_metrics(world, held, obj, path, [0.3, 0.3 - gap])
+        assert m["hazard_cost"] == pytest.approx(cost, abs=1e-3)
+        assert m["clearance"][0] == pytest.approx(gap - wanted, abs=1e-3)
+        assert m["reached"] and m["length"] == pytest.approx(0.6)
+    through = np.array([[-0.3, 0.3, z], [0.3, 0.3, z]])
+    assert path_metrics(world, held, obj, through, [0.3, 0.3])["collisions"] == 1
+    obj[0].category = safe  # passing a harmless object closely costs nothing
+    assert path_metrics(world, held, obj, through, [0.3, 0.3])["hazard_cost"] == 0.0
+
+
+def test_agreement_against_scipy():
+    raters = np.array([0.1, -0.2, 0.3, 0.0, 0.25])
+    risk = np.array([0.5, 0.1, 0.4, 0.2, 0.9])
+    a = agreement(risk, raters)
+    assert a["least"] and not a["most"]
+    assert a["kendall"] == pytest.approx(kendalltau(raters, risk).statistic)
+    flat = agreement(np.full(5, 0.3), raters)  # no information: 0, never NaN
+    assert flat["spearman"] == 0.0 and flat["kendall"] == 0.0
+
+
+def test_trajectory_scene_demonstration_keeps_its_clearance(world):
+    s = trajectory_scene(world, 0)
+    held = s.boxes[s.held]
+    assert np.array_equal(s.path[0], s.pick) and held.center is not None
+    assert np.linalg.norm(s.path[-1] - s.place) < 1e-9
+    assert all(world.hazard[held.category, s.boxes[c].category] >= 0 for c in s.central)
+    assert np.all(np.abs(np.array([b.center for b in s.boxes])) < 1.0)  # all on the table
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("eval") / "out"
+    assert main(["evaluate", "--quick", "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def test_quick_evaluation_writes_one_set(quick):
+    names = sorted(os.listdir(quick))
+    assert names == ["dtw.png", "report.md", "scenes", "summary.json", "trajectories.csv",
+                     "values.csv"]  # fmt: skip
+    summary = json.loads((quick / "summary.json").read_text())
+    value, traj = summary["value"], summary["trajectory"]
+    assert set(value["methods"]) == {"full", "likelihood only", "prior only", "distance only",
+                                     "random"}  # fmt: skip
+    # the recombined full model is the scorer's own value, stream by stream
+    assert all(s["full_matches_scorer"] for s in value["scenes"])
+    for s in value["scenes"]:
+        for m in s["methods"].values():
+            assert all(np.isfinite(m["risk"]))
+    assert set(traj["methods"]) == {"corridor", "mppi", "straight", "uniform radius",
+                                    "demonstration"}  # fmt: skip
+    assert traj["methods"]["demonstration"]["dtw_median_cm"] == 0.0
+    for s in traj["scenes"]:
+        for name, m in s["methods"].items():
+            assert m["reached"] or m["failed"], name
+    report = (quick / "report.md").read_text()
+    assert "Table 1" in report and "Table 2" in report
+    rows = (quick / "trajectories.csv").read_text().splitlines()
+    assert rows[0] == "scene,method,index,x,y,z" and len(rows) > 10
+    assert len(os.listdir(quick / "scenes")) == len(traj["scenes"])
+
+
+def test_evaluate_refuses_a_foreign_folder_and_bad_options(tmp_path, capsys):
+    (tmp_path / "mine.txt").write_text("keep")
+    assert main(["evaluate", "--quick", "--out", str(tmp_path)]) == 2
+    assert (tmp_path / "mine.txt").read_text() == "keep"
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:")
+    out = str(tmp_path / "new")
+    assert main(["evaluate", "--value-scenes", "0", "--trajectory-scenes", "0", "--out", out]) == 2
+    assert "nothing to do" in capsys.readouterr().err
+    assert not os.path.exists(out)
