@@ -1,5 +1,6 @@
 """``jaxrisk evaluate``: the paper's protocols on held-out synthetic scenes."""
 
+import dataclasses
 import json
 import os
 
@@ -120,7 +121,7 @@ def test_quick_evaluation_writes_one_set(quick):
         for m in s["methods"].values():
             assert all(np.isfinite(m["risk"]))
     assert set(traj["methods"]) == {"corridor", "mppi", "straight", "uniform radius",
-                                    "demonstration"}  # fmt: skip
+                                    "learned policy", "demonstration"}  # fmt: skip
     assert traj["methods"]["demonstration"]["dtw_median_cm"] == 0.0
     for s in traj["scenes"]:
         for name, m in s["methods"].items():
@@ -142,3 +143,83 @@ def test_evaluate_refuses_a_foreign_folder_and_bad_options(tmp_path, capsys):
     assert main(["evaluate", "--value-scenes", "0", "--trajectory-scenes", "0", "--out", out]) == 2
     assert "nothing to do" in capsys.readouterr().err
     assert not os.path.exists(out)
+
+
+def test_demonstrated_episodes_are_the_recordings_carries(world):
+    from jaxrisk.world.demonstrator import demonstrated, recording
+
+    rec, truth = recording(world, 5)
+    *_, carried = demonstrated(world, 5)
+    assert len(carried) == len(truth) == 2
+    for ep, t in zip(carried, truth, strict=True):
+        assert ep["held"] + 1 == t["held"] and [c + 1 for c in ep["central"]] == t["central"]
+        assert ep["path"].shape == (world.cfg.frames, 2) and ep["lift"][0] == 0.0
+        np.testing.assert_array_equal(ep["boxes"][ep["held"]].center, ep["path"][0])
+    from jaxrisk.train.trajectories import segment
+
+    runs = segment(rec.held)
+    assert [r.held for r in runs] == [t["held"] for t in truth]
+    assert all(len(r.frames) == world.cfg.frames for r in runs)
+
+
+def test_policy_is_a_set_model_that_fits_a_push():
+    import jax.numpy as jnp
+    import optax
+    from flax import nnx
+
+    from jaxrisk.evaluate.policy import Policy, PolicyConfig, _step
+
+    cfg = PolicyConfig(objects=3, stations=8, hidden=32)
+    model = Policy(cfg, features=2, rngs=nnx.Rngs(0))
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(64, 3, 11)).astype(np.float32)
+    x[..., 3] = 1.0  # the line's length
+    m = (rng.uniform(size=(64, 3)) < 0.7).astype(np.float32)
+    out = np.asarray(model(jnp.asarray(x), jnp.asarray(m)))
+    perm = np.asarray(model(jnp.asarray(x[:, ::-1]), jnp.asarray(m[:, ::-1])))
+    np.testing.assert_allclose(out, perm, rtol=1e-5, atol=1e-6)  # order-free
+    x2 = x.copy()
+    x2[m == 0] = 99.0  # masked objects contribute nothing
+    np.testing.assert_allclose(np.asarray(model(jnp.asarray(x2), jnp.asarray(m))), out, atol=1e-6)
+    # a push away from each object, largest where the station passes it: learnable
+    s = np.linspace(0, 1, 8)
+    gap = s[None, None] - x[..., 1:2]
+    y = np.sum(m[..., None] * -np.sign(x[..., 2:3]) * np.exp(-8 * gap**2) * 0.1, 1)
+    opt = nnx.Optimizer(model, optax.adam(3e-3), wrt=nnx.Param)
+    first = None
+    for _ in range(300):
+        loss = float(_step(model, opt, jnp.asarray(x), jnp.asarray(m), jnp.asarray(y, jnp.float32)))
+        first = first or loss
+    assert loss < 0.2 * first
+
+
+def test_recordings_protocol_plans_every_carry(world, tmp_path, capsys):
+    from jaxrisk.io.recording import write_npz
+    from jaxrisk.world.demonstrator import recording
+
+    rec, truth = recording(world, 9000)
+    write_npz(tmp_path / "rec.npz", rec)
+    out = tmp_path / "out"
+    args = ["evaluate", "--recordings", str(tmp_path / "rec.npz"), "--pieces", "6"]
+    assert main([*args, "--out", str(out), "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    cases = summary["recorded"]["cases"]
+    assert len(cases) == len(truth)  # one case per carry
+    for case, t in zip(cases, truth, strict=True):
+        assert case["held"] == t["held_category"]
+        demo = case["methods"]["demonstration"]
+        assert demo["dtw_cm"] == 0.0 and demo["reached"]
+        for m in case["methods"].values():
+            assert m["reached"] or m["failed"]
+            assert np.allclose(m["path"][0], demo["path"][0], atol=1e-4) or m["failed"]
+    assert "Your recordings" in (out / "report.md").read_text()
+    assert (out / "recorded.csv").read_text().startswith("case,method,index,x,y,z")
+    # a recording without feature grids: one error line naming it, nothing written
+    bare = dataclasses.replace(rec, feature_grid=None)
+    write_npz(tmp_path / "bare.npz", bare)
+    capsys.readouterr()
+    assert main(["evaluate", "--recordings", str(tmp_path / "bare.npz"), "--out",
+                 str(tmp_path / "o2"), "--no-progress"]) == 2  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error:") and "bare.npz" in err and "feature grids" in err
+    assert not (tmp_path / "o2").exists()

@@ -4,8 +4,9 @@ Value protocol (Table 1): five candidate streams per scene ranked by the bundle 
 and last 10 frames, P75, mean) against the demonstrator's own hazard model, with
 ablations. Trajectory protocol (Table 2): the corridor planner, MPPI, the straight line
 and a uniform-radius planner against the demonstrator's carry (DTW, hazard cost,
-clearance). One output set: report.md, summary.json, values.csv, trajectories.csv,
-dtw.png, scenes/.
+clearance). With --recordings: the planners against your own recorded carries instead.
+One output set: report.md, summary.json, values.csv, trajectories.csv, dtw.png, scenes/
+(recorded.csv with --recordings).
 """
 
 
@@ -22,7 +23,10 @@ def add_parsers(sub) -> None:
     p.add_argument("--trajectory-scenes", type=non_negative_int, default=50,
                    help="trajectory-protocol scenes (0: skip it)")  # fmt: skip
     p.add_argument("--quick", action="store_true",
-                   help="a few scenes of each (a smoke test: 3 value, 2 trajectory)")  # fmt: skip
+                   help="a smoke test of every stage: 2 value, 1 trajectory scene")  # fmt: skip
+    p.add_argument("--recordings", nargs="+", metavar="REC",
+                   help="your recordings (.npz or folders in the project format, with "
+                   "feature grids): plan each carry and compare with it")  # fmt: skip
     p.add_argument("--world-seed", type=non_negative_int, default=0,
                    help="the synthetic world the bundle was trained in")  # fmt: skip
     p.add_argument("--seed", type=non_negative_int, default=0, help="the evaluation's seed")
@@ -32,8 +36,6 @@ def add_parsers(sub) -> None:
 
 
 def run(args) -> int:
-    import dataclasses
-
     from jaxrisk.evaluate.run import QUICK, evaluate_bundle
     from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol
     from jaxrisk.evaluate.value_protocol import ValueProtocol
@@ -41,7 +43,13 @@ def run(args) -> int:
     from jaxrisk.world.shipped import default_bundle
 
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
-    if args.quick:
+    recorded = None
+    if args.recordings:
+        value, trajectory = None, None
+        recorded = TrajectoryProtocol(pieces=args.pieces)
+        if args.quick:
+            raise ValueError("--quick runs the synthetic protocols; drop it with --recordings")
+    elif args.quick:
         value, trajectory = QUICK["value"], QUICK["trajectory"]
     else:
         value = ValueProtocol(scenes=args.value_scenes) if args.value_scenes else None
@@ -52,18 +60,19 @@ def run(args) -> int:
         )
         if value is None and trajectory is None:
             raise ValueError("--value-scenes and --trajectory-scenes are both 0: nothing to do")
-    if trajectory is not None and not args.quick:
-        trajectory = dataclasses.replace(trajectory, pieces=args.pieces)
     summary = evaluate_bundle(
-        bundle, args.out, value=value, trajectory=trajectory, world_seed=args.world_seed,
+        bundle, args.out, value=value, trajectory=trajectory, recordings=args.recordings,
+        recorded_settings=recorded, world_seed=args.world_seed,
         seed=args.seed, bundle_name=args.bundle or "embedded default",
         progress=not args.no_progress,
     )  # fmt: skip
-    from jaxrisk.evaluate.report import trajectory_table, value_table
+    from jaxrisk.evaluate.report import recorded_table, trajectory_table, value_table
 
     if "value" in summary:
         print(value_table(summary["value"]))
     if "trajectory" in summary:
         print(trajectory_table(summary["trajectory"]))
+    if "recorded" in summary:
+        print(recorded_table(summary["recorded"]))
     print(f"wrote {args.out}/report.md ({summary['seconds']:.0f} s)")
     return 0

@@ -43,16 +43,32 @@ def trajectory_table(trajectory: dict) -> str:
     return "\n".join(rows)
 
 
+def recorded_table(recorded: dict) -> str:
+    """Your recordings: DTW to your demonstrations and the map's judgement, per method."""
+    head = ("method", "DTW median (cm)", "DTW mean, best 95 % (cm)",
+            "closest clearance to the α-balls, median (m)", "inside a ball", "length (m)",
+            "reached", "failed")  # fmt: skip
+    rows = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
+    for name, s in recorded["methods"].items():
+        rows.append(
+            f"| {name} | {s['dtw_median_cm']:.1f} | {s['dtw_mean_best95_cm']:.1f} | "
+            f"{_cell(s['map_clearance_median_m'], '+.3f')} | {s['inside_balls']} | "
+            f"{s['length_mean_m']:.3f} | {s['reached']}/{s['cases']} | {s['failed']} |"
+        )
+    return "\n".join(rows)
+
+
 def report_markdown(summary: dict) -> str:
     """The whole ``report.md``."""
-    v, t = summary.get("value"), summary.get("trajectory")
+    v, t, r = summary.get("value"), summary.get("trajectory"), summary.get("recorded")
     parts = [
         "# jaxrisk evaluate",
         "",
         f"Bundle: `{summary['bundle']}`; world seed {summary['world_seed']}, evaluation seed "
-        f"{summary['seed']}; {summary['seconds']:.0f} s. Held-out scenes of the synthetic "
-        "world: the demonstrator's own hazard model is the raters.",
-    ]
+        f"{summary['seed']}; {summary['seconds']:.0f} s."
+        + (" Held-out scenes of the synthetic world: the demonstrator's own hazard model "
+           "is the raters." if v or t else ""),
+    ]  # fmt: skip
     if v:
         c = v["config"]
         parts += [
@@ -77,6 +93,18 @@ def report_markdown(summary: dict) -> str:
             "",
             trajectory_table(t),
         ]
+    if r:
+        c = r["config"]
+        parts += [
+            "",
+            "## Your recordings (the trajectory protocol)",
+            "",
+            f"{len(r['cases'])} carries in {len(c['recordings'])} recordings; α = "
+            f"{c['alpha']}; DTW in 3-D against each recorded carry, both resampled to "
+            f"{c['dtw_points']} points by arc length.",
+            "",
+            recorded_table(r),
+        ]
     return "\n".join(parts) + "\n"
 
 
@@ -94,15 +122,16 @@ def stream_risks_csv(value: dict) -> str:
     return buf.getvalue()
 
 
-def trajectories_csv(trajectory: dict) -> str:
-    """One row per path point: scene, method, index, x, y, z (camera frame, metres)."""
+def trajectories_csv(cases: list[dict], key: str = "scene") -> str:
+    """One row per path point: scene (or case), method, index, x, y, z (metres; the
+    camera frame of the scene's observation)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["scene", "method", "index", "x", "y", "z"])
-    for s in trajectory["scenes"]:
+    w.writerow([key, "method", "index", "x", "y", "z"])
+    for i, s in enumerate(cases):
         for method, m in s["methods"].items():
-            for i, p in enumerate(m["path"]):
-                w.writerow([s["scene"], method, i, *(f"{x:.5f}" for x in p)])
+            for j, p in enumerate(m["path"]):
+                w.writerow([s.get("scene", i), method, j, *(f"{x:.5f}" for x in p)])
     return buf.getvalue()
 
 

@@ -1,9 +1,10 @@
-"""``evaluate``: both protocols on held-out synthetic scenes, written as one output set.
+"""``evaluate_bundle``: the protocols, written as one output set.
 
 The set (``summary.json`` is its marker; built beside ``out`` and swapped in whole):
 ``report.md`` (the tables), ``summary.json`` (every number and setting, the seeds),
 ``values.csv`` (every stream's risk per model / ablation), ``trajectories.csv`` (every
-path), ``dtw.png`` (DTW box plots per method) and ``scenes/scene_XXX.png`` (top views).
+path), ``dtw.png`` (DTW box plots per method), ``scenes/scene_XXX.png`` (top views) and,
+for your recordings, ``recorded.csv`` (every carry's paths).
 """
 
 import dataclasses
@@ -13,6 +14,8 @@ import time
 import numpy as np
 
 from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.evaluate.policy import PolicyConfig
+from jaxrisk.evaluate.recorded import recordings_protocol
 from jaxrisk.evaluate.report import (
     dtw_boxplot,
     report_markdown,
@@ -26,7 +29,12 @@ from jaxrisk.io.atomic import atomic_directory, check_output_set, write_atomic, 
 from jaxrisk.io.media import write_png
 from jaxrisk.world.sim import World, WorldConfig
 
-QUICK = dict(value=ValueProtocol(scenes=3), trajectory=TrajectoryProtocol(scenes=2, pieces=8))
+QUICK = dict(  # a smoke test of every stage: seconds, not a measurement
+    value=ValueProtocol(scenes=2),
+    trajectory=TrajectoryProtocol(
+        scenes=1, pieces=8, policy=PolicyConfig(epochs=3, hidden=32), policy_recordings=10
+    ),
+)
 
 
 def evaluate_bundle(
@@ -35,6 +43,8 @@ def evaluate_bundle(
     *,
     value: ValueProtocol | None = ValueProtocol(),
     trajectory: TrajectoryProtocol | None = TrajectoryProtocol(),
+    recordings: list[str] | None = None,
+    recorded_settings: TrajectoryProtocol | None = None,
     world_seed: int = 0,
     seed: int = 0,
     bundle_name: str = "bundle",
@@ -46,6 +56,10 @@ def evaluate_bundle(
         bundle: the model to evaluate; its feature width must be the synthetic world's.
         out: the output folder (new, empty or an earlier evaluation).
         world_seed: the synthetic world (its categories' features) the bundle was trained in.
+        recordings: your recordings (project format, with feature grids): the trajectory
+            protocol's planners against your own carries (:mod:`.recorded`), with
+            ``trajectory``'s planner settings; the synthetic protocols then run only if
+            ``value`` / ``trajectory`` are also given.
         seed: the evaluation's own randomness (renders, MPPI, the random ablation).
 
     Returns:
@@ -53,7 +67,7 @@ def evaluate_bundle(
     """
     if not isinstance(bundle, ModelBundle):
         raise TypeError(f"bundle must be a jaxrisk.ModelBundle, got {type(bundle).__name__}")
-    if value is None and trajectory is None:
+    if value is None and trajectory is None and not recordings:
         raise ValueError("nothing to evaluate: give a value or a trajectory protocol")
     check_output_set(out, "summary.json", "evaluation")
     world = World(WorldConfig(features=bundle.config.features, seed=world_seed))
@@ -65,6 +79,11 @@ def evaluate_bundle(
         summary["trajectory"] = trajectory_protocol(
             bundle, world, trajectory, seed=seed, progress=progress
         )
+    if recordings:
+        summary["recorded"] = recordings_protocol(
+            bundle, recordings, recorded_settings or TrajectoryProtocol(), seed=seed,
+            progress=progress,
+        )  # fmt: skip
     summary["seconds"] = time.perf_counter() - t0
     with atomic_directory(out, marker="summary.json", what="evaluation", option="--out") as tmp:
         write_atomic(os.path.join(tmp, "report.md"), report_markdown(summary))
@@ -72,7 +91,7 @@ def evaluate_bundle(
             write_atomic(os.path.join(tmp, "values.csv"), stream_risks_csv(summary["value"]))
         if trajectory is not None:
             t = summary["trajectory"]
-            write_atomic(os.path.join(tmp, "trajectories.csv"), trajectories_csv(t))
+            write_atomic(os.path.join(tmp, "trajectories.csv"), trajectories_csv(t["scenes"]))
             write_png(os.path.join(tmp, "dtw.png"), dtw_boxplot(t))
             os.makedirs(os.path.join(tmp, "scenes"))
             half = 1.25 * world.half_extent()
@@ -82,6 +101,9 @@ def evaluate_bundle(
                           for o in s["objects"]]  # fmt: skip
                 write_png(os.path.join(tmp, "scenes", f"scene_{s['scene']:03d}.png"),
                           top_view(s, half, hazard))  # fmt: skip
+        if recordings:
+            cases = summary["recorded"]["cases"]
+            write_atomic(os.path.join(tmp, "recorded.csv"), trajectories_csv(cases, "case"))
         write_json(os.path.join(tmp, "summary.json"), _json_ready(summary))
     return summary
 

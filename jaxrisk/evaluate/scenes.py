@@ -143,7 +143,7 @@ def trajectory_scene(world: World, i: int) -> TrajectoryScene:
         kept,
         index[id(held_box)],
         path[0].copy(),
-        np.asarray(place, np.float64),
+        path[-1].copy(),  # where the demonstration puts it down: every method's goal
         path,
         lift,
         [index[id(b)] for b in central_boxes],

@@ -6,16 +6,19 @@ object, and each method plans from the pick to the place at the carry height:
 
 - ``corridor``: the paper's planner — α = 0.1 balls, safe polytopes, minimum-jerk curve
   (:func:`~jaxrisk.plan.corridor_planner.plan_corridor`, in a 2 cm slab at the carry height);
-- ``mppi``: MPPI on the risk map's trajectory value (planar, as the demo's);
+- ``mppi``: MPPI on the risk map's trajectory value with the α-ball penalty (planar);
 - ``straight``: the straight line;
 - ``uniform radius``: the corridor planner around one radius for every object point
-  (points above the table plane), no semantics — geometric avoidance.
+  (points above the table plane), no semantics — geometric avoidance;
+- ``learned policy``: behaviour cloning of the same demonstrations the bundle is trained
+  on (:mod:`.policy`), from the objects' positions, sizes and features, pick and place.
 
 Each path is compared with the demonstrator's own carry (DTW in the top view,
 :mod:`.dtw`) and judged by the raters (:func:`~jaxrisk.evaluate.raters.path_metrics`).
 A method that fails on a scene stays at the start there (never a better score).
 """
 
+import functools
 from dataclasses import dataclass
 
 import jax
@@ -23,11 +26,13 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
+from jaxrisk.core.buffer import buffer_radii
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.mapper import risk_map
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.evaluate.dtw import best_share, dtw_cm
+from jaxrisk.evaluate.policy import PolicyConfig, policy_path, train_policy
 from jaxrisk.evaluate.raters import carried_positions, path_metrics
 from jaxrisk.evaluate.scenes import trajectory_scene
 from jaxrisk.plan.corridor import Balls
@@ -37,7 +42,7 @@ from jaxrisk.plan.problem import Problem
 from jaxrisk.world.demo_plan import PLANNER, planar, scene_observation
 from jaxrisk.world.sim import World
 
-METHODS = ("corridor", "mppi", "straight", "uniform radius")
+METHODS = ("corridor", "mppi", "straight", "uniform radius", "learned policy")
 RISK_METHODS = ("corridor", "mppi")
 
 
@@ -51,6 +56,8 @@ class TrajectoryProtocol:
     uniform_radius: float = 0.1
     dtw_points: int = 64
     quantile: float = 0.99  # the map's frame statistic (the top view is mostly table)
+    policy: PolicyConfig = PolicyConfig()
+    policy_recordings: int = 600  # training recordings 0…n−1, as the default bundle's
 
     def __post_init__(self):
         if not isinstance(self.scenes, int) or self.scenes < 1:
@@ -70,16 +77,18 @@ def uniform_balls(rmap, radius: float, table_depth: float) -> Balls:
 
 def observer(world: World) -> World:
     """The camera above the table that builds each scene's map: the training world's view
-    at twice the resolution with 3.6 cm feature cells (the training camera's 7 cm cells
+    at twice the resolution with 1.8 cm feature cells (the training camera's 7 cm cells
     miss most 4–7 cm objects)."""
     cfg = world.cfg
     fields = dict(cfg.__dict__, height=2 * cfg.height, width=2 * cfg.width,
-                  focal=2 * cfg.focal, stride=cfg.stride)  # fmt: skip
+                  focal=2 * cfg.focal, stride=cfg.stride // 2)  # fmt: skip
     return World(type(cfg)(**fields))
 
 
-def _mppi(one, start, goal, steps: int, seed: int) -> np.ndarray:
-    params = PathParams(one, jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32))
+def _mppi(one, start, goal, steps: int, seed: int, alpha: float) -> np.ndarray:
+    """MPPI on the map's trajectory value with the α-ball penalty (the buffer)."""
+    start32, goal32 = jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32)
+    params = PathParams(one, start32, goal32, buffer_radii(one, alpha))
     problem = Problem(PathCost(), dynamics=planar(float(start[2])))
     s = jnp.arange(1, steps + 1, dtype=jnp.float32)[:, None] / steps
     controls = params.start[:2] + s * (params.goal[:2] - params.start[:2])
@@ -90,7 +99,39 @@ def _mppi(one, start, goal, steps: int, seed: int) -> np.ndarray:
 _MPPI = jax.jit(PLANNER.plan)
 
 
-def plan_methods(world, bundle, scene, protocol: TrajectoryProtocol, seed: int) -> dict:
+def planned_paths(one, start, goal, steps: int, protocol, seed: int, *, bounds=None,
+                  extra=None) -> dict:  # fmt: skip
+    """The risk-field planners and the straight line from ``start`` to ``goal`` on the map
+    ``one`` (one held object), and the methods of ``extra`` (name → a function of the
+    corridor planner on given balls, returning a path): ``dict(paths, failed)``."""
+    planner = CorridorPlanner(pieces=protocol.pieces, snap=True)
+
+    def corridor_path(balls=None):
+        plan = plan_corridor(one, start, goal, planner=planner, alpha=protocol.alpha,
+                             bounds=bounds, balls=balls)  # fmt: skip
+        return np.asarray(plan.samples["position"], np.float64)
+
+    attempts = dict(
+        corridor=corridor_path,
+        mppi=lambda: _mppi(one, start, goal, steps, seed, protocol.alpha),
+        straight=lambda: start + np.linspace(0, 1, steps + 1)[:, None] * (goal - start),
+    )
+    for name, make in (extra or {}).items():
+        attempts[name] = functools.partial(make, corridor_path)
+    paths, failed = {}, {}
+    for method, attempt in attempts.items():
+        try:
+            path = np.asarray(attempt(), np.float64)
+            if not np.all(np.isfinite(path)):
+                raise ValueError("the plan holds non-finite positions")
+        except ValueError as err:
+            failed[method] = str(err)
+            path = np.asarray(start, np.float64)[None]  # stays: never a better score
+        paths[method] = path
+    return dict(paths=paths, failed=failed)
+
+
+def plan_methods(world, bundle, scene, protocol: TrajectoryProtocol, seed: int, policy) -> dict:
     """Every method's path ``[T, 3]`` (top-face centres) and failures, on one scene."""
     held = scene.boxes[scene.held]
     rng = np.random.default_rng([seed, 7])
@@ -103,31 +144,15 @@ def plan_methods(world, bundle, scene, protocol: TrajectoryProtocol, seed: int) 
     z = world.cfg.camera_height - held.size[2]  # resting height: objects are passed level
     start, goal = np.array([*scene.pick, z]), np.array([*scene.place, z])
     slab = (np.array([-np.inf, -np.inf, z - 0.01]), np.array([np.inf, np.inf, z + 0.01]))
-    planner = CorridorPlanner(pieces=protocol.pieces, snap=True)
-    paths, failed = {}, {}
-
-    def corridor_path(balls=None):
-        plan = plan_corridor(one, start, goal, planner=planner, alpha=protocol.alpha,
-                             bounds=slab, balls=balls)  # fmt: skip
-        return np.asarray(plan.samples["position"], np.float64)
-
-    attempts = dict(
-        corridor=corridor_path,
-        mppi=lambda: _mppi(one, start, goal, len(scene.path) - 1, seed),
-        straight=lambda: start + np.linspace(0, 1, len(scene.path))[:, None] * (goal - start),
-        **{"uniform radius": lambda: corridor_path(
-            uniform_balls(one, protocol.uniform_radius, world.cfg.camera_height))},
-    )  # fmt: skip
-    for method, attempt in attempts.items():
-        try:
-            path = np.asarray(attempt(), np.float64)
-            if not np.all(np.isfinite(path)):
-                raise ValueError("the plan holds non-finite positions")
-        except ValueError as err:
-            failed[method] = str(err)
-            path = start[None]  # a failed plan stays at the start: never a better score
-        paths[method] = path
-    return dict(paths=paths, failed=failed, start=start, goal=goal)
+    table = world.cfg.camera_height
+    extra = {
+        "uniform radius": lambda corridor: corridor(
+            uniform_balls(one, protocol.uniform_radius, table)),
+        "learned policy": lambda _: policy_path(
+            policy, world, scene.boxes, scene.held, scene.pick, scene.place, rng, z),
+    }  # fmt: skip
+    steps = len(scene.path) - 1
+    return planned_paths(one, start, goal, steps, protocol, seed, bounds=slab, extra=extra)
 
 
 def trajectory_protocol(
@@ -141,12 +166,15 @@ def trajectory_protocol(
     """Run the trajectory protocol; returns ``dict(config, methods={name: summary},
     scenes=[per scene: objects, demonstration, per method path, DTW and metrics])``."""
     scenes, per_method = [], {m: [] for m in (*METHODS, "demonstration")}
+    policy, policy_report = train_policy(
+        world, protocol.policy, recordings=protocol.policy_recordings, progress=progress
+    )
     for i in tqdm(range(protocol.scenes), desc="trajectory scenes", disable=not progress):
         scene = trajectory_scene(world, i)
         held = scene.boxes[scene.held]
         others = scene.others()
         reference = carried_positions(world, scene.path, scene.lift, held.size[2])
-        planned = plan_methods(world, bundle, scene, protocol, seed)
+        planned = plan_methods(world, bundle, scene, protocol, seed, policy)
         entry = dict(
             scene=i,
             held=world.names[held.category],
@@ -169,6 +197,7 @@ def trajectory_protocol(
         scenes.append(entry)
     return dict(
         config=dict(protocol.__dict__, seed=seed),
+        policy=policy_report,
         methods={m: trajectory_summary(v) for m, v in per_method.items()},
         scenes=scenes,
     )

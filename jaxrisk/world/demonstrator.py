@@ -112,13 +112,18 @@ def episode_frames(world: World, boxes, held, via, place, rng):
     return frames, held_ids, central
 
 
-def recording(world: World, seed: int, episodes: int = 2) -> tuple[Recording, list[dict]]:
-    """One scene, ``episodes`` pick → place demonstrations. Returns the recording and,
-    per episode, the simulator's truth (held/central object ids and categories)."""
+def demonstrated(world: World, seed: int, count: int = 2):
+    """The pick → place episodes of recording ``seed``, without rendering.
+
+    Returns ``(rng, boxes, frames, held_ids, truth, carried)``: the generator as rendering
+    continues with it, the scene, the frames of boxes, the held id per frame (1-based, −1:
+    nothing held), the simulator's truth per episode and, per episode, ``dict(boxes=`` the
+    scene as the carry starts ``, held=, path=, lift=, central=)`` (indices into boxes).
+    """
     rng = np.random.default_rng([world.cfg.seed, seed])
     boxes = world.scene(rng)
-    frames, held_ids, truth = [], [], []
-    for _ in range(episodes):
+    frames, held_ids, truth, carried = [], [], [], []
+    for _ in range(count):
         # place beyond another object ("via"), so that the path passes it
         # demonstrations favour hazardous pairs (60 %), where there is one in the scene
         cats = [b.category for b in boxes]
@@ -141,6 +146,17 @@ def recording(world: World, seed: int, episodes: int = 2) -> tuple[Recording, li
                 break
         place = np.clip(place, -world.half_extent(), world.half_extent())
         f, h, central = episode_frames(world, boxes, held, via, place, rng)
+        idle = world.cfg.idle_frames
+        carry = f[idle : len(f) - idle]  # the carried frames
+        carried.append(
+            dict(
+                boxes=[Box(b.category, b.center.copy(), b.size) for b in carry[0]],
+                held=held,
+                path=np.array([fr[held].center for fr in carry]),
+                lift=np.array([fr[held].lift for fr in carry]),
+                central=list(central),
+            )
+        )
         truth.append(
             dict(
                 held=held + 1,
@@ -151,6 +167,13 @@ def recording(world: World, seed: int, episodes: int = 2) -> tuple[Recording, li
         )
         frames += f
         held_ids += [x + 1 if x >= 0 else -1 for x in h]
+    return rng, boxes, frames, held_ids, truth, carried
+
+
+def recording(world: World, seed: int, episodes: int = 2) -> tuple[Recording, list[dict]]:
+    """One scene, ``episodes`` pick → place demonstrations. Returns the recording and,
+    per episode, the simulator's truth (held/central object ids and categories)."""
+    rng, boxes, frames, held_ids, truth, _ = demonstrated(world, seed, episodes)
     depth, masks, rgb, feats, grids = [], [], [], [], []
     for fb in frames:
         d, m = world.render(fb, rng)

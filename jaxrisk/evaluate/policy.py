@@ -1,0 +1,180 @@
+"""A learned policy trained on the same demonstrations: the paper's DP / VLA analogue.
+
+Behaviour cloning of the demonstrator's carries (the training recordings' episodes,
+:func:`~jaxrisk.world.demonstrator.demonstrated`). Everything is put in the pick → place
+frame (origin at the pick, x along the line), so the policy only has to learn the
+lateral offset (metres) of the path at ``stations`` evenly spaced points along the line —
+exactly how the demonstrator's paths are made. One MLP per (object, station) gives that
+object's push there (:class:`Policy`); pushes are summed (a set model: any number of
+objects, order-free). Trained with optax AdamW on MSE, 10 % of the demonstrations held
+out for early stopping (the best validation epoch is kept).
+"""
+
+import dataclasses
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import nnx
+from tqdm import tqdm
+
+from jaxrisk.world.demonstrator import demonstrated
+from jaxrisk.world.sim import Box, World
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Size and training of the policy."""
+
+    objects: int = 8
+    stations: int = 24
+    hidden: int = 128
+    epochs: int = 400
+    batch_size: int = 128
+    learning_rate: float = 2e-3
+    weight_decay: float = 1e-4
+    seed: int = 0
+
+
+class Policy(nnx.Module):
+    """One MLP per (object, station) → that object's push on the path there (metres);
+    pushes are summed over objects. Its input: the station's along-line distance to the
+    object, the side of the line it is on and its lateral offset, the line's length, the
+    object's size and the two features — the same at every station (equivariant along the
+    line). The side is given as its own input: the demonstrator passes an object on the
+    side away from it, so the push flips sign as the object crosses the line."""
+
+    def __init__(self, cfg: PolicyConfig, features: int, *, rngs: nnx.Rngs):
+        width = 7 + 2 * features
+        self.cfg = cfg
+        self.layers = nnx.List([
+            nnx.Linear(width, cfg.hidden, rngs=rngs),
+            nnx.Linear(cfg.hidden, cfg.hidden, rngs=rngs),
+            nnx.Linear(cfg.hidden, 1, rngs=rngs),
+        ])  # fmt: skip
+
+    def __call__(self, objects: jax.Array, mask: jax.Array) -> jax.Array:
+        """``objects [B, K, 7 + 2c]``, ``mask [B, K]`` → offsets ``[B, stations]``."""
+        s = jnp.linspace(0.0, 1.0, self.cfg.stations)
+        along, length = objects[..., 1], objects[..., 3]
+        gap = s * length[..., None] - along[..., None]  # [B, K, S]
+        side = jnp.sign(objects[..., 2:3])  # which side the object is: the push's sign
+        rest = jnp.concatenate([side, objects[..., 2:]], -1)
+        rest = jnp.broadcast_to(rest[..., None, :], (*gap.shape, rest.shape[-1]))
+        x = jnp.concatenate([gap[..., None], rest], -1)
+        for layer in self.layers[:-1]:
+            x = jax.nn.gelu(layer(x))
+        push = self.layers[-1](x)[..., 0]  # [B, K, S]
+        return jnp.sum(push * mask[..., None], axis=-2)
+
+
+def frame_of(start: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """(along, normal, length) of the pick → place line."""
+    line = np.asarray(goal, np.float64) - np.asarray(start, np.float64)
+    length = max(float(np.linalg.norm(line)), 1e-6)
+    along = line / length
+    return along, np.array([-along[1], along[0]]), length
+
+
+def policy_inputs(world: World, boxes: list[Box], held: int, start, goal, rng, k: int):
+    """Objects ``[k, 7 + 2c]`` and their mask ``[k]``: per other object (nearest the line
+    first) its along (as a fraction of the line and in metres) and lateral position, the
+    line's length, its size (metres), its observed feature and the held object's."""
+    along, normal, length = frame_of(start, goal)
+    feats = world.feature(np.array([b.category for b in boxes]), rng)
+    rows = []
+    for j, b in enumerate(boxes):
+        if j == held:
+            continue
+        rel = np.asarray(b.center, np.float64) - start
+        a, lat = rel @ along, rel @ normal
+        rows.append((abs(lat), [a / length, a, lat, length, *b.size], feats[j]))
+    rows.sort(key=lambda r: r[0])
+    out = np.zeros((k, 7 + 2 * world.cfg.features), np.float32)
+    mask = np.zeros(k, np.float32)
+    for i, (_, geo, f) in enumerate(rows[:k]):
+        out[i] = np.concatenate([geo, f, feats[held]])
+        mask[i] = 1.0
+    return out, mask
+
+
+def demonstration_set(world: World, recordings: int, cfg: PolicyConfig, progress: bool):
+    """Inputs and target offsets of every training episode (recordings ``0…n−1``)."""
+    rng = np.random.default_rng([world.cfg.seed, 11])
+    xs, masks, ys = [], [], []
+    for r in tqdm(range(recordings), desc="demonstrations", disable=not progress):
+        for ep in demonstrated(world, r)[-1]:
+            path = ep["path"]
+            start, goal = path[0], path[-1]
+            along, normal, length = frame_of(start, goal)
+            s = np.linspace(0.0, 1.0, cfg.stations)
+            t = (path - start) @ along / length
+            lateral = (path - start) @ normal
+            if np.any(np.diff(t) < -1e-9):
+                continue  # not a monotone carry (never, for this demonstrator)
+            x, m = policy_inputs(world, ep["boxes"], ep["held"], start, goal, rng, cfg.objects)
+            xs.append(x), masks.append(m), ys.append(np.interp(s, t, lateral))
+    return np.stack(xs), np.stack(masks), np.stack(ys).astype(np.float32)
+
+
+def _loss(model, x, m, y):
+    return jnp.mean(jnp.square(model(x, m) - y))
+
+
+@nnx.jit
+def _step(model, optimizer, x, m, y):
+    loss, grads = nnx.value_and_grad(_loss)(model, x, m, y)
+    optimizer.update(model, grads)
+    return loss
+
+
+def train_policy(
+    world: World, cfg: PolicyConfig = PolicyConfig(), *, recordings: int = 600, progress=True
+) -> tuple[Policy, dict]:
+    """Behaviour-clone the demonstrator on recordings ``0…n−1``; returns the best
+    (validation) policy and a report (sizes, MSE, epochs)."""
+    x, m, y = demonstration_set(world, recordings, cfg, progress)
+    rng = np.random.default_rng(cfg.seed)
+    order = rng.permutation(len(y))
+    n_val = max(1, len(y) // 10)
+    val, tr = order[:n_val], order[n_val:]
+    model = Policy(cfg, world.cfg.features, rngs=nnx.Rngs(cfg.seed))
+    steps = cfg.epochs * max(1, len(tr) // cfg.batch_size)
+    tx = optax.adamw(
+        optax.cosine_decay_schedule(cfg.learning_rate, steps), weight_decay=cfg.weight_decay
+    )
+    optimizer = nnx.Optimizer(model, tx, wrt=nnx.Param)
+    best, best_state, history = np.inf, nnx.state(model), []
+    for _ in tqdm(range(cfg.epochs), desc="policy epochs", disable=not progress):
+        perm = rng.permutation(tr)
+        for i in range(max(1, len(tr) // cfg.batch_size)):
+            b = perm[i * cfg.batch_size : (i + 1) * cfg.batch_size]
+            _step(model, optimizer, x[b], m[b], y[b])
+        v = float(_loss(model, x[val], m[val], y[val]))
+        history.append(v)
+        if v < best:
+            best, best_state = v, jax.tree_util.tree_map(jnp.copy, nnx.state(model))
+    nnx.update(model, best_state)
+    report = dict(
+        config=dataclasses.asdict(cfg),
+        demonstrations=int(len(y)),
+        validation=int(n_val),
+        best_val_mse=best,
+        best_epoch=int(np.argmin(history)) + 1,
+        offset_rms=float(np.sqrt(np.mean(np.square(y[val])))),
+    )
+    return model, report
+
+
+def policy_path(policy: Policy, world: World, boxes, held, start, goal, rng, z: float):
+    """The policy's path ``[stations, 3]`` from ``start`` to ``goal`` (``[2]``) at height z."""
+    cfg = policy.cfg
+    x, m = policy_inputs(world, boxes, held, start, goal, rng, cfg.objects)
+    offset = np.asarray(policy(jnp.asarray(x[None]), jnp.asarray(m[None])))[0].astype(np.float64)
+    offset[0] = offset[-1] = 0.0  # it starts at the pick and ends at the place
+    along, normal, length = frame_of(start, goal)
+    s = np.linspace(0.0, 1.0, cfg.stations)[:, None]
+    xy = start + s * length * along + offset[:, None] * normal
+    return np.concatenate([xy, np.full((len(xy), 1), z)], -1)
