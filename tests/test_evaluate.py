@@ -223,3 +223,18 @@ def test_recordings_protocol_plans_every_carry(world, tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("error:") and "bare.npz" in err and "feature grids" in err
     assert not (tmp_path / "o2").exists()
+
+
+def test_world_seed_comes_from_the_training_record(tmp_path, capsys):
+    from jaxrisk.evaluate.run import trained_world_seed
+    from jaxrisk.world.shipped import default_bundle
+
+    bundle = default_bundle()
+    assert trained_world_seed(bundle) == 0
+    assert trained_world_seed(dataclasses.replace(bundle, training=None)) is None
+    # a missing recording is named before any work
+    out = tmp_path / "o"
+    assert main(["evaluate", "--recordings", str(tmp_path / "none.npz"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"error: no recording at {str(tmp_path / 'none.npz')!r}"]
+    assert not out.exists()

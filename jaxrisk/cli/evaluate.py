@@ -27,8 +27,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--recordings", nargs="+", metavar="REC",
                    help="your recordings (.npz or folders in the project format, with "
                    "feature grids): plan each carry and compare with it")  # fmt: skip
-    p.add_argument("--world-seed", type=non_negative_int, default=0,
-                   help="the synthetic world the bundle was trained in")  # fmt: skip
+    p.add_argument("--world-seed", type=non_negative_int, default=None,
+                   help="the synthetic world the bundle was trained in (default: the one "
+                   "its training record names)")  # fmt: skip
     p.add_argument("--seed", type=non_negative_int, default=0, help="the evaluation's seed")
     p.add_argument("--pieces", type=positive_int, default=12, help="corridor Bézier pieces")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

@@ -9,7 +9,9 @@ for your recordings, ``recorded.csv`` (every carry's paths).
 
 import dataclasses
 import os
+import re
 import time
+import warnings
 
 import numpy as np
 
@@ -32,9 +34,25 @@ from jaxrisk.world.sim import World, WorldConfig
 QUICK = dict(  # a smoke test of every stage: seconds, not a measurement
     value=ValueProtocol(scenes=2),
     trajectory=TrajectoryProtocol(
-        scenes=1, pieces=8, policy=PolicyConfig(epochs=3, hidden=32), policy_recordings=10
+        scenes=1,
+        pieces=8,
+        cell_px=8,
+        policy=PolicyConfig(epochs=3, hidden=32),
+        policy_recordings=10,
     ),
 )
+
+
+class WorldMismatchWarning(UserWarning):
+    """The bundle was not trained in the synthetic world the protocols use."""
+
+
+def trained_world_seed(bundle: ModelBundle) -> int | None:
+    """The synthetic world's seed from the bundle's training record (None: not trained
+    in the synthetic world, or not said)."""
+    data = str(dict(bundle.training or {}).get("data", ""))
+    found = re.fullmatch(r"synthetic world .*seed (\d+)", data)
+    return int(found.group(1)) if found else None
 
 
 def evaluate_bundle(
@@ -45,7 +63,7 @@ def evaluate_bundle(
     trajectory: TrajectoryProtocol | None = TrajectoryProtocol(),
     recordings: list[str] | None = None,
     recorded_settings: TrajectoryProtocol | None = None,
-    world_seed: int = 0,
+    world_seed: int | None = None,
     seed: int = 0,
     bundle_name: str = "bundle",
     progress: bool = True,
@@ -55,7 +73,8 @@ def evaluate_bundle(
     Args:
         bundle: the model to evaluate; its feature width must be the synthetic world's.
         out: the output folder (new, empty or an earlier evaluation).
-        world_seed: the synthetic world (its categories' features) the bundle was trained in.
+        world_seed: the synthetic world (its categories' features) the bundle was trained
+            in; None: the one its training record names (else 0, with a warning).
         recordings: your recordings (project format, with feature grids): the trajectory
             protocol's planners against your own carries (:mod:`.recorded`), with
             ``trajectory``'s planner settings; the synthetic protocols then run only if
@@ -70,6 +89,21 @@ def evaluate_bundle(
     if value is None and trajectory is None and not recordings:
         raise ValueError("nothing to evaluate: give a value or a trajectory protocol")
     check_output_set(out, "summary.json", "evaluation")
+    for path in recordings or ():
+        if not os.path.exists(path):
+            raise FileNotFoundError(f"no recording at {os.fspath(path)!r}")
+    synthetic = value is not None or trajectory is not None
+    if world_seed is None:
+        world_seed = trained_world_seed(bundle)
+        if world_seed is None and synthetic:
+            warnings.warn(
+                "the bundle's training record does not name a synthetic world: the "
+                "synthetic protocols measure it on features of world seed 0, which it may "
+                "never have seen (pass world_seed / --world-seed if it was trained in one)",
+                WorldMismatchWarning,
+                stacklevel=2,
+            )
+        world_seed = world_seed or 0
     world = World(WorldConfig(features=bundle.config.features, seed=world_seed))
     t0 = time.perf_counter()
     summary = dict(bundle=bundle_name, world_seed=world_seed, seed=seed)

@@ -48,7 +48,16 @@ RISK_METHODS = ("corridor", "mppi")
 
 @dataclass(frozen=True)
 class TrajectoryProtocol:
-    """Settings of the trajectory protocol."""
+    """Settings of the trajectory protocol.
+
+    Attributes:
+        scenes: held-out scenes; alpha: the α-buffer level (the paper: 0.1).
+        pieces: corridor Bézier pieces; uniform_radius: the geometric baseline's radius (m).
+        dtw_points: arc-length resampling before DTW.
+        quantile: the map's frame statistic; cell_px: the map camera's feature cell (px).
+        policy, policy_recordings: the learned policy and the training recordings it
+            clones (0…n−1, the default bundle's).
+    """
 
     scenes: int = 50
     alpha: float = 0.1
@@ -56,6 +65,7 @@ class TrajectoryProtocol:
     uniform_radius: float = 0.1
     dtw_points: int = 64
     quantile: float = 0.99  # the map's frame statistic (the top view is mostly table)
+    cell_px: int = 4  # feature cell of the map's camera, pixels (4: 1.8 cm on the table)
     policy: PolicyConfig = PolicyConfig()
     policy_recordings: int = 600  # training recordings 0…n−1, as the default bundle's
 
@@ -64,6 +74,8 @@ class TrajectoryProtocol:
             raise ValueError(f"scenes must be an int ≥ 1, got {self.scenes!r}")
         if not 0 < self.alpha < 1:
             raise ValueError(f"alpha must be in (0, 1), got {self.alpha!r}")
+        if not isinstance(self.cell_px, int) or self.cell_px < 1:
+            raise ValueError(f"cell_px must be an int ≥ 1, got {self.cell_px!r}")
         if not self.uniform_radius >= 0:
             raise ValueError(f"uniform_radius must be ≥ 0 m, got {self.uniform_radius!r}")
 
@@ -75,13 +87,13 @@ def uniform_balls(rmap, radius: float, table_depth: float) -> Balls:
     return Balls(points, jnp.where(usable, radius, 0.0), usable)
 
 
-def observer(world: World) -> World:
+def observer(world: World, cell_px: int = 4) -> World:
     """The camera above the table that builds each scene's map: the training world's view
-    at twice the resolution with 1.8 cm feature cells (the training camera's 7 cm cells
-    miss most 4–7 cm objects)."""
+    at twice the resolution with ``cell_px`` feature cells (4: 1.8 cm; the training
+    camera's 7 cm cells miss most 4–7 cm objects)."""
     cfg = world.cfg
     fields = dict(cfg.__dict__, height=2 * cfg.height, width=2 * cfg.width,
-                  focal=2 * cfg.focal, stride=cfg.stride // 2)  # fmt: skip
+                  focal=2 * cfg.focal, stride=cell_px)  # fmt: skip
     return World(type(cfg)(**fields))
 
 
@@ -135,7 +147,7 @@ def plan_methods(world, bundle, scene, protocol: TrajectoryProtocol, seed: int, 
     """Every method's path ``[T, 3]`` (top-face centres) and failures, on one scene."""
     held = scene.boxes[scene.held]
     rng = np.random.default_rng([seed, 7])
-    obs = scene_observation(observer(world), scene.others(), rng)
+    obs = scene_observation(observer(world, protocol.cell_px), scene.others(), rng)
     config = ScoreConfig(frame_stat=FrameQuantile(protocol.quantile))
     name = world.names[held.category]
     rmap = risk_map(bundle, obs["features"], obs["depth"], [name],

@@ -39,7 +39,16 @@ ABLATIONS = ("full", "likelihood only", "prior only", "distance only", "random")
 
 @dataclass(frozen=True)
 class ValueProtocol:
-    """Settings of the value protocol (the paper's: 10 + 10 frames, P75, the mean)."""
+    """Settings of the value protocol (the paper's: 10 + 10 frames, P75, the mean).
+
+    Attributes:
+        scenes: held-out scenes (5 candidate streams each).
+        frames: frames per stream; first_last: frames counted at each end.
+        quantile: the frame statistic's quantile (0.75: the paper's P75).
+        camera_height: the travelling camera above the table (m); look_ahead: how far
+            ahead of the held object it looks (m).
+        gaps: range (m) of the gap each candidate stops short of its object.
+    """
 
     scenes: int = 50
     frames: int = 30
