@@ -89,6 +89,8 @@ def test_agreement_against_scipy():
     assert a["kendall"] == pytest.approx(kendalltau(raters, risk).statistic)
     flat = agreement(np.full(5, 0.3), raters)  # no information: 0, never NaN
     assert flat["spearman"] == 0.0 and flat["kendall"] == 0.0
+    corrupt = agreement(np.array([np.nan, 0.1, 0.4, 0.2, 0.9]), raters)
+    assert corrupt["least"] and np.isfinite(corrupt["spearman"])  # NaN ranks as the worst
 
 
 def test_trajectory_scene_demonstration_keeps_its_clearance(world):

@@ -117,7 +117,9 @@ def _ablation_program(im, generic, depth, intrinsics, position, config: ScoreCon
 
 
 def agreement(risk: np.ndarray, raters: np.ndarray) -> dict:
-    """How one scene's stream risks agree with the raters' (strict) order."""
+    """How one scene's stream risks agree with the raters' (strict) order. A non-finite
+    risk counts as the worst (1): a corrupt stream never looks safer."""
+    risk = np.where(np.isfinite(risk), risk, 1.0)
     rho = spearmanr(raters, risk).statistic if np.ptp(risk) > 0 else 0.0
     tau = kendalltau(raters, risk).statistic if np.ptp(risk) > 0 else 0.0
     return dict(
