@@ -169,7 +169,7 @@ def test_policy_is_a_set_model_that_fits_a_push():
     import optax
     from flax import nnx
 
-    from jaxrisk.evaluate.policy import Policy, PolicyConfig, _step
+    from jaxrisk.evaluate.policy import Policy, PolicyConfig, _policy_step
 
     cfg = PolicyConfig(objects=3, stations=8, hidden=32)
     model = Policy(cfg, features=2, rngs=nnx.Rngs(0))
@@ -190,7 +190,9 @@ def test_policy_is_a_set_model_that_fits_a_push():
     opt = nnx.Optimizer(model, optax.adam(3e-3), wrt=nnx.Param)
     first = None
     for _ in range(300):
-        loss = float(_step(model, opt, jnp.asarray(x), jnp.asarray(m), jnp.asarray(y, jnp.float32)))
+        loss = float(
+            _policy_step(model, opt, jnp.asarray(x), jnp.asarray(m), jnp.asarray(y, jnp.float32))
+        )
         first = first or loss
     assert loss < 0.2 * first
 

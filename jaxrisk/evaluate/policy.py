@@ -119,13 +119,13 @@ def demonstration_set(world: World, recordings: int, cfg: PolicyConfig, progress
     return np.stack(xs), np.stack(masks), np.stack(ys).astype(np.float32)
 
 
-def _loss(model, x, m, y):
+def _policy_loss(model, x, m, y):
     return jnp.mean(jnp.square(model(x, m) - y))
 
 
 @nnx.jit
-def _step(model, optimizer, x, m, y):
-    loss, grads = nnx.value_and_grad(_loss)(model, x, m, y)
+def _policy_step(model, optimizer, x, m, y):
+    loss, grads = nnx.value_and_grad(_policy_loss)(model, x, m, y)
     optimizer.update(model, grads)
     return loss
 
@@ -151,8 +151,8 @@ def train_policy(
         perm = rng.permutation(tr)
         for i in range(max(1, len(tr) // cfg.batch_size)):
             b = perm[i * cfg.batch_size : (i + 1) * cfg.batch_size]
-            _step(model, optimizer, x[b], m[b], y[b])
-        v = float(_loss(model, x[val], m[val], y[val]))
+            _policy_step(model, optimizer, x[b], m[b], y[b])
+        v = float(_policy_loss(model, x[val], m[val], y[val]))
         history.append(v)
         if v < best:
             best, best_state = v, jax.tree_util.tree_map(jnp.copy, nnx.state(model))
