@@ -165,7 +165,8 @@ def build_default(
     rest = pairs.subset(~held_out_pairs)
     tr, va = split_by_trajectory(rest.trajectory, 0.2, seed)
     train_set, val_set = rest.subset(tr), rest.subset(va)
-    cfg = train_cfg or fit.TrainConfig.synthetic()
+    # the network's seed follows the world's (it was 0 for every world seed before)
+    cfg = train_cfg or dataclasses.replace(fit.TrainConfig.synthetic(), seed=seed)
     model, history = fit.train(
         default_model(world.cfg.features), cfg, train_set, val_set, progress=progress
     )

@@ -11,16 +11,20 @@ from jaxrisk.io.pictures import hue
 COLUMNS_VALUE = ("least-risky hits", "most-risky hits", "Spearman ρ", "Kendall τ")
 
 
+def _markdown(head: tuple[str, ...], rows: list[str]) -> str:
+    """A markdown table: the header, its rule and ``rows`` (each ``| … |``)."""
+    return "\n".join(["| " + " | ".join(head) + " |", "|---" * len(head) + "|", *rows])
+
+
 def value_table(value: dict) -> str:
     """Table 1's form: one row per model / ablation."""
-    rows = ["| model | " + " | ".join(COLUMNS_VALUE) + " |", "|---" * 5 + "|"]
-    for name, s in value["methods"].items():
-        rows.append(
-            f"| {name} | {s['least_hits']}/{s['scenes']} ({s['least_rate']:.0f} %) | "
-            f"{s['most_hits']}/{s['scenes']} ({s['most_rate']:.0f} %) | "
-            f"{s['spearman']:.3f} | {s['kendall']:.3f} |"
-        )
-    return "\n".join(rows)
+    rows = [
+        f"| {name} | {s['least_hits']}/{s['scenes']} ({s['least_rate']:.0f} %) | "
+        f"{s['most_hits']}/{s['scenes']} ({s['most_rate']:.0f} %) | "
+        f"{s['spearman']:.3f} | {s['kendall']:.3f} |"
+        for name, s in value["methods"].items()
+    ]
+    return _markdown(("model", *COLUMNS_VALUE), rows)
 
 
 def _cell(x, fmt: str) -> str:
@@ -32,15 +36,14 @@ def trajectory_table(trajectory: dict) -> str:
     head = ("method", "DTW median (cm)", "DTW mean, best 95 % (cm)", "hazard cost (mean)",
             "min clearance to hazardous, median (m)", "collisions", "length (m)", "reached",
             "failed")  # fmt: skip
-    rows = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
-    for name, s in trajectory["methods"].items():
-        rows.append(
-            f"| {name} | {s['dtw_median_cm']:.1f} | {s['dtw_mean_best95_cm']:.1f} | "
-            f"{s['hazard_cost_mean']:.3f} | {_cell(s['min_clearance_hazardous_median_m'], '+.3f')}"
-            f" | {s['collisions']} | {s['length_mean_m']:.3f} | {s['reached']}/{s['scenes']} | "
-            f"{s['failed']} |"
-        )
-    return "\n".join(rows)
+    rows = [
+        f"| {name} | {s['dtw_median_cm']:.1f} | {s['dtw_mean_best95_cm']:.1f} | "
+        f"{s['hazard_cost_mean']:.3f} | {_cell(s['min_clearance_hazardous_median_m'], '+.3f')}"
+        f" | {s['collisions']} | {s['length_mean_m']:.3f} | {s['reached']}/{s['scenes']} | "
+        f"{s['failed']} |"
+        for name, s in trajectory["methods"].items()
+    ]
+    return _markdown(head, rows)
 
 
 def recorded_table(recorded: dict) -> str:
@@ -48,14 +51,13 @@ def recorded_table(recorded: dict) -> str:
     head = ("method", "DTW median (cm)", "DTW mean, best 95 % (cm)",
             "closest clearance to the α-balls, median (m)", "inside a ball", "length (m)",
             "reached", "failed")  # fmt: skip
-    rows = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
-    for name, s in recorded["methods"].items():
-        rows.append(
-            f"| {name} | {s['dtw_median_cm']:.1f} | {s['dtw_mean_best95_cm']:.1f} | "
-            f"{_cell(s['map_clearance_median_m'], '+.3f')} | {s['inside_balls']} | "
-            f"{s['length_mean_m']:.3f} | {s['reached']}/{s['cases']} | {s['failed']} |"
-        )
-    return "\n".join(rows)
+    rows = [
+        f"| {name} | {s['dtw_median_cm']:.1f} | {s['dtw_mean_best95_cm']:.1f} | "
+        f"{_cell(s['map_clearance_median_m'], '+.3f')} | {s['inside_balls']} | "
+        f"{s['length_mean_m']:.3f} | {s['reached']}/{s['cases']} | {s['failed']} |"
+        for name, s in recorded["methods"].items()
+    ]
+    return _markdown(head, rows)
 
 
 def report_markdown(summary: dict) -> str:
@@ -89,7 +91,8 @@ def report_markdown(summary: dict) -> str:
             "",
             f"{c['scenes']} scenes; α = {c['alpha']}; DTW in the top view, each path "
             f"resampled to {c['dtw_points']} points by arc length; uniform radius "
-            f"{c['uniform_radius']} m.",
+            f"{t['uniform_radius']['radius']:g} m"
+            + (" (tuned on separate scenes)." if c["uniform_radius"] is None else "."),
             "",
             trajectory_table(t),
         ]

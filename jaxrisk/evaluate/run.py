@@ -37,6 +37,7 @@ QUICK = dict(  # a smoke test of every stage: seconds, not a measurement
         scenes=1,
         pieces=8,
         cell_px=8,
+        uniform_radius=0.1,
         policy=PolicyConfig(epochs=3, hidden=32),
         policy_recordings=10,
     ),

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from jaxrisk.evaluate.raters import carried_positions, shortfall
-from jaxrisk.world.demonstrator import clear_path, demonstration
+from jaxrisk.world.demonstrator import clear_path, demonstration, hazardous_pairs
 from jaxrisk.world.sim import Box, World
 
 HELD_OUT = 0x4E57  # the evaluation's stream tag: never a training seed's stream
@@ -108,19 +108,14 @@ class TrajectoryScene:
         return [b for j, b in enumerate(self.boxes) if j != self.held]
 
 
-def trajectory_scene(world: World, i: int) -> TrajectoryScene:
+def trajectory_scene(world: World, i: int, stream: int = 1) -> TrajectoryScene:
     """Held-out trajectory scene ``i``: a hazardous (held, via) pair where the scene has
-    one (as the training recordings, the place beyond "via"), the demonstrator's carry."""
-    rng = held_out_rng(world, 1, i)
+    one (as the training recordings, the place beyond "via"), the demonstrator's carry.
+    ``stream`` 1: the test scenes; 2: the tuning scenes of the baselines."""
+    rng = held_out_rng(world, stream, i)
     while True:
         boxes = world.scene(rng)
-        cats = [b.category for b in boxes]
-        risky = [
-            (a, b)
-            for a in range(len(boxes))
-            for b in range(len(boxes))
-            if a != b and world.hazard[cats[a], cats[b]] > 0
-        ]
+        risky = hazardous_pairs(world, boxes)
         if risky:
             break
     half = world.half_extent()

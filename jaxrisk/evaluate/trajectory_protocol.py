@@ -43,6 +43,7 @@ from jaxrisk.world.demo_plan import PLANNER, planar, scene_observation
 from jaxrisk.world.sim import World
 
 METHODS = ("corridor", "mppi", "straight", "uniform radius", "learned policy")
+RADII = (0.04, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2)  # the uniform radii tried (m)
 RISK_METHODS = ("corridor", "mppi")
 
 
@@ -52,7 +53,10 @@ class TrajectoryProtocol:
 
     Attributes:
         scenes: held-out scenes; alpha: the α-buffer level (the paper: 0.1).
-        pieces: corridor Bézier pieces; uniform_radius: the geometric baseline's radius (m).
+        pieces: corridor Bézier pieces.
+        uniform_radius: the geometric baseline's radius (m); None: tuned — the radius of
+            ``RADII`` with the lowest median DTW on ``tune_scenes`` scenes of their own
+            stream (neither training nor held-out scenes).
         dtw_points: arc-length resampling before DTW.
         quantile: the map's frame statistic; cell_px: the map camera's feature cell (px).
         policy, policy_recordings: the learned policy and the training recordings it
@@ -62,7 +66,8 @@ class TrajectoryProtocol:
     scenes: int = 50
     alpha: float = 0.1
     pieces: int = 12
-    uniform_radius: float = 0.1
+    uniform_radius: float | None = None
+    tune_scenes: int = 20
     dtw_points: int = 64
     quantile: float = 0.99  # the map's frame statistic (the top view is mostly table)
     cell_px: int = 4  # feature cell of the map's camera, pixels (4: 1.8 cm on the table)
@@ -76,7 +81,7 @@ class TrajectoryProtocol:
             raise ValueError(f"alpha must be in (0, 1), got {self.alpha!r}")
         if not isinstance(self.cell_px, int) or self.cell_px < 1:
             raise ValueError(f"cell_px must be an int ≥ 1, got {self.cell_px!r}")
-        if not self.uniform_radius >= 0:
+        if self.uniform_radius is not None and not self.uniform_radius >= 0:
             raise ValueError(f"uniform_radius must be ≥ 0 m, got {self.uniform_radius!r}")
 
 
@@ -143,8 +148,8 @@ def planned_paths(one, start, goal, steps: int, protocol, seed: int, *, bounds=N
     return dict(paths=paths, failed=failed)
 
 
-def plan_methods(world, bundle, scene, protocol: TrajectoryProtocol, seed: int, policy) -> dict:
-    """Every method's path ``[T, 3]`` (top-face centres) and failures, on one scene."""
+def scene_map(world, bundle, scene, protocol: TrajectoryProtocol, seed: int) -> dict:
+    """The scene's map for its held object and the plan's ends and slab."""
     held = scene.boxes[scene.held]
     rng = np.random.default_rng([seed, 7])
     obs = scene_observation(observer(world, protocol.cell_px), scene.others(), rng)
@@ -152,19 +157,61 @@ def plan_methods(world, bundle, scene, protocol: TrajectoryProtocol, seed: int, 
     name = world.names[held.category]
     rmap = risk_map(bundle, obs["features"], obs["depth"], [name],
                     intrinsics=obs["intrinsics"], config=config)  # fmt: skip
-    one = held_object(rmap, 0)
     z = world.cfg.camera_height - held.size[2]  # resting height: objects are passed level
-    start, goal = np.array([*scene.pick, z]), np.array([*scene.place, z])
-    slab = (np.array([-np.inf, -np.inf, z - 0.01]), np.array([np.inf, np.inf, z + 0.01]))
-    table = world.cfg.camera_height
+    return dict(
+        one=held_object(rmap, 0),
+        start=np.array([*scene.pick, z]),
+        goal=np.array([*scene.place, z]),
+        slab=(np.array([-np.inf, -np.inf, z - 0.01]), np.array([np.inf, np.inf, z + 0.01])),
+        z=z,
+        rng=rng,
+    )
+
+
+def plan_methods(world, bundle, scene, protocol, seed: int, policy, radius: float) -> dict:
+    """Every method's path ``[T, 3]`` (top-face centres) and failures, on one scene."""
+    m = scene_map(world, bundle, scene, protocol, seed)
+    one, table = m["one"], world.cfg.camera_height
     extra = {
-        "uniform radius": lambda corridor: corridor(
-            uniform_balls(one, protocol.uniform_radius, table)),
+        "uniform radius": lambda corridor: corridor(uniform_balls(one, radius, table)),
         "learned policy": lambda _: policy_path(
-            policy, world, scene.boxes, scene.held, scene.pick, scene.place, rng, z),
+            policy, world, scene.boxes, scene.held, scene.pick, scene.place, m["rng"], m["z"]),
     }  # fmt: skip
     steps = len(scene.path) - 1
-    return planned_paths(one, start, goal, steps, protocol, seed, bounds=slab, extra=extra)
+    return planned_paths(one, m["start"], m["goal"], steps, protocol, seed, bounds=m["slab"],
+                         extra=extra)  # fmt: skip
+
+
+def tune_uniform_radius(world, bundle, protocol, seed: int, progress: bool) -> tuple:
+    """The uniform radius (of ``RADII``) with the lowest median DTW on tuning scenes, and
+    the median DTW of every radius."""
+    if protocol.uniform_radius is not None:
+        return float(protocol.uniform_radius), None
+    planner = CorridorPlanner(pieces=protocol.pieces, snap=True)
+    dtw = {r: [] for r in RADII}
+    for i in tqdm(range(protocol.tune_scenes), desc="tune radius", disable=not progress):
+        scene = trajectory_scene(world, i, stream=2)
+        held = scene.boxes[scene.held]
+        reference = carried_positions(world, scene.path, scene.lift, held.size[2])
+        m = scene_map(world, bundle, scene, protocol, seed)
+        for r in RADII:
+            try:
+                plan = plan_corridor(
+                    m["one"],
+                    m["start"],
+                    m["goal"],
+                    planner=planner,
+                    alpha=protocol.alpha,
+                    bounds=m["slab"],
+                    balls=uniform_balls(m["one"], r, world.cfg.camera_height),
+                )
+                path = np.asarray(plan.samples["position"], np.float64)
+            except ValueError:
+                path = m["start"][None]
+            dtw[r].append(dtw_cm(path, reference, protocol.dtw_points))  # fmt: skip
+    medians = {r: float(np.median(v)) for r, v in dtw.items()}
+    best = min(medians, key=medians.get)
+    return best, {f"{r:g}": v for r, v in medians.items()}
 
 
 def trajectory_protocol(
@@ -181,12 +228,13 @@ def trajectory_protocol(
     policy, policy_report = train_policy(
         world, protocol.policy, recordings=protocol.policy_recordings, progress=progress
     )
+    radius, tuning = tune_uniform_radius(world, bundle, protocol, seed, progress)
     for i in tqdm(range(protocol.scenes), desc="trajectory scenes", disable=not progress):
         scene = trajectory_scene(world, i)
         held = scene.boxes[scene.held]
         others = scene.others()
         reference = carried_positions(world, scene.path, scene.lift, held.size[2])
-        planned = plan_methods(world, bundle, scene, protocol, seed, policy)
+        planned = plan_methods(world, bundle, scene, protocol, seed, policy, radius)
         entry = dict(
             scene=i,
             held=world.names[held.category],
@@ -210,6 +258,7 @@ def trajectory_protocol(
     return dict(
         config=dict(protocol.__dict__, seed=seed),
         policy=policy_report,
+        uniform_radius=dict(radius=radius, tuning_median_dtw_cm=tuning),
         methods={m: trajectory_summary(v) for m, v in per_method.items()},
         scenes=scenes,
     )

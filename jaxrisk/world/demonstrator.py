@@ -112,6 +112,17 @@ def episode_frames(world: World, boxes, held, via, place, rng):
     return frames, held_ids, central
 
 
+def hazardous_pairs(world: World, boxes) -> list[tuple[int, int]]:
+    """Every ordered (held, scene) index pair of ``boxes`` with a hazard above 0."""
+    cats = [b.category for b in boxes]
+    return [
+        (i, j)
+        for i in range(len(boxes))
+        for j in range(len(boxes))
+        if i != j and world.hazard[cats[i], cats[j]] > 0
+    ]
+
+
 def demonstrated(world: World, seed: int, count: int = 2):
     """The pick → place episodes of recording ``seed``, without rendering.
 
@@ -126,13 +137,7 @@ def demonstrated(world: World, seed: int, count: int = 2):
     for _ in range(count):
         # place beyond another object ("via"), so that the path passes it
         # demonstrations favour hazardous pairs (60 %), where there is one in the scene
-        cats = [b.category for b in boxes]
-        risky = [
-            (i, j)
-            for i in range(len(boxes))
-            for j in range(len(boxes))
-            if i != j and world.hazard[cats[i], cats[j]] > 0
-        ]
+        risky = hazardous_pairs(world, boxes)
         want_risky = bool(risky) and rng.uniform() < 0.6
         for _ in range(100):
             if want_risky:
