@@ -125,6 +125,7 @@ def test_quick_evaluation_writes_one_set(quick):
     assert set(traj["methods"]) == {"corridor", "mppi", "straight", "uniform radius",
                                     "learned policy", "demonstration"}  # fmt: skip
     assert traj["methods"]["demonstration"]["dtw_median_cm"] == 0.0
+    assert traj["uniform_radius"] == dict(radius=0.1, tuning_median_dtw_cm=None)  # quick: fixed
     for s in traj["scenes"]:
         for name, m in s["methods"].items():
             assert m["reached"] or m["failed"], name
@@ -242,3 +243,19 @@ def test_world_seed_comes_from_the_training_record(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"error: no recording at {str(tmp_path / 'none.npz')!r}"]
     assert not out.exists()
+
+
+def test_uniform_radius_is_tuned_on_scenes_of_its_own_stream(world):
+    from jaxrisk.evaluate.trajectory_protocol import RADII, TrajectoryProtocol, tune_uniform_radius
+    from jaxrisk.world.shipped import default_bundle
+
+    protocol = TrajectoryProtocol(tune_scenes=1, pieces=6, cell_px=8)
+    radius, medians = tune_uniform_radius(world, default_bundle(), protocol, 0, False)
+    assert set(medians) == {f"{r:g}" for r in RADII}
+    assert medians[f"{radius:g}"] == min(medians.values())
+    # tuning scenes are neither the held-out scenes nor each other's
+    assert not np.array_equal(
+        trajectory_scene(world, 0, stream=2).path, trajectory_scene(world, 0).path
+    )
+    fixed = TrajectoryProtocol(uniform_radius=0.07)
+    assert tune_uniform_radius(world, None, fixed, 0, False) == (0.07, None)
