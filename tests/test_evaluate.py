@@ -55,9 +55,16 @@ def test_value_scenes_are_held_out_and_strict(world):
     assert a.held in five_level_held(world)
     again = value_scene(world, 0)
     np.testing.assert_array_equal(again.ends, a.ends)  # deterministic
-    # a candidate that stops farther from the same object is judged less risky
-    closer = a.raters + 0.05
-    assert np.all(np.argsort(closer) == np.argsort(a.raters))
+    # the raters' risk, written out: wanted clearance − 3-D distance of the end (the held
+    # top face at carry height) to the object's top face
+    table, cup = world.cfg.camera_height, 0.1
+    for k, box in enumerate(a.boxes):
+        end = np.array([*a.ends[k], table - world.cfg.carry_height - cup])
+        top = np.array([*box.center, table - box.size[2]])
+        want = max(0.04, 0.08 + 0.28 * world.hazard[a.held, box.category])
+        assert a.raters[k] == pytest.approx(want - np.linalg.norm(end - top), abs=1e-12)
+        gap = np.linalg.norm(a.ends[k] - box.center) - 0.5 * box.size[:2].max()
+        assert 0.02 <= gap <= 0.2
 
 
 def test_raters_follow_the_demonstrators_clearance_law(world):
@@ -94,12 +101,27 @@ def test_agreement_against_scipy():
 
 
 def test_trajectory_scene_demonstration_keeps_its_clearance(world):
-    s = trajectory_scene(world, 0)
-    held = s.boxes[s.held]
-    assert np.array_equal(s.path[0], s.pick) and held.center is not None
-    assert np.linalg.norm(s.path[-1] - s.place) < 1e-9
-    assert all(world.hazard[held.category, s.boxes[c].category] >= 0 for c in s.central)
-    assert np.all(np.abs(np.array([b.center for b in s.boxes])) < 1.0)  # all on the table
+    from jaxrisk.evaluate.raters import carried_positions
+
+    passed = 0
+    for i in range(6):
+        s = trajectory_scene(world, i)
+        held, others = s.boxes[s.held], s.others()
+        assert np.array_equal(s.path[0], s.pick) and np.array_equal(s.path[-1], s.place)
+        assert np.all(np.abs(np.array([b.center for b in s.boxes])) < 1.0)  # all on the table
+        demo = carried_positions(world, s.path, s.lift, held.size[2])
+        z = demo[0, 2]
+        line = np.stack([[*s.pick, z], [*s.place, z]])
+        m_demo = path_metrics(world, held, others, demo, s.place)
+        m_line = path_metrics(world, held, others, line, s.place)
+        assert m_demo["collisions"] == 0
+        for c in s.central:
+            j = others.index(s.boxes[c])
+            # the demonstrator's clearance law, within 3σ of its 2 cm noise
+            assert m_demo["clearance"][j] >= -0.06
+            assert m_line["clearance"][j] < m_demo["clearance"][j]  # it detours
+            passed += 1
+    assert passed >= 4
 
 
 @pytest.fixture(scope="module")
@@ -166,6 +188,7 @@ def test_demonstrated_episodes_are_the_recordings_carries(world):
 
 
 def test_policy_is_a_set_model_that_fits_a_push():
+    import jax
     import jax.numpy as jnp
     import optax
     from flax import nnx
@@ -196,6 +219,13 @@ def test_policy_is_a_set_model_that_fits_a_push():
         )
         first = first or loss
     assert loss < 0.2 * first
+    # inside a user's jit, vmap and grad
+    f = jax.jit(lambda x, m: model(x, m))
+    np.testing.assert_allclose(f(jnp.asarray(x), jnp.asarray(m)), model(x, m), atol=1e-6)
+    one = jax.vmap(lambda x1, m1: model(x1[None], m1[None])[0])(jnp.asarray(x), jnp.asarray(m))
+    np.testing.assert_allclose(one, model(x, m), atol=1e-6)
+    g = jax.grad(lambda x: jnp.sum(model(x, jnp.asarray(m))))(jnp.asarray(x))
+    assert np.all(np.isfinite(g)) and np.abs(g).max() > 0
 
 
 def test_recordings_protocol_plans_every_carry(world, tmp_path, capsys):

@@ -6,17 +6,17 @@ synthetic world's camera looks straight down; here it rides above the held objec
 ``look_ahead`` metres ahead of it along its motion, ``camera_height`` above the table.
 """
 
+import dataclasses
+
 import numpy as np
 
-from jaxrisk.world.sim import Box, World, WorldConfig
+from jaxrisk.world.sim import Box, World
 
 
 def ego_world(world: World, camera_height: float) -> World:
     """The same categories and features as ``world``, the camera ``camera_height`` above
     the table."""
-    cfg = world.cfg
-    ego = World(WorldConfig(**{**cfg.__dict__, "camera_height": camera_height}))
-    return ego
+    return World(dataclasses.replace(world.cfg, camera_height=camera_height))
 
 
 def stream(

@@ -18,6 +18,7 @@ Each path is compared with the demonstrator's own carry (DTW in the top view,
 A method that fails on a scene stays at the start there (never a better score).
 """
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -44,7 +45,6 @@ from jaxrisk.world.sim import World
 
 METHODS = ("corridor", "mppi", "straight", "uniform radius", "learned policy")
 RADII = (0.04, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2)  # the uniform radii tried (m)
-RISK_METHODS = ("corridor", "mppi")
 
 
 @dataclass(frozen=True)
@@ -97,9 +97,8 @@ def observer(world: World, cell_px: int = 4) -> World:
     at twice the resolution with ``cell_px`` feature cells (4: 1.8 cm; the training
     camera's 7 cm cells miss most 4–7 cm objects)."""
     cfg = world.cfg
-    fields = dict(cfg.__dict__, height=2 * cfg.height, width=2 * cfg.width,
-                  focal=2 * cfg.focal, stride=cell_px)  # fmt: skip
-    return World(type(cfg)(**fields))
+    return World(dataclasses.replace(cfg, height=2 * cfg.height, width=2 * cfg.width,
+                                     focal=2 * cfg.focal, stride=cell_px))  # fmt: skip
 
 
 def _mppi(one, start, goal, steps: int, seed: int, alpha: float) -> np.ndarray:
@@ -116,17 +115,20 @@ def _mppi(one, start, goal, steps: int, seed: int, alpha: float) -> np.ndarray:
 _MPPI = jax.jit(PLANNER.plan)
 
 
+def corridor_curve(one, start, goal, protocol, bounds, balls=None) -> np.ndarray:
+    """The corridor planner's dense curve ``[N, 3]`` (the map's α-balls, or ``balls``)."""
+    planner = CorridorPlanner(pieces=protocol.pieces, snap=True)
+    plan = plan_corridor(one, start, goal, planner=planner, alpha=protocol.alpha,
+                         bounds=bounds, balls=balls)  # fmt: skip
+    return np.asarray(plan.samples["position"], np.float64)
+
+
 def planned_paths(one, start, goal, steps: int, protocol, seed: int, *, bounds=None,
                   extra=None) -> dict:  # fmt: skip
     """The risk-field planners and the straight line from ``start`` to ``goal`` on the map
     ``one`` (one held object), and the methods of ``extra`` (name → a function of the
     corridor planner on given balls, returning a path): ``dict(paths, failed)``."""
-    planner = CorridorPlanner(pieces=protocol.pieces, snap=True)
-
-    def corridor_path(balls=None):
-        plan = plan_corridor(one, start, goal, planner=planner, alpha=protocol.alpha,
-                             bounds=bounds, balls=balls)  # fmt: skip
-        return np.asarray(plan.samples["position"], np.float64)
+    corridor_path = functools.partial(corridor_curve, one, start, goal, protocol, bounds)
 
     attempts = dict(
         corridor=corridor_path,
@@ -187,8 +189,8 @@ def tune_uniform_radius(world, bundle, protocol, seed: int, progress: bool) -> t
     the median DTW of every radius."""
     if protocol.uniform_radius is not None:
         return float(protocol.uniform_radius), None
-    planner = CorridorPlanner(pieces=protocol.pieces, snap=True)
     dtw = {r: [] for r in RADII}
+    table = world.cfg.camera_height
     for i in tqdm(range(protocol.tune_scenes), desc="tune radius", disable=not progress):
         scene = trajectory_scene(world, i, stream=2)
         held = scene.boxes[scene.held]
@@ -196,19 +198,11 @@ def tune_uniform_radius(world, bundle, protocol, seed: int, progress: bool) -> t
         m = scene_map(world, bundle, scene, protocol, seed)
         for r in RADII:
             try:
-                plan = plan_corridor(
-                    m["one"],
-                    m["start"],
-                    m["goal"],
-                    planner=planner,
-                    alpha=protocol.alpha,
-                    bounds=m["slab"],
-                    balls=uniform_balls(m["one"], r, world.cfg.camera_height),
-                )
-                path = np.asarray(plan.samples["position"], np.float64)
+                path = corridor_curve(m["one"], m["start"], m["goal"], protocol, m["slab"],
+                                      uniform_balls(m["one"], r, table))  # fmt: skip
             except ValueError:
-                path = m["start"][None]
-            dtw[r].append(dtw_cm(path, reference, protocol.dtw_points))  # fmt: skip
+                path = m["start"][None]  # a failed plan stays: never a better score
+            dtw[r].append(dtw_cm(path, reference, protocol.dtw_points))
     medians = {r: float(np.median(v)) for r, v in dtw.items()}
     best = min(medians, key=medians.get)
     return best, {f"{r:g}": v for r, v in medians.items()}

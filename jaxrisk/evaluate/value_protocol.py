@@ -193,7 +193,8 @@ def value_protocol(
             methods={},
         )
         for method, risk in risks.items():
-            agree = agreement(np.asarray(risk, np.float64), scene.raters)
+            risk = np.where(np.isfinite(risk), risk, 1.0)  # never NaN in a set; the worst
+            agree = agreement(risk.astype(np.float64), scene.raters)
             per_method[method].append(agree)
             entry["methods"][method] = dict(risk=[float(x) for x in risk], **agree)
         scenes.append(entry)
