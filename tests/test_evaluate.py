@@ -289,3 +289,64 @@ def test_uniform_radius_is_tuned_on_scenes_of_its_own_stream(world):
     )
     fixed = TrajectoryProtocol(uniform_radius=0.07)
     assert tune_uniform_radius(world, None, fixed, 0, False) == (0.07, None)
+
+
+def test_recordings_of_any_reader_go_through_the_backbone(world, tmp_path, capsys):
+    """An authors' folder (no feature grids, positions from a --held-trajectory CSV) and a
+    project recording without grids: features from a tiny backbone, one case per carry,
+    the demonstration the given positions; without --backbone or positions: one error."""
+    import cv2
+
+    from jaxrisk import RiskFieldConfig, random_bundle, save_bundle
+    from jaxrisk.io.recording import write_npz
+    from jaxrisk.train.trajectories import centroid, segment
+    from jaxrisk.world.demonstrator import recording
+    from tests.batch_fixtures import tiny_checkpoint
+
+    rec, truth = recording(world, 9001, episodes=1)
+    rec = dataclasses.replace(rec, feature_grid=None, object_features=None)
+    write_npz(tmp_path / "rec.npz", rec)
+    folder = tmp_path / "scene"
+    for sub in ("rgb_png", "depth_png_mm"):
+        (folder / sub).mkdir(parents=True)
+    for i in range(rec.frames):
+        cv2.imwrite(str(folder / "rgb_png" / f"{i:06d}.png"), rec.rgb[i][..., ::-1])
+        mm = np.round(np.nan_to_num(rec.depth[i]) * 1000).astype(np.uint16)
+        cv2.imwrite(str(folder / "depth_png_mm" / f"{i:06d}.png"), mm)
+    fx, fy, cx, cy = rec.intrinsics.tolist()
+    (folder / "intrinsics.json").write_text(
+        json.dumps({"K": [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]})
+    )
+    carry = segment(rec.held)[0]
+    track = np.full((rec.frames, 3), np.nan)
+    for f in carry.frames:
+        track[f] = centroid(rec, f, carry.held)
+    (tmp_path / "cup.csv").write_text("frame,x,y,z\n" + "".join(
+        f"{i},{x},{y},{z}\n" for i, (x, y, z) in enumerate(track)))  # fmt: skip
+    dino = tiny_checkpoint(str(tmp_path / "dino"))
+    save_bundle(tmp_path / "b", random_bundle(RiskFieldConfig.tiny(), world.names, seed=3))
+    held = rec.category_of(carry.held)
+    base = ["evaluate", "--bundle", str(tmp_path / "b"), "--pieces", "6", "--no-progress"]
+    argv = [*base, "--recordings", str(folder), str(tmp_path / "rec.npz"), "--backbone", dino,
+            "--held", held, "--held-trajectory", str(tmp_path / "cup.csv")]  # fmt: skip
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    cases = summary["recorded"]["cases"]
+    assert [c["recording"] for c in cases] == [str(folder), str(tmp_path / "rec.npz")]
+    assert all(c["held"] == held for c in cases)
+    seen = track[np.all(np.isfinite(track), axis=-1)]
+    np.testing.assert_allclose(cases[0]["methods"]["demonstration"]["path"], seen, atol=2e-3)
+    assert cases[0]["frames"] == [carry.frames[0], carry.frames[-1] + 1]
+    for m in cases[0]["methods"].values():  # a random bundle's balls may snap an end
+        assert np.isfinite(m["dtw_cm"]) and m["reached"] == (m["goal_miss"] <= 0.02)
+    for bad, words in (
+        ([*base, "--recordings", str(folder)], ("scene", "--backbone")),
+        ([*base, "--recordings", str(folder), "--backbone", dino], ("scene", "--held-trajectory")),
+        ([*base, "--backbone", dino], ("--recordings",)),
+    ):
+        capsys.readouterr()
+        assert main([*bad, "--out", str(tmp_path / "o2")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error:") and len(err.splitlines()) == 1
+        assert all(w in err for w in words), err
+        assert not (tmp_path / "o2").exists()

@@ -4,14 +4,18 @@ Value protocol (Table 1): five candidate streams per scene ranked by the bundle 
 and last 10 frames, P75, mean) against the demonstrator's own hazard model, with
 ablations. Trajectory protocol (Table 2): the corridor planner, MPPI, the straight line
 and a uniform-radius planner against the demonstrator's carry (DTW, hazard cost,
-clearance). With --recordings: the planners against your own recorded carries instead.
+clearance). With --recordings: the planners against your own recorded carries instead —
+recordings in the project format with feature grids as they are, any recording of
+`jaxrisk score`'s kinds (the authors' folders, videos with depth, TUM, ROS 2 bags) with
+--backbone and the held object's positions (--held-trajectory, --held-masks, --held-pose).
 One output set: report.md, summary.json, values.csv, trajectories.csv, dtw.png, scenes/
 (recorded.csv with --recordings).
 """
 
 
 def add_parsers(sub) -> None:
-    from jaxrisk.cli.help import non_negative_int, positive_int
+    from jaxrisk.cli.help import non_negative_float, non_negative_int, positive_int
+    from jaxrisk.cli.options import D, add_source_options
 
     p = sub.add_parser(
         "evaluate", help="the paper's experiments on held-out scenes", description=__doc__
@@ -25,15 +29,68 @@ def add_parsers(sub) -> None:
     p.add_argument("--quick", action="store_true",
                    help="a smoke test of every stage: 2 value, 1 trajectory scene")  # fmt: skip
     p.add_argument("--recordings", nargs="+", metavar="REC",
-                   help="your recordings (.npz or folders in the project format, with "
-                   "feature grids): plan each carry and compare with it")  # fmt: skip
+                   help="your recordings: plan each carry and compare with it (project "
+                   "format with feature grids, or any kind with --backbone)")  # fmt: skip
+    p.add_argument("--backbone", metavar="DIR_OR_HUB_ID",
+                   help="DINOv3 checkpoint giving the recordings' features from their RGB "
+                   "(needed for recordings without feature grids)")  # fmt: skip
+    p.add_argument("--held", metavar="NAME", default="solo cup",
+                   help="the held object's category in recordings that do not name it "
+                   "(project recordings do)" + D)  # fmt: skip
+    p.add_argument("--held-radius", type=non_negative_float, default=0.06, metavar="M",
+                   help="points this close to the held position in the observation are "
+                   "the held object itself, left out of the map" + D)  # fmt: skip
     p.add_argument("--world-seed", type=non_negative_int, default=None,
                    help="the synthetic world the bundle was trained in (default: the one "
                    "its training record names)")  # fmt: skip
     p.add_argument("--seed", type=non_negative_int, default=0, help="the evaluation's seed")
     p.add_argument("--pieces", type=positive_int, default=12, help="corridor Bézier pieces")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_source_options(p, "non-project --recordings", chunk=False)
     p.set_defaults(func=run)
+
+
+def recorded_carries(args, bundle) -> list:
+    """``--recordings`` as :class:`~jaxrisk.evaluate.recorded.Carries`, each opened and
+    checked before any work: project recordings as they are (or through the backbone),
+    others through the backbone with their held positions."""
+    from jaxrisk.cli.recordings import open_sources
+    from jaxrisk.evaluate.recorded import project_carries, source_carries
+    from jaxrisk.io.sources import recording_kind
+
+    kinds = [recording_kind(path) for path in args.recordings]
+    features = backbone_features(args.backbone, bundle) if args.backbone else None
+    others = [p for p, k in zip(args.recordings, kinds, strict=True) if k != "project"]
+    if others and features is None:
+        kind = kinds[args.recordings.index(others[0])]
+        raise ValueError(
+            f"{others[0]}: a {kind} recording has no feature grids: give --backbone (the "
+            "DINOv3 checkpoint the bundle was trained on)"
+        )
+    opened = iter([])
+    if others:
+        sources, positions = open_sources(args, others, "non-project --recordings")
+        positions = positions or [None] * len(sources)
+        opened = iter(zip(sources, positions, strict=True))
+    carries = []
+    for path, kind in zip(args.recordings, kinds, strict=True):
+        if kind == "project":
+            carries.append(project_carries(path, features))
+        else:
+            source, pos = next(opened)
+            carries.append(source_carries(source, args.held, features, pos, args.held_radius))
+    return carries
+
+
+def backbone_features(path: str, bundle):
+    """``rgb [H, W, 3]`` → the backbone's unit feature grid ``[1, h, w, c]``."""
+    import numpy as np
+
+    from jaxrisk.backbone.model import DINOv3
+    from jaxrisk.backbone.rgbd import RGBDScorer
+
+    rgbd = RGBDScorer(DINOv3.from_pretrained(path), bundle)  # checks the feature width
+    return lambda rgb: np.asarray(rgbd.features(np.asarray(rgb)[None, None])[0])
 
 
 def run(args) -> int:
@@ -44,12 +101,15 @@ def run(args) -> int:
     from jaxrisk.world.shipped import default_bundle
 
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
-    recorded = None
+    recorded = recordings = None
     if args.recordings:
         value, trajectory = None, None
         recorded = TrajectoryProtocol(pieces=args.pieces)
         if args.quick:
             raise ValueError("--quick runs the synthetic protocols; drop it with --recordings")
+        recordings = recorded_carries(args, bundle)
+    elif args.backbone:
+        raise ValueError("--backbone computes your recordings' features: give --recordings")
     elif args.quick:
         value, trajectory = QUICK["value"], QUICK["trajectory"]
     else:
@@ -62,7 +122,7 @@ def run(args) -> int:
         if value is None and trajectory is None:
             raise ValueError("--value-scenes and --trajectory-scenes are both 0: nothing to do")
     summary = evaluate_bundle(
-        bundle, args.out, value=value, trajectory=trajectory, recordings=args.recordings,
+        bundle, args.out, value=value, trajectory=trajectory, recordings=recordings,
         recorded_settings=recorded, world_seed=args.world_seed,
         seed=args.seed, bundle_name=args.bundle or "embedded default",
         progress=not args.no_progress,

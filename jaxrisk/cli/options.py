@@ -71,9 +71,13 @@ def add_matmul_option(p) -> None:
     )
 
 
-def add_reading_options(rec) -> None:
-    """``--chunk``, ``--intrinsics``, ``--depth-scale``, ``--fps``, ``--tolerance``, topics."""
-    rec.add_argument("--chunk", type=positive_int, default=16, help="frames per compiled call" + D)
+def add_reading_options(rec, chunk: bool = True) -> None:
+    """``--chunk`` (frames per compiled call, if ``chunk``), ``--intrinsics``,
+    ``--depth-scale``, ``--fps``, ``--tolerance``, topics."""
+    if chunk:
+        rec.add_argument(
+            "--chunk", type=positive_int, default=16, help="frames per compiled call" + D
+        )
     rec.add_argument(
         "--intrinsics",
         metavar="JSON_OR_FX,FY,CX,CY",
@@ -133,4 +137,58 @@ def add_picture_options(out) -> None:
         default=[],
         metavar="FRAME",
         help="a PLY point cloud with per-point risk of this frame number (repeatable)",
+    )
+
+
+def add_source_options(p, per: str, chunk: bool = True) -> None:
+    """How recordings are read and where their held object is: the reading options,
+    ``--depth``, ``--held-trajectory``, ``--held-masks`` and the pose streams (one each
+    per recording, named by ``per``: ``--input``, ``--recordings``)."""
+    rec = p.add_argument_group("recordings")
+    add_reading_options(rec, chunk)
+    rec.add_argument("--depth", metavar="DIR", help="numbered depth frames for a video")
+    rec.add_argument(
+        "--held-trajectory",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="held positions per frame, camera frame, metres: CSV frame,x,y,z or "
+        ".npy [t, 3] (one per " + per + ")",
+    )
+    rec.add_argument(
+        "--held-masks",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="per-frame masks of the held object, numbered like the frames (one per " + per + ")",
+    )
+    pose = p.add_argument_group("held object from pose streams (euclidean distance)")
+    pose.add_argument(
+        "--held-pose",
+        action="append",
+        default=[],
+        metavar="TOPIC_OR_FILE",
+        help="world-frame pose of the held object: a bag topic (PoseStamped/TransformStamped), "
+        "the authors' pose_data.npz or a CSV t,x,y,z (one per " + per + ")",
+    )
+    pose.add_argument(
+        "--camera-pose",
+        action="append",
+        default=[],
+        metavar="TOPIC_OR_FILE",
+        help="camera-to-world pose: a static 4x4 (.npy/.json) or a stream as --held-pose",
+    )
+    pose.add_argument(
+        "--camera-frame",
+        choices=("optical", "ros"),
+        default="optical",
+        help="the camera pose's frame: optical (x right, y down, z forward) or a ROS body "
+        "frame (x forward, y left, z up)" + D,
+    )
+    pose.add_argument(
+        "--pose-tolerance",
+        type=non_negative_float,
+        default=0.02,
+        metavar="S",
+        help="seconds between a frame and its nearest pose" + D,
     )

@@ -9,24 +9,26 @@ from jaxrisk.cli.help import check_output_set
 from jaxrisk.cli.models import held_from_args, rgbd_from_args
 
 
-def open_sources(args) -> list:
-    """The ``--input`` recordings, with held positions from trajectories or pose streams."""
+def open_sources(args, paths: list[str] | None = None, option: str = "--input") -> list:
+    """The recordings (``paths``, else ``args.input``; ``option`` names them in errors), with
+    held positions from trajectories or pose streams."""
     from jaxrisk.io.inputs import read_trajectory
     from jaxrisk.io.poses import WithHeldPoses, camera_poses, read_stream
     from jaxrisk.io.sources import WithHeldMasks, open_recording
 
-    n = len(args.input)
-    for option, given in (
+    paths = args.input if paths is None else paths
+    n = len(paths)
+    for flag, given in (
         ("--held-trajectory", args.held_trajectory),
         ("--held-pose", args.held_pose),
         ("--held-masks", args.held_masks),
     ):
         if given and len(given) != n:
-            raise ValueError(f"give one {option} per --input ({n} inputs, {len(given)} given)")
+            raise ValueError(f"give one {flag} per {option} ({n} recordings, {len(given)} given)")
     if args.held_pose and not args.camera_pose:
         raise ValueError("--held-pose needs --camera-pose (a 4 × 4 file, pose file or topic)")
     if args.camera_pose and len(args.camera_pose) not in (1, n):
-        raise ValueError(f"give one --camera-pose, or one per --input ({n})")
+        raise ValueError(f"give one --camera-pose, or one per {option} ({n})")
     options = dict(
         intrinsics=args.intrinsics,
         depth=args.depth,
@@ -37,7 +39,7 @@ def open_sources(args) -> list:
         depth_topic=args.depth_topic,
         info_topic=args.info_topic,
     )
-    sources = [open_recording(p, **options) for p in args.input]
+    sources = [open_recording(p, **options) for p in paths]
     if args.held_pose:
         cams = args.camera_pose * n if len(args.camera_pose) == 1 else args.camera_pose
         sources = [

@@ -5,9 +5,9 @@ import argparse
 import os
 import sys
 
-from jaxrisk.cli.help import check_output_set, non_negative_float
+from jaxrisk.cli.help import check_output_set
 from jaxrisk.cli.models import bundle_from_args, config_from_args, held_from_args, rgbd_from_args
-from jaxrisk.cli.options import D, add_model_options, add_picture_options, add_reading_options
+from jaxrisk.cli.options import add_model_options, add_picture_options, add_source_options
 from jaxrisk.cli.scoring import _run, _summary, write_result_set
 from jaxrisk.io.arrays import NpzArrays
 
@@ -111,54 +111,7 @@ def add_parser(sub) -> None:
     sc.add_argument("--out", required=True, help="output directory")
     sc.add_argument("--images", action="store_true", help="also write images.npz (rgb batches)")
     add_model_options(sc)
-    rec = sc.add_argument_group("recordings")
-    add_reading_options(rec)
-    rec.add_argument("--depth", metavar="DIR", help="numbered depth frames for a video")
-    rec.add_argument(
-        "--held-trajectory",
-        action="append",
-        default=[],
-        metavar="FILE",
-        help="held positions per frame, camera frame, metres: CSV frame,x,y,z or "
-        ".npy [t, 3] (one per --input)",
-    )
-    rec.add_argument(
-        "--held-masks",
-        action="append",
-        default=[],
-        metavar="DIR",
-        help="per-frame masks of the held object, numbered like the frames (one per --input)",
-    )
-    pose = sc.add_argument_group("held object from pose streams (euclidean distance)")
-    pose.add_argument(
-        "--held-pose",
-        action="append",
-        default=[],
-        metavar="TOPIC_OR_FILE",
-        help="world-frame pose of the held object: a bag topic (PoseStamped/TransformStamped), "
-        "the authors' pose_data.npz or a CSV t,x,y,z (one per --input)",
-    )
-    pose.add_argument(
-        "--camera-pose",
-        action="append",
-        default=[],
-        metavar="TOPIC_OR_FILE",
-        help="camera-to-world pose: a static 4x4 (.npy/.json) or a stream as --held-pose",
-    )
-    pose.add_argument(
-        "--camera-frame",
-        choices=("optical", "ros"),
-        default="optical",
-        help="the camera pose's frame: optical (x right, y down, z forward) or a ROS body "
-        "frame (x forward, y left, z up)" + D,
-    )
-    pose.add_argument(
-        "--pose-tolerance",
-        type=non_negative_float,
-        default=0.02,
-        metavar="S",
-        help="seconds between a frame and its nearest pose" + D,
-    )
+    add_source_options(sc, "--input")
     out = sc.add_argument_group("outputs (recordings; values.csv, ranking.json, plots always)")
     add_picture_options(out)
     sc.set_defaults(func=cmd_score)

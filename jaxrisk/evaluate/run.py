@@ -17,7 +17,7 @@ import numpy as np
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.evaluate.policy import PolicyConfig
-from jaxrisk.evaluate.recorded import recordings_protocol
+from jaxrisk.evaluate.recorded import Carries, recordings_protocol
 from jaxrisk.evaluate.report import (
     dtw_boxplot,
     report_markdown,
@@ -62,7 +62,7 @@ def evaluate_bundle(
     *,
     value: ValueProtocol | None = ValueProtocol(),
     trajectory: TrajectoryProtocol | None = TrajectoryProtocol(),
-    recordings: list[str] | None = None,
+    recordings: list | None = None,
     recorded_settings: TrajectoryProtocol | None = None,
     world_seed: int | None = None,
     seed: int = 0,
@@ -76,8 +76,10 @@ def evaluate_bundle(
         out: the output folder (new, empty or an earlier evaluation).
         world_seed: the synthetic world (its categories' features) the bundle was trained
             in; None: the one its training record names (else 0, with a warning).
-        recordings: your recordings (project format, with feature grids): the trajectory
-            protocol's planners against your own carries (:mod:`.recorded`), with
+        recordings: your recordings — :class:`~jaxrisk.evaluate.recorded.Carries` (any
+            reader, features from a backbone) or paths of project recordings with feature
+            grids: the trajectory protocol's planners against your own carries
+            (:mod:`.recorded`), with
             ``trajectory``'s planner settings; the synthetic protocols then run only if
             ``value`` / ``trajectory`` are also given.
         seed: the evaluation's own randomness (renders, MPPI, the random ablation).
@@ -91,7 +93,7 @@ def evaluate_bundle(
         raise ValueError("nothing to evaluate: give a value or a trajectory protocol")
     check_output_set(out, "summary.json", "evaluation")
     for path in recordings or ():
-        if not os.path.exists(path):
+        if not isinstance(path, Carries) and not os.path.exists(path):
             raise FileNotFoundError(f"no recording at {os.fspath(path)!r}")
     synthetic = value is not None or trajectory is not None
     if world_seed is None:
