@@ -167,3 +167,41 @@ def test_train_command_on_recording_files(tmp_path, capsys):
     assert (
         "--heads must be ≥ 1 and divide the feature width c = 16, got 3" in capsys.readouterr().err
     )
+
+
+def test_hazard_spearman_clearance_against_dense_float64(pairs):
+    """The α-clearance statistic (and its ceiling on the targets) against a float64 NumPy
+    version: each item's mean control values, the Bernstein CDF sampled densely, the first
+    distance where it reaches α."""
+    from math import comb
+
+    from scipy.stats import spearmanr
+
+    from jaxrisk.train.evaluate import hazard_spearman
+
+    pairs, _ = pairs
+    rng = np.random.default_rng(0)
+    cats = sorted(set(pairs.scene_category.tolist()) | set(pairs.held_category.tolist()))
+    table = {(a, b): rng.uniform() for a in cats for b in cats}
+    hazard = lambda a, b: table[a, b]  # noqa: E731
+    model = RiskField(CFG, rngs=nnx.Rngs(0))
+    d = np.linspace(0.0, 0.5, 200001)
+    t = d / 0.5
+    for who in (model, None):
+        rho, n = hazard_spearman(who, pairs, hazard, statistic="clearance", alpha=0.05,
+                                 max_distance=0.5)  # fmt: skip
+        ctrl = np.asarray(model(pairs.held, pairs.scene) if who else pairs.target, np.float64)
+        groups: dict = {}
+        for i, key in enumerate(zip(pairs.trajectory, pairs.scene_category, strict=True)):
+            groups.setdefault(key, []).append(i)
+        k = ctrl.shape[1]
+        basis = np.stack([comb(k - 1, j) * t**j * (1 - t) ** (k - 1 - j) for j in range(k)], 1)
+        cross = []
+        for idx in groups.values():
+            g = basis @ ctrl[idx].mean(0)
+            cross.append(d[np.argmax(g >= 0.05)] if np.any(g >= 0.05) else np.inf)
+        h = [hazard(pairs.held_category[v[0]], pairs.scene_category[v[0]]) for v in groups.values()]
+        assert n == len(groups)
+        assert abs(rho - spearmanr(h, cross).statistic) < 1e-3, who
+    with pytest.raises(ValueError, match="statistic"):
+        hazard_spearman(model, pairs, hazard, statistic="mean")

@@ -36,11 +36,15 @@ def run(args: argparse.Namespace) -> int:
         "best_val_mse",
         "spearman_held_out_trajectories",
         "spearman_held_out_pairs",
+        "spearman_clearance_held_out_trajectories",
+        "ceiling_clearance_held_out_trajectories",
+        "spearman_clearance_held_out_pairs",
+        "ceiling_clearance_held_out_pairs",
         "seconds_total",
         "bundle_bytes",
     )
     for k in keys:
-        print(f"{k:32} {report[k]}")
+        print(f"{k:40} {report[k]}")
     return 0
 
 

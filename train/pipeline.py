@@ -173,10 +173,15 @@ def build_default(
     t_train = time.perf_counter()
     names = world.names
     hazard = lambda a, b: world.hazard[names.index(a), names.index(b)]  # noqa: E731
+    held_out = pairs.subset(held_out_pairs)
     rho_traj, n_traj = hazard_spearman(model, val_set, hazard, exclude=SUPPORT)
-    rho_pairs, n_pairs = hazard_spearman(
-        model, pairs.subset(held_out_pairs), hazard, exclude=SUPPORT
-    )
+    rho_pairs, n_pairs = hazard_spearman(model, held_out, hazard, exclude=SUPPORT)
+    clearance = {}  # the α = 0.05 clearance, the model's and the targets' own (the ceiling)
+    for name, items in (("trajectories", val_set), ("pairs", held_out)):
+        for who, m in (("spearman", model), ("ceiling", None)):
+            clearance[f"{who}_clearance_held_out_{name}"] = hazard_spearman(
+                m, items, hazard, exclude=SUPPORT, statistic="clearance", max_distance=0.5
+            )[0]
     rng = np.random.default_rng([seed, 1])
     views = {n: world.feature(np.full(16, i), rng) for i, n in enumerate(names)}
     lut, notes = build_object_lut(views, names, k=5, seed=seed)
@@ -200,6 +205,8 @@ def build_default(
         spearman_held_out_pairs=rho_pairs,
         items_held_out_pairs=n_pairs,
         spearman_distance_m=0.15,
+        **clearance,
+        clearance_alpha=0.05,
         seconds_simulate=t_sim - t0,
         seconds_pipeline=t_pipe - t_sim,
         seconds_train=t_train - t_pipe,
