@@ -8,9 +8,11 @@ from scipy.optimize import minimize
 from jaxrisk.train.targets import (
     _constraints,
     bernstein_matrix,
+    closest_cdf,
     distance_cdf,
     fit_bezier,
     kkt_residuals,
+    trajectory_cdf,
 )
 
 
@@ -40,6 +42,23 @@ def test_cdf_of_nothing_and_of_only_far_distances():
     assert distance_cdf(np.array([]), 0.5) is None
     far = distance_cdf(np.array([0.7, 0.9]), 0.5)
     assert np.all(far == 0.0)
+
+
+def test_closest_approach_cdf_is_the_smoothed_step_at_the_minimum(rng):
+    d = np.concatenate([rng.uniform(0.2, 1.5, 30), [0.1234, np.nan]])
+    rng.shuffle(d)
+    cdf = closest_cdf(d, 0.5)
+    np.testing.assert_allclose(cdf, reference_cdf([0.1234], 0.5), atol=1e-12)
+    edges = np.linspace(0, 0.5, 101)[1:]
+    assert np.all(cdf[edges < 0.1234 - 0.015] < 1e-3) and np.all(
+        cdf[edges > 0.1234 + 0.015] > 0.999
+    )
+    np.testing.assert_allclose(trajectory_cdf(d, 0.5, "closest"), cdf)
+    np.testing.assert_allclose(trajectory_cdf(d, 0.5, "frames"), distance_cdf(d, 0.5))
+    assert closest_cdf(np.array([np.nan]), 0.5) is None
+    assert np.all(closest_cdf(np.array([0.7, 0.6]), 0.5) == 0.0)  # never within D
+    with pytest.raises(ValueError, match="target"):
+        trajectory_cdf(d, 0.5, "mean")
 
 
 def slsqp(y, n):

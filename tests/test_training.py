@@ -205,3 +205,20 @@ def test_hazard_spearman_clearance_against_dense_float64(pairs):
         assert abs(rho - spearmanr(h, cross).statistic) < 1e-3, who
     with pytest.raises(ValueError, match="statistic"):
         hazard_spearman(model, pairs, hazard, statistic="mean")
+
+
+def test_closest_targets_put_the_step_at_each_trajectorys_closest_approach():
+    from jaxrisk.core.bezier import bezier_cdf
+
+    world = World(WorldConfig(features=16, height=48, width=64, focal=55.0, frames=12, seed=1))
+    recs = [recording(world, i)[0] for i in range(3)]
+    _, records = build_pairs(recs, samples_per_pair=2, progress=False, target="closest")
+    fitted = [r for r in records if r.cdf is not None and np.isfinite(r.distances).any()]
+    assert fitted
+    for r in fitted:
+        near = float(np.nanmin(r.distances))
+        at = np.array([near - 0.08, near + 0.08], np.float32).clip(0, 0.5)
+        lo, hi = np.asarray(bezier_cdf(np.tile(r.ctrl, (2, 1)), at, 0.5))
+        assert (near > 0.5 and hi < 1e-6) or (lo < 0.25 and (hi > 0.75 or near > 0.42))
+    with pytest.raises(ValueError, match="target"):
+        build_pairs(recs, progress=False, target="mean")

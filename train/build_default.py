@@ -24,12 +24,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--recordings", type=int, default=600, help="synthetic recordings to train on")
     p.add_argument("--seed", type=int, default=0, help="world and training seed")
+    p.add_argument(
+        "--target",
+        choices=("frames", "closest"),
+        default="frames",
+        help="trajectory CDF targets: every frame's distance or the closest approach",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     from .pipeline import build_default
 
-    report = build_default(args.out, recordings=args.recordings, seed=args.seed)
+    report = build_default(args.out, recordings=args.recordings, seed=args.seed, target=args.target)
     keys = (
         "trajectory_pairs",
         "training_rows",

@@ -1,11 +1,12 @@
 """Feature-pair datasets: (held feature, scene feature) → Bézier control targets.
 
-Per trajectory and central object: the per-frame distances become a CDF, the CDF an exact
-Bézier fit (``targets``), and up to ``samples_per_pair`` frames where both objects are
-seen give feature pairs with that target. Support surfaces in the recording give pairs
-with the "safe at any distance" target (all control values 1). Features are per-frame
-mask means (unit-normalised): the recording's ``object_features`` where present, else the
-mean of its ``feature_grid`` cells under the object's mask.
+Per trajectory and central object: the per-frame distances become a CDF (``target``:
+``frames``, every frame's distance as the paper, or ``closest``, the closest approach),
+the CDF an exact Bézier fit (``targets``), and up to ``samples_per_pair`` frames where
+both objects are seen give feature pairs with that target. Support surfaces in the
+recording give pairs with the "safe at any distance" target (all control values 1).
+Features are per-frame mask means (unit-normalised): the recording's ``object_features``
+where present, else the mean of its ``feature_grid`` cells under the object's mask.
 """
 
 from dataclasses import dataclass, field
@@ -16,7 +17,7 @@ from tqdm import tqdm
 from jaxrisk.core.geometry import unit
 from jaxrisk.io.recording import Recording
 
-from .targets import distance_cdf, fit_bezier
+from .targets import TARGETS, fit_bezier, trajectory_cdf
 from .trajectories import Trajectory, central_objects, distances, segment
 
 SUPPORT = frozenset({"table", "desk", "counter", "work bench", "coffee table", "nightstand"})
@@ -100,8 +101,15 @@ def build_pairs(
     support: frozenset[str] = SUPPORT,
     seed: int = 0,
     progress: bool = True,
+    target: str = "frames",
 ) -> tuple[PairSet, list[TrajectoryRecord]]:
-    """Run the pipeline over recordings; returns the pairs and per-pair records."""
+    """Run the pipeline over recordings; returns the pairs and per-pair records.
+
+    ``target``: what each (trajectory, object) CDF is of — ``frames`` (every frame's
+    distance: the paper's) or ``closest`` (the trajectory's closest approach).
+    """
+    if target not in TARGETS:
+        raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
     rng = np.random.default_rng(seed)
     rows: dict[str, list] = {k: [] for k in ("held", "scene", "target", "trajectory", "hc", "sc")}
     records: list[TrajectoryRecord] = []
@@ -122,7 +130,7 @@ def build_pairs(
                     ctrl = np.ones(controls)
                 else:
                     d = distances(rec, traj, oid)
-                    cdf = distance_cdf(d, max_distance)
+                    cdf = trajectory_cdf(d, max_distance, target)
                     ctrl = None if cdf is None else fit_bezier(cdf, controls).ctrl
                 records.append(TrajectoryRecord(r, traj, index, held_cat, scene_cat, d, cdf, ctrl))
                 if ctrl is None:

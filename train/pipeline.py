@@ -72,6 +72,7 @@ def train_on_recordings(
     ratings_held: str = "object_a",
     max_distance: float = 0.5,
     heads: int = 8,
+    target: str = "frames",
     train_cfg: fit.TrainConfig | None = None,
     checkpoints: str | None = None,
     resume: bool = False,
@@ -81,7 +82,8 @@ def train_on_recordings(
     """Train a bundle on recordings and save it to ``out``; returns a summary.
 
     ``ratings_held`` names the ratings CSV column of the held object (see
-    :func:`jaxrisk.train.luts.risk_lut_from_csv`).
+    :func:`jaxrisk.train.luts.risk_lut_from_csv`); ``target`` what each trajectory's CDF
+    is of (:func:`jaxrisk.train.dataset.build_pairs`).
     """
     if resume and checkpoints is None:
         raise ValueError("--resume continues from --checkpoints DIR/last: give --checkpoints")
@@ -89,7 +91,9 @@ def train_on_recordings(
     train_cfg = train_cfg or fit.TrainConfig()
     seed = train_cfg.seed
     recs = [read_recording(r) for r in tqdm(paths, desc="read", disable=not progress)]
-    pairs, records = build_pairs(recs, max_distance=max_distance, seed=seed, progress=progress)
+    pairs, records = build_pairs(
+        recs, max_distance=max_distance, seed=seed, progress=progress, target=target
+    )
     train_mask, val_mask = split_by_trajectory(pairs.trajectory, 0.2, seed)
     c = pairs.held.shape[1]
     if heads < 1 or c % heads:
@@ -122,6 +126,7 @@ def train_on_recordings(
         validation_rows=int(val_mask.sum()),
         categories_with_centroids=len(set(np.asarray(lut.category).tolist())),
         categories=len(names),
+        target=target,
     )
     training = _record(train_cfg, history, **summary)
     save_bundle(out, ModelBundle.create(model, lut, risk, training), overwrite=overwrite)
@@ -143,6 +148,7 @@ def build_default(
     train_cfg: fit.TrainConfig | None = None,
     progress: bool = True,
     overwrite: bool = True,
+    target: str = "frames",
 ) -> dict:
     """Build the default bundle from the synthetic world into ``out``; return the report.
 
@@ -159,7 +165,9 @@ def build_default(
         for i in tqdm(range(recordings), desc="simulate", disable=not progress)
     ]
     t_sim = time.perf_counter()
-    pairs, records = build_pairs(recs, max_distance=0.5, seed=seed, progress=progress)
+    pairs, records = build_pairs(
+        recs, max_distance=0.5, seed=seed, progress=progress, target=target
+    )
     t_pipe = time.perf_counter()
     held_out_pairs = split_by_pairs(pairs.held_category, pairs.scene_category, 0.1, seed)
     rest = pairs.subset(~held_out_pairs)
@@ -191,6 +199,7 @@ def build_default(
         training_rows=len(train_set),
         validation_rows=len(val_set),
         held_out_pair_rows=int(held_out_pairs.sum()),
+        target=target,
         data="synthetic world (jaxrisk.world), seed " + str(seed),
     )
     # the world's demonstrations follow its coarse attribute table (world.risk); the bundle

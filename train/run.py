@@ -45,6 +45,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="D: the largest distance the CDF covers, metres",
     )
     p.add_argument("--heads", type=int, default=8, help="attention heads (must divide c)")
+    p.add_argument(
+        "--target",
+        choices=("frames", "closest"),
+        default="frames",
+        help="what each trajectory's distance CDF is of: every frame's distance (the "
+        "paper's) or its closest approach (README: 'Training targets') (default: frames)",
+    )
     p.add_argument("--epochs", type=int, default=50, help="passes over the training pairs")
     p.add_argument("--batch-size", type=int, default=4096, help="pairs per optimiser step")
     p.add_argument("--lr", type=float, default=1e-3, help="AdamW peak learning rate (cosine decay)")
@@ -70,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
         ratings_held=args.ratings_held,
         max_distance=args.max_distance,
         heads=args.heads,
+        target=args.target,
         train_cfg=cfg,
         checkpoints=args.checkpoints,
         resume=args.resume,

@@ -48,6 +48,40 @@ def distance_cdf(
     return np.cumsum(hist) / d.size
 
 
+TARGETS = ("frames", "closest")
+
+
+def closest_cdf(
+    distances: np.ndarray, max_distance: float, bins: int = 100, sigma: float = 1.0
+) -> np.ndarray | None:
+    """The CDF of one trajectory's **closest approach**: a step at its smallest finite
+    distance, smoothed like :func:`distance_cdf` (0 everywhere when it stays beyond D).
+
+    Averaged over a pair's trajectories (what a least-squares fit of many such targets
+    learns), it is the distribution of how close the demonstrator comes — P(d̂_min < d)
+    — instead of the share of frames within d: a demonstrator who keeps 30 cm from a
+    laptop gives g(d) ≈ 0 below 30 cm, however long it spends far away.
+
+    Returns:
+        ``[bins]`` non-decreasing values in [0, 1], or None when no distance is finite.
+    """
+    d = np.asarray(distances, np.float64)
+    d = d[np.isfinite(d)]
+    if d.size == 0:
+        return None
+    return distance_cdf(d.min(keepdims=True), max_distance, bins, sigma)
+
+
+def trajectory_cdf(distances, max_distance: float, target: str = "frames", **kw):
+    """One trajectory's target CDF: ``frames`` (every frame's distance, the paper's) or
+    ``closest`` (its closest approach, :func:`closest_cdf`)."""
+    if target == "frames":
+        return distance_cdf(distances, max_distance, **kw)
+    if target == "closest":
+        return closest_cdf(distances, max_distance, **kw)
+    raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
+
+
 def bernstein_matrix(bins: int, n: int) -> np.ndarray:
     """``[bins, n]`` float64 Bernstein basis at the bin edges t = (i + 1) / bins."""
     t = (np.arange(bins) + 1.0)[:, None] / bins
