@@ -88,6 +88,20 @@ def test_raters_follow_the_demonstrators_clearance_law(world):
     assert path_metrics(world, held, obj, through, [0.3, 0.3])["hazard_cost"] == 0.0
 
 
+def test_oracle_likelihood_is_the_demonstrators_clearance_distribution(world):
+    """``demonstrator_cdf`` against the empirical CDF of the world's own clearances."""
+    from jaxrisk.evaluate.raters import demonstrator_cdf
+
+    rng = np.random.default_rng(3)
+    held = world.names.index("solo cup")
+    for level in (0.0, 0.5, 1.0):
+        scene = int(np.flatnonzero(world.hazard[held] == level)[0])
+        draws = np.array([world.clearance(held, scene, rng) for _ in range(20000)])
+        d = np.linspace(0.0, 0.5, 26)
+        empirical = (draws[None] < d[:, None]).mean(1)
+        assert np.abs(np.asarray(demonstrator_cdf(level, d)) - empirical).max() < 0.012
+
+
 def test_agreement_against_scipy():
     raters = np.array([0.1, -0.2, 0.3, 0.0, 0.25])
     risk = np.array([0.5, 0.1, 0.4, 0.2, 0.9])
@@ -138,7 +152,7 @@ def test_quick_evaluation_writes_one_set(quick):
     summary = json.loads((quick / "summary.json").read_text())
     value, traj = summary["value"], summary["trajectory"]
     assert set(value["methods"]) == {"full", "likelihood only", "prior only", "distance only",
-                                     "random"}  # fmt: skip
+                                     "random", "oracle"}  # fmt: skip
     # the recombined full model is the scorer's own value, stream by stream
     assert all(s["full_matches_scorer"] for s in value["scenes"])
     for s in value["scenes"]:

@@ -31,13 +31,14 @@ def stream(
 
     Returns:
         ``features [T, h, w, c]``, ``depth [T, H, W]``, ``valid [T, H, W]`` (the held
-        object's own pixels excluded), ``position [T, 3]`` (its top-face centre in each
-        frame's camera frame).
+        object's own pixels excluded), ``mask [T, H, W]`` (0: table, k + 1: ``boxes[k]``,
+        ``len(boxes) + 1``: the held object), ``position [T, 3]`` (its top-face centre in
+        each frame's camera frame).
     """
     motion = np.asarray(path[-1] - path[0], np.float64)
     norm = np.linalg.norm(motion)
     ahead = motion / norm * look_ahead if norm > 0 else np.zeros(2)
-    out = dict(features=[], depth=[], valid=[], position=[])
+    out = dict(features=[], depth=[], valid=[], mask=[], position=[])
     z = ego.cfg.camera_height
     for p in path:
         eye = p + ahead
@@ -48,5 +49,7 @@ def stream(
         out["features"].append(grid)
         out["depth"].append(depth)
         out["valid"].append(mask != len(frame))
+        out["mask"].append(mask)
         out["position"].append([*(p - eye), frame[-1].top(z)])
-    return {k: np.asarray(v, np.float32 if k != "valid" else bool) for k, v in out.items()}
+    kinds = dict(valid=bool, mask=np.int32)
+    return {k: np.asarray(v, kinds.get(k, np.float32)) for k, v in out.items()}

@@ -79,7 +79,9 @@ def report_markdown(summary: dict) -> str:
             "",
             f"{c['scenes']} scenes × 5 candidate streams; first and last {c['first_last']} of "
             f"{c['frames']} frames, P{100 * c['quantile']:.0f} frame value, mean; raters: "
-            "the demonstrator's hazard of the object approached, less the distance kept.",
+            "the demonstrator's wanted clearance of the object approached, less the "
+            "distance kept. The oracle row is the same posterior with the demonstrator's "
+            "own likelihood and prior: what a perfectly trained bundle would score.",
             "",
             value_table(v),
         ]

@@ -14,6 +14,12 @@ Ablations, from the same per-pixel likelihood g(d), prior h and distance d:
 - ``distance only``: no semantics — every feature replaced by one generic feature (the
   mean of the object LUT's centroids), so g is one curve of distance alone, and h = ½;
 - ``random``: uniform random stream risks.
+
+And one reference row, ``oracle``: the paper's posterior with the demonstrator's own
+likelihood and prior — per pixel the true hazard h of the object it shows and g(d) =
+P(the demonstrator's closest approach < d) (:func:`~jaxrisk.evaluate.raters.demonstrator_cdf`;
+support surfaces safe at any distance) — what a perfectly trained bundle would score:
+the protocol's ceiling for the method, selection and statistic.
 """
 
 import functools
@@ -31,10 +37,12 @@ from jaxrisk.core.posterior import attenuated_prior, pixel_distance
 from jaxrisk.core.scorer import Scorer
 from jaxrisk.core.values import FrameQuantile, TrajectoryMean, first_last, trajectory_values
 from jaxrisk.evaluate.ego import ego_world, stream
+from jaxrisk.evaluate.raters import demonstrator_cdf
 from jaxrisk.evaluate.scenes import HELD_SIZE, candidate_path, value_scene
 from jaxrisk.world.sim import Box, World
 
 ABLATIONS = ("full", "likelihood only", "prior only", "distance only", "random")
+METHODS = (*ABLATIONS, "oracle")
 
 
 @dataclass(frozen=True)
@@ -84,28 +92,36 @@ def generic_feature(bundle: ModelBundle) -> np.ndarray:
     return (mean / np.linalg.norm(mean)).astype(np.float32)
 
 
-def ablation_risks(result, generic, depth, intrinsics, position, config: ScoreConfig):
-    """Stream risks ``{ablation: [n]}`` (all but ``random``) from the scorer's images.
+def ablation_risks(result, generic, depth, intrinsics, position, hazard, config: ScoreConfig):
+    """Stream risks ``{method: [n]}`` (all but ``random``) from the scorer's images.
 
     Args:
         result: the scorer's result (images) on the streams ``[n, T, ...]``.
         generic: the result on the same streams with every feature the generic one.
         depth: ``[n, T, H, W]``; intrinsics ``[4]``; position ``[n, T, 3]``.
+        hazard: ``[n, T, H, W]`` the true hazard of each pixel's object, NaN on support
+            surfaces (for the ``oracle``).
     """
-    return {k: np.asarray(v) for k, v in _ablation_program(
-        result.images, generic.images, depth, intrinsics, position, config).items()}  # fmt: skip
+    risks = _ablation_program(
+        result.images, generic.images, depth, intrinsics, position, hazard, config
+    )
+    return {k: np.asarray(v) for k, v in risks.items()}
 
 
 @functools.partial(jax.jit, static_argnames=("config",))
-def _ablation_program(im, generic, depth, intrinsics, position, config: ScoreConfig):
+def _ablation_program(im, generic, depth, intrinsics, position, hazard, config: ScoreConfig):
     g, h, ok = im.likelihood[:, :, 0], im.prior[:, :, 0], im.valid[:, :, 0]
     d = jax.vmap(jax.vmap(lambda z, p: pixel_distance(z, intrinsics, p)))(depth, position)
     att = lambda prior: attenuated_prior(prior, d, config.modulation, config.lam)  # noqa: E731
+    support = jnp.isnan(hazard)
+    true_h = jnp.where(support, 1.0, 1.0 - jnp.nan_to_num(hazard))
+    true_g = jnp.where(support, 1.0, demonstrator_cdf(jnp.nan_to_num(hazard), d))
     risks = {
         "full": 1.0 - g * att(h),
         "likelihood only": 1.0 - g * att(jnp.full_like(h, 0.5)),
         "prior only": 1.0 - h,
         "distance only": 1.0 - generic.likelihood[:, :, 0] * att(jnp.full_like(h, 0.5)),
+        "oracle": 1.0 - true_g * att(true_h),
     }
     frame = jax.vmap(jax.vmap(lambda r, v: config.frame_stat(r.reshape(-1), v.reshape(-1))))
     out = {}
@@ -159,7 +175,7 @@ def value_protocol(
     ego = ego_world(world, protocol.camera_height)
     generic = generic_feature(bundle)
     rng = np.random.default_rng([seed, 5])
-    scenes, per_method = [], {name: [] for name in ABLATIONS}
+    scenes, per_method = [], {name: [] for name in METHODS}
     for i in tqdm(range(protocol.scenes), desc="value scenes", disable=not progress):
         scene = value_scene(world, i, protocol.gaps)
         held = Box(scene.held, scene.start.copy(), HELD_SIZE, lift=world.cfg.carry_height)
@@ -178,9 +194,11 @@ def value_protocol(
         plain = np.broadcast_to(generic, batch["features"].shape)
         blank = scorer.held(features=generic[None])
         generic_result = scorer(plain, batch["depth"], blank, held_position=position, **kw)
+        truth = np.array([np.nan, *scene.hazard, 0.0], np.float32)  # table, boxes, held
         risks = ablation_risks(result, generic_result, batch["depth"], ego.cfg.intrinsics,
-                               batch["position"], config)  # fmt: skip
+                               batch["position"], truth[batch["mask"]], config)  # fmt: skip
         risks["random"] = rng.uniform(size=len(scene.boxes))
+        risks = {name: risks[name] for name in METHODS}
         scorer_full = np.asarray(result.trajectory_values)[:, 0]
         entry = dict(
             scene=i,
