@@ -222,3 +222,25 @@ def test_closest_targets_put_the_step_at_each_trajectorys_closest_approach():
         assert (near > 0.5 and hi < 1e-6) or (lo < 0.25 and (hi > 0.75 or near > 0.42))
     with pytest.raises(ValueError, match="target"):
         build_pairs(recs, progress=False, target="mean")
+
+
+def test_build_default_streams_recordings_and_reports_both_statistics(tmp_path):
+    import json
+
+    from jaxrisk.evaluate.run import trained_world_seed
+    from jaxrisk.io.bundles import load_bundle
+    from jaxrisk.train.pipeline import build_default
+
+    out = tmp_path / "b"
+    report = build_default(str(out), recordings=6, seed=3, train_cfg=fit.TrainConfig.smoke(),
+                           progress=False)  # fmt: skip
+    saved = json.loads((out / "train_report.json").read_text())
+    for key in ("spearman_held_out_pairs", "spearman_clearance_held_out_pairs",
+                "ceiling_clearance_held_out_trajectories", "seconds_simulate"):  # fmt: skip
+        assert key in saved and key in report
+        assert saved[key] is None or np.isfinite(saved[key])
+    assert saved["target"] == "closest" and saved["recordings"] == 6
+    assert 0 < saved["seconds_simulate"] < saved["seconds_total"]
+    bundle = load_bundle(str(out))
+    assert bundle.training["target"] == "closest" and trained_world_seed(bundle) == 3
+    assert bundle.config.dropout == 0.1

@@ -22,13 +22,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=os.path.join("jaxrisk", "data", "default_bundle"),
         help="bundle directory to write",
     )
-    p.add_argument("--recordings", type=int, default=600, help="synthetic recordings to train on")
+    p.add_argument("--recordings", type=int, default=1200, help="synthetic recordings to train on")
     p.add_argument("--seed", type=int, default=0, help="world and training seed")
     p.add_argument(
         "--target",
         choices=("frames", "closest"),
-        default="frames",
-        help="trajectory CDF targets: every frame's distance or the closest approach",
+        default="closest",
+        help="trajectory CDF targets: every frame's distance (the paper's) or the closest "
+        "approach (the default's: measured better, README 'Training targets')",
     )
 
 

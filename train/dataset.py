@@ -9,6 +9,7 @@ Features are per-frame mask means (unit-normalised): the recording's ``object_fe
 where present, else the mean of its ``feature_grid`` cells under the object's mask.
 """
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -92,7 +93,7 @@ class TrajectoryRecord:
 
 
 def build_pairs(
-    recordings: list[Recording],
+    recordings: Iterable[Recording],
     *,
     max_distance: float = 0.5,
     controls: int = 10,
@@ -103,7 +104,8 @@ def build_pairs(
     progress: bool = True,
     target: str = "frames",
 ) -> tuple[PairSet, list[TrajectoryRecord]]:
-    """Run the pipeline over recordings; returns the pairs and per-pair records.
+    """Run the pipeline over recordings (any iterable: a generator keeps one in memory at
+    a time); returns the pairs and per-pair records.
 
     ``target``: what each (trajectory, object) CDF is of — ``frames`` (every frame's
     distance: the paper's) or ``closest`` (the trajectory's closest approach).

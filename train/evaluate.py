@@ -95,5 +95,7 @@ def hazard_spearman(
         hazard_of(pairs.held_category[idx[0]], pairs.scene_category[idx[0]])
         for idx in groups.values()
     ]
+    if np.ptp(np.asarray(h, np.float64)) == 0 or np.ptp(np.asarray(r, np.float64)) == 0:
+        return float("nan"), len(groups)  # a constant side: no correlation is defined
     rho = spearmanr(h, r).statistic
     return float(rho), len(groups)

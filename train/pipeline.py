@@ -134,21 +134,22 @@ def train_on_recordings(
 
 
 def default_model(features: int = 64) -> RiskFieldConfig:
-    """The default bundle's network: the original layout at synthetic-feature width."""
+    """The default bundle's network: the original layout at synthetic-feature width, with
+    the original's dropout 0.1 (measured: held-out pairs ρ +0.01…0.05 over none)."""
     return RiskFieldConfig(
-        features=features, heads=4, layers=2, projection=32, hidden=64, dropout=0.0
+        features=features, heads=4, layers=2, projection=32, hidden=64, dropout=0.1
     )
 
 
 def build_default(
     out: str,
     *,
-    recordings: int = 600,
+    recordings: int = 1200,
     seed: int = 0,
     train_cfg: fit.TrainConfig | None = None,
     progress: bool = True,
     overwrite: bool = True,
-    target: str = "frames",
+    target: str = "closest",
 ) -> dict:
     """Build the default bundle from the synthetic world into ``out``; return the report.
 
@@ -160,15 +161,20 @@ def build_default(
     check_output(out, overwrite)
     t0 = time.perf_counter()
     world = World(WorldConfig(seed=seed))
-    recs = [
-        recording(world, i)[0]
-        for i in tqdm(range(recordings), desc="simulate", disable=not progress)
-    ]
-    t_sim = time.perf_counter()
+    simulated = [0.0]
+
+    def recordings_one_by_one():  # simulated as the pipeline reads them: memory stays flat
+        for i in tqdm(range(recordings), desc="simulate + pipeline", disable=not progress):
+            start = time.perf_counter()
+            rec = recording(world, i)[0]
+            simulated[0] += time.perf_counter() - start
+            yield rec
+
     pairs, records = build_pairs(
-        recs, max_distance=0.5, seed=seed, progress=progress, target=target
+        recordings_one_by_one(), max_distance=0.5, seed=seed, progress=False, target=target
     )
     t_pipe = time.perf_counter()
+    t_sim = t0 + simulated[0]
     held_out_pairs = split_by_pairs(pairs.held_category, pairs.scene_category, 0.1, seed)
     rest = pairs.subset(~held_out_pairs)
     tr, va = split_by_trajectory(rest.trajectory, 0.2, seed)

@@ -131,7 +131,7 @@ def _policy_step(model, optimizer, x, m, y):
 
 
 def train_policy(
-    world: World, cfg: PolicyConfig = PolicyConfig(), *, recordings: int = 600, progress=True
+    world: World, cfg: PolicyConfig = PolicyConfig(), *, recordings: int = 1200, progress=True
 ) -> tuple[Policy, dict]:
     """Behaviour-clone the demonstrator on recordings ``0…n−1``; returns the best
     (validation) policy and a report (sizes, MSE, epochs)."""

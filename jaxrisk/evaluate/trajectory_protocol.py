@@ -72,7 +72,7 @@ class TrajectoryProtocol:
     quantile: float = 0.99  # the map's frame statistic (the top view is mostly table)
     cell_px: int = 4  # feature cell of the map's camera, pixels (4: 1.8 cm on the table)
     policy: PolicyConfig = PolicyConfig()
-    policy_recordings: int = 600  # training recordings 0…n−1, as the default bundle's
+    policy_recordings: int = 1200  # training recordings 0…n−1, as the default bundle's
 
     def __post_init__(self):
         if not isinstance(self.scenes, int) or self.scenes < 1:
