@@ -65,11 +65,10 @@ def closest_cdf(
     Returns:
         ``[bins]`` non-decreasing values in [0, 1], or None when no distance is finite.
     """
-    d = np.asarray(distances, np.float64)
-    d = d[np.isfinite(d)]
-    if d.size == 0:
+    finite = np.asarray(distances, np.float64)[np.isfinite(distances)]
+    if not finite.size:
         return None
-    return distance_cdf(d.min(keepdims=True), max_distance, bins, sigma)
+    return distance_cdf(finite.min(keepdims=True), max_distance, bins, sigma)
 
 
 def trajectory_cdf(distances, max_distance: float, target: str = "frames", **kw):

@@ -147,37 +147,21 @@ def add_source_options(p, per: str, chunk: bool = True) -> None:
     rec = p.add_argument_group("recordings")
     add_reading_options(rec, chunk)
     rec.add_argument("--depth", metavar="DIR", help="numbered depth frames for a video")
-    rec.add_argument(
-        "--held-trajectory",
-        action="append",
-        default=[],
-        metavar="FILE",
-        help="held positions per frame, camera frame, metres: CSV frame,x,y,z or "
-        ".npy [t, 3] (one per " + per + ")",
-    )
-    rec.add_argument(
-        "--held-masks",
-        action="append",
-        default=[],
-        metavar="DIR",
-        help="per-frame masks of the held object, numbered like the frames (one per " + per + ")",
-    )
     pose = p.add_argument_group("held object from pose streams (euclidean distance)")
-    pose.add_argument(
-        "--held-pose",
-        action="append",
-        default=[],
-        metavar="TOPIC_OR_FILE",
-        help="world-frame pose of the held object: a bag topic (PoseStamped/TransformStamped), "
-        "the authors' pose_data.npz or a CSV t,x,y,z (one per " + per + ")",
-    )
-    pose.add_argument(
-        "--camera-pose",
-        action="append",
-        default=[],
-        metavar="TOPIC_OR_FILE",
-        help="camera-to-world pose: a static 4x4 (.npy/.json) or a stream as --held-pose",
-    )
+    each = f" (one per {per})"
+    lists = (
+        (rec, "--held-trajectory", "FILE", "held positions per frame, camera frame, metres: "
+         "CSV frame,x,y,z or .npy [t, 3]" + each),
+        (rec, "--held-masks", "DIR", "per-frame masks of the held object, numbered like the "
+         "frames" + each),
+        (pose, "--held-pose", "TOPIC_OR_FILE", "world-frame pose of the held object: a bag "
+         "topic (PoseStamped/TransformStamped), the authors' pose_data.npz or a CSV t,x,y,z"
+         + each),
+        (pose, "--camera-pose", "TOPIC_OR_FILE", "camera-to-world pose: a static 4x4 "
+         "(.npy/.json) or a stream as --held-pose"),
+    )  # fmt: skip
+    for group, flag, metavar, text in lists:
+        group.add_argument(flag, action="append", default=[], metavar=metavar, help=text)
     pose.add_argument(
         "--camera-frame",
         choices=("optical", "ros"),
