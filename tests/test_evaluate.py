@@ -90,6 +90,9 @@ def test_raters_follow_the_demonstrators_clearance_law(world):
 
 def test_oracle_likelihood_is_the_demonstrators_clearance_distribution(world):
     """``demonstrator_cdf`` against the empirical CDF of the world's own clearances."""
+    import jax
+    import jax.numpy as jnp
+
     from jaxrisk.evaluate.raters import demonstrator_cdf
 
     rng = np.random.default_rng(3)
@@ -100,6 +103,14 @@ def test_oracle_likelihood_is_the_demonstrators_clearance_distribution(world):
         d = np.linspace(0.0, 0.5, 26)
         empirical = (draws[None] < d[:, None]).mean(1)
         assert np.abs(np.asarray(demonstrator_cdf(level, d)) - empirical).max() < 0.012
+    # inside a user's jit / vmap / grad: the same values, a finite slope
+    d = jnp.linspace(0.05, 0.45, 9)
+    jitted = jax.jit(demonstrator_cdf)(0.5, d)  # float32: fused, rounded differently
+    np.testing.assert_allclose(jitted, demonstrator_cdf(0.5, d), rtol=1e-5, atol=1e-7)
+    per = jax.vmap(demonstrator_cdf, in_axes=(0, None))(jnp.array([0.0, 1.0]), d)
+    np.testing.assert_allclose(per[1], demonstrator_cdf(1.0, d), rtol=1e-5, atol=1e-7)
+    slope = jax.grad(lambda x: demonstrator_cdf(0.5, x))(0.22)
+    assert np.isfinite(slope) and slope > 0
 
 
 def test_agreement_against_scipy():
@@ -349,7 +360,9 @@ def test_recordings_of_any_reader_go_through_the_backbone(world, tmp_path, capsy
     assert [c["recording"] for c in cases] == [str(folder), str(tmp_path / "rec.npz")]
     assert all(c["held"] == held for c in cases)
     seen = track[np.all(np.isfinite(track), axis=-1)]
-    np.testing.assert_allclose(cases[0]["methods"]["demonstration"]["path"], seen, atol=2e-3)
+    np.testing.assert_allclose(
+        cases[0]["methods"]["demonstration"]["path"], seen, atol=1e-5
+    )  # stored to 5 decimals
     assert cases[0]["frames"] == [carry.frames[0], carry.frames[-1] + 1]
     for m in cases[0]["methods"].values():  # a random bundle's balls may snap an end
         assert np.isfinite(m["dtw_cm"]) and m["reached"] == (m["goal_miss"] <= 0.02)

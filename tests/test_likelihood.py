@@ -1,4 +1,4 @@
-"""RiskField against a PyTorch module written from DESIGN §4, and its invariants."""
+"""RiskField against a PyTorch module written from the original architecture, and its invariants."""
 
 import dataclasses
 

@@ -1,4 +1,4 @@
-"""A PyTorch module of the original "RiskField" architecture, written from DESIGN §4.
+"""A PyTorch module of the original "RiskField" architecture, written from its description.
 
 Used by the tests (parity of :class:`jaxrisk.core.likelihood.RiskField`), by the benchmark
 (the PyTorch baseline) and to write checkpoints in the original format. Its parameter

@@ -14,6 +14,7 @@ import argparse
 import os
 
 from .command import standalone
+from .targets import TARGETS
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -26,7 +27,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="world and training seed")
     p.add_argument(
         "--target",
-        choices=("frames", "closest"),
+        choices=TARGETS,
         default="closest",
         help="trajectory CDF targets: every frame's distance (the paper's) or the closest "
         "approach (the default's: measured better, README 'Training targets')",

@@ -8,7 +8,8 @@ the hazard by Spearman ρ over the items:
   is beyond 0.15 m, and the rest depends on where the object sits along the path: even the
   targets themselves reach only ρ ≈ 0.84 on the synthetic world.
 - ``clearance``: the distance where g first reaches α = 0.05 — the clearance kept in all
-  but 5 % of the frames, the quantity the demonstrator's hazard sets. The targets reach
+  but 5 % of what the targets count (frames, or closest approaches), the quantity the
+  demonstrator's hazard sets. The targets reach
   ρ ≈ 0.90 here.
 
 ``ceiling`` gives either statistic of the targets themselves (a model that predicts every

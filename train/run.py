@@ -17,6 +17,7 @@ import argparse
 import time
 
 from .command import standalone
+from .targets import TARGETS
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -47,7 +48,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--heads", type=int, default=8, help="attention heads (must divide c)")
     p.add_argument(
         "--target",
-        choices=("frames", "closest"),
+        choices=TARGETS,
         default="frames",
         help="what each trajectory's distance CDF is of: every frame's distance (the "
         "paper's) or its closest approach (README: 'Training targets') (default: frames)",

@@ -1,4 +1,4 @@
-"""Distances → histogram → smoothed CDF → exact constrained Bézier fit (DESIGN §6).
+"""Distances → histogram → smoothed CDF → exact constrained Bézier fit.
 
 The fit solves
 

@@ -1,4 +1,4 @@
-"""Recordings → trajectories → central objects → per-frame distances (DESIGN §6).
+"""Recordings → trajectories → central objects → per-frame distances.
 
 - A **trajectory** is a maximal run of frames holding the same object id (pick → place).
 - **Pick / place positions** are the held object's 3-D centroid in the trajectory's first

@@ -5,7 +5,7 @@ per program: kernels in the matmul dtype (a bfloat16 program casts its 13 M weig
 not in every chunk) and the last block's W₂ folded into the c → p projection. :func:`cross`
 then scores all m × B (held, scene) pairs; :func:`pairs` one held object per row.
 
-The math is the module's (DESIGN §4), arranged for XLA's CPU backend
+The math is the module's (:mod:`jaxrisk.core.likelihood`), arranged for XLA's CPU backend
 (``benchmarks/bench_likelihood.py`` measures it):
 
 - with two tokens, softmax attention is w₀ = σ((s₀ − s₁)/√d) per head with

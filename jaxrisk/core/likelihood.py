@@ -1,6 +1,6 @@
 """The likelihood network ``RiskField``: two feature vectors → Bézier control values.
 
-The architecture follows the original authors' PyTorch module exactly (DESIGN §4): the
+The architecture follows the original authors' PyTorch module exactly: the
 held-object and scene features are a sequence of two tokens through pre-LayerNorm blocks
 with a square FFN, each block's input added once more after the block, a c → p projection
 per token, and a head MLP applied to [p₀, p₁] and [p₁, p₀] and averaged, so

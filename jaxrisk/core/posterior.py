@@ -1,4 +1,4 @@
-"""The posterior per pixel (DESIGN §3.6–3.7), written for one frame and one held object.
+"""The posterior per pixel, written for one frame and one held object.
 
 distance d → likelihood g = bezier_cdf(ctrl, d) → attenuated prior h'(d) →
 viability v = g · h' → risk r = 1 − v. :func:`posterior` composes the named steps for a

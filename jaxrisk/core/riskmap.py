@@ -1,4 +1,4 @@
-"""The scene risk map: everything of a static scene but the held object's position (DESIGN §9).
+"""The scene risk map: everything of a static scene but the held object's position.
 
 A frame's risk at pixel p is r_p(x) = 1 − g_p(d_p(x)) · h'_p(d_p(x)) with d_p(x) = ‖x − X_p‖:
 only d depends on where the held object is. :func:`build_map` runs the scoring stages

@@ -1,4 +1,4 @@
-"""The scene fields a frame's posterior needs, stage by stage (DESIGN §3.2–3.5).
+"""The scene fields a frame's posterior needs, stage by stage.
 
 - :func:`cell_fields`: likelihood control values and prior of unit feature cells, for
   every held object (the network and the two LUTs);

@@ -17,21 +17,22 @@ from jax.scipy.stats import norm
 
 from jaxrisk.world.sim import Box, World
 
-CLEARANCE_SPREAD = 0.02  # m: the noise of the demonstrator's clearance (World.clearance)
+# the demonstrator's clearance law (World.clearance): max(FLOOR, BASE + SLOPE · hazard + SPREAD · z)
+CLEARANCE_FLOOR, CLEARANCE_BASE, CLEARANCE_SLOPE, CLEARANCE_SPREAD = 0.04, 0.08, 0.28, 0.02
 
 
 def wanted_clearance(world: World, held: int, categories) -> np.ndarray:
     """The demonstrator's mean closest distance to each of ``categories`` (metres)."""
     hazard = world.hazard[held, np.asarray(categories, int)]
-    return np.maximum(0.04, 0.08 + 0.28 * hazard)
+    return np.maximum(CLEARANCE_FLOOR, CLEARANCE_BASE + CLEARANCE_SLOPE * hazard)
 
 
 def demonstrator_cdf(hazard, d):
     """The demonstrator's own likelihood: P(its closest approach < d) to an object of
     ``hazard``, its clearance being max(0.04, 0.08 + 0.28 · hazard + 0.02 · z), z ~ N(0, 1)
     (:meth:`jaxrisk.world.sim.World.clearance`). Array-valued, jittable."""
-    mean = 0.08 + 0.28 * jnp.asarray(hazard)
-    return jnp.where(d > 0.04, norm.cdf((d - mean) / CLEARANCE_SPREAD), 0.0)
+    mean = CLEARANCE_BASE + CLEARANCE_SLOPE * jnp.asarray(hazard)
+    return jnp.where(d > CLEARANCE_FLOOR, norm.cdf((d - mean) / CLEARANCE_SPREAD), 0.0)
 
 
 def shortfall(world: World, held: int, boxes: list[Box], ends: np.ndarray) -> np.ndarray:

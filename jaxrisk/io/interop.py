@@ -1,7 +1,7 @@
 """Import (and export) the original authors' PyTorch ``RiskField`` checkpoints.
 
 The original file is a ``torch.save``d dict ``{"model": state_dict, "cfg": ..., "epoch",
-"K", ...}`` with the state-dict names listed in DESIGN §4. Sizes are inferred from the
+"K", ...}`` with the state-dict names of :mod:`jaxrisk.core.likelihood`. Sizes are inferred from the
 tensors; the head count and the maximum distance D cannot be, and are read from ``cfg``
 when present (else 8 heads and D = 0.5 m, the original training's values) or given.
 torch is needed only here.
