@@ -12,7 +12,7 @@ from jaxrisk.cli import main
 from jaxrisk.evaluate.dtw import best_share, dtw_cm
 from jaxrisk.evaluate.raters import path_metrics, resample, top_centres, wanted_clearance
 from jaxrisk.evaluate.scenes import five_level_held, trajectory_scene, value_scene
-from jaxrisk.evaluate.value_protocol import agreement
+from jaxrisk.evaluate.value_protocol import ValueProtocol, agreement
 from jaxrisk.world.sim import Box, World, WorldConfig
 
 
@@ -65,6 +65,17 @@ def test_value_scenes_are_held_out_and_strict(world):
         assert a.raters[k] == pytest.approx(want - np.linalg.norm(end - top), abs=1e-12)
         gap = np.linalg.norm(a.ends[k] - box.center) - 0.5 * box.size[:2].max()
         assert 0.02 <= gap <= 0.2
+    near = value_scene(world, 0, (0.03, 0.035))  # the paper's streams: all come right up
+    for box, end in zip(near.boxes, near.ends, strict=True):
+        gap = np.linalg.norm(end - box.center) - 0.5 * box.size[:2].max()
+        assert 0.03 - 1e-12 <= gap <= 0.035 + 1e-12
+    assert [x.category for x in near.boxes] == [x.category for x in a.boxes]  # same scene
+
+
+@pytest.mark.parametrize("gaps", [(0.1, 0.05), (-0.01, 0.1), (0.0, 0.4), (0.1,), "ab", (True, 1)])
+def test_value_protocol_refuses_bad_gaps(gaps):
+    with pytest.raises(ValueError, match="gaps must be"):
+        ValueProtocol(gaps=gaps)
 
 
 def test_raters_follow_the_demonstrators_clearance_law(world):
@@ -178,6 +189,7 @@ def test_quick_evaluation_writes_one_set(quick):
             assert m["reached"] or m["failed"], name
     report = (quick / "report.md").read_text()
     assert "Table 1" in report and "Table 2" in report
+    assert "each stopping 2–20 cm short of its object" in report  # the gaps it ran with
     rows = (quick / "trajectories.csv").read_text().splitlines()
     assert rows[0] == "scene,method,index,x,y,z" and len(rows) > 10
     assert len(os.listdir(quick / "scenes")) == len(traj["scenes"])
@@ -192,6 +204,10 @@ def test_evaluate_refuses_a_foreign_folder_and_bad_options(tmp_path, capsys):
     out = str(tmp_path / "new")
     assert main(["evaluate", "--value-scenes", "0", "--trajectory-scenes", "0", "--out", out]) == 2
     assert "nothing to do" in capsys.readouterr().err
+    assert not os.path.exists(out)
+    assert main(["evaluate", "--value-gaps", "0.2", "0.1", "--out", out]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --value-gaps 0.2 0.1: gaps must be")
     assert not os.path.exists(out)
 
 

@@ -5,13 +5,15 @@
 Simulate recordings → pipeline (trajectories, central objects, distances, CDFs, exact
 Bézier fits, feature pairs) → hold out 10 % of category pairs and 20 % of the remaining
 trajectories → train a small likelihood → object LUT by k-means over synthetic views of
-all 338 categories → offline rule-based risk LUT → save the bundle with
+all 338 categories → the graded offline risk LUT → save the bundle with
 ``train_report.json`` (timings, Spearman ρ, sizes) inside it, replacing the old one only
 when the new one is complete.
 """
 
 import argparse
 import os
+
+from jaxrisk.world.shipped import DEFAULT_RECORDINGS
 
 from .command import standalone
 from .targets import TARGETS
@@ -23,7 +25,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=os.path.join("jaxrisk", "data", "default_bundle"),
         help="bundle directory to write",
     )
-    p.add_argument("--recordings", type=int, default=1200, help="synthetic recordings to train on")
+    p.add_argument(
+        "--recordings",
+        type=int,
+        default=DEFAULT_RECORDINGS,
+        help=f"synthetic recordings to train on (default {DEFAULT_RECORDINGS})",
+    )
     p.add_argument("--seed", type=int, default=0, help="world and training seed")
     p.add_argument(
         "--target",

@@ -22,6 +22,7 @@ from jaxrisk.io.bundles import save_bundle
 from jaxrisk.io.recording import read_recording
 from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.grades import graded_risk_lut
+from jaxrisk.world.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.sim import World, WorldConfig
 
 from . import fit
@@ -144,7 +145,7 @@ def default_model(features: int = 64) -> RiskFieldConfig:
 def build_default(
     out: str,
     *,
-    recordings: int = 1200,
+    recordings: int = DEFAULT_RECORDINGS,
     seed: int = 0,
     train_cfg: fit.TrainConfig | None = None,
     progress: bool = True,

@@ -24,6 +24,11 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", required=True, help="output folder (new, empty or an evaluation)")
     p.add_argument("--value-scenes", type=non_negative_int, default=50,
                    help="value-protocol scenes (0: skip it)")  # fmt: skip
+    p.add_argument("--value-gaps", type=non_negative_float, nargs=2, default=(0.02, 0.2),
+                   metavar=("LOW", "HIGH"),
+                   help="the gap (m) each value candidate stops short of its object, "
+                   "drawn uniformly from LOW…HIGH (0.02 0.04: the paper's streams, all "
+                   "coming right up to what they approach)" + D)  # fmt: skip
     p.add_argument("--trajectory-scenes", type=non_negative_int, default=50,
                    help="trajectory-protocol scenes (0: skip it)")  # fmt: skip
     p.add_argument("--quick", action="store_true",
@@ -113,7 +118,11 @@ def run(args) -> int:
     elif args.quick:
         value, trajectory = QUICK["value"], QUICK["trajectory"]
     else:
-        value = ValueProtocol(scenes=args.value_scenes) if args.value_scenes else None
+        try:
+            value = ValueProtocol(scenes=max(args.value_scenes, 1), gaps=tuple(args.value_gaps))
+        except ValueError as e:
+            raise ValueError(f"--value-gaps {' '.join(map(str, args.value_gaps))}: {e}") from None
+        value = value if args.value_scenes else None
         trajectory = (
             TrajectoryProtocol(scenes=args.trajectory_scenes, pieces=args.pieces)
             if args.trajectory_scenes

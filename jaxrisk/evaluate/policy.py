@@ -21,6 +21,7 @@ from flax import nnx
 from tqdm import tqdm
 
 from jaxrisk.world.demonstrator import demonstrated
+from jaxrisk.world.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.sim import Box, World
 
 
@@ -131,7 +132,11 @@ def _policy_step(model, optimizer, x, m, y):
 
 
 def train_policy(
-    world: World, cfg: PolicyConfig = PolicyConfig(), *, recordings: int = 1200, progress=True
+    world: World,
+    cfg: PolicyConfig = PolicyConfig(),
+    *,
+    recordings: int = DEFAULT_RECORDINGS,
+    progress=True,
 ) -> tuple[Policy, dict]:
     """Behaviour-clone the demonstrator on recordings ``0…n−1``; returns the best
     (validation) policy and a report (sizes, MSE, epochs)."""

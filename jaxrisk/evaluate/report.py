@@ -77,8 +77,10 @@ def report_markdown(summary: dict) -> str:
             "",
             "## Value protocol (the paper's Table 1)",
             "",
-            f"{c['scenes']} scenes × 5 candidate streams; first and last {c['first_last']} of "
-            f"{c['frames']} frames, P{100 * c['quantile']:.0f} frame value, mean; raters: "
+            f"{c['scenes']} scenes × 5 candidate streams, each stopping "
+            f"{100 * c['gaps'][0]:g}–{100 * c['gaps'][1]:g} cm short of its object; first and "
+            f"last {c['first_last']} of {c['frames']} frames, "
+            f"P{100 * c['quantile']:.0f} frame value, mean; raters: "
             "the demonstrator's wanted clearance of the object approached, less the "
             "distance kept. The oracle row is the same posterior with the demonstrator's "
             "own likelihood and prior: what a perfectly trained bundle would score.",

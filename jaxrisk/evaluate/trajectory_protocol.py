@@ -41,6 +41,7 @@ from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
 from jaxrisk.plan.costs import PathCost, PathParams, held_object
 from jaxrisk.plan.problem import Problem
 from jaxrisk.world.demo_plan import PLANNER, planar, scene_observation
+from jaxrisk.world.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.sim import World
 
 METHODS = ("corridor", "mppi", "straight", "uniform radius", "learned policy")
@@ -72,7 +73,7 @@ class TrajectoryProtocol:
     quantile: float = 0.99  # the map's frame statistic (the top view is mostly table)
     cell_px: int = 4  # feature cell of the map's camera, pixels (4: 1.8 cm on the table)
     policy: PolicyConfig = PolicyConfig()
-    policy_recordings: int = 1200  # training recordings 0…n−1, as the default bundle's
+    policy_recordings: int = DEFAULT_RECORDINGS  # recordings 0…n−1: the default bundle's
 
     def __post_init__(self):
         if not isinstance(self.scenes, int) or self.scenes < 1:

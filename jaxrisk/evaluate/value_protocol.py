@@ -43,6 +43,7 @@ from jaxrisk.world.sim import Box, World
 
 ABLATIONS = ("full", "likelihood only", "prior only", "distance only", "random")
 METHODS = (*ABLATIONS, "oracle")
+MAX_GAP = 0.3  # metres: a candidate still moves towards its object (ring radius ≥ 0.45 m)
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,10 @@ class ValueProtocol:
         quantile: the frame statistic's quantile (0.75: the paper's P75).
         camera_height: the travelling camera above the table (m); look_ahead: how far
             ahead of the held object it looks (m).
-        gaps: range (m) of the gap each candidate stops short of its object.
+        gaps: range (m) of the gap each candidate stops short of its object's nearest
+            face: (0.02, 0.2), the default, makes the distance matter as well as the
+            object; (0.02, 0.04) is the paper's streams, which all come right up to what
+            they approach (README "Evaluating a bundle" has both measured).
     """
 
     scenes: int = 50
@@ -77,6 +81,17 @@ class ValueProtocol:
             )
         if not 0.0 <= self.quantile <= 1.0:
             raise ValueError(f"quantile must be in [0, 1], got {self.quantile!r}")
+        gaps = self.gaps
+        if not (
+            isinstance(gaps, tuple | list)
+            and len(gaps) == 2
+            and all(isinstance(g, int | float) and not isinstance(g, bool) for g in gaps)
+            and 0.0 <= gaps[0] <= gaps[1] <= MAX_GAP
+        ):
+            raise ValueError(
+                f"gaps must be (low, high) metres with 0 ≤ low ≤ high ≤ {MAX_GAP} (the objects "
+                f"stand 0.45–0.6 m from the start), got {gaps!r}"
+            )
 
     def score_config(self) -> ScoreConfig:
         return ScoreConfig(

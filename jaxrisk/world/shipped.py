@@ -5,6 +5,10 @@ and the embedded default bundle (trained on the synthetic world; rebuild it with
 import os
 from importlib import resources
 
+DEFAULT_RECORDINGS = 1800
+"""Synthetic recordings (``0…n−1`` of the world's seed) the embedded default is trained on;
+also what the evaluation's learned policy clones, so both learn from the same carries."""
+
 
 def data_path(name: str) -> str:
     """Path of a file in the package's ``data/`` folder."""
