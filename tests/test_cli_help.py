@@ -124,3 +124,16 @@ def test_every_usage_error_of_every_command_is_one_line(capsys, which, mistake, 
     lines = [line for line in captured.err.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("error: jaxrisk"), (argv, captured.err)
     assert "usage:" not in captured.err and "Traceback" not in captured.err
+
+
+@pytest.mark.parametrize(
+    "argv", [["--recordings", "0"], ["--recordings", "-3"], ["--seed", "-1"], ["--target", "x"]]
+)
+def test_build_default_refuses_bad_numbers_before_any_work(argv, tmp_path, capsys):
+    out = tmp_path / "bundle"
+    with pytest.raises(SystemExit) as exit:
+        main(["build-default", *argv, "--out", str(out)])
+    assert exit.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: jaxrisk build-default: argument")
+    assert not out.exists()

@@ -13,6 +13,7 @@ when the new one is complete.
 import argparse
 import os
 
+from jaxrisk.cli.help import non_negative_int, positive_int
 from jaxrisk.world.shipped import DEFAULT_RECORDINGS
 
 from .command import standalone
@@ -27,11 +28,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--recordings",
-        type=int,
+        type=positive_int,
         default=DEFAULT_RECORDINGS,
-        help=f"synthetic recordings to train on (default {DEFAULT_RECORDINGS})",
+        help="synthetic recordings to train on",
     )
-    p.add_argument("--seed", type=int, default=0, help="world and training seed")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="world and training seed")
     p.add_argument(
         "--target",
         choices=TARGETS,
