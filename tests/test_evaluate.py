@@ -72,10 +72,19 @@ def test_value_scenes_are_held_out_and_strict(world):
     assert [x.category for x in near.boxes] == [x.category for x in a.boxes]  # same scene
 
 
-@pytest.mark.parametrize("gaps", [(0.1, 0.05), (-0.01, 0.1), (0.0, 0.4), (0.1,), "ab", (True, 1)])
+@pytest.mark.parametrize(
+    "gaps", [(0.1, 0.05), (-0.01, 0.1), (0.0, 0.4), (0.1,), "ab", (False, 0.1), (np.nan, 0.1)]
+)
 def test_value_protocol_refuses_bad_gaps(gaps):
     with pytest.raises(ValueError, match="gaps must be"):
         ValueProtocol(gaps=gaps)
+
+
+def test_the_command_line_gaps_default_is_the_protocols():
+    from jaxrisk.cli import parser
+
+    args = parser().parse_args(["evaluate", "--out", "x"])
+    assert tuple(args.value_gaps) == ValueProtocol().gaps == (0.02, 0.2)
 
 
 def test_raters_follow_the_demonstrators_clearance_law(world):

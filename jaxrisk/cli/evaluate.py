@@ -118,8 +118,8 @@ def run(args) -> int:
     elif args.quick:
         value, trajectory = QUICK["value"], QUICK["trajectory"]
     else:
-        try:
-            value = ValueProtocol(scenes=max(args.value_scenes, 1), gaps=tuple(args.value_gaps))
+        try:  # the gaps are checked even when the protocol is skipped
+            value = ValueProtocol(scenes=args.value_scenes or 1, gaps=tuple(args.value_gaps))
         except ValueError as e:
             raise ValueError(f"--value-gaps {' '.join(map(str, args.value_gaps))}: {e}") from None
         value = value if args.value_scenes else None

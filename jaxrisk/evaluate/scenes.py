@@ -25,6 +25,7 @@ from jaxrisk.world.sim import Box, World
 
 HELD_OUT = 0x4E57  # the evaluation's stream tag: never a training seed's stream
 HELD_SIZE = np.array([0.07, 0.07, 0.1])  # the carried object in value scenes (a cup)
+GAPS = (0.02, 0.2)  # m: how far short of its object a value candidate stops (uniform)
 
 
 def held_out_rng(world: World, protocol: int, i: int) -> np.random.Generator:
@@ -58,7 +59,7 @@ class ValueScene:
     raters: np.ndarray
 
 
-def value_scene(world: World, i: int, gaps: tuple[float, float] = (0.02, 0.2)) -> ValueScene:
+def value_scene(world: World, i: int, gaps: tuple[float, float] = GAPS) -> ValueScene:
     """Held-out value scene ``i``: the five objects on a ring 0.45–0.6 m around the start
     (one per 72°), 0.16–0.24 m across; candidate k ends a uniform random gap in ``gaps``
     (metres) short of object k's nearest face."""

@@ -38,7 +38,7 @@ from jaxrisk.core.scorer import Scorer
 from jaxrisk.core.values import FrameQuantile, TrajectoryMean, first_last, trajectory_values
 from jaxrisk.evaluate.ego import ego_world, stream
 from jaxrisk.evaluate.raters import demonstrator_cdf
-from jaxrisk.evaluate.scenes import HELD_SIZE, candidate_path, value_scene
+from jaxrisk.evaluate.scenes import GAPS, HELD_SIZE, candidate_path, value_scene
 from jaxrisk.world.sim import Box, World
 
 ABLATIONS = ("full", "likelihood only", "prior only", "distance only", "random")
@@ -68,7 +68,7 @@ class ValueProtocol:
     quantile: float = 0.75
     camera_height: float = 0.4
     look_ahead: float = 0.15
-    gaps: tuple[float, float] = (0.02, 0.2)
+    gaps: tuple[float, float] = GAPS
 
     def __post_init__(self):
         if not isinstance(self.scenes, int) or self.scenes < 1:
