@@ -35,6 +35,7 @@ _EXPORTS = {
     "jaxrisk.core.mapper": ("risk_map",),
     "jaxrisk.core.posterior": ("attenuated_prior", "viability_at"),
     "jaxrisk.core.prior": ("ObjectLUT", "PriorConfig", "RiskLUT"),
+    "jaxrisk.core.prior_rules": ("PriorEdit", "PriorRule", "apply_rules"),
     "jaxrisk.core.radius": ("Crossing", "radius_at"),
     "jaxrisk.core.riskmap": ("Observation", "PointSet", "RiskMap", "build_map"),
     "jaxrisk.core.results": ("RiskImages", "ScoreResult"),

@@ -62,7 +62,8 @@ def cmd_info(args) -> int:
 
 def cmd_set_prior(args) -> int:
     from jaxrisk.core.bundle import ModelBundle
-    from jaxrisk.io.bundles import bundle_prior, load_bundle, save_bundle
+    from jaxrisk.io.bundles import bundle_prior, extra_files, load_bundle, save_bundle
+    from jaxrisk.io.prior_rules import EDITS_FILE
     from jaxrisk.train.luts import risk_lut_from_csv
 
     same = os.path.realpath(args.out) == os.path.realpath(args.bundle)
@@ -73,11 +74,8 @@ def cmd_set_prior(args) -> int:
     )
     rated = int((lut.reason != -2).sum())
     new = ModelBundle.create(bundle.model, bundle.object_lut, lut, training=bundle.training)
-    extra = {  # e.g. train_report.json travels with the bundle
-        n: open(os.path.join(args.bundle, n), "rb").read()
-        for n in sorted(os.listdir(args.bundle))
-        if n != "meta.json" and os.path.isfile(os.path.join(args.bundle, n))
-    }
+    # e.g. train_report.json travels with the bundle; the old table's edit log does not
+    extra = extra_files(args.bundle, drop=(EDITS_FILE,))
     save_bundle(
         args.out,
         new,

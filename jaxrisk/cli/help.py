@@ -41,6 +41,7 @@ positive_int = _bounded(int, lambda v: v >= 1, "an integer ≥ 1")
 at_least_two = _bounded(int, lambda v: v >= 2, "an integer ≥ 2")
 non_negative_int = _bounded(int, lambda v: v >= 0, "an integer ≥ 0")
 positive_float = _bounded(float, lambda v: v > 0 and v < float("inf"), "a number > 0")
+rating_1_5 = _bounded(float, lambda v: 1 <= v <= 5, "a rating in 1…5")
 non_negative_float = _bounded(float, lambda v: 0 <= v < float("inf"), "a number ≥ 0")
 
 

@@ -1,4 +1,4 @@
-"""``jaxrisk prior build | list-objects | show | diff``: the semantic prior, as in the paper.
+"""``jaxrisk prior build | list-objects | show | diff | set``: the semantic prior, as in the paper.
 
 The endpoint is any OpenAI-compatible chat-completions API (hosted, or a local llama.cpp
 server, vLLM, Ollama): ``--url`` (or ``JAXRISK_LLM_URL``), ``--model`` (or
@@ -10,6 +10,7 @@ import os
 import sys
 
 from jaxrisk.cli.help import non_negative_int, positive_float, positive_int
+from jaxrisk.cli.prior_edit import add_parsers as add_edit_parsers
 from jaxrisk.cli.prior_tables import add_parsers as add_table_parsers
 
 EXAMPLES = """examples:
@@ -179,3 +180,4 @@ def add_parsers(sub) -> None:
     ls.add_argument("--out", required=True, help="category list to write")
     ls.set_defaults(func=cmd_list)
     add_table_parsers(commands)
+    add_edit_parsers(commands)

@@ -1,4 +1,5 @@
-"""``jaxrisk prior show | diff``: read a risk table as a person would."""
+"""``jaxrisk prior show | diff``: read a risk table (a ratings CSV or a bundle's) as a person
+would, with the pairs ``jaxrisk prior set`` edited named."""
 
 import sys
 
@@ -6,26 +7,64 @@ from jaxrisk.cli.help import positive_int
 
 
 def _lut(args):
-    """The risk LUT of ``--ratings`` (its own names) or of ``--bundle`` (default: embedded)."""
+    """The risk LUT of ``--ratings`` (its own names) or of ``--bundle`` (default: embedded),
+    where it comes from, and the bundle's edit log."""
     if args.ratings:
         from jaxrisk.train.luts import read_ratings, risk_lut_from_csv
 
         rows = read_ratings(args.ratings)
         names = list(dict.fromkeys(n.lower() for _, a, b, _, _ in rows for n in (a, b)))
-        return risk_lut_from_csv(args.ratings, names), args.ratings
+        return risk_lut_from_csv(args.ratings, names), args.ratings, []
     from jaxrisk.io.bundles import load_bundle
-    from jaxrisk.world.shipped import default_bundle
+    from jaxrisk.io.prior_rules import read_edits
+    from jaxrisk.world.shipped import default_bundle, default_bundle_path
 
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
-    return bundle.risk_lut, args.bundle or "the embedded default bundle"
+    log = read_edits(args.bundle or default_bundle_path())
+    return bundle.risk_lut, args.bundle or "the embedded default bundle", log
+
+
+def _rated_pairs(path: str) -> tuple[dict, list]:
+    """(held, scene) lower-cased → (rating, reason) of a ratings CSV or a bundle directory,
+    and the bundle's edit log."""
+    import os
+
+    if os.path.isdir(path):
+        import numpy as np
+
+        from jaxrisk.core.prior import MISSING_PAIR
+        from jaxrisk.io.bundles import load_bundle
+        from jaxrisk.io.prior_rules import read_edits
+
+        lut = load_bundle(path).risk_lut
+        p, r = np.asarray(lut.p_safe, np.float64), np.asarray(lut.reason)
+        names = [n.lower() for n in lut.names]
+        pairs = {
+            (names[i], names[j]): (
+                round(1 + 4 * p[i, j], 4),
+                lut.reasons[r[i, j]] if r[i, j] >= 0 else None,
+            )
+            for i, j in zip(*np.nonzero(r != MISSING_PAIR), strict=True)
+        }
+        return pairs, read_edits(path)
+    from jaxrisk.train.luts import read_ratings
+
+    rows = read_ratings(path)
+    return {(a.lower(), b.lower()): (rating, why) for _, a, b, rating, why in rows}, []
 
 
 def cmd_show(args) -> int:
     import numpy as np
 
     from jaxrisk.core.prior import MISSING_PAIR, category_index
+    from jaxrisk.io.prior_rules import latest_edits
 
-    lut, where = _lut(args)
+    lut, where, log = _lut(args)
+    if args.edits:
+        return _print_log(log, where, args)
+    if not args.held:
+        raise ValueError("give --held (or --edits to list the bundle's edited pairs)")
+    edited = latest_edits(log)
     i = category_index(lut.names, args.held)
     p, r = np.asarray(lut.p_safe)[i], np.asarray(lut.reason)[i]
     order = sorted(range(len(lut.names)), key=lambda j: (p[j], lut.names[j]))
@@ -44,18 +83,32 @@ def cmd_show(args) -> int:
         if explain is not None:
             why_graded = explain(lut.names[i], lut.names[j], grades, rules, tables)[2]
             line += f"  — graded rule: {why_graded}"
+        edit = edited.get((lut.names[i].lower(), lut.names[j].lower()))
+        if edit is not None:
+            line += f"  — edited: {edit['rule']} [{edit['source']}]"
         print(line)
     return 0
 
 
+def _print_log(log: list, where: str, args) -> int:
+    if args.held:
+        log = [e for e in log if e["held"].lower() == args.held.strip().lower()]
+    print(f"{len(log)} edited pairs in {where}, oldest first")
+    for e in log[-args.limit :] if len(log) > args.limit else log:
+        before = "not rated" if e["before"] is None else f"{e['before']:g}"
+        print(
+            f"{e['applied']}  {e['held']!r} near {e['scene']!r}: {before} → {e['after']:g} "
+            f"({e['reason_before'] or '-'} → {e['reason_after'] or '-'}) by {e['rule']} "
+            f"[{e['source']}]"
+        )
+    return 0
+
+
 def cmd_diff(args) -> int:
-    from jaxrisk.train.luts import read_ratings
+    from jaxrisk.io.prior_rules import latest_edits
 
-    def table(path):
-        rows = read_ratings(path)
-        return {(a.lower(), b.lower()): (rating, why) for _, a, b, rating, why in rows}
-
-    a, b = table(args.a), table(args.b)
+    (a, _), (b, log) = _rated_pairs(args.a), _rated_pairs(args.b)
+    edited = latest_edits(log)
     if args.held:
         a = {k: v for k, v in a.items() if k[0] == args.held.lower()}
         b = {k: v for k, v in b.items() if k[0] == args.held.lower()}
@@ -70,7 +123,10 @@ def cmd_diff(args) -> int:
         print("held                 scene                  A     B   reason A → reason B")
     for k in changed[: args.limit]:
         (ra, wa), (rb, wb) = a[k], b[k]
-        print(f"{k[0]:20.20} {k[1]:20.20} {ra:4g}  {rb:4g}   {wa or '-'} → {wb or '-'}")
+        line = f"{k[0]:20.20} {k[1]:20.20} {ra:4g}  {rb:4g}   {wa or '-'} → {wb or '-'}"
+        if k in edited:
+            line += f"   [edited: {edited[k]['source']}]"
+        print(line)
     if len(changed) > args.limit:
         print(f"… {len(changed) - args.limit} more (--limit)", file=sys.stderr)
     return 0
@@ -78,17 +134,22 @@ def cmd_diff(args) -> int:
 
 def add_parsers(commands) -> None:
     sh = commands.add_parser("show", help="scene categories by rating for one held object")
-    sh.add_argument("--held", required=True, help="held object, e.g. 'solo cup'")
+    sh.add_argument("--held", help="held object, e.g. 'solo cup'")
     sh.add_argument("--bundle", help="bundle whose risk LUT to show (default: embedded)")
     sh.add_argument("--ratings", help="a ratings CSV to show instead of a bundle")
     sh.add_argument("--limit", type=positive_int, default=400, help="rows to print")
     sh.add_argument(
         "--why", action="store_true", help="name the graded offline rule behind each pair"
     )
+    sh.add_argument(
+        "--edits", action="store_true", help="list the bundle's edited pairs (prior set)"
+    )
     sh.set_defaults(func=cmd_show)
-    di = commands.add_parser("diff", help="pairs two ratings CSVs rate differently")
-    di.add_argument("a", help="ratings CSV A")
-    di.add_argument("b", help="ratings CSV B")
+    di = commands.add_parser(
+        "diff", help="pairs two risk tables (ratings CSVs or bundles) rate differently"
+    )
+    di.add_argument("a", help="ratings CSV or bundle A")
+    di.add_argument("b", help="ratings CSV or bundle B (its edits are named)")
     di.add_argument("--held", help="only this held object")
     di.add_argument("--limit", type=positive_int, default=50, help="rows to print")
     di.set_defaults(func=cmd_diff)

@@ -6,7 +6,7 @@ the network's graph, the category names and the reasons are static — so it goe
 """
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import jax
@@ -64,6 +64,20 @@ class ModelBundle:
             raise ValueError(f"object_lut centroids have c = {object_lut.features}, the model {c}")
         frozen = None if training is None else FrozenDict(_hashable(dict(training)))
         return cls(Network.of(model), object_lut, risk_lut, frozen)
+
+    def with_risk_lut(self, risk_lut: RiskLUT) -> "ModelBundle":
+        """This bundle with another risk LUT over the same categories (an edited prior);
+        the network is shared as it is, so compiled programs are reused."""
+        if risk_lut.names != self.risk_lut.names:
+            raise ValueError("risk_lut must list the bundle's categories in the same order")
+        return replace(self, risk_lut=risk_lut)
+
+    def program_key(self) -> "ModelBundle":
+        """This bundle without the labels no computation reads (reason names and colours,
+        the training record): what a compiled program is keyed on, so a new reason or a
+        new record does not retrace."""
+        lut = replace(self.risk_lut, reasons=(), palette=())
+        return replace(self, risk_lut=lut, training=None)
 
     @cached_property
     def model(self) -> RiskField:

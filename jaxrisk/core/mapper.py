@@ -72,7 +72,13 @@ def risk_map(
         rigid_poses(poses)
     observation = Observation(features, depth, intrinsics, poses, valid)
     return compact(
-        _build(bundle, observation, HeldObjects(held.features, held.category), config, points)
+        _build(
+            bundle.program_key(),
+            observation,
+            HeldObjects(held.features, held.category),
+            config,
+            points,
+        )
     )
 
 

@@ -120,5 +120,5 @@ class Scorer:
         if self.mesh is not None:
             from jaxrisk.core.sharding import sharded_score
 
-            return sharded_score(self.bundle, batch, self.config, self.mesh)
-        return self._score(self.bundle, batch)
+            return sharded_score(self.bundle.program_key(), batch, self.config, self.mesh)
+        return self._score(self.bundle.program_key(), batch)

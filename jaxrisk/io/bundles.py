@@ -235,6 +235,19 @@ def load_bundle(path: str | os.PathLike) -> ModelBundle:
     return ModelBundle.create(model, lut, risk, training=meta.get("training"))
 
 
+def extra_files(path: str | os.PathLike, drop: tuple[str, ...] = ()) -> dict[str, bytes]:
+    """A bundle's files besides ``meta.json`` and ``arrays/`` (a training report, the prior's
+    edit log), name → content, to travel with an edited copy; ``drop`` leaves some out."""
+    path = os.fspath(path)
+    names = sorted(n for n in os.listdir(path) if n != "meta.json" and n not in drop)
+    out = {}
+    for name in names:
+        if os.path.isfile(os.path.join(path, name)):
+            with open(os.path.join(path, name), "rb") as f:
+                out[name] = f.read()
+    return out
+
+
 def bundle_prior(path: str | os.PathLike) -> PriorConfig | None:
     """The prior settings saved with a bundle (``tau``, ``temperature``), or None."""
     settings = read_meta(path).get("prior")

@@ -1,0 +1,117 @@
+"""``jaxrisk prior set``: common-sense rules applied to a bundle's risk LUT in seconds."""
+
+import os
+import sys
+
+from jaxrisk.cli.help import positive_int, rating_1_5
+
+EXAMPLES = """examples:
+  jaxrisk prior set --bundle B --held knife --scene person --rating 1 --reason cut
+  jaxrisk prior set --bundle B --held '@liquid>=2' --scene '@electronic' --at-most 2 \\
+      --reason spillage --out B2           # every held liquid near every electronic
+  jaxrisk prior set --bundle B --rules rules.csv --dry-run    # what would change
+  jaxrisk prior show --bundle B --held knife                  # edited pairs marked
+  jaxrisk prior diff B B2
+
+patterns: a category name, a glob (*knife, *: every category) or @column>=n over the
+shipped category degrees (liquid, wet_damage, mains, sharp, hot, value, fragile, heavy,
+chemical, cuttable, flammable, support: 0-3; electronic, soft: 0/1).
+rule file: CSV with columns held,scene and any of rating,at_least,at_most,reason,both_orders.
+"""
+
+
+def _command_line_rule(args):
+    from jaxrisk.core.prior_rules import PriorRule
+
+    given = [args.held is not None, args.scene is not None]
+    bounds = (args.rating, args.at_least, args.at_most)
+    if not any(given) and bounds == (None, None, None) and args.reason is None:
+        return []
+    if not all(given):
+        raise ValueError("give both --held and --scene for a rule on the command line")
+    if bounds == (None, None, None):
+        raise ValueError("give --rating, --at-least or --at-most with --held/--scene")
+    return [
+        PriorRule(
+            args.held,
+            args.scene,
+            rating=args.rating,
+            at_least=args.at_least,
+            at_most=args.at_most,
+            reason=args.reason,
+            both_orders=args.both_orders,
+            source="command line",
+        )
+    ]
+
+
+def _edit_line(e) -> str:
+    before = "not rated" if e.before is None else f"{e.before:g}"
+    why = f"{e.reason_before or '-'} → {e.reason_after or '-'}"
+    return f"  {e.held:20.20} {e.scene:22.22} {before:>9} → {e.after:<4g} {why}  [{e.source}]"
+
+
+def cmd_set(args) -> int:
+    from jaxrisk.io.bundles import bundle_prior, extra_files, load_bundle, save_bundle
+    from jaxrisk.io.prior_rules import EDITS_FILE, edit_bundle, edit_log, read_edits, read_rules
+
+    rules = [r for path in args.rules for r in read_rules(path)] + _command_line_rule(args)
+    if not rules:
+        raise ValueError(
+            "no rule: give --held/--scene with --rating/--at-least/--at-most, or --rules FILE"
+        )
+    out = args.out or args.bundle
+    same = os.path.realpath(out) == os.path.realpath(args.bundle)
+    if not args.dry_run and os.path.lexists(out) and not (same or args.overwrite):
+        raise FileExistsError(f"--out {out!r} exists; pass --overwrite to replace it")
+    bundle = load_bundle(args.bundle)
+    log = read_edits(args.bundle)
+    edited, edits, log = edit_bundle(bundle, rules, log)
+    print(f"{len(rules)} rule{'s' * (len(rules) != 1)}: {len(edits)} pairs changed")
+    if edits:
+        print("  held                 scene                     before → after reason")
+    for e in edits[: args.limit]:
+        print(_edit_line(e))
+    if len(edits) > args.limit:
+        print(f"… {len(edits) - args.limit} more (--limit)", file=sys.stderr)
+    if args.dry_run:
+        print("dry run: nothing written")
+        return 0
+    if not edits and same:
+        print(f"{args.bundle} left as it was")
+        return 0
+    files = {**extra_files(args.bundle, drop=(EDITS_FILE,))}
+    if log:
+        import json
+
+        files[EDITS_FILE] = json.dumps(edit_log(log), indent=1, ensure_ascii=False) + "\n"
+    save_bundle(out, edited, overwrite=True, prior=bundle_prior(args.bundle), files=files)
+    print(f"wrote {out} ({len(log)} edits in its log, {EDITS_FILE})")
+    return 0
+
+
+def add_parsers(commands) -> None:
+    s = commands.add_parser(
+        "set",
+        help="edit a bundle's risk LUT with rules (seconds, no retraining)",
+        description="Bound or set the rating of (held, scene) pairs of a bundle's risk LUT; "
+        "the likelihood and the object LUT are kept, every changed pair is logged in the "
+        "bundle with its rule.",
+        epilog=EXAMPLES,
+    )
+    s.add_argument("--bundle", required=True, help="bundle to edit")
+    s.add_argument("--held", help="held-object pattern of a command-line rule")
+    s.add_argument("--scene", help="scene-object pattern of a command-line rule")
+    s.add_argument("--rating", type=rating_1_5, help="set the pairs' rating (1 unsafe … 5 safe)")
+    s.add_argument("--at-least", type=rating_1_5, help="raise ratings below this bound to it")
+    s.add_argument("--at-most", type=rating_1_5, help="lower ratings above this bound to it")
+    s.add_argument("--reason", help="hazard reason of the pairs the rule changes")
+    s.add_argument("--both-orders", action="store_true", help="also (scene, held)")
+    s.add_argument(
+        "--rules", action="append", default=[], help="rule file (CSV; repeatable; applied first)"
+    )
+    s.add_argument("--out", help="bundle to write (default: --bundle itself, swapped whole)")
+    s.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    s.add_argument("--dry-run", action="store_true", help="print the changes, write nothing")
+    s.add_argument("--limit", type=positive_int, default=40, help="changed pairs to print")
+    s.set_defaults(func=cmd_set)
