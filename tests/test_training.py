@@ -244,3 +244,7 @@ def test_build_default_streams_recordings_and_reports_both_statistics(tmp_path):
     bundle = load_bundle(str(out))
     assert bundle.training["target"] == "closest" and trained_world_seed(bundle) == 3
     assert bundle.config.dropout == 0.1
+    from jaxrisk.train.replay import read_replay
+
+    replay, held_out = read_replay(str(out))  # jaxrisk adapt's memory of the training rows
+    assert len(replay) == report["training_rows"] and len(held_out) > 0

@@ -1,8 +1,11 @@
 """Running a training-side command on its own (``python -m jaxrisk.train.run …``): the
 same arguments and the same one-line errors as under ``jaxrisk``."""
 
+import os
 import sys
 from collections.abc import Callable
+
+from jaxrisk.io.atomic import check_output_set
 
 
 def standalone(
@@ -25,3 +28,18 @@ def standalone(
             return 130
 
     return main
+
+
+def check_output(out: str, overwrite: bool, checkpoints: str | None = None) -> None:
+    """Fail before any work if the bundle (or a checkpoint) would be refused at the end:
+    ``out`` exists without ``overwrite``, is not a bundle, or cannot be written;
+    ``checkpoints`` is a file or cannot be written."""
+    if os.path.exists(out) and not overwrite:
+        raise FileExistsError(f"{out!r} exists; pass --overwrite to replace it")
+    check_output_set(out, "meta.json", "bundle")
+    if checkpoints is not None:
+        if os.path.exists(checkpoints) and not os.path.isdir(checkpoints):
+            raise ValueError(f"--checkpoints {checkpoints!r} is a file, expected a directory")
+        check_output_set(
+            os.path.join(checkpoints, "last"), "meta.json", "checkpoint", "--checkpoints"
+        )

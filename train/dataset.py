@@ -61,6 +61,22 @@ class PairSet:
     def __len__(self) -> int:
         return int(self.target.shape[0])
 
+    def concat(self, other: "PairSet") -> "PairSet":
+        """These rows, then ``other``'s."""
+        return PairSet(
+            *(
+                np.concatenate([getattr(self, f), getattr(other, f)])
+                for f in (
+                    "held",
+                    "scene",
+                    "target",
+                    "trajectory",
+                    "held_category",
+                    "scene_category",
+                )
+            )
+        )
+
     def subset(self, keep: np.ndarray) -> "PairSet":
         return PairSet(
             *(
@@ -192,3 +208,15 @@ def split_by_pairs(
     rng = np.random.default_rng(seed)
     out = rng.choice(unique, size=max(1, int(round(fraction * len(unique)))), replace=False)
     return np.isin(keys, out)
+
+
+def object_views(recordings) -> dict[str, list[np.ndarray]]:
+    """Every per-frame object feature, by category."""
+    views: dict[str, list[np.ndarray]] = {}
+    for rec in recordings:
+        for oid, cat in zip(rec.object_ids, rec.categories, strict=True):
+            for f in range(rec.frames):
+                x = object_feature(rec, f, int(oid))
+                if x is not None:
+                    views.setdefault(cat, []).append(x)
+    return views

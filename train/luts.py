@@ -4,7 +4,6 @@ import os
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-from sklearn.cluster import KMeans
 
 from jaxrisk.core.geometry import unit
 from jaxrisk.core.prior import ObjectLUT, RiskLUT, category_index
@@ -22,6 +21,8 @@ def build_object_lut(
     centroid; categories without samples get no centroid (they can never be recognised).
     Returns the LUT and a note per category that did not get ``k`` centroids.
     """
+    from sklearn.cluster import KMeans
+
     names = tuple(names)
     cents, cats, notes = [], [], {}
     for i, name in enumerate(names):

@@ -17,7 +17,6 @@ from tqdm import tqdm
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.likelihood import RiskFieldConfig
 from jaxrisk.core.prior import category_index
-from jaxrisk.io.atomic import check_output_set
 from jaxrisk.io.bundles import save_bundle
 from jaxrisk.io.recording import read_recording
 from jaxrisk.world.demonstrator import recording
@@ -26,21 +25,18 @@ from jaxrisk.world.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.sim import World, WorldConfig
 
 from . import fit
-from .dataset import SUPPORT, build_pairs, object_feature, split_by_pairs, split_by_trajectory
+from .command import check_output
+from .dataset import (
+    SUPPORT,
+    PairSet,
+    build_pairs,
+    object_views,
+    split_by_pairs,
+    split_by_trajectory,
+)
 from .evaluate import hazard_spearman
 from .luts import build_object_lut, risk_lut_from_csv
-
-
-def object_views(recordings) -> dict[str, list[np.ndarray]]:
-    """Every per-frame object feature, by category."""
-    views: dict[str, list[np.ndarray]] = {}
-    for rec in recordings:
-        for oid, cat in zip(rec.object_ids, rec.categories, strict=True):
-            for f in range(rec.frames):
-                x = object_feature(rec, f, int(oid))
-                if x is not None:
-                    views.setdefault(cat, []).append(x)
-    return views
+from .replay import REPLAY_FILE, replay_file
 
 
 def _record(cfg: fit.TrainConfig, history: list[dict], **data) -> dict:
@@ -48,21 +44,6 @@ def _record(cfg: fit.TrainConfig, history: list[dict], **data) -> dict:
     vals = [h["val_mse"] for h in history if h["val_mse"] is not None]
     best = min(vals) if vals else None
     return dict(config=dataclasses.asdict(cfg), epochs_run=len(history), best_val_mse=best, **data)
-
-
-def check_output(out: str, overwrite: bool, checkpoints: str | None = None) -> None:
-    """Fail before any work if the bundle (or a checkpoint) would be refused at the end:
-    ``out`` exists without ``overwrite``, is not a bundle, or cannot be written;
-    ``checkpoints`` is a file or cannot be written."""
-    if os.path.exists(out) and not overwrite:
-        raise FileExistsError(f"{out!r} exists; pass --overwrite to replace it")
-    check_output_set(out, "meta.json", "bundle")
-    if checkpoints is not None:
-        if os.path.exists(checkpoints) and not os.path.isdir(checkpoints):
-            raise ValueError(f"--checkpoints {checkpoints!r} is a file, expected a directory")
-        check_output_set(
-            os.path.join(checkpoints, "last"), "meta.json", "checkpoint", "--checkpoints"
-        )
 
 
 def train_on_recordings(
@@ -130,7 +111,14 @@ def train_on_recordings(
         target=target,
     )
     training = _record(train_cfg, history, **summary)
-    save_bundle(out, ModelBundle.create(model, lut, risk, training), overwrite=overwrite)
+    # a replay sample of the training rows, and validation rows to measure drift on
+    replay = replay_file(pairs.subset(train_mask), pairs.subset(val_mask), seed)
+    save_bundle(
+        out,
+        ModelBundle.create(model, lut, risk, training),
+        overwrite=overwrite,
+        files={REPLAY_FILE: replay},
+    )
     return training
 
 
@@ -140,6 +128,15 @@ def default_model(features: int = 64) -> RiskFieldConfig:
     return RiskFieldConfig(
         features=features, heads=4, layers=2, projection=32, hidden=64, dropout=0.1
     )
+
+
+def default_split(pairs: PairSet, seed: int) -> tuple[np.ndarray, PairSet, PairSet]:
+    """The default bundle's split: a row mask of the 10 % held-out category pairs, and the
+    rest split by trajectory into training (80 %) and validation (20 %) rows."""
+    held_out_pairs = split_by_pairs(pairs.held_category, pairs.scene_category, 0.1, seed)
+    rest = pairs.subset(~held_out_pairs)
+    tr, va = split_by_trajectory(rest.trajectory, 0.2, seed)
+    return held_out_pairs, rest.subset(tr), rest.subset(va)
 
 
 def build_default(
@@ -176,10 +173,7 @@ def build_default(
     )
     t_pipe = time.perf_counter()
     t_sim = t0 + simulated[0]
-    held_out_pairs = split_by_pairs(pairs.held_category, pairs.scene_category, 0.1, seed)
-    rest = pairs.subset(~held_out_pairs)
-    tr, va = split_by_trajectory(rest.trajectory, 0.2, seed)
-    train_set, val_set = rest.subset(tr), rest.subset(va)
+    held_out_pairs, train_set, val_set = default_split(pairs, seed)
     # the network's seed follows the world's (it was 0 for every world seed before)
     cfg = train_cfg or dataclasses.replace(fit.TrainConfig.synthetic(), seed=seed)
     model, history = fit.train(
@@ -230,7 +224,11 @@ def build_default(
         train_config=dataclasses.asdict(cfg),
     )
     report["seconds_total"] = time.perf_counter() - t0
-    save_bundle(out, bundle, overwrite=overwrite, files={"train_report.json": _json(report)})
+    files = {
+        "train_report.json": _json(report),
+        REPLAY_FILE: replay_file(train_set, held_out, seed),  # for jaxrisk adapt
+    }
+    save_bundle(out, bundle, overwrite=overwrite, files=files)
     report["bundle_bytes"] = dir_size(out)
     return report
 

@@ -6,10 +6,11 @@ building this parser costs nothing.
 
 
 def add_parsers(sub) -> None:
-    from jaxrisk.train import build_default, run
+    from jaxrisk.train import adapt_command, build_default, run
 
     for name, command, text in (
         ("train", run, "train a bundle on your recordings"),
+        ("adapt", adapt_command, "adapt a trained bundle to new demonstrations in seconds"),
         ("build-default", build_default, "rebuild the embedded default bundle"),
     ):
         p = sub.add_parser(name, help=text, description=command.__doc__.split("\n\n")[0])

@@ -123,8 +123,18 @@ def hazardous_pairs(world: World, boxes) -> list[tuple[int, int]]:
     ]
 
 
-def demonstrated(world: World, seed: int, count: int = 2):
+def demonstrated(
+    world: World,
+    seed: int,
+    count: int = 2,
+    held_category: int | None = None,
+    via_category: int | None = None,
+):
     """The pick → place episodes of recording ``seed``, without rendering.
+
+    ``held_category``: every episode carries an object of this category (it replaces one
+    of the scene's objects); ``via_category`` (with it): every episode passes an object
+    of this category; None: the demonstrator's own choice.
 
     Returns ``(rng, boxes, frames, held_ids, truth, carried)``: the generator as rendering
     continues with it, the scene, the frames of boxes, the held id per frame (1-based, −1:
@@ -133,15 +143,27 @@ def demonstrated(world: World, seed: int, count: int = 2):
     """
     rng = np.random.default_rng([world.cfg.seed, seed])
     boxes = world.scene(rng)
+    if held_category is not None:
+        boxes[0].category = int(held_category)
+        if via_category is not None:
+            boxes[1].category = int(via_category)
     frames, held_ids, truth, carried = [], [], [], []
     for _ in range(count):
         # place beyond another object ("via"), so that the path passes it
         # demonstrations favour hazardous pairs (60 %), where there is one in the scene
         risky = hazardous_pairs(world, boxes)
+        if held_category is not None:
+            risky = [(i, j) for i, j in risky if boxes[i].category == held_category] or [
+                (0, j) for j in range(1, len(boxes))
+            ]
         want_risky = bool(risky) and rng.uniform() < 0.6
         for _ in range(100):
-            if want_risky:
+            if held_category is not None and via_category is not None:
+                held, via = 0, 1
+            elif want_risky:
                 held, via = risky[int(rng.integers(len(risky)))]
+            elif held_category is not None:
+                held, via = 0, int(rng.integers(1, len(boxes)))
             else:
                 held, via = (int(i) for i in rng.choice(len(boxes), size=2, replace=False))
             start = boxes[held].center
@@ -175,10 +197,19 @@ def demonstrated(world: World, seed: int, count: int = 2):
     return rng, boxes, frames, held_ids, truth, carried
 
 
-def recording(world: World, seed: int, episodes: int = 2) -> tuple[Recording, list[dict]]:
-    """One scene, ``episodes`` pick → place demonstrations. Returns the recording and,
+def recording(
+    world: World,
+    seed: int,
+    episodes: int = 2,
+    held_category: int | None = None,
+    via_category: int | None = None,
+) -> tuple[Recording, list[dict]]:
+    """One scene, ``episodes`` pick → place demonstrations (of ``held_category`` past
+    ``via_category`` when given, see :func:`demonstrated`). Returns the recording and,
     per episode, the simulator's truth (held/central object ids and categories)."""
-    rng, boxes, frames, held_ids, truth, _ = demonstrated(world, seed, episodes)
+    rng, boxes, frames, held_ids, truth, _ = demonstrated(
+        world, seed, episodes, held_category, via_category
+    )
     depth, masks, rgb, feats, grids = [], [], [], [], []
     for fb in frames:
         d, m = world.render(fb, rng)

@@ -44,6 +44,10 @@ class WorldConfig:
     category_noise: float = 0.2
     view_noise: float = 0.15
     seed: int = 0
+    # categories the shipped tables do not list: (name, a category whose hazard degrees
+    # it has), each with a random feature signature that reveals nothing of them (an
+    # object that does not look like what it is); they appear only where asked for
+    novel: tuple[tuple[str, str], ...] = ()
 
     @property
     def intrinsics(self) -> np.ndarray:
@@ -79,7 +83,29 @@ class World:
         offsets = rng.normal(size=(len(self.names), c)) / np.sqrt(c)
         self.signature = self.attributes @ directions + self.cfg.category_noise * offsets
         self.table = self.names.index(TABLE)
+        self.shipped = len(self.names)  # categories below this id are the shipped ones
+        if self.cfg.novel:
+            self._add_novel(grades)
         self.hazard = 1.0 - np.asarray(self.risk.p_safe, np.float64)  # [q, q]
+
+    def _add_novel(self, grades) -> None:
+        from jaxrisk.world.grades import CategoryGrades
+
+        names, values = list(self.names), [grades.values]
+        for name, like in self.cfg.novel:
+            if name.lower() in {n.lower() for n in names}:
+                raise ValueError(f"WorldConfig.novel: {name!r} is a category already")
+            names.append(name)
+            values.append(grades.values[[grades.names.index(like)]])
+        grades = CategoryGrades(tuple(names), grades.columns, np.concatenate(values))
+        self.names = grades.names
+        self.attributes = grades.values.astype(np.float32) / 3.0
+        self.risk = graded_risk_lut(grades)
+        rng = np.random.default_rng([self.cfg.seed, 1729])  # the shipped draws stay as they were
+        fresh = rng.normal(size=(len(self.cfg.novel), self.cfg.features))
+        scale = np.linalg.norm(self.signature, axis=1).mean()
+        fresh *= scale / np.linalg.norm(fresh, axis=1, keepdims=True)
+        self.signature = np.concatenate([self.signature, fresh])
 
     def feature(self, category, rng: np.random.Generator) -> np.ndarray:
         """One view's unit feature(s) of ``category`` (int or int array)."""
@@ -148,7 +174,7 @@ class World:
         """Boxes on the free table area, not overlapping."""
         cfg = self.cfg
         half_w, half_h = self.half_extent()
-        movable = [i for i in range(len(self.names)) if not self.attributes[i, self._support]]
+        movable = [i for i in range(self.shipped) if not self.attributes[i, self._support]]
         n = (
             rng.integers(cfg.objects[0], cfg.objects[1] + 1)
             if categories is None
