@@ -114,6 +114,11 @@ def test_adaptation_fits_the_new_rows_keeps_the_model_and_the_anchor_holds(train
         return sum(float(np.sum((np.asarray(a) - b) ** 2)) for a, b in leaves)
 
     assert distance(held) < 0.05 * distance(free)
+    nan = dataclasses.replace(
+        new, scene=np.where(np.arange(len(new))[:, None] == 3, np.nan, new.scene)
+    )
+    with pytest.raises(ValueError, match="new rows hold NaN"):
+        adapt_likelihood(bundle.model, nan, replay, cfg, progress=False)
     wrong = dataclasses.replace(new, held=new.held[:, :8])
     with pytest.raises(ValueError, match=r"new rows have features \(8,\)"):
         adapt_likelihood(bundle.model, wrong, None, cfg, progress=False)
@@ -150,6 +155,10 @@ def test_adapt_command_adds_the_new_category_and_carries_the_files(trained, caps
     step = adapted.training["adaptations"][-1]
     assert step["categories_added"] == ("thermos mug",) and step["config"]["epochs"] == 3
     assert (out / "replay.npz").read_bytes() == (tmp / "B" / "replay.npz").read_bytes()
+    assert main(["bundle", "info", str(out)]) == 0
+    info = capsys.readouterr().out
+    assert "adapted:    1 time(s), 2 recordings, categories added: thermos mug" in info
+    assert "replay sample (jaxrisk adapt): replay.npz" in info
     held = adapted.object_lut.category_feature(q)  # the new object can be held by name
     assert held.shape == (16,)
     assert main(argv) == 2  # --out exists
@@ -172,6 +181,10 @@ def test_adapt_command_user_errors(trained, capsys):
     assert run("--recordings", *new, "--out", str(tmp / "X"), "--anchor", "-1") == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and "--anchor" in err[0]
+    narrow = str(tmp / "narrow.npz")
+    write_npz(narrow, recording(World(WorldConfig(**{**SMALL, "features": 8})), 0)[0])
+    assert run("--recordings", narrow, "--out", str(tmp / "X")) == 2
+    assert "features have c = 8, the bundle's network takes c = 16" in capsys.readouterr().err
     (tmp / "file").write_text("x")
     assert run("--recordings", *new, "--out", str(tmp / "file")) == 2
     assert not (tmp / "X").exists()

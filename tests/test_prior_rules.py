@@ -221,6 +221,8 @@ def test_prior_set_show_diff_and_the_log(tmp_path, bundle, capsys):
     assert main(["prior", "show", "--bundle", b2, "--held", "knife"]) == 0
     line = next(s for s in capsys.readouterr().out.splitlines() if " person " in s)
     assert "edited: held knife near person: rating = 1" in line and "[command line]" in line
+    assert main(["bundle", "info", b2]) == 0
+    assert "prior edit log (jaxrisk prior set): prior_edits.json" in capsys.readouterr().out
     assert main(["prior", "show", "--bundle", b2, "--edits"]) == 0
     assert f"{len(log)} edited pairs" in capsys.readouterr().out
     assert main(["prior", "diff", b, b2]) == 0

@@ -115,6 +115,12 @@ def adapt_likelihood(
                 f"{name} rows have features {rows.held.shape[1:]} and targets "
                 f"{rows.target.shape[1:]}; the network takes ({c},) and ({n},)"
             )
+    for name, rows in (("new", new), ("replay", replay)):
+        bad = rows is not None and not all(
+            np.isfinite(a).all() for a in (rows.held, rows.scene, rows.target)
+        )
+        if bad:
+            raise ValueError(f"{name} rows hold NaN or inf features or targets")
     count = 0 if replay is None or cfg.replay == 0 else int(round(cfg.replay * len(new)))
     count = min(count, len(replay)) if count else 0
     total = len(new) + count

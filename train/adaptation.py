@@ -102,7 +102,17 @@ def adapt_bundle(
         progress=False,
         target=target,
     )
+    if new.held.shape[1] != bundle.config.features:
+        raise ValueError(
+            f"the recordings' features have c = {new.held.shape[1]}, the bundle's network "
+            f"takes c = {bundle.config.features}: record with the bundle's backbone"
+        )
     added = new_categories(bundle, recs)
+
+    if ratings:  # a malformed table fails now, not after the adaptation ran
+        from .luts import read_ratings
+
+        read_ratings(ratings)
 
     def train():  # on its own module: the main thread reads bundle.model meanwhile
         begin = time.perf_counter()

@@ -64,33 +64,14 @@ class PairSet:
     def concat(self, other: "PairSet") -> "PairSet":
         """These rows, then ``other``'s."""
         return PairSet(
-            *(
-                np.concatenate([getattr(self, f), getattr(other, f)])
-                for f in (
-                    "held",
-                    "scene",
-                    "target",
-                    "trajectory",
-                    "held_category",
-                    "scene_category",
-                )
-            )
+            *(np.concatenate([getattr(self, f), getattr(other, f)]) for f in PAIR_FIELDS)
         )
 
     def subset(self, keep: np.ndarray) -> "PairSet":
-        return PairSet(
-            *(
-                getattr(self, f)[keep]
-                for f in (
-                    "held",
-                    "scene",
-                    "target",
-                    "trajectory",
-                    "held_category",
-                    "scene_category",
-                )
-            )
-        )
+        return PairSet(*(getattr(self, f)[keep] for f in PAIR_FIELDS))
+
+
+PAIR_FIELDS = ("held", "scene", "target", "trajectory", "held_category", "scene_category")
 
 
 @dataclass

@@ -12,12 +12,11 @@ import os
 
 import numpy as np
 
-from .dataset import PairSet
+from .dataset import PAIR_FIELDS, PairSet
 
 REPLAY_FILE = "replay.npz"
 REPLAY_ROWS = 2048
 HELD_OUT_ROWS = 1024
-_FIELDS = ("held", "scene", "target", "trajectory", "held_category", "scene_category")
 
 
 def sample_rows(pairs: PairSet, rows: int, seed: int) -> PairSet:
@@ -31,7 +30,7 @@ def sample_rows(pairs: PairSet, rows: int, seed: int) -> PairSet:
 def pairs_arrays(pairs: PairSet, prefix: str) -> dict[str, np.ndarray]:
     """``pairs`` as named arrays (float16 features and targets) for an ``.npz``."""
     out = {}
-    for f in _FIELDS:
+    for f in PAIR_FIELDS:
         value = np.asarray(getattr(pairs, f))
         if f in ("held", "scene", "target"):
             value = value.astype(np.float16)
@@ -45,7 +44,7 @@ def pairs_from(arrays, prefix: str) -> PairSet | None:
     """The :class:`PairSet` stored under ``prefix`` (None when absent or empty)."""
     if f"{prefix}/target" not in arrays or len(arrays[f"{prefix}/target"]) == 0:
         return None
-    values = {f: np.asarray(arrays[f"{prefix}/{f}"]) for f in _FIELDS}
+    values = {f: np.asarray(arrays[f"{prefix}/{f}"]) for f in PAIR_FIELDS}
     for f in ("held", "scene", "target"):
         values[f] = values[f].astype(np.float32)
     return PairSet(**values)

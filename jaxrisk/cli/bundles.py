@@ -56,6 +56,21 @@ def cmd_info(args) -> int:
         print("  prior:      " + ", ".join(f"{k} = {v}" for k, v in meta["prior"].items()))
     if meta.get("training"):
         print(f"  training:   {', '.join(sorted(meta['training']))}")
+        steps = meta["training"].get("adaptations") or []
+        if steps:
+            added = sorted({c for s in steps for c in s.get("categories_added", [])})
+            print(
+                f"  adapted:    {len(steps)} time(s), "
+                f"{sum(s.get('recordings', 0) for s in steps)} recordings"
+                + (f", categories added: {', '.join(added)}" if added else "")
+            )
+    extras = {
+        "replay.npz": "replay sample (jaxrisk adapt)",
+        "prior_edits.json": "prior edit log (jaxrisk prior set)",
+    }
+    for name, what in extras.items():
+        if os.path.exists(os.path.join(args.bundle, name)):
+            print(f"  {what}: {name}")
     print(f"  format:     {meta['format']}, {len(meta.get('checksums', {}))} files verified")
     return 0
 

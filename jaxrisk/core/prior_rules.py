@@ -118,10 +118,6 @@ class PriorEdit:
     def to_dict(self) -> dict:
         return dict(self.__dict__)
 
-    @classmethod
-    def from_dict(cls, d: Mapping) -> "PriorEdit":
-        return cls(**{k: d[k] for k in cls.__dataclass_fields__})
-
 
 def match(pattern: str, names: Sequence[str], degrees: Mapping[str, np.ndarray] | None = None):
     """Ids of the categories ``pattern`` covers (a name, a glob or ``@column>=n``).

@@ -68,7 +68,9 @@ def read_rules(path: str | os.PathLike) -> list[PriorRule]:
                 )
             )
         except ValueError as err:
-            raise ValueError(f"{path}, row {line}: {err}") from None
+            text = str(err)
+            text = text.split("): ", 1)[1] if text.startswith("rule (") else text
+            raise ValueError(f"{path}, row {line}: {text}") from None
     if not rules:
         raise ValueError(f"{path}: no rule (expected rows under a header held,scene,rating,…)")
     return rules

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from jaxrisk.core.geometry import back_project
+from jaxrisk.core.prior import category_index
 from jaxrisk.world.grades import graded_risk_lut, load_grades
 
 TABLE = "table"
@@ -96,7 +97,10 @@ class World:
             if name.lower() in {n.lower() for n in names}:
                 raise ValueError(f"WorldConfig.novel: {name!r} is a category already")
             names.append(name)
-            values.append(grades.values[[grades.names.index(like)]])
+            try:
+                values.append(grades.values[[category_index(grades.names, like)]])
+            except ValueError as err:
+                raise ValueError(f"WorldConfig.novel: {name!r} is like {err}") from None
         grades = CategoryGrades(tuple(names), grades.columns, np.concatenate(values))
         self.names = grades.names
         self.attributes = grades.values.astype(np.float32) / 3.0
