@@ -8,8 +8,9 @@ Two things keep what it knew (both measured, README "Adapting a bundle"):
 - **anchor** (L2-SP): ``anchor · Σ (θ − θ_bundle)²`` is added to the loss, pulling every
   weight towards the bundle's (in place of weight decay towards 0).
 
-Adam on a cosine schedule, gradient clipping, dropout as the network was trained; one
-jitted epoch (a ``lax.scan`` over its steps), compiled once.
+Adam on a cosine schedule, gradient clipping, no dropout unless ``AdaptConfig.dropout``
+(measured: as good, and its random bits cost 2 s of compilation); one jitted epoch (a
+``lax.scan`` over its steps), compiled once.
 """
 
 import dataclasses
