@@ -9,6 +9,12 @@ trained pairs, on the held-out category pairs and on a new object (``thermos mug
 cup's hazards, a random feature signature) they never saw.
 
     python benchmarks/bench_ensemble.py --cache /tmp/adapt        # ~10 min on 2 cores
+    python benchmarks/bench_ensemble.py --scoring-only            # ~2 min: the table below
+
+``--scoring-only``: per-frame time of the scorer with the embedded default's network
+(``risk="single"``) against a K-member ensemble of the same network layout (``mean``,
+``upper``), in this process: 512×896 frames, 32×56 grid, m = 1, values only, compilation
+timed apart, median of 9 calls.
 """
 
 import argparse
@@ -25,7 +31,7 @@ sys.path.insert(0, os.path.dirname(HERE))
 sys.path.insert(0, HERE)
 
 from bench_adapt import NEW, default_pairs, new_object  # noqa: E402
-from bench_core import cpu_name  # noqa: E402
+from bench_core import cpu_name, median_time, scene_batch  # noqa: E402
 
 
 def main() -> None:
@@ -33,7 +39,10 @@ def main() -> None:
     p.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "jaxrisk-adapt"))
     p.add_argument("--members", type=int, default=5)
     p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--scoring-only", action="store_true", help="only the per-frame cost table")
     args = p.parse_args()
+    if args.scoring_only:
+        return scoring(args.members)
 
     import jax
 
@@ -80,6 +89,43 @@ def main() -> None:
             f"{name:36} {len(s):6d} {s.mean():12.4f} {np.median(s):8.4f} "
             f"{np.percentile(s, 90):9.4f}"
         )
+
+
+def scoring(members: int, frames: int = 8) -> None:
+    import jax
+    from flax import nnx
+
+    from jaxrisk import ModelBundle, RiskField, ScoreConfig, Scorer
+    from jaxrisk.world.shipped import default_bundle
+
+    single = default_bundle()
+    nets = [RiskField(single.config, rngs=nnx.Rngs(i)) for i in range(members)]
+    ensemble = ModelBundle.create(single.model, single.object_lut, single.risk_lut, members=nets)
+    feats, depth, k, pos = scene_batch(single, 1, frames, (32, 56), (512, 896), 1)
+    rows = []
+    for name, bundle, risk in (
+        ("one network (risk=single)", single, "single"),
+        (f"K = {members}, risk=mean", ensemble, "mean"),
+        (f"K = {members}, risk=upper", ensemble, "upper"),
+    ):
+        scorer = Scorer(bundle, ScoreConfig(risk=risk))
+
+        def call(s=scorer):
+            out = s(feats, depth, ["solo cup"], intrinsics=k, held_position=pos)
+            jax.block_until_ready(out.trajectory_values)
+
+        start = time.perf_counter()
+        call()
+        compile_s = time.perf_counter() - start
+        rows.append((name, compile_s, median_time(call, 9) / frames))
+    print(
+        f"# ensemble scoring — {cpu_name()}, {os.cpu_count()} cores, jax {jax.__version__}, "
+        f"float32; b = 1, t = {frames}, 512×896, grid 32×56, m = 1, values only"
+    )
+    base = rows[0][2]
+    print(f"{'scorer':28} {'first call s':>12} {'ms / frame':>11} {'× one':>6}")
+    for name, c, per in rows:
+        print(f"{name:28} {c:12.2f} {1e3 * per:11.2f} {per / base:6.2f}")
 
 
 if __name__ == "__main__":

@@ -57,3 +57,178 @@ def test_members_validation(data):
     for bad in (0, 1.5, True):
         with pytest.raises(ValueError, match="members must be an integer ≥ 1"):
             train_ensemble(CFG, TrainConfig.smoke(), bad, train, progress=False)
+
+
+# --- scoring with an ensemble bundle ---------------------------------------------------
+
+NAMES = ("solo cup", "laptop", "table", "knife", "person", "cereal box")
+K4 = [14.0, 12.0, 5.5, 4.0]
+
+
+@pytest.fixture(scope="module")
+def ensemble(bundle):
+    from jaxrisk import ModelBundle, RiskField
+
+    members = [RiskField(bundle.config, rngs=nnx.Rngs(10 + i)) for i in range(3)]
+    return ModelBundle.create(bundle.model, bundle.object_lut, bundle.risk_lut, members=members)
+
+
+@pytest.fixture(scope="module")
+def frames(bundle):
+    rng = np.random.default_rng(5)
+    cents = np.asarray(bundle.object_lut.centroids)
+    c = cents.shape[1]
+    feats = cents[rng.integers(0, len(cents), size=(1, 2, 3, 4))] + 0.2 * rng.normal(
+        size=(1, 2, 3, 4, c)
+    )
+    depth = rng.uniform(0.3, 1.2, size=(1, 2, 9, 11)).astype(np.float32)
+    pos = rng.uniform(-0.2, 0.2, size=(1, 2, 2, 3)).astype(np.float32)
+    pos[..., 2] += 0.6
+    return feats.astype(np.float32), depth, pos
+
+
+def run(bundle, frames, **cfg):
+    from jaxrisk import ScoreConfig, Scorer
+
+    feats, depth, pos = frames
+    scorer = Scorer(bundle, ScoreConfig(outputs="images", **cfg))
+    return scorer(feats, depth, ["solo cup", "knife"], intrinsics=K4, held_position=pos)
+
+
+def test_ensemble_estimates_against_a_float64_reference_of_the_members(ensemble, frames):
+    from jaxrisk import ScoreConfig
+    from jaxrisk.core.batch import held_objects
+    from jaxrisk.core.stages import cell_fields
+
+    held = held_objects(ensemble, ["solo cup", "knife"])
+    cells = frames[0].reshape(-1, frames[0].shape[-1])
+    cells = cells / np.linalg.norm(cells, axis=-1, keepdims=True)
+    each = np.stack(
+        [
+            np.asarray(cell_fields(dataclasses.replace(ensemble, likelihood=member,
+                                                       members=None), held, cells).ctrl)
+            for member in member_networks(ensemble)
+        ]
+    ).astype(np.float64)  # fmt: skip
+    mean = each.mean(0)
+    upper = np.maximum.accumulate(np.clip(mean - 1.5 * each.std(0), 0, 1), axis=-1)
+    for risk, want in (("mean", mean), ("upper", upper)):
+        got = cell_fields(ensemble, held, cells, ScoreConfig(risk=risk, kappa=1.5)).ctrl
+        np.testing.assert_allclose(np.asarray(got), want, atol=2e-6)
+    assert (np.diff(upper, axis=-1) >= 0).all() and (upper <= mean + 1e-9).all()
+
+
+def member_networks(bundle):
+    from jaxrisk.core.nn import Network
+
+    k = bundle.ensemble_size
+    return [Network(jax.tree.map(lambda x, i=i: x[i], bundle.members.params),
+                    bundle.members.graphdef) for i in range(k)]  # fmt: skip
+
+
+def test_identical_members_score_as_one_network_and_upper_is_riskier(bundle, ensemble, frames):
+    from jaxrisk import ModelBundle
+
+    same = ModelBundle.create(
+        bundle.model, bundle.object_lut, bundle.risk_lut, members=[bundle.model] * 3
+    )
+    single = run(bundle, frames)
+    for risk in ("mean", "upper"):
+        r = run(same, frames, risk=risk)
+        np.testing.assert_allclose(r.frame_values, single.frame_values, atol=1e-6)
+        np.testing.assert_allclose(r.images.risk, single.images.risk, atol=1e-6)
+    mean, upper = run(ensemble, frames, risk="mean"), run(ensemble, frames, risk="upper")
+    assert (np.asarray(upper.images.risk) >= np.asarray(mean.images.risk) - 1e-6).all()
+    assert (np.asarray(upper.frame_values) >= np.asarray(mean.frame_values) - 1e-6).all()
+    assert float(np.max(np.asarray(upper.frame_values) - np.asarray(mean.frame_values))) > 1e-4
+
+
+def test_ensemble_bundle_round_trip_grad_and_errors(bundle, ensemble, frames, tmp_path):
+    from jaxrisk import ScoreConfig, Scorer, load_bundle, save_bundle, score
+
+    save_bundle(tmp_path / "E", ensemble)
+    loaded = load_bundle(tmp_path / "E")
+    assert loaded.ensemble_size == 3
+    np.testing.assert_array_equal(
+        run(loaded, frames, risk="upper").frame_values,
+        run(ensemble, frames, risk="upper").frame_values,
+    )
+    cfg = ScoreConfig(risk="upper")
+    feats, depth, pos = frames
+    batch = Scorer(ensemble, cfg).batch(feats, depth, ["knife"], intrinsics=K4,
+                                        held_position=pos[:, :, :1])  # fmt: skip
+
+    def total(params):
+        b = dataclasses.replace(
+            ensemble, members=dataclasses.replace(ensemble.members, params=params)
+        )
+        return score(b, batch, cfg).trajectory_values.sum()  # fmt: skip
+
+    grads = jax.jit(jax.grad(total))(ensemble.members.params)
+    flat = np.concatenate([np.ravel(g) for g in jax.tree.leaves(grads)])
+    assert np.isfinite(flat).all() and np.abs(flat).sum() > 0
+    with pytest.raises(ValueError, match="needs an ensemble bundle"):
+        run(bundle, frames, risk="mean")
+    for kw, match in (
+        (dict(kappa=-1.0), "kappa must be a finite number"),
+        (dict(kappa=float("nan")), "kappa must be a finite number"),
+        (dict(risk="worst"), "risk"),
+        (dict(risk="upper", likelihood="centroids"), "needs likelihood='network'"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            ScoreConfig(**kw)
+    with pytest.raises(ValueError, match="members must be ≥ 2 networks"):
+        from jaxrisk import ModelBundle
+
+        ModelBundle.create(bundle.model, bundle.object_lut, bundle.risk_lut, members=[bundle.model])
+
+
+def test_risk_map_takes_the_upper_bound(ensemble, frames):
+    from jaxrisk import ScoreConfig, risk_map
+
+    feats, depth, _ = frames
+    maps = {
+        risk: risk_map(
+            ensemble, feats[0], depth[0], ["knife"], intrinsics=K4, config=ScoreConfig(risk=risk)
+        )  # fmt: skip
+        for risk in ("mean", "upper")
+    }
+    assert (np.asarray(maps["upper"].ctrl) <= np.asarray(maps["mean"].ctrl) + 1e-6).all()
+    assert not np.allclose(maps["upper"].ctrl, maps["mean"].ctrl)
+
+
+def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
+    from jaxrisk import load_bundle
+    from jaxrisk.cli import main
+    from jaxrisk.io.recording import write_npz
+
+    world = World(WorldConfig(features=16, height=48, width=64, focal=55.0, frames=12, seed=4))
+    paths = []
+    for i in range(3):
+        rec = recording(world, i)[0]
+        paths.append(str(tmp_path / f"rec{i}.npz"))
+        write_npz(paths[-1], rec)
+    out = str(tmp_path / "E")
+    argv = ["train", "--recordings", *paths, "--out", out, "--epochs", "1", "--batch-size",
+            "8", "--heads", "4", "--ensemble", "2"]  # fmt: skip
+    assert main(argv) == 0
+    bundle = load_bundle(out)
+    assert bundle.ensemble_size == 2 and bundle.training["ensemble"] == 2
+    batch = tmp_path / "batch.npz"
+    np.savez(batch, features=rec.feature_grid[None, :3], depth=rec.depth[None, :3])
+    scored = []
+    for risk in ("mean", "upper"):
+        o = tmp_path / risk
+        cmd = ["score", "--input", str(batch), "--bundle", out, "--distance", "depth", "--held",
+               rec.categories[1], "--risk", risk, "--kappa", "2", "--out", str(o)]  # fmt: skip
+        assert main(cmd) == 0
+        scored.append((o / "values.csv").read_text())
+    assert scored[0] != scored[1]
+    capsys.readouterr()
+    from jaxrisk import save_bundle
+
+    save_bundle(tmp_path / "one", dataclasses.replace(bundle, members=None))
+    cmd = ["score", "--input", str(batch), "--bundle", str(tmp_path / "one"), "--distance",
+           "depth", "--risk", "upper", "--out", str(tmp_path / "x")]  # fmt: skip
+    assert main(cmd) == 2  # one network
+    assert "needs an ensemble bundle" in capsys.readouterr().err

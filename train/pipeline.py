@@ -60,8 +60,13 @@ def train_on_recordings(
     resume: bool = False,
     overwrite: bool = False,
     progress: bool = True,
+    ensemble: int = 1,
 ) -> dict:
     """Train a bundle on recordings and save it to ``out``; returns a summary.
+
+    ``ensemble`` > 1 trains that many networks at once (:mod:`jaxrisk.train.ensemble`) and
+    stores them all (``ScoreConfig.risk`` ``mean``/``upper``); the validation MSE in the
+    record is then the members' mean.
 
     ``ratings_held`` names the ratings CSV column of the held object (see
     :func:`jaxrisk.train.luts.risk_lut_from_csv`); ``target`` what each trajectory's CDF
@@ -69,6 +74,10 @@ def train_on_recordings(
     """
     if resume and checkpoints is None:
         raise ValueError("--resume continues from --checkpoints DIR/last: give --checkpoints")
+    if not isinstance(ensemble, int) or ensemble < 1:
+        raise ValueError(f"--ensemble must be an integer ≥ 1, got {ensemble!r}")
+    if ensemble > 1 and checkpoints is not None:
+        raise ValueError("--checkpoints are not written for --ensemble > 1 yet: leave one out")
     check_output(out, overwrite, checkpoints)
     train_cfg = train_cfg or fit.TrainConfig()
     seed = train_cfg.seed
@@ -88,15 +97,34 @@ def train_on_recordings(
         for cat in seen:
             category_index(risk.names, cat)  # unknown categories: error with close matches
     model_cfg = RiskFieldConfig(features=c, heads=heads, max_distance=max_distance)
-    model, history = fit.train(
-        model_cfg,
-        train_cfg,
-        pairs.subset(train_mask),
-        pairs.subset(val_mask),
-        checkpoint_dir=checkpoints,
-        resume=resume,
-        progress=progress,
-    )
+    members = None
+    if ensemble > 1:  # K networks as one vmapped program; the first scores risk="single"
+        from .ensemble import train_ensemble
+
+        members, per_member = train_ensemble(
+            model_cfg,
+            train_cfg,
+            ensemble,
+            pairs.subset(train_mask),
+            pairs.subset(val_mask),
+            progress=progress,
+        )
+        model = members[0]
+        history = [
+            dict(h, train_mse=float(np.mean(h["train_mse"])),
+                 val_mse=None if h["val_mse"] is None else float(np.mean(h["val_mse"])))
+            for h in per_member
+        ]  # fmt: skip
+    else:
+        model, history = fit.train(
+            model_cfg,
+            train_cfg,
+            pairs.subset(train_mask),
+            pairs.subset(val_mask),
+            checkpoint_dir=checkpoints,
+            resume=resume,
+            progress=progress,
+        )
     names = risk.names
     views = object_views(recs)
     canonical = {names[category_index(names, k)]: np.stack(v) for k, v in views.items()}
@@ -109,13 +137,14 @@ def train_on_recordings(
         categories_with_centroids=len(set(np.asarray(lut.category).tolist())),
         categories=len(names),
         target=target,
+        ensemble=ensemble,
     )
     training = _record(train_cfg, history, **summary)
     # a replay sample of the training rows, and validation rows to measure drift on
     replay = replay_file(pairs.subset(train_mask), pairs.subset(val_mask), seed)
     save_bundle(
         out,
-        ModelBundle.create(model, lut, risk, training),
+        ModelBundle.create(model, lut, risk, training, members=members),
         overwrite=overwrite,
         files={REPLAY_FILE: replay},
     )

@@ -16,6 +16,8 @@ throughout, a summary at the end. ``python -m jaxrisk.train.run`` is the same co
 import argparse
 import time
 
+from jaxrisk.cli.help import positive_int
+
 from .command import standalone
 from .targets import TARGETS
 
@@ -59,6 +61,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoints", help="directory for best/ and last/ training checkpoints")
     p.add_argument("--resume", action="store_true", help="continue from --checkpoints/last")
     p.add_argument("--seed", type=int, default=0, help="initialisation, split and shuffle seed")
+    p.add_argument(
+        "--ensemble",
+        type=positive_int,
+        default=1,
+        help="networks trained at once as one vmapped program and stored together "
+        "(scoring: --risk mean / upper); 1: one network, the paper",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace an existing bundle")
 
 
@@ -83,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
         checkpoints=args.checkpoints,
         resume=args.resume,
         overwrite=args.overwrite,
+        ensemble=args.ensemble,
     )
     best = "-" if s["best_val_mse"] is None else f"{s['best_val_mse']:.4g}"
     print(f"recordings                          {s['recordings']}")

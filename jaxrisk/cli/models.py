@@ -27,6 +27,8 @@ def config_from_args(args, images: bool | None = None):
         outputs="images" if images else "values",
         prior=prior,
         matmul_dtype=args.matmul_dtype,
+        risk=args.risk,
+        kappa=args.kappa,
     )
 
 

@@ -57,6 +57,25 @@ def add_model_options(p, *, backbone_required: bool = False) -> None:
         help="feature stride: 16 (default), 8 or 4 (shift trick)",
     )
     add_matmul_option(p)
+    add_risk_options(p)
+
+
+def add_risk_options(p) -> None:
+    """``--risk`` and ``--kappa``: the single network, or an ensemble's mean or bound."""
+    p.add_argument(
+        "--risk",
+        choices=("single", "mean", "upper"),
+        default="single",
+        help="single: the bundle's network (the paper); mean / upper: an ensemble bundle's "
+        "(jaxrisk train --ensemble K) mean control values, or the mean moved --kappa "
+        "standard deviations towards danger (risk-averse)" + D,
+    )
+    p.add_argument(
+        "--kappa",
+        type=non_negative_float,
+        default=1.0,
+        help="κ of --risk upper" + D,
+    )
 
 
 def add_matmul_option(p) -> None:

@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from jaxrisk.cli.help import check_output_set, positive_int
-from jaxrisk.cli.options import add_matmul_option
+from jaxrisk.cli.options import add_matmul_option, add_risk_options
 
 PLANNERS = ("mppi", "cem", "gradient", "corridor")
 
@@ -57,7 +57,12 @@ def cmd_plan(args) -> int:
         raise ValueError(f"--quantile must be in [0, 1], got {args.quantile}")
     obs = read_observation(args.input, args.frame)
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
-    config = ScoreConfig(frame_stat=FrameQuantile(args.quantile), matmul_dtype=args.matmul_dtype)
+    config = ScoreConfig(
+        frame_stat=FrameQuantile(args.quantile),
+        matmul_dtype=args.matmul_dtype,
+        risk=args.risk,
+        kappa=args.kappa,
+    )
     held = held_objects(bundle, names=[args.held], prior=config.prior)
     points = PointSet.voxels(args.voxel_size) if args.points == "voxels" else PointSet(args.points)
     t0 = time.perf_counter()
@@ -210,6 +215,7 @@ def add_parsers(sub) -> None:
     pl.add_argument("--voxel-size", type=float, default=0.01, help="metres (--points voxels)")
     pl.add_argument("--quantile", type=float, default=0.75, help="frame statistic: risk quantile")
     add_matmul_option(pl)
+    add_risk_options(pl)
     pl.add_argument(
         "--frame", type=int, default=None, help="view to use without poses (default: 0)"
     )

@@ -34,12 +34,16 @@ class ModelBundle:
         object_lut: feature → category (centroids over ``c`` features).
         risk_lut: (held, scene) category → P(safe) and reason, same category list.
         training: how the likelihood was trained (config and data summary), when known.
+        members: an ensemble of likelihood networks of the same layout, their parameters
+            stacked on a leading member axis (``ScoreConfig.risk`` ``mean``/``upper``);
+            None: one network (the paper).
     """
 
     likelihood: Network
     object_lut: ObjectLUT
     risk_lut: RiskLUT
     training: FrozenDict | None = field(default=None, metadata=dict(static=True))
+    members: Network | None = None
 
     @classmethod
     def create(
@@ -48,12 +52,16 @@ class ModelBundle:
         object_lut: ObjectLUT,
         risk_lut: RiskLUT,
         training: Mapping | None = None,
+        members: Sequence[RiskField] | None = None,
     ) -> "ModelBundle":
-        """Check that the parts fit together and split the network once.
+        """Check that the parts fit together and split the network(s) once.
+
+        ``members``: an ensemble (≥ 2 networks of ``model``'s config) stored beside
+        ``model``, the network ``risk="single"`` scores with.
 
         Raises:
-            ValueError: the LUTs list different categories, or the centroids' width is not
-                the network's.
+            ValueError: the LUTs list different categories, the centroids' width is not
+                the network's, or the members' config is not ``model``'s.
         """
         if object_lut.names != risk_lut.names:
             raise ValueError(
@@ -63,7 +71,18 @@ class ModelBundle:
         if object_lut.features != c:
             raise ValueError(f"object_lut centroids have c = {object_lut.features}, the model {c}")
         frozen = None if training is None else FrozenDict(_hashable(dict(training)))
-        return cls(Network.of(model), object_lut, risk_lut, frozen)
+        stack = None
+        if members is not None:
+            members = list(members)
+            if len(members) < 2 or any(m.cfg != model.cfg for m in members):
+                raise ValueError(
+                    "members must be ≥ 2 networks of the bundle network's config, got "
+                    f"{len(members)} ({sorted({str(m.cfg) for m in members})[:2]})"
+                )
+            parts = [nnx.split(m, nnx.Param) for m in members]
+            params = jax.tree.map(lambda *x: jnp.stack(x), *(p for _, p in parts))
+            stack = Network(params, parts[0][0])
+        return cls(Network.of(model), object_lut, risk_lut, frozen, stack)
 
     def with_risk_lut(self, risk_lut: RiskLUT) -> "ModelBundle":
         """This bundle with another risk LUT over the same categories (an edited prior);
@@ -83,6 +102,11 @@ class ModelBundle:
     def model(self) -> RiskField:
         """The likelihood network (merged from :attr:`likelihood`)."""
         return self.likelihood.module()
+
+    @property
+    def ensemble_size(self) -> int:
+        """Networks in the ensemble (1: no ensemble)."""
+        return 1 if self.members is None else int(jax.tree.leaves(self.members.params)[0].shape[0])
 
     @property
     def config(self) -> RiskFieldConfig:

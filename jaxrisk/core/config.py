@@ -11,6 +11,7 @@ from jaxrisk.core.modes import (
     Modulation,
     Outputs,
     Resolution,
+    RiskEstimate,
     check_mode,
 )
 from jaxrisk.core.prior import PriorConfig
@@ -43,6 +44,11 @@ class ScoreConfig:
             the curve of its nearest centroid or a mixture; :mod:`jaxrisk.core.centroids`).
         likelihood_top_k: centroids mixed per cell with ``centroids`` (1: the nearest),
             weighted by softmax(prior temperature · cosine).
+        risk: ``single`` (the paper: the bundle's network), ``mean`` (an ensemble
+            bundle's mean control values per cell) or ``upper`` (the mean moved ``kappa``
+            standard deviations of the members towards danger: lower control values,
+            kept non-decreasing in [0, 1]; a risk-averse bound for planners).
+        kappa: κ of ``upper``.
     """
 
     distance: Distance = "euclidean"
@@ -59,6 +65,8 @@ class ScoreConfig:
     matmul_dtype: MatmulDtype = "float32"
     likelihood: Likelihood = "network"
     likelihood_top_k: int = 1
+    risk: RiskEstimate = "single"
+    kappa: float = 1.0
 
     def __post_init__(self):
         modes = dict(
@@ -68,6 +76,7 @@ class ScoreConfig:
             outputs=Outputs,
             matmul_dtype=MatmulDtype,
             likelihood=Likelihood,
+            risk=RiskEstimate,
         )
         for name, mode in modes.items():
             check_mode(f"ScoreConfig.{name}", getattr(self, name), mode)
@@ -80,6 +89,14 @@ class ScoreConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"ScoreConfig.{name} must be an int ≥ 1, got {value!r}")
+        kappa = self.kappa
+        if isinstance(kappa, bool) or not isinstance(kappa, int | float) or not 0 <= kappa < 1e9:
+            raise ValueError(f"ScoreConfig.kappa must be a finite number ≥ 0, got {kappa!r}")
+        if self.risk != "single" and self.likelihood != "network":
+            raise ValueError(
+                f"ScoreConfig.risk={self.risk!r} needs likelihood='network' (an ensemble's "
+                "members run on every cell)"
+            )
         if not self.lam > 0:
             raise ValueError(f"ScoreConfig.lam must be > 0, got {self.lam}")
         if not isinstance(self.prior, PriorConfig):

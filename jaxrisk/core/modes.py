@@ -26,6 +26,9 @@ Likelihood = Literal["network", "centroids"]
 """The likelihood of a cell: the network, or the curves of its nearest LUT centroids."""
 
 MatmulDtype = Literal["float32", "bfloat16"]
+# single: the bundle's network (the paper); mean: an ensemble's mean control values;
+# upper: the mean moved κ standard deviations towards danger (a risk-averse bound)
+RiskEstimate = Literal["single", "mean", "upper"]
 """Matmul input dtype of both networks (accumulation is always float32)."""
 
 

@@ -35,7 +35,7 @@ from jaxrisk.core.centroids import network_constants
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.modes import check_mode
 from jaxrisk.core.score import sound_grids
-from jaxrisk.core.stages import frame_fields
+from jaxrisk.core.stages import frame_fields, likelihood_weights
 
 PointKind = Literal["pixels", "cells", "voxels"]
 
@@ -171,7 +171,7 @@ def build_map(
         )
     t, h, w, height, width = _observation_shapes(bundle, observation, held)
     model = bundle.model
-    weights = model.inference_weights(config.matmul_dtype)
+    weights = likelihood_weights(bundle, config)
     curves = network_constants(bundle, held, config, weights)
     grids, corrupt, usable = sound_grids(observation.features, height, width)
     fields = frame_fields(bundle, held, grids, height, width, config, weights, curves)

@@ -28,7 +28,7 @@ from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.posterior import posterior
 from jaxrisk.core.resize import bilinear_planes
 from jaxrisk.core.results import RiskImages, ScoreResult
-from jaxrisk.core.stages import Fields, frame_fields
+from jaxrisk.core.stages import Fields, frame_fields, likelihood_weights
 from jaxrisk.core.values import EMPTY_RISK, ranking, trajectory_values
 
 # a cell whose largest |component| is below this carries no direction (padding, or values
@@ -62,7 +62,7 @@ def score(
     """
     shapes = _shapes(bundle, batch, config, featurize)
     model = bundle.model
-    weights = model.inference_weights(config.matmul_dtype)  # once per program
+    weights = likelihood_weights(bundle, config)  # once per program
     curves = network_constants(bundle, batch.held, config, weights)
     frame = functools.partial(_one_frame, max_distance=model.cfg.max_distance, config=config)
 

@@ -39,6 +39,11 @@ class Scorer:
             raise TypeError(f"bundle must be a jaxrisk.ModelBundle, got {type(bundle).__name__}")
         if mesh is not None and not isinstance(mesh, jax.sharding.Mesh):
             raise TypeError(f"mesh must be a jax.sharding.Mesh, got {type(mesh).__name__}")
+        if config.risk != "single" and bundle.members is None:
+            raise ValueError(
+                f"ScoreConfig.risk={config.risk!r} needs an ensemble bundle (jaxrisk train "
+                "--ensemble K); this bundle has one network: use risk='single'"
+            )
         self.bundle = bundle
         self.config = config
         self.mesh = mesh

@@ -16,10 +16,12 @@ outputs rather than evaluating the network on interpolated features; the benchma
 measures that difference.
 """
 
+import functools
 from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
+from flax import nnx
 
 from jaxrisk.core import resize
 from jaxrisk.core.batch import HeldObjects
@@ -50,6 +52,36 @@ class Fields:
     category: jax.Array
 
 
+def likelihood_weights(bundle: ModelBundle, config: ScoreConfig):
+    """The network's inference weights, prepared once per program; for ``config.risk``
+    ``mean``/``upper`` every ensemble member's, stacked on a leading member axis.
+
+    Raises:
+        ValueError: ``mean``/``upper`` for a bundle without an ensemble.
+    """
+    if config.risk == "single":
+        return bundle.model.inference_weights(config.matmul_dtype)
+    members = bundle.members
+    if members is None:
+        raise ValueError(
+            f"ScoreConfig.risk={config.risk!r} needs an ensemble bundle (jaxrisk train "
+            "--ensemble K); this bundle has one network: use risk='single'"
+        )
+    prepare = lambda p: nnx.merge(members.graphdef, p).inference_weights(config.matmul_dtype)  # noqa: E731
+    return jax.vmap(prepare)(members.params)
+
+
+def ensemble_ctrl(ctrl: jax.Array, config: ScoreConfig) -> jax.Array:
+    """``[K, ..., n]`` members' control values → ``config.risk``'s estimate ``[..., n]``:
+    their mean, or (``upper``) the mean less ``kappa`` standard deviations — lower control
+    values are a lower CDF, a higher risk — clipped to [0, 1] and kept non-decreasing."""
+    mean = jnp.mean(ctrl, axis=0)
+    if config.risk == "mean":
+        return mean
+    low = jnp.clip(mean - config.kappa * jnp.std(ctrl, axis=0), 0.0, 1.0)
+    return jax.lax.cummax(low, axis=low.ndim - 1)
+
+
 def cell_fields(
     bundle: ModelBundle,
     held: HeldObjects,
@@ -72,9 +104,15 @@ def cell_fields(
             curves, cos, config.likelihood_top_k, config.prior.temperature
         )  # [m, N, n]
     else:
-        ctrl = bundle.model.cross(
-            held.features, cells, matmul_dtype=config.matmul_dtype, weights=weights
-        )  # [m, N, n]
+        if weights is None:
+            weights = likelihood_weights(bundle, config)
+        cross = functools.partial(
+            bundle.model.cross, held.features, cells, matmul_dtype=config.matmul_dtype
+        )
+        if config.risk == "single":
+            ctrl = cross(weights=weights)  # [m, N, n]
+        else:  # every member on the same cells: [K, m, N, n] → one estimate
+            ctrl = ensemble_ctrl(jax.vmap(lambda w: cross(weights=w))(weights), config)
     classes = classify(cells, bundle.object_lut, config.prior, cos)
     h, reason = jax.vmap(lambda c: prior(c, classes, bundle.risk_lut))(held.category)
     return Fields(jnp.moveaxis(ctrl, 0, 1), h.T, reason.T, classes.category)

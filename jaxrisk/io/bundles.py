@@ -23,6 +23,7 @@ Everything is written into a temporary sibling directory that is renamed into pl
 when complete, so an interrupted save never leaves a bundle that looks finished.
 """
 
+import dataclasses
 import glob
 import os
 from collections.abc import Mapping
@@ -34,6 +35,7 @@ from flax import nnx
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
+from jaxrisk.core.nn import Network
 from jaxrisk.core.prior import MISSING_PAIR, ObjectLUT, PriorConfig, RiskLUT
 from jaxrisk.io import trees
 from jaxrisk.io.atomic import atomic_directory, check_output_set, write_atomic, write_json
@@ -43,13 +45,16 @@ from jaxrisk.io.tables import read_json
 
 
 def _arrays(bundle: ModelBundle) -> dict:
-    return {
+    arrays = {
         "params": nnx.to_pure_dict(bundle.likelihood.params),
         "centroids": bundle.object_lut.centroids,
         "centroid_category": bundle.object_lut.category,
         "p_safe": bundle.risk_lut.p_safe,
         "reason": bundle.risk_lut.reason,
     }
+    if bundle.members is not None:  # an ensemble: the members' parameters, stacked
+        arrays["members"] = nnx.to_pure_dict(bundle.members.params)
+    return arrays
 
 
 def _check_values(arrays: dict, reasons: int, where: str) -> None:
@@ -130,6 +135,8 @@ def save_bundle(
         meta["prior"] = {"tau": float(prior.tau), "temperature": float(prior.temperature)}
     if bundle.training is not None:
         meta["training"] = _plain(bundle.training)
+    if bundle.members is not None:
+        meta["members"] = bundle.ensemble_size
     arrays = _arrays(bundle)
     _check_values(arrays, len(bundle.risk_lut.reasons), f"cannot save bundle {path!r}")
     with atomic_directory(path, marker="meta.json", what="bundle") as tmp:
@@ -187,6 +194,9 @@ def _check_meta(meta: dict, where: str) -> None:
         raise ValueError(f"{where}: 'reasons' must be strings")
     if meta["centroids"] < 1:
         raise ValueError(f"{where}: 'centroids' must be ≥ 1, got {meta['centroids']}")
+    k = meta.get("members", 2)
+    if not isinstance(k, int) or isinstance(k, bool) or k < 2:
+        raise ValueError(f"{where}: 'members' must be an ensemble size ≥ 2, got {k!r}")
     try:
         RiskFieldConfig.from_dict(meta["likelihood"])
     except (TypeError, ValueError) as err:
@@ -218,6 +228,11 @@ def load_bundle(path: str | os.PathLike) -> ModelBundle:
         "p_safe": jax.ShapeDtypeStruct((q, q), jnp.float32),
         "reason": jax.ShapeDtypeStruct((q, q), jnp.int32),
     }
+    k = meta.get("members")
+    if k is not None:
+        expected["members"] = jax.tree_util.tree_map(
+            lambda x: jax.ShapeDtypeStruct((k, *x.shape), x.dtype), params
+        )
     arrays_dir = os.path.join(path, "arrays")
     report = mismatch_report(trees.spec_of(expected), trees.specs(arrays_dir), noun="arrays")
     if report:
@@ -232,7 +247,12 @@ def load_bundle(path: str | os.PathLike) -> ModelBundle:
     risk = RiskLUT(
         jnp.asarray(arrays["p_safe"]), jnp.asarray(arrays["reason"]), categories, reasons, palette
     )
-    return ModelBundle.create(model, lut, risk, training=meta.get("training"))
+    bundle = ModelBundle.create(model, lut, risk, training=meta.get("training"))
+    if k is None:
+        return bundle
+    state = jax.tree_util.tree_map(lambda x: x, bundle.likelihood.params)  # its structure
+    nnx.replace_by_pure_dict(state, trees.int_keys(arrays["members"]))
+    return dataclasses.replace(bundle, members=Network(state, bundle.likelihood.graphdef))
 
 
 def extra_files(path: str | os.PathLike, drop: tuple[str, ...] = ()) -> dict[str, bytes]:
