@@ -232,3 +232,9 @@ def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
            "depth", "--risk", "upper", "--out", str(tmp_path / "x")]  # fmt: skip
     assert main(cmd) == 2  # one network
     assert "needs an ensemble bundle" in capsys.readouterr().err
+    ratings = tmp_path / "r.csv"
+    ratings.write_text("object_a,object_b,rating_1_unsafe_5_safe,reason\nknife,laptop,1,cut\n")
+    swap = ["bundle", "set-prior", "--bundle", out, "--ratings", str(ratings), "--out", out]
+    assert main(swap) == 0 and load_bundle(out).ensemble_size == 2  # the members are kept
+    assert main(["adapt", "--bundle", out, "--recordings", paths[0], "--out", out]) == 2
+    assert "adapting ensembles is not supported yet" in capsys.readouterr().err

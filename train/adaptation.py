@@ -92,6 +92,11 @@ def adapt_bundle(
     Raises:
         ValueError: the recordings give no training pair, or features of another width.
     """
+    if bundle.members is not None:
+        raise ValueError(
+            f"the bundle is an ensemble of {bundle.ensemble_size} networks: adapting "
+            "ensembles is not supported yet (it would keep one network and drop the rest)"
+        )
     start = time.perf_counter()
     training = dict(bundle.training or {})
     target = training.get("target", "frames")

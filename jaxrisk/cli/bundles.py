@@ -76,7 +76,6 @@ def cmd_info(args) -> int:
 
 
 def cmd_set_prior(args) -> int:
-    from jaxrisk.core.bundle import ModelBundle
     from jaxrisk.io.bundles import bundle_prior, extra_files, load_bundle, save_bundle
     from jaxrisk.io.prior_rules import EDITS_FILE
     from jaxrisk.train.luts import risk_lut_from_csv
@@ -88,7 +87,7 @@ def cmd_set_prior(args) -> int:
         args.ratings, bundle.categories, held=args.ratings_held, unknown=args.unknown
     )
     rated = int((lut.reason != -2).sum())
-    new = ModelBundle.create(bundle.model, bundle.object_lut, lut, training=bundle.training)
+    new = bundle.with_risk_lut(lut)  # the network(s), object LUT and record kept
     # e.g. train_report.json travels with the bundle; the old table's edit log does not
     extra = extra_files(args.bundle, drop=(EDITS_FILE,))
     save_bundle(
