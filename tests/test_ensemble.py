@@ -113,8 +113,10 @@ def test_ensemble_estimates_against_a_float64_reference_of_the_members(ensemble,
     mean = each.mean(0)
     upper = np.maximum.accumulate(np.clip(mean - 1.5 * each.std(0), 0, 1), axis=-1)
     for risk, want in (("mean", mean), ("upper", upper)):
-        got = cell_fields(ensemble, held, cells, ScoreConfig(risk=risk, kappa=1.5)).ctrl
-        np.testing.assert_allclose(np.asarray(got), want, atol=2e-6)
+        got = cell_fields(ensemble, held, cells, ScoreConfig(risk=risk, kappa=1.5))
+        np.testing.assert_allclose(np.asarray(got.ctrl), want, atol=2e-6)
+        np.testing.assert_allclose(np.asarray(got.spread), each.std(0).mean(-1), atol=2e-6)
+    assert cell_fields(ensemble, held, cells).spread is None  # risk="single": one network
     assert (np.diff(upper, axis=-1) >= 0).all() and (upper <= mean + 1e-9).all()
 
 
@@ -133,11 +135,19 @@ def test_identical_members_score_as_one_network_and_upper_is_riskier(bundle, ens
         bundle.model, bundle.object_lut, bundle.risk_lut, members=[bundle.model] * 3
     )
     single = run(bundle, frames)
+    assert single.images.spread is None
     for risk in ("mean", "upper"):
         r = run(same, frames, risk=risk)
         np.testing.assert_allclose(r.frame_values, single.frame_values, atol=1e-6)
         np.testing.assert_allclose(r.images.risk, single.images.risk, atol=1e-6)
+        np.testing.assert_allclose(r.images.spread, 0.0, atol=1e-6)
     mean, upper = run(ensemble, frames, risk="mean"), run(ensemble, frames, risk="upper")
+    spread = np.asarray(mean.images.spread)
+    assert spread.shape == mean.images.risk.shape and np.isfinite(spread).all()
+    assert spread.min() >= 0 and spread.max() > 1e-4
+    np.testing.assert_allclose(upper.images.spread, spread, atol=1e-6)  # the same members
+    pixel = run(ensemble, frames, risk="upper", resolution="pixel")  # the per-pixel path too
+    assert pixel.images.spread.shape == spread.shape and np.isfinite(pixel.images.spread).all()
     assert (np.asarray(upper.images.risk) >= np.asarray(mean.images.risk) - 1e-6).all()
     assert (np.asarray(upper.frame_values) >= np.asarray(mean.frame_values) - 1e-6).all()
     assert float(np.max(np.asarray(upper.frame_values) - np.asarray(mean.frame_values))) > 1e-4
@@ -220,9 +230,12 @@ def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
     for risk in ("mean", "upper"):
         o = tmp_path / risk
         cmd = ["score", "--input", str(batch), "--bundle", out, "--distance", "depth", "--held",
-               rec.categories[1], "--risk", risk, "--kappa", "2", "--out", str(o)]  # fmt: skip
+               rec.categories[1], "--risk", risk, "--kappa", "2", "--out", str(o),
+               "--images"]  # fmt: skip
         assert main(cmd) == 0
         scored.append((o / "values.csv").read_text())
+        with np.load(o / "images.npz") as f:
+            assert f["spread"].shape == f["risk"].shape  # where the members disagree
     assert scored[0] != scored[1]
     capsys.readouterr()
     from jaxrisk import save_bundle

@@ -16,6 +16,9 @@ class RiskImages:
         reason: ``[b, t, m, H, W]`` int32 reason id (−1 none).
         category: ``[b, t, H, W]`` int32 scene category (−1 unknown).
         valid: ``[b, t, m, H, W]`` bool: depth valid and held position finite.
+        spread: ``[b, t, m, H, W]`` float32 with an ensemble (``ScoreConfig.risk``
+            ``mean``/``upper``): the std over its members of the control values, averaged
+            over the n controls — where the likelihood is unsure; None with one network.
     """
 
     risk: jax.Array
@@ -25,6 +28,7 @@ class RiskImages:
     reason: jax.Array
     category: jax.Array
     valid: jax.Array
+    spread: jax.Array | None = None
 
 
 @jax.tree_util.register_dataclass

@@ -151,6 +151,8 @@ def _one_frame(fields: Fields, depth, k, pos, valid, *, max_distance, config) ->
     )
     if config.outputs == "images":
         out.update(reason=fields.reason, category=fields.category)
+        if fields.spread is not None:
+            out.update(spread=fields.spread)
     return out
 
 
@@ -206,6 +208,7 @@ def _result(out: dict, s: checks.Shapes, config: ScoreConfig) -> ScoreResult:
         reason=px(out["reason"]).astype(jnp.int32),
         category=out["category"].reshape(s.b, s.t, s.H, s.W).astype(jnp.int32),
         valid=px(out["valid_px"]),
+        spread=px(out["spread"]) if "spread" in out else None,
     )
     return dataclasses.replace(result, images=images)
 

@@ -44,12 +44,15 @@ class Fields:
         prior: ``[..., m]`` P(safe) h.
         reason: ``[..., m]`` int32 hazard-reason id (−1 none).
         category: ``[...]`` int32 scene category (−1 unknown).
+        spread: ``[..., m]`` an ensemble's disagreement: the std over its members of the
+            control values, averaged over the n controls (None: one network).
     """
 
     ctrl: jax.Array
     prior: jax.Array
     reason: jax.Array
     category: jax.Array
+    spread: jax.Array | None = None
 
 
 def likelihood_weights(bundle: ModelBundle, config: ScoreConfig):
@@ -112,19 +115,23 @@ def cell_fields(
         if config.risk == "single":
             ctrl = cross(weights=weights)  # [m, N, n]
         else:  # every member on the same cells: [K, m, N, n] → one estimate
-            ctrl = ensemble_ctrl(jax.vmap(lambda w: cross(weights=w))(weights), config)
+            each = jax.vmap(lambda w: cross(weights=w))(weights)
+            ctrl, spread = ensemble_ctrl(each, config), jnp.mean(jnp.std(each, axis=0), -1)
     classes = classify(cells, bundle.object_lut, config.prior, cos)
     h, reason = jax.vmap(lambda c: prior(c, classes, bundle.risk_lut))(held.category)
-    return Fields(jnp.moveaxis(ctrl, 0, 1), h.T, reason.T, classes.category)
+    spread = None if config.likelihood != "network" or config.risk == "single" else spread.T
+    return Fields(jnp.moveaxis(ctrl, 0, 1), h.T, reason.T, classes.category, spread)
 
 
 def grid_to_pixels(fields: Fields, height: int, width: int) -> Fields:
     """:class:`Fields` on an ``h × w`` grid → on ``height × width`` pixels (half-pixel centres)."""
+    spread = fields.spread
     return Fields(
         resize.bilinear(fields.ctrl, height, width),
         resize.bilinear(fields.prior, height, width),
         resize.nearest(fields.reason, height, width),
         resize.nearest(fields.category, height, width),
+        None if spread is None else resize.bilinear(spread, height, width),
     )
 
 
@@ -219,11 +226,13 @@ def planes_of(fields: Fields) -> Fields:
     """:class:`Fields` ``[..., m, n]`` per cell or pixel → planes: ``ctrl [m, n, h, w]``,
     ``prior`` and ``reason`` ``[m, h, w]``, ``category [h, w]`` (one contiguous plane per
     held object and control value: the layout the per-pixel stage streams through)."""
+    spread = fields.spread
     return Fields(
         jnp.moveaxis(fields.ctrl, (-2, -1), (0, 1)),
         jnp.moveaxis(fields.prior, -1, 0),
         jnp.moveaxis(fields.reason, -1, 0),
         fields.category,
+        None if spread is None else jnp.moveaxis(spread, -1, 0),
     )
 
 
@@ -236,4 +245,6 @@ def planes_to_pixels(planes: Fields, height: int, width: int) -> Fields:
     ctrl = resize.bilinear_planes(planes.ctrl, height, width)
     prior = resize.bilinear_planes(planes.prior, height, width)
     reason = jax.vmap(lambda r: resize.nearest(r, height, width))(planes.reason)
-    return Fields(ctrl, prior, reason, resize.nearest(planes.category, height, width))
+    spread = planes.spread
+    spread = None if spread is None else resize.bilinear_planes(spread, height, width)
+    return Fields(ctrl, prior, reason, resize.nearest(planes.category, height, width), spread)

@@ -83,7 +83,7 @@ def write_result(
         paths.append(path)
     if result.images is not None:
         buf = io.BytesIO()
-        arrays = {k: np.asarray(v) for k, v in vars(result.images).items()}
+        arrays = {k: np.asarray(v) for k, v in vars(result.images).items() if v is not None}
         arrays["held_names"] = np.array(held_names)
         if bundle is not None:
             arrays["category_names"] = np.array(list(bundle.categories), dtype=str)
