@@ -251,3 +251,19 @@ def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
     assert main(swap) == 0 and load_bundle(out).ensemble_size == 2  # the members are kept
     assert main(["adapt", "--bundle", out, "--recordings", paths[0], "--out", out]) == 2
     assert "adapting ensembles is not supported yet" in capsys.readouterr().err
+
+
+def test_an_ensemble_score_inside_a_users_vmap_equals_the_loop(ensemble, frames):
+    from jaxrisk import ScoreConfig, Scorer, score
+
+    feats, depth, pos = frames
+    cfg = ScoreConfig(risk="upper")
+    scorer = Scorer(ensemble, cfg)
+    rollouts = pos[None] + np.linspace(-0.05, 0.05, 3, dtype=np.float32)[:, None, None, None, None]
+    base = scorer.batch(feats, depth, ["knife", "laptop"], intrinsics=K4, held_position=pos)
+    program = jax.jit(jax.vmap(lambda p: score(ensemble, dataclasses.replace(base,
+                      held_position=p), cfg).trajectory_values))  # fmt: skip
+    got = np.asarray(program(rollouts))
+    want = [np.asarray(scorer(feats, depth, ["knife", "laptop"], intrinsics=K4,
+                              held_position=p).trajectory_values) for p in rollouts]  # fmt: skip
+    np.testing.assert_allclose(got, np.stack(want), atol=1e-6)

@@ -93,9 +93,11 @@ def test_both_orders_selectors_and_globs(lut):
     for i, j in ((0, 1), (5, 1), (1, 0), (1, 5)):
         assert got[i, j] == pytest.approx(1) and new.reason[i, j] == 0
     np.testing.assert_allclose(got[2:5], ratings_of(lut)[2:5])
-    new, _ = apply_rules(lut, [PriorRule("*cup*", "*box", rating=2)])
-    assert ratings_of(new)[0, 5] == pytest.approx(2)
-    assert np.sum(~np.isclose(ratings_of(new), ratings_of(lut))) <= 1
+    new, edits = apply_rules(lut, [PriorRule("*cup*", "*box", rating=2)])
+    assert ratings_of(new)[0, 5] == pytest.approx(2)  # solo cup, cereal box: the one match
+    moved = ~np.isclose(ratings_of(new), ratings_of(lut))
+    moved[0, 5] = False
+    assert not moved.any() and [(e.held, e.scene) for e in edits] in ([], [(NAMES[0], NAMES[5])])
 
 
 @pytest.mark.parametrize(
