@@ -14,7 +14,8 @@ cup's hazards, a random feature signature) they never saw.
 ``--scoring-only``: per-frame time of the scorer with the embedded default's network
 (``risk="single"``) against a K-member ensemble of the same network layout (``mean``,
 ``upper``), in this process: 512×896 frames, 32×56 grid, m = 1, values only, compilation
-timed apart, median of 9 calls.
+timed apart, median of 9 calls; then with ``outputs="images"``, where an ensemble's call
+gives both estimates' risk images and the spread.
 """
 
 import argparse
@@ -103,12 +104,14 @@ def scoring(members: int, frames: int = 8) -> None:
     ensemble = ModelBundle.create(single.model, single.object_lut, single.risk_lut, members=nets)
     feats, depth, k, pos = scene_batch(single, 1, frames, (32, 56), (512, 896), 1)
     rows = []
-    for name, bundle, risk in (
-        ("one network (risk=single)", single, "single"),
-        (f"K = {members}, risk=mean", ensemble, "mean"),
-        (f"K = {members}, risk=upper", ensemble, "upper"),
+    for name, bundle, risk, outputs in (
+        ("one network (risk=single)", single, "single", "values"),
+        (f"K = {members}, risk=mean", ensemble, "mean", "values"),
+        (f"K = {members}, risk=upper", ensemble, "upper", "values"),
+        ("one network, images", single, "single", "images"),
+        (f"K = {members}, images (mean+upper)", ensemble, "upper", "images"),
     ):
-        scorer = Scorer(bundle, ScoreConfig(risk=risk))
+        scorer = Scorer(bundle, ScoreConfig(risk=risk, outputs=outputs))
 
         def call(s=scorer):
             out = s(feats, depth, ["solo cup"], intrinsics=k, held_position=pos)
@@ -120,12 +123,12 @@ def scoring(members: int, frames: int = 8) -> None:
         rows.append((name, compile_s, median_time(call, 9) / frames))
     print(
         f"# ensemble scoring — {cpu_name()}, {os.cpu_count()} cores, jax {jax.__version__}, "
-        f"float32; b = 1, t = {frames}, 512×896, grid 32×56, m = 1, values only"
+        f"float32; b = 1, t = {frames}, 512×896, grid 32×56, m = 1"
     )
-    base = rows[0][2]
-    print(f"{'scorer':28} {'first call s':>12} {'ms / frame':>11} {'× one':>6}")
-    for name, c, per in rows:
-        print(f"{name:28} {c:12.2f} {1e3 * per:11.2f} {per / base:6.2f}")
+    print(f"{'scorer':32} {'first call s':>12} {'ms / frame':>11} {'× one':>6}")
+    for i, (name, c, per) in enumerate(rows):
+        base = rows[0 if i < 3 else 3][2]  # images rows against one network with images
+        print(f"{name:32} {c:12.2f} {1e3 * per:11.2f} {per / base:6.2f}")
 
 
 if __name__ == "__main__":

@@ -9,6 +9,8 @@ import pytest  # noqa: E402
 
 from jaxrisk import RiskFieldConfig, random_bundle  # noqa: E402
 
+from .ensemble_helpers import ens_frames, ensemble  # noqa: E402, F401
+
 CATEGORIES = ("solo cup", "laptop", "table", "knife", "person", "cereal box")
 
 

@@ -15,6 +15,8 @@ from jaxrisk.train.fit import TrainConfig
 from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.sim import World, WorldConfig
 
+from .ensemble_helpers import K4, member_networks, run
+
 CFG = dataclasses.replace(RiskFieldConfig.tiny(16), heads=2)
 
 
@@ -52,6 +54,22 @@ def test_a_member_trains_as_it_would_alone_and_members_differ(data):
     np.testing.assert_allclose(spread([alone, alone], val), 0.0, atol=1e-7)
 
 
+def test_an_interrupted_ensemble_resumes_to_the_uninterrupted_run(data, tmp_path):
+    train, val = data
+    cfg = TrainConfig(epochs=3, batch_size=16, learning_rate=3e-3)
+    straight, history = train_ensemble(CFG, cfg, 2, train, val, checkpoint_dir=str(tmp_path / "a"),
+                                       progress=False)  # fmt: skip
+    part = dict(checkpoint_dir=str(tmp_path / "b"), progress=False)
+    train_ensemble(CFG, cfg, 2, train, val, stop_after=1, **part)
+    resumed, history_b = train_ensemble(CFG, cfg, 2, train, val, resume=True, **part)
+    assert [h["epoch"] for h in history_b] == [1, 2, 3] and history_b == history
+    for a, b in zip(straight, resumed, strict=True):  # each member's best network
+        for x, y in zip(leaves(a), leaves(b), strict=True):
+            np.testing.assert_array_equal(x, y)
+    with pytest.raises(ValueError, match="another config"):
+        train_ensemble(CFG, cfg, 3, train, val, resume=True, **part)  # another member count
+
+
 def test_members_validation(data):
     train, _ = data
     for bad in (0, 1.5, True):
@@ -61,47 +79,14 @@ def test_members_validation(data):
 
 # --- scoring with an ensemble bundle ---------------------------------------------------
 
-NAMES = ("solo cup", "laptop", "table", "knife", "person", "cereal box")
-K4 = [14.0, 12.0, 5.5, 4.0]
 
-
-@pytest.fixture(scope="module")
-def ensemble(bundle):
-    from jaxrisk import ModelBundle, RiskField
-
-    members = [RiskField(bundle.config, rngs=nnx.Rngs(10 + i)) for i in range(3)]
-    return ModelBundle.create(bundle.model, bundle.object_lut, bundle.risk_lut, members=members)
-
-
-@pytest.fixture(scope="module")
-def frames(bundle):
-    rng = np.random.default_rng(5)
-    cents = np.asarray(bundle.object_lut.centroids)
-    c = cents.shape[1]
-    feats = cents[rng.integers(0, len(cents), size=(1, 2, 3, 4))] + 0.2 * rng.normal(
-        size=(1, 2, 3, 4, c)
-    )
-    depth = rng.uniform(0.3, 1.2, size=(1, 2, 9, 11)).astype(np.float32)
-    pos = rng.uniform(-0.2, 0.2, size=(1, 2, 2, 3)).astype(np.float32)
-    pos[..., 2] += 0.6
-    return feats.astype(np.float32), depth, pos
-
-
-def run(bundle, frames, **cfg):
-    from jaxrisk import ScoreConfig, Scorer
-
-    feats, depth, pos = frames
-    scorer = Scorer(bundle, ScoreConfig(outputs="images", **cfg))
-    return scorer(feats, depth, ["solo cup", "knife"], intrinsics=K4, held_position=pos)
-
-
-def test_ensemble_estimates_against_a_float64_reference_of_the_members(ensemble, frames):
+def test_ensemble_estimates_against_a_float64_reference_of_the_members(ensemble, ens_frames):
     from jaxrisk import ScoreConfig
     from jaxrisk.core.batch import held_objects
     from jaxrisk.core.stages import cell_fields
 
     held = held_objects(ensemble, ["solo cup", "knife"])
-    cells = frames[0].reshape(-1, frames[0].shape[-1])
+    cells = ens_frames[0].reshape(-1, ens_frames[0].shape[-1])
     cells = cells / np.linalg.norm(cells, axis=-1, keepdims=True)
     each = np.stack(
         [
@@ -120,51 +105,43 @@ def test_ensemble_estimates_against_a_float64_reference_of_the_members(ensemble,
     assert (np.diff(upper, axis=-1) >= 0).all() and (upper <= mean + 1e-9).all()
 
 
-def member_networks(bundle):
-    from jaxrisk.core.nn import Network
-
-    k = bundle.ensemble_size
-    return [Network(jax.tree.map(lambda x, i=i: x[i], bundle.members.params),
-                    bundle.members.graphdef) for i in range(k)]  # fmt: skip
-
-
-def test_identical_members_score_as_one_network_and_upper_is_riskier(bundle, ensemble, frames):
+def test_identical_members_score_as_one_network_and_upper_is_riskier(bundle, ensemble, ens_frames):
     from jaxrisk import ModelBundle
 
     same = ModelBundle.create(
         bundle.model, bundle.object_lut, bundle.risk_lut, members=[bundle.model] * 3
     )
-    single = run(bundle, frames)
+    single = run(bundle, ens_frames)
     assert single.images.spread is None
     for risk in ("mean", "upper"):
-        r = run(same, frames, risk=risk)
+        r = run(same, ens_frames, risk=risk)
         np.testing.assert_allclose(r.frame_values, single.frame_values, atol=1e-6)
         np.testing.assert_allclose(r.images.risk, single.images.risk, atol=1e-6)
         np.testing.assert_allclose(r.images.spread, 0.0, atol=1e-6)
-    mean, upper = run(ensemble, frames, risk="mean"), run(ensemble, frames, risk="upper")
+    mean, upper = run(ensemble, ens_frames, risk="mean"), run(ensemble, ens_frames, risk="upper")
     spread = np.asarray(mean.images.spread)
     assert spread.shape == mean.images.risk.shape and np.isfinite(spread).all()
     assert spread.min() >= 0 and spread.max() > 1e-4
     np.testing.assert_allclose(upper.images.spread, spread, atol=1e-6)  # the same members
-    pixel = run(ensemble, frames, risk="upper", resolution="pixel")  # the per-pixel path too
+    pixel = run(ensemble, ens_frames, risk="upper", resolution="pixel")  # the per-pixel path too
     assert pixel.images.spread.shape == spread.shape and np.isfinite(pixel.images.spread).all()
     assert (np.asarray(upper.images.risk) >= np.asarray(mean.images.risk) - 1e-6).all()
     assert (np.asarray(upper.frame_values) >= np.asarray(mean.frame_values) - 1e-6).all()
     assert float(np.max(np.asarray(upper.frame_values) - np.asarray(mean.frame_values))) > 1e-4
 
 
-def test_ensemble_bundle_round_trip_grad_and_errors(bundle, ensemble, frames, tmp_path):
+def test_ensemble_bundle_round_trip_grad_and_errors(bundle, ensemble, ens_frames, tmp_path):
     from jaxrisk import ScoreConfig, Scorer, load_bundle, save_bundle, score
 
     save_bundle(tmp_path / "E", ensemble)
     loaded = load_bundle(tmp_path / "E")
     assert loaded.ensemble_size == 3
     np.testing.assert_array_equal(
-        run(loaded, frames, risk="upper").frame_values,
-        run(ensemble, frames, risk="upper").frame_values,
+        run(loaded, ens_frames, risk="upper").frame_values,
+        run(ensemble, ens_frames, risk="upper").frame_values,
     )
     cfg = ScoreConfig(risk="upper")
-    feats, depth, pos = frames
+    feats, depth, pos = ens_frames
     batch = Scorer(ensemble, cfg).batch(feats, depth, ["knife"], intrinsics=K4,
                                         held_position=pos[:, :, :1])  # fmt: skip
 
@@ -178,7 +155,7 @@ def test_ensemble_bundle_round_trip_grad_and_errors(bundle, ensemble, frames, tm
     flat = np.concatenate([np.ravel(g) for g in jax.tree.leaves(grads)])
     assert np.isfinite(flat).all() and np.abs(flat).sum() > 0
     with pytest.raises(ValueError, match="needs an ensemble bundle"):
-        run(bundle, frames, risk="mean")
+        run(bundle, ens_frames, risk="mean")
     for kw, match in (
         (dict(kappa=-1.0), "kappa must be a finite number"),
         (dict(kappa=float("nan")), "kappa must be a finite number"),
@@ -193,10 +170,10 @@ def test_ensemble_bundle_round_trip_grad_and_errors(bundle, ensemble, frames, tm
         ModelBundle.create(bundle.model, bundle.object_lut, bundle.risk_lut, members=[bundle.model])
 
 
-def test_risk_map_takes_the_upper_bound(ensemble, frames):
+def test_risk_map_takes_the_upper_bound(ensemble, ens_frames):
     from jaxrisk import ScoreConfig, risk_map
 
-    feats, depth, _ = frames
+    feats, depth, _ = ens_frames
     maps = {
         risk: risk_map(
             ensemble, feats[0], depth[0], ["knife"], intrinsics=K4, config=ScoreConfig(risk=risk)
@@ -220,8 +197,10 @@ def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
         write_npz(paths[-1], rec)
     out = str(tmp_path / "E")
     argv = ["train", "--recordings", *paths, "--out", out, "--epochs", "1", "--batch-size",
-            "8", "--heads", "4", "--ensemble", "2"]  # fmt: skip
+            "8", "--heads", "4", "--ensemble", "2", "--checkpoints",
+            str(tmp_path / "ck")]  # fmt: skip
     assert main(argv) == 0
+    assert (tmp_path / "ck" / "last" / "meta.json").is_file()  # an ensemble checkpoints too
     bundle = load_bundle(out)
     assert bundle.ensemble_size == 2 and bundle.training["ensemble"] == 2
     batch = tmp_path / "batch.npz"
@@ -249,14 +228,26 @@ def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
     ratings.write_text("object_a,object_b,rating_1_unsafe_5_safe,reason\nknife,laptop,1,cut\n")
     swap = ["bundle", "set-prior", "--bundle", out, "--ratings", str(ratings), "--out", out]
     assert main(swap) == 0 and load_bundle(out).ensemble_size == 2  # the members are kept
-    assert main(["adapt", "--bundle", out, "--recordings", paths[0], "--out", out]) == 2
-    assert "adapting ensembles is not supported yet" in capsys.readouterr().err
+    capsys.readouterr()
+    adapt = ["adapt", "--bundle", out, "--recordings", paths[0], "--out", str(tmp_path / "A"),
+             "--epochs", "3"]  # fmt: skip
+    assert main(adapt) == 0
+    assert "ensemble members' new-row MSE" in capsys.readouterr().out
+    adapted = load_bundle(tmp_path / "A")
+    assert adapted.ensemble_size == 2
+    pairs = list(zip(jax.tree.leaves(adapted.members.params),
+                     jax.tree.leaves(bundle.members.params), strict=True))  # fmt: skip
+    for k in range(2):  # every member adapted, the first being the bundle's network
+        assert any(not np.allclose(a[k], b[k]) for a, b in pairs)
+    for a, b in zip(jax.tree.leaves(adapted.likelihood.params),
+                    jax.tree.leaves(adapted.members.params), strict=True):  # fmt: skip
+        np.testing.assert_array_equal(a, b[0])
 
 
-def test_an_ensemble_score_inside_a_users_vmap_equals_the_loop(ensemble, frames):
+def test_an_ensemble_score_inside_a_users_vmap_equals_the_loop(ensemble, ens_frames):
     from jaxrisk import ScoreConfig, Scorer, score
 
-    feats, depth, pos = frames
+    feats, depth, pos = ens_frames
     cfg = ScoreConfig(risk="upper")
     scorer = Scorer(ensemble, cfg)
     rollouts = pos[None] + np.linspace(-0.05, 0.05, 3, dtype=np.float32)[:, None, None, None, None]

@@ -96,6 +96,9 @@ def run(args: argparse.Namespace) -> int:
         f"held-out rows' MSE (drift)          {fmt(r['held_out_mse_before'])} → "
         f"{fmt(r['held_out_mse_after'])} ({r['held_out_rows']} rows)"
     )
+    if r["members_new_mse_after"] is not None:
+        each = " ".join(fmt(v) for v in r["members_new_mse_after"])
+        print(f"ensemble members' new-row MSE       {each} ({r['ensemble']} members)")
     added = ", ".join(r["categories_added"]) or "none"
     print(f"categories added                    {added} ({r['ratings_taken']} pairs rated)")
     if r["categories_added"] and not args.ratings:

@@ -5,8 +5,10 @@ import dataclasses
 import time
 from concurrent.futures import ThreadPoolExecutor
 
+import jax
 import jax.numpy as jnp
 import numpy as np
+from flax import nnx
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.prior import MISSING_PAIR, NEUTRAL, ObjectLUT, RiskLUT
@@ -69,6 +71,27 @@ def extend_luts(
     return object_lut, risk_lut, taken
 
 
+def adapt_members(bundle: ModelBundle, model, new, replay, cfg: AdaptConfig, progress: bool):
+    """An ensemble's members adapted one after another (one compiled epoch: the same
+    shapes), member ``k`` with seed ``cfg.seed + k`` — its own data order; the member that
+    is the bundle's network (the first, as ``jaxrisk train --ensemble`` stores them) is
+    ``model``, adapted once. None for a bundle without an ensemble."""
+    if bundle.members is None:
+        return None
+    graphdef, stack = bundle.members.graphdef, bundle.members.params
+    single = jax.tree.leaves(bundle.likelihood.params)
+    out = []
+    for k in range(bundle.ensemble_size):
+        params = jax.tree.map(lambda x, k=k: x[k], stack)
+        if all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(params), single, strict=True)):
+            out.append(model)
+            continue
+        step = dataclasses.replace(cfg, seed=cfg.seed + k)
+        member = nnx.merge(graphdef, params)
+        out.append(adapt_likelihood(member, new, replay, step, progress=progress)[0])
+    return out
+
+
 def adapt_bundle(
     bundle: ModelBundle,
     recs,
@@ -89,14 +112,12 @@ def adapt_bundle(
         ratings: a ratings CSV for the new categories' pairs.
         cfg: the optimisation settings.
 
+    An ensemble bundle's members are adapted too (:func:`adapt_members`), and the report
+    gives each member's new-row and held-out MSE after.
+
     Raises:
         ValueError: the recordings give no training pair, or features of another width.
     """
-    if bundle.members is not None:
-        raise ValueError(
-            f"the bundle is an ensemble of {bundle.ensemble_size} networks: adapting "
-            "ensembles is not supported yet (it would keep one network and drop the rest)"
-        )
     start = time.perf_counter()
     training = dict(bundle.training or {})
     target = training.get("target", "frames")
@@ -119,10 +140,11 @@ def adapt_bundle(
 
         read_ratings(ratings)
 
-    def train():  # on its own module: the main thread reads bundle.model meanwhile
+    def train():  # on its own modules: the main thread reads bundle.model meanwhile
         begin = time.perf_counter()
         out = adapt_likelihood(bundle.likelihood.module(), new, replay, cfg, progress=progress)
-        return out, time.perf_counter() - begin
+        adapted = adapt_members(bundle, out[0], new, replay, cfg, progress)
+        return out, adapted, time.perf_counter() - begin
 
     # the likelihood compiles and trains while the LUTs are extended and measured (2 cores)
     with ThreadPoolExecutor(1) as pool:
@@ -130,7 +152,7 @@ def adapt_bundle(
         t_train = time.perf_counter()
         object_lut, risk_lut, rated = extend_luts(bundle, recs, added, ratings, cfg.seed)
         before = {k: mse(bundle.model, v) for k, v in (("new", new), ("held_out", held_out))}
-        (model, history), seconds_train = training_run.result()
+        (model, history), members, seconds_train = training_run.result()
     after = {k: mse(model, v) for k, v in (("new", new), ("held_out", held_out))}
     step = dict(
         config=dataclasses.asdict(cfg),
@@ -141,11 +163,16 @@ def adapt_bundle(
         categories_added=added,
         ratings_taken=rated,
         target=target,
+        ensemble=bundle.ensemble_size,
     )
     training["adaptations"] = [*training.get("adaptations", ()), step]
-    adapted = ModelBundle.create(model, object_lut, risk_lut, training)
+    adapted = ModelBundle.create(model, object_lut, risk_lut, training, members=members)
     report = dict(
         step,
+        members_new_mse_after=None if members is None else [mse(m, new) for m in members],
+        members_held_out_mse_after=None
+        if members is None or held_out is None
+        else [mse(m, held_out) for m in members],
         new_mse_before=before["new"],
         new_mse_after=after["new"],
         held_out_mse_before=before["held_out"],

@@ -9,7 +9,9 @@ uncertainty: large where the data did not reach (held-out pairs, a new object), 
 where it did.
 """
 
+import dataclasses
 import functools
+import os
 
 import jax
 import jax.numpy as jnp
@@ -20,6 +22,7 @@ from tqdm import tqdm
 
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
 
+from . import checkpoints
 from .dataset import PairSet
 from .fit import Batch, TrainConfig, optimizer
 
@@ -59,6 +62,9 @@ def train_ensemble(
     train_set: PairSet,
     val_set: PairSet | None = None,
     *,
+    checkpoint_dir: str | None = None,
+    resume: bool = False,
+    stop_after: int | None = None,
     progress: bool = True,
 ) -> tuple[list[RiskField], list[dict]]:
     """Train ``members`` likelihood networks at once; returns them and the history.
@@ -67,8 +73,16 @@ def train_ensemble(
     rows in its own order each epoch; each member keeps its epoch of lowest validation MSE
     (the last epoch without ``val_set``).
 
+    Args:
+        checkpoint_dir: where ``last/`` is written after every epoch (the members'
+            parameters, optimiser states and best parameters, atomically).
+        resume: continue from ``checkpoint_dir/last`` if it exists: the result is the
+            uninterrupted run's (same data orders, dropout draws and steps).
+        stop_after: stop after this epoch (1-based; simulates an interruption in tests).
+
     Raises:
-        ValueError: ``members`` < 1 or an empty training set.
+        ValueError: ``members`` < 1, an empty training set, or a checkpoint of another
+            configuration.
     """
     if not isinstance(members, int) or isinstance(members, bool) or members < 1:
         raise ValueError(f"members must be an integer ≥ 1, got {members!r}")
@@ -77,16 +91,38 @@ def train_ensemble(
     root = jax.random.key(cfg.seed)
     keys = [jax.random.split(jax.random.fold_in(root, k)) for k in range(members)]
     nets = [RiskField(model_cfg, rngs=nnx.Rngs(init)) for init, _ in keys]
-    graphdef = nnx.split(nets[0], nnx.Param)[0]
-    params = jax.tree.map(lambda *x: jnp.stack(x), *(nnx.split(n, nnx.Param)[1] for n in nets))
+    graphdef, params = stacked(nets)
     dropout = jnp.stack([d for _, d in keys])
     n = len(train_set)
     per_epoch, size = max(1, n // cfg.batch_size), min(cfg.batch_size, n)
     tx = optimizer(cfg, cfg.epochs * per_epoch)
     opt_state = jax.vmap(tx.init)(params)
     rngs = [np.random.default_rng([cfg.seed, k]) for k in range(members)]
-    best, best_val, history, step = jax.device_get(params), np.full(members, np.inf), [], 0
-    for epoch in tqdm(range(1, cfg.epochs + 1), desc="ensemble", disable=not progress):
+    run = dict(model=model_cfg.to_dict(), train=dataclasses.asdict(cfg), members=members)
+    best, best_val, history, step, first = (
+        jax.device_get(params),
+        np.full(members, np.inf),
+        [],
+        0,
+        1,
+    )
+    if checkpoint_dir and resume and checkpoints.exists(checkpoint_dir, "last"):
+        like = dict(step=0, params=nnx.to_pure_dict(params), opt_state=opt_state,
+                    best=nnx.to_pure_dict(best))  # fmt: skip
+        meta = checkpoints.checkpoint_meta(os.path.join(checkpoint_dir, "last"))
+        if {k: meta.get(k) for k in run} != run:  # before its arrays: they may not fit
+            raise ValueError(f"{checkpoint_dir}/last: checkpoint was trained with another config")
+        stored, meta = checkpoints.restore_tree(checkpoint_dir, "last", like)
+        params = checkpoints.params_like(params, stored["params"])
+        best = jax.device_get(checkpoints.params_like(best, stored["best"]))
+        opt_state, step = stored["opt_state"], int(stored["step"])
+        best_val = np.array([np.inf if v is None else v for v in meta["best_val"]])
+        history, first = meta["history"], meta["epoch"] + 1
+        for r in rngs:  # the data orders of the epochs done
+            for _ in range(meta["epoch"]):
+                r.permutation(n)
+    bar = tqdm(range(first, cfg.epochs + 1), desc="ensemble", disable=not progress)
+    for epoch in bar:
         orders = np.stack([r.permutation(n)[: per_epoch * size] for r in rngs])
         orders = orders.reshape(members, per_epoch, size)
         losses = []
@@ -110,6 +146,14 @@ def train_ensemble(
             best = jax.tree.map(functools.partial(_keep, better), best, host)
             if val is not None:
                 best_val = np.where(better, val, best_val)
+        if checkpoint_dir:
+            tree = dict(step=step, params=nnx.to_pure_dict(params), opt_state=opt_state,
+                        best=nnx.to_pure_dict(best))  # fmt: skip
+            kept = [None if not np.isfinite(v) else float(v) for v in best_val]
+            meta = dict(run, epoch=epoch, best_val=kept, history=history)
+            checkpoints.save_tree(checkpoint_dir, "last", tree, meta)
+        if stop_after is not None and epoch >= stop_after:
+            break
     return [nnx.merge(graphdef, jax.tree.map(functools.partial(_member, k), best))
             for k in range(members)], history  # fmt: skip
 

@@ -76,8 +76,6 @@ def train_on_recordings(
         raise ValueError("--resume continues from --checkpoints DIR/last: give --checkpoints")
     if not isinstance(ensemble, int) or ensemble < 1:
         raise ValueError(f"--ensemble must be an integer ≥ 1, got {ensemble!r}")
-    if ensemble > 1 and checkpoints is not None:
-        raise ValueError("--checkpoints are not written for --ensemble > 1 yet: leave one out")
     check_output(out, overwrite, checkpoints)
     train_cfg = train_cfg or fit.TrainConfig()
     seed = train_cfg.seed
@@ -107,6 +105,8 @@ def train_on_recordings(
             ensemble,
             pairs.subset(train_mask),
             pairs.subset(val_mask),
+            checkpoint_dir=checkpoints,
+            resume=resume,
             progress=progress,
         )
         model = members[0]

@@ -56,7 +56,8 @@ def pool(px: dict, ok: jax.Array, segment: jax.Array, count: int) -> dict:
     first = jax.ops.segment_min(jnp.where(ok, jnp.arange(size), size), segment, count)
     first = jnp.clip(first, 0, size - 1)
     used = weight > 0
-    return dict(
+    extra = {"spread": jnp.where(used[:, None], mean(px["spread"]), 0.0)} if "spread" in px else {}
+    return extra | dict(
         points=mean(px["points"]),
         ctrl=jnp.where(used[:, None, None], mean(px["ctrl"]), 0.5),
         prior=jnp.where(used[:, None], mean(px["prior"]), 0.5),

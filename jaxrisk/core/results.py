@@ -19,6 +19,10 @@ class RiskImages:
         spread: ``[b, t, m, H, W]`` float32 with an ensemble (``ScoreConfig.risk``
             ``mean``/``upper``): the std over its members of the control values, averaged
             over the n controls — where the likelihood is unsure; None with one network.
+        risk_mean, risk_upper: ``[b, t, m, H, W]`` float32 with an ensemble: the risk
+            images of the members' mean and of the upper bound (``kappa``), both from one
+            pass of the members; ``risk`` is the one ``ScoreConfig.risk`` scores (the frame
+            and trajectory values are its). None with one network.
     """
 
     risk: jax.Array
@@ -29,6 +33,8 @@ class RiskImages:
     category: jax.Array
     valid: jax.Array
     spread: jax.Array | None = None
+    risk_mean: jax.Array | None = None
+    risk_upper: jax.Array | None = None
 
 
 @jax.tree_util.register_dataclass

@@ -111,6 +111,9 @@ class RiskMap:
         corrupt: scalar bool, true when a frame of the observation held a non-finite
             feature: the map then knows nothing reliable about the scene, so every query
             is invalid with risk EMPTY_RISK (1), never a low risk. None: not known corrupt.
+        spread: ``[m, P]`` with an ensemble (``ScoreConfig.risk`` ``mean``/``upper``): the
+            members' std of the control values, averaged over the controls (pooled like
+            ``ctrl``): where the likelihood is unsure. None with one network.
     """
 
     points: jax.Array
@@ -122,6 +125,7 @@ class RiskMap:
     max_distance: float = field(metadata=dict(static=True))
     config: ScoreConfig = field(default=ScoreConfig(), metadata=dict(static=True))
     corrupt: jax.Array | None = None
+    spread: jax.Array | None = None
 
     @property
     def size(self) -> int:
@@ -174,7 +178,10 @@ def build_map(
     weights = likelihood_weights(bundle, config)
     curves = network_constants(bundle, held, config, weights)
     grids, corrupt, usable = sound_grids(observation.features, height, width)
-    fields = frame_fields(bundle, held, grids, height, width, config, weights, curves)
+    # a map keeps one estimate: no second (images-only) estimate is computed for it
+    fields = frame_fields(
+        bundle, held, grids, height, width, replace(config, outputs="values"), weights, curves
+    )
     world, ok = scene_points.world_points(observation, t)  # [t, H, W, 3], [t, H, W]
     ok = ok & usable  # pixels of dead (zero-norm) cells are no points
     m, n = held.features.shape[0], fields.ctrl.shape[-1]
@@ -185,6 +192,8 @@ def build_map(
         reason=fields.reason.reshape(-1, m),
         category=fields.category.reshape(-1),
     )
+    if fields.spread is not None:
+        px["spread"] = fields.spread.reshape(-1, m)
     ok = ok.reshape(-1)
     if points.kind == "pixels":
         pooled = px | dict(weight=ok.astype(jnp.float32))
@@ -204,6 +213,7 @@ def build_map(
         max_distance=float(model.cfg.max_distance),
         config=config,
         corrupt=jnp.any(corrupt),
+        spread=None if fields.spread is None else pooled["spread"].T,
     )
 
 
@@ -269,4 +279,5 @@ def compact(rmap: RiskMap) -> RiskMap:
         reason=rmap.reason[:, keep],
         category=rmap.category[keep],
         weight=rmap.weight[keep],
+        spread=None if rmap.spread is None else rmap.spread[:, keep],
     )

@@ -115,6 +115,8 @@ def _mark_corrupt(out: dict, corrupt: jax.Array) -> dict:
     if "risk" in out:
         px = bad[..., None, None]
         out.update(risk=jnp.where(px, EMPTY_RISK, out["risk"]), valid_px=out["valid_px"] & ~px)
+        if "other_risk" in out:
+            out.update(other_risk=jnp.where(px, EMPTY_RISK, out["other_risk"]))
     return out
 
 
@@ -153,11 +155,16 @@ def _one_frame(fields: Fields, depth, k, pos, valid, *, max_distance, config) ->
         out.update(reason=fields.reason, category=fields.category)
         if fields.spread is not None:
             out.update(spread=fields.spread)
+        if fields.other is not None:  # the ensemble's other estimate: its risk image only
+            image = functools.partial(_risk_image, max_distance=max_distance, config=config)
+            out.update(other_risk=jax.vmap(image, in_axes=(0, 0, None, None, 0, None))(
+                fields.other, fields.prior, depth, k, pos, valid
+            ))  # fmt: skip
     return out
 
 
-def _one_held_object(ctrl, prior, depth, k, position, valid, *, max_distance, config) -> dict:
-    """One frame, one held object: the posterior and its frame statistic."""
+def _held_posterior(ctrl, prior, depth, k, position, valid, *, max_distance, config):
+    """One frame, one held object: the posterior, and which pixels count."""
     post = posterior(
         ctrl,
         prior,
@@ -171,7 +178,20 @@ def _one_held_object(ctrl, prior, depth, k, position, valid, *, max_distance, co
         lam=config.lam,
         ctrl_axis=0,
     )
-    counted = post.valid & jnp.isfinite(post.risk)  # a non-finite risk is never a value
+    return post, post.valid & jnp.isfinite(post.risk)  # a non-finite risk is never a value
+
+
+def _risk_image(*args, max_distance, config) -> jax.Array:
+    """One frame, one held object: the risk image alone (EMPTY_RISK where not counted)."""
+    post, counted = _held_posterior(*args, max_distance=max_distance, config=config)
+    return jnp.where(counted, post.risk, EMPTY_RISK)
+
+
+def _one_held_object(ctrl, prior, depth, k, position, valid, *, max_distance, config) -> dict:
+    """One frame, one held object: the posterior and its frame statistic."""
+    post, counted = _held_posterior(
+        ctrl, prior, depth, k, position, valid, max_distance=max_distance, config=config
+    )
     out = dict(
         value=config.frame_stat(post.risk.reshape(-1), counted.reshape(-1)),
         valid=jnp.any(counted),
@@ -210,6 +230,10 @@ def _result(out: dict, s: checks.Shapes, config: ScoreConfig) -> ScoreResult:
         valid=px(out["valid_px"]),
         spread=px(out["spread"]) if "spread" in out else None,
     )
+    if "other_risk" in out:  # an ensemble: both estimates' risk images
+        pair = (images.risk, px(out["other_risk"]))
+        mean, upper = pair if config.risk == "mean" else pair[::-1]
+        images = dataclasses.replace(images, risk_mean=mean, risk_upper=upper)
     return dataclasses.replace(result, images=images)
 
 

@@ -46,6 +46,9 @@ class Fields:
         category: ``[...]`` int32 scene category (−1 unknown).
         spread: ``[..., m]`` an ensemble's disagreement: the std over its members of the
             control values, averaged over the n controls (None: one network).
+        other: ``[..., m, n]`` with an ensemble and ``outputs="images"``: the control values
+            of the estimate not scored — the upper bound when ``ctrl`` is the mean, the mean
+            when it is the bound — for the second risk image (None otherwise).
     """
 
     ctrl: jax.Array
@@ -53,6 +56,7 @@ class Fields:
     reason: jax.Array
     category: jax.Array
     spread: jax.Array | None = None
+    other: jax.Array | None = None
 
 
 def likelihood_weights(bundle: ModelBundle, config: ScoreConfig):
@@ -74,15 +78,12 @@ def likelihood_weights(bundle: ModelBundle, config: ScoreConfig):
     return jax.vmap(prepare)(members.params)
 
 
-def ensemble_ctrl(ctrl: jax.Array, config: ScoreConfig) -> jax.Array:
-    """``[K, ..., n]`` members' control values → ``config.risk``'s estimate ``[..., n]``:
-    their mean, or (``upper``) the mean less ``kappa`` standard deviations — lower control
-    values are a lower CDF, a higher risk — clipped to [0, 1] and kept non-decreasing."""
+def ensemble_estimates(ctrl: jax.Array, kappa: float) -> tuple[jax.Array, jax.Array]:
+    """``[K, ..., n]`` members' control values → ``(mean, upper)`` ``[..., n]``: the mean,
+    and the mean less ``kappa`` standard deviations clipped to [0, 1], non-decreasing."""
     mean = jnp.mean(ctrl, axis=0)
-    if config.risk == "mean":
-        return mean
-    low = jnp.clip(mean - config.kappa * jnp.std(ctrl, axis=0), 0.0, 1.0)
-    return jax.lax.cummax(low, axis=low.ndim - 1)
+    low = jnp.clip(mean - kappa * jnp.std(ctrl, axis=0), 0.0, 1.0)
+    return mean, jax.lax.cummax(low, axis=low.ndim - 1)
 
 
 def cell_fields(
@@ -114,24 +115,29 @@ def cell_fields(
         )
         if config.risk == "single":
             ctrl = cross(weights=weights)  # [m, N, n]
-        else:  # every member on the same cells: [K, m, N, n] → one estimate
+        else:  # every member on the same cells: [K, m, N, n] → the two estimates
             each = jax.vmap(lambda w: cross(weights=w))(weights)
-            ctrl, spread = ensemble_ctrl(each, config), jnp.mean(jnp.std(each, axis=0), -1)
+            mean, upper = ensemble_estimates(each, config.kappa)
+            ctrl, other = (mean, upper) if config.risk == "mean" else (upper, mean)
+            spread = jnp.mean(jnp.std(each, axis=0), -1).T
+            other = jnp.moveaxis(other, 0, 1) if config.outputs == "images" else None
     classes = classify(cells, bundle.object_lut, config.prior, cos)
     h, reason = jax.vmap(lambda c: prior(c, classes, bundle.risk_lut))(held.category)
-    spread = None if config.likelihood != "network" or config.risk == "single" else spread.T
-    return Fields(jnp.moveaxis(ctrl, 0, 1), h.T, reason.T, classes.category, spread)
+    if config.likelihood != "network" or config.risk == "single":
+        spread = other = None
+    return Fields(jnp.moveaxis(ctrl, 0, 1), h.T, reason.T, classes.category, spread, other)
 
 
 def grid_to_pixels(fields: Fields, height: int, width: int) -> Fields:
     """:class:`Fields` on an ``h × w`` grid → on ``height × width`` pixels (half-pixel centres)."""
-    spread = fields.spread
+    up = lambda x: None if x is None else resize.bilinear(x, height, width)  # noqa: E731
     return Fields(
-        resize.bilinear(fields.ctrl, height, width),
-        resize.bilinear(fields.prior, height, width),
+        up(fields.ctrl),
+        up(fields.prior),
         resize.nearest(fields.reason, height, width),
         resize.nearest(fields.category, height, width),
-        None if spread is None else resize.bilinear(spread, height, width),
+        up(fields.spread),
+        up(fields.other),
     )
 
 
@@ -226,13 +232,14 @@ def planes_of(fields: Fields) -> Fields:
     """:class:`Fields` ``[..., m, n]`` per cell or pixel → planes: ``ctrl [m, n, h, w]``,
     ``prior`` and ``reason`` ``[m, h, w]``, ``category [h, w]`` (one contiguous plane per
     held object and control value: the layout the per-pixel stage streams through)."""
-    spread = fields.spread
+    spread, other = fields.spread, fields.other
     return Fields(
         jnp.moveaxis(fields.ctrl, (-2, -1), (0, 1)),
         jnp.moveaxis(fields.prior, -1, 0),
         jnp.moveaxis(fields.reason, -1, 0),
         fields.category,
         None if spread is None else jnp.moveaxis(spread, -1, 0),
+        None if other is None else jnp.moveaxis(other, (-2, -1), (0, 1)),
     )
 
 
@@ -245,6 +252,6 @@ def planes_to_pixels(planes: Fields, height: int, width: int) -> Fields:
     ctrl = resize.bilinear_planes(planes.ctrl, height, width)
     prior = resize.bilinear_planes(planes.prior, height, width)
     reason = jax.vmap(lambda r: resize.nearest(r, height, width))(planes.reason)
-    spread = planes.spread
-    spread = None if spread is None else resize.bilinear_planes(spread, height, width)
-    return Fields(ctrl, prior, reason, resize.nearest(planes.category, height, width), spread)
+    up = lambda x: None if x is None else resize.bilinear_planes(x, height, width)  # noqa: E731
+    category = resize.nearest(planes.category, height, width)
+    return Fields(ctrl, prior, reason, category, up(planes.spread), up(planes.other))

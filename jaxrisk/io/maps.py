@@ -2,7 +2,8 @@
 
 :func:`write_map_points`: one vertex per map point (x, y, z in the world frame) with
 ``risk`` and ``viability`` for the held object at a position, ``radius`` and ``status`` of
-its α-buffer, ``prior``, ``category``, ``reason`` and ``weight``. :func:`write_buffer_mesh`:
+its α-buffer, ``prior``, ``category``, ``reason`` and ``weight`` (and an ensemble map's
+``spread``). :func:`write_buffer_mesh`:
 the union of balls the paper's planner avoids (SplatNav), as one triangle mesh of
 icospheres — the ``max_balls`` largest finite balls, so a large map stays viewable.
 :func:`export_map` writes both, with a ``map.json`` that describes them and marks the
@@ -72,6 +73,9 @@ def write_map_points(
         x = jnp.broadcast_to(jnp.asarray(position), (rmap.m, 3))
         r = np.asarray(point_risk(rmap, x))[held][used]
         where = f"with the held object at {tuple(float(v) for v in position)}"
+    spread = (
+        {} if rmap.spread is None else {"spread": np.asarray(rmap.spread[held], np.float32)[used]}
+    )
     write_ply(
         path,
         dict(
@@ -86,7 +90,8 @@ def write_map_points(
             category=np.asarray(rmap.category, np.int32)[used],
             reason=np.asarray(rmap.reason[held], np.int32)[used],
             weight=np.asarray(rmap.weight, np.float32)[used],
-        ),
+        )
+        | spread,
         comments=(
             f"jaxrisk risk map, held object {held}; risk and viability {where}",
             f"alpha-buffer radius at alpha = {buffer.alpha}; radius {NEVER_RADIUS}: never safe",

@@ -166,6 +166,7 @@ def held_object(rmap: RiskMap, index: int) -> RiskMap:
         max_distance=rmap.max_distance,
         config=rmap.config,
         corrupt=rmap.corrupt,
+        spread=None if rmap.spread is None else rmap.spread[pick],
     )
 
 
