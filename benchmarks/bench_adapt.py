@@ -13,10 +13,12 @@ time (compilation included: what a user waits for). Methods: zero-shot (the defa
 it is), fine-tuning alone, the anchor (L2-SP) alone, replay alone, anchor + replay
 (``jaxrisk adapt``'s default) and variants, and a bundle retrained from scratch on all the
 data (the default's 1,800 recordings + the 5) with the default's recipe. Last,
-``jaxrisk adapt`` end to end in a fresh process.
+``jaxrisk adapt`` end to end in a fresh process, with an empty compilation
+cache and with the one that run left.
 
     python benchmarks/bench_adapt.py --cache /tmp/adapt     # ~12 min on 2 cores
     python benchmarks/bench_adapt.py --cache /tmp/adapt --no-retrain   # ~7 min
+    python benchmarks/bench_adapt.py --cli-only                         # ~20 s
 
 The default's pairs (1,800 simulated recordings, ~4.5 min) are cached in ``--cache``.
 """
@@ -105,11 +107,24 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "jaxrisk-adapt"))
     p.add_argument("--no-retrain", action="store_true", help="skip the from-scratch bundle")
+    p.add_argument("--cli-only", action="store_true", help="only the fresh-process runs")
     args = p.parse_args()
+    if args.cli_only:
+        from jaxrisk.world.sim import World, WorldConfig
+
+        world = World(WorldConfig(novel=(NEW,)))
+        demos = [
+            new_object(world, 100_000 + k, 1, v)[0]
+            for k, v in enumerate(demo_partners(world, DEMOS))
+        ]
+        with tempfile.TemporaryDirectory() as tmp:
+            times = fresh_cli(demos, tmp)
+        print(f"\n# jaxrisk adapt, {DEMOS} demonstrations — {cpu_name()}, {os.cpu_count()} cores")
+        print_cli(*times)
+        return
 
     import jax
 
-    from jaxrisk.io.recording import write_npz
     from jaxrisk.train import fit
     from jaxrisk.train.adapt import adapt_likelihood
     from jaxrisk.train.adapt_config import AdaptConfig
@@ -182,27 +197,7 @@ def main() -> None:
         )
         measure("retrained from scratch on all data", model, time.perf_counter() - start)
     with tempfile.TemporaryDirectory() as tmp:
-        paths = []
-        for i, rec in enumerate(demos):
-            paths.append(os.path.join(tmp, f"new{i}.npz"))
-            write_npz(paths[-1], rec)
-        argv = [
-            sys.executable,
-            "-m",
-            "jaxrisk",
-            "adapt",
-            "--bundle",
-            default_bundle_path(),
-            "--recordings",
-            *paths,
-            "--out",
-            os.path.join(tmp, "B2"),
-        ]
-        start = time.perf_counter()
-        out = subprocess.run(argv, capture_output=True, text=True)
-        cli = time.perf_counter() - start
-        if out.returncode:
-            raise SystemExit(out.stderr)
+        times = fresh_cli(demos, tmp)
         jax.clear_caches()
         start = time.perf_counter()
         _, report = adapt_bundle(bundle, demos, replay=replay, progress=False)
@@ -228,11 +223,43 @@ def main() -> None:
         f"{'adapt_bundle (recordings in memory)':36} {'':9} {'':10} {'':12} {'':11} {api:8.1f}  "
         "pipeline + LUTs + adapt (compilation included)"
     )
-    print(
-        f"{'jaxrisk adapt (fresh process)':36} {'':9} {'':10} {'':12} {'':11} {cli:8.1f}  "
-        f"read + pipeline + LUTs + adapt + save; new rows' MSE "
-        f"{report['new_mse_before']:.4f} → {report['new_mse_after']:.4f}"
-    )
+    print_cli(*times)
+    print(f"# new rows' MSE {report['new_mse_before']:.4f} → {report['new_mse_after']:.4f}")
+
+
+def fresh_cli(demos, tmp: str) -> list[float]:
+    """``jaxrisk adapt`` on the demonstrations in a fresh process, three times: with the
+    compilation cache off, with an empty cache (cold) and with the one that run left
+    (warm)."""
+    from jaxrisk.io.recording import write_npz
+    from jaxrisk.world.shipped import default_bundle_path
+
+    paths = []
+    for i, rec in enumerate(demos):
+        paths.append(os.path.join(tmp, f"new{i}.npz"))
+        write_npz(paths[-1], rec)
+    env = dict(os.environ)
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    times = []
+    for run in ("off", "cold", "warm"):
+        env["JAXRISK_COMPILATION_CACHE"] = "off" if run == "off" else os.path.join(tmp, "xla")
+        argv = [sys.executable, "-m", "jaxrisk", "adapt", "--bundle", default_bundle_path()]
+        argv += ["--recordings", *paths, "--out", os.path.join(tmp, f"B2-{run}")]
+        start = time.perf_counter()
+        out = subprocess.run(argv, capture_output=True, text=True, env=env)
+        times.append(time.perf_counter() - start)
+        if out.returncode:
+            raise SystemExit(out.stderr)
+    return times
+
+
+def print_cli(off: float, cold: float, warm: float) -> None:
+    for name, seconds, note in (
+        ("jaxrisk adapt (fresh process, no cache)", off, "JAXRISK_COMPILATION_CACHE=off"),
+        ("jaxrisk adapt (fresh process, cold)", cold, "empty compilation cache"),
+        ("jaxrisk adapt (fresh process, warm)", warm, "the programs the cold run cached"),
+    ):
+        print(f"{name:39} {'':9} {'':7} {'':12} {'':11} {seconds:8.1f}  {note}")
 
 
 if __name__ == "__main__":

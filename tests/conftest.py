@@ -1,8 +1,13 @@
 """Shared fixtures: tiny models and LUTs, no downloads."""
 
 import os
+import tempfile
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
+# the ``python -m jaxrisk`` runs of the tests keep their compilation cache out of $HOME
+os.environ.setdefault(
+    "JAXRISK_COMPILATION_CACHE", os.path.join(tempfile.gettempdir(), "jaxrisk-tests-xla")
+)
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

@@ -51,8 +51,16 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None, *, shown):
+    from jaxrisk.cli.compile_cache import forget
+
     if category.__module__.startswith("jaxrisk."):
         print(f"warning: {message}", file=sys.stderr)
+    elif (program := forget(str(message))) is not None:
+        print(
+            f"warning: a damaged compilation cache entry of {program!r} was removed; "
+            "it is compiled again",
+            file=sys.stderr,
+        )
     else:
         shown(message, category, filename, lineno, file, line)
 
@@ -74,7 +82,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def entry() -> None:
     """The ``jaxrisk`` console command: :func:`main` with clean Ctrl-C handling
-    (:mod:`jaxrisk.cli.interrupts`)."""
+    (:mod:`jaxrisk.cli.interrupts`) and JAX's persistent compilation cache
+    (:mod:`jaxrisk.cli.compile_cache`)."""
+    from jaxrisk.cli import compile_cache
+
+    compile_cache.enable()
     run_command(main)
 
 
