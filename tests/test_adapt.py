@@ -3,6 +3,7 @@ anchored and with replay; new categories enter both LUTs; the bundle's files tra
 
 import dataclasses
 import json
+import os
 
 import jax
 import jax.numpy as jnp
@@ -188,6 +189,28 @@ def test_adapt_command_user_errors(trained, capsys):
     (tmp / "file").write_text("x")
     assert run("--recordings", *new, "--out", str(tmp / "file")) == 2
     assert not (tmp / "X").exists()
+
+
+def test_no_command_writes_over_the_embedded_default(trained, capsys):
+    from jaxrisk.world.shipped import data_path, default_bundle_path
+
+    tmp, _, new = trained
+    default = default_bundle_path()
+    before = {p: os.path.getmtime(os.path.join(default, p)) for p in os.listdir(default)}
+    ratings = data_path("risk_grades.csv")
+    for argv in (
+        ["adapt", "--bundle", default, "--recordings", *new, "--out", default],
+        ["adapt", "--bundle", str(tmp / "B"), "--recordings", *new, "--out", default + "/"],
+        ["prior", "set", "--bundle", default, "--held", "knife", "--scene", "laptop"],
+        ["bundle", "set-prior", "--bundle", default, "--ratings", ratings, "--out", default],
+        ["train", "--recordings", *new, "--out", default, "--overwrite"],
+    ):
+        if argv[:2] == ["prior", "set"]:
+            argv += ["--rating", "1", "--reason", "cut"]
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "is the embedded default bundle" in err[0], (argv, err)
+    assert before == {p: os.path.getmtime(os.path.join(default, p)) for p in os.listdir(default)}
 
 
 def test_a_trained_bundle_carries_its_replay_file(trained):

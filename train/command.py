@@ -6,6 +6,7 @@ import sys
 from collections.abc import Callable
 
 from jaxrisk.io.atomic import check_output_set
+from jaxrisk.world.shipped import refuse_embedded
 
 
 def standalone(
@@ -30,10 +31,15 @@ def standalone(
     return main
 
 
-def check_output(out: str, overwrite: bool, checkpoints: str | None = None) -> None:
+def check_output(
+    out: str, overwrite: bool, checkpoints: str | None = None, embedded: bool = False
+) -> None:
     """Fail before any work if the bundle (or a checkpoint) would be refused at the end:
-    ``out`` exists without ``overwrite``, is not a bundle, or cannot be written;
-    ``checkpoints`` is a file or cannot be written."""
+    ``out`` exists without ``overwrite``, is not a bundle, cannot be written, or is the
+    embedded default (unless ``embedded``: ``build-default``); ``checkpoints`` is a file or
+    cannot be written."""
+    if not embedded:
+        refuse_embedded(out)
     if os.path.exists(out) and not overwrite:
         raise FileExistsError(f"{out!r} exists; pass --overwrite to replace it")
     check_output_set(out, "meta.json", "bundle")

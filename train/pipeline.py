@@ -185,7 +185,7 @@ def build_default(
     categories, uses the graded offline risk LUT and writes ``train_report.json``
     (timings, Spearman ρ, sizes) inside the bundle.
     """
-    check_output(out, overwrite)
+    check_output(out, overwrite, embedded=True)
     t0 = time.perf_counter()
     world = World(WorldConfig(seed=seed))
     simulated = [0.0]

@@ -13,6 +13,9 @@ colours for legends.
 
 def _refuse_existing_out(out: str, overwrite: bool) -> None:
     """The CLI's wording of save_bundle's refusal, before any work."""
+    from jaxrisk.world.shipped import refuse_embedded
+
+    refuse_embedded(out)
     if os.path.lexists(out) and not overwrite:
         raise FileExistsError(f"--out {out!r} exists; pass --overwrite to replace it")
 

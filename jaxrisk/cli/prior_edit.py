@@ -54,6 +54,7 @@ def _edit_line(e) -> str:
 def cmd_set(args) -> int:
     from jaxrisk.io.bundles import bundle_prior, extra_files, load_bundle, save_bundle
     from jaxrisk.io.prior_rules import EDITS_FILE, edit_bundle, edit_log, read_edits, read_rules
+    from jaxrisk.world.shipped import refuse_embedded
 
     rules = [r for path in args.rules for r in read_rules(path)] + _command_line_rule(args)
     if not rules:
@@ -62,6 +63,8 @@ def cmd_set(args) -> int:
         )
     out = args.out or args.bundle
     same = os.path.realpath(out) == os.path.realpath(args.bundle)
+    if not args.dry_run:
+        refuse_embedded(out, "--out" if args.out else "--bundle")
     if not args.dry_run and os.path.lexists(out) and not (same or args.overwrite):
         raise FileExistsError(f"--out {out!r} exists; pass --overwrite to replace it")
     bundle = load_bundle(args.bundle)

@@ -25,6 +25,16 @@ def default_bundle_path() -> str:
     return data_path("default_bundle")
 
 
+def refuse_embedded(out: str, option: str = "--out") -> None:
+    """Refuse to write a bundle over the embedded default (the package's own data: every
+    command's ``--bundle`` default); ``jaxrisk build-default`` is how it is rebuilt."""
+    if os.path.realpath(out) == os.path.realpath(default_bundle_path()):
+        raise ValueError(
+            f"{option} {out!r} is the embedded default bundle, which commands never change: "
+            "write the result elsewhere with --out DIR (jaxrisk build-default rebuilds it)"
+        )
+
+
 def default_bundle():
     """Load the shipped default bundle (64-d synthetic features; not for real DINOv3 features).
 
