@@ -25,6 +25,8 @@ _EXPORTS = {
     "jaxrisk.core.bundle": ("ModelBundle", "random_bundle"),
     "jaxrisk.core.buffer": ("Buffer", "buffer_radii", "clearance", "trajectory_clearance"),
     "jaxrisk.core.config": ("ScoreConfig",),
+    "jaxrisk.core.costmap": ("CostMap", "costmap_frame_values", "costmap_trajectory_values"),
+    "jaxrisk.core.costmap_build": ("build_costmap",),
     "jaxrisk.core.likelihood": ("RiskField", "RiskFieldConfig"),
     "jaxrisk.core.map_values": (
         "StepValues",

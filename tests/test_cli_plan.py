@@ -94,6 +94,7 @@ def test_plan_writes_every_file_and_they_parse_back(observation, single_plan, ca
         (dict(extra=["--held", "lapptop"]), "close matches: ['laptop'"),
         (dict(extra=["--alpha", "2"]), "alpha must be in (0, 1)"),
         (dict(extra=["--frame", "3"]), "--frame must be in [0, 1), got 3"),
+        (dict(extra=["--costmap", "0.05", "--alpha", "0.1"]), "--costmap: the α-balls"),
     ],
 )
 def test_user_errors_are_one_line(observation, tmp_path, capsys, change, match):
@@ -243,3 +244,21 @@ def test_the_corridor_planner_names_a_start_inside_a_ball(observation, tmp_path,
     assert len(err) == 1 and "is inside the α-ball of point" in err[0], err
     assert main([*argv, "--snap"]) == 0
     assert json.loads((tmp_path / "c" / "plan.json").read_text())["corridor"]["notes"]
+
+
+def test_a_plan_on_the_costmap_is_reranked_on_the_map_and_exported(observation, tmp_path, capsys):
+    out = tmp_path / "plan"
+    assert main(args(observation, out, "--costmap", "0.05")) == 0
+    printed = capsys.readouterr().out
+    assert "costmap: " in printed and "re-ranked on the exact map" in printed
+    assert sorted(os.listdir(out)) == ["costmap", "map", "plan.csv", "plan.json", "plan.png"]
+    assert sorted(os.listdir(out / "costmap")) == [
+        "costmap.npz", "solo_cup.pgm", "solo_cup.png", "solo_cup.yaml",
+    ]  # fmt: skip
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["costmap"]["resolution"] == 0.05 and doc["seconds"]["costmap"] > 0
+    assert doc["plan"]["risk"] <= doc["straight_line"]["risk"] + 0.01  # exact-map risks
+    with np.load(out / "costmap" / "costmap.npz") as f:
+        assert f["values"].shape == (1, *doc["costmap"]["nodes"]) and str(f["frame"]) == "camera"
+    yaml = (out / "costmap" / "solo_cup.yaml").read_text()
+    assert "image: solo_cup.pgm" in yaml and "resolution: 0.05" in yaml

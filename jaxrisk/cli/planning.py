@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from jaxrisk.cli.help import check_output_set, positive_int
+from jaxrisk.cli.help import check_output_set, positive_float, positive_int
 from jaxrisk.cli.options import add_matmul_option, add_risk_options
 
 PLANNERS = ("mppi", "cem", "gradient", "corridor")
@@ -55,6 +55,11 @@ def cmd_plan(args) -> int:
     check_output_set(args.out, "plan.json", "plan")
     if not 0.0 <= args.quantile <= 1.0:
         raise ValueError(f"--quantile must be in [0, 1], got {args.quantile}")
+    if args.costmap is not None and (args.planner == "corridor" or args.alpha is not None):
+        raise ValueError(
+            "--costmap: the α-balls (--alpha, --planner corridor) need the exact map's points; "
+            "drop --costmap, or plan with mppi|cem|gradient without --alpha"
+        )
     obs = read_observation(args.input, args.frame)
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
     config = ScoreConfig(
@@ -90,11 +95,19 @@ def cmd_plan(args) -> int:
         constraint=args.constraint,
         key=jax.random.key(args.seed),
     )
+    target, cmap, costmap_s = rmap, None, None
+    if args.costmap is not None:  # search on the costmap, re-rank on the exact map
+        from jaxrisk.core.costmap_build import build_costmap
+
+        t0 = time.perf_counter()
+        cmap = jax.block_until_ready(build_costmap(held_object(rmap, 0), args.costmap))
+        costmap_s = time.perf_counter() - t0
+        target, kwargs = cmap, kwargs | dict(exact=rmap)
     t0 = time.perf_counter()
-    result = jax.block_until_ready(plan_path(rmap, args.start, args.goal, **kwargs))
+    result = jax.block_until_ready(plan_path(target, args.start, args.goal, **kwargs))
     first_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    result = jax.block_until_ready(plan_path(rmap, args.start, args.goal, **kwargs))
+    result = jax.block_until_ready(plan_path(target, args.start, args.goal, **kwargs))
     plan_s = time.perf_counter() - t0
 
     one = held_object(rmap, 0)
@@ -128,6 +141,11 @@ def cmd_plan(args) -> int:
         straight_line=path_document(report["line"], args.goal),
         seconds=dict(map=round(map_s, 3), plan_first_call=round(first_s, 3), plan=round(plan_s, 3)),
     )
+    if cmap is not None:
+        doc["costmap"] = dict(
+            resolution=args.costmap, nodes=list(cmap.shape), reranked_on_map=16, files="costmap/"
+        )
+        doc["seconds"]["costmap"] = round(costmap_s, 3)
     with atomic_directory(args.out, marker="plan.json", what="plan", option="--out") as tmp:
         write_json(os.path.join(tmp, "plan.json"), doc)
         plan = report["plan"]
@@ -137,6 +155,12 @@ def cmd_plan(args) -> int:
         )
         write_png(os.path.join(tmp, "plan.png"), picture)
         export_map(os.path.join(tmp, "map"), one, alpha=args.alpha or 0.1)
+        if cmap is not None:
+            from jaxrisk.io.costmaps import export_costmap
+
+            frame = "camera" if obs["poses"] is None else "world"
+            where = os.path.join(tmp, "costmap")
+            export_costmap(cmap, where, [args.held], height=args.start[2], frame=frame)
     line = report["line"]
     print(
         f"map: {rmap.size:,} points ({args.points}) in {map_s:.2f} s; {args.planner} plan in "
@@ -146,7 +170,16 @@ def cmd_plan(args) -> int:
         f"plan risk {report['plan']['risk']:.3f} vs straight line {line['risk']:.3f}; "
         f"length {report['plan']['length']:.2f} m vs {line['length']:.2f} m"
     )
-    print(f"wrote plan.json, plan.csv, plan.png, map/points.ply, map/buffers.ply to {args.out}")
+    if cmap is not None:
+        nodes = "×".join(str(n) for n in cmap.shape)
+        print(
+            f"costmap: {nodes} nodes at {args.costmap} m in {costmap_s:.2f} s; planned on it, "
+            "the best candidates re-ranked on the exact map"
+        )
+    extra = ", costmap/ (map_server PGM + YAML, .npz, PNG)" if cmap is not None else ""
+    print(
+        f"wrote plan.json, plan.csv, plan.png, map/points.ply, map/buffers.ply{extra} to {args.out}"
+    )
     return 0
 
 
@@ -214,6 +247,15 @@ def add_parsers(sub) -> None:
     )
     pl.add_argument("--voxel-size", type=float, default=0.01, help="metres (--points voxels)")
     pl.add_argument("--quantile", type=float, default=0.75, help="frame statistic: risk quantile")
+    pl.add_argument(
+        "--costmap",
+        type=positive_float,
+        default=None,
+        metavar="RES",
+        help="plan on a risk costmap of RES metres (fast), re-rank the best candidates on "
+        "the exact map, and write it to costmap/ (ROS map_server PGM + YAML at the start's "
+        "height, .npz, PNG)",
+    )
     add_matmul_option(pl)
     add_risk_options(pl)
     pl.add_argument(

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxrisk.core.buffer import Buffer, clearance
+from jaxrisk.core.costmap import CostMap, costmap_trajectory_values
 from jaxrisk.core.map_values import map_trajectory_values
 from jaxrisk.core.posterior import point_distance
 from jaxrisk.core.radius import Crossing
@@ -31,14 +32,15 @@ class PathParams:
     """The data of a path problem (a pytree: a new map or goal is not a new program).
 
     Attributes:
-        rmap: the risk map, for one held object (``m = 1``; see :func:`held_object`).
+        rmap: the risk map, for one held object (``m = 1``; see :func:`held_object`), or
+            its :class:`~jaxrisk.CostMap` (interpolated values; no buffer).
         start: ``[3]`` where the held object is now.
         goal: ``[3]`` where it should go.
         buffer: optional :func:`~jaxrisk.buffer_radii` of ``rmap``: with it the cost
             penalises entering the α-balls.
     """
 
-    rmap: RiskMap
+    rmap: RiskMap | CostMap
     start: jax.Array
     goal: jax.Array
     buffer: Buffer | None = None
@@ -79,7 +81,8 @@ class PathCost:
                 f"a path problem plans for one held object, the map has m = {rmap.m}: "
                 "use jaxrisk.plan.held_object(rmap, i)"
             )
-        risk = map_trajectory_values(rmap, states[None, :, None, :]).trajectory_values[0, 0]
+        score = costmap_trajectory_values if isinstance(rmap, CostMap) else map_trajectory_values
+        risk = score(rmap, states[None, :, None, :]).trajectory_values[0, 0]
         steps = jnp.diff(jnp.concatenate([params.start[None], states]), axis=0)
         out = dict(
             risk=risk,
@@ -87,6 +90,8 @@ class PathCost:
             smooth=states.shape[0] * jnp.sum(steps**2),
         )
         if params.buffer is not None:
+            if isinstance(rmap, CostMap):
+                raise ValueError("the α-ball buffer needs the risk map's points, not a costmap")
             c = clearance(rmap, params.buffer, states[:, None, :], self.temperature)[:, 0]
             out["clearance"] = jnp.sum(jnp.maximum(self.margin - c, 0.0) ** 2)
         return out
@@ -151,8 +156,10 @@ class ClearProjection:
         return jnp.where(finite, jax.vmap(push)(jnp.where(finite, controls, 0.0)), controls)
 
 
-def held_object(rmap: RiskMap, index: int) -> RiskMap:
-    """The map of held object ``index`` alone (``m = 1``)."""
+def held_object(rmap: RiskMap | CostMap, index: int) -> RiskMap | CostMap:
+    """The map (or costmap) of held object ``index`` alone (``m = 1``)."""
+    if isinstance(rmap, CostMap):
+        return rmap.held_object(index)
     if not 0 <= index < rmap.m:
         raise ValueError(f"held index must be in [0, {rmap.m}), got {index}")
     pick = slice(index, index + 1)
@@ -170,8 +177,11 @@ def held_object(rmap: RiskMap, index: int) -> RiskMap:
     )
 
 
-def map_bounds(rmap: RiskMap) -> tuple[np.ndarray, np.ndarray]:
-    """The box ``(lo, hi)`` a path may use: the map's points ± its likelihood range D."""
+def map_bounds(rmap: RiskMap | CostMap) -> tuple[np.ndarray, np.ndarray]:
+    """The box ``(lo, hi)`` a path may use: the map's points ± its likelihood range D (a
+    costmap: the box its nodes span)."""
+    if isinstance(rmap, CostMap):
+        return rmap.bounds()
     used = np.asarray(rmap.weight) > 0
     if not used.any():
         raise ValueError("the risk map has no points")

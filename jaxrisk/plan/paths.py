@@ -7,12 +7,14 @@ horizon (a new map of the same size, start, goal or key reuses it).
 """
 
 import dataclasses
+from functools import partial
 from typing import Literal
 
 import jax
 import jax.numpy as jnp
 
 from jaxrisk.core.buffer import buffer_radii
+from jaxrisk.core.costmap import CostMap
 from jaxrisk.core.modes import check_mode
 from jaxrisk.core.riskmap import RiskMap
 from jaxrisk.plan.costs import (
@@ -66,11 +68,14 @@ def plan_path(
     constraint: Constraint = "penalty",
     anchor_goal: bool = True,
     key: jax.Array | None = None,
+    exact: RiskMap | None = None,
+    rerank: int = 16,
 ) -> PlanResult:
     """Plan ``horizon`` waypoints for held object ``held`` from ``start`` to ``goal``.
 
     Args:
-        rmap: the scene's risk map (:func:`~jaxrisk.risk_map`).
+        rmap: the scene's risk map (:func:`~jaxrisk.risk_map`), or its costmap
+            (:func:`~jaxrisk.build_costmap`: interpolated, much faster; no ``alpha``).
         start, goal: ``[3]`` world-frame positions, metres.
         planner: :class:`MPPI`, :class:`CEM` or :class:`GradientPlanner` (or any object
             with the same ``plan`` method).
@@ -84,6 +89,11 @@ def plan_path(
             A sampling planner without a ``batch_size`` costs its candidates in batches
             of ~2²¹ (waypoint, point) risks, so memory stays bounded on large maps.
         key: PRNG key (default ``jax.random.key(0)``): the same key, the same plan.
+        exact: with ``rmap`` a costmap, the risk map it was built from: the two-stage
+            plan — search on the costmap, then the plan and the ``rerank`` cheapest last
+            candidates are costed on the exact map and the cheapest there is returned
+            (its ``cost`` is the exact map's).
+        rerank: how many candidates the exact map re-ranks.
 
     Returns:
         A :class:`PlanResult`; ``states`` ``[T, 3]`` is the path.
@@ -92,8 +102,10 @@ def plan_path(
         ValueError: a start or goal that is not finite or lies outside the map's bounds
             (its points ± the likelihood range), a bad held index, horizon or option.
     """
-    if not isinstance(rmap, RiskMap):
-        raise TypeError(f"rmap must be a jaxrisk.RiskMap, got {type(rmap).__name__}")
+    if not isinstance(rmap, RiskMap | CostMap):
+        raise TypeError(f"rmap must be a jaxrisk.RiskMap or CostMap, got {type(rmap).__name__}")
+    if alpha is not None and isinstance(rmap, CostMap):
+        raise ValueError("alpha: the α-balls need the risk map's points; plan on the RiskMap")
     if not hasattr(planner, "plan"):
         raise TypeError(f"planner must be MPPI, CEM or GradientPlanner, got {planner!r}")
     if not isinstance(cost, PathCost):
@@ -113,6 +125,28 @@ def plan_path(
     if anchor_goal and hasattr(planner, "anchor_end"):
         planner = dataclasses.replace(planner, anchor_end=True)
     if getattr(planner, "batch_size", 0) is None:  # candidates per batch: ~2²¹ point risks
-        batch = max(1, _RISKS_PER_BATCH // (horizon * max(one.size, 1)))
+        points = 1 if isinstance(one, CostMap) else max(one.size, 1)  # a costmap: 8 gathers
+        batch = max(1, _RISKS_PER_BATCH // (horizon * points))
         planner = dataclasses.replace(planner, batch_size=batch)
-    return _plan(planner, problem, params, controls, key)
+    result = _plan(planner, problem, params, controls, key)
+    if exact is None:
+        return result
+    if not isinstance(rmap, CostMap) or not isinstance(exact, RiskMap):
+        raise TypeError("exact: the two-stage plan searches a CostMap and re-ranks on its RiskMap")
+    if isinstance(rerank, bool) or not isinstance(rerank, int) or rerank < 0:
+        raise ValueError(f"rerank must be an int ≥ 0, got {rerank!r}")
+    on_map = PathParams(held_object(exact, held), params.start, params.goal)
+    return _rerank(cost, on_map, result, min(rerank, result.samples.shape[0]))
+
+
+@partial(jax.jit, static_argnums=(0, 3))
+def _rerank(cost: PathCost, params: PathParams, result: PlanResult, k: int) -> PlanResult:
+    """The plan and the ``k`` cheapest candidates costed on ``params``' map; the cheapest.
+    Waypoint problems only (``plan_path``'s): a candidate's controls are its states."""
+    finite = jnp.where(jnp.isfinite(result.sample_costs), result.sample_costs, jnp.inf)
+    _, pick = jax.lax.top_k(-finite, k)
+    states = jnp.concatenate([result.states[None], result.samples[pick]])  # [k + 1, T, 3]
+    costs = jax.vmap(lambda s: cost(params, s, s))(states)
+    costs = jnp.where(jnp.isfinite(costs), costs, jnp.inf)
+    best = jnp.argmin(costs)
+    return dataclasses.replace(result, controls=states[best], states=states[best], cost=costs[best])
