@@ -32,7 +32,12 @@ class ScoreConfig:
         prior: category assignment (``top1`` / ``expected`` / ``vote``, temperature, τ).
         frame_stat: risk statistic of a frame over valid pixels.
         trajectory_stat: reduction of frame values over a trajectory.
-        resolution: ``grid`` (network on the feature grid, then upsampled) or ``pixel``.
+        resolution: ``grid`` (network on the feature grid, then upsampled), ``pixel``
+            (features upsampled, the network per pixel: the original) or ``cells`` (each
+            feature cell one point at its pixels' mean position, weighted by their
+            count, no upsampling; values only — for world-model frames,
+            :mod:`jaxrisk.core.cell_scoring`). A risk map chooses its points with
+            :class:`~jaxrisk.PointSet`; ``cells`` builds it like ``grid``.
         outputs: ``values`` (planners: no images materialised) or ``images``.
         frames_per_chunk: frames processed together; memory is bounded by this, not t.
         pairs_per_chunk: (held, cell) pairs per network call inside a chunk.
@@ -96,6 +101,11 @@ class ScoreConfig:
             raise ValueError(
                 f"ScoreConfig.risk={self.risk!r} needs likelihood='network' (an ensemble's "
                 "members run on every cell)"
+            )
+        if self.resolution == "cells" and self.outputs != "values":
+            raise ValueError(
+                "ScoreConfig(resolution='cells') scores values only (one point per feature "
+                "cell: there are no pixel images); use resolution='grid' for outputs='images'"
             )
         if not self.lam > 0:
             raise ValueError(f"ScoreConfig.lam must be > 0, got {self.lam}")

@@ -13,7 +13,7 @@ Distance = Literal["euclidean", "depth"]
 Modulation = Literal["exp", "gauss"]
 """Distance attenuation of the prior: ``exp`` (paper, λ) or ``gauss`` (original code)."""
 
-Resolution = Literal["grid", "pixel"]
+Resolution = Literal["grid", "pixel", "cells"]
 """Where the network and the prior run: on the feature grid, or at every pixel."""
 
 Outputs = Literal["values", "images"]

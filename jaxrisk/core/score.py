@@ -22,13 +22,14 @@ import jax.numpy as jnp
 from jaxrisk.core import checks
 from jaxrisk.core.batch import FrameBatch
 from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.core.cell_scoring import cell_frame
 from jaxrisk.core.centroids import network_constants
 from jaxrisk.core.chunking import chunked
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.posterior import posterior
 from jaxrisk.core.resize import bilinear_planes
 from jaxrisk.core.results import RiskImages, ScoreResult
-from jaxrisk.core.stages import Fields, frame_fields, likelihood_weights
+from jaxrisk.core.stages import Fields, frame_fields, grid_cells, likelihood_weights
 from jaxrisk.core.values import EMPTY_RISK, ranking, trajectory_values
 
 # a cell whose largest |component| is below this carries no direction (padding, or values
@@ -43,6 +44,7 @@ def score(
     config: ScoreConfig = ScoreConfig(),
     *,
     featurize: Callable[[jax.Array], jax.Array] | None = None,
+    curves: jax.Array | None = None,
 ) -> ScoreResult:
     """Score a batch: frame values ``[b, t, m]``, trajectory values and ranking ``[b, m]``.
 
@@ -53,6 +55,10 @@ def score(
         featurize: optional pure function from a chunk of ``batch.features`` ``[F, ...]``
             (e.g. raw RGB) to feature grids ``[F, h, w, c]``, run inside the frame loop so
             features exist for one chunk of frames at a time.
+        curves: with ``likelihood="centroids"``, the centroid curves of these held
+            objects if already computed (:func:`~jaxrisk.core.centroids.network_constants`:
+            the network once per (held object, centroid) pair, which a caller scoring the
+            same held objects again need not repeat); None: computed here.
 
     Returns:
         A :class:`ScoreResult` (with :class:`RiskImages` when ``outputs="images"``).
@@ -63,15 +69,21 @@ def score(
     shapes = _shapes(bundle, batch, config, featurize)
     model = bundle.model
     weights = likelihood_weights(bundle, config)  # once per program
-    curves = network_constants(bundle, batch.held, config, weights)
-    frame = functools.partial(_one_frame, max_distance=model.cfg.max_distance, config=config)
+    if curves is None or config.likelihood != "centroids":
+        curves = network_constants(bundle, batch.held, config, weights)
+    cells = config.resolution == "cells"
+    one = cell_frame if cells else _one_frame
+    frame = functools.partial(one, max_distance=model.cfg.max_distance, config=config)
 
     def chunk(x):  # F frames: grids → scene fields → posterior and value per frame
         grids = x["features"] if featurize is None else featurize(x["features"])
         grids, corrupt, usable = sound_grids(grids, shapes.H, shapes.W)
-        fields = frame_fields(
-            bundle, batch.held, grids, shapes.H, shapes.W, config, weights, curves, planes=True
-        )
+        if cells:  # each cell one point (jaxrisk.core.cell_scoring)
+            fields = grid_cells(bundle, batch.held, grids, config, weights, curves)
+        else:
+            fields = frame_fields(
+                bundle, batch.held, grids, shapes.H, shapes.W, config, weights, curves, planes=True
+            )
         valid = usable if x["valid"] is None else usable & x["valid"]
         out = jax.vmap(frame)(fields, x["depth"], x["k"], x["pos"], valid)
         return _mark_corrupt(out, corrupt)

@@ -4,13 +4,16 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxrisk.core import checks
 from jaxrisk.core.batch import FrameBatch, HeldObjects, held_objects
 from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.core.centroids import network_constants
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.results import ScoreResult
 from jaxrisk.core.score import score
+from jaxrisk.core.stages import likelihood_weights
 
 _SCORE = jax.jit(score, static_argnames=("config",))
 
@@ -48,6 +51,7 @@ class Scorer:
         self.config = config
         self.mesh = mesh
         self._score = functools.partial(_SCORE, config=config)  # programs shared by Scorers
+        self._curves: dict[bytes, jax.Array] = {}  # centroid curves per held objects
 
     def held(self, names: list[str] | str | None = None, features=None) -> HeldObjects:
         """Held objects by category name, by feature ``[m, c]``, or both.
@@ -126,4 +130,25 @@ class Scorer:
             from jaxrisk.core.sharding import sharded_score
 
             return sharded_score(self.bundle.program_key(), batch, self.config, self.mesh)
-        return self._score(self.bundle.program_key(), batch)
+        key = self.bundle.program_key()
+        return self._score(key, batch, curves=self._centroid_curves(key, batch.held))
+
+    def _centroid_curves(self, bundle: ModelBundle, held: HeldObjects) -> jax.Array | None:
+        """With ``likelihood="centroids"``, the curves of ``held``, computed once per held
+        objects (the network per (held object, centroid) pair: most of a small call's
+        time) and kept for the next calls; None otherwise or inside a user's trace."""
+        if self.config.likelihood != "centroids":
+            return None
+        if not (checks.concrete(held.features) and checks.concrete(held.category)):
+            return None
+        tag = np.asarray(held.features).tobytes() + np.asarray(held.category).tobytes()
+        if tag not in self._curves:
+            if len(self._curves) >= 16:
+                self._curves.clear()
+            self._curves[tag] = _curves_program(bundle, held, self.config)
+        return self._curves[tag]
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _curves_program(bundle: ModelBundle, held: HeldObjects, config: ScoreConfig) -> jax.Array:
+    return network_constants(bundle, held, config, likelihood_weights(bundle, config))

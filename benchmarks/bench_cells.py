@@ -1,0 +1,138 @@
+"""Cell-level scoring for world-model frames: ``resolution="cells"`` beside ``grid``.
+
+Part 1 — b = 16 rollouts × t = 8 *varying* 224 × 224 frames (14 × 14 feature grid, a new
+synthetic scene per rollout, the held object moving), ``paper()`` weights (random; 338
+categories × 5 centroids = 1,690), m = 1, P75, ``frames_per_chunk=8``, values only:
+frames/s of ``grid`` and ``cells`` with the network and with the centroid likelihood, the
+frame-value error of ``cells`` against ``grid`` (same likelihood) and the rankings'
+agreement. The bound the exact nearest-centroid search sets: 196 cells × 1,690
+centroids × 1,024 features × 2 flops per frame at the float32 dot rate measured here (a
+[196 × 1,024] · [1,024 × 1,690] matmul).
+
+Part 2 — the embedded trained bundle on the synthetic world (64 rollouts × 8 frames,
+96 × 128, 12 × 16 cells, the demo's P99): the same comparison on the demo's kind of scene.
+
+    python benchmarks/bench_cells.py           # ~3 min on 2 cores
+    python benchmarks/bench_cells.py --quick   # small shapes, a smoke run of the script
+"""
+
+import argparse
+import dataclasses
+import os
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+sys.path.insert(0, HERE)
+
+from bench_core import cpu_name, median_time, paper_bundle  # noqa: E402
+from bench_map import timed  # noqa: E402
+from bench_plan import _rank_agreement, rollout_scenes, world_rollouts  # noqa: E402
+
+
+def dot_rate(c: int, cells: int, centroids: int, repeats: int) -> float:
+    """float32 flop/s of the nearest-centroid matmul [cells × c] · [c × centroids]."""
+    import jax
+    import jax.numpy as jnp
+
+    rng = np.random.default_rng(0)
+    a = jnp.asarray(rng.normal(size=(cells * 8, c)).astype(np.float32))  # 8 frames at once
+    b = jnp.asarray(rng.normal(size=(c, centroids)).astype(np.float32))
+    f = jax.jit(lambda a, b: jnp.max(a @ b, axis=-1))
+    jax.block_until_ready(f(a, b))
+    secs = median_time(lambda: jax.block_until_ready(f(a, b)), repeats)
+    return 2.0 * a.shape[0] * c * centroids / secs
+
+
+def compare(args, rows, bundle, label, feats, depth, valid, pos, k, base) -> None:
+    import jax
+
+    from jaxrisk import Scorer
+
+    n, t = feats.shape[:2]
+    modes = {}
+    for likelihood in ("network", "centroids"):
+        for resolution in ("grid", "cells"):
+            modes[likelihood, resolution] = dataclasses.replace(
+                base, likelihood=likelihood, resolution=resolution
+            )
+    results = {}
+    for (likelihood, resolution), config in modes.items():
+        scorer = Scorer(bundle, config)
+        held = scorer.held(names=["solo cup"])
+
+        def call(scorer=scorer, held=held):
+            out = scorer(feats, depth, held, intrinsics=k, held_position=pos, valid=valid)
+            return jax.block_until_ready(out)
+
+        compile_s, secs = timed(call, args.repeats)
+        results[likelihood, resolution] = got = call()
+        note = ""
+        if resolution == "cells":
+            ref = results[likelihood, "grid"]
+            err = np.abs(np.asarray(got.frame_values) - np.asarray(ref.frame_values))
+            agree = _rank_agreement(
+                np.asarray(ref.trajectory_values[:, 0]), np.asarray(got.trajectory_values[:, 0])
+            )
+            note = (
+                f"vs grid: frame value error p50 {np.median(err):.4f} p99 "
+                f"{np.percentile(err, 99):.4f} max {err.max():.4f}; {agree}"
+            )
+        rows.append(
+            (
+                f"{n}×{t} {label}: {likelihood}, {resolution}",
+                f"{n * t / secs:,.0f} frames/s",
+                f"compile {compile_s:.1f} s",
+                note,
+            )
+        )
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="small shapes (smoke run)")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    import jax
+
+    from jaxrisk import FrameQuantile, ScoreConfig
+    from jaxrisk.world.shipped import default_bundle
+
+    rows = []
+    bundle = paper_bundle(args.quick)
+    b, t = (4, 2) if args.quick else (16, 8)
+    size, grid = ((64, 64), (4, 4)) if args.quick else ((224, 224), (14, 14))
+    feats, depth, k, pos = rollout_scenes(bundle, b, t, grid, size)
+    pos = pos + np.random.default_rng(1).normal(scale=0.1, size=pos.shape).astype(np.float32)
+    base = ScoreConfig(frames_per_chunk=8)
+    compare(args, rows, bundle, f"{size[0]}×{size[1]} paper()", feats, depth, None, pos, k, base)
+    cells = grid[0] * grid[1]
+    centroids = int(np.asarray(bundle.object_lut.centroids).shape[0])
+    c = int(np.asarray(bundle.object_lut.centroids).shape[1])
+    rate = dot_rate(c, cells, centroids, args.repeats)
+    bound = rate / (2.0 * cells * centroids * c)
+    rows.append(
+        (
+            "nearest-centroid search bound",
+            f"{bound:,.0f} frames/s",
+            f"dot rate {rate / 1e9:.0f} GFLOP/s",
+            f"{cells} cells × {centroids:,} centroids × {c} features × 2 flops per frame",
+        )
+    )
+    n, t = (8, 2) if args.quick else (64, 8)
+    f2, d2, v2, p2, k2 = world_rollouts(n, t)
+    world = ScoreConfig(frames_per_chunk=8, frame_stat=FrameQuantile(0.99))
+    compare(args, rows, default_bundle(), "synthetic world", f2, d2, v2, p2, k2, world)
+    cores = os.cpu_count()
+    print(f"\n# cell-level scoring — {cpu_name()}, {cores} cores, jax {jax.__version__}, float32")
+    for r in rows:
+        print(f"{r[0]:44} {r[1]:>16}  {r[2]:20} {r[3]}")
+
+
+if __name__ == "__main__":
+    start = time.perf_counter()
+    main()
+    print(f"# {time.perf_counter() - start:.0f} s")
