@@ -173,8 +173,8 @@ def cmd_plan(args) -> int:
     if cmap is not None:
         nodes = "×".join(str(n) for n in cmap.shape)
         print(
-            f"costmap: {nodes} nodes at {args.costmap} m in {costmap_s:.2f} s; planned on it, "
-            "the best candidates re-ranked on the exact map"
+            f"costmap: {nodes} nodes at {args.costmap} m in {costmap_s:.2f} s (with compilation); "
+            "planned on it, the best candidates re-ranked on the exact map"
         )
     extra = ", costmap/ (map_server PGM + YAML, .npz, PNG)" if cmap is not None else ""
     print(
