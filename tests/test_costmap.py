@@ -194,6 +194,8 @@ def test_bad_input(rmap, cmap):
         build_costmap(rmap, 0.1, height=0.5, axis=3)
     with pytest.raises(TypeError, match="RiskMap"):
         build_costmap(cmap, 0.1)
+    with pytest.raises(TypeError, match="outside jax.jit"):
+        jax.jit(lambda r: build_costmap(r, 0.1).values)(rmap)
     with pytest.raises(ValueError, match=r"m = 2 held objects, got shape \(4, 1, 3\)"):
         costmap_frame_values(cmap, np.zeros((4, 1, 3), np.float32))
     with pytest.raises(ValueError, match=r"\[N, T, m, 3\]"):

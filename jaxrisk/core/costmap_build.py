@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxrisk.core import checks
 from jaxrisk.core.costmap import CostMap, node_positions
 from jaxrisk.core.map_values import map_frame_values
 from jaxrisk.core.riskmap import RiskMap
@@ -95,6 +96,11 @@ def build_costmap(
     """
     if not isinstance(rmap, RiskMap):
         raise TypeError(f"rmap must be a jaxrisk.RiskMap, got {type(rmap).__name__}")
+    if not all(checks.concrete(x) for x in (rmap.points, rmap.weight, rmap.ctrl)):
+        raise TypeError(
+            "build_costmap runs on the host (how many nodes it computes depends on the "
+            "values): call it outside jax.jit/vmap; its queries work inside them"
+        )
     if isinstance(levels, bool) or not isinstance(levels, int) or not 0 <= levels <= 6:
         raise ValueError(f"levels must be an int in 0…6, got {levels!r}")
     if not (isinstance(tolerance, int | float) and 0 <= tolerance < 1):

@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# One short GPU check (a few minutes): the scorer, the map ranking, the costmap and MPPI
+# on the GPU, one table in $OUT/gpu.md (or ./gpu.md). Uses the machine's own JAX when it
+# sees a GPU; otherwise installs the CUDA build (needs the package index).
+#   bash benchmarks/gpu_check.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+out="${OUT:-.}/gpu.md"
+py="${PYTHON:-python3}"
+if ! "$py" -c "import jax, sys; sys.exit(0 if jax.default_backend() == 'gpu' else 1)" 2>/dev/null; then
+  echo "no GPU backend in $py's JAX: installing jax[cuda12]" >&2
+  "$py" -m pip install -q -U "jax[cuda12]"
+fi
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader || true
+# the project from this checkout, without installing it (the machine may reach no index)
+export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" HF_HUB_OFFLINE=1 JAXRISK_COMPILATION_CACHE=off
+"$py" benchmarks/bench_gpu.py --out "$out"
