@@ -16,7 +16,6 @@ Part 2 — the embedded trained bundle on the synthetic world (64 rollouts × 8 
     python benchmarks/bench_cells.py --quick   # small shapes, a smoke run of the script
 """
 
-import argparse
 import dataclasses
 import os
 import sys
@@ -28,7 +27,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 sys.path.insert(0, HERE)
 
-from bench_core import cpu_name, median_time, paper_bundle  # noqa: E402
+from bench_core import cpu_name, median_time, paper_bundle, quick_args  # noqa: E402
 from bench_map import timed  # noqa: E402
 from bench_plan import _rank_agreement, rollout_scenes, world_rollouts  # noqa: E402
 
@@ -92,10 +91,7 @@ def compare(args, rows, bundle, label, feats, depth, valid, pos, k, base) -> Non
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="small shapes (smoke run)")
-    parser.add_argument("--repeats", type=int, default=3)
-    args = parser.parse_args()
+    args = quick_args(__doc__)
     import jax
 
     from jaxrisk import FrameQuantile, ScoreConfig

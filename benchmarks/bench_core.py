@@ -41,6 +41,15 @@ def median_time(fn, repeats: int) -> float:
     return float(np.median(times))
 
 
+def quick_args(doc: str):
+    """The common command line of a benchmark: ``--quick`` (small shapes) and
+    ``--repeats`` (timed calls per case)."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="small shapes (smoke run)")
+    parser.add_argument("--repeats", type=int, default=3)
+    return parser.parse_args()
+
+
 def cpu_name() -> str:
     """The CPU's model name and whether it multiplies bfloat16 natively."""
     from jaxrisk.core.hardware import native_bfloat16

@@ -17,7 +17,6 @@ max); ranking 1,024 × 16 candidate rollouts on each (and the rankings' agreemen
     python benchmarks/bench_costmap.py --quick   # small shapes, a smoke run of the script
 """
 
-import argparse
 import os
 import sys
 import time
@@ -28,7 +27,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 sys.path.insert(0, HERE)
 
-from bench_core import cpu_name, paper_bundle  # noqa: E402
+from bench_core import cpu_name, paper_bundle, quick_args  # noqa: E402
 from bench_map import timed  # noqa: E402
 
 
@@ -162,10 +161,7 @@ def section(name, rmap, start, goal, args, rows):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="small shapes (smoke run)")
-    parser.add_argument("--repeats", type=int, default=3)
-    args = parser.parse_args()
+    args = quick_args(__doc__)
     import jax
 
     rows = []

@@ -24,10 +24,9 @@ import numpy as np
 
 from jaxrisk.core import checks
 from jaxrisk.core.config import ScoreConfig
-from jaxrisk.core.map_values import StepValues
+from jaxrisk.core.map_values import StepValues, steps_result
 from jaxrisk.core.quantile import EMPTY_RISK
 from jaxrisk.core.results import ScoreResult
-from jaxrisk.core.values import ranking, trajectory_values
 
 
 @jax.tree_util.register_dataclass
@@ -153,14 +152,7 @@ def costmap_trajectory_values(cmap: CostMap, trajectories: jax.Array) -> ScoreRe
     :class:`ScoreResult` as :func:`~jaxrisk.map_trajectory_values`, interpolated."""
     _check_query(cmap, trajectories, "trajectories", "[N, T, m, 3]", ndim=4)
     out = _grid_steps(cmap, jnp.asarray(trajectories))
-    traj = trajectory_values(out["values"], out["counted"], cmap.config.trajectory_stat)
-    return ScoreResult(
-        frame_values=out["values"],
-        frame_valid=out["valid"],
-        trajectory_values=traj,
-        trajectory_valid=jnp.any(out["counted"], axis=1),
-        ranking=ranking(traj),
-    )
+    return steps_result(out, cmap.config.trajectory_stat)
 
 
 def _check_query(cmap: CostMap, x, name: str, dims: str, ndim: int | None = None) -> None:

@@ -110,8 +110,13 @@ def map_trajectory_values(rmap: RiskMap, trajectories: jax.Array) -> ScoreResult
         object (safest first).
     """
     _check_positions(rmap, trajectories, "trajectories", "[N, T, m, 3]", ndim=4)
-    out = _steps(rmap, jnp.asarray(trajectories))
-    traj = trajectory_values(out["values"], out["counted"], rmap.config.trajectory_stat)
+    return steps_result(_steps(rmap, jnp.asarray(trajectories)), rmap.config.trajectory_stat)
+
+
+def steps_result(out: dict, stat) -> ScoreResult:
+    """Step values ``[N, T, m]`` (``values``, ``valid``, ``counted``) → the rollouts'
+    :class:`ScoreResult` under the trajectory statistic ``stat``."""
+    traj = trajectory_values(out["values"], out["counted"], stat)
     return ScoreResult(
         frame_values=out["values"],
         frame_valid=out["valid"],
