@@ -133,6 +133,12 @@ def test_invalid_steps_are_never_safer(rmap, cmap):
     assert np.asarray(out.values)[1].tolist() == [EMPTY_RISK, EMPTY_RISK]
     bad = CostMap(cmap.values, cmap.origin, cmap.resolution, cmap.config, corrupt=jnp.array(True))
     assert np.all(np.asarray(costmap_frame_values(bad, traj[0, :1]).values) == EMPTY_RISK)
+    holes = CostMap(jnp.full_like(cmap.values, jnp.nan), cmap.origin, cmap.resolution, cmap.config)
+    x = jnp.asarray(traj[:1])
+    hole = costmap_trajectory_values(holes, x)
+    assert np.all(np.asarray(hole.frame_values) == EMPTY_RISK)  # never safer, never NaN
+    g = jax.grad(lambda x: jnp.sum(costmap_trajectory_values(holes, x).trajectory_values))(x)
+    assert bool(jnp.all(jnp.isfinite(g)))
 
 
 def test_a_plane_costmap_is_the_maps_value_at_that_height(rmap):

@@ -118,7 +118,9 @@ def _interpolate(cmap: CostMap, x: jax.Array) -> tuple[jax.Array, jax.Array]:
                     total = total + w * values[idx]
         return total
 
-    return jax.vmap(one)(cmap.values, i0, i1, f), inside
+    # a node that is not finite (a costmap made by hand) counts as the riskiest value
+    values = jnp.where(jnp.isfinite(cmap.values), cmap.values, EMPTY_RISK)
+    return jax.vmap(one)(values, i0, i1, f), inside
 
 
 def _grid_step(cmap: CostMap, position: jax.Array) -> dict:

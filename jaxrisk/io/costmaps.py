@@ -55,7 +55,8 @@ def costmap_slice(cmap: CostMap, held: int = 0, height: float | None = None) -> 
 def pgm(values: np.ndarray) -> bytes:
     """A binary (P5) 8-bit PGM of risks ``[rows, cols]`` in [0, 1], row 0 the image's top:
     pixel 255·(1 − risk) (white free, black risky)."""
-    pixels = np.round(255.0 * (1.0 - np.clip(values, 0.0, 1.0))).astype(np.uint8)
+    risk = np.clip(np.nan_to_num(np.asarray(values, np.float64), nan=1.0), 0.0, 1.0)
+    pixels = np.round(255.0 * (1.0 - risk)).astype(np.uint8)  # not finite: risky
     rows, cols = pixels.shape
     return f"P5\n{cols} {rows}\n255\n".encode() + pixels.tobytes()
 
