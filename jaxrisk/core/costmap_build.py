@@ -23,6 +23,16 @@ from jaxrisk.core.riskmap import RiskMap
 NODES_PER_CALL = 4096  # nodes per compiled build call (one program whatever the grid)
 
 
+def point_reach(rmap: RiskMap) -> tuple[np.ndarray, np.ndarray]:
+    """The box ``(lo, hi)`` of the map's points ± its likelihood range D (host, in the
+    points' precision): beyond it every point is out of reach."""
+    used = np.asarray(rmap.weight) > 0
+    if not used.any():
+        raise ValueError("the risk map has no points: build it from an observation with depth")
+    pts = np.asarray(rmap.points)[used]
+    return pts.min(0) - rmap.max_distance, pts.max(0) + rmap.max_distance
+
+
 def grid_box(
     rmap: RiskMap,
     resolution: float,
@@ -35,11 +45,7 @@ def grid_box(
         raise ValueError(f"resolution must be a number of metres > 0, got {resolution!r}")
     if axis not in (0, 1, 2):
         raise ValueError(f"axis must be 0, 1 or 2 (x, y, z), got {axis!r}")
-    used = np.asarray(rmap.weight) > 0
-    if not used.any():
-        raise ValueError("the risk map has no points: build it from an observation with depth")
-    pts = np.asarray(rmap.points, np.float64)[used]
-    reach = pts.min(0) - rmap.max_distance, pts.max(0) + rmap.max_distance
+    reach = point_reach(rmap)
     if bounds is None:
         lo, hi = reach
         covers = True
@@ -142,7 +148,8 @@ def _node_values(rmap: RiskMap, nodes: np.ndarray) -> np.ndarray:
 
 def _refined(rmap, origin, count, resolution, step, tolerance) -> np.ndarray:
     """Node values ``[nx, ny, nz, m]``: exact on the grid of every ``step``-th node, then
-    level by level at the midpoints (exact where a coarser cell around spans ≥ tolerance)."""
+    level by level at the midpoints (exact where :func:`_near_change` says linear
+    interpolation may miss by ≥ tolerance)."""
     nodes = node_positions(origin, count, resolution)  # [nx, ny, nz, 3]
     coarse = tuple(slice(None, None, step) if n > 1 else slice(None) for n in count)
     values = _node_values(rmap, nodes[coarse].reshape(-1, 3)).reshape(*nodes[coarse].shape[:3], -1)

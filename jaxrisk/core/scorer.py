@@ -141,7 +141,9 @@ class Scorer:
             return None
         if not (checks.concrete(held.features) and checks.concrete(held.category)):
             return None
-        tag = np.asarray(held.features).tobytes() + np.asarray(held.category).tobytes()
+        features, category = np.asarray(held.features), np.asarray(held.category)
+        tag = repr((features.shape, features.dtype)).encode() + features.tobytes()
+        tag += category.tobytes()
         if tag not in self._curves:
             if len(self._curves) >= 16:
                 self._curves.clear()

@@ -20,6 +20,7 @@ import numpy as np
 
 from jaxrisk.core.buffer import Buffer, clearance
 from jaxrisk.core.costmap import CostMap, costmap_trajectory_values
+from jaxrisk.core.costmap_build import point_reach
 from jaxrisk.core.map_values import map_trajectory_values
 from jaxrisk.core.posterior import point_distance
 from jaxrisk.core.radius import Crossing
@@ -182,11 +183,7 @@ def map_bounds(rmap: RiskMap | CostMap) -> tuple[np.ndarray, np.ndarray]:
     costmap: the box its nodes span)."""
     if isinstance(rmap, CostMap):
         return rmap.bounds()
-    used = np.asarray(rmap.weight) > 0
-    if not used.any():
-        raise ValueError("the risk map has no points")
-    pts = np.asarray(rmap.points)[used]
-    return pts.min(0) - rmap.max_distance, pts.max(0) + rmap.max_distance
+    return point_reach(rmap)
 
 
 def check_endpoint(name: str, x, bounds: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
