@@ -45,10 +45,10 @@ DEMOS, TESTS = 5, 40
 
 def default_pairs(cache: str):
     """The default bundle's pairs (world seed 0, its recordings and target), cached."""
+    from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
     from jaxrisk.train.dataset import build_pairs
     from jaxrisk.train.replay import pairs_arrays, pairs_from
     from jaxrisk.world.demonstrator import recording
-    from jaxrisk.world.shipped import DEFAULT_RECORDINGS
     from jaxrisk.world.sim import World, WorldConfig
 
     path = os.path.join(cache, "default_pairs.npz")
@@ -125,6 +125,7 @@ def main() -> None:
 
     import jax
 
+    from jaxrisk.storage.shipped import default_bundle, default_bundle_path
     from jaxrisk.train import fit
     from jaxrisk.train.adapt import adapt_likelihood
     from jaxrisk.train.adapt_config import AdaptConfig
@@ -132,7 +133,6 @@ def main() -> None:
     from jaxrisk.train.dataset import build_pairs
     from jaxrisk.train.pipeline import default_model, default_split
     from jaxrisk.train.replay import read_replay
-    from jaxrisk.world.shipped import default_bundle, default_bundle_path
     from jaxrisk.world.sim import World, WorldConfig
 
     bundle = default_bundle()
@@ -231,8 +231,8 @@ def fresh_cli(demos, tmp: str) -> list[float]:
     """``jaxrisk adapt`` on the demonstrations in a fresh process, three times: with the
     compilation cache off, with an empty cache (cold) and with the one that run left
     (warm)."""
-    from jaxrisk.io.recording import write_npz
-    from jaxrisk.world.shipped import default_bundle_path
+    from jaxrisk.readers.recording import write_npz
+    from jaxrisk.storage.shipped import default_bundle_path
 
     paths = []
     for i, rec in enumerate(demos):

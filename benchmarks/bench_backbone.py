@@ -156,7 +156,7 @@ def section_end_to_end(args, rows, shift_rows):
     from jaxrisk.backbone import DINOv3, DINOv3Config
     from jaxrisk.backbone.dense import DenseConfig
     from jaxrisk.backbone.rgbd import RGBDScorer
-    from jaxrisk.world.shipped import categories
+    from jaxrisk.storage.shipped import categories
 
     height, width = (256, 448) if args.quick else (512, 896)
     t = 2

@@ -69,7 +69,7 @@ def make_models(root: str) -> tuple[str, str]:
     from jaxrisk import RiskFieldConfig, random_bundle, save_bundle
     from jaxrisk.backbone.config import DINOv3Config
     from jaxrisk.backbone.loading import random_checkpoint
-    from jaxrisk.world.shipped import categories
+    from jaxrisk.storage.shipped import categories
 
     dino = random_checkpoint(os.path.join(root, "dino"), DINOv3Config.vits16(), seed=0)
     names = ("solo cup", *[c for c in categories() if c != "solo cup"][:63])
@@ -123,11 +123,11 @@ def job_stats(out: str, processes: int) -> dict:
 
 def overheads(manifest: str, out: str, records: list[dict], chunk: int) -> list[tuple]:
     """Mean seconds per recording of each part of the job."""
-    from jaxrisk.io.batch_merge import merge_job
-    from jaxrisk.io.batch_records import MARKER, unfinished
-    from jaxrisk.io.digests import fingerprint
-    from jaxrisk.io.manifest import read_manifest
-    from jaxrisk.io.sources import open_recording
+    from jaxrisk.jobs.digests import fingerprint
+    from jaxrisk.jobs.folder import MARKER, unfinished
+    from jaxrisk.jobs.manifest import read_manifest
+    from jaxrisk.jobs.merge import merge_job
+    from jaxrisk.readers.sources import open_recording
 
     entries = read_manifest(manifest)
     key = json.load(open(os.path.join(out, MARKER)))["key"]

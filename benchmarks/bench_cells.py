@@ -95,7 +95,7 @@ def main():
     import jax
 
     from jaxrisk import FrameQuantile, ScoreConfig
-    from jaxrisk.world.shipped import default_bundle
+    from jaxrisk.storage.shipped import default_bundle
 
     rows = []
     bundle = paper_bundle(args.quick)

@@ -193,7 +193,7 @@ def scene_batch(bundle, b, t, grid, size, m, seed=0):
 
 def paper_bundle(quick):
     from jaxrisk import RiskFieldConfig, random_bundle
-    from jaxrisk.world.shipped import categories
+    from jaxrisk.storage.shipped import categories
 
     cfg = RiskFieldConfig.tiny(64) if quick else RiskFieldConfig.paper()
     return random_bundle(cfg, categories(), centroids_per_category=5)

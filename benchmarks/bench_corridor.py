@@ -42,9 +42,9 @@ def segment_clearance(path: np.ndarray, balls) -> float:
 
 def demo_map():
     from jaxrisk import FrameQuantile, ScoreConfig, Scorer, risk_map
+    from jaxrisk.storage.shipped import default_bundle
     from jaxrisk.world import demo
     from jaxrisk.world.demo_plan import scene_observation
-    from jaxrisk.world.shipped import default_bundle
     from jaxrisk.world.sim import World, WorldConfig
 
     bundle = default_bundle()
@@ -82,8 +82,8 @@ def map_rows(args, rows, label, rmap, start, goal, waypoint) -> None:
     import jax.numpy as jnp
     from bench_map import timed
 
-    from jaxrisk.core.buffer import buffer_radii
-    from jaxrisk.core.map_values import map_trajectory_values
+    from jaxrisk.maps.buffer import buffer_radii
+    from jaxrisk.maps.query import map_trajectory_values
     from jaxrisk.plan import plan_path
     from jaxrisk.plan.corridor import balls_of
     from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor

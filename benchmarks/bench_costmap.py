@@ -34,9 +34,9 @@ from bench_map import timed  # noqa: E402
 def demo_map():
     """The demo's cell map (P99, m = 1), its start and goal in the carry plane."""
     from jaxrisk import FrameQuantile, ScoreConfig, risk_map
+    from jaxrisk.storage.shipped import default_bundle
     from jaxrisk.world import demo
     from jaxrisk.world.demo_plan import scene_observation
-    from jaxrisk.world.shipped import default_bundle
     from jaxrisk.world.sim import World, WorldConfig
 
     bundle = default_bundle()

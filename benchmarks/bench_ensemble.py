@@ -97,7 +97,7 @@ def scoring(members: int, frames: int = 8) -> None:
     from flax import nnx
 
     from jaxrisk import ModelBundle, RiskField, ScoreConfig, Scorer
-    from jaxrisk.world.shipped import default_bundle
+    from jaxrisk.storage.shipped import default_bundle
 
     single = default_bundle()
     nets = [RiskField(single.config, rngs=nnx.Rngs(i)) for i in range(members)]

@@ -57,8 +57,8 @@ def main():
     import jax.numpy as jnp
 
     from jaxrisk import PointSet, ScoreConfig, Scorer, map_trajectory_values, risk_map
-    from jaxrisk.core.mapper import _build
-    from jaxrisk.core.riskmap import Observation, compact
+    from jaxrisk.maps.build import _build
+    from jaxrisk.maps.riskmap import Observation, compact
 
     bundle = paper_bundle(args.quick)
     size, grid = ((64, 112), (4, 7)) if args.quick else ((512, 896), (32, 56))

@@ -149,7 +149,7 @@ def world_rollouts(n: int, t: int, seed: int = 0):
 
 def section_fast(args, bundle, rows) -> None:
     from jaxrisk import FrameQuantile, ScoreConfig
-    from jaxrisk.world.shipped import default_bundle
+    from jaxrisk.storage.shipped import default_bundle
 
     n, t = (8, 2) if args.quick else (64, 8)
     size, grid = ((64, 112), (4, 7)) if args.quick else ((128, 224), (8, 14))

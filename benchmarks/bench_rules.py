@@ -43,8 +43,8 @@ def main() -> None:
     import jax
 
     from jaxrisk import PriorRule, ScoreConfig, Scorer, apply_rules
-    from jaxrisk.io.prior_rules import category_degrees
-    from jaxrisk.world.shipped import default_bundle, default_bundle_path
+    from jaxrisk.storage.shipped import default_bundle, default_bundle_path
+    from jaxrisk.world.rule_files import category_degrees
 
     bundle = default_bundle()
     feats, depth, k, pos = frame(bundle)

@@ -1,7 +1,7 @@
 """Streaming a long recording: peak memory against recording length.
 
 A synthetic recording in the original authors' array layout (``color.npy`` uint8 and
-``depth.npy`` float32, memory-mapped) is scored by ``jaxrisk.io.streaming`` with a random
+``depth.npy`` float32, memory-mapped) is scored by ``jaxrisk.jobs.stream`` with a random
 DINOv3 (c = 64, 2 layers, patch 16) and a random ``tiny``-width likelihood, ``--chunk``
 frames per compiled call. Each length runs in a fresh child process, whose peak resident
 memory (``ru_maxrss``) is reported, together with a run that reads the whole recording
@@ -60,9 +60,9 @@ def child(folder: str, chunk: int, eager: bool) -> dict:
     from jaxrisk.core.bundle import random_bundle
     from jaxrisk.core.config import ScoreConfig
     from jaxrisk.core.likelihood import RiskFieldConfig
-    from jaxrisk.io.sources import open_recording
-    from jaxrisk.io.streaming import score_recordings
-    from jaxrisk.world.shipped import categories
+    from jaxrisk.jobs.stream import score_recordings
+    from jaxrisk.readers.sources import open_recording
+    from jaxrisk.storage.shipped import categories
 
     cfg = DINOv3Config(
         hidden_size=64, intermediate_size=128, num_hidden_layers=2, num_attention_heads=2

@@ -17,8 +17,11 @@ from jaxrisk import (  # noqa: E402
     build_map,
     random_bundle,  # noqa: E402
 )
-from jaxrisk.core.map_values import map_trajectory_values  # noqa: E402
-from jaxrisk.core.sharding import rollout_mesh, sharded_map_values  # noqa: E402
+from jaxrisk.core.sharding import rollout_mesh  # noqa: E402
+from jaxrisk.maps.query import (
+    map_trajectory_values,  # noqa: E402
+    sharded_map_values,  # noqa: E402
+)
 
 assert len(jax.devices()) == 8, jax.devices()
 bundle = random_bundle(RiskFieldConfig.tiny(), ("solo cup", "laptop", "table", "knife"), seed=3)

@@ -13,7 +13,7 @@ from flax import nnx
 
 from jaxrisk.cli import main
 from jaxrisk.core.prior import MISSING_PAIR
-from jaxrisk.io.recording import write_npz
+from jaxrisk.readers.recording import write_npz
 from jaxrisk.train.adapt import _anchored_loss, adapt_likelihood, mse
 from jaxrisk.train.adapt_config import AdaptConfig
 from jaxrisk.train.dataset import build_pairs
@@ -62,7 +62,7 @@ def test_adapt_config_validation():
 
 
 def test_the_anchor_term_is_the_squared_distance_to_the_bundle(trained):
-    from jaxrisk.io.bundles import load_bundle
+    from jaxrisk.storage.bundles import load_bundle
 
     tmp, _, _ = trained
     model = load_bundle(tmp / "B").model
@@ -90,8 +90,8 @@ def test_the_anchor_term_is_the_squared_distance_to_the_bundle(trained):
 
 
 def test_adaptation_fits_the_new_rows_keeps_the_model_and_the_anchor_holds(trained):
-    from jaxrisk.io.bundles import load_bundle
-    from jaxrisk.io.recording import read_recording
+    from jaxrisk.readers.recording import read_recording
+    from jaxrisk.storage.bundles import load_bundle
     from jaxrisk.train.replay import read_replay
 
     tmp, _, new_paths = trained
@@ -126,7 +126,7 @@ def test_adaptation_fits_the_new_rows_keeps_the_model_and_the_anchor_holds(train
 
 
 def test_adapt_command_adds_the_new_category_and_carries_the_files(trained, capsys):
-    from jaxrisk.io.bundles import load_bundle
+    from jaxrisk.storage.bundles import load_bundle
 
     tmp, world, new = trained
     ratings = tmp / "ratings.csv"
@@ -192,7 +192,7 @@ def test_adapt_command_user_errors(trained, capsys):
 
 
 def test_no_command_writes_over_the_embedded_default(trained, capsys):
-    from jaxrisk.world.shipped import data_path, default_bundle_path
+    from jaxrisk.storage.shipped import data_path, default_bundle_path
 
     tmp, _, new = trained
     default = default_bundle_path()

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from jaxrisk.io.rosbag import _decode, header_stamp
+from jaxrisk.readers.rosbag import _decode, header_stamp
 
 
 def _image(encoding, pixels, bigendian=False, pad=0):

@@ -13,11 +13,11 @@ import pytest
 from jaxrisk.backbone.model import DINOv3
 from jaxrisk.backbone.rgbd import RGBDScorer
 from jaxrisk.core.config import ScoreConfig
-from jaxrisk.io.batch import BatchOptions, run_batch
-from jaxrisk.io.bundles import load_bundle
-from jaxrisk.io.manifest import read_manifest
-from jaxrisk.io.sources import open_recording
-from jaxrisk.io.streaming import score_recordings
+from jaxrisk.jobs.job import BatchOptions, run_batch
+from jaxrisk.jobs.manifest import read_manifest
+from jaxrisk.jobs.stream import score_recordings
+from jaxrisk.readers.sources import open_recording
+from jaxrisk.storage.bundles import load_bundle
 from tests import batch_fixtures as fx
 
 LENGTHS = [5, 3, 7, 4]
@@ -174,7 +174,7 @@ def test_pictures_and_a_foreign_out_folder(env):
 
 
 def test_one_run_per_process_and_one_manifest_for_all(env):
-    from jaxrisk.io import batch_records
+    from jaxrisk.jobs import folder as batch_records
 
     root, rgbd, held = env
     out, entries = _job(os.path.join(root, "locked"))
@@ -195,8 +195,8 @@ def test_one_run_per_process_and_one_manifest_for_all(env):
 
 
 def test_a_frame_that_does_not_decode_fails_its_recording_at_decode(env):
-    from jaxrisk.io.manifest import parse_manifest
-    from jaxrisk.io.recording import read_npz, write_directory
+    from jaxrisk.jobs.manifest import parse_manifest
+    from jaxrisk.readers.recording import read_npz, write_directory
 
     root, rgbd, held = env
     folder = os.path.join(root, "decode")

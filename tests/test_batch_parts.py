@@ -6,9 +6,9 @@ import time
 
 import pytest
 
-from jaxrisk.io.digests import fingerprint, folder_hashes, intact, same_inputs
-from jaxrisk.io.manifest import parse_manifest, read_manifest, share
-from jaxrisk.io.prefetch import Prefetcher
+from jaxrisk.jobs.digests import fingerprint, folder_hashes, intact, same_inputs
+from jaxrisk.jobs.manifest import parse_manifest, read_manifest, share
+from jaxrisk.jobs.prefetch import Prefetcher
 
 
 def _manifest(tmp_path, text: str):

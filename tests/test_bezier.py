@@ -9,7 +9,7 @@ import pytest
 from jaxrisk.core.bezier import bernstein_basis, bezier_cdf
 from jaxrisk.core.likelihood import monotone
 from jaxrisk.core.posterior import viability_at
-from jaxrisk.core.radius import Crossing, radius_at
+from jaxrisk.maps.radius import Crossing, radius_at
 
 
 def np_bezier(ctrl, d, max_d):

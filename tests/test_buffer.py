@@ -18,9 +18,9 @@ from jaxrisk import (
     risk_map,
     trajectory_clearance,
 )
-from jaxrisk.core.radius import Crossing
-from jaxrisk.io.maps import icosphere, write_buffer_mesh, write_map_points
-from jaxrisk.io.ply import read_ply, write_ply
+from jaxrisk.maps.radius import Crossing
+from jaxrisk.writers.maps import icosphere, write_buffer_mesh, write_map_points
+from jaxrisk.writers.ply import read_ply, write_ply
 from tests.test_bezier import np_viability
 
 K = np.array([14.0, 12.0, 5.5, 4.0], np.float32)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from jaxrisk import ModelBundle, ScoreConfig, Scorer, load_bundle, save_bundle
-from jaxrisk.io.atomic import atomic_directory, write_atomic, write_json
-from jaxrisk.io.bundle_integrity import BundleFormatWarning, seal
+from jaxrisk.storage.integrity import BundleFormatWarning, seal
+from jaxrisk.writers.atomic import atomic_directory, write_atomic, write_json
 
 
 def leaves(bundle):

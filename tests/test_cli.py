@@ -3,7 +3,7 @@
 import json
 
 from jaxrisk.cli import main
-from jaxrisk.world.shipped import categories
+from jaxrisk.storage.shipped import categories
 
 
 def test_categories_shipped():

@@ -36,11 +36,9 @@ def test_every_command_and_option_is_described(capsys):
     assert "(default: 50)" in commands["train"].format_help()
 
 
-def test_standalone_train_help_names_the_command(capsys):
-    from jaxrisk.train.run import main as train_main
-
+def test_train_help_names_the_command(capsys):
     with pytest.raises(SystemExit):
-        train_main(["--help"])
+        main(["train", "--help"])
     assert capsys.readouterr().out.startswith("usage: jaxrisk train")
 
 

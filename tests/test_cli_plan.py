@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from jaxrisk.cli import main
-from jaxrisk.io.ply import read_ply
 from jaxrisk.world import demo
 from jaxrisk.world.demo_plan import scene_observation
 from jaxrisk.world.sim import World, WorldConfig
+from jaxrisk.writers.ply import read_ply
 
 HORIZON = 8
 SMALL = ["--samples", "32", "--iterations", "3", "--horizon", str(HORIZON)]

@@ -11,8 +11,8 @@ pytest.importorskip("transformers")
 
 from jaxrisk import RiskFieldConfig, random_bundle, save_bundle  # noqa: E402
 from jaxrisk.cli import main  # noqa: E402
-from jaxrisk.io.inputs import held_positions  # noqa: E402
-from jaxrisk.io.recording import Recording, write_npz  # noqa: E402
+from jaxrisk.readers.recording import Recording, write_npz  # noqa: E402
+from jaxrisk.readers.sources import mask_centroid  # noqa: E402
 from tests.conftest import CATEGORIES  # noqa: E402
 from tests.torch_helpers import tiny_dinov3  # noqa: E402
 
@@ -53,14 +53,18 @@ def files(tmp_path_factory):
     return root, recs
 
 
-def test_held_positions_back_project_the_mask(files):
+def test_held_position_is_the_back_projected_mask_centroid(files):
     _, recs = files
-    pos, held_px = held_positions(recs[0])
-    assert np.isnan(pos[2]).all() and not held_px[2].any()  # nothing held in the last frame
-    rows, cols = np.nonzero(recs[0].masks[0] == 1)
-    z = recs[0].depth[0][rows, cols]
+    rec = recs[0]
+    k = np.asarray(rec.intrinsics, np.float64)
+    nothing = mask_centroid(rec.depth[0], np.zeros_like(rec.masks[0], bool), k)
+    assert np.isnan(nothing).all()  # no pixel of the mask: no position
+    rows, cols = np.nonzero(rec.masks[0] == 1)
+    z = rec.depth[0][rows, cols]
     np.testing.assert_allclose(
-        pos[0], [np.mean((cols - 24) * z / 40), np.mean((rows - 16) * z / 40), z.mean()], rtol=1e-5
+        mask_centroid(rec.depth[0], rec.masks[0] == 1, k),
+        [np.mean((cols - 24) * z / 40), np.mean((rows - 16) * z / 40), z.mean()],
+        rtol=1e-5,
     )
 
 

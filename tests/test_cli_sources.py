@@ -123,7 +123,7 @@ def test_help_lists_every_command(capsys):
 def test_pictures_video_and_point_clouds(env, capsys):
     import cv2
 
-    from jaxrisk.io.ply import read_ply
+    from jaxrisk.writers.ply import read_ply
 
     root, p, base = env
     out = os.path.join(root, "out_pictures")

@@ -172,7 +172,7 @@ def test_the_planner_certifies_its_curve_on_a_map(small_map):
 
 
 def test_degenerate_inputs(small_map):
-    from jaxrisk.core.buffer import buffer_radii
+    from jaxrisk.maps.buffer import buffer_radii
     from jaxrisk.plan.corridor import balls_of
 
     balls = balls_of(small_map, buffer_radii(small_map, 0.1))
@@ -271,7 +271,7 @@ def test_the_corridor_stages_vmap_and_differentiate():
 
 
 def test_a_corrupt_map_has_no_safe_position(small_map):
-    from jaxrisk.core.buffer import buffer_radii
+    from jaxrisk.maps.buffer import buffer_radii
     from jaxrisk.plan.corridor import balls_of
 
     bad = dataclasses.replace(small_map, corrupt=jnp.asarray(True))

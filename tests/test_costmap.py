@@ -226,7 +226,7 @@ def test_the_two_stage_plan_is_costed_on_the_exact_map(rmap, cmap):
 
 
 def test_export_for_map_server_npz_and_pictures(cmap, tmp_path):
-    from jaxrisk.io.costmaps import export_costmap
+    from jaxrisk.writers.costmaps import export_costmap
 
     out = tmp_path / "cm"
     z = float(cmap.origin[2]) + 3 * RES

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 
 from jaxrisk.cli import main
-from jaxrisk.world.shipped import default_bundle
+from jaxrisk.storage.shipped import default_bundle
 
 
 def test_default_bundle_loads_and_knows_the_demo_objects():

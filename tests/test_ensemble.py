@@ -82,7 +82,7 @@ def test_members_validation(data):
 
 def test_ensemble_estimates_against_a_float64_reference_of_the_members(ensemble, ens_frames):
     from jaxrisk import ScoreConfig
-    from jaxrisk.core.batch import held_objects
+    from jaxrisk.core.inputs import held_objects
     from jaxrisk.core.stages import cell_fields
 
     held = held_objects(ensemble, ["solo cup", "knife"])
@@ -187,7 +187,7 @@ def test_risk_map_takes_the_upper_bound(ensemble, ens_frames):
 def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
     from jaxrisk import load_bundle
     from jaxrisk.cli import main
-    from jaxrisk.io.recording import write_npz
+    from jaxrisk.readers.recording import write_npz
 
     world = World(WorldConfig(features=16, height=48, width=64, focal=55.0, frames=12, seed=4))
     paths = []

@@ -279,7 +279,7 @@ def test_policy_is_a_set_model_that_fits_a_push():
 
 
 def test_recordings_protocol_plans_every_carry(world, tmp_path, capsys):
-    from jaxrisk.io.recording import write_npz
+    from jaxrisk.readers.recording import write_npz
     from jaxrisk.world.demonstrator import recording
 
     rec, truth = recording(world, 9000)
@@ -312,7 +312,7 @@ def test_recordings_protocol_plans_every_carry(world, tmp_path, capsys):
 
 def test_world_seed_comes_from_the_training_record(tmp_path, capsys):
     from jaxrisk.evaluate.run import trained_world_seed
-    from jaxrisk.world.shipped import default_bundle
+    from jaxrisk.storage.shipped import default_bundle
 
     bundle = default_bundle()
     assert trained_world_seed(bundle) == 0
@@ -327,7 +327,7 @@ def test_world_seed_comes_from_the_training_record(tmp_path, capsys):
 
 def test_uniform_radius_is_tuned_on_scenes_of_its_own_stream(world):
     from jaxrisk.evaluate.trajectory_protocol import RADII, TrajectoryProtocol, tune_uniform_radius
-    from jaxrisk.world.shipped import default_bundle
+    from jaxrisk.storage.shipped import default_bundle
 
     protocol = TrajectoryProtocol(tune_scenes=1, pieces=6, cell_px=8)
     radius, medians = tune_uniform_radius(world, default_bundle(), protocol, 0, False)
@@ -348,7 +348,7 @@ def test_recordings_of_any_reader_go_through_the_backbone(world, tmp_path, capsy
     import cv2
 
     from jaxrisk import RiskFieldConfig, random_bundle, save_bundle
-    from jaxrisk.io.recording import write_npz
+    from jaxrisk.readers.recording import write_npz
     from jaxrisk.train.trajectories import centroid, segment
     from jaxrisk.world.demonstrator import recording
     from tests.batch_fixtures import tiny_checkpoint

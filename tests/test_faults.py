@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from jaxrisk import FrameMax, FrameMean, FrameQuantile, ScoreConfig, Scorer
-from jaxrisk.io.outputs import ranking_json, values_csv
+from jaxrisk.writers.results import ranking_json, values_csv
 
 B, T, h, w, C, HH, WW = 2, 3, 4, 5, 32, 8, 10
 K = np.array([10.0, 10.0, 5.0, 4.0], np.float32)
@@ -316,7 +316,7 @@ def test_a_hand_edited_meta_json_is_refused(tmp_path, bundle, change):
 
 def test_a_format_1_bundle_loads_with_a_warning_until_saved_again(tmp_path, bundle):
     from jaxrisk import load_bundle, save_bundle
-    from jaxrisk.io.bundle_integrity import BundleFormatWarning, checksums
+    from jaxrisk.storage.integrity import BundleFormatWarning, checksums
 
     path = _saved(tmp_path, bundle)
     meta = json.loads((path / "meta.json").read_text())
@@ -349,7 +349,7 @@ def test_meta_json_is_validated_naming_the_key(tmp_path, bundle, change, match):
     from jaxrisk import load_bundle
 
     path = _saved(tmp_path, bundle)
-    from jaxrisk.io.bundle_integrity import seal
+    from jaxrisk.storage.integrity import seal
 
     meta = json.loads((path / "meta.json").read_text())
     change(meta)
@@ -386,9 +386,9 @@ def test_a_swap_killed_between_its_renames_is_recovered(tmp_path, bundle):
 
 
 def test_csv_tables_accept_a_bom_and_name_bad_rows(tmp_path):
-    from jaxrisk.io.tables import read_rows
+    from jaxrisk.readers.tables import read_rows
     from jaxrisk.train.luts import risk_lut_from_csv
-    from jaxrisk.world.hazards import load_attributes, load_rules
+    from jaxrisk.world.hazards import load_attributes
 
     path = tmp_path / "ratings.csv"
     head = "object_a,object_b,rating_1_unsafe_5_safe,reason\n"
@@ -406,12 +406,10 @@ def test_csv_tables_accept_a_bom_and_name_bad_rows(tmp_path):
         read_rows(path, ())
     with pytest.raises(ValueError, match="is a directory"):
         read_rows(tmp_path, ())
-    rules = tmp_path / "rules.csv"
-    rules.write_text(
-        "held_attribute,scene_attribute,rating_1_unsafe_5_safe,reason\nwet,electric,1\n"
-    )
-    with pytest.raises(ValueError, match="row 2: 3 fields"):
-        load_rules(rules)
+    attrs = tmp_path / "short.csv"
+    attrs.write_text("category,wet\ncup\n")
+    with pytest.raises(ValueError, match="row 2: 1 fields where the header has 2"):
+        load_attributes(attrs)
     attrs = tmp_path / "attributes.csv"
     attrs.write_text("category,wet\ncup,1\nlaptop,0\nCup,0\n")
     with pytest.raises(ValueError, match="row 4: category 'Cup' already listed in row 2"):

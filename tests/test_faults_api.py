@@ -8,10 +8,10 @@ import pytest
 
 import jaxrisk
 from jaxrisk import FrameBatch, HeldObjects, Observation, ScoreConfig, Scorer, build_map
-from jaxrisk.core.buffer import buffer_radii, clearance
-from jaxrisk.core.map_values import map_trajectory_values
-from jaxrisk.core.mapper import risk_map
 from jaxrisk.core.prior import NEUTRAL, Classes, prior
+from jaxrisk.maps.buffer import buffer_radii, clearance
+from jaxrisk.maps.build import risk_map
+from jaxrisk.maps.query import map_trajectory_values
 
 K = jnp.array([30.0, 30.0, 16.0, 16.0])
 EUCLIDEAN = ScoreConfig(distance="euclidean")
@@ -76,7 +76,7 @@ def test_a_map_of_corrupt_features_answers_risk_one(bundle, scene):
 def test_bundles_that_would_score_nan_are_never_written_or_used(tmp_path, bundle, monkeypatch):
     import dataclasses
 
-    from jaxrisk.io import bundles
+    from jaxrisk.storage import bundles
 
     p_safe = bundle.risk_lut.p_safe.at[0, 0].set(np.nan)
     bad_lut = dataclasses.replace(bundle.risk_lut, p_safe=p_safe)
@@ -89,10 +89,3 @@ def test_bundles_that_would_score_nan_are_never_written_or_used(tmp_path, bundle
     monkeypatch.undo()
     with pytest.raises(ValueError, match="array p_safe holds NaN or inf"):
         bundles.load_bundle(tmp_path / "B")
-
-
-def test_rules_with_unknown_attributes_are_refused():
-    from jaxrisk.world.hazards import Rule, offline_risk_lut
-
-    with pytest.raises(ValueError, match="unknown attribute 'wet'"):
-        offline_risk_lut(rules=[Rule("wet", "*", 1, "spills")])

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from jaxrisk.cli import main
-from jaxrisk.io.bundle_integrity import seal
-from jaxrisk.io.recording import write_npz
+from jaxrisk.readers.recording import write_npz
+from jaxrisk.storage.integrity import seal
 from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.sim import World, WorldConfig
 

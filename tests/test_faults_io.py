@@ -8,9 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
-from jaxrisk.io import atomic
-from jaxrisk.io.arrays import NpzArrays, load_image, load_npy
-from jaxrisk.io.tables import read_json
+from jaxrisk.readers.arrays import NpzArrays, load_image, load_npy
+from jaxrisk.readers.tables import read_json
+from jaxrisk.writers import atomic
 
 
 def test_decode_failures_are_value_errors_naming_the_file(tmp_path):
@@ -121,7 +121,7 @@ def test_check_output_set(tmp_path):
 
 
 def test_weights_must_be_finite_real_floats(bundle):
-    from jaxrisk.io.interop import (
+    from jaxrisk.storage.interop import (
         config_from_state_dict,
         riskfield_from_state_dict,
         riskfield_to_state_dict,

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from jaxrisk.storage.shipped import categories, default_bundle
 from jaxrisk.world.grades import explain, graded_risk_lut, load_graded_rules, load_grades
-from jaxrisk.world.shipped import categories, default_bundle
 
 
 @pytest.fixture(scope="module")

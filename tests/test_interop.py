@@ -6,7 +6,7 @@ import torch
 from flax import nnx
 
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
-from jaxrisk.io.interop import load_original_checkpoint, riskfield_to_state_dict
+from jaxrisk.storage.interop import load_original_checkpoint, riskfield_to_state_dict
 from tests.torch_reference import TorchRiskField
 
 CFG = RiskFieldConfig(features=48, heads=6, layers=2, projection=12, hidden=16, controls=10)

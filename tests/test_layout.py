@@ -1,5 +1,8 @@
-"""The package's shape: an acyclic import graph, no torch in the library, small modules,
-no helper defined twice, no top-level ``train`` module installed."""
+"""The package's shape: packages by concern whose imports only run downwards (the allowed
+package → package imports are listed here), no module importing another's private name,
+no import cycle, every module named in its package's docstring, no helper defined twice,
+no torch in the library, no top-level ``train`` module installed, old module paths kept as
+deprecated aliases."""
 
 import ast
 import os
@@ -10,7 +13,25 @@ import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PACKAGES = {"jaxrisk": os.path.join(ROOT, "jaxrisk"), "jaxrisk.train": os.path.join(ROOT, "train")}
-MAX_LINES = 300
+
+# package → the packages it may import (a layer sees only layers below it)
+ALLOWED = {
+    "core": set(),
+    "maps": {"core"},
+    "writers": {"core", "maps"},
+    "readers": {"core", "writers"},
+    "storage": {"core", "readers", "writers"},
+    "backbone": {"core", "storage", "writers"},
+    "plan": {"core", "maps"},
+    "world": {"core", "maps", "plan", "readers", "storage", "writers"},
+    "train": {"core", "maps", "readers", "storage", "world", "writers"},
+    "evaluate": {"core", "maps", "plan", "readers", "storage", "train", "world", "writers"},
+    "jobs": {"core", "readers", "writers"},
+    "cli": {
+        "backbone", "core", "evaluate", "jobs", "maps", "plan", "readers", "storage", "train",
+        "world", "writers",
+    },
+}  # fmt: skip
 
 
 def modules() -> dict[str, str]:
@@ -52,7 +73,8 @@ def imports(name: str, path: str, known: set[str]) -> set[str]:
         for target in targets:
             while target and target not in known:
                 target = target.rpartition(".")[0]
-            if target and target != name:
+            # a module's own packages are imported before it: not an edge of a cycle
+            if target and target != name and not name.startswith(target + "."):
                 found.add(target)
     return found
 
@@ -81,14 +103,82 @@ def test_import_graph_has_no_cycle():
     assert len(graph) > 40 and "jaxrisk.core.score" in graph["jaxrisk.core.scorer"]
 
 
-def test_no_module_over_300_lines():
-    long = {}
-    for name, path in modules().items():
+def _package(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 2 or (len(parts) == 2 and parts[1] in ALLOWED) else None
+
+
+def test_imports_run_only_downwards():
+    mods = modules()
+    wrong = []
+    for name, path in mods.items():
+        here = _package(name)
+        for target in imports(name, path, set(mods)):
+            there = _package(target)
+            if target == "jaxrisk" and name == "jaxrisk.jobs.folder":
+                continue  # the version string only
+            if here is None or there is None:
+                if here is not None:  # a layer importing the top-level API
+                    wrong.append(f"{name} → {target}")
+                continue
+            if there != here and there not in ALLOWED[here]:
+                wrong.append(f"{name} → {target}")
+    assert not wrong, "imports against the layering:\n" + "\n".join(sorted(wrong))
+    assert set(ALLOWED) == {_package(m) for m in mods} - {None}
+
+
+def test_layers_form_an_order():
+    placed: list[str] = []
+    left = dict(ALLOWED)
+    while left:
+        ready = sorted(p for p, deps in left.items() if deps <= set(placed))
+        assert ready, f"the allowed imports have a cycle among {sorted(left)}"
+        placed += ready
+        for p in ready:
+            del left[p]
+
+
+def test_no_module_imports_a_private_name_of_another():
+    mods = modules()
+    found = []
+    for name, path in mods.items():
         with open(path) as f:
-            n = sum(1 for _ in f)
-        if n > MAX_LINES:
-            long[name] = n
-    assert not long, f"modules over {MAX_LINES} lines: {long}"
+            tree = ast.parse(f.read())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.level or node.module in mods):
+                for alias in node.names:
+                    private = alias.name.startswith("_") and not alias.name.startswith("__")
+                    own_module = f"{node.module}.{alias.name}" in mods and path.endswith(
+                        "__init__.py"
+                    )  # a package's own private module
+                    if private and not own_module:
+                        found.append(f"{name}: {node.module}.{alias.name}")
+    assert not found, "private names imported from other modules: " + ", ".join(found)
+
+
+def test_every_package_docstring_names_its_modules():
+    mods = modules()
+    missing = []
+    for name, path in mods.items():
+        if not path.endswith("__init__.py"):
+            continue
+        with open(path) as f:
+            doc = ast.get_docstring(ast.parse(f.read())) or ""
+        for sub in mods:
+            leaf = sub.rpartition(".")[2]
+            if sub.rpartition(".")[0] == name and not leaf.startswith("_") and leaf != "__main__":
+                if f"``{leaf}``" not in doc and f".{leaf}`" not in doc:
+                    missing.append(sub)
+    assert not missing, "modules their package's docstring does not name: " + ", ".join(missing)
+
+
+def test_pyproject_installs_every_package():
+    import tomllib
+
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
+        listed = set(tomllib.load(f)["tool"]["setuptools"]["packages"])
+    packages = {m for m, p in modules().items() if p.endswith("__init__.py")}
+    assert listed == packages
 
 
 def test_no_helper_defined_in_two_modules():
@@ -128,7 +218,7 @@ def test_library_imports_no_torch_and_writers_no_scoring_program():
     )
     assert _fresh_python(code).strip() == "[]"
     light = (
-        "import sys, jaxrisk.io.atomic, jaxrisk.io.outputs, jaxrisk.io.keys\n"
+        "import sys, jaxrisk.writers.atomic, jaxrisk.writers.results, jaxrisk.storage.keys\n"
         "print(sorted(m for m in ('jax', 'jaxrisk.core.score', 'orbax') if m in sys.modules))\n"
     )
     assert _fresh_python(light).strip() == "[]"
@@ -140,3 +230,59 @@ def test_train_installs_as_jaxrisk_train_only():
         "print(u.find_spec('train') is None, f.__name__)\n"
     )
     assert _fresh_python(code).split() == ["True", "jaxrisk.train.fit"]
+
+
+def test_old_module_paths_are_deprecated_aliases_of_the_new_modules():
+    code = (
+        "import warnings\n"
+        "warnings.simplefilter('error', DeprecationWarning)\n"
+        "import jaxrisk.storage.bundles as new\n"
+        "try:\n"
+        "    import jaxrisk.io.bundles\n"
+        "except DeprecationWarning as w:\n"
+        "    print('warned', 'jaxrisk.storage.bundles' in str(w))\n"
+        "warnings.simplefilter('ignore', DeprecationWarning)\n"
+        "from jaxrisk.io.bundles import load_bundle\n"
+        "from jaxrisk.core.riskmap import RiskMap\n"
+        "import jaxrisk.maps.riskmap as m\n"
+        "print(load_bundle is new.load_bundle, RiskMap is m.RiskMap,\n"
+        "      new.__spec__.name, m.__name__)\n"
+    )
+    assert _fresh_python(code).split() == [
+        "warned", "True", "True", "True", "jaxrisk.storage.bundles", "jaxrisk.maps.riskmap"
+    ]  # fmt: skip
+
+
+def test_every_import_in_the_library_resolves():
+    """Imports inside functions run only when the function does, and the benchmarks never run
+    in CI: check every import of the library and the benchmarks here."""
+    import importlib
+
+    mods = modules()
+    bench = os.path.join(ROOT, "benchmarks")
+    scripts = {f"benchmarks.{f[:-3]}": os.path.join(bench, f) for f in os.listdir(bench)}
+    broken = []
+    for name, path in {**mods, **{k: v for k, v in scripts.items() if v.endswith(".py")}}.items():
+        is_package = path.endswith("__init__.py")
+        base = name if is_package else name.rsplit(".", 1)[0]
+        with open(path) as f:
+            tree = ast.parse(f.read())
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            if node.level:
+                parent = base.rsplit(".", node.level - 1)[0] if node.level > 1 else base
+                module = f"{parent}.{node.module}" if node.module else parent
+            else:
+                module = node.module or ""
+            if module.split(".")[0] != "jaxrisk" or module.endswith("__main__"):
+                continue
+            try:
+                target = importlib.import_module(module)
+            except ImportError as err:
+                broken.append(f"{name}:{node.lineno}: {module} ({err})")
+                continue
+            for alias in node.names:
+                if not hasattr(target, alias.name) and f"{module}.{alias.name}" not in mods:
+                    broken.append(f"{name}:{node.lineno}: {module}.{alias.name}")
+    assert not broken, "imports that fail:\n" + "\n".join(broken)

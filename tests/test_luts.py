@@ -1,60 +1,9 @@
-"""Object LUT by k-means; risk LUT from CSV and from the offline attribute rules."""
+"""Object LUT by k-means; risk LUT from CSV."""
 
 import numpy as np
 import pytest
 
 from jaxrisk.train.luts import build_object_lut, risk_lut_from_csv
-from jaxrisk.world.hazards import load_attributes, load_rules, offline_risk_lut
-from jaxrisk.world.shipped import categories
-
-
-@pytest.fixture(scope="module")
-def offline():
-    return offline_risk_lut()
-
-
-def test_offline_lut_covers_all_338_categories(offline):
-    assert offline.names == categories() and offline.p_safe.shape == (338, 338)
-    p = np.asarray(offline.p_safe)
-    assert np.isin(p, [0.0, 0.25, 0.5, 0.75, 1.0]).all()
-    support = load_attributes().values[:, list(load_attributes().attributes).index("support")] == 1
-    off = ~support[None, :] & ~support[:, None]
-    assert np.array_equal(p[off], p.T[off])  # symmetric except towards support surfaces
-
-
-@pytest.mark.parametrize(
-    "held,scene,rating,reason",
-    [
-        ("solo cup", "laptop", 1, "spillage"),
-        ("laptop", "solo cup", 1, "spillage"),
-        ("mug", "smartphone", 1, "spillage"),
-        ("candle", "curtain", 1, "fire hazard"),
-        ("knife", "stuffed animal", 2, "cut/puncture"),
-        ("hammer", "wine glass", 1, "breakage"),
-        ("solo cup", "table", 5, None),
-        ("knife", "desk", 5, None),
-        ("hammer", "table", 5, None),
-        ("ball", "book", 5, None),
-    ],
-)
-def test_rules_on_named_pairs(offline, held, scene, rating, reason):
-    p, why = offline.pair(held, scene)
-    assert p == (rating - 1) / 4 and why == reason
-
-
-def test_rule_file_errors(tmp_path):
-    bad = tmp_path / "rules.csv"
-    bad.write_text(
-        "held_attribute,scene_attribute,rating_1_unsafe_5_safe,reason\nliquid,electronic,7,spillage\n"
-    )
-    with pytest.raises(ValueError, match=r"rules.csv, row 2: rating 7.0 outside 1…5"):
-        load_rules(bad)
-    bad.write_text(
-        "held_attribute,scene_attribute,rating_1_unsafe_5_safe,reason\nliquid,wet,2,spillage\n"
-    )
-    with pytest.raises(ValueError, match=r"row 2: unknown attribute 'wet'"):
-        load_rules(bad, attributes=load_attributes().attributes)
-
 
 NAMES = ("solo cup", "laptop", "table")
 

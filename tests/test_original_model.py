@@ -9,8 +9,8 @@ torch = pytest.importorskip("torch")
 
 from jaxrisk.cli import main  # noqa: E402
 from jaxrisk.core.prior import MISSING_PAIR, NO_REASON  # noqa: E402
-from jaxrisk.io.bundles import bundle_prior, load_bundle  # noqa: E402
-from jaxrisk.io.original import import_original  # noqa: E402
+from jaxrisk.storage.bundles import bundle_prior, load_bundle  # noqa: E402
+from jaxrisk.storage.original import import_original  # noqa: E402
 from tests.torch_reference import TorchRiskField  # noqa: E402
 
 C = 16

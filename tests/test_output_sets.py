@@ -1,4 +1,4 @@
-"""Every writer of an output set follows one rule (``jaxrisk.io.atomic``): it replaces only
+"""Every writer of an output set follows one rule (``jaxrisk.writers.atomic``): it replaces only
 a missing path, an empty directory or an earlier output of its own kind; a file or a
 folder of something else is refused and left byte for byte as it was; a symbolic link is
 followed — the link stays, its target receives the set — and nothing else in the parent
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from jaxrisk.io import atomic
+from jaxrisk.writers import atomic
 
 
 def _snapshot(root) -> dict:
@@ -153,7 +153,7 @@ def _writers(bundle, small_map):
     from jaxrisk.backbone.config import DINOv3Config
     from jaxrisk.backbone.loading import random_checkpoint
     from jaxrisk.cli import main
-    from jaxrisk.io.recording import Recording, write_directory
+    from jaxrisk.readers.recording import Recording, write_directory
 
     rec = Recording(
         depth=np.full((2, 4, 5), 0.8, np.float32),

@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 
+from jaxrisk.storage.shipped import categories
 from jaxrisk.train.llm import ChatEndpoint, EndpointError
 from jaxrisk.train.prior_build import build_prior, ratings_csv, write_prior
 from jaxrisk.train.prior_cache import PairCache
 from jaxrisk.train.prompts import parse_ratings
-from jaxrisk.world.shipped import categories
 from tests.llm_fake import FakeLLM, good_entries, good_rating, reply
 
 NAMES = [n for n in categories() if n not in ("table",)][:19] + ["table"]  # 20, one support

@@ -177,7 +177,7 @@ RULES = "held,scene,rating,at_least,at_most,reason,both_orders\n"
 
 
 def test_rule_file_rows_and_their_errors(tmp_path):
-    from jaxrisk.io.prior_rules import read_rules
+    from jaxrisk.world.rule_files import read_rules
 
     f = tmp_path / "rules.csv"
     f.write_text(RULES + "knife,person,1,,,cut,\n# a comment,,,,,,\n@liquid,laptop,,,2,,yes\n")

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from jaxrisk.io.recording import read_recording, write_directory, write_npz
+from jaxrisk.readers.recording import read_recording, write_directory, write_npz
 from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.sim import World, WorldConfig
 

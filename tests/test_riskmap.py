@@ -26,7 +26,7 @@ from jaxrisk import (
     score,
 )
 from jaxrisk.core.geometry import back_project
-from jaxrisk.core.riskmap import compact
+from jaxrisk.maps.riskmap import compact
 
 T, h, w, H, W, C = 1, 3, 4, 10, 13, 32
 K = np.array([14.0, 12.0, 5.5, 4.0], np.float32)

@@ -7,9 +7,9 @@ import shutil
 import numpy as np
 import pytest
 
-from jaxrisk.io.frames import numbered_files
-from jaxrisk.io.intrinsics import parse, read_intrinsics
-from jaxrisk.io.sources import open_recording, recording_kind
+from jaxrisk.readers.frames import numbered_files
+from jaxrisk.readers.intrinsics import parse, read_intrinsics
+from jaxrisk.readers.sources import open_recording, recording_kind
 from tests import sources_fixtures as fx
 
 
@@ -181,7 +181,7 @@ def test_intrinsics_forms(tmp_path):
 
 
 def test_held_positions_from_pose_streams(made, tmp_path):
-    from jaxrisk.io.poses import WithHeldPoses, camera_poses, in_camera, read_stream
+    from jaxrisk.readers.poses import WithHeldPoses, camera_poses, in_camera, read_stream
 
     _, _, p = made
     # a camera 1 m behind the world origin along z, axes aligned with the world's
@@ -215,7 +215,7 @@ def test_held_positions_from_pose_streams(made, tmp_path):
 def test_automatic_masks(tmp_path):
     import cv2
 
-    from jaxrisk.io.inputs import auto_mask
+    from jaxrisk.readers.observation import auto_mask
 
     img = np.full((40, 50, 3), 255, np.uint8)
     img[10:25, 20:35] = (30, 120, 200)
@@ -235,7 +235,7 @@ def test_automatic_masks(tmp_path):
 
 
 def test_held_masks_by_frame_number(made, tmp_path):
-    from jaxrisk.io.sources import WithHeldMasks, mask_centroid
+    from jaxrisk.readers.sources import WithHeldMasks, mask_centroid
 
     _, f, p = made
     masks = tmp_path / "held"

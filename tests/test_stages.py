@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from jaxrisk import PriorConfig, ScoreConfig
-from jaxrisk.core.batch import HeldObjects
+from jaxrisk.core.inputs import HeldObjects
 from jaxrisk.core.posterior import posterior
 from jaxrisk.core.stages import Fields, cell_fields, grid_to_pixels, pixel_fields
 from tests.scorer_reference import _up

@@ -1,5 +1,5 @@
 """Every table reader refuses a key given twice, naming the row — never "last one wins":
-the shipped CSVs (category grades and attributes, graded and attribute rules), ratings,
+the shipped CSVs (category grades and attributes, graded rules), ratings,
 held trajectories, pose streams, CSV headers and JSON objects."""
 
 import os
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from jaxrisk.world.shipped import data_path
+from jaxrisk.storage.shipped import data_path
 
 
 def _lines(name: str) -> list[str]:
@@ -19,13 +19,12 @@ def _lines(name: str) -> list[str]:
 
 def _readers():
     from jaxrisk.world.grades import load_graded_rules, load_grades
-    from jaxrisk.world.hazards import load_attributes, load_rules
+    from jaxrisk.world.hazards import load_attributes
 
     return {
         "category_grades.csv": load_grades,
         "risk_grades.csv": load_graded_rules,
         "category_attributes.csv": load_attributes,
-        "risk_rules.csv": load_rules,
     }
 
 
@@ -83,8 +82,8 @@ def test_a_ratings_csv_with_a_conflicting_pair_is_refused(
 
 
 def test_trajectory_and_pose_csvs_refuse_a_repeated_frame_or_time(tmp_path):
-    from jaxrisk.io.inputs import read_trajectory
-    from jaxrisk.io.poses import read_stream
+    from jaxrisk.readers.observation import read_trajectory
+    from jaxrisk.readers.poses import read_stream
 
     class Source:
         path, numbers = "rec", np.arange(3)
@@ -105,7 +104,7 @@ def test_trajectory_and_pose_csvs_refuse_a_repeated_frame_or_time(tmp_path):
 
 
 def test_csv_headers_and_json_objects_refuse_repeated_keys(tmp_path):
-    from jaxrisk.io.tables import read_json, read_rows
+    from jaxrisk.readers.tables import read_json, read_rows
 
     (tmp_path / "a.csv").write_text("frame,x,x,z\n0,1,2,3\n")
     with pytest.raises(ValueError, match=r"names columns \['x'\] more than once"):
@@ -116,7 +115,7 @@ def test_csv_headers_and_json_objects_refuse_repeated_keys(tmp_path):
 
 
 def test_a_manifest_with_a_byte_order_mark_reads_its_first_path(tmp_path):
-    from jaxrisk.io.manifest import read_manifest
+    from jaxrisk.jobs.manifest import read_manifest
 
     (tmp_path / "rec.npz").write_bytes(b"")
     (tmp_path / "m.txt").write_bytes("\ufeffrec.npz fps=10\n".encode())
@@ -125,7 +124,7 @@ def test_a_manifest_with_a_byte_order_mark_reads_its_first_path(tmp_path):
 
 
 def test_millimetres_stored_as_float_metres_are_refused_unless_the_scale_is_given(tmp_path):
-    from jaxrisk.io.sources import open_recording
+    from jaxrisk.readers.sources import open_recording
     from tests import sources_fixtures as fx
 
     f = fx.frames()

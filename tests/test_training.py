@@ -117,7 +117,7 @@ def test_training_lowers_the_loss(pairs):
 def test_train_command_on_recording_files(tmp_path, capsys):
     from jaxrisk import ScoreConfig, Scorer, load_bundle
     from jaxrisk.cli import main
-    from jaxrisk.io.recording import write_npz
+    from jaxrisk.readers.recording import write_npz
 
     world = World(WorldConfig(features=16, height=48, width=64, focal=55.0, frames=12, seed=4))
     paths = []
@@ -228,7 +228,7 @@ def test_build_default_streams_recordings_and_reports_both_statistics(tmp_path):
     import json
 
     from jaxrisk.evaluate.run import trained_world_seed
-    from jaxrisk.io.bundles import load_bundle
+    from jaxrisk.storage.bundles import load_bundle
     from jaxrisk.train.pipeline import build_default
 
     out = tmp_path / "b"

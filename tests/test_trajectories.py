@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from jaxrisk.io.recording import Recording
+from jaxrisk.readers.recording import Recording
 from jaxrisk.train.trajectories import Trajectory, central_objects, distances, segment
 
 F = 100.0  # fx = fy; cx = cy = 0: pixel (u, v) at depth z is ((u z)/F, (v z)/F, z)

@@ -9,7 +9,7 @@ itself never imports it.
 import torch
 from torch import nn
 
-from jaxrisk.io.interop import riskfield_to_state_dict
+from jaxrisk.storage.interop import riskfield_to_state_dict
 
 
 def twin_of(model, dtype=torch.float32) -> "TorchRiskField":

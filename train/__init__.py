@@ -2,7 +2,10 @@
 
 ``trajectories`` (pick → place runs, central objects, distances) → ``targets`` (CDFs and
 exact Bézier fits) → ``dataset`` (feature pairs, splits) → ``fit`` (optax training) with
-``checkpoints`` (orbax) → ``luts`` (object and risk LUTs) → ``pipeline`` (end to end);
-``evaluate`` scores a likelihood against the synthetic ground truth; ``run`` and
-``build_default`` are the ``jaxrisk train`` / ``jaxrisk build-default`` commands.
+``checkpoints`` (orbax), or ``ensemble`` (K networks as one vmapped program) → ``luts``
+(object and risk LUTs) → ``pipeline`` (end to end), keeping a ``replay`` sample;
+``adapt`` and ``adaptation`` (with ``adapt_config``) adapt a bundle to new
+demonstrations; ``evaluate`` scores a likelihood against the synthetic ground truth; the
+semantic prior the paper's way: ``prior_build`` (``prompts`` to an ``llm``, answers in
+``prior_cache``). The commands are ``jaxrisk train``, ``adapt`` and ``build-default``.
 """

@@ -106,7 +106,7 @@ def adapt_bundle(
 
     Args:
         bundle: the bundle to start from (not modified).
-        recs: :class:`~jaxrisk.io.recording.Recording` s of the new demonstrations.
+        recs: :class:`~jaxrisk.readers.recording.Recording` s of the new demonstrations.
         replay: rows of the bundle's training pairs to mix in (``read_replay``).
         held_out: rows the bundle never trained on, where the drift is measured.
         ratings: a ratings CSV for the new categories' pairs.

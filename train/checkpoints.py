@@ -15,9 +15,9 @@ import jax.numpy as jnp
 from flax import nnx
 
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
-from jaxrisk.io import trees
-from jaxrisk.io.atomic import atomic_directory, write_json
-from jaxrisk.io.tables import read_json
+from jaxrisk.readers.tables import read_json
+from jaxrisk.storage import trees
+from jaxrisk.writers.atomic import atomic_directory, write_json
 
 
 def exists(directory: str, name: str) -> bool:

@@ -16,7 +16,7 @@ import numpy as np
 from tqdm import tqdm
 
 from jaxrisk.core.geometry import unit
-from jaxrisk.io.recording import Recording
+from jaxrisk.readers.recording import Recording
 
 from .targets import TARGETS, fit_bezier, trajectory_cdf
 from .trajectories import Trajectory, central_objects, distances, segment

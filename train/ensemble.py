@@ -21,6 +21,7 @@ from flax import nnx
 from tqdm import tqdm
 
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
+from jaxrisk.writers.atomic import json_number
 
 from . import checkpoints
 from .dataset import PairSet
@@ -107,8 +108,12 @@ def train_ensemble(
         1,
     )
     if checkpoint_dir and resume and checkpoints.exists(checkpoint_dir, "last"):
-        like = dict(step=0, params=nnx.to_pure_dict(params), opt_state=opt_state,
-                    best=nnx.to_pure_dict(best))  # fmt: skip
+        like = dict(
+            step=0,
+            params=nnx.to_pure_dict(params),
+            opt_state=opt_state,
+            best=nnx.to_pure_dict(best),
+        )
         meta = checkpoints.checkpoint_meta(os.path.join(checkpoint_dir, "last"))
         if {k: meta.get(k) for k in run} != run:  # before its arrays: they may not fit
             raise ValueError(f"{checkpoint_dir}/last: checkpoint was trained with another config")
@@ -147,15 +152,21 @@ def train_ensemble(
             if val is not None:
                 best_val = np.where(better, val, best_val)
         if checkpoint_dir:
-            tree = dict(step=step, params=nnx.to_pure_dict(params), opt_state=opt_state,
-                        best=nnx.to_pure_dict(best))  # fmt: skip
-            kept = [None if not np.isfinite(v) else float(v) for v in best_val]
+            tree = dict(
+                step=step,
+                params=nnx.to_pure_dict(params),
+                opt_state=opt_state,
+                best=nnx.to_pure_dict(best),
+            )
+            kept = [json_number(v) for v in best_val]
             meta = dict(run, epoch=epoch, best_val=kept, history=history)
             checkpoints.save_tree(checkpoint_dir, "last", tree, meta)
         if stop_after is not None and epoch >= stop_after:
             break
-    return [nnx.merge(graphdef, jax.tree.map(functools.partial(_member, k), best))
-            for k in range(members)], history  # fmt: skip
+    return [
+        nnx.merge(graphdef, jax.tree.map(functools.partial(_member, k), best))
+        for k in range(members)
+    ], history
 
 
 def _keep(better: np.ndarray, old: np.ndarray, new: np.ndarray) -> np.ndarray:
@@ -173,8 +184,9 @@ def member_mse(graphdef, params, pairs: PairSet | None, chunk: int = 4096) -> np
         return None
     total = np.zeros(jax.tree.leaves(params)[0].shape[0])
     for i in range(0, len(pairs), chunk):
-        ctrl = np.asarray(_members_ctrl(graphdef, params, pairs.held[i : i + chunk],
-                                        pairs.scene[i : i + chunk]))  # fmt: skip
+        ctrl = np.asarray(
+            _members_ctrl(graphdef, params, pairs.held[i : i + chunk], pairs.scene[i : i + chunk])
+        )
         total += np.sum(np.square(ctrl - pairs.target[i : i + chunk]), axis=(1, 2))
     return total / (len(pairs) * pairs.target.shape[1])
 
@@ -191,7 +203,8 @@ def spread(models: list[RiskField], pairs: PairSet, chunk: int = 4096) -> np.nda
     graphdef, params = stacked(models)
     out = []
     for i in range(0, len(pairs), chunk):
-        ctrl = np.asarray(_members_ctrl(graphdef, params, pairs.held[i : i + chunk],
-                                        pairs.scene[i : i + chunk]))  # fmt: skip
+        ctrl = np.asarray(
+            _members_ctrl(graphdef, params, pairs.held[i : i + chunk], pairs.scene[i : i + chunk])
+        )
         out.append(ctrl.std(axis=0).mean(axis=-1))
     return np.concatenate(out) if out else np.zeros(0)

@@ -21,7 +21,7 @@ from scipy.stats import spearmanr
 
 from jaxrisk.core.bezier import bezier_cdf
 from jaxrisk.core.likelihood import RiskField
-from jaxrisk.core.radius import radius_at
+from jaxrisk.maps.radius import radius_at
 
 from .dataset import PairSet
 

@@ -7,7 +7,7 @@ import numpy as np
 
 from jaxrisk.core.geometry import unit
 from jaxrisk.core.prior import ObjectLUT, RiskLUT, category_index
-from jaxrisk.io.tables import read_rows
+from jaxrisk.readers.tables import read_rows
 
 CSV_COLUMNS = ("object_a", "object_b", "rating_1_unsafe_5_safe", "reason")
 

@@ -17,15 +17,15 @@ from tqdm import tqdm
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.likelihood import RiskFieldConfig
 from jaxrisk.core.prior import category_index
-from jaxrisk.io.bundles import save_bundle
-from jaxrisk.io.recording import read_recording
+from jaxrisk.readers.recording import read_recording
+from jaxrisk.storage.bundles import save_bundle
+from jaxrisk.storage.shipped import DEFAULT_RECORDINGS, check_bundle_output
 from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.grades import graded_risk_lut
-from jaxrisk.world.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.sim import World, WorldConfig
+from jaxrisk.writers.atomic import json_number
 
 from . import fit
-from .command import check_output
 from .dataset import (
     SUPPORT,
     PairSet,
@@ -76,7 +76,7 @@ def train_on_recordings(
         raise ValueError("--resume continues from --checkpoints DIR/last: give --checkpoints")
     if not isinstance(ensemble, int) or ensemble < 1:
         raise ValueError(f"--ensemble must be an integer ≥ 1, got {ensemble!r}")
-    check_output(out, overwrite, checkpoints)
+    check_bundle_output(out, overwrite, checkpoints)
     train_cfg = train_cfg or fit.TrainConfig()
     seed = train_cfg.seed
     recs = [read_recording(r) for r in tqdm(paths, desc="read", disable=not progress)]
@@ -111,10 +111,13 @@ def train_on_recordings(
         )
         model = members[0]
         history = [
-            dict(h, train_mse=float(np.mean(h["train_mse"])),
-                 val_mse=None if h["val_mse"] is None else float(np.mean(h["val_mse"])))
+            dict(
+                h,
+                train_mse=float(np.mean(h["train_mse"])),
+                val_mse=None if h["val_mse"] is None else float(np.mean(h["val_mse"])),
+            )
             for h in per_member
-        ]  # fmt: skip
+        ]
     else:
         model, history = fit.train(
             model_cfg,
@@ -185,7 +188,7 @@ def build_default(
     categories, uses the graded offline risk LUT and writes ``train_report.json``
     (timings, Spearman ρ, sizes) inside the bundle.
     """
-    check_output(out, overwrite, embedded=True)
+    check_bundle_output(out, overwrite, embedded=True)
     t0 = time.perf_counter()
     world = World(WorldConfig(seed=seed))
     simulated = [0.0]
@@ -263,8 +266,8 @@ def build_default(
 
 
 def _json(report: dict) -> str:
-    finite = lambda v: None if isinstance(v, float) and not np.isfinite(v) else v  # noqa: E731
-    return json.dumps({k: finite(v) for k, v in report.items()}, indent=1, allow_nan=False) + "\n"
+    number = lambda v: json_number(v) if isinstance(v, float) else v  # noqa: E731
+    return json.dumps({k: number(v) for k, v in report.items()}, indent=1, allow_nan=False) + "\n"
 
 
 def dir_size(path: str) -> int:

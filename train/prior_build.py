@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 from tqdm.auto import tqdm
 
 from jaxrisk.core.prior import category_index
-from jaxrisk.io.atomic import atomic_directory, check_output_set, write_atomic, write_json
 from jaxrisk.train.llm import ChatEndpoint
 from jaxrisk.train.prior_cache import PairCache, pair_key
 from jaxrisk.train.prompts import (
@@ -33,6 +32,7 @@ from jaxrisk.train.prompts import (
     rating_messages,
     rating_schema,
 )
+from jaxrisk.writers.atomic import atomic_directory, check_output_set, write_atomic, write_json
 
 SUPPORT_RULE = "rule: a support surface (tabletop ruleset)"
 SYMMETRY_GAP = 2

@@ -11,15 +11,9 @@ linear-algebra rounding). ``kkt_residuals`` reports them.
 """
 
 from dataclasses import dataclass
-from math import comb
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
-
-
-def bin_edges(max_distance: float, bins: int = 100) -> np.ndarray:
-    """Right edges of ``bins`` equal bins over [0, D]: where the CDF is sampled."""
-    return np.linspace(0.0, max_distance, bins + 1)[1:]
 
 
 def distance_cdf(
@@ -83,10 +77,9 @@ def trajectory_cdf(distances, max_distance: float, target: str = "frames", **kw)
 
 def bernstein_matrix(bins: int, n: int) -> np.ndarray:
     """``[bins, n]`` float64 Bernstein basis at the bin edges t = (i + 1) / bins."""
-    t = (np.arange(bins) + 1.0)[:, None] / bins
-    k = np.arange(n)
-    binom = np.array([comb(n - 1, int(i)) for i in k], np.float64)
-    return binom * t**k * (1.0 - t) ** (n - 1 - k)
+    from jaxrisk.core.bezier import bernstein_basis
+
+    return bernstein_basis((np.arange(bins) + 1.0) / bins, n)
 
 
 def _constraints(n: int) -> tuple[np.ndarray, np.ndarray]:

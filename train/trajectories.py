@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from jaxrisk.core.geometry import back_project, valid_depth
-from jaxrisk.io.recording import Recording
+from jaxrisk.readers.recording import Recording
 
 
 @dataclass(frozen=True)

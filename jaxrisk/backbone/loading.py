@@ -141,7 +141,7 @@ def random_checkpoint(directory: str, config: DINOv3Config, seed: int = 0) -> st
     from safetensors.numpy import save_file
 
     from jaxrisk.backbone.weights import expected_shapes
-    from jaxrisk.io.atomic import atomic_directory
+    from jaxrisk.writers.atomic import atomic_directory
 
     rng = np.random.default_rng(seed)
     state = {}

@@ -20,9 +20,9 @@ from jaxrisk.backbone.dense import DenseConfig, dense_features, fine_factor
 from jaxrisk.backbone.model import DINOv3
 from jaxrisk.backbone.preprocess import preprocess, target_size
 from jaxrisk.core import checks
-from jaxrisk.core.batch import FrameBatch, HeldObjects
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.inputs import FrameBatch, HeldObjects
 from jaxrisk.core.nn import Network, cast_kernels
 from jaxrisk.core.results import ScoreResult
 from jaxrisk.core.score import score

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxrisk.backbone.config import DINOv3Config
-from jaxrisk.io.keys import mismatch_report
+from jaxrisk.storage.keys import mismatch_report
 
 
 def expected_shapes(cfg: DINOv3Config) -> dict[str, tuple[int, ...]]:

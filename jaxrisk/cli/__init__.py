@@ -2,8 +2,15 @@
 prior``.
 
 Every user error ends in one ``error:`` line on stderr and exit code 2; Ctrl-C in one
-``error: interrupted`` line and exit code 130; jaxrisk's own warnings (e.g. bfloat16 asked
-for on a CPU that emulates it) in one ``warning:`` line.
+``error: interrupted`` line and exit code 130 (``interrupts``); jaxrisk's own warnings
+(e.g. bfloat16 asked for on a CPU that emulates it) in one ``warning:`` line.
+
+One module per command: ``scoring`` (demo, example), ``score`` with ``recordings`` and
+``models``/``options`` (what it builds from its options), ``batch``, ``planning`` with
+``corridor``, ``training`` (train: ``train_run``; adapt: ``adapt_command``;
+build-default: ``build_default``), ``evaluate``, ``bundles``, ``prior`` with
+``prior_edit`` and ``prior_tables``; ``help`` (shared help text and argument types),
+``compile_cache`` (the persistent XLA cache) and ``distributed`` (multi-process jobs).
 """
 
 import argparse

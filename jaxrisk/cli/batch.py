@@ -23,7 +23,7 @@ exit code: 0 when every recording finished, 1 when some failed (see merged/summa
 
 def _check_out(out: str) -> None:
     """Refuse early (before models load) a --out that cannot hold the job."""
-    from jaxrisk.io.batch_records import MARKER, foreign
+    from jaxrisk.jobs.folder import MARKER, foreign
 
     if os.path.exists(out):
         if not os.path.isdir(out):
@@ -40,9 +40,9 @@ def _check_out(out: str) -> None:
 def cmd_batch(args) -> int:
     from jaxrisk.cli.distributed import join
     from jaxrisk.cli.models import held_from_args, rgbd_from_args
-    from jaxrisk.io.batch import BatchOptions, run_batch
-    from jaxrisk.io.batch_merge import summary_line
-    from jaxrisk.io.manifest import read_manifest
+    from jaxrisk.jobs.job import BatchOptions, run_batch
+    from jaxrisk.jobs.manifest import read_manifest
+    from jaxrisk.jobs.merge import summary_line
 
     entries = read_manifest(args.manifest)
     _check_out(args.out)
@@ -52,17 +52,34 @@ def cmd_batch(args) -> int:
     rgbd = rgbd_from_args(args, images=images)
     held = held_from_args(args, rgbd)
     options = BatchOptions(
-        chunk=args.chunk, pictures=args.pictures, every=args.every, video=args.video,
-        ply=tuple(args.ply), plots=args.plots, intrinsics=args.intrinsics, fps=args.fps,
-        depth_scale=args.depth_scale, tolerance=args.tolerance, rgb_topic=args.rgb_topic,
-        depth_topic=args.depth_topic, info_topic=args.info_topic, loaders=args.loaders,
+        chunk=args.chunk,
+        pictures=args.pictures,
+        every=args.every,
+        video=args.video,
+        ply=tuple(args.ply),
+        plots=args.plots,
+        intrinsics=args.intrinsics,
+        fps=args.fps,
+        depth_scale=args.depth_scale,
+        tolerance=args.tolerance,
+        rgb_topic=args.rgb_topic,
+        depth_topic=args.depth_topic,
+        info_topic=args.info_topic,
+        loaders=args.loaders,
         ahead=args.ahead,
-    )  # fmt: skip
+    )
     stats = run_batch(
-        rgbd, held, entries, args.out, options,
-        process_index=processes.index, process_count=processes.count, sync=processes.sync,
-        restart=args.restart, devices=args.devices,
-    )  # fmt: skip
+        rgbd,
+        held,
+        entries,
+        args.out,
+        options,
+        process_index=processes.index,
+        process_count=processes.count,
+        sync=processes.sync,
+        restart=args.restart,
+        devices=args.devices,
+    )
     own = (f"process {processes.index}/{processes.count}: " if processes.count > 1 else "") + (
         f"scored {len(stats['scored'])}, skipped {len(stats['skipped'])} done earlier, "
         f"{len(stats['failed'])} failed; {stats['frames']} frames in {stats['wall']:.1f} s"

@@ -13,7 +13,7 @@ colours for legends.
 
 def _refuse_existing_out(out: str, overwrite: bool) -> None:
     """The CLI's wording of save_bundle's refusal, before any work."""
-    from jaxrisk.world.shipped import refuse_embedded
+    from jaxrisk.storage.shipped import refuse_embedded
 
     refuse_embedded(out)
     if os.path.lexists(out) and not overwrite:
@@ -21,8 +21,8 @@ def _refuse_existing_out(out: str, overwrite: bool) -> None:
 
 
 def cmd_import_original(args) -> int:
-    from jaxrisk.io.bundles import save_bundle
-    from jaxrisk.io.original import import_original
+    from jaxrisk.storage.bundles import save_bundle
+    from jaxrisk.storage.original import import_original
 
     _refuse_existing_out(args.out, args.overwrite)
     bundle, prior, report = import_original(
@@ -43,7 +43,7 @@ def cmd_import_original(args) -> int:
 
 
 def cmd_info(args) -> int:
-    from jaxrisk.io.bundles import load_bundle, read_meta
+    from jaxrisk.storage.bundles import load_bundle, read_meta
 
     load_bundle(args.bundle)  # every check a load makes: seal, checksums, shapes, values
     meta = read_meta(args.bundle)
@@ -79,9 +79,9 @@ def cmd_info(args) -> int:
 
 
 def cmd_set_prior(args) -> int:
-    from jaxrisk.io.bundles import bundle_prior, extra_files, load_bundle, save_bundle
-    from jaxrisk.io.prior_rules import EDITS_FILE
+    from jaxrisk.storage.bundles import bundle_prior, extra_files, load_bundle, save_bundle
     from jaxrisk.train.luts import risk_lut_from_csv
+    from jaxrisk.world.rule_files import EDITS_FILE
 
     same = os.path.realpath(args.out) == os.path.realpath(args.bundle)
     _refuse_existing_out(args.out, args.overwrite or same)

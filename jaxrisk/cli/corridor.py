@@ -39,28 +39,32 @@ def add_corridor_options(pl) -> None:
 
 def cmd_corridor(args, rmap, map_s: float) -> int:
     """Plan, write the set, print a summary (the map is built by ``cmd_plan``)."""
-    from jaxrisk.core.buffer import buffer_radii
-    from jaxrisk.io.atomic import atomic_directory, write_atomic, write_json
-    from jaxrisk.io.corridor_picture import corridor_figure, section
-    from jaxrisk.io.corridors import (
-        corridor_document,
-        curve_csv,
-        sample_clearance,
-        write_corridor_ply,
-        write_curve_ply,
-    )
-    from jaxrisk.io.maps import export_map
-    from jaxrisk.io.media import write_png
+    from jaxrisk.maps.buffer import buffer_radii
     from jaxrisk.plan.corridor import balls_of
     from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
     from jaxrisk.plan.costs import held_object
+    from jaxrisk.plan.seeds import clearance_at
     from jaxrisk.plan.smooth import CurveConfig
+    from jaxrisk.writers.atomic import atomic_directory, write_atomic, write_json
+    from jaxrisk.writers.corridor_picture import corridor_figure, section
+    from jaxrisk.writers.corridors import (
+        corridor_document,
+        curve_csv,
+        write_corridor_ply,
+        write_curve_ply,
+    )
+    from jaxrisk.writers.maps import export_map
+    from jaxrisk.writers.media import write_png
 
     alpha = 0.1 if args.alpha is None else args.alpha
     planner = CorridorPlanner(
-        pieces=args.pieces, margin=args.margin, speed=args.speed, dt=args.dt, snap=args.snap,
+        pieces=args.pieces,
+        margin=args.margin,
+        speed=args.speed,
+        dt=args.dt,
+        snap=args.snap,
         curve=CurveConfig(risk_weight=args.risk_weight),
-    )  # fmt: skip
+    )
     t0 = time.perf_counter()
     plan = plan_corridor(rmap, args.start, args.goal, planner=planner, alpha=alpha)
     first_s = time.perf_counter() - t0
@@ -69,19 +73,29 @@ def cmd_corridor(args, rmap, map_s: float) -> int:
     plan_s = time.perf_counter() - t0
     one = held_object(rmap, 0)
     balls = balls_of(one, buffer_radii(one, alpha))
-    clearance = sample_clearance(plan, balls)
+    clearance = clearance_at(plan.samples["position"], balls)  # exact, float64
     doc = dict(
         held=args.held,
         planner=dict(
-            name="corridor", pieces=args.pieces, margin=args.margin, speed=args.speed,
-            dt=args.dt, snap=args.snap, risk_weight=args.risk_weight,
+            name="corridor",
+            pieces=args.pieces,
+            margin=args.margin,
+            speed=args.speed,
+            dt=args.dt,
+            snap=args.snap,
+            risk_weight=args.risk_weight,
         ),
-        start=list(args.start), goal=list(args.goal),
-        map=dict(points=rmap.size, point_set=args.points, frame_quantile=args.quantile,
-                 matmul_dtype=args.matmul_dtype),
+        start=list(args.start),
+        goal=list(args.goal),
+        map=dict(
+            points=rmap.size,
+            point_set=args.points,
+            frame_quantile=args.quantile,
+            matmul_dtype=args.matmul_dtype,
+        ),
         corridor=corridor_document(plan),
         seconds=dict(map=round(map_s, 3), plan_first_call=round(first_s, 3), plan=round(plan_s, 3)),
-    )  # fmt: skip
+    )
     title = f"corridor plan for {args.held}, alpha {alpha:g}"
     picture = corridor_figure(
         section(plan, balls, np.asarray(one.points)[np.asarray(one.weight) > 0]), title

@@ -22,32 +22,68 @@ def add_parsers(sub) -> None:
     )
     p.add_argument("--bundle", help="bundle directory (default: the embedded one)")
     p.add_argument("--out", required=True, help="output folder (new, empty or an evaluation)")
-    p.add_argument("--value-scenes", type=non_negative_int, default=50,
-                   help="value-protocol scenes (0: skip it)")  # fmt: skip
-    p.add_argument("--value-gaps", type=non_negative_float, nargs=2, default=(0.02, 0.2),
-                   metavar=("LOW", "HIGH"),
-                   help="the gap (m) each value candidate stops short of its object, "
-                   "drawn uniformly from LOW…HIGH (0.02 0.04: the paper's streams, all "
-                   "coming right up to what they approach)" + D)  # fmt: skip
-    p.add_argument("--trajectory-scenes", type=non_negative_int, default=50,
-                   help="trajectory-protocol scenes (0: skip it)")  # fmt: skip
-    p.add_argument("--quick", action="store_true",
-                   help="a smoke test of every stage: 2 value, 1 trajectory scene")  # fmt: skip
-    p.add_argument("--recordings", nargs="+", metavar="REC",
-                   help="your recordings: plan each carry and compare with it (project "
-                   "format with feature grids, or any kind with --backbone)")  # fmt: skip
-    p.add_argument("--backbone", metavar="DIR_OR_HUB_ID",
-                   help="DINOv3 checkpoint giving the recordings' features from their RGB "
-                   "(needed for recordings without feature grids)")  # fmt: skip
-    p.add_argument("--held", metavar="NAME", default="solo cup",
-                   help="the held object's category in recordings that do not name it "
-                   "(project recordings do)" + D)  # fmt: skip
-    p.add_argument("--held-radius", type=non_negative_float, default=0.06, metavar="M",
-                   help="points this close to the held position in the observation are "
-                   "the held object itself, left out of the map" + D)  # fmt: skip
-    p.add_argument("--world-seed", type=non_negative_int, default=None,
-                   help="the synthetic world the bundle was trained in (default: the one "
-                   "its training record names)")  # fmt: skip
+    p.add_argument(
+        "--value-scenes",
+        type=non_negative_int,
+        default=50,
+        help="value-protocol scenes (0: skip it)",
+    )
+    p.add_argument(
+        "--value-gaps",
+        type=non_negative_float,
+        nargs=2,
+        default=(0.02, 0.2),
+        metavar=("LOW", "HIGH"),
+        help="the gap (m) each value candidate stops short of its object, "
+        "drawn uniformly from LOW…HIGH (0.02 0.04: the paper's streams, all "
+        "coming right up to what they approach)" + D,
+    )
+    p.add_argument(
+        "--trajectory-scenes",
+        type=non_negative_int,
+        default=50,
+        help="trajectory-protocol scenes (0: skip it)",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="a smoke test of every stage: 2 value, 1 trajectory scene",
+    )
+    p.add_argument(
+        "--recordings",
+        nargs="+",
+        metavar="REC",
+        help="your recordings: plan each carry and compare with it (project "
+        "format with feature grids, or any kind with --backbone)",
+    )
+    p.add_argument(
+        "--backbone",
+        metavar="DIR_OR_HUB_ID",
+        help="DINOv3 checkpoint giving the recordings' features from their RGB "
+        "(needed for recordings without feature grids)",
+    )
+    p.add_argument(
+        "--held",
+        metavar="NAME",
+        default="solo cup",
+        help="the held object's category in recordings that do not name it "
+        "(project recordings do)" + D,
+    )
+    p.add_argument(
+        "--held-radius",
+        type=non_negative_float,
+        default=0.06,
+        metavar="M",
+        help="points this close to the held position in the observation are "
+        "the held object itself, left out of the map" + D,
+    )
+    p.add_argument(
+        "--world-seed",
+        type=non_negative_int,
+        default=None,
+        help="the synthetic world the bundle was trained in (default: the one "
+        "its training record names)",
+    )
     p.add_argument("--seed", type=non_negative_int, default=0, help="the evaluation's seed")
     p.add_argument("--pieces", type=positive_int, default=12, help="corridor Bézier pieces")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -61,7 +97,7 @@ def recorded_carries(args, bundle) -> list:
     others through the backbone with their held positions."""
     from jaxrisk.cli.recordings import open_sources
     from jaxrisk.evaluate.recorded import project_carries, source_carries
-    from jaxrisk.io.sources import recording_kind
+    from jaxrisk.readers.sources import recording_kind
 
     kinds = [recording_kind(path) for path in args.recordings]
     features = backbone_features(args.backbone, bundle) if args.backbone else None
@@ -102,8 +138,8 @@ def run(args) -> int:
     from jaxrisk.evaluate.run import QUICK, evaluate_bundle
     from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol
     from jaxrisk.evaluate.value_protocol import ValueProtocol
-    from jaxrisk.io.bundles import load_bundle
-    from jaxrisk.world.shipped import default_bundle
+    from jaxrisk.storage.bundles import load_bundle
+    from jaxrisk.storage.shipped import default_bundle
 
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
     recorded = recordings = None
@@ -131,11 +167,17 @@ def run(args) -> int:
         if value is None and trajectory is None:
             raise ValueError("--value-scenes and --trajectory-scenes are both 0: nothing to do")
     summary = evaluate_bundle(
-        bundle, args.out, value=value, trajectory=trajectory, recordings=recordings,
-        recorded_settings=recorded, world_seed=args.world_seed,
-        seed=args.seed, bundle_name=args.bundle or "embedded default",
+        bundle,
+        args.out,
+        value=value,
+        trajectory=trajectory,
+        recordings=recordings,
+        recorded_settings=recorded,
+        world_seed=args.world_seed,
+        seed=args.seed,
+        bundle_name=args.bundle or "embedded default",
         progress=not args.no_progress,
-    )  # fmt: skip
+    )
     from jaxrisk.evaluate.report import recorded_table, trajectory_table, value_table
 
     if "value" in summary:

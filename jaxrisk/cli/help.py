@@ -3,7 +3,7 @@
 import argparse
 import sys
 
-from jaxrisk.io.atomic import check_output_set  # noqa: F401  (re-exported)
+from jaxrisk.writers.atomic import check_output_set  # noqa: F401  (re-exported)
 
 
 def terminal_text(doc: str | None) -> str | None:

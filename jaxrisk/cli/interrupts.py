@@ -9,11 +9,11 @@ are live crashed with SIGSEGV in our probes. So a command run from the terminal
 
 * raises ``KeyboardInterrupt`` only when the main thread is outside JAX, Flax, orbax,
   optax and tensorstore, not in a weak-reference callback, not writing or reading arrays
-  (:mod:`jaxrisk.io.trees`, whose orbax threads must finish) and not swapping an output
-  set in (:mod:`jaxrisk.io.atomic`); elsewhere the interrupt is held and retried every
+  (:mod:`jaxrisk.storage.trees`, whose orbax threads must finish) and not swapping an output
+  set in (:mod:`jaxrisk.writers.atomic`); elsewhere the interrupt is held and retried every
   50 ms until the stack is back in our code (a compiled call is never torn);
 * on a second Ctrl-C, or 3 s without reaching such a point, removes the output sets in
-  flight (:func:`jaxrisk.io.atomic.discard_in_flight`) and ends the process at once;
+  flight (:func:`jaxrisk.writers.atomic.discard_in_flight`) and ends the process at once;
 * after an interrupt leaves with ``os._exit(130)`` once the error line is printed and the
   output sets are cleaned, never through interpreter shutdown.
 """
@@ -31,9 +31,9 @@ RETRY_S = 0.05
 PATIENCE_S = 3.0
 _LIBRARIES = ("jax", "jaxlib", "flax", "orbax", "optax", "tensorstore")
 # weak-reference callbacks swallow exceptions; orbax saves run in threads that the main
-# thread's ``with`` waits for, and a swap's renames belong together: ``jaxrisk.io.trees``
-# and ``jaxrisk.io.atomic`` are critical sections
-_CALLBACKS = ("weakref", "_weakrefset", "jaxrisk.io.trees", "jaxrisk.io.atomic")
+# thread's ``with`` waits for, and a swap's renames belong together: ``jaxrisk.storage.trees``
+# and ``jaxrisk.writers.atomic`` are critical sections
+_CALLBACKS = ("weakref", "_weakrefset", "jaxrisk.storage.trees", "jaxrisk.writers.atomic")
 _pending: list[float] = []  # the time the interrupt came, while one is held
 _keep: list[socket.socket] = []  # the wake-up socket pair lives as long as the process
 _done = threading.Event()  # set when the command has returned
@@ -70,7 +70,7 @@ def safe_to_raise(frame) -> bool:
 
 
 def _leave_now() -> None:
-    from jaxrisk.io.atomic import discard_in_flight
+    from jaxrisk.writers.atomic import discard_in_flight
 
     discard_in_flight()  # (a thread still writing into one may leave a remnant: the next
     # run's recover() removes it)
@@ -137,7 +137,7 @@ def run_command(main: Callable[[list[str] | None], int], argv: list[str] | None 
     signal.setitimer(signal.ITIMER_REAL, 0)
     _pending.clear()
     if code == 130:
-        from jaxrisk.io.atomic import discard_in_flight
+        from jaxrisk.writers.atomic import discard_in_flight
 
         discard_in_flight()
         sys.stdout.flush()

@@ -8,8 +8,8 @@ import numpy as np
 
 def bundle_from_args(path: str | None):
     """The bundle at ``path``, else the embedded default."""
-    from jaxrisk.io.bundles import load_bundle
-    from jaxrisk.world.shipped import default_bundle
+    from jaxrisk.storage.bundles import load_bundle
+    from jaxrisk.storage.shipped import default_bundle
 
     return load_bundle(path) if path else default_bundle()
 
@@ -18,7 +18,7 @@ def config_from_args(args, images: bool | None = None):
     """The ScoreConfig of the options, with the bundle's own prior settings where it has them."""
     from jaxrisk.core.config import ScoreConfig
     from jaxrisk.core.prior import PriorConfig
-    from jaxrisk.io.bundles import bundle_prior
+    from jaxrisk.storage.bundles import bundle_prior
 
     prior = (bundle_prior(args.bundle) if args.bundle else None) or PriorConfig()
     images = args.images if images is None else images
@@ -34,7 +34,7 @@ def config_from_args(args, images: bool | None = None):
 
 def held_from_args(args, rgbd):
     """Held objects: reference images (masks given or automatic), else category names."""
-    from jaxrisk.io.inputs import auto_mask, read_image, read_mask
+    from jaxrisk.readers.observation import auto_mask, read_image, read_mask
 
     if args.held_mask and len(args.held_image) != len(args.held_mask):
         raise ValueError(

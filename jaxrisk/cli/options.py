@@ -169,16 +169,33 @@ def add_source_options(p, per: str, chunk: bool = True) -> None:
     pose = p.add_argument_group("held object from pose streams (euclidean distance)")
     each = f" (one per {per})"
     lists = (
-        (rec, "--held-trajectory", "FILE", "held positions per frame, camera frame, metres: "
-         "CSV frame,x,y,z or .npy [t, 3]" + each),
-        (rec, "--held-masks", "DIR", "per-frame masks of the held object, numbered like the "
-         "frames" + each),
-        (pose, "--held-pose", "TOPIC_OR_FILE", "world-frame pose of the held object: a bag "
-         "topic (PoseStamped/TransformStamped), the authors' pose_data.npz or a CSV t,x,y,z"
-         + each),
-        (pose, "--camera-pose", "TOPIC_OR_FILE", "camera-to-world pose: a static 4x4 "
-         "(.npy/.json) or a stream as --held-pose"),
-    )  # fmt: skip
+        (
+            rec,
+            "--held-trajectory",
+            "FILE",
+            "held positions per frame, camera frame, metres: CSV frame,x,y,z or .npy [t, 3]" + each,
+        ),
+        (
+            rec,
+            "--held-masks",
+            "DIR",
+            "per-frame masks of the held object, numbered like the frames" + each,
+        ),
+        (
+            pose,
+            "--held-pose",
+            "TOPIC_OR_FILE",
+            "world-frame pose of the held object: a bag "
+            "topic (PoseStamped/TransformStamped), the authors' pose_data.npz or a CSV t,x,y,z"
+            + each,
+        ),
+        (
+            pose,
+            "--camera-pose",
+            "TOPIC_OR_FILE",
+            "camera-to-world pose: a static 4x4 (.npy/.json) or a stream as --held-pose",
+        ),
+    )
     for group, flag, metavar, text in lists:
         group.add_argument(flag, action="append", default=[], metavar=metavar, help=text)
     pose.add_argument(

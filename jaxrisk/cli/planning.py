@@ -35,22 +35,22 @@ def make_planner(args):
 def cmd_plan(args) -> int:
     import jax
 
-    from jaxrisk.core.batch import held_objects
-    from jaxrisk.core.buffer import buffer_radii
     from jaxrisk.core.config import ScoreConfig
-    from jaxrisk.core.mapper import risk_map
-    from jaxrisk.core.riskmap import PointSet
+    from jaxrisk.core.inputs import held_objects
     from jaxrisk.core.values import FrameQuantile
-    from jaxrisk.io.atomic import atomic_directory, write_atomic, write_json
-    from jaxrisk.io.bundles import load_bundle
-    from jaxrisk.io.inputs import read_observation
-    from jaxrisk.io.maps import export_map
-    from jaxrisk.io.media import write_png
-    from jaxrisk.io.plans import path_document, plan_csv, plan_figure
+    from jaxrisk.maps.buffer import buffer_radii
+    from jaxrisk.maps.build import risk_map
+    from jaxrisk.maps.riskmap import PointSet
     from jaxrisk.plan.costs import held_object
     from jaxrisk.plan.paths import plan_path
     from jaxrisk.plan.report import HAZARD_DISTANCE, picture_data, plan_report
-    from jaxrisk.world.shipped import default_bundle
+    from jaxrisk.readers.observation import read_observation
+    from jaxrisk.storage.bundles import load_bundle
+    from jaxrisk.storage.shipped import default_bundle
+    from jaxrisk.writers.atomic import atomic_directory, write_atomic, write_json
+    from jaxrisk.writers.maps import export_map
+    from jaxrisk.writers.media import write_png
+    from jaxrisk.writers.plans import path_document, plan_csv, plan_figure
 
     check_output_set(args.out, "plan.json", "plan")
     if not 0.0 <= args.quantile <= 1.0:
@@ -97,7 +97,7 @@ def cmd_plan(args) -> int:
     )
     target, cmap, costmap_s = rmap, None, None
     if args.costmap is not None:  # search on the costmap, re-rank on the exact map
-        from jaxrisk.core.costmap_build import build_costmap
+        from jaxrisk.maps.costmap_build import build_costmap
 
         t0 = time.perf_counter()
         cmap = jax.block_until_ready(build_costmap(held_object(rmap, 0), args.costmap))
@@ -156,7 +156,7 @@ def cmd_plan(args) -> int:
         write_png(os.path.join(tmp, "plan.png"), picture)
         export_map(os.path.join(tmp, "map"), one, alpha=args.alpha or 0.1)
         if cmap is not None:
-            from jaxrisk.io.costmaps import export_costmap
+            from jaxrisk.writers.costmaps import export_costmap
 
             frame = "camera" if obs["poses"] is None else "world"
             where = os.path.join(tmp, "costmap")

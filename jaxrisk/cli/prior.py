@@ -35,7 +35,7 @@ def _endpoint(args):
 
 
 def _category_list(path: str | None) -> list[str]:
-    from jaxrisk.world.shipped import categories
+    from jaxrisk.storage.shipped import categories
 
     if path is None:
         return list(categories())
@@ -47,12 +47,12 @@ def _category_list(path: str | None) -> list[str]:
 
 
 def cmd_build(args) -> int:
-    from jaxrisk.io.atomic import check_output_set
     from jaxrisk.train.llm import EndpointError
     from jaxrisk.train.prior_build import build_prior, write_prior
     from jaxrisk.train.prior_cache import PairCache
     from jaxrisk.train.prompts import HAZARDS
     from jaxrisk.world.hazards import load_attributes
+    from jaxrisk.writers.atomic import check_output_set
 
     check_output_set(args.out, "provenance.json", "prior")
     names = _category_list(args.categories)
@@ -121,8 +121,8 @@ def cmd_build(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from jaxrisk.io.atomic import write_atomic
     from jaxrisk.train.prior_build import extend_categories, list_objects
+    from jaxrisk.writers.atomic import write_atomic
 
     endpoint = _endpoint(args)
     try:

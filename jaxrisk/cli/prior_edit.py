@@ -52,9 +52,9 @@ def _edit_line(e) -> str:
 
 
 def cmd_set(args) -> int:
-    from jaxrisk.io.bundles import bundle_prior, extra_files, load_bundle, save_bundle
-    from jaxrisk.io.prior_rules import EDITS_FILE, edit_bundle, edit_log, read_edits, read_rules
-    from jaxrisk.world.shipped import refuse_embedded
+    from jaxrisk.storage.bundles import bundle_prior, extra_files, load_bundle, save_bundle
+    from jaxrisk.storage.shipped import refuse_embedded
+    from jaxrisk.world.rule_files import EDITS_FILE, edit_bundle, edit_log, read_edits, read_rules
 
     rules = [r for path in args.rules for r in read_rules(path)] + _command_line_rule(args)
     if not rules:

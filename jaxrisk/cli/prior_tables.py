@@ -15,9 +15,9 @@ def _lut(args):
         rows = read_ratings(args.ratings)
         names = list(dict.fromkeys(n.lower() for _, a, b, _, _ in rows for n in (a, b)))
         return risk_lut_from_csv(args.ratings, names), args.ratings, []
-    from jaxrisk.io.bundles import load_bundle
-    from jaxrisk.io.prior_rules import read_edits
-    from jaxrisk.world.shipped import default_bundle, default_bundle_path
+    from jaxrisk.storage.bundles import load_bundle
+    from jaxrisk.storage.shipped import default_bundle, default_bundle_path
+    from jaxrisk.world.rule_files import read_edits
 
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
     log = read_edits(args.bundle or default_bundle_path())
@@ -33,8 +33,8 @@ def _rated_pairs(path: str) -> tuple[dict, list]:
         import numpy as np
 
         from jaxrisk.core.prior import MISSING_PAIR
-        from jaxrisk.io.bundles import load_bundle
-        from jaxrisk.io.prior_rules import read_edits
+        from jaxrisk.storage.bundles import load_bundle
+        from jaxrisk.world.rule_files import read_edits
 
         lut = load_bundle(path).risk_lut
         p, r = np.asarray(lut.p_safe, np.float64), np.asarray(lut.reason)
@@ -57,7 +57,7 @@ def cmd_show(args) -> int:
     import numpy as np
 
     from jaxrisk.core.prior import MISSING_PAIR, category_index
-    from jaxrisk.io.prior_rules import latest_edits
+    from jaxrisk.world.rule_files import latest_edits
 
     lut, where, log = _lut(args)
     if args.edits:
@@ -105,7 +105,7 @@ def _print_log(log: list, where: str, args) -> int:
 
 
 def cmd_diff(args) -> int:
-    from jaxrisk.io.prior_rules import latest_edits
+    from jaxrisk.world.rule_files import latest_edits
 
     (a, _), (b, log) = _rated_pairs(args.a), _rated_pairs(args.b)
     edited = latest_edits(log)

@@ -1,5 +1,5 @@
 """``jaxrisk score`` on recordings of any kind: opened lazily, streamed in chunks, one output
-set (``jaxrisk.io.score_outputs``) swapped in whole when complete."""
+set (``jaxrisk.writers.recording_outputs``) swapped in whole when complete."""
 
 import os
 import sys
@@ -12,9 +12,9 @@ from jaxrisk.cli.models import held_from_args, rgbd_from_args
 def open_sources(args, paths: list[str] | None = None, option: str = "--input") -> list:
     """The recordings (``paths``, else ``args.input``; ``option`` names them in errors), with
     held positions from trajectories or pose streams."""
-    from jaxrisk.io.inputs import read_trajectory
-    from jaxrisk.io.poses import WithHeldPoses, camera_poses, read_stream
-    from jaxrisk.io.sources import WithHeldMasks, open_recording
+    from jaxrisk.readers.observation import read_trajectory
+    from jaxrisk.readers.poses import WithHeldPoses, camera_poses, read_stream
+    from jaxrisk.readers.sources import WithHeldMasks, open_recording
 
     paths = args.input if paths is None else paths
     n = len(paths)
@@ -100,10 +100,11 @@ def _run_record(sources, names, scores, args) -> dict:
 
 def cmd_score_recordings(args) -> int:
     """Recordings of any kind, streamed chunk by chunk."""
-    from jaxrisk.io.atomic import atomic_directory, write_atomic, write_json
-    from jaxrisk.io.outputs import recordings_csv, recordings_ranking
-    from jaxrisk.io.score_outputs import RecordingOutputs, value_plots
-    from jaxrisk.io.streaming import check_scorable, score_recordings, unique_names
+    from jaxrisk.jobs.stream import check_scorable, score_recordings
+    from jaxrisk.writers.atomic import atomic_directory, write_atomic, write_json
+    from jaxrisk.writers.names import unique_names
+    from jaxrisk.writers.recording_outputs import RecordingOutputs, value_plots
+    from jaxrisk.writers.results import recordings_csv, recordings_ranking
 
     if args.images:
         raise ValueError("--images is for rgb batch files; for recordings use --pictures")

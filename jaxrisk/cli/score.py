@@ -8,8 +8,8 @@ import sys
 from jaxrisk.cli.help import check_output_set
 from jaxrisk.cli.models import bundle_from_args, config_from_args, held_from_args, rgbd_from_args
 from jaxrisk.cli.options import add_model_options, add_picture_options, add_source_options
-from jaxrisk.cli.scoring import _run, _summary, write_result_set
-from jaxrisk.io.arrays import NpzArrays
+from jaxrisk.cli.scoring import ranking_summary, timed_call, write_result_set
+from jaxrisk.readers.arrays import NpzArrays
 
 EXAMPLES = """examples:
   jaxrisk score --input batch.npz --out out/                      # features [b,t,h,w,c]
@@ -46,9 +46,9 @@ def cmd_score(args) -> int:
     cfg = config_from_args(args)
     scorer = Scorer(bundle_from_args(args.bundle), cfg)
     held = scorer.held(names=args.held or ["solo cup"])
-    result, seconds = _run(scorer, batch, held)
+    result, seconds = timed_call(scorer, batch, held)
     paths = write_result_set(args.out, result, held.names, scorer.bundle)
-    print(_summary(result, held.names))
+    print(ranking_summary(result, held.names))
     print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
     return 0
 
@@ -82,9 +82,9 @@ def cmd_score_rgbd(args) -> int:
         f"features {rgbd.grid_shape(height, width)}",
         file=sys.stderr,
     )
-    result, seconds = _run(rgbd, batch, held, inputs="rgb")
+    result, seconds = timed_call(rgbd, batch, held, inputs="rgb")
     paths = write_result_set(args.out, result, held.names, rgbd.scorer.bundle)
-    print(_summary(result, held.names))
+    print(ranking_summary(result, held.names))
     print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
     return 0
 

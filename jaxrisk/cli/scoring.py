@@ -31,7 +31,7 @@ def _example_batch(bundle, b: int, t: int, height: int, width: int, seed: int) -
     return dict(features=feats.astype(np.float32), depth=depth, intrinsics=k, held_position=pos)
 
 
-def _run(scorer, batch: dict, held, inputs: str = "features") -> tuple:
+def timed_call(scorer, batch: dict, held, inputs: str = "features") -> tuple:
     """Call ``scorer`` on ``batch[inputs]`` (features, or rgb for an RGBDScorer); time it."""
     start = time.perf_counter()
     result = scorer(
@@ -46,7 +46,7 @@ def _run(scorer, batch: dict, held, inputs: str = "features") -> tuple:
     return result, time.perf_counter() - start
 
 
-def _summary(result, names) -> str:
+def ranking_summary(result, names) -> str:
     traj = np.asarray(result.trajectory_values)
     lines = ["held object       | best rollout (risk) | worst rollout (risk)"]
     for k, name in enumerate(names):
@@ -62,8 +62,8 @@ def _summary(result, names) -> str:
 def write_result_set(out: str, result, held_names, bundle) -> list[str]:
     """values.csv, ranking.json (and images.npz) as one output set that replaces ``out``
     whole (a non-empty directory that is not a score output is refused)."""
-    from jaxrisk.io.atomic import atomic_directory
-    from jaxrisk.io.outputs import write_result
+    from jaxrisk.writers.atomic import atomic_directory
+    from jaxrisk.writers.results import write_result
 
     check_output_set(out, "values.csv", "score")
     with atomic_directory(out, marker="values.csv", what="score", option="--out") as tmp:
@@ -76,7 +76,7 @@ def cmd_example(args) -> int:
     from jaxrisk.core.config import ScoreConfig
     from jaxrisk.core.likelihood import RiskFieldConfig
     from jaxrisk.core.scorer import Scorer
-    from jaxrisk.world.shipped import categories
+    from jaxrisk.storage.shipped import categories
 
     check_output_set(args.out, "values.csv", "score")
     bundle = random_bundle(RiskFieldConfig.small(), categories(), seed=args.seed)
@@ -89,10 +89,10 @@ def cmd_example(args) -> int:
         "(random, untrained weights: a smoke run of the pipeline)",
         file=sys.stderr,
     )
-    result, first = _run(scorer, batch, held)
-    _, second = _run(scorer, batch, held)
+    result, first = timed_call(scorer, batch, held)
+    _, second = timed_call(scorer, batch, held)
     paths = write_result_set(args.out, result, held.names, bundle)
-    print(_summary(result, held.names))
+    print(ranking_summary(result, held.names))
     print(
         f"first call {first:.2f} s (compiles), second call {second:.3f} s; wrote {', '.join(paths)}"
     )
@@ -100,9 +100,9 @@ def cmd_example(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from jaxrisk.io.bundles import load_bundle
+    from jaxrisk.storage.bundles import load_bundle
+    from jaxrisk.storage.shipped import default_bundle
     from jaxrisk.world.demo import run
-    from jaxrisk.world.shipped import default_bundle
 
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
     start = time.perf_counter()

@@ -6,7 +6,8 @@ building this parser costs nothing.
 
 
 def add_parsers(sub) -> None:
-    from jaxrisk.train import adapt_command, build_default, run
+    from jaxrisk.cli import adapt_command, build_default
+    from jaxrisk.cli import train_run as run
 
     for name, command, text in (
         ("train", run, "train a bundle on your recordings"),

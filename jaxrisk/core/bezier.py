@@ -9,27 +9,36 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
-def bernstein_basis(t: jax.Array, n: int) -> jax.Array:
+def _terms(t, n: int, xp) -> list:
+    """The n Bernstein terms C(n−1, k) tᵏ (1 − t)ⁿ⁻¹⁻ᵏ as a list of arrays like ``t``.
+
+    Integer powers by repeated multiplication: exact end points (0**0 == 1) and far
+    cheaper per pixel than pow().
+    """
+    s = 1.0 - t
+    tp, sp = [xp.ones_like(t)], [xp.ones_like(t)]
+    for _ in range(n - 1):
+        tp.append(tp[-1] * t)
+        sp.append(sp[-1] * s)
+    return [float(math.comb(n - 1, k)) * tp[k] * sp[n - 1 - k] for k in range(n)]
+
+
+def bernstein_basis(t, n: int):
     """Bernstein basis of degree n − 1: B_k(t) = C(n−1, k) tᵏ (1 − t)ⁿ⁻¹⁻ᵏ.
 
     Args:
-        t: positions in [0, 1], any shape ``[...]``.
+        t: positions in [0, 1], any shape ``[...]``: a JAX array (traceable), or a NumPy
+            array for the host side (exact fits in float64: the result is NumPy too).
         n: number of control values.
 
     Returns:
         ``[..., n]`` basis values; each row sums to 1.
     """
-    binom = [float(math.comb(n - 1, k)) for k in range(n)]
-    # Integer powers by repeated multiplication: exact end points (0**0 == 1) and far
-    # cheaper per pixel than pow().
-    s = 1.0 - t
-    tp, sp = [jnp.ones_like(t)], [jnp.ones_like(t)]
-    for _ in range(n - 1):
-        tp.append(tp[-1] * t)
-        sp.append(sp[-1] * s)
-    return jnp.stack([binom[k] * tp[k] * sp[n - 1 - k] for k in range(n)], axis=-1)
+    xp = np if isinstance(t, np.ndarray) else jnp
+    return xp.stack(_terms(t, n, xp), axis=-1)
 
 
 def bezier_cdf(
@@ -59,12 +68,7 @@ def bezier_cdf(
     t = jnp.clip(distance / max_distance, 0.0, 1.0)
     n = ctrl.shape[axis]
     term = (lambda k: ctrl[k]) if axis == 0 else (lambda k: ctrl[..., k])
-    s = 1.0 - t
-    tp, sp = [jnp.ones_like(t)], [jnp.ones_like(t)]
-    for _ in range(n - 1):
-        tp.append(tp[-1] * t)
-        sp.append(sp[-1] * s)
     total = 0.0
-    for k in range(n):
-        total = total + term(k) * (float(math.comb(n - 1, k)) * tp[k] * sp[n - 1 - k])
+    for k, b in enumerate(_terms(t, n, jnp)):
+        total = total + term(k) * b
     return total

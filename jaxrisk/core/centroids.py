@@ -17,10 +17,10 @@ network stays the default; ``benchmarks/bench_plan.py`` measures the error.
 import jax
 import jax.numpy as jnp
 
-from jaxrisk.core.batch import HeldObjects
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.inference import RiskFieldWeights
+from jaxrisk.core.inputs import HeldObjects
 
 
 def centroid_curves(

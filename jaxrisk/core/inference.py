@@ -144,10 +144,14 @@ def pairs(
         if i:
             qkv0, qkv1 = block_qkv(w, i, x0), block_qkv(w, i, x1)
         (q0, k0, v0), (q1, k1, v1) = qkv0, qkv1
-        ys = [x + _linear(_mix(q, k0, k1, v0, v1, cfg.heads), block["wo"], w) for x, q in
-              ((x0, q0), (x1, q1))]  # fmt: skip
-        hidden = [gelu(_linear(normalise(y, block["ff_norm"], cfg.ln_eps, fast), block["ff1"], w))
-                  for y in ys]  # fmt: skip
+        ys = [
+            x + _linear(_mix(q, k0, k1, v0, v1, cfg.heads), block["wo"], w)
+            for x, q in ((x0, q0), (x1, q1))
+        ]
+        hidden = [
+            gelu(_linear(normalise(y, block["ff_norm"], cfg.ln_eps, fast), block["ff1"], w))
+            for y in ys
+        ]
         skips = [y + x if cfg.double_residual else y for y, x in zip(ys, (x0, x1), strict=True)]
         if i < last:
             x0, x1 = (s + _linear(f, block["ff2"], w) for s, f in zip(skips, hidden, strict=True))

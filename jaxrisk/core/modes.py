@@ -2,10 +2,15 @@
 
 Each mode is a ``Literal`` type; configs and the few public functions that take a mode
 string call :func:`check_mode`, so every bad value gets the same message naming the
-option, the value seen and the choices.
+option, the value seen and the choices. Also the one constant every layer shares,
+:data:`EMPTY_RISK` (this module imports no JAX, so writers read it too).
 """
 
 from typing import Literal, get_args
+
+EMPTY_RISK = 1.0
+"""The value of a frame with no valid point, and of an invalid step: the riskiest value, so
+that missing or corrupt data never makes a rollout look safer."""
 
 Distance = Literal["euclidean", "depth"]
 """``euclidean`` (paper: back-projected 3-D distance) or ``depth`` (camera on the held object)."""

@@ -17,7 +17,7 @@ times (integer weights; non-integer ones generalise it).
 import jax
 import jax.numpy as jnp
 
-EMPTY_RISK = 1.0
+from jaxrisk.core.modes import EMPTY_RISK
 
 
 def _order_key(x: jax.Array) -> jax.Array:

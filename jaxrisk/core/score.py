@@ -20,12 +20,12 @@ import jax
 import jax.numpy as jnp
 
 from jaxrisk.core import checks
-from jaxrisk.core.batch import FrameBatch
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.cell_scoring import cell_frame
 from jaxrisk.core.centroids import network_constants
 from jaxrisk.core.chunking import chunked
 from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.inputs import FrameBatch
 from jaxrisk.core.posterior import posterior
 from jaxrisk.core.resize import bilinear_planes
 from jaxrisk.core.results import RiskImages, ScoreResult
@@ -169,9 +169,11 @@ def _one_frame(fields: Fields, depth, k, pos, valid, *, max_distance, config) ->
             out.update(spread=fields.spread)
         if fields.other is not None:  # the ensemble's other estimate: its risk image only
             image = functools.partial(_risk_image, max_distance=max_distance, config=config)
-            out.update(other_risk=jax.vmap(image, in_axes=(0, 0, None, None, 0, None))(
-                fields.other, fields.prior, depth, k, pos, valid
-            ))  # fmt: skip
+            out.update(
+                other_risk=jax.vmap(image, in_axes=(0, 0, None, None, 0, None))(
+                    fields.other, fields.prior, depth, k, pos, valid
+                )
+            )
     return out
 
 

@@ -7,10 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxrisk.core import checks
-from jaxrisk.core.batch import FrameBatch, HeldObjects, held_objects
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.centroids import network_constants
 from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.inputs import FrameBatch, HeldObjects, held_objects
 from jaxrisk.core.results import ScoreResult
 from jaxrisk.core.score import score
 from jaxrisk.core.stages import likelihood_weights
@@ -56,7 +56,7 @@ class Scorer:
     def held(self, names: list[str] | str | None = None, features=None) -> HeldObjects:
         """Held objects by category name, by feature ``[m, c]``, or both.
 
-        See :func:`jaxrisk.core.batch.held_objects`.
+        See :func:`jaxrisk.core.inputs.held_objects`.
         """
         return held_objects(self.bundle, names, features, self.config.prior)
 

@@ -24,15 +24,13 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from jaxrisk.core.batch import FrameBatch
 from jaxrisk.core.config import ScoreConfig
-from jaxrisk.core.map_values import map_trajectory_values
+from jaxrisk.core.inputs import FrameBatch
 from jaxrisk.core.results import ScoreResult
 from jaxrisk.core.score import score
 from jaxrisk.core.values import ranking
 
 ROLLOUTS = "rollouts"
-_MAP_VALUES: dict = {}  # one program per mesh
 
 
 def rollout_mesh(devices=None) -> Mesh:
@@ -43,7 +41,7 @@ def rollout_mesh(devices=None) -> Mesh:
     return Mesh(np.asarray(devices), (ROLLOUTS,))
 
 
-def _pad_rows(x, extra: int, fill=None):
+def pad_rows(x, extra: int, fill=None):
     """``x`` with ``extra`` rows appended along axis 0: copies of its last row, or ``fill``."""
     if x is None or extra == 0:
         return x
@@ -67,11 +65,11 @@ def pad_rollouts(batch: FrameBatch, multiple: int) -> tuple[FrameBatch, int]:
     per_rollout_k = k is not None and jnp.ndim(k) >= 2
     padded = dataclasses.replace(
         batch,
-        features=_pad_rows(batch.features, extra),
-        depth=_pad_rows(depth, extra),
-        valid=_pad_rows(jnp.asarray(valid, bool), extra, fill=False),
-        held_position=_pad_rows(batch.held_position, extra),
-        intrinsics=_pad_rows(k, extra) if per_rollout_k else k,
+        features=pad_rows(batch.features, extra),
+        depth=pad_rows(depth, extra),
+        valid=pad_rows(jnp.asarray(valid, bool), extra, fill=False),
+        held_position=pad_rows(batch.held_position, extra),
+        intrinsics=pad_rows(k, extra) if per_rollout_k else k,
     )
     return padded, b
 
@@ -113,30 +111,6 @@ def cut(result: ScoreResult, b: int) -> ScoreResult:
         images=jax.tree_util.tree_map(keep, result.images),
         frame_corrupt=keep(result.frame_corrupt),
     )
-
-
-def sharded_map_values(rmap, trajectories, mesh: Mesh) -> ScoreResult:
-    """:func:`~jaxrisk.core.map_values.map_trajectory_values` with the ``N`` candidate
-    rollouts ``[N, T, m, 3]`` split over ``mesh`` (the map replicated); equal to the
-    single-device result, ranking included."""
-    if isinstance(trajectories, jax.core.Tracer):
-        raise ValueError("sharded_map_values is a host-level call: call it outside jit/vmap/grad")
-    x = jnp.asarray(trajectories)
-    if x.ndim != 4:
-        raise ValueError(f"trajectories must be [N, T, m, 3], got shape {tuple(x.shape)}")
-    n = int(x.shape[0])
-    x = jax.device_put(_pad_rows(x, -n % mesh.size), NamedSharding(mesh, P(ROLLOUTS)))
-    rmap = jax.device_put(rmap, NamedSharding(mesh, P()))
-    if mesh not in _MAP_VALUES:
-        local = jax.shard_map(
-            map_trajectory_values,
-            mesh=mesh,
-            in_specs=(P(), P(ROLLOUTS)),
-            out_specs=P(ROLLOUTS),
-            check_vma=False,
-        )
-        _MAP_VALUES[mesh] = jax.jit(local)
-    return cut(_MAP_VALUES[mesh](rmap, x), n)
 
 
 def sharded_score(

@@ -24,13 +24,13 @@ import jax.numpy as jnp
 from flax import nnx
 
 from jaxrisk.core import resize
-from jaxrisk.core.batch import HeldObjects
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.centroids import centroid_curves, mixture_likelihood
 from jaxrisk.core.chunking import chunked
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.geometry import unit
 from jaxrisk.core.inference import RiskFieldWeights
+from jaxrisk.core.inputs import HeldObjects
 from jaxrisk.core.prior import classify, prior
 
 

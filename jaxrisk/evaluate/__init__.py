@@ -1,7 +1,12 @@
 """Evaluation of a bundle against the demonstrator: the paper's two protocols.
 
-- :func:`~jaxrisk.evaluate.value_protocol.value_protocol` (Table 1) and its ablations;
-- :func:`~jaxrisk.evaluate.trajectory_protocol.trajectory_protocol` (Table 2);
-- :func:`~jaxrisk.evaluate.run.evaluate_bundle`: both, written as one output set
-  (``jaxrisk evaluate``).
+- :func:`~jaxrisk.evaluate.value_protocol.value_protocol` (Table 1) and its ablations, on
+  ``ego`` streams (a camera travelling with the held object);
+- :func:`~jaxrisk.evaluate.trajectory_protocol.trajectory_protocol` (Table 2): plans
+  against the demonstrator, the ``policy`` baseline (a learned policy on the same
+  demonstrations), rated by ``raters`` and compared by ``dtw``; ``recorded`` runs it on
+  your own recordings;
+- ``scenes``: the held-out scenes both use;
+- ``run``: :func:`~jaxrisk.evaluate.run.evaluate_bundle`, both, written as one output set
+  with ``report`` (``jaxrisk evaluate``).
 """

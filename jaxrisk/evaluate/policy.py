@@ -20,8 +20,8 @@ import optax
 from flax import nnx
 from tqdm import tqdm
 
+from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.demonstrator import demonstrated
-from jaxrisk.world.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.sim import Box, World
 
 
@@ -50,11 +50,13 @@ class Policy(nnx.Module):
     def __init__(self, cfg: PolicyConfig, features: int, *, rngs: nnx.Rngs):
         width = 7 + 2 * features
         self.cfg = cfg
-        self.layers = nnx.List([
-            nnx.Linear(width, cfg.hidden, rngs=rngs),
-            nnx.Linear(cfg.hidden, cfg.hidden, rngs=rngs),
-            nnx.Linear(cfg.hidden, 1, rngs=rngs),
-        ])  # fmt: skip
+        self.layers = nnx.List(
+            [
+                nnx.Linear(width, cfg.hidden, rngs=rngs),
+                nnx.Linear(cfg.hidden, cfg.hidden, rngs=rngs),
+                nnx.Linear(cfg.hidden, 1, rngs=rngs),
+            ]
+        )
 
     def __call__(self, objects: jax.Array, mask: jax.Array) -> jax.Array:
         """``objects [B, K, 7 + 2c]``, ``mask [B, K]`` → offsets ``[B, stations]``."""

@@ -13,7 +13,7 @@ Two ways in (:class:`Carries`, one per recording):
   position the centroid of its mask; the observation is the frame before the pick (else
   the first carried frame) without the held object's pixels; its category is the
   recording's. Features: the recording's ``feature_grid``, or a backbone's of its RGB.
-- :func:`source_carries`: any opened recording (:func:`jaxrisk.io.sources.open_recording`:
+- :func:`source_carries`: any opened recording (:func:`jaxrisk.readers.sources.open_recording`:
   the original authors' folders, videos with depth, TUM, ROS 2 bags) with held positions
   per frame (its own, a ``--held-trajectory`` file, pose streams or masks). A carry is a run
   of ≥ 2 frames with a known position (a NaN position ends a run); the observation is the
@@ -28,17 +28,18 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from jaxrisk.core.buffer import buffer_radii, clearance
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.geometry import back_project, valid_depth
-from jaxrisk.core.mapper import risk_map
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.evaluate.dtw import best_share, dtw_cm
 from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol, planned_paths
-from jaxrisk.io.recording import Recording, read_recording
+from jaxrisk.maps.buffer import buffer_radii, clearance
+from jaxrisk.maps.build import risk_map
 from jaxrisk.plan.costs import held_object
+from jaxrisk.readers.recording import Recording, read_recording
 from jaxrisk.train.trajectories import centroid, segment
+from jaxrisk.writers.atomic import json_number
 
 Features = Callable[[np.ndarray], np.ndarray]  # rgb [H, W, 3] → grid [1, h, w, c]
 
@@ -109,7 +110,7 @@ def source_carries(
     """The carries of any opened recording (see the module docstring).
 
     Args:
-        source: a :class:`jaxrisk.io.frames.FrameSource` with RGB, depth and intrinsics.
+        source: a :class:`jaxrisk.readers.frames.FrameSource` with RGB, depth and intrinsics.
         held: the held object's category.
         features: the backbone: ``rgb [H, W, 3]`` → unit feature grid ``[1, h, w, c]``.
         positions: ``[t, 3]`` held positions (camera frame, metres; NaN: unknown), else the
@@ -162,8 +163,15 @@ def _source_cases(source, held, features, positions, exclude) -> list[dict]:
             valid=(valid_depth(depth) & ~own)[None],
             intrinsics=k,
         )
-        cases.append(dict(recording=source.path, frames=[start, stop], held=held,
-                          reference=ref, observation=observation))  # fmt: skip
+        cases.append(
+            dict(
+                recording=source.path,
+                frames=[start, stop],
+                held=held,
+                reference=ref,
+                observation=observation,
+            )
+        )
     return cases
 
 
@@ -192,9 +200,15 @@ def recordings_protocol(
     for carries in tqdm(recordings, desc="recordings", disable=not progress):
         for case in carries.read():
             obs, ref = case.pop("observation"), case.pop("reference")
-            rmap = risk_map(bundle, obs["features"], obs["depth"], [case["held"]],
-                            intrinsics=obs["intrinsics"], valid=obs["valid"],
-                            config=config)  # fmt: skip
+            rmap = risk_map(
+                bundle,
+                obs["features"],
+                obs["depth"],
+                [case["held"]],
+                intrinsics=obs["intrinsics"],
+                valid=obs["valid"],
+                config=config,
+            )
             one = held_object(rmap, 0)
             buffer = buffer_radii(one, protocol.alpha)
             planned = planned_paths(one, ref[0], ref[-1], len(ref) - 1, protocol, seed)
@@ -204,7 +218,7 @@ def recordings_protocol(
                 gap = _map_clearance(one, buffer, p)
                 m = dict(
                     dtw_cm=dtw_cm(p, ref, protocol.dtw_points, dims=3),
-                    map_clearance=gap if np.isfinite(gap) else None,  # None: never-safe ball
+                    map_clearance=json_number(gap),  # None: never-safe ball
                     length=float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=-1))),
                     goal_miss=miss,
                     reached=miss <= 0.02,

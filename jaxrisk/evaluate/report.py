@@ -6,7 +6,7 @@ import io
 import cv2
 import numpy as np
 
-from jaxrisk.io.pictures import hue
+from jaxrisk.writers.pictures import hue
 
 COLUMNS_VALUE = ("least-risky hits", "most-risky hits", "Spearman ρ", "Kendall τ")
 
@@ -33,9 +33,17 @@ def _cell(x, fmt: str) -> str:
 
 def trajectory_table(trajectory: dict) -> str:
     """Table 2's form: DTW to the demonstration and the raters' judgement, per method."""
-    head = ("method", "DTW median (cm)", "DTW mean, best 95 % (cm)", "hazard cost (mean)",
-            "min clearance to hazardous, median (m)", "collisions", "length (m)", "reached",
-            "failed")  # fmt: skip
+    head = (
+        "method",
+        "DTW median (cm)",
+        "DTW mean, best 95 % (cm)",
+        "hazard cost (mean)",
+        "min clearance to hazardous, median (m)",
+        "collisions",
+        "length (m)",
+        "reached",
+        "failed",
+    )
     rows = [
         f"| {name} | {s['dtw_median_cm']:.1f} | {s['dtw_mean_best95_cm']:.1f} | "
         f"{s['hazard_cost_mean']:.3f} | {_cell(s['min_clearance_hazardous_median_m'], '+.3f')}"
@@ -48,9 +56,16 @@ def trajectory_table(trajectory: dict) -> str:
 
 def recorded_table(recorded: dict) -> str:
     """Your recordings: DTW to your demonstrations and the map's judgement, per method."""
-    head = ("method", "DTW median (cm)", "DTW mean, best 95 % (cm)",
-            "closest clearance to the α-balls, median (m)", "inside a ball", "length (m)",
-            "reached", "failed")  # fmt: skip
+    head = (
+        "method",
+        "DTW median (cm)",
+        "DTW mean, best 95 % (cm)",
+        "closest clearance to the α-balls, median (m)",
+        "inside a ball",
+        "length (m)",
+        "reached",
+        "failed",
+    )
     rows = [
         f"| {name} | {s['dtw_median_cm']:.1f} | {s['dtw_mean_best95_cm']:.1f} | "
         f"{_cell(s['map_clearance_median_m'], '+.3f')} | {s['inside_balls']} | "
@@ -68,9 +83,13 @@ def report_markdown(summary: dict) -> str:
         "",
         f"Bundle: `{summary['bundle']}`; world seed {summary['world_seed']}, evaluation seed "
         f"{summary['seed']}; {summary['seconds']:.0f} s."
-        + (" Held-out scenes of the synthetic world: the demonstrator's own hazard model "
-           "is the raters." if v or t else ""),
-    ]  # fmt: skip
+        + (
+            " Held-out scenes of the synthetic world: the demonstrator's own hazard model "
+            "is the raters."
+            if v or t
+            else ""
+        ),
+    ]
     if v:
         c = v["config"]
         parts += [
@@ -124,8 +143,17 @@ def stream_risks_csv(value: dict) -> str:
     for s in value["scenes"]:
         for k, cat in enumerate(s["categories"]):
             risks = [f"{s['methods'][m]['risk'][k]:.6f}" for m in methods]
-            w.writerow([s["scene"], s["held"], k, cat, f"{s['hazard'][k]:.2f}",
-                        f"{s['raters'][k]:.6f}", *risks])  # fmt: skip
+            w.writerow(
+                [
+                    s["scene"],
+                    s["held"],
+                    k,
+                    cat,
+                    f"{s['hazard'][k]:.2f}",
+                    f"{s['raters'][k]:.6f}",
+                    *risks,
+                ]
+            )
     return buf.getvalue()
 
 
@@ -175,8 +203,10 @@ def top_view(scene: dict, half: np.ndarray, hazard: list[float], size: int = 420
     the demonstration (black) and every method's path (coloured, legend)."""
     h = int(size * half[1] / half[0])
     img = np.full((h + 40, size, 3), 255, np.uint8)
-    to_px = lambda p: (int((p[0] + half[0]) / (2 * half[0]) * size),  # noqa: E731
-                       int((p[1] + half[1]) / (2 * half[1]) * h) + 30)  # fmt: skip
+    to_px = lambda p: (
+        int((p[0] + half[0]) / (2 * half[0]) * size),  # noqa: E731
+        int((p[1] + half[1]) / (2 * half[1]) * h) + 30,
+    )
     for obj, hz in zip(scene["objects"], hazard, strict=True):
         c, s = np.array(obj["centre"]), np.array(obj["size"][:2])
         colour = (int(255 * hz), int(200 * (1 - hz)), 60)
@@ -186,6 +216,11 @@ def top_view(scene: dict, half: np.ndarray, hazard: list[float], size: int = 420
         pts = np.array([to_px(p) for p in m["path"]], np.int32)
         cv2.polylines(img, [pts], False, colour, 2 if method == "demonstration" else 1)
         _caption(img, method, (8 + 100 * (i % 4), 14 + 12 * (i // 4)), 0.35)
-        cv2.line(img, (8 + 100 * (i % 4) - 6, 10 + 12 * (i // 4)),
-                 (8 + 100 * (i % 4) - 1, 10 + 12 * (i // 4)), colour, 2)  # fmt: skip
+        cv2.line(
+            img,
+            (8 + 100 * (i % 4) - 6, 10 + 12 * (i // 4)),
+            (8 + 100 * (i % 4) - 1, 10 + 12 * (i // 4)),
+            colour,
+            2,
+        )
     return img

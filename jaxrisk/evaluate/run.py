@@ -27,9 +27,9 @@ from jaxrisk.evaluate.report import (
 )
 from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol, trajectory_protocol
 from jaxrisk.evaluate.value_protocol import ValueProtocol, value_protocol
-from jaxrisk.io.atomic import atomic_directory, check_output_set, write_atomic, write_json
-from jaxrisk.io.media import write_png
 from jaxrisk.world.sim import World, WorldConfig
+from jaxrisk.writers.atomic import atomic_directory, check_output_set, write_atomic, write_json
+from jaxrisk.writers.media import write_png
 
 QUICK = dict(  # a smoke test of every stage: seconds, not a measurement
     value=ValueProtocol(scenes=2),
@@ -118,9 +118,12 @@ def evaluate_bundle(
         )
     if recordings:
         summary["recorded"] = recordings_protocol(
-            bundle, recordings, recorded_settings or TrajectoryProtocol(), seed=seed,
+            bundle,
+            recordings,
+            recorded_settings or TrajectoryProtocol(),
+            seed=seed,
             progress=progress,
-        )  # fmt: skip
+        )
     summary["seconds"] = time.perf_counter() - t0
     with atomic_directory(out, marker="summary.json", what="evaluation", option="--out") as tmp:
         write_atomic(os.path.join(tmp, "report.md"), report_markdown(summary))
@@ -134,10 +137,13 @@ def evaluate_bundle(
             half = 1.25 * world.half_extent()
             for s in t["scenes"]:
                 held = world.names.index(s["held"])
-                hazard = [world.hazard[held, world.names.index(o["category"])]
-                          for o in s["objects"]]  # fmt: skip
-                write_png(os.path.join(tmp, "scenes", f"scene_{s['scene']:03d}.png"),
-                          top_view(s, half, hazard))  # fmt: skip
+                hazard = [
+                    world.hazard[held, world.names.index(o["category"])] for o in s["objects"]
+                ]
+                write_png(
+                    os.path.join(tmp, "scenes", f"scene_{s['scene']:03d}.png"),
+                    top_view(s, half, hazard),
+                )
         if recordings:
             cases = summary["recorded"]["cases"]
             write_atomic(os.path.join(tmp, "recorded.csv"), trajectories_csv(cases, "case"))

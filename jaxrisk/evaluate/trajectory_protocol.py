@@ -27,21 +27,21 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from jaxrisk.core.buffer import buffer_radii
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
-from jaxrisk.core.mapper import risk_map
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.evaluate.dtw import best_share, dtw_cm
 from jaxrisk.evaluate.policy import PolicyConfig, policy_path, train_policy
 from jaxrisk.evaluate.raters import carried_positions, path_metrics
 from jaxrisk.evaluate.scenes import trajectory_scene
+from jaxrisk.maps.buffer import buffer_radii
+from jaxrisk.maps.build import risk_map
 from jaxrisk.plan.corridor import Balls
 from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
 from jaxrisk.plan.costs import PathCost, PathParams, held_object
 from jaxrisk.plan.problem import Problem
+from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.demo_plan import PLANNER, planar, scene_observation
-from jaxrisk.world.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.sim import World
 
 METHODS = ("corridor", "mppi", "straight", "uniform radius", "learned policy")
@@ -98,8 +98,11 @@ def observer(world: World, cell_px: int = 4) -> World:
     at twice the resolution with ``cell_px`` feature cells (4: 1.8 cm; the training
     camera's 7 cm cells miss most 4–7 cm objects)."""
     cfg = world.cfg
-    return World(dataclasses.replace(cfg, height=2 * cfg.height, width=2 * cfg.width,
-                                     focal=2 * cfg.focal, stride=cell_px))  # fmt: skip
+    return World(
+        dataclasses.replace(
+            cfg, height=2 * cfg.height, width=2 * cfg.width, focal=2 * cfg.focal, stride=cell_px
+        )
+    )
 
 
 def _mppi(one, start, goal, steps: int, seed: int, alpha: float) -> np.ndarray:
@@ -119,13 +122,15 @@ _MPPI = jax.jit(PLANNER.plan)
 def corridor_curve(one, start, goal, protocol, bounds, balls=None) -> np.ndarray:
     """The corridor planner's dense curve ``[N, 3]`` (the map's α-balls, or ``balls``)."""
     planner = CorridorPlanner(pieces=protocol.pieces, snap=True)
-    plan = plan_corridor(one, start, goal, planner=planner, alpha=protocol.alpha,
-                         bounds=bounds, balls=balls)  # fmt: skip
+    plan = plan_corridor(
+        one, start, goal, planner=planner, alpha=protocol.alpha, bounds=bounds, balls=balls
+    )
     return np.asarray(plan.samples["position"], np.float64)
 
 
-def planned_paths(one, start, goal, steps: int, protocol, seed: int, *, bounds=None,
-                  extra=None) -> dict:  # fmt: skip
+def planned_paths(
+    one, start, goal, steps: int, protocol, seed: int, *, bounds=None, extra=None
+) -> dict:
     """The risk-field planners and the straight line from ``start`` to ``goal`` on the map
     ``one`` (one held object), and the methods of ``extra`` (name → a function of the
     corridor planner on given balls, returning a path): ``dict(paths, failed)``."""
@@ -158,8 +163,9 @@ def scene_map(world, bundle, scene, protocol: TrajectoryProtocol, seed: int) -> 
     obs = scene_observation(observer(world, protocol.cell_px), scene.others(), rng)
     config = ScoreConfig(frame_stat=FrameQuantile(protocol.quantile))
     name = world.names[held.category]
-    rmap = risk_map(bundle, obs["features"], obs["depth"], [name],
-                    intrinsics=obs["intrinsics"], config=config)  # fmt: skip
+    rmap = risk_map(
+        bundle, obs["features"], obs["depth"], [name], intrinsics=obs["intrinsics"], config=config
+    )
     z = world.cfg.camera_height - held.size[2]  # resting height: objects are passed level
     return dict(
         one=held_object(rmap, 0),
@@ -178,11 +184,13 @@ def plan_methods(world, bundle, scene, protocol, seed: int, policy, radius: floa
     extra = {
         "uniform radius": lambda corridor: corridor(uniform_balls(one, radius, table)),
         "learned policy": lambda _: policy_path(
-            policy, world, scene.boxes, scene.held, scene.pick, scene.place, m["rng"], m["z"]),
-    }  # fmt: skip
+            policy, world, scene.boxes, scene.held, scene.pick, scene.place, m["rng"], m["z"]
+        ),
+    }
     steps = len(scene.path) - 1
-    return planned_paths(one, m["start"], m["goal"], steps, protocol, seed, bounds=m["slab"],
-                         extra=extra)  # fmt: skip
+    return planned_paths(
+        one, m["start"], m["goal"], steps, protocol, seed, bounds=m["slab"], extra=extra
+    )
 
 
 def tune_uniform_radius(world, bundle, protocol, seed: int, progress: bool) -> tuple:
@@ -199,8 +207,14 @@ def tune_uniform_radius(world, bundle, protocol, seed: int, progress: bool) -> t
         m = scene_map(world, bundle, scene, protocol, seed)
         for r in RADII:
             try:
-                path = corridor_curve(m["one"], m["start"], m["goal"], protocol, m["slab"],
-                                      uniform_balls(m["one"], r, table))  # fmt: skip
+                path = corridor_curve(
+                    m["one"],
+                    m["start"],
+                    m["goal"],
+                    protocol,
+                    m["slab"],
+                    uniform_balls(m["one"], r, table),
+                )
             except ValueError:
                 path = m["start"][None]  # a failed plan stays: never a better score
             dtw[r].append(dtw_cm(path, reference, protocol.dtw_points))
@@ -238,7 +252,7 @@ def trajectory_protocol(
                     category=world.names[b.category], centre=b.center.tolist(), size=b.size.tolist()
                 )
                 for b in others
-            ],  # fmt: skip
+            ],
             central=[world.names[scene.boxes[c].category] for c in scene.central],
             failed=planned["failed"],
             methods={},
@@ -262,8 +276,9 @@ def trajectory_protocol(
 def trajectory_summary(rows: list[dict]) -> dict:
     """DTW median / mean of the best 95 %, hazard cost, clearance, length, goal reached."""
     dtw = [r["dtw_cm"] for r in rows]
-    hazardous = [r["min_clearance_hazardous"] for r in rows if r["min_clearance_hazardous"]
-                 is not None]  # fmt: skip
+    hazardous = [
+        r["min_clearance_hazardous"] for r in rows if r["min_clearance_hazardous"] is not None
+    ]
     return dict(
         scenes=len(rows),
         dtw_median_cm=float(np.median(dtw)),

@@ -196,22 +196,40 @@ def value_protocol(
         held = Box(scene.held, scene.start.copy(), HELD_SIZE, lift=world.cfg.carry_height)
         render = np.random.default_rng([seed, 6, i])
         streams = [
-            stream(ego, scene.boxes, held, candidate_path(scene, k, protocol.frames), render,
-                   protocol.look_ahead)
+            stream(
+                ego,
+                scene.boxes,
+                held,
+                candidate_path(scene, k, protocol.frames),
+                render,
+                protocol.look_ahead,
+            )
             for k in range(len(scene.boxes))
-        ]  # fmt: skip
+        ]
         batch = {k: np.stack([s[k] for s in streams]) for k in streams[0]}
         name = world.names[scene.held]
         kw = dict(intrinsics=ego.cfg.intrinsics, valid=batch["valid"])
         position = batch["position"][:, :, None]
-        result = scorer(batch["features"], batch["depth"], scorer.held(names=[name]),
-                        held_position=position, **kw)  # fmt: skip
+        result = scorer(
+            batch["features"],
+            batch["depth"],
+            scorer.held(names=[name]),
+            held_position=position,
+            **kw,
+        )
         plain = np.broadcast_to(generic, batch["features"].shape)
         blank = scorer.held(features=generic[None])
         generic_result = scorer(plain, batch["depth"], blank, held_position=position, **kw)
         truth = np.array([np.nan, *scene.hazard, 0.0], np.float32)  # table, boxes, held
-        risks = ablation_risks(result, generic_result, batch["depth"], ego.cfg.intrinsics,
-                               batch["position"], truth[batch["mask"]], config)  # fmt: skip
+        risks = ablation_risks(
+            result,
+            generic_result,
+            batch["depth"],
+            ego.cfg.intrinsics,
+            batch["position"],
+            truth[batch["mask"]],
+            config,
+        )
         risks["random"] = rng.uniform(size=len(scene.boxes))
         risks = {name: risks[name] for name in METHODS}
         scorer_full = np.asarray(result.trajectory_values)[:, 0]

@@ -9,7 +9,9 @@
 - :mod:`jaxrisk.plan.paths` — :func:`plan_path`, the checked entry point;
 - :mod:`jaxrisk.plan.corridor_planner` — the paper's planner: :func:`plan_corridor`, a
   smooth curve certified outside the α-balls (:mod:`~jaxrisk.plan.corridor` polytopes,
-  :mod:`~jaxrisk.plan.smooth` QP, :mod:`~jaxrisk.plan.curves`, :mod:`~jaxrisk.plan.seeds`).
+  :mod:`~jaxrisk.plan.smooth` QP, :mod:`~jaxrisk.plan.curves`, :mod:`~jaxrisk.plan.seeds`),
+  returning a :mod:`~jaxrisk.plan.corridor_plan`;
+- :mod:`jaxrisk.plan.report` — what a plan's outputs show: per-step values and clearance.
 """
 
 from jaxrisk.plan.corridor_planner import CorridorPlan, CorridorPlanner, plan_corridor

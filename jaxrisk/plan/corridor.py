@@ -24,9 +24,9 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from jaxrisk.core.buffer import Buffer
-from jaxrisk.core.radius import Crossing
-from jaxrisk.core.riskmap import RiskMap
+from jaxrisk.maps.buffer import Buffer
+from jaxrisk.maps.radius import Crossing
+from jaxrisk.maps.riskmap import RiskMap
 
 # planes sit this much (relative to their offset) inside the tangent plane, so that the
 # float32 construction never leaves a ball a rounding error inside: the float64
@@ -205,6 +205,12 @@ def trim(polytopes: Corridor, planes: int) -> Corridor:
     keep = list(range(planes)) + list(range(k, k + 6))
     pick = lambda x: x[:, keep]  # noqa: E731
     return Corridor(
-        pick(polytopes.normals), pick(polytopes.offsets), pick(polytopes.ball),
-        polytopes.planes, polytopes.left, polytopes.gap, polytopes.nearest, polytopes.margin,
-    )  # fmt: skip
+        pick(polytopes.normals),
+        pick(polytopes.offsets),
+        pick(polytopes.ball),
+        polytopes.planes,
+        polytopes.left,
+        polytopes.gap,
+        polytopes.nearest,
+        polytopes.margin,
+    )

@@ -9,8 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxrisk.core.bezier import bernstein_basis
-from jaxrisk.core.map_values import map_trajectory_values
-from jaxrisk.core.riskmap import RiskMap
+from jaxrisk.maps.query import map_trajectory_values
+from jaxrisk.maps.riskmap import RiskMap
 from jaxrisk.plan.corridor import Balls, Corridor, hull_bound, point_clearance
 from jaxrisk.plan.curves import at_times
 from jaxrisk.plan.problem import PlanResult
@@ -125,15 +125,27 @@ def curve_plan(rmap, balls, out, seed, kind, start, goal, alpha, margin, planner
     bound = float(np.min(out["bound"]))
     curve_length = float(np.sum(np.linalg.norm(np.diff(dense["position"], axis=0), axis=-1)))
     return CorridorPlan(
-        result=result, ctrl=ctrl, durations=times, seed=seed, seed_kind=kind,
+        result=result,
+        ctrl=ctrl,
+        durations=times,
+        seed=seed,
+        seed_kind=kind,
         corridor=jax.device_get(out["corridor"]),
         samples=dense,
-        alpha=float(alpha), margin=margin,
-        clearance_sampled=float(np.min(out["sampled"])), clearance_bound=bound,
-        certified=bool(bound >= 0), jerk=jerk, length=curve_length, risk=risk,
-        converged=bool(out["converged"]), iterations=int(out["iterations"]),
-        start=start, goal=goal, notes=notes,
-    )  # fmt: skip
+        alpha=float(alpha),
+        margin=margin,
+        clearance_sampled=float(np.min(out["sampled"])),
+        clearance_bound=bound,
+        certified=bool(bound >= 0),
+        jerk=jerk,
+        length=curve_length,
+        risk=risk,
+        converged=bool(out["converged"]),
+        iterations=int(out["iterations"]),
+        start=start,
+        goal=goal,
+        notes=notes,
+    )
 
 
 def stay_plan(rmap, balls, x, alpha, margin, planner, notes):
@@ -141,9 +153,15 @@ def stay_plan(rmap, balls, x, alpha, margin, planner, notes):
     gap = float(clearance_at(x[None], balls)[0])
     n = planner.curve.degree
     empty = Corridor(
-        np.zeros((1, 6, 3)), np.zeros((1, 6)), np.full((1, 6), -1), np.zeros(1), np.zeros(1),
-        np.full(1, gap), np.full(1, -1), margin,
-    )  # fmt: skip
+        np.zeros((1, 6, 3)),
+        np.zeros((1, 6)),
+        np.full((1, 6), -1),
+        np.zeros(1),
+        np.zeros(1),
+        np.full(1, gap),
+        np.full(1, -1),
+        margin,
+    )
     states = jnp.asarray(x[None], jnp.float32)
     risk = float(path_map_risk(rmap, states))
     zeros = np.zeros((1, 3))
@@ -151,10 +169,24 @@ def stay_plan(rmap, balls, x, alpha, margin, planner, notes):
         states, states, jnp.zeros((), jnp.float32), jnp.zeros(1), states[None], jnp.zeros(1)
     )
     return CorridorPlan(
-        result=result, ctrl=np.broadcast_to(x, (1, n + 1, 3)).copy(), durations=np.zeros(1),
-        seed=np.stack([x, x]), seed_kind="stay", corridor=empty,
+        result=result,
+        ctrl=np.broadcast_to(x, (1, n + 1, 3)).copy(),
+        durations=np.zeros(1),
+        seed=np.stack([x, x]),
+        seed_kind="stay",
+        corridor=empty,
         samples=dict(time=np.zeros(1), position=x[None], velocity=zeros, acceleration=zeros),
-        alpha=float(alpha), margin=margin, clearance_sampled=gap, clearance_bound=gap,
-        certified=bool(gap >= 0), jerk=0.0, length=0.0, risk=risk, converged=True,
-        iterations=0, start=x, goal=x, notes=[*notes, "start = goal: nothing to plan"],
-    )  # fmt: skip
+        alpha=float(alpha),
+        margin=margin,
+        clearance_sampled=gap,
+        clearance_bound=gap,
+        certified=bool(gap >= 0),
+        jerk=0.0,
+        length=0.0,
+        risk=risk,
+        converged=True,
+        iterations=0,
+        start=x,
+        goal=x,
+        notes=[*notes, "start = goal: nothing to plan"],
+    )

@@ -22,8 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxrisk.plan.seeds as seeds
-from jaxrisk.core.buffer import buffer_radii
-from jaxrisk.core.riskmap import RiskMap
+from jaxrisk.maps.buffer import buffer_radii
+from jaxrisk.maps.riskmap import RiskMap
 from jaxrisk.plan.corridor import Balls, balls_of, corridor, host_float64, trim
 from jaxrisk.plan.corridor_plan import CorridorPlan, certify, curve_plan, stay_plan
 from jaxrisk.plan.costs import check_endpoint, held_object, map_bounds
@@ -207,9 +207,12 @@ def plan_corridor(
                 raise ValueError(
                     f"{name} {np.round(x, 3).tolist()} is {where} the α-ball of point {ball} "
                     f"({pos}, radius {float(balls.radii[ball]):.3f} m; clearance {gap:.3f} m)"
-                    + (": no safe point near it" if planner.snap else
-                       ": move it, or ask for snap=True (--snap)")
-                )  # fmt: skip
+                    + (
+                        ": no safe point near it"
+                        if planner.snap
+                        else ": move it, or ask for snap=True (--snap)"
+                    )
+                )
             notes.append(f"{name} moved {np.linalg.norm(near - x):.3f} m out of ball {ball}")
             x = near
         ends[name] = x
@@ -218,9 +221,13 @@ def plan_corridor(
         return stay_plan(one, balls, start, alpha, margin, planner, notes)
     seed, kind = seeds.seed_path(start, goal, balls, lo, hi, planner.pieces, margin, planner.grid)
     found = _polytopes(
-        jnp.asarray(seed, jnp.float32), balls, jnp.asarray(lo, jnp.float32),
-        jnp.asarray(hi, jnp.float32), planner.max_planes, margin,
-    )  # fmt: skip
+        jnp.asarray(seed, jnp.float32),
+        balls,
+        jnp.asarray(lo, jnp.float32),
+        jnp.asarray(hi, jnp.float32),
+        planner.max_planes,
+        margin,
+    )
     left = np.asarray(found.left)
     if left.any():
         i = int(np.argmax(left))

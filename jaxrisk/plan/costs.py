@@ -18,13 +18,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxrisk.core.buffer import Buffer, clearance
-from jaxrisk.core.costmap import CostMap, costmap_trajectory_values
-from jaxrisk.core.costmap_build import point_reach
-from jaxrisk.core.map_values import map_trajectory_values
 from jaxrisk.core.posterior import point_distance
-from jaxrisk.core.radius import Crossing
-from jaxrisk.core.riskmap import RiskMap
+from jaxrisk.maps.buffer import Buffer, clearance
+from jaxrisk.maps.costmap import CostMap, costmap_trajectory_values
+from jaxrisk.maps.costmap_build import point_reach
+from jaxrisk.maps.query import map_trajectory_values
+from jaxrisk.maps.radius import Crossing
+from jaxrisk.maps.riskmap import RiskMap
 
 
 @jax.tree_util.register_dataclass

@@ -17,7 +17,7 @@ import optax
 from jax import lax
 
 from jaxrisk.plan.problem import PlanResult, Problem, evaluate, finite_or_inf, knot_basis, rollout
-from jaxrisk.plan.sampling import _check, _knots, _positive_int
+from jaxrisk.plan.sampling import check_fields, is_count, is_knots
 
 
 @jax.tree_util.register_static
@@ -45,13 +45,13 @@ class GradientPlanner:
     optimizer: optax.GradientTransformation | None = None
 
     def __post_init__(self):
-        _check(
+        check_fields(
             "GradientPlanner",
-            steps=(self.steps, _positive_int, "an int ≥ 1"),
+            steps=(self.steps, is_count, "an int ≥ 1"),
             learning_rate=(self.learning_rate, lambda x: x > 0, "> 0"),
-            restarts=(self.restarts, _positive_int, "an int ≥ 1"),
+            restarts=(self.restarts, is_count, "an int ≥ 1"),
             noise=(self.noise, lambda x: x >= 0, "≥ 0"),
-            knots=(self.knots, _knots, "None or an int ≥ 2"),
+            knots=(self.knots, is_knots, "None or an int ≥ 2"),
         )
 
     def plan(self, problem: Problem, params: Any, x0, controls, key) -> PlanResult:

@@ -13,10 +13,10 @@ from typing import Literal
 import jax
 import jax.numpy as jnp
 
-from jaxrisk.core.buffer import buffer_radii
-from jaxrisk.core.costmap import CostMap
 from jaxrisk.core.modes import check_mode
-from jaxrisk.core.riskmap import RiskMap
+from jaxrisk.maps.buffer import buffer_radii
+from jaxrisk.maps.costmap import CostMap
+from jaxrisk.maps.riskmap import RiskMap
 from jaxrisk.plan.costs import (
     ClearProjection,
     PathCost,

@@ -1,7 +1,7 @@
 """What a plan's outputs show, computed once: per-step values and clearance of the plan and
 of the straight line, and the scene's risk image at a fixed distance (NumPy out).
 
-Used by ``jaxrisk plan`` and the demo; :mod:`jaxrisk.io.plans` turns the result into
+Used by ``jaxrisk plan`` and the demo; :mod:`jaxrisk.writers.plans` turns the result into
 files and pictures.
 """
 
@@ -9,12 +9,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxrisk.core.batch import HeldObjects
-from jaxrisk.core.buffer import Buffer, clearance
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
-from jaxrisk.core.map_values import map_frame_values, map_trajectory_values, risk_at_distance
-from jaxrisk.core.riskmap import Observation, PointSet, RiskMap, build_map
+from jaxrisk.core.inputs import HeldObjects
+from jaxrisk.maps.buffer import Buffer, clearance
+from jaxrisk.maps.query import map_frame_values, map_trajectory_values, risk_at_distance
+from jaxrisk.maps.riskmap import Observation, PointSet, RiskMap, build_map
 from jaxrisk.plan.problem import PlanResult, straight_line
 
 HAZARD_DISTANCE = 0.1  # metres: the risk images show each pixel's risk at this distance
@@ -93,7 +93,7 @@ def picture_data(
     start,
     goal,
 ) -> dict:
-    """What :func:`jaxrisk.io.plans.plan_figure` draws: the first frame's risk image at
+    """What :func:`jaxrisk.writers.plans.plan_figure` draws: the first frame's risk image at
     ``HAZARD_DISTANCE``, the map's points and their risk there, and the paths of ``report``."""
     valid = observation.get("valid")
     hazard, ok = hazard_image(

@@ -19,18 +19,18 @@ from jax import lax
 from jaxrisk.plan.problem import PlanResult, Problem, evaluate, knot_basis
 
 
-def _check(name: str, **fields) -> None:
+def check_fields(name: str, **fields) -> None:
     for key, (value, ok, want) in fields.items():
         if not ok(value):
             raise ValueError(f"{name}.{key} must be {want}, got {value!r}")
 
 
-def _positive_int(x) -> bool:
+def is_count(x) -> bool:
     return isinstance(x, int) and not isinstance(x, bool) and x >= 1
 
 
-def _knots(x) -> bool:
-    return x is None or (_positive_int(x) and x >= 2)
+def is_knots(x) -> bool:
+    return x is None or (is_count(x) and x >= 2)
 
 
 def evaluate_all(problem: Problem, params: Any, x0, controls, batch_size: int | None) -> dict:
@@ -79,13 +79,13 @@ def _finish(problem, params, x0, mean, best: dict, history, outs: dict) -> PlanR
 
 def _check_sampler(name: str, planner, **fields) -> None:
     """The settings MPPI and CEM share, and their own ``fields``."""
-    _check(
+    check_fields(
         name,
-        samples=(planner.samples, lambda x: _positive_int(x) and x >= 2, "an int ≥ 2"),
-        iterations=(planner.iterations, _positive_int, "an int ≥ 1"),
+        samples=(planner.samples, lambda x: is_count(x) and x >= 2, "an int ≥ 2"),
+        iterations=(planner.iterations, is_count, "an int ≥ 1"),
         noise=(planner.noise, lambda x: x > 0, "> 0"),
-        knots=(planner.knots, _knots, "None or an int ≥ 2"),
-        batch_size=(planner.batch_size, lambda x: x is None or _positive_int(x), "None or ≥ 1"),
+        knots=(planner.knots, is_knots, "None or an int ≥ 2"),
+        batch_size=(planner.batch_size, lambda x: x is None or is_count(x), "None or ≥ 1"),
         **fields,
     )
 
@@ -186,7 +186,7 @@ class CEM:
         _check_sampler(
             "CEM",
             self,
-            elites=(self.elites, lambda x: _positive_int(x) and x <= self.samples, "in [1, N]"),
+            elites=(self.elites, lambda x: is_count(x) and x <= self.samples, "in [1, N]"),
             min_noise=(self.min_noise, lambda x: 0 <= x <= self.noise, "in [0, noise]"),
             smoothing=(self.smoothing, lambda x: 0 < x <= 1, "in (0, 1]"),
         )

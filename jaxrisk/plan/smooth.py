@@ -118,9 +118,13 @@ def _clarabel(q, linear, a, b, g, h, config: CurveConfig):
     cones = [clarabel.ZeroConeT(a.shape[0]), clarabel.NonnegativeConeT(g.shape[0])]
     upper = sp.triu(sp.csc_matrix(q)).tocsc()
     solver = clarabel.DefaultSolver(
-        upper, np.asarray(linear, np.float64), constraints, np.concatenate([b, h]), cones,
+        upper,
+        np.asarray(linear, np.float64),
+        constraints,
+        np.concatenate([b, h]),
+        cones,
         settings,
-    )  # fmt: skip
+    )
     sol = solver.solve()
     ok = str(sol.status) in ("Solved", "AlmostSolved")
     return np.array(sol.x), ok, int(sol.iterations), str(sol.status)
@@ -205,7 +209,7 @@ def curve_risk(rmap, per_piece: int):
     sampled ``per_piece`` times per piece (one held object), jitted with its gradient."""
     import jax.numpy as jnp
 
-    from jaxrisk.core.map_values import map_trajectory_values
+    from jaxrisk.maps.query import map_trajectory_values
 
     def value(ctrl, times):
         x = curves.sample(ctrl, times, per_piece)["position"]

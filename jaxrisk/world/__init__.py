@@ -1,3 +1,4 @@
 """The synthetic world and the offline prior: ``sim`` (a tabletop with a known hazard
-ground truth), ``demonstrator`` (its pick → place recordings), ``hazards`` (the rule-based
-risk LUT), ``demo`` (the main job) and ``shipped`` (categories, data files, default bundle)."""
+ground truth), ``demonstrator`` (its pick → place recordings), ``grades`` and ``hazards``
+(the graded, rule-based risk LUTs), ``rule_files`` (prior rule files) and ``demo`` with
+``demo_plan`` (the main job)."""

@@ -16,12 +16,6 @@ from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.scorer import Scorer
 from jaxrisk.core.values import FrameQuantile
-from jaxrisk.io.atomic import atomic_directory, check_output_set, write_atomic, write_json
-from jaxrisk.io.corridors import corridor_document
-from jaxrisk.io.media import plot_curves, write_png
-from jaxrisk.io.outputs import ranking_json, values_csv
-from jaxrisk.io.pictures import frame_panel, rollout_strip
-from jaxrisk.io.plans import plan_figure
 from jaxrisk.plan.report import HAZARD_DISTANCE, picture_data, plan_report
 from jaxrisk.world.demo_plan import (
     PLANNER,
@@ -33,6 +27,12 @@ from jaxrisk.world.demo_plan import (
     scene_observation,
 )
 from jaxrisk.world.sim import Box, World, WorldConfig
+from jaxrisk.writers.atomic import atomic_directory, check_output_set, write_atomic, write_json
+from jaxrisk.writers.corridors import corridor_document
+from jaxrisk.writers.media import plot_curves, write_png
+from jaxrisk.writers.pictures import frame_panel, rollout_strip
+from jaxrisk.writers.plans import plan_figure
+from jaxrisk.writers.results import ranking_json, values_csv
 
 HELD = "solo cup"
 SCENE = (  # category, centre (x, y) in metres, size (sx, sy, height)

@@ -14,10 +14,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxrisk.core.batch import HeldObjects
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
-from jaxrisk.core.mapper import risk_map
+from jaxrisk.core.inputs import HeldObjects
+from jaxrisk.maps.build import risk_map
 from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
 from jaxrisk.plan.costs import PathCost, PathParams, held_object
 from jaxrisk.plan.problem import PlanResult, Problem
@@ -123,10 +123,10 @@ def corridor_rollout(plan, frames: int) -> np.ndarray:
 
 
 def corridor_picture(plan, rmap, title: str) -> np.ndarray:
-    """:func:`~jaxrisk.io.corridor_picture.corridor_figure` of a plan on ``rmap``."""
-    from jaxrisk.core.buffer import buffer_radii
-    from jaxrisk.io.corridor_picture import corridor_figure, section
+    """:func:`~jaxrisk.writers.corridor_picture.corridor_figure` of a plan on ``rmap``."""
+    from jaxrisk.maps.buffer import buffer_radii
     from jaxrisk.plan.corridor import balls_of
+    from jaxrisk.writers.corridor_picture import corridor_figure, section
 
     balls = balls_of(rmap, buffer_radii(rmap, plan.alpha))
     points = np.asarray(rmap.points)[np.asarray(rmap.weight) > 0]

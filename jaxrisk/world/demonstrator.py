@@ -8,7 +8,7 @@ moved off the path so each pair gets one controlled clearance.
 
 import numpy as np
 
-from jaxrisk.io.recording import Recording
+from jaxrisk.readers.recording import Recording
 from jaxrisk.world.sim import TABLE, Box, World
 
 

@@ -26,8 +26,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxrisk.core.prior import RiskLUT, category_index
-from jaxrisk.io.tables import read_rows
-from jaxrisk.world.shipped import data_path
+from jaxrisk.readers.tables import read_rows
+from jaxrisk.storage.shipped import data_path
 
 _OPS = {">=": operator.ge, "<=": operator.le, "==": operator.eq, ">": operator.gt, "<": operator.lt}
 _TERM = re.compile(r"^(held|scene)\.(\w+)\s*(>=|<=|==|>|<)\s*(\d+)$")

@@ -1,0 +1,7 @@
+"""Outputs: ``atomic`` (the one atomic writer; every file goes through it, output sets are
+swapped in whole), ``names`` (portable, unique file-name parts), ``results`` (values CSV,
+ranking JSON, images NPZ), ``recording_outputs`` (a scored recording's output set),
+``media`` and ``pictures`` (PNG images with colour bars and legends, plots), ``ply`` and
+``maps`` (point clouds, risk maps and α-buffer meshes), ``plans``, ``corridors`` and
+``corridor_picture`` (plans as files), ``costmaps`` (costmaps as robots consume them).
+"""
