@@ -79,13 +79,9 @@ def section(name, rmap, start, goal, args, rows):
     import jax.numpy as jnp
     from scipy.stats import spearmanr
 
-    from jaxrisk import (
-        build_costmap,
-        costmap_frame_values,
-        costmap_trajectory_values,
-        map_frame_values,
-        map_trajectory_values,
-    )
+    from jaxrisk import build_costmap, costmap_trajectory_values, map_trajectory_values
+    from jaxrisk.maps.costmap import costmap_frame_values
+    from jaxrisk.maps.query import map_frame_values
     from jaxrisk.plan import MPPI, plan_path
     from jaxrisk.plan.costs import map_bounds
 

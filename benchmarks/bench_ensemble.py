@@ -96,7 +96,8 @@ def scoring(members: int, frames: int = 8) -> None:
     import jax
     from flax import nnx
 
-    from jaxrisk import ModelBundle, RiskField, ScoreConfig, Scorer
+    from jaxrisk import ModelBundle, ScoreConfig, Scorer
+    from jaxrisk.core.likelihood import RiskField
     from jaxrisk.storage.shipped import default_bundle
 
     single = default_bundle()

@@ -68,7 +68,8 @@ def section_planners(args, bundle, rows) -> None:
     import jax
     import jax.numpy as jnp
 
-    from jaxrisk import FrameMean, FrameSmoothQuantile, ScoreConfig, map_trajectory_values
+    from jaxrisk import FrameMean, ScoreConfig, map_trajectory_values
+    from jaxrisk.core.values import FrameSmoothQuantile
     from jaxrisk.plan import MPPI, GradientPlanner, plan_path, straight_line
 
     size = (64, 112) if args.quick else (512, 896)

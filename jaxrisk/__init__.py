@@ -17,63 +17,124 @@ Packages by concern; each imports only the ones listed before it (tested):
 - :mod:`jaxrisk.jobs` — long recordings in bounded memory, resumable dataset jobs;
 - :mod:`jaxrisk.cli` — the ``jaxrisk`` command.
 
-Names below are imported on first use, so ``import jaxrisk.writers.results`` (say) does
-not pull in the scoring program. Module paths of the previous release (``jaxrisk.io.*``,
-``jaxrisk.core.riskmap``, …) still import, with a ``DeprecationWarning``.
+The top level exports a curated API (:data:`__all__`, one way to do each thing); everything
+else is imported from its module. Names are imported on first use, so ``import
+jaxrisk.writers.results`` (say) does not pull in the scoring program; type checkers and
+IDEs see them through the ``TYPE_CHECKING`` block below. Names and module paths of the
+previous release (``jaxrisk.rank_rollouts``, ``jaxrisk.io.*``, …) still work, with a
+``DeprecationWarning`` naming the new spelling.
 """
 
 import importlib
+import warnings
+from typing import TYPE_CHECKING
 
 from jaxrisk import _moved
 
 __version__ = "0.1.0"
 _moved.install_aliases()
 
-_EXPORTS = {
-    "jaxrisk.core.inputs": ("FrameBatch", "HeldObjects", "held_objects"),
-    "jaxrisk.core.bezier": ("bernstein_basis", "bezier_cdf"),
+if TYPE_CHECKING:  # what type checkers and IDEs see; at run time these load on first use
+    from jaxrisk.backbone.rgbd import RGBDScorer as RGBDScorer
+    from jaxrisk.core.bundle import ModelBundle as ModelBundle
+    from jaxrisk.core.bundle import random_bundle as random_bundle
+    from jaxrisk.core.config import ScoreConfig as ScoreConfig
+    from jaxrisk.core.inputs import FrameBatch as FrameBatch
+    from jaxrisk.core.inputs import HeldObjects as HeldObjects
+    from jaxrisk.core.inputs import held_objects as held_objects
+    from jaxrisk.core.likelihood import RiskFieldConfig as RiskFieldConfig
+    from jaxrisk.core.prior import PriorConfig as PriorConfig
+    from jaxrisk.core.prior_rules import PriorRule as PriorRule
+    from jaxrisk.core.prior_rules import apply_rules as apply_rules
+    from jaxrisk.core.results import ScoreResult as ScoreResult
+    from jaxrisk.core.score import score as score
+    from jaxrisk.core.scorer import Scorer as Scorer
+    from jaxrisk.core.values import FrameMax as FrameMax
+    from jaxrisk.core.values import FrameMean as FrameMean
+    from jaxrisk.core.values import FrameQuantile as FrameQuantile
+    from jaxrisk.core.values import TrajectoryCVaR as TrajectoryCVaR
+    from jaxrisk.core.values import TrajectoryMax as TrajectoryMax
+    from jaxrisk.core.values import TrajectoryMean as TrajectoryMean
+    from jaxrisk.jobs.stream import score_recordings as score_recordings
+    from jaxrisk.maps.buffer import buffer_radii as buffer_radii
+    from jaxrisk.maps.buffer import clearance as clearance
+    from jaxrisk.maps.build import risk_map as risk_map
+    from jaxrisk.maps.costmap import CostMap as CostMap
+    from jaxrisk.maps.costmap import costmap_trajectory_values as costmap_trajectory_values
+    from jaxrisk.maps.costmap_build import build_costmap as build_costmap
+    from jaxrisk.maps.query import map_trajectory_values as map_trajectory_values
+    from jaxrisk.maps.riskmap import PointSet as PointSet
+    from jaxrisk.maps.riskmap import RiskMap as RiskMap
+    from jaxrisk.plan.paths import plan_path as plan_path
+    from jaxrisk.readers.sources import open_recording as open_recording
+    from jaxrisk.storage.bundles import load_bundle as load_bundle
+    from jaxrisk.storage.bundles import save_bundle as save_bundle
+    from jaxrisk.storage.shipped import default_bundle as default_bundle
+
+_API = {
+    "jaxrisk.backbone.rgbd": ("RGBDScorer",),
     "jaxrisk.core.bundle": ("ModelBundle", "random_bundle"),
-    "jaxrisk.maps.buffer": ("Buffer", "buffer_radii", "clearance", "trajectory_clearance"),
     "jaxrisk.core.config": ("ScoreConfig",),
-    "jaxrisk.maps.costmap": ("CostMap", "costmap_frame_values", "costmap_trajectory_values"),
-    "jaxrisk.maps.costmap_build": ("build_costmap",),
-    "jaxrisk.core.likelihood": ("RiskField", "RiskFieldConfig"),
-    "jaxrisk.maps.query": (
-        "StepValues",
-        "map_frame_values",
-        "map_trajectory_values",
-        "rank_rollouts",
-    ),
-    "jaxrisk.maps.build": ("risk_map",),
-    "jaxrisk.core.posterior": ("attenuated_prior", "viability_at"),
-    "jaxrisk.core.prior": ("ObjectLUT", "PriorConfig", "RiskLUT"),
-    "jaxrisk.core.prior_rules": ("PriorEdit", "PriorRule", "apply_rules"),
-    "jaxrisk.maps.radius": ("Crossing", "radius_at"),
-    "jaxrisk.maps.riskmap": ("Observation", "PointSet", "RiskMap", "build_map"),
-    "jaxrisk.core.results": ("RiskImages", "ScoreResult"),
+    "jaxrisk.core.inputs": ("FrameBatch", "HeldObjects", "held_objects"),
+    "jaxrisk.core.likelihood": ("RiskFieldConfig",),
+    "jaxrisk.core.prior": ("PriorConfig",),
+    "jaxrisk.core.prior_rules": ("PriorRule", "apply_rules"),
+    "jaxrisk.core.results": ("ScoreResult",),
     "jaxrisk.core.score": ("score",),
     "jaxrisk.core.scorer": ("Scorer",),
     "jaxrisk.core.values": (
-        "FrameMax",
-        "FrameMean",
-        "FrameQuantile",
-        "FrameSmoothQuantile",
-        "FrameSoftMax",
-        "TrajectoryCVaR",
-        "TrajectoryMax",
+        "FrameMax", "FrameMean", "FrameQuantile", "TrajectoryCVaR", "TrajectoryMax",
         "TrajectoryMean",
-        "first_last",
     ),
-    "jaxrisk.backbone.config": ("DINOv3Config",),
-    "jaxrisk.backbone.dense": ("DenseConfig",),
-    "jaxrisk.backbone.model": ("DINOv3",),
-    "jaxrisk.backbone.rgbd": ("RGBDScorer", "score_rgbd"),
-    "jaxrisk.storage.bundles": ("load_bundle", "save_bundle"),
-    "jaxrisk.writers.maps": ("export_map",),
+    "jaxrisk.jobs.stream": ("score_recordings",),
+    "jaxrisk.maps.buffer": ("buffer_radii", "clearance"),
+    "jaxrisk.maps.build": ("risk_map",),
+    "jaxrisk.maps.costmap": ("CostMap", "costmap_trajectory_values"),
+    "jaxrisk.maps.costmap_build": ("build_costmap",),
+    "jaxrisk.maps.query": ("map_trajectory_values",),
+    "jaxrisk.maps.riskmap": ("PointSet", "RiskMap"),
+    "jaxrisk.plan.paths": ("plan_path",),
     "jaxrisk.readers.sources": ("open_recording",),
+    "jaxrisk.storage.bundles": ("load_bundle", "save_bundle"),
     "jaxrisk.storage.shipped": ("default_bundle",),
+}  # fmt: skip
+_WHERE = {name: module for module, names in _API.items() for name in names}
+
+# top-level names of the previous release, kept one release: where they live now
+_DEPRECATED = {
+    "bernstein_basis": "jaxrisk.core.bezier",
+    "bezier_cdf": "jaxrisk.core.bezier",
+    "Buffer": "jaxrisk.maps.buffer",
+    "trajectory_clearance": "jaxrisk.maps.buffer",
+    "costmap_frame_values": "jaxrisk.maps.costmap",
+    "RiskField": "jaxrisk.core.likelihood",
+    "StepValues": "jaxrisk.maps.query",
+    "map_frame_values": "jaxrisk.maps.query",
+    "attenuated_prior": "jaxrisk.core.posterior",
+    "viability_at": "jaxrisk.core.posterior",
+    "ObjectLUT": "jaxrisk.core.prior",
+    "RiskLUT": "jaxrisk.core.prior",
+    "PriorEdit": "jaxrisk.core.prior_rules",
+    "Crossing": "jaxrisk.maps.radius",
+    "radius_at": "jaxrisk.maps.radius",
+    "Observation": "jaxrisk.maps.riskmap",
+    "build_map": "jaxrisk.maps.riskmap",
+    "RiskImages": "jaxrisk.core.results",
+    "FrameSmoothQuantile": "jaxrisk.core.values",
+    "FrameSoftMax": "jaxrisk.core.values",
+    "first_last": "jaxrisk.core.values",
+    "DINOv3Config": "jaxrisk.backbone.config",
+    "DenseConfig": "jaxrisk.backbone.dense",
+    "DINOv3": "jaxrisk.backbone.model",
+    "score_rgbd": "jaxrisk.backbone.rgbd",
+    "export_map": "jaxrisk.writers.maps",
 }
-_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
+_REPLACED = {  # names whose job another spelling does
+    "rank_rollouts": (
+        "jaxrisk.maps.query",
+        "jaxrisk.map_trajectory_values(rmap, trajectories).ranking",
+    ),
+}
 
 __all__ = sorted(_WHERE)
 
@@ -83,6 +144,15 @@ def __getattr__(name: str):
         value = getattr(importlib.import_module(_WHERE[name]), name)
         globals()[name] = value
         return value
+    if name in _DEPRECATED or name in _REPLACED:
+        module, instead = _REPLACED.get(name, (_DEPRECATED.get(name), None))
+        instead = instead or f"from {module} import {name}"
+        warnings.warn(
+            f"jaxrisk.{name} is deprecated and goes in the next release: use {instead}",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return getattr(importlib.import_module(module), name)
     raise AttributeError(f"module 'jaxrisk' has no attribute {name!r}")
 
 

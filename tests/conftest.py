@@ -12,6 +12,29 @@ os.environ.setdefault(
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+
+def _compilation_cache() -> None:
+    """The test processes keep JAX's persistent compilation cache too (the same folder as
+    the command runs above, per CPU): set through ``jax.config``, not the environment, so
+    the commands the tests start still see no ``JAX_COMPILATION_CACHE_DIR`` of their own.
+    ``JAXRISK_TEST_CACHE=off`` turns it off."""
+    if os.environ.get("JAXRISK_TEST_CACHE", "").lower() in {"0", "off", "false", "no"}:
+        return
+    import jax
+
+    from jaxrisk.cli import compile_cache
+
+    path = compile_cache.cache_dir({compile_cache.ENV: os.environ[compile_cache.ENV]})
+    if path is None or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return
+    os.makedirs(path, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", compile_cache.MIN_COMPILE_S)
+    jax.config.update("jax_compilation_cache_max_size", compile_cache.MAX_BYTES)
+
+
+_compilation_cache()
+
 from jaxrisk import RiskFieldConfig, random_bundle  # noqa: E402
 
 from .ensemble_helpers import ens_frames, ensemble  # noqa: E402, F401

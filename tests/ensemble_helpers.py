@@ -10,7 +10,8 @@ K4 = [14.0, 12.0, 5.5, 4.0]
 
 @pytest.fixture(scope="module")
 def ensemble(bundle):
-    from jaxrisk import ModelBundle, RiskField
+    from jaxrisk import ModelBundle
+    from jaxrisk.core.likelihood import RiskField
 
     members = [RiskField(bundle.config, rngs=nnx.Rngs(10 + i)) for i in range(3)]
     return ModelBundle.create(bundle.model, bundle.object_lut, bundle.risk_lut, members=members)

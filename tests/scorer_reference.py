@@ -5,8 +5,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from tests.test_bezier import np_viability
-from tests.test_prior import np_classify, np_prior
+from tests.core.test_bezier import np_viability
+from tests.core.test_prior import np_classify, np_prior
 from tests.torch_helpers import torch_twin
 
 

@@ -1,4 +1,4 @@
-"""Run by tests/test_sharding.py in a subprocess with 8 virtual CPU devices: sharded scoring
+"""Run by tests/core/test_sharding.py in a subprocess with 8 virtual CPU devices: sharded scoring
 and ranking equal the single-device run, for b divisible and not divisible by 8 (one
 compile per case and path: JAX compilation dominates this test's time)."""
 
@@ -9,19 +9,10 @@ os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=8"
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxrisk import (  # noqa: E402
-    Observation,
-    RiskFieldConfig,
-    ScoreConfig,
-    Scorer,
-    build_map,
-    random_bundle,  # noqa: E402
-)
+from jaxrisk import RiskFieldConfig, ScoreConfig, Scorer, random_bundle  # noqa: E402
 from jaxrisk.core.sharding import rollout_mesh  # noqa: E402
-from jaxrisk.maps.query import (
-    map_trajectory_values,  # noqa: E402
-    sharded_map_values,  # noqa: E402
-)
+from jaxrisk.maps.query import map_trajectory_values, sharded_map_values  # noqa: E402
+from jaxrisk.maps.riskmap import Observation, build_map  # noqa: E402
 
 assert len(jax.devices()) == 8, jax.devices()
 bundle = random_bundle(RiskFieldConfig.tiny(), ("solo cup", "laptop", "table", "knife"), seed=3)

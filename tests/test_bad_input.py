@@ -162,14 +162,16 @@ def test_configs_refuse_bad_values_by_name(make, error, match):
 
 
 def test_frame_selections_as_lists_become_tuples():
-    from jaxrisk import TrajectoryMean, first_last
+    from jaxrisk import TrajectoryMean
+    from jaxrisk.core.values import first_last
 
     assert TrajectoryMean([0, -1]) == TrajectoryMean((0, -1))
     assert hash(TrajectoryMean(first_last(2))) == hash(TrajectoryMean((0, 1, -2, -1)))
 
 
 def test_empty_map_queries_are_named(bundle):
-    from jaxrisk import PointSet, map_frame_values, map_trajectory_values, risk_map
+    from jaxrisk import PointSet, map_trajectory_values, risk_map
+    from jaxrisk.maps.query import map_frame_values
 
     rng = np.random.default_rng(0)
     rmap = risk_map(

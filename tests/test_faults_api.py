@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 
 import jaxrisk
-from jaxrisk import FrameBatch, HeldObjects, Observation, ScoreConfig, Scorer, build_map
+from jaxrisk import FrameBatch, HeldObjects, ScoreConfig, Scorer
 from jaxrisk.core.prior import NEUTRAL, Classes, prior
 from jaxrisk.maps.buffer import buffer_radii, clearance
 from jaxrisk.maps.build import risk_map
 from jaxrisk.maps.query import map_trajectory_values
+from jaxrisk.maps.riskmap import Observation, build_map
 
 K = jnp.array([30.0, 30.0, 16.0, 16.0])
 EUCLIDEAN = ScoreConfig(distance="euclidean")

@@ -13,7 +13,7 @@ Where we differ from that processor, on purpose:
   patch grid covers the whole frame; the aspect ratio changes by under half a patch.
 - **Kernel.** ``jax.image.resize(method="linear", antialias=True)`` — the same triangle
   filter, widened by the scale factor when shrinking, as torchvision's bilinear
-  ``antialias=True``; the two agree to float rounding (``tests/test_backbone_dense.py``
+  ``antialias=True``; the two agree to float rounding (``tests/backbone/test_backbone_dense.py``
   measures the difference against ``torch.nn.functional.interpolate``).
 - **No rounding to uint8** between steps and no centre crop.
 """

@@ -2,7 +2,7 @@
 
 import os
 
-IMPORT_EXAMPLE = """example:
+IMPORT_EXAMPLE = """examples:
   jaxrisk bundle import-original --checkpoint best.pt --lut-model lut_model/ --out B
   jaxrisk score --backbone facebook/dinov3-vitl16-pretrain-lvd1689m --bundle B ...
 
@@ -109,7 +109,15 @@ def cmd_set_prior(args) -> int:
 
 
 def add_parsers(sub) -> None:
-    bp = sub.add_parser("bundle", help="import the original authors' model; inspect bundles")
+    bp = sub.add_parser(
+        "bundle",
+        help="import the original authors' model; inspect bundles",
+        examples=(
+            "jaxrisk bundle import-original --checkpoint best.pt --lut-model lut_model/ --out B",
+            "jaxrisk bundle info B",
+            "jaxrisk bundle set-prior --bundle B --ratings ratings.csv --out B2",
+        ),
+    )
     commands = bp.add_subparsers(dest="bundle_command", required=True, metavar="COMMAND")
     im = commands.add_parser(
         "import-original",
@@ -138,12 +146,17 @@ def add_parsers(sub) -> None:
     )
     im.add_argument("--overwrite", action="store_true", help="replace an existing bundle")
     im.set_defaults(func=cmd_import_original)
-    info = commands.add_parser("info", help="print a bundle's configuration and contents")
+    info = commands.add_parser(
+        "info",
+        help="print a bundle's configuration and contents",
+        examples=("jaxrisk bundle info my_bundle/",),
+    )
     info.add_argument("bundle", help="bundle directory")
     info.set_defaults(func=cmd_info)
     sp = commands.add_parser(
         "set-prior",
         help="swap a bundle's risk LUT for a ratings CSV, without retraining",
+        examples=("jaxrisk bundle set-prior --bundle B --ratings prior/ratings.csv --out B2",),
         description="Swap a bundle's risk LUT (the semantic prior) for a ratings CSV; the "
         "likelihood and the object LUT are kept: rules and categories' ratings change on "
         "the fly, as the paper promises.",

@@ -18,7 +18,13 @@ def add_parsers(sub) -> None:
     from jaxrisk.cli.options import D, add_source_options
 
     p = sub.add_parser(
-        "evaluate", help="the paper's experiments on held-out scenes", description=__doc__
+        "evaluate",
+        help="the paper's experiments on held-out scenes",
+        description=__doc__,
+        examples=(
+            "jaxrisk evaluate --out eval/ --quick",
+            "jaxrisk evaluate --out eval/ --bundle my_bundle/ --value-scenes 50",
+        ),
     )
     p.add_argument("--bundle", help="bundle directory (default: the embedded one)")
     p.add_argument("--out", required=True, help="output folder (new, empty or an evaluation)")

@@ -47,22 +47,28 @@ non_negative_float = _bounded(float, lambda v: 0 <= v < float("inf"), "a number 
 
 class Formatter(argparse.RawDescriptionHelpFormatter):
     """Descriptions and epilogs as written; ``(default: X)`` after the help of every option
-    with a meaningful default that does not mention one already."""
+    that does not mention its default already — ``(default: none)`` for an optional one
+    that is off unless given."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
         d = action.default
-        if not action.option_strings or "default" in text:
+        if not action.option_strings or "default" in text or action.required:
             return text
-        if d is None or d is False or d is argparse.SUPPRESS or d == []:
+        if d is False or d is argparse.SUPPRESS or action.nargs == 0:
             return text
+        if d is None or d == []:
+            return f"{text} (default: none)"
         return f"{text} (default: %(default)s)"
 
 
 class _Commands(argparse._SubParsersAction):
-    def add_parser(self, name, **kwargs):
+    def add_parser(self, name, *, examples: tuple[str, ...] = (), **kwargs):
+        """``examples``: command lines shown under ``examples:`` after the options."""
         if kwargs.get("help") and not kwargs.get("description"):
             kwargs["description"] = kwargs["help"][0].upper() + kwargs["help"][1:] + "."
+        if examples:
+            kwargs["epilog"] = "examples:\n" + "".join(f"  {line}\n" for line in examples)
         return super().add_parser(name, **kwargs)
 
 

@@ -194,6 +194,13 @@ def add_parsers(sub) -> None:
     pl = sub.add_parser(
         "plan",
         help="plan a held object's path through one observation's risk map",
+        examples=(
+            "jaxrisk plan --input obs.npz --start 0 0 0.6 --goal 0.3 0 0.6 --out plan/",
+            "jaxrisk plan --input obs.npz --start 0 0 0.6 --goal 0.3 0 0.6 --out plan/ "
+            "--planner corridor",
+            "jaxrisk plan --input obs.npz --start 0 0 0.6 --goal 0.3 0 0.6 --out plan/ "
+            "--costmap 0.04",
+        ),
         description="Build the risk map of one observation (an .npz with features, depth, "
         "intrinsics[, poses, valid] or a recording with a feature_grid) and plan a path for "
         "the held object from --start to --goal (world frame, metres; the camera frame "
@@ -231,7 +238,11 @@ def add_parsers(sub) -> None:
     )
     pl.add_argument("--horizon", type=positive_int, default=16, help="waypoints after the start")
     pl.add_argument(
-        "--alpha", type=float, default=None, help="keep out of the α-balls (corridor: 0.1)"
+        "--alpha",
+        type=float,
+        default=None,
+        help="keep the path out of the α-balls of this level (default: none, no balls; "
+        "0.1 with --planner corridor)",
     )
     pl.add_argument(
         "--constraint",

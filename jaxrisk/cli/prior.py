@@ -152,7 +152,16 @@ def add_parsers(sub) -> None:
         "prior", help="build the semantic prior (risk LUT) with an LLM", epilog=EXAMPLES
     )
     commands = prior.add_subparsers(dest="prior_command", required=True)
-    b = commands.add_parser("build", help="rate held × scene pairs into a ratings CSV")
+    b = commands.add_parser(
+        "build",
+        help="rate held × scene pairs into a ratings CSV",
+        examples=(
+            "jaxrisk prior build --url http://127.0.0.1:8080/v1 --model qwen2.5-7b-instruct "
+            "--out prior/",
+            "jaxrisk prior build --url https://api.openai.com/v1 --model gpt-4o-mini "
+            "--held knife --out prior/",
+        ),
+    )
     _endpoint_options(b)
     b.add_argument("--out", required=True, help="output directory (ratings.csv, provenance.json)")
     b.add_argument(
@@ -173,7 +182,14 @@ def add_parsers(sub) -> None:
     b.add_argument("--attempts", type=positive_int, default=3, help="rounds for bad answers")
     b.add_argument("--cache", help="answer cache (default: OUT.cache.jsonl); reruns resume")
     b.set_defaults(func=cmd_build)
-    ls = commands.add_parser("list-objects", help="objects of settings, added to a category list")
+    ls = commands.add_parser(
+        "list-objects",
+        help="objects of settings, added to a category list",
+        examples=(
+            "jaxrisk prior list-objects --url http://127.0.0.1:8080/v1 --model M "
+            "--setting kitchen --out categories.txt",
+        ),
+    )
     _endpoint_options(ls)
     ls.add_argument("--setting", action="append", required=True, help="e.g. kitchen (repeatable)")
     ls.add_argument("--count", type=positive_int, default=40, help="objects asked per setting")

@@ -133,7 +133,14 @@ def cmd_diff(args) -> int:
 
 
 def add_parsers(commands) -> None:
-    sh = commands.add_parser("show", help="scene categories by rating for one held object")
+    sh = commands.add_parser(
+        "show",
+        help="scene categories by rating for one held object",
+        examples=(
+            "jaxrisk prior show --held 'solo cup' --why",
+            "jaxrisk prior show --held knife --ratings prior/ratings.csv",
+        ),
+    )
     sh.add_argument("--held", help="held object, e.g. 'solo cup'")
     sh.add_argument("--bundle", help="bundle whose risk LUT to show (default: embedded)")
     sh.add_argument("--ratings", help="a ratings CSV to show instead of a bundle")
@@ -146,7 +153,9 @@ def add_parsers(commands) -> None:
     )
     sh.set_defaults(func=cmd_show)
     di = commands.add_parser(
-        "diff", help="pairs two risk tables (ratings CSVs or bundles) rate differently"
+        "diff",
+        help="pairs two risk tables (ratings CSVs or bundles) rate differently",
+        examples=("jaxrisk prior diff prior/ratings.csv my_bundle/ --held knife",),
     )
     di.add_argument("a", help="ratings CSV or bundle A")
     di.add_argument("b", help="ratings CSV or bundle B (its edits are named)")

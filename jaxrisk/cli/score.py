@@ -1,7 +1,6 @@
 """``jaxrisk score``: feature batches, or RGB-D batches and recordings of any kind with a
 DINOv3 backbone (recordings streamed in chunks: memory does not grow with their length)."""
 
-import argparse
 import os
 import sys
 
@@ -99,7 +98,6 @@ def add_parser(sub) -> None:
         "recordings, the original authors' folders and extracts, videos, TUM RGB-D folders "
         "and ROS 2 bags. Recordings are streamed --chunk frames at a time.",
         epilog=EXAMPLES,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sc.add_argument(
         "--input",

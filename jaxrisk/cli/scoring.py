@@ -129,7 +129,9 @@ def _size(text: str) -> tuple[int, int]:
 
 def add_parsers(sub) -> None:
     de = sub.add_parser(
-        "demo", help="a held cup over candidate rollouts past a laptop (default model)"
+        "demo",
+        help="a held cup over candidate rollouts past a laptop (default model)",
+        examples=("jaxrisk demo --out out/", "jaxrisk demo --out out/ --bundle my_bundle/"),
     )
     de.add_argument("--out", required=True, help="output directory")
     de.add_argument("--bundle", help="model bundle directory (default: the embedded one)")
@@ -139,7 +141,11 @@ def add_parsers(sub) -> None:
     de.add_argument("--seed", type=int, default=0, help="scene and rollout seed")
     de.set_defaults(func=cmd_demo)
 
-    ex = sub.add_parser("example", help="score a synthetic batch with a random-weight model")
+    ex = sub.add_parser(
+        "example",
+        help="score a synthetic batch with a random-weight model",
+        examples=("jaxrisk example --out ex/ --b 8 --t 6 --size 128x224 --images",),
+    )
     ex.add_argument("--out", required=True, help="output directory")
     ex.add_argument("--b", type=positive_int, default=8, help="rollouts")
     ex.add_argument("--t", type=positive_int, default=6, help="frames per rollout")

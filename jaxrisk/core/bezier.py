@@ -61,7 +61,7 @@ def bezier_cdf(
     on CPU that fuses into one elementwise loop, ~10× faster for a risk map's queries, and
     it sidesteps an XLA CPU miscompilation (jax 0.10.2) of the stacked form when its
     result feeds another elementwise op under ``vmap`` (wrong values; see
-    ``tests/test_bezier.py``).
+    ``tests/core/test_bezier.py``).
     """
     if axis not in (0, -1):
         raise ValueError(f"bezier_cdf: axis must be 0 or -1, got {axis}")

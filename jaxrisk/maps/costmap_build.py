@@ -97,7 +97,7 @@ def build_costmap(
             error around it (in risk) is below this; else computed exactly.
 
     Returns:
-        A costmap whose ``values`` are :func:`~jaxrisk.map_frame_values` at the nodes
+        A costmap whose ``values`` are :func:`~jaxrisk.maps.query.map_frame_values` at the nodes
         (exactly with ``levels=0``; elsewhere within about ``tolerance`` of it).
     """
     if not isinstance(rmap, RiskMap):

@@ -11,6 +11,7 @@ rollout never looks safer than a clean one. A map built from an observation with
 non-finite feature (``RiskMap.corrupt``) answers every query so.
 """
 
+import warnings
 from dataclasses import dataclass
 
 import jax
@@ -130,7 +131,14 @@ def steps_result(out: dict, stat) -> ScoreResult:
 
 
 def rank_rollouts(rmap: RiskMap, trajectories: jax.Array) -> jax.Array:
-    """The candidates ``[N, T, m, 3]`` ordered safest first, per held object: ``[N, m]``."""
+    """Deprecated (goes in the next release): ``map_trajectory_values(rmap,
+    trajectories).ranking`` is the same ``[N, m]`` ordering, safest first."""
+    warnings.warn(
+        "rank_rollouts is deprecated and goes in the next release: use "
+        "map_trajectory_values(rmap, trajectories).ranking",
+        DeprecationWarning,
+        stacklevel=2,
+    )
     return map_trajectory_values(rmap, trajectories).ranking
 
 

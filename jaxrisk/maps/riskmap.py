@@ -166,7 +166,8 @@ def build_map(
     """
     if not isinstance(observation, Observation):
         raise TypeError(
-            f"observation must be a jaxrisk.Observation, got {type(observation).__name__}"
+            "observation must be a jaxrisk.maps.riskmap.Observation, "
+            f"got {type(observation).__name__}"
         )
     if config.distance != "euclidean":
         raise ValueError(

@@ -7,7 +7,7 @@ A path is ``T`` waypoints ``[T, 3]`` (world frame, metres) after a fixed start. 
 is the map's trajectory value V (:func:`~jaxrisk.map_trajectory_values`: the frame
 statistic at every waypoint, then the trajectory statistic), the goal distance, the path
 energy (T·Σ‖Δx‖² is L² for an evenly spaced straight line of length L, whatever T is),
-and, when the parameters carry an α-:class:`~jaxrisk.Buffer`, a penalty on waypoints
+and, when the parameters carry an α-:class:`~jaxrisk.maps.buffer.Buffer`, a penalty on waypoints
 closer than the margin m to the union of α-balls. :class:`ClearProjection` instead moves
 every waypoint out of the balls (a projection for the sampling and gradient planners).
 """

@@ -5,7 +5,7 @@ perturbations of them) follows ``jax.grad`` of the problem's cost with an optax 
 for ``steps`` steps, projected after every step when the problem has a projection. A
 non-finite gradient leaves that restart where it is for the step. The result is the
 cheapest sequence any restart reached at any step. Use a smooth cost: the mean, the
-smooth quantile (:class:`~jaxrisk.FrameSmoothQuantile`) or the soft max over the map.
+smooth quantile (:class:`~jaxrisk.core.values.FrameSmoothQuantile`) or the soft max over the map.
 """
 
 from dataclasses import dataclass

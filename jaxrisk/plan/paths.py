@@ -1,7 +1,7 @@
 """``plan_path``: a held object from start to goal through a risk map, checked and jitted.
 
 The checked entry point beside the pure planners, as :func:`~jaxrisk.risk_map` is beside
-:func:`~jaxrisk.build_map`: start and goal must be finite and inside the map's bounds,
+:func:`~jaxrisk.maps.riskmap.build_map`: start and goal must be finite and inside the map's bounds,
 the held index must exist, and the program is compiled once per planner, cost and
 horizon (a new map of the same size, start, goal or key reuses it).
 """

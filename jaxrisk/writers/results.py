@@ -65,7 +65,8 @@ def write_result(
     """Write ``values.csv`` and ``ranking.json`` (and ``images.npz`` if present) to ``out_dir``.
 
     Held names are made unique (``name``, ``name-2``, ...). ``images.npz`` holds the float
-    and id arrays of :class:`jaxrisk.RiskImages` and, with ``bundle``, the id → name tables:
+    and id arrays of :class:`jaxrisk.core.results.RiskImages` and, with ``bundle``, the
+    id → name tables:
     ``category_names`` (ids 0…q−1; −1 unknown), ``reason_names`` (ids 0…; −1 no reason,
     −2 pair not rated, −3 unknown object), ``reason_colours`` and ``held_names``.
     """

@@ -1,0 +1,63 @@
+"""The main job: ``jaxrisk demo`` with the embedded default bundle."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from jaxrisk.cli import main
+from jaxrisk.storage.shipped import default_bundle
+
+pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
+
+
+def test_default_bundle_loads_and_knows_the_demo_objects():
+    bundle = default_bundle()
+    assert len(bundle.categories) == 338 and bundle.config.max_distance == 0.5
+    assert bundle.risk_lut.pair("solo cup", "laptop") == (0.0, "spillage")
+
+
+def test_demo_writes_images_values_curves_and_ranking(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path), "--frames", "6"]) == 0
+    names = {p.name for p in tmp_path.iterdir()}
+    assert {"values.csv", "ranking.json", "value_curves.png", "risk_rollout_0.png"} <= names
+    assert {"plan.png", "risk_rollout_5.png", "frame_pictures.png"} <= names
+    assert {"corridor.png", "risk_rollout_6.png"} <= names
+    img = cv2.imread(str(tmp_path / "risk_rollout_0.png"))
+    assert img is not None and img.shape[2] == 3 and img.std() > 0
+    # the colour bar at the right: turbo from red (1, risky, top) to dark blue (0, bottom)
+    bar = img[40 : img.shape[0] - 60, -88:-74].astype(int)  # BGR
+    assert bar[0].mean(0)[2] > bar[0].mean(0)[0] and bar[-1].mean(0)[0] > bar[-1].mean(0)[2]
+    panel = cv2.imread(str(tmp_path / "frame_pictures.png"))
+    assert panel.shape[0] >= 480 and panel.std() > 0
+    doc = json.loads((tmp_path / "ranking.json").read_text())
+    ranking = doc["solo cup"]
+    risks = [r["risk"] for r in ranking]
+    assert risks == sorted(risks) and all(np.isfinite(risks)) and len(ranking) == 7
+    # the straight path over the laptop is not the safest
+    assert ranking[0]["rollout"] != 2 and "straight" in ranking_entry(ranking, 2)["label"]
+    # the planning scene: MPPI beats the straight line on the map and, rendered and
+    # scored like the other rollouts, by the scorer too
+    planning = doc["planning"]
+    assert planning["planner"] == "MPPI" and planning["plan_rollout"] == 5
+    assert planning["plan"]["map_risk"] < planning["straight_line"]["map_risk"]
+    assert planning["plan"]["goal_miss"] < 0.01
+    assert ranking_entry(ranking, 5)["risk"] < ranking_entry(ranking, 2)["risk"]
+    assert ranking_entry(ranking, 5)["label"].endswith("(MPPI plan)")
+    # the paper's planner on the same map: certified outside the α-balls, and ranked
+    # safer than the straight line by the scorer
+    corridor = planning["corridor"]
+    assert corridor["certified"] and corridor["clearance_bound_m"] >= 0
+    assert corridor["rollout"] == 6 and corridor["pieces"] == 16
+    assert ranking_entry(ranking, 6)["risk"] < ranking_entry(ranking, 2)["risk"]
+    assert ranking_entry(ranking, 6)["label"].endswith("(corridor plan)")
+    section = cv2.imread(str(tmp_path / "corridor.png"))
+    assert section is not None and section.shape[1] > 600 and section.std() > 0
+    plan = cv2.imread(str(tmp_path / "plan.png"))
+    assert plan is not None and plan.shape[1] > 400 and plan.std() > 0
+    assert "ranking, safest first" in capsys.readouterr().out
+
+
+def ranking_entry(ranking: list[dict], rollout: int) -> dict:
+    return next(r for r in ranking if r["rollout"] == rollout)
