@@ -1,6 +1,6 @@
 """The exact weighted selection: bisection against two alternatives, A/B in one process.
 
-``jaxrisk.core.quantile._select`` bisects 32-bit order keys (~24 counting passes). This
+``jaxrisk.core.values._select`` bisects 32-bit order keys (~24 counting passes). This
 times it, under ``jax.vmap`` as a map query uses it, against
 
 - ``pivots``: ``p`` pivots per pass (log₂(p + 1) bits of the bracket per pass, p counts);
@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from bench_core import cpu_name
 
-from jaxrisk.core.quantile import _order_key, _select
+from jaxrisk.core.values import _order_key, _select
 
 _MAX = jnp.iinfo(jnp.int32).max
 _MIN = jnp.iinfo(jnp.int32).min

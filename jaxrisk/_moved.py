@@ -14,6 +14,10 @@ import types
 import warnings
 
 MOVED = {
+    "jaxrisk.core.quantile": "jaxrisk.core.values",
+    "jaxrisk.core.cell_scoring": "jaxrisk.core.score",
+    "jaxrisk.core.centroids": "jaxrisk.core.stages",
+    "jaxrisk.core.resize": "jaxrisk.core.stages",
     "jaxrisk.core.batch": "jaxrisk.core.inputs",
     "jaxrisk.core.riskmap": "jaxrisk.maps.riskmap",
     "jaxrisk.core.mapper": "jaxrisk.maps.build",

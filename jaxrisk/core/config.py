@@ -36,7 +36,7 @@ class ScoreConfig:
             (features upsampled, the network per pixel: the original) or ``cells`` (each
             feature cell one point at its pixels' mean position, weighted by their
             count, no upsampling; values only — for world-model frames,
-            :mod:`jaxrisk.core.cell_scoring`). A risk map chooses its points with
+            :mod:`jaxrisk.core.score`). A risk map chooses its points with
             :class:`~jaxrisk.PointSet`; ``cells`` builds it like ``grid``.
         outputs: ``values`` (planners: no images materialised) or ``images``.
         frames_per_chunk: frames processed together; memory is bounded by this, not t.
@@ -46,7 +46,7 @@ class ScoreConfig:
         matmul_dtype: ``float32`` or ``bfloat16`` (faster, approximate) network matmuls.
         likelihood: ``network`` (default: the network on every cell) or ``centroids``
             (opt-in, fast: the network once per held object × LUT centroid, each cell
-            the curve of its nearest centroid or a mixture; :mod:`jaxrisk.core.centroids`).
+            the curve of its nearest centroid or a mixture; :mod:`jaxrisk.core.stages`).
         likelihood_top_k: centroids mixed per cell with ``centroids`` (1: the nearest),
             weighted by softmax(prior temperature · cosine).
         risk: ``single`` (the paper: the bundle's network), ``mean`` (an ensemble

@@ -10,9 +10,9 @@ first pixel in raster order.
 import jax
 import jax.numpy as jnp
 
-from jaxrisk.core import resize
 from jaxrisk.core.geometry import back_project, valid_depth
 from jaxrisk.core.prior import UNKNOWN, UNKNOWN_OBJECT
+from jaxrisk.core.stages import nearest_index
 
 
 def world_points(obs, t: int) -> tuple[jax.Array, jax.Array]:
@@ -36,8 +36,8 @@ def world_points(obs, t: int) -> tuple[jax.Array, jax.Array]:
 
 def cell_segments(t: int, h: int, w: int, height: int, width: int) -> jax.Array:
     """Segment id of each pixel ``[t·H·W]``: its frame's feature cell under the pixel centre."""
-    rows = resize.nearest_index(height, h)[:, None] * w
-    cell = (rows + resize.nearest_index(width, w)[None, :]).reshape(-1)  # [H*W]
+    rows = nearest_index(height, h)[:, None] * w
+    cell = (rows + nearest_index(width, w)[None, :]).reshape(-1)  # [H*W]
     return (jnp.arange(t)[:, None] * (h * w) + cell[None, :]).reshape(-1)
 
 

@@ -8,12 +8,11 @@ import numpy as np
 
 from jaxrisk.core import checks
 from jaxrisk.core.bundle import ModelBundle
-from jaxrisk.core.centroids import network_constants
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.inputs import FrameBatch, HeldObjects, held_objects
 from jaxrisk.core.results import ScoreResult
 from jaxrisk.core.score import score
-from jaxrisk.core.stages import likelihood_weights
+from jaxrisk.core.stages import likelihood_weights, network_constants
 
 _SCORE = jax.jit(score, static_argnames=("config",))
 

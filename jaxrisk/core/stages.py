@@ -14,6 +14,30 @@ Bilinear upsampling of control values keeps every pixel's curve a valid CDF (a c
 combination of increasing control vectors is increasing), but interpolates the network's
 outputs rather than evaluating the network on interpolated features; the benchmark
 measures that difference.
+
+**The centroid likelihood**: the network once per (held object, LUT centroid) pair.
+
+For world-model planners whose rollouts are predicted feature frames, the scene changes
+per rollout and no map can be built once; the network pass per cell then dominates. The
+object LUT already tells which centroids a cell is near, so (opt-in,
+``ScoreConfig(likelihood="centroids")``) the likelihood is taken from the curves of those
+centroids instead, evaluated once per program:
+
+    ctrl(held, φ) ≈ Σ_{j ∈ top-k(φ)} w_j · ctrl(held, μ_j),  w = softmax(temperature · cos(φ, μ_j))
+
+with k = ``likelihood_top_k`` (1: the nearest centroid's curve) and the prior's
+temperature. A frame then costs the cosine matmul the prior needs anyway. A convex
+combination of increasing control vectors is increasing, so every curve stays a CDF. The
+network stays the default; ``benchmarks/bench_plan.py`` measures the error.
+
+**Grid → pixel resampling** (half-pixel centres, as ``align_corners=False``).
+
+Grid cell i of an ``h``-cell axis covers pixels [i·H/h, (i+1)·H/h); pixel Y samples the
+grid at s = (Y + 0.5)·h/H − 0.5, clamped to [0, h − 1], which is what PyTorch's
+``interpolate(mode="bilinear", align_corners=False)`` and ``jax.image.resize`` do when
+upsampling. Discrete ids take the cell under the pixel *centre*, floor((Y + 0.5)·h/H)
+(PyTorch's ``nearest-exact``), the cell with the larger bilinear weight. Weights and
+indices are NumPy constants: one program per shape.
 """
 
 import functools
@@ -21,17 +45,142 @@ from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import nnx
 
-from jaxrisk.core import resize
 from jaxrisk.core.bundle import ModelBundle
-from jaxrisk.core.centroids import centroid_curves, mixture_likelihood
 from jaxrisk.core.chunking import chunked
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.geometry import unit
 from jaxrisk.core.inference import RiskFieldWeights
 from jaxrisk.core.inputs import HeldObjects
 from jaxrisk.core.prior import classify, prior
+
+
+def bilinear_taps(out: int, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lower index, upper index, upper weight) of each of ``out`` samples of a ``size`` axis."""
+    src = np.clip((np.arange(out) + 0.5) * size / out - 0.5, 0.0, size - 1)
+    lo = np.floor(src).astype(np.int32)
+    hi = np.minimum(lo + 1, size - 1).astype(np.int32)
+    return lo, hi, (src - lo).astype(np.float32)
+
+
+def nearest_index(out: int, size: int) -> np.ndarray:
+    """Grid cell under the centre of each of ``out`` pixels: floor((Y + 0.5)·size/out)."""
+    return np.minimum(((2 * np.arange(out) + 1) * size) // (2 * out), size - 1).astype(np.int32)
+
+
+def _lerp_axis(x: jax.Array, axis: int, out: int) -> jax.Array:
+    lo, hi, w = bilinear_taps(out, x.shape[axis])
+    shape = [1] * x.ndim
+    shape[axis] = out
+    w = w.reshape(shape)
+    return jnp.take(x, lo, axis=axis) * (1.0 - w) + jnp.take(x, hi, axis=axis) * w
+
+
+def bilinear(x: jax.Array, height: int, width: int) -> jax.Array:
+    """Bilinear upsampling ``x[h, w, ...] -> [H, W, ...]`` (separable: rows, then columns)."""
+    return _lerp_axis(_lerp_axis(x, 0, height), 1, width)
+
+
+def interpolation_matrix(out: int, size: int) -> np.ndarray:
+    """``[out, size]`` bilinear weights: row Y holds the two taps of sample Y (half-pixel
+    centres, clamped), so ``matrix @ x`` resamples axis 0 of ``x`` as :func:`bilinear` does."""
+    lo, hi, w = bilinear_taps(out, size)
+    matrix = np.zeros((out, size), np.float32)
+    rows = np.arange(out)
+    np.add.at(matrix, (rows, lo), 1.0 - w)
+    np.add.at(matrix, (rows, hi), w)
+    return matrix
+
+
+def bilinear_planes(x: jax.Array, height: int, width: int) -> jax.Array:
+    """Bilinear upsampling of planes ``x[..., h, w] -> [..., H, W]`` as two small matmuls.
+
+    The same samples as :func:`bilinear` (each output sums two taps per axis; the other
+    weights are exact zeros), but the output is a matmul's, materialised once: XLA on CPU
+    fuses a gather-based upsampling into every consumer, recomputing it per consumer (a
+    frame's quantile passes read it ~10 times), which made the per-pixel stage ~20× slower.
+    """
+    x = x.astype(jnp.float32)
+    wy = jnp.asarray(interpolation_matrix(height, x.shape[-2]))
+    rows = jnp.einsum("Yh,...hw->...Yw", wy, x, precision="highest")
+    wx = jnp.asarray(interpolation_matrix(width, x.shape[-1]))
+    # A dense [w, W] product, though only 2 of each output's w weights are nonzero. Tried
+    # and measured slower: a banded form (3 taps per block of output columns, ~20× fewer
+    # flops) and columns first (fewer flops at 32 × 56): XLA turns them into fusions that
+    # it recomputes in every consumer, 3× slower overall.
+    return jnp.einsum("...Yw,Xw->...YX", rows, wx, precision="highest")
+
+
+def nearest(x: jax.Array, height: int, width: int) -> jax.Array:
+    """Cell-under-centre upsampling ``x[h, w, ...] -> [H, W, ...]`` (category and reason ids)."""
+    rows = jnp.take(x, nearest_index(height, x.shape[0]), axis=0)
+    return jnp.take(rows, nearest_index(width, x.shape[1]), axis=1)
+
+
+def bilinear_at(
+    grid: jax.Array, rows: jax.Array, cols: jax.Array, height: int, width: int
+) -> jax.Array:
+    """``bilinear(grid, height, width)[rows, cols]`` without materialising the full image.
+
+    Args:
+        grid: ``[h, w, ...]``.
+        rows, cols: ``[B]`` int pixel coordinates in the ``height × width`` image.
+
+    Returns:
+        ``[B, ...]`` samples.
+    """
+    ylo, yhi, wy = (jnp.asarray(a)[rows] for a in bilinear_taps(height, grid.shape[0]))
+    xlo, xhi, wx = (jnp.asarray(a)[cols] for a in bilinear_taps(width, grid.shape[1]))
+    extra = (1,) * (grid.ndim - 2)
+    wy, wx = wy.reshape(-1, *extra), wx.reshape(-1, *extra)
+    top = grid[ylo, xlo] * (1.0 - wx) + grid[ylo, xhi] * wx
+    bottom = grid[yhi, xlo] * (1.0 - wx) + grid[yhi, xhi] * wx
+    return top * (1.0 - wy) + bottom * wy
+
+
+def centroid_curves(
+    bundle: ModelBundle,
+    held: HeldObjects,
+    config: ScoreConfig = ScoreConfig(),
+    weights: RiskFieldWeights | None = None,
+) -> jax.Array:
+    """The network's control values for every held object × LUT centroid: ``[m, Q, n]``."""
+    return bundle.model.cross(
+        held.features,
+        bundle.object_lut.centroids,
+        matmul_dtype=config.matmul_dtype,
+        weights=weights,
+    )
+
+
+def network_constants(
+    bundle: ModelBundle, held: HeldObjects, config: ScoreConfig, weights
+) -> jax.Array | None:
+    """The centroid curves when ``config`` asks for them (once per program), else None."""
+    if config.likelihood != "centroids":
+        return None
+    return centroid_curves(bundle, held, config, weights)
+
+
+def mixture_likelihood(
+    curves: jax.Array, cos: jax.Array, top_k: int, temperature: float
+) -> jax.Array:
+    """Control values ``[m, N, n]`` of cells with cosines ``cos[N, Q]`` to the centroids.
+
+    Args:
+        curves: :func:`centroid_curves` ``[m, Q, n]``.
+        cos: ``[N, Q]`` cosine of each cell to each centroid.
+        top_k: centroids mixed per cell (1: the nearest one's curve).
+        temperature: softmax temperature of the mixture weights.
+    """
+    k = min(top_k, cos.shape[-1])
+    if k == 1:
+        return curves[:, jnp.argmax(cos, axis=-1)]
+    top_cos, top_idx = jax.lax.top_k(cos, k)  # [N, k]
+    weights = jax.nn.softmax(temperature * top_cos, axis=-1)
+    return jnp.einsum("nk,mnkc->mnc", weights, curves[:, top_idx])
 
 
 @jax.tree_util.register_dataclass
@@ -97,7 +246,7 @@ def cell_fields(
     """Likelihood and prior of unit feature cells ``cells[N, c]`` → :class:`Fields` ``[N]``.
 
     ``weights`` passes :meth:`RiskField.inference_weights` and ``curves`` the
-    :func:`~jaxrisk.core.centroids.centroid_curves` (``likelihood="centroids"``)
+    :func:`~jaxrisk.core.stages.centroid_curves` (``likelihood="centroids"``)
     precomputed: the scorer computes them once per program rather than once per chunk.
     """
     cos = cells @ bundle.object_lut.centroids.T  # [N, Q]
@@ -130,12 +279,12 @@ def cell_fields(
 
 def grid_to_pixels(fields: Fields, height: int, width: int) -> Fields:
     """:class:`Fields` on an ``h × w`` grid → on ``height × width`` pixels (half-pixel centres)."""
-    up = lambda x: None if x is None else resize.bilinear(x, height, width)  # noqa: E731
+    up = lambda x: None if x is None else bilinear(x, height, width)  # noqa: E731
     return Fields(
         up(fields.ctrl),
         up(fields.prior),
-        resize.nearest(fields.reason, height, width),
-        resize.nearest(fields.category, height, width),
+        nearest(fields.reason, height, width),
+        nearest(fields.category, height, width),
         up(fields.spread),
         up(fields.other),
     )
@@ -166,9 +315,7 @@ def pixel_fields(
 
     def at_pixels(ids):
         f, r, c = ids
-        sample = jax.vmap(
-            lambda i, y, x: resize.bilinear_at(grids[i], y[None], x[None], height, width)[0]
-        )
+        sample = jax.vmap(lambda i, y, x: bilinear_at(grids[i], y[None], x[None], height, width)[0])
         return cell_fields(bundle, held, unit(sample(f, r, c)), config, weights, curves)
 
     out = chunked(at_pixels, (frame, rows, cols), cells_per_call(config, held))
@@ -245,13 +392,13 @@ def planes_of(fields: Fields) -> Fields:
 
 def planes_to_pixels(planes: Fields, height: int, width: int) -> Fields:
     """Planes on an ``h × w`` grid → on ``height × width`` pixels: control values and prior
-    bilinearly in one pair of small matmuls (:func:`jaxrisk.core.resize.bilinear_planes`),
+    bilinearly in one pair of small matmuls (:func:`jaxrisk.core.stages.bilinear_planes`),
     ids from the cell under the pixel centre."""
     # control values and prior apart: slicing them out of one upsampled block would copy
     # the n planes (XLA materialises slices)
-    ctrl = resize.bilinear_planes(planes.ctrl, height, width)
-    prior = resize.bilinear_planes(planes.prior, height, width)
-    reason = jax.vmap(lambda r: resize.nearest(r, height, width))(planes.reason)
-    up = lambda x: None if x is None else resize.bilinear_planes(x, height, width)  # noqa: E731
-    category = resize.nearest(planes.category, height, width)
+    ctrl = bilinear_planes(planes.ctrl, height, width)
+    prior = bilinear_planes(planes.prior, height, width)
+    reason = jax.vmap(lambda r: nearest(r, height, width))(planes.reason)
+    up = lambda x: None if x is None else bilinear_planes(x, height, width)  # noqa: E731
+    category = nearest(planes.category, height, width)
     return Fields(ctrl, prior, reason, category, up(planes.spread), up(planes.other))

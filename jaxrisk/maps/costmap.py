@@ -24,8 +24,8 @@ import numpy as np
 
 from jaxrisk.core import checks
 from jaxrisk.core.config import ScoreConfig
-from jaxrisk.core.quantile import EMPTY_RISK
 from jaxrisk.core.results import ScoreResult
+from jaxrisk.core.values import EMPTY_RISK
 from jaxrisk.maps.query import StepValues, steps_result
 
 

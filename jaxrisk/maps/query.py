@@ -24,10 +24,9 @@ from jaxrisk.core import checks
 from jaxrisk.core.bezier import bezier_cdf
 from jaxrisk.core.chunking import chunked
 from jaxrisk.core.posterior import attenuated_prior, point_distance, risk, viability
-from jaxrisk.core.quantile import EMPTY_RISK
 from jaxrisk.core.results import ScoreResult
 from jaxrisk.core.sharding import ROLLOUTS, cut, pad_rows
-from jaxrisk.core.values import ranking, trajectory_values
+from jaxrisk.core.values import EMPTY_RISK, ranking, trajectory_values
 from jaxrisk.maps.riskmap import RiskMap
 
 _RISKS_PER_CHUNK = 2**21

@@ -30,12 +30,11 @@ import numpy as np
 from jaxrisk.core import checks
 from jaxrisk.core import points as scene_points
 from jaxrisk.core.bundle import ModelBundle
-from jaxrisk.core.centroids import network_constants
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.inputs import HeldObjects
 from jaxrisk.core.modes import check_mode
 from jaxrisk.core.score import sound_grids
-from jaxrisk.core.stages import frame_fields, likelihood_weights
+from jaxrisk.core.stages import frame_fields, likelihood_weights, network_constants
 
 PointKind = Literal["pixels", "cells", "voxels"]
 

@@ -11,9 +11,8 @@ import pytest
 
 from jaxrisk import FrameBatch, FrameMean, FrameQuantile, ScoreConfig, Scorer, score
 from jaxrisk.core.prior import PriorConfig
-from jaxrisk.core.quantile import EMPTY_RISK
-from jaxrisk.core.resize import nearest_index
-from jaxrisk.core.stages import grid_cells
+from jaxrisk.core.stages import grid_cells, nearest_index
+from jaxrisk.core.values import EMPTY_RISK
 
 pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
 
@@ -133,8 +132,7 @@ def test_cells_with_the_centroid_likelihood_and_depth_distance(bundle, data):
 
 
 def test_the_scorer_keeps_the_centroid_curves_of_its_held_objects(bundle, data):
-    from jaxrisk.core.centroids import network_constants
-    from jaxrisk.core.stages import likelihood_weights
+    from jaxrisk.core.stages import likelihood_weights, network_constants
 
     cfg = dataclasses.replace(CELLS, likelihood="centroids")
     scorer = Scorer(bundle, cfg)

@@ -8,8 +8,15 @@ import pytest
 from jaxrisk.core.bezier import bezier_cdf
 from jaxrisk.core.geometry import back_project
 from jaxrisk.core.posterior import pixel_distance, point_distance
-from jaxrisk.core.resize import bilinear, bilinear_planes, interpolation_matrix
-from jaxrisk.core.stages import Fields, grid_to_pixels, planes_of, planes_to_pixels
+from jaxrisk.core.stages import (
+    Fields,
+    bilinear,
+    bilinear_planes,
+    grid_to_pixels,
+    interpolation_matrix,
+    planes_of,
+    planes_to_pixels,
+)
 
 
 def _reference_bilinear(x: np.ndarray, height: int, width: int) -> np.ndarray:

@@ -16,7 +16,7 @@ from jaxrisk import (
     costmap_trajectory_values,
     risk_map,
 )
-from jaxrisk.core.quantile import EMPTY_RISK
+from jaxrisk.core.values import EMPTY_RISK
 from jaxrisk.maps.costmap import costmap_frame_values
 from jaxrisk.maps.query import map_frame_values
 from jaxrisk.plan import MPPI, PathCost, PathParams, plan_path
