@@ -81,6 +81,15 @@ def _warn(old: str, new: str) -> None:
     )
 
 
+def _submodule(package: str):
+    def get(name: str):
+        if f"{package}.{name}" in MOVED:
+            return importlib.import_module(f"{package}.{name}")
+        raise AttributeError(f"module {package!r} has no attribute {name!r}")
+
+    return get
+
+
 class _Alias(importlib.abc.Loader):
     def __init__(self, new: str | None):
         self.new = new
@@ -90,6 +99,7 @@ class _Alias(importlib.abc.Loader):
         if self.new is None:  # the emptied package itself
             module = types.ModuleType(spec.name, "Moved: see jaxrisk._moved.MOVED.")
             module.__path__ = []
+            module.__getattr__ = _submodule(spec.name)  # jaxrisk.io.bundles without an import
             return module
         _warn(spec.name, self.new)
         module = importlib.import_module(self.new)

@@ -245,11 +245,13 @@ def test_old_module_paths_are_deprecated_aliases_of_the_new_modules():
         "from jaxrisk.io.bundles import load_bundle\n"
         "from jaxrisk.core.riskmap import RiskMap\n"
         "import jaxrisk.maps.riskmap as m\n"
+        "import jaxrisk.io\n"
         "print(load_bundle is new.load_bundle, RiskMap is m.RiskMap,\n"
-        "      new.__spec__.name, m.__name__)\n"
+        "      new.__spec__.name, m.__name__, jaxrisk.io.trees.__name__)\n"
     )
     assert _fresh_python(code).split() == [
-        "warned", "True", "True", "True", "jaxrisk.storage.bundles", "jaxrisk.maps.riskmap"
+        "warned", "True", "True", "True", "jaxrisk.storage.bundles", "jaxrisk.maps.riskmap",
+        "jaxrisk.storage.trees",
     ]  # fmt: skip
 
 
