@@ -12,11 +12,13 @@ from jaxrisk.cli.models import held_from_args, rgbd_from_args
 def open_sources(args, paths: list[str] | None = None, option: str = "--input") -> list:
     """The recordings (``paths``, else ``args.input``; ``option`` names them in errors), with
     held positions from trajectories or pose streams."""
+    from jaxrisk.readers.datasets import expand_inputs
     from jaxrisk.readers.observation import read_trajectory
     from jaxrisk.readers.poses import WithHeldPoses, camera_poses, read_stream
     from jaxrisk.readers.sources import WithHeldMasks, open_recording
 
-    paths = args.input if paths is None else paths
+    named = expand_inputs(args.input if paths is None else paths, option)
+    paths = [path for _, path in named]
     n = len(paths)
     for flag, given in (
         ("--held-trajectory", args.held_trajectory),
@@ -40,6 +42,8 @@ def open_sources(args, paths: list[str] | None = None, option: str = "--input") 
         info_topic=args.info_topic,
     )
     sources = [open_recording(p, **options) for p in paths]
+    for source, (label, _) in zip(sources, named, strict=True):
+        source.label = label or source.label
     if args.held_pose:
         cams = args.camera_pose * n if len(args.camera_pose) == 1 else args.camera_pose
         sources = [

@@ -101,10 +101,13 @@ def add_parser(sub) -> None:
     )
     sc.add_argument(
         "--input",
-        action="append",
+        action="extend",
+        nargs="+",
         required=True,
         metavar="PATH",
-        help="feature batch .npz; with --backbone an rgb batch .npz or a recording (repeatable)",
+        help="feature batch .npz; with --backbone an rgb batch .npz, or recordings: paths, "
+        "quoted glob patterns or dataset roots (every recording below, named by its folder; "
+        "repeatable)",
     )
     sc.add_argument("--out", required=True, help="output directory")
     sc.add_argument("--images", action="store_true", help="also write images.npz (rgb batches)")

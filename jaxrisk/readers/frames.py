@@ -88,6 +88,7 @@ class FrameSource:
         conventions: depth unit and scale, invalid-depth rule, intrinsics source, pose
             convention, time base — as read, for the user to check.
         dropped: one line per frame that was left out (e.g. no depth within tolerance).
+        label: the name outputs give the recording (default: from its path).
         depth_stated: the depth scale was given by the user (``depth_scale``): depth is
             then taken as it comes; otherwise a frame whose median valid depth is beyond
             ``IMPLAUSIBLE_DEPTH`` (20 m) is refused as a unit mix-up (millimetres stored
@@ -106,10 +107,15 @@ class FrameSource:
     conventions: dict = field(default_factory=dict)
     dropped: list = field(default_factory=list)
     depth_stated: bool = False
+    label: str | None = None
 
     @property
     def name(self) -> str:
-        """The recording's name: its file or folder name without extension."""
+        """The recording's name: its ``label`` (a recording found under a dataset root is
+        labelled by its folder below the root), else its file or folder name without
+        extension."""
+        if self.label:
+            return self.label
         base = os.path.basename(os.path.normpath(self.path))
         return os.path.splitext(base)[0] if os.path.isfile(self.path) else base
 

@@ -224,6 +224,7 @@ class WithHeldPoses(FrameSource):
             has_held=True,
             dropped=source.dropped,
             depth_stated=source.depth_stated,
+            label=source.label,
             conventions={
                 **source.conventions,
                 "held": f"{held.source} (world) through "

@@ -275,6 +275,7 @@ class WithHeldMasks(FrameSource):
             has_held=True,
             dropped=source.dropped,
             depth_stated=source.depth_stated,
+            label=source.label,
             conventions={**source.conventions, "held": f"mean point of the masks in {folder}"},
         )
 

@@ -190,3 +190,18 @@ def test_held_pose_stream_and_automatic_reference_mask(env, capsys):
     capsys.readouterr()
     assert main([*argv[:-2], "--out", out, "--held-pose", "/mocap/cup"]) == 2
     assert "one --held-pose per --input" in capsys.readouterr().err
+
+
+def test_a_dataset_root_and_several_paths_in_one_input(env, tmp_path):
+    root, p, base = env
+    dataset = tmp_path / "dataset"
+    for scene in ("scene_a", "scene_b"):
+        os.makedirs(dataset / scene)
+        os.rename(fx.authors_folder(str(dataset / scene), fx.frames()), dataset / scene / "take")
+    out = str(tmp_path / "out")
+    argv = [*base, "--distance", "depth", "--fps", "10", "--out", out]
+    assert main([*argv, "--input", str(dataset), p["dir"]]) == 0  # a root and a recording
+    names = {r["recording"] for r in _rows(out)}
+    assert names == {"scene_a/take", "scene_b/take", "rec_dir"}
+    ranking = json.loads(open(os.path.join(out, "ranking.json")).read())
+    assert {e["recording"] for e in ranking["solo cup"]} == names
