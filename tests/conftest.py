@@ -39,6 +39,18 @@ from jaxrisk import RiskFieldConfig, random_bundle  # noqa: E402
 
 from .ensemble_helpers import ens_frames, ensemble  # noqa: E402, F401
 
+# the heaviest files first, so that the two workers end together (longest jobs first);
+# the order within each group stays the collection's
+HEAVY_FIRST = ("tests/train/", "tests/evaluate/", "tests/test_docs.py", "tests/cli/", "tests/jobs/")
+
+
+def pytest_collection_modifyitems(items) -> None:
+    def rank(item) -> int:
+        return next((i for i, p in enumerate(HEAVY_FIRST) if item.nodeid.startswith(p)), 99)
+
+    items.sort(key=rank)
+
+
 CATEGORIES = ("solo cup", "laptop", "table", "knife", "person", "cereal box")
 
 
