@@ -1,7 +1,7 @@
 """Adapting a trained likelihood to new demonstrations without forgetting the old ones.
 
 The network continues from the bundle's weights on the new pairs' Bézier-CDF targets.
-Two things keep what it knew (both measured, README "Adapting a bundle"):
+Two things keep what it knew (both measured, docs/adaptation.md):
 
 - **replay**: every epoch mixes ``replay × (new rows)`` rows drawn from the bundle's
   replay sample of its own training pairs into the batches;

@@ -17,7 +17,7 @@ class AdaptConfig:
         replay: replayed rows per new row in every epoch (0: none).
         clip_norm: global gradient norm clip.
         dropout: train with the network's dropout (False: deterministic updates, a
-            faster compilation; measured as good, README "Adapting a bundle").
+            faster compilation; measured as good, docs/adaptation.md).
         seed: dropout, replay draws and order.
     """
 

@@ -10,7 +10,7 @@ EXAMPLES = """examples:
   jaxrisk batch --backbone dino/ --bundle B --manifest recordings.txt --held "solo cup" \\
       --distance depth --out scores/          # rerun the same command to resume
   srun -N 4 -n 8 jaxrisk batch --distributed --backbone dino/ --manifest recordings.txt \\
-      --held knife --distance depth --out /shared/scores/     # SLURM: see the README
+      --held knife --distance depth --out /shared/scores/     # SLURM: docs/jobs.md
 
 manifest: one recording per line (# comments; key=value options after the path:
 name, depth, intrinsics, held_trajectory, held_masks, fps, depth_scale).

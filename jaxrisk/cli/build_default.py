@@ -36,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=TARGETS,
         default="closest",
         help="trajectory CDF targets: every frame's distance (the paper's) or the closest "
-        "approach (the default's: measured better, README 'Training targets')",
+        "approach (the default's: measured better, docs/training.md, 'Training targets')",
     )
 
 

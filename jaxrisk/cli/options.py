@@ -86,7 +86,7 @@ def add_matmul_option(p) -> None:
         default="float32",
         help="matmul inputs of the backbone and the likelihood network (bfloat16: ~2-4x "
         "faster on CPUs with AMX/AVX-512-BF16, approximate; emulated and slower elsewhere, "
-        "with a warning; README: 'float32 or bfloat16')" + D,
+        "with a warning; docs/scoring.md: 'float32 or bfloat16')" + D,
     )
 
 

@@ -51,7 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=TARGETS,
         default="frames",
         help="what each trajectory's distance CDF is of: every frame's distance (the "
-        "paper's) or its closest approach (README: 'Training targets') (default: frames)",
+        "paper's) or its closest approach (docs/training.md: 'Training targets') (default: frames)",
     )
     p.add_argument("--epochs", type=int, default=50, help="passes over the training pairs")
     p.add_argument("--batch-size", type=int, default=4096, help="pairs per optimiser step")

@@ -76,7 +76,7 @@ def warn_if_emulated(matmul_dtype: str) -> None:
             Bfloat16Warning(
                 f"matmul_dtype='bfloat16' on a {backend} device without bfloat16 matmul "
                 f"units{hint}: they are emulated, usually slower than float32 here "
-                "(README: 'float32 or bfloat16')"
+                "(docs/scoring.md: 'float32 or bfloat16')"
             ),
             stacklevel=1,  # one location: Python's default filter shows it once per process
         )

@@ -59,7 +59,7 @@ class ValueProtocol:
         gaps: range (m) of the gap each candidate stops short of its object's nearest
             face: (0.02, 0.2), the default, makes the distance matter as well as the
             object; (0.02, 0.04) is the paper's streams, which all come right up to what
-            they approach (README "Evaluating a bundle" has both measured).
+            they approach (docs/evaluation.md has both measured).
     """
 
     scenes: int = 50

@@ -1,4 +1,4 @@
-"""``open_recording``: one opener for every recording kind (see the README's table).
+"""``open_recording``: one opener for every recording kind (the table in docs/recordings.md).
 
 =================  =========================================================================
 kind               recognised by
