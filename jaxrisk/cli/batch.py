@@ -9,6 +9,7 @@ from jaxrisk.cli.options import add_model_options, add_picture_options, add_read
 EXAMPLES = """examples:
   jaxrisk batch --backbone dino/ --bundle B --manifest recordings.txt --held "solo cup" \\
       --distance depth --out scores/          # rerun the same command to resume
+  jaxrisk batch --manifest features.txt --distance depth --out scores/  # own feature grids
   srun -N 4 -n 8 jaxrisk batch --distributed --backbone dino/ --manifest recordings.txt \\
       --held knife --distance depth --out /shared/scores/     # SLURM: docs/jobs.md
 
@@ -37,19 +38,40 @@ def _check_out(out: str) -> None:
             raise PermissionError(f"--out {out!r} is not writable")
 
 
+def _check_features(args, entries) -> None:
+    """Without --backbone every recording must carry its own feature grid: refuse the job
+    up front naming the first that does not."""
+    from jaxrisk.jobs.inputs import without_features
+
+    if args.held_image:
+        raise ValueError("--held-image needs --backbone (its features come from the backbone)")
+    entry = without_features(entries)
+    if entry is not None:
+        raise ValueError(
+            f"no --backbone, and recording {entry.name!r} ({entry.path}) carries no feature grid "
+            "(a project recording's feature_grid); give --backbone, or only recordings with "
+            "features"
+        )
+
+
 def cmd_batch(args) -> int:
     from jaxrisk.cli.distributed import join
-    from jaxrisk.cli.models import held_from_args, rgbd_from_args
+    from jaxrisk.cli.models import grid_scorer_from_args, held_from_args, rgbd_from_args
     from jaxrisk.jobs.job import BatchOptions, run_batch
     from jaxrisk.jobs.manifest import read_manifest
     from jaxrisk.jobs.merge import summary_line
 
     entries = read_manifest(args.manifest)
     _check_out(args.out)
+    if not args.backbone:
+        _check_features(args, entries)
     processes = join(args)
     images = args.pictures or args.video or bool(args.ply)
     args.images = images
-    rgbd = rgbd_from_args(args, images=images)
+    if args.backbone:
+        rgbd = rgbd_from_args(args, images=images)
+    else:
+        rgbd = grid_scorer_from_args(args, images=images)
     held = held_from_args(args, rgbd)
     options = BatchOptions(
         chunk=args.chunk,
@@ -112,7 +134,8 @@ def add_parsers(sub) -> None:
         "recordings/<name>/ as it finishes, a recording that fails is reported and the others "
         "go on, a rerun skips finished recordings (after checking their hashes) and redoes "
         "the rest, and one merged table is written at the end. Several processes or hosts "
-        "share the manifest through jax.distributed.",
+        "share the manifest through jax.distributed. Without --backbone, every recording "
+        "must carry its own feature grid (project recordings with feature_grid).",
         epilog=EXAMPLES,
     )
     p.add_argument("--manifest", required=True, metavar="FILE", help="recordings, one per line")
@@ -127,7 +150,7 @@ def add_parsers(sub) -> None:
         action="store_true",
         help="exit 0 even when some recordings failed (they are listed in merged/summary.json)",
     )
-    add_model_options(p, backbone_required=True)
+    add_model_options(p)
     rec = p.add_argument_group("reading (defaults for every recording; manifest keys win)")
     add_reading_options(rec)
     rec.add_argument(

@@ -60,7 +60,8 @@ def add_parsers(sub) -> None:
         nargs="+",
         metavar="REC",
         help="your recordings: plan each carry and compare with it (project "
-        "format with feature grids, or any kind with --backbone)",
+        "format with feature grids, or any kind with --backbone); paths, quoted glob "
+        "patterns or dataset roots, as jaxrisk score --input takes",
     )
     p.add_argument(
         "--backbone",
@@ -103,13 +104,16 @@ def recorded_carries(args, bundle) -> list:
     others through the backbone with their held positions."""
     from jaxrisk.cli.recordings import open_sources
     from jaxrisk.evaluate.recorded import project_carries, source_carries
+    from jaxrisk.readers.datasets import expand_inputs
     from jaxrisk.readers.sources import recording_kind
 
-    kinds = [recording_kind(path) for path in args.recordings]
+    named = expand_inputs(args.recordings, "--recordings")  # patterns and dataset roots
+    paths = [path for _, path in named]
+    kinds = [recording_kind(path) for path in paths]
     features = backbone_features(args.backbone, bundle) if args.backbone else None
-    others = [p for p, k in zip(args.recordings, kinds, strict=True) if k != "project"]
+    others = [p for p, k in zip(paths, kinds, strict=True) if k != "project"]
     if others and features is None:
-        kind = kinds[args.recordings.index(others[0])]
+        kind = kinds[paths.index(others[0])]
         raise ValueError(
             f"{others[0]}: a {kind} recording has no feature grids: give --backbone (the "
             "DINOv3 checkpoint the bundle was trained on)"
@@ -120,9 +124,9 @@ def recorded_carries(args, bundle) -> list:
         positions = positions or [None] * len(sources)
         opened = iter(zip(sources, positions, strict=True))
     carries = []
-    for path, kind in zip(args.recordings, kinds, strict=True):
+    for (name, path), kind in zip(named, kinds, strict=True):
         if kind == "project":
-            carries.append(project_carries(path, features))
+            carries.append(project_carries(path, features, name))
         else:
             source, pos = next(opened)
             carries.append(source_carries(source, args.held, features, pos, args.held_radius))

@@ -71,3 +71,12 @@ def rgbd_from_args(args, images: bool | None = None):
     cfg = config_from_args(args, images)
     dense = DenseConfig(target_height=args.height, stride=args.stride)  # cfg's matmul dtype
     return RGBDScorer(backbone, bundle_from_args(args.bundle), cfg, dense)
+
+
+def grid_scorer_from_args(args, images: bool | None = None):
+    """The bundle as a :class:`jaxrisk.jobs.stream.GridScorer`: recordings scored on their
+    own feature grids (no backbone)."""
+    from jaxrisk.core.scorer import Scorer
+    from jaxrisk.jobs.stream import GridScorer
+
+    return GridScorer(Scorer(bundle_from_args(args.bundle), config_from_args(args, images)))

@@ -54,10 +54,11 @@ class Carries:
     read: Callable[[], list[dict]]
 
 
-def project_carries(path, features: Features | None = None) -> Carries:
+def project_carries(path, features: Features | None = None, name: str | None = None) -> Carries:
     """The carries of a recording in the project's format; ``features`` (a backbone on the
-    recording's RGB) replaces its feature grids when given."""
-    name = str(path)
+    recording's RGB) replaces its feature grids when given; ``name`` (default: the path)
+    names its cases (a recording found under a dataset root: its folder below the root)."""
+    name = str(path) if name is None else name
     return Carries(name, lambda: recorded_cases(read_recording(path), name, features))
 
 

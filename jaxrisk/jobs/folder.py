@@ -43,12 +43,14 @@ def job_settings(rgbd, held, options) -> dict:
     and reading options, the outputs asked for."""
     from jaxrisk import __version__
 
+    grid = getattr(rgbd, "inputs", "rgb") == "features"
     settings = dict(
         format=FORMAT,
         jaxrisk=__version__,
-        backbone=tree_sha256(rgbd.backbone.params),
-        backbone_config=rgbd.backbone_config.to_dict(),
-        dense=repr(rgbd.dense),
+        backbone=None if grid else tree_sha256(rgbd.backbone.params),
+        backbone_config=None if grid else rgbd.backbone_config.to_dict(),
+        dense=None if grid else repr(rgbd.dense),
+        inputs="recordings' feature grids" if grid else "rgb",
         score=repr(rgbd.scorer.config),
         bundle=tree_sha256(rgbd.scorer.bundle),
         held=list(held.names),

@@ -36,6 +36,11 @@ class BatchOptions:
     loaders: int = 1
     ahead: int = 2
 
+    @property
+    def needs_images(self) -> bool:
+        """Pictures, videos or point clouds: colour frames needed."""
+        return self.pictures or self.video or bool(self.ply)
+
     def outputs(self) -> dict:
         keys = ("pictures", "every", "video", "ply", "plots")
         return {k: list(v) if k == "ply" else v for k, v in asdict(self).items() if k in keys}
@@ -54,8 +59,9 @@ class Opened:
     fingerprint: dict
 
 
-def open_entry(entry, options: BatchOptions, distance: str) -> Opened:
-    """Hash ``entry``'s inputs and open it (:func:`jaxrisk.readers.sources.open_recording`)."""
+def open_entry(entry, options: BatchOptions, distance: str, inputs: str = "rgb") -> Opened:
+    """Hash ``entry``'s inputs and open it (:func:`jaxrisk.readers.sources.open_recording`);
+    ``inputs`` is the scorer's (``rgb``, or ``features`` for a :class:`GridScorer`)."""
     from jaxrisk.jobs.stream import check_scorable
     from jaxrisk.readers.observation import read_trajectory
     from jaxrisk.readers.sources import WithHeldMasks, open_recording
@@ -78,7 +84,7 @@ def open_entry(entry, options: BatchOptions, distance: str) -> Opened:
     positions = None
     if "held_trajectory" in entry.options:
         positions = read_trajectory(entry.options["held_trajectory"], source)
-    check_scorable(source, distance, positions)
+    check_scorable(source, distance, positions, inputs, rgb=options.needs_images)
     return Opened(source, positions, prints)
 
 
@@ -108,7 +114,36 @@ def on_device(rgbd, held, device):
     if device is None:
         return rgbd, held
     lane = copy.copy(rgbd)
-    lane.backbone = jax.device_put(rgbd.backbone, device)
+    if rgbd.backbone is not None:  # a GridScorer has none
+        lane.backbone = jax.device_put(rgbd.backbone, device)
     lane.scorer = copy.copy(rgbd.scorer)
     lane.scorer.bundle = jax.device_put(rgbd.scorer.bundle, device)
     return lane, jax.device_put(held, device)
+
+
+def carries_features(path: str) -> bool:
+    """Whether the recording at ``path`` carries its own feature grid, checked without
+    reading it: a project recording (``.npz`` with a ``feature_grid`` array, or a folder
+    with ``feature_grid.npy``); no other kind does."""
+    import os
+    import zipfile
+
+    from jaxrisk.readers.sources import recording_kind
+
+    try:
+        if recording_kind(path) != "project":
+            return False
+    except ValueError:
+        return False
+    if os.path.isdir(path):
+        return os.path.isfile(os.path.join(path, "feature_grid.npy"))
+    try:
+        with zipfile.ZipFile(path) as z:
+            return "feature_grid.npy" in z.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
+def without_features(entries: list):
+    """The first manifest entry whose recording carries no feature grid (None: all do)."""
+    return next((e for e in entries if not carries_features(e.path)), None)

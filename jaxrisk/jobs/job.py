@@ -175,7 +175,9 @@ class _Job:
         self.key, o, start = key, self.options, time.perf_counter()
         loader = Prefetcher(
             todo,
-            lambda e: open_entry(e, o, self.rgbd.scorer.config.distance),
+            lambda e: open_entry(
+                e, o, self.rgbd.scorer.config.distance, getattr(self.rgbd, "inputs", "rgb")
+            ),
             lambda opened: opened.source.chunks(o.chunk),
             workers=o.loaders,
             ahead=o.ahead,

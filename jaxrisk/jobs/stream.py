@@ -57,17 +57,62 @@ def _padded(chunk: Chunk, size: int, m: int) -> dict:
         return np.concatenate([x, extra])
 
     depth = grow(chunk.depth, np.nan)
+    features = None if chunk.features is None else grow(chunk.features, 0.0)[None]
     if chunk.held_position is None:
         pos = np.full((size, m, 3), np.nan, np.float32)
     else:
         pos = np.repeat(grow(chunk.held_position, np.nan)[:, None, :], m, axis=1)
-    return dict(rgb=grow(chunk.rgb, None)[None], depth=depth[None], held_position=pos[None])
+    rgb = None if chunk.rgb is None else grow(chunk.rgb, None)[None]
+    return dict(rgb=rgb, features=features, depth=depth[None], held_position=pos[None])
 
 
-def check_scorable(source: FrameSource, distance: str, positions) -> None:
-    """Raise a ValueError when ``source`` lacks what ``distance`` needs."""
-    if not source.has_rgb:
-        raise ValueError(f"{source.path}: no colour frames; the backbone needs RGB")
+class GridScorer:
+    """A :class:`jaxrisk.Scorer` scoring recordings on their own feature grids (no backbone).
+
+    Called as an RGB-D scorer is, with the chunk's ``features [b, t, h, w, c]`` in place of
+    its colour frames; ``inputs`` tells :func:`score_recordings` which stream to pass.
+
+    Args:
+        scorer: the :class:`jaxrisk.Scorer` (its bundle and config).
+    """
+
+    inputs = "features"
+    backbone = None
+
+    def __init__(self, scorer):
+        self.scorer = scorer
+
+    def __call__(self, features, depth, held, **kwargs):
+        return self.scorer(features, depth, held, **kwargs)
+
+
+def needs_features(source: FrameSource) -> None:
+    """Raise a ValueError when ``source`` carries no feature grid of its own."""
+    if not source.has_features:
+        raise ValueError(
+            f"{source.path}: no feature grid (a {source.kind} recording without feature_grid); "
+            "without --backbone every recording must carry its own features — give --backbone "
+            "to compute them from its RGB frames"
+        )
+
+
+def check_scorable(
+    source: FrameSource, distance: str, positions, inputs: str = "rgb", rgb: bool = False
+) -> None:
+    """Raise a ValueError when ``source`` lacks what ``distance`` and the scorer need.
+
+    Args:
+        source: the opened recording.
+        distance: ``euclidean`` or ``depth``.
+        positions: held positions given for it (or None).
+        inputs: ``rgb`` (a backbone scorer) or ``features`` (:class:`GridScorer`).
+        rgb: colour frames are needed anyway (pictures, videos, point clouds).
+    """
+    if inputs == "features":
+        needs_features(source)
+    if (inputs == "rgb" or rgb) and not source.has_rgb:
+        why = "the backbone needs RGB" if inputs == "rgb" else "pictures need colour frames"
+        raise ValueError(f"{source.path}: no colour frames; {why}")
     if not source.has_depth:
         raise ValueError(
             f"{source.path}: no depth (a {source.kind} recording without depth frames; for a "
@@ -97,7 +142,8 @@ def score_recordings(
     """Score each recording chunk by chunk with an RGB-D scorer.
 
     Args:
-        scorer: a :class:`jaxrisk.RGBDScorer` (anything called as one, with ``.scorer.config``).
+        scorer: a :class:`jaxrisk.RGBDScorer` (anything called as one, with ``.scorer.config``),
+            or a :class:`GridScorer` to score the recordings' own feature grids.
         sources: opened recordings (:func:`jaxrisk.readers.sources.open_recording`).
         held: :class:`jaxrisk.HeldObjects` (m objects, each scored on every frame).
         chunk: frames per compiled call; memory grows with it, not with the length.
@@ -115,9 +161,10 @@ def score_recordings(
     from jaxrisk.core.values import ranking, trajectory_values
 
     config = scorer.scorer.config
+    inputs = getattr(scorer, "inputs", "rgb")
     positions = positions or [None] * len(sources)
     for source, pos in zip(sources, positions, strict=True):
-        check_scorable(source, config.distance, pos)
+        check_scorable(source, config.distance, pos, inputs)
     m = held.m
     timings = {"read": 0.0, "first call": 0.0, "score": 0.0, "frames": 0}
     values, valid, corrupt = [], [], []
@@ -142,7 +189,7 @@ def score_recordings(
                 timings["read"] += time.perf_counter() - start
                 start = time.perf_counter()
                 result = scorer(
-                    arrays["rgb"],
+                    arrays[inputs],
                     arrays["depth"],
                     held,
                     intrinsics=None if source.intrinsics is None else source.intrinsics[None],

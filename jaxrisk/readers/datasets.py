@@ -9,7 +9,8 @@ paths) into recordings, each with the name its outputs use:
   matches, sorted; a pattern that matches nothing is an error naming it;
 - any other folder is a **dataset root**: every recording found below it (the original
   authors' tools take ``root/<scene>/<take>/rgb_png``), at most :data:`MAX_DEPTH` levels
-  down, in sorted order, each named by its path below the root (``scene/take``). A
+  down, in sorted order, each named by its path below the root (``scene/take``; a file
+  without its extension: ``scene/take.npz`` is ``scene/take``). A
   recording's own folders are not searched; hidden entries (``.name``) and files that are
   not recordings are skipped. A root with no recording is an error naming the rule.
 """
@@ -43,7 +44,10 @@ def find_recordings(root: str, max_depth: int = MAX_DEPTH) -> list[tuple[str, st
         for entry in entries:
             path = os.path.join(folder, entry)
             if _is_recording(path):
-                found.append((os.path.relpath(path, root).replace(os.sep, "/"), path))
+                name = os.path.relpath(path, root).replace(os.sep, "/")
+                if os.path.isfile(path):  # a file is named without its extension, as alone
+                    name = os.path.splitext(name)[0]
+                found.append((name, path))
             elif os.path.isdir(path) and depth < max_depth:
                 walk(path, depth + 1)
 

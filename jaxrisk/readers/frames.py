@@ -30,18 +30,21 @@ class Frame:
     rgb: np.ndarray | None
     depth: np.ndarray | None
     held_position: np.ndarray | None = None  # [3] camera frame, metres (NaN: unknown)
+    features: np.ndarray | None = None  # [h, w, c] the recording's own feature grid
 
 
 @dataclass(frozen=True)
 class Chunk:
     """Consecutive frames stacked: ``numbers [n]``, ``stamps [n]``, ``rgb [n, H, W, 3]``,
-    ``depth [n, H, W]``, ``held_position [n, 3]`` (each None where the source has none)."""
+    ``depth [n, H, W]``, ``held_position [n, 3]``, ``features [n, h, w, c]`` (each None
+    where the source has none)."""
 
     numbers: np.ndarray
     stamps: np.ndarray
     rgb: np.ndarray | None
     depth: np.ndarray | None
     held_position: np.ndarray | None
+    features: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.numbers)
@@ -85,6 +88,8 @@ class FrameSource:
         size: ``(H, W)`` of the frames.
         intrinsics: ``[4]`` fx, fy, cx, cy in pixels of ``size`` (None where unknown).
         has_rgb, has_depth, has_held: which streams the recording carries.
+        has_features: the recording carries its own feature grid per frame (a project
+            recording's ``feature_grid``), so it can be scored without a backbone.
         conventions: depth unit and scale, invalid-depth rule, intrinsics source, pose
             convention, time base — as read, for the user to check.
         dropped: one line per frame that was left out (e.g. no depth within tolerance).
@@ -104,6 +109,7 @@ class FrameSource:
     has_rgb: bool = True
     has_depth: bool = True
     has_held: bool = False
+    has_features: bool = False
     conventions: dict = field(default_factory=dict)
     dropped: list = field(default_factory=list)
     depth_stated: bool = False
@@ -164,6 +170,8 @@ class FrameSource:
         streams = [s for s, on in (("rgb", self.has_rgb), ("depth", self.has_depth)) if on]
         if self.has_held:
             streams.append("held position")
+        if self.has_features:
+            streams.append("feature grid")
         k = "none" if self.intrinsics is None else ", ".join(f"{x:g}" for x in self.intrinsics)
         dropped = f", {len(self.dropped)} dropped" if self.dropped else ""
         return (
@@ -185,6 +193,7 @@ def stack(frames: list[Frame]) -> Chunk:
         rgb=get("rgb"),
         depth=get("depth"),
         held_position=get("held_position"),
+        features=get("features"),
     )
 
 

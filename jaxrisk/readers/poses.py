@@ -222,6 +222,7 @@ class WithHeldPoses(FrameSource):
             has_rgb=source.has_rgb,
             has_depth=source.has_depth,
             has_held=True,
+            has_features=source.has_features,
             dropped=source.dropped,
             depth_stated=source.depth_stated,
             label=source.label,

@@ -48,13 +48,14 @@ def mask_centroid(depth: np.ndarray, mask: np.ndarray, intrinsics: np.ndarray) -
     return points[ok].mean(axis=0).astype(np.float32)
 
 
-def _held_frame(number, stamp, rgb, depth, mask, held, intrinsics) -> Frame:
+def _held_frame(number, stamp, rgb, depth, mask, held, intrinsics, features=None) -> Frame:
     position = np.full(3, np.nan, np.float32)
     if held >= 0:
         inside = mask == held
         position = mask_centroid(depth, inside, intrinsics)
         depth = np.where(inside, np.nan, depth).astype(np.float32)
-    return Frame(number, stamp, rgb, depth, position)
+    grid = None if features is None else np.asarray(features, np.float32)
+    return Frame(number, stamp, rgb, depth, position, grid)
 
 
 class ProjectSource(FrameSource):
@@ -76,6 +77,15 @@ class ProjectSource(FrameSource):
                 rgb_numbers, self._rgb = numbered_files(os.path.join(path, "rgb"))
                 same_numbers(f"{path}/depth", numbers, "rgb", rgb_numbers)
             self._held = np.asarray(meta["held"], np.int32)
+            grid = os.path.join(path, "feature_grid.npy")
+            self._grid = np.load(grid, mmap_mode="r") if os.path.isfile(grid) else None
+            if self._grid is not None and (
+                self._grid.ndim != 4 or len(self._grid) != len(self._held)
+            ):
+                raise ValueError(
+                    f"{grid}: shape {self._grid.shape}, expected [t, h, w, c] with t = "
+                    f"{len(self._held)} frames"
+                )
             if len(self._held) != len(numbers):
                 raise ValueError(
                     f"{path}: {len(numbers)} frames, meta.json 'held' has {len(self._held)}"
@@ -92,6 +102,7 @@ class ProjectSource(FrameSource):
                 rec.depth.shape[1:],
                 rec.rgb is not None,
             )
+            self._grid = rec.feature_grid
         super().__init__(
             path=path,
             kind="project",
@@ -101,6 +112,7 @@ class ProjectSource(FrameSource):
             intrinsics=k,
             has_rgb=has_rgb,
             has_held=True,
+            has_features=self._grid is not None,
             conventions={
                 "depth": "metres (float) or millimetres (uint16), 0 / NaN invalid",
                 "held": "mean back-projected point of the held object's mask",
@@ -113,11 +125,12 @@ class ProjectSource(FrameSource):
         k = self.intrinsics
         for i in range(start, len(self)):
             stamp = float(self.stamps[i])
+            grid = None if self._grid is None else self._grid[i]
             if self._rec is not None:
                 r = self._rec
                 rgb = None if r.rgb is None else r.rgb[i]
                 depth = common_depth(r.depth[i], 1.0)  # read_npz gives metres
-                yield _held_frame(i, stamp, rgb, depth, r.masks[i], r.held[i], k)
+                yield _held_frame(i, stamp, rgb, depth, r.masks[i], r.held[i], k, grid)
                 continue
             raw = depth_image(load_image(self._depth[i], cv2.IMREAD_UNCHANGED), self._depth[i])
             scale = {"m": 1.0, "mm": 0.001}.get(self._unit) if self._unit else None
@@ -126,7 +139,8 @@ class ProjectSource(FrameSource):
             rgb = None
             if self._rgb is not None:
                 rgb = load_image(self._rgb[i], cv2.IMREAD_COLOR)[..., ::-1].copy()
-            yield _held_frame(int(self.numbers[i]), stamp, rgb, depth, mask, self._held[i], k)
+            number = int(self.numbers[i])
+            yield _held_frame(number, stamp, rgb, depth, mask, self._held[i], k, grid)
 
 
 def recording_kind(path: str) -> str:
@@ -273,6 +287,7 @@ class WithHeldMasks(FrameSource):
             has_rgb=source.has_rgb,
             has_depth=source.has_depth,
             has_held=True,
+            has_features=source.has_features,
             dropped=source.dropped,
             depth_stated=source.depth_stated,
             label=source.label,
@@ -289,4 +304,4 @@ class WithHeldMasks(FrameSource):
             inside = (mask.reshape(*mask.shape[:2], -1) > 0).any(-1)
             position = mask_centroid(frame.depth, inside, self.intrinsics)
             depth = np.where(inside, np.nan, frame.depth).astype(np.float32)
-            yield Frame(frame.number, frame.stamp, frame.rgb, depth, position)
+            yield Frame(frame.number, frame.stamp, frame.rgb, depth, position, frame.features)

@@ -285,15 +285,17 @@ def test_recordings_protocol_plans_every_carry(world, tmp_path, capsys):
     from jaxrisk.world.demonstrator import recording
 
     rec, truth = recording(world, 9000)
-    write_npz(tmp_path / "rec.npz", rec)
+    (tmp_path / "root" / "kitchen").mkdir(parents=True)
+    write_npz(tmp_path / "root" / "kitchen" / "rec.npz", rec)  # a dataset root
     out = tmp_path / "out"
-    args = ["evaluate", "--recordings", str(tmp_path / "rec.npz"), "--pieces", "6"]
+    args = ["evaluate", "--recordings", str(tmp_path / "root"), "--pieces", "6"]
     assert main([*args, "--out", str(out), "--no-progress"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     cases = summary["recorded"]["cases"]
     assert len(cases) == len(truth)  # one case per carry
     for case, t in zip(cases, truth, strict=True):
         assert case["held"] == t["held_category"]
+        assert case["recording"] == "kitchen/rec"  # named by its path below the root
         demo = case["methods"]["demonstration"]
         assert demo["dtw_cm"] == 0.0 and demo["reached"]
         for m in case["methods"].values():

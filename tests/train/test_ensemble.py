@@ -206,17 +206,15 @@ def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
     assert bundle.ensemble_size == 2 and bundle.training["ensemble"] == 2
     batch = tmp_path / "batch.npz"
     np.savez(batch, features=rec.feature_grid[None, :3], depth=rec.depth[None, :3])
-    scored = []
-    for risk in ("mean", "upper"):
-        o = tmp_path / risk
-        cmd = ["score", "--input", str(batch), "--bundle", out, "--distance", "depth", "--held",
-               rec.categories[1], "--risk", risk, "--kappa", "2", "--out", str(o),
-               "--images"]  # fmt: skip
-        assert main(cmd) == 0
-        scored.append((o / "values.csv").read_text())
-        with np.load(o / "images.npz") as f:
-            assert f["spread"].shape == f["risk"].shape  # where the members disagree
-    assert scored[0] != scored[1]
+    # one command run (the mean and the upper bound are compared in-process above)
+    o = tmp_path / "upper"
+    cmd = ["score", "--input", str(batch), "--bundle", out, "--distance", "depth", "--held",
+           rec.categories[1], "--risk", "upper", "--kappa", "2", "--out", str(o),
+           "--images"]  # fmt: skip
+    assert main(cmd) == 0
+    with np.load(o / "images.npz") as f:
+        assert f["spread"].shape == f["risk"].shape  # where the members disagree
+        assert np.nanmax(f["spread"]) > 0
     capsys.readouterr()
     from jaxrisk import save_bundle
 

@@ -1,0 +1,95 @@
+"""``jaxrisk batch`` without ``--backbone``: recordings that carry their own feature grids,
+scored on them; a recording without one refused up front, by name."""
+
+import csv
+import os
+
+import numpy as np
+import pytest
+
+from jaxrisk.cli import main
+from jaxrisk.readers.recording import read_directory, read_npz, write_directory, write_npz
+from tests import batch_fixtures as fx
+
+pytestmark = pytest.mark.slow  # commands end to end
+
+GRID = (3, 4, 32)  # h, w, c of the feature grids (the tiny bundle's c = 32)
+
+
+def _with_grid(path: str, frames: int, seed: int) -> str:
+    fx.recording(path, frames, seed)
+    rec = read_npz(path)
+    rng = np.random.default_rng(seed)
+    rec.feature_grid = rng.normal(size=(frames, *GRID)).astype(np.float32)
+    write_npz(path, rec)
+    return path
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = str(tmp_path_factory.mktemp("features"))
+    bundle = fx.bundle(os.path.join(root, "B"))
+    a = _with_grid(os.path.join(root, "a.npz"), 5, 1)
+    b = _with_grid(os.path.join(root, "b.npz"), 3, 2)
+    folder = os.path.join(root, "c")
+    write_directory(folder, read_npz(_with_grid(os.path.join(root, "c.npz"), 4, 3)))
+    plain = fx.recording(os.path.join(root, "plain.npz"), 3, 4)
+    return root, bundle, [a, b, folder], plain
+
+
+def _manifest(root: str, name: str, paths: list[str]) -> str:
+    path = os.path.join(root, name)
+    with open(path, "w") as f:
+        f.write("\n".join(paths) + "\n")
+    return path
+
+
+def _reference(bundle_path: str, path: str) -> np.ndarray:
+    """The recording scored whole, in one call of the feature scorer: ``[t, 2]``."""
+    from jaxrisk.core.config import ScoreConfig
+    from jaxrisk.core.scorer import Scorer
+    from jaxrisk.storage.bundles import load_bundle
+
+    rec = read_directory(path) if os.path.isdir(path) else read_npz(path)  # as stored
+    scorer = Scorer(load_bundle(bundle_path), ScoreConfig("depth"))
+    held = scorer.held(names=["solo cup", "knife"])
+    depth = np.where(rec.depth > 0, rec.depth, np.nan)
+    result = scorer(rec.feature_grid[None], depth[None], held)
+    return np.asarray(result.frame_values)[0]
+
+
+def test_batch_scores_the_recordings_own_feature_grids(dataset, tmp_path, capsys):
+    _, bundle, paths, _ = dataset
+    manifest = _manifest(str(tmp_path), "m.txt", paths)
+    out = str(tmp_path / "out")
+    argv = ["batch", "--manifest", manifest, "--bundle", bundle, "--distance", "depth",
+            "--held", "solo cup", "--held", "knife", "--chunk", "2", "--out", out]  # fmt: skip
+    assert main(argv) == 0, capsys.readouterr().err
+    with open(os.path.join(out, "merged", "values.csv")) as f:
+        rows = list(csv.DictReader(f))
+    for name, path in zip(["a", "b", "c"], paths, strict=True):
+        want = _reference(bundle, path)
+        mine = [r for r in rows if r["recording"] == name]
+        got = np.array([float(r["risk"]) for r in mine]).reshape(want.shape)
+        np.testing.assert_allclose(got, want, atol=2e-6)
+    import json
+
+    settings = json.load(open(os.path.join(out, "job.json")))["settings"]
+    assert settings["backbone"] is None and "feature grids" in settings["inputs"]
+
+
+def test_a_recording_without_features_is_named_before_anything_runs(dataset, tmp_path, capsys):
+    root, bundle, paths, plain = dataset
+    manifest = _manifest(str(tmp_path), "m.txt", [paths[0], plain, paths[1]])
+    out = str(tmp_path / "out")
+    argv = ["batch", "--manifest", manifest, "--bundle", bundle, "--distance", "depth",
+            "--out", out]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:")
+    assert "'plain'" in err[0] and "no feature grid" in err[0] and "--backbone" in err[0]
+    assert not os.path.exists(out)
+    picture = str(tmp_path / "held.png")
+    argv = ["batch", "--manifest", manifest, "--held-image", picture, "--out", out]
+    assert main(argv) == 2
+    assert "--held-image needs --backbone" in capsys.readouterr().err
