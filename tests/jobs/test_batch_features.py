@@ -2,6 +2,7 @@
 scored on them; a recording without one refused up front, by name."""
 
 import csv
+import json
 import os
 
 import numpy as np
@@ -72,9 +73,8 @@ def test_batch_scores_the_recordings_own_feature_grids(dataset, tmp_path, capsys
         mine = [r for r in rows if r["recording"] == name]
         got = np.array([float(r["risk"]) for r in mine]).reshape(want.shape)
         np.testing.assert_allclose(got, want, atol=2e-6)
-    import json
-
-    settings = json.load(open(os.path.join(out, "job.json")))["settings"]
+    with open(os.path.join(out, "job.json")) as f:
+        settings = json.load(f)["settings"]
     assert settings["backbone"] is None and "feature grids" in settings["inputs"]
 
 
