@@ -21,10 +21,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 from flax import nnx
-from tqdm import tqdm
 
 from jaxrisk.core.likelihood import RiskField
 from jaxrisk.core.nn import Network
+from jaxrisk.core.progress import bar
 
 from .adapt_config import AdaptConfig
 from .dataset import PairSet
@@ -141,7 +141,7 @@ def adapt_likelihood(
     anchor = jnp.float32(cfg.anchor)
     per_epoch, size = max(1, total // cfg.batch_size), min(cfg.batch_size, total)
     losses = []
-    for _ in tqdm(range(cfg.epochs), desc="adapt", disable=not progress):
+    for _ in bar(range(cfg.epochs), desc="adapt", enabled=progress):
         rows = new
         if count:
             rows = new.concat(replay.subset(rng.choice(len(replay), count, replace=False)))

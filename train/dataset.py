@@ -13,9 +13,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
-from tqdm import tqdm
 
 from jaxrisk.core.geometry import unit
+from jaxrisk.core.progress import bar
 from jaxrisk.readers.recording import Recording
 
 from .targets import TARGETS, fit_bezier, trajectory_cdf
@@ -113,7 +113,7 @@ def build_pairs(
     rows: dict[str, list] = {k: [] for k in ("held", "scene", "target", "trajectory", "hc", "sc")}
     records: list[TrajectoryRecord] = []
     index = 0
-    for r, rec in enumerate(tqdm(recordings, desc="recordings", disable=not progress)):
+    for r, rec in enumerate(bar(recordings, desc="recordings", enabled=progress)):
         for traj in segment(rec.held):
             held_cat = rec.category_of(traj.held)
             pairs = [(oid, None) for oid in central_objects(rec, traj, radius, support)]

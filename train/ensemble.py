@@ -18,9 +18,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 from flax import nnx
-from tqdm import tqdm
 
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
+from jaxrisk.core.progress import bar
 from jaxrisk.writers.atomic import json_number
 
 from . import checkpoints
@@ -126,8 +126,8 @@ def train_ensemble(
         for r in rngs:  # the data orders of the epochs done
             for _ in range(meta["epoch"]):
                 r.permutation(n)
-    bar = tqdm(range(first, cfg.epochs + 1), desc="ensemble", disable=not progress)
-    for epoch in bar:
+    epochs = bar(range(first, cfg.epochs + 1), desc="ensemble", enabled=progress)
+    for epoch in epochs:
         orders = np.stack([r.permutation(n)[: per_epoch * size] for r in rngs])
         orders = orders.reshape(members, per_epoch, size)
         losses = []

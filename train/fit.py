@@ -17,10 +17,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 from flax import nnx
-from tqdm import tqdm
 
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
 from jaxrisk.core.nn import Network
+from jaxrisk.core.progress import bar
 
 from . import checkpoints
 from .dataset import PairSet
@@ -198,15 +198,17 @@ def train(
         if checkpoints.exists(checkpoint_dir, "best"):
             best_params = checkpoints.restore_state(checkpoint_dir, "best", state)[0].params
     history = meta["history"]
-    bar = tqdm(range(meta["epoch"] + 1, cfg.epochs + 1), desc="epochs", disable=not progress)
-    for epoch in bar:
+    epochs = bar(range(meta["epoch"] + 1, cfg.epochs + 1), desc="epochs", enabled=progress)
+    for epoch in epochs:
         losses = []
         for rows in epoch_order(key["shuffle"], epoch, len(train_set), cfg.batch_size):
             state, loss = train_step(state, _rows(train_set, rows), key["dropout"])
             losses.append(float(loss))
         val = validate(state, val_set)
         history.append(dict(epoch=epoch, train_mse=float(np.mean(losses)), val_mse=val))
-        bar.set_postfix(train=f"{np.mean(losses):.2e}", val="-" if val is None else f"{val:.2e}")
+        epochs.set_postfix(
+            train_mse=float(np.mean(losses)), **({} if val is None else {"val_mse": val})
+        )
         improved = val is None or meta["best_val"] is None or val < meta["best_val"]
         meta.update(epoch=epoch, history=history, best_val=val if improved else meta["best_val"])
         if improved:

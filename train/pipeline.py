@@ -12,11 +12,11 @@ import os
 import time
 
 import numpy as np
-from tqdm import tqdm
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.likelihood import RiskFieldConfig
 from jaxrisk.core.prior import category_index
+from jaxrisk.core.progress import bar
 from jaxrisk.readers.recording import read_recording
 from jaxrisk.storage.bundles import save_bundle
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS, check_bundle_output
@@ -79,7 +79,7 @@ def train_on_recordings(
     check_bundle_output(out, overwrite, checkpoints)
     train_cfg = train_cfg or fit.TrainConfig()
     seed = train_cfg.seed
-    recs = [read_recording(r) for r in tqdm(paths, desc="read", disable=not progress)]
+    recs = [read_recording(r) for r in bar(paths, desc="read", enabled=progress)]
     pairs, records = build_pairs(
         recs, max_distance=max_distance, seed=seed, progress=progress, target=target
     )
@@ -194,7 +194,7 @@ def build_default(
     simulated = [0.0]
 
     def recordings_one_by_one():  # simulated as the pipeline reads them: memory stays flat
-        for i in tqdm(range(recordings), desc="simulate + pipeline", disable=not progress):
+        for i in bar(range(recordings), desc="simulate + pipeline", enabled=progress):
             start = time.perf_counter()
             rec = recording(world, i)[0]
             simulated[0] += time.perf_counter() - start

@@ -16,9 +16,8 @@ import os
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
-from tqdm.auto import tqdm
-
 from jaxrisk.core.prior import category_index
+from jaxrisk.core.progress import bar as progress_bar
 from jaxrisk.train.llm import ChatEndpoint
 from jaxrisk.train.prior_cache import PairCache, pair_key
 from jaxrisk.train.prompts import (
@@ -129,12 +128,12 @@ def build_prior(
             else:
                 todo.append((h, s))
     asked = len(todo)
-    bar = tqdm(
+    bar = progress_bar(
         total=len(table.answers) + asked,
         initial=len(table.answers),
         desc="pairs",
         unit="pair",
-        disable=not progress,
+        enabled=progress,
     )
 
     def ask(h: str, scene: list[str]) -> dict:

@@ -10,11 +10,11 @@ One module per command: ``scoring`` (demo, example), ``score`` with ``recordings
 ``corridor``, ``training`` (train: ``train_run``; adapt: ``adapt_command``;
 build-default: ``build_default``), ``evaluate``, ``bundles``, ``prior`` with
 ``prior_edit`` and ``prior_tables``; ``help`` (shared help text and argument types),
-``compile_cache`` (the persistent XLA cache) and ``distributed`` (multi-process jobs).
+``compile_cache`` (the persistent XLA cache), ``distributed`` (multi-process jobs) and
+``logs`` (``--quiet``, ``--verbose``, ``--log-json`` on every command).
 """
 
 import argparse
-import sys
 import warnings
 
 from jaxrisk.cli.help import USER_ERRORS, Parser, one_line
@@ -37,7 +37,17 @@ Every user error ends in one 'error:' line and exit code 2; Ctrl-C in exit code 
 def parser() -> argparse.ArgumentParser:
     # the commands are imported here, not at import time: Ctrl-C handling is installed
     # before anything slow runs (:func:`entry`)
-    from jaxrisk.cli import batch, bundles, evaluate, planning, prior, score, scoring, training
+    from jaxrisk.cli import (
+        batch,
+        bundles,
+        evaluate,
+        logs,
+        planning,
+        prior,
+        score,
+        scoring,
+        training,
+    )
 
     p = Parser(
         prog="jaxrisk",
@@ -54,37 +64,40 @@ def parser() -> argparse.ArgumentParser:
     evaluate.add_parsers(sub)
     bundles.add_parsers(sub)
     prior.add_parsers(sub)
+    logs.add_logging_options(p)
     return p
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None, *, shown):
     from jaxrisk.cli.compile_cache import forget
+    from jaxrisk.cli.logs import log
 
     if category.__module__.startswith("jaxrisk."):
-        print(f"warning: {message}", file=sys.stderr)
+        log().warning(str(message))
     elif (program := forget(str(message))) is not None:
-        print(
-            f"warning: a damaged compilation cache entry of {program!r} was removed; "
-            "it is compiled again",
-            file=sys.stderr,
+        log().warning(
+            f"a damaged compilation cache entry of {program!r} was removed; it is compiled again"
         )
     else:
         shown(message, category, filename, lineno, file, line)
 
 
 def main(argv: list[str] | None = None) -> int:
+    from jaxrisk.cli import logs
+
     args = parser().parse_args(argv)
-    try:
-        with warnings.catch_warnings():
-            shown = warnings.showwarning
-            warnings.showwarning = lambda *a, **k: _show_warning(*a, **k, shown=shown)
-            return args.func(args)
-    except USER_ERRORS as err:
-        print(one_line(err), file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:  # outputs are written atomically: nothing half-written remains
-        print("error: interrupted", file=sys.stderr)
-        return 130
+    with logs.from_args(args):
+        try:
+            with warnings.catch_warnings():
+                shown = warnings.showwarning
+                warnings.showwarning = lambda *a, **k: _show_warning(*a, **k, shown=shown)
+                return args.func(args)
+        except USER_ERRORS as err:
+            logs.error(one_line(err).removeprefix("error: "), args)
+            return 2
+        except KeyboardInterrupt:  # outputs are written atomically: nothing half-written remains
+            logs.error("interrupted", args)
+            return 130
 
 
 def entry() -> None:

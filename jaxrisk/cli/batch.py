@@ -1,9 +1,9 @@
 """``jaxrisk batch``: every recording of a manifest scored into a resumable job folder."""
 
 import os
-import sys
 
 from jaxrisk.cli.help import positive_int
+from jaxrisk.cli.logs import log
 from jaxrisk.cli.options import add_model_options, add_picture_options, add_reading_options
 
 EXAMPLES = """examples:
@@ -113,11 +113,11 @@ def cmd_batch(args) -> int:
     merged = stats["merged"]
     print(summary_line(merged) + f"; merged table in {os.path.join(args.out, 'merged')}")
     for f in merged["failed"][:10]:
-        print(f"  failed: {f['name']} ({f['stage']}): {f['error']}", file=sys.stderr)
+        log().warning(f"failed: {f['name']} ({f['stage']}): {f['error']}")
     if len(merged["failed"]) > 10:
-        print(f"  ... and {len(merged['failed']) - 10} more failed", file=sys.stderr)
+        log().warning(f"... and {len(merged['failed']) - 10} more failed")
     for m in merged["missing"][:10]:
-        print(f"  not scored: {m['name']} (rerun the job to score it)", file=sys.stderr)
+        log().warning(f"not scored: {m['name']} (rerun the job to score it)")
     if merged["missing"]:
         return 1
     return failed if merged["failed"] else 0

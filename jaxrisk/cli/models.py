@@ -1,9 +1,10 @@
 """What ``jaxrisk score`` builds from its options: the bundle, the backbone scorer, held objects."""
 
-import sys
 import time
 
 import numpy as np
+
+from jaxrisk.cli.logs import log
 
 
 def bundle_from_args(path: str | None):
@@ -62,11 +63,10 @@ def rgbd_from_args(args, images: bool | None = None):
 
     start = time.perf_counter()
     backbone = DINOv3.from_pretrained(args.backbone)
-    print(
+    log().info(
         f"backbone {args.backbone}: c = {backbone.config.hidden_size}, "
         f"{backbone.config.num_hidden_layers} layers, {parameter_count(backbone):,} parameters "
         f"(loaded in {time.perf_counter() - start:.1f} s)",
-        file=sys.stderr,
     )
     cfg = config_from_args(args, images)
     dense = DenseConfig(target_height=args.height, stride=args.stride)  # cfg's matmul dtype

@@ -7,9 +7,9 @@ the server needs one. Needs ``pip install 'jaxrisk[llm]'``.
 """
 
 import os
-import sys
 
 from jaxrisk.cli.help import non_negative_int, positive_float, positive_int
+from jaxrisk.cli.logs import log
 from jaxrisk.cli.prior_edit import add_parsers as add_edit_parsers
 from jaxrisk.cli.prior_tables import add_parsers as add_table_parsers
 
@@ -65,10 +65,9 @@ def cmd_build(args) -> int:
         support = [n for n in attributes.names if "support" in attributes.of(n) and n in lower]
     cache_path = args.cache or os.path.abspath(args.out).rstrip(os.sep) + ".cache.jsonl"
     cache = PairCache(cache_path)
-    print(
+    log().info(
         f"rating {len(args.held) or len(names)} held × {len(names)} scene categories with "
         f"{endpoint.model} at {endpoint.url}; {len(cache)} answers cached in {cache_path}",
-        file=sys.stderr,
     )
     try:
         table = build_prior(
@@ -111,11 +110,10 @@ def cmd_build(args) -> int:
     )
     if table.unresolved:
         (h, s), why = next(iter(table.unresolved.items()))
-        print(
-            f"warning: {len(table.unresolved)} pairs stayed unresolved after {args.attempts} "
+        log().warning(
+            f"{len(table.unresolved)} pairs stayed unresolved after {args.attempts} "
             f"rounds and are missing from the table (e.g. {h!r} near {s!r}: {why}); they are "
             "listed in provenance.json, and a rerun asks only them",
-            file=sys.stderr,
         )
     return 0
 

@@ -2,10 +2,10 @@
 set (``jaxrisk.writers.recording_outputs``) swapped in whole when complete."""
 
 import os
-import sys
 import time
 
 from jaxrisk.cli.help import check_output_set
+from jaxrisk.cli.logs import log
 from jaxrisk.cli.models import held_from_args, rgbd_from_args
 
 
@@ -72,11 +72,11 @@ def _count(n: int, noun: str) -> str:
 
 def _describe(sources) -> None:
     for s in sources:
-        print(s.describe(), file=sys.stderr)
+        log().info(s.describe())
         for line in s.dropped[:5]:
-            print(f"  dropped: {line}", file=sys.stderr)
+            log().info(f"  dropped: {line}")
         if len(s.dropped) > 5:
-            print(f"  ... and {len(s.dropped) - 5} more dropped", file=sys.stderr)
+            log().info(f"  ... and {len(s.dropped) - 5} more dropped")
 
 
 def _run_record(sources, names, scores, args) -> dict:
@@ -126,11 +126,10 @@ def cmd_score_recordings(args) -> int:
     held = held_from_args(args, rgbd)
     names = tuple(unique_names(list(held.names)))
     height, width = sources[0].size
-    print(
+    log().info(
         f"scoring {_count(len(sources), 'recording')} ({sum(len(s) for s in sources)} frames) × "
         f"{_count(held.m, 'held object')}, {args.chunk} frames per call: rgb {height}×{width} "
         f"→ network {rgbd.input_size(height, width)} → features {rgbd.grid_shape(height, width)}",
-        file=sys.stderr,
     )
     start = time.perf_counter()
     with atomic_directory(args.out, marker="values.csv", what="score", option="--out") as tmp:

@@ -2,9 +2,9 @@
 DINOv3 backbone (recordings streamed in chunks: memory does not grow with their length)."""
 
 import os
-import sys
 
 from jaxrisk.cli.help import check_output_set
+from jaxrisk.cli.logs import log
 from jaxrisk.cli.models import bundle_from_args, config_from_args, held_from_args, rgbd_from_args
 from jaxrisk.cli.options import add_model_options, add_picture_options, add_source_options
 from jaxrisk.cli.scoring import ranking_summary, timed_call, write_result_set
@@ -76,10 +76,9 @@ def cmd_score_rgbd(args) -> int:
     rgbd = rgbd_from_args(args)
     held = held_from_args(args, rgbd)
     b, t, height, width = batch["rgb"].shape[:4]
-    print(
+    log().info(
         f"scoring {b} rollouts × {t} frames × {held.m} held objects: rgb {height}×{width} → "
         f"features {rgbd.grid_shape(height, width)}",
-        file=sys.stderr,
     )
     result, seconds = timed_call(rgbd, batch, held, inputs="rgb")
     paths = write_result_set(args.out, result, held.names, rgbd.scorer.bundle)

@@ -2,12 +2,12 @@
 
 import argparse
 import os
-import sys
 import time
 
 import numpy as np
 
 from jaxrisk.cli.help import at_least_two, check_output_set, positive_int
+from jaxrisk.cli.logs import log
 
 
 def _example_batch(bundle, b: int, t: int, height: int, width: int, seed: int) -> dict:
@@ -84,10 +84,9 @@ def cmd_example(args) -> int:
     height, width = args.size
     batch = _example_batch(bundle, args.b, args.t, height, width, args.seed)
     held = scorer.held(names=args.held or ["solo cup"])
-    print(
+    log().info(
         f"scoring {args.b} rollouts × {args.t} frames × {held.m} held objects at {height}×{width} "
         "(random, untrained weights: a smoke run of the pipeline)",
-        file=sys.stderr,
     )
     result, first = timed_call(scorer, batch, held)
     _, second = timed_call(scorer, batch, held)

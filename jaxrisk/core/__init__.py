@@ -9,5 +9,6 @@ network or the centroid likelihood, grid → pixel resampling, pixel fields), ``
 pure scoring function, cell-level scoring included) and ``scorer`` (its checked, jitted
 wrapper; ``sharding`` splits the rollouts over devices); the pytrees ``bundle`` (model +
 LUTs), ``inputs`` (frames and held objects) and ``results`` (outputs); ``config``,
-``modes``, ``checks``, ``hardware`` and ``chunking`` support them.
+``modes``, ``checks``, ``hardware`` and ``chunking`` support them; ``progress`` (bars and
+progress records of long work) serves every package above.
 """

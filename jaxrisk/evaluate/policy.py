@@ -18,8 +18,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 from flax import nnx
-from tqdm import tqdm
 
+from jaxrisk.core.progress import bar
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.demonstrator import demonstrated
 from jaxrisk.world.sim import Box, World
@@ -107,7 +107,7 @@ def demonstration_set(world: World, recordings: int, cfg: PolicyConfig, progress
     """Inputs and target offsets of every training episode (recordings ``0…n−1``)."""
     rng = np.random.default_rng([world.cfg.seed, 11])
     xs, masks, ys = [], [], []
-    for r in tqdm(range(recordings), desc="demonstrations", disable=not progress):
+    for r in bar(range(recordings), desc="demonstrations", enabled=progress):
         for ep in demonstrated(world, r)[-1]:
             path = ep["path"]
             start, goal = path[0], path[-1]
@@ -154,7 +154,7 @@ def train_policy(
     )
     optimizer = nnx.Optimizer(model, tx, wrt=nnx.Param)
     best, best_state, history = np.inf, nnx.state(model), []
-    for _ in tqdm(range(cfg.epochs), desc="policy epochs", disable=not progress):
+    for _ in bar(range(cfg.epochs), desc="policy epochs", enabled=progress):
         perm = rng.permutation(tr)
         for i in range(max(1, len(tr) // cfg.batch_size)):
             b = perm[i * cfg.batch_size : (i + 1) * cfg.batch_size]

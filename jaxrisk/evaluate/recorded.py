@@ -26,11 +26,11 @@ from dataclasses import dataclass
 
 import jax
 import numpy as np
-from tqdm import tqdm
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.geometry import back_project, valid_depth
+from jaxrisk.core.progress import bar
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.evaluate.dtw import best_share, dtw_cm
 from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol, planned_paths
@@ -198,7 +198,7 @@ def recordings_protocol(
     config = ScoreConfig(frame_stat=FrameQuantile(protocol.quantile))
     recordings = [r if isinstance(r, Carries) else project_carries(r) for r in recordings]
     cases, rows = [], {}
-    for carries in tqdm(recordings, desc="recordings", disable=not progress):
+    for carries in bar(recordings, desc="recordings", enabled=progress):
         for case in carries.read():
             obs, ref = case.pop("observation"), case.pop("reference")
             rmap = risk_map(

@@ -25,10 +25,10 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 import numpy as np
-from tqdm import tqdm
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.progress import bar
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.evaluate.dtw import best_share, dtw_cm
 from jaxrisk.evaluate.policy import PolicyConfig, policy_path, train_policy
@@ -200,7 +200,7 @@ def tune_uniform_radius(world, bundle, protocol, seed: int, progress: bool) -> t
         return float(protocol.uniform_radius), None
     dtw = {r: [] for r in RADII}
     table = world.cfg.camera_height
-    for i in tqdm(range(protocol.tune_scenes), desc="tune radius", disable=not progress):
+    for i in bar(range(protocol.tune_scenes), desc="tune radius", enabled=progress):
         scene = trajectory_scene(world, i, stream=2)
         held = scene.boxes[scene.held]
         reference = carried_positions(world, scene.path, scene.lift, held.size[2])
@@ -238,7 +238,7 @@ def trajectory_protocol(
         world, protocol.policy, recordings=protocol.policy_recordings, progress=progress
     )
     radius, tuning = tune_uniform_radius(world, bundle, protocol, seed, progress)
-    for i in tqdm(range(protocol.scenes), desc="trajectory scenes", disable=not progress):
+    for i in bar(range(protocol.scenes), desc="trajectory scenes", enabled=progress):
         scene = trajectory_scene(world, i)
         held = scene.boxes[scene.held]
         others = scene.others()

@@ -29,11 +29,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from scipy.stats import kendalltau, spearmanr
-from tqdm import tqdm
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.posterior import attenuated_prior, pixel_distance
+from jaxrisk.core.progress import bar
 from jaxrisk.core.scorer import Scorer
 from jaxrisk.core.values import FrameQuantile, TrajectoryMean, first_last, trajectory_values
 from jaxrisk.evaluate.ego import ego_world, stream
@@ -191,7 +191,7 @@ def value_protocol(
     generic = generic_feature(bundle)
     rng = np.random.default_rng([seed, 5])
     scenes, per_method = [], {name: [] for name in METHODS}
-    for i in tqdm(range(protocol.scenes), desc="value scenes", disable=not progress):
+    for i in bar(range(protocol.scenes), desc="value scenes", enabled=progress):
         scene = value_scene(world, i, protocol.gaps)
         held = Box(scene.held, scene.start.copy(), HELD_SIZE, lift=world.cfg.carry_height)
         render = np.random.default_rng([seed, 6, i])

@@ -20,8 +20,8 @@ checking hashes) and redoes the rest; at the end one merged table is written
 recording and process 0 writes the merged table once all are done.
 """
 
+import logging
 import os
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -33,9 +33,21 @@ from jaxrisk.jobs.manifest import share
 from jaxrisk.jobs.prefetch import Prefetcher
 from jaxrisk.writers.atomic import atomic_directory, write_atomic, write_json
 
+_LOG = logging.getLogger("jaxrisk.jobs")
 
-def _stderr(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
+
+def log_records(line: str, level: int = logging.INFO, **fields) -> None:
+    """The default ``log`` of :func:`run_batch`: each line a record of the logger
+    ``jaxrisk.jobs`` (failures as warnings; per-recording lines carry ``recording``,
+    ``done``, ``todo``, ``frames``, ``frames_per_s``, ``left_s`` for ``--log-json``)."""
+    _LOG.log(level, line, extra={"fields": fields} if fields else None)
+
+
+def _say(log, line: str, level: int = logging.INFO, **fields) -> None:
+    if log is log_records:
+        log_records(line, level, **fields)
+    else:
+        log(line)
 
 
 class _Job:
@@ -138,7 +150,14 @@ class _Job:
         doc = records.write_failure(self.out, entry, stage, err, self.index)
         with self.lock:
             self.stats["failed"].append(doc)
-            self.log(f"{self.prefix}{entry.name}: FAILED ({stage}): {doc['error']}")
+            _say(
+                self.log,
+                f"{self.prefix}{entry.name}: FAILED ({stage}): {doc['error']}",
+                logging.WARNING,
+                recording=entry.name,
+                stage=stage,
+                error=doc["error"],
+            )
 
     def _lane(self, loader: Prefetcher, rgbd, held, todo: int, start: float) -> None:
         """Score recordings from ``loader`` with one device's scorer until none are left."""
@@ -164,10 +183,18 @@ class _Job:
                 self.stats["frames"] += record["frames"]
                 n = len(self.stats["scored"]) + len(self.stats["failed"])
                 wall = time.perf_counter() - start
-                self.log(
+                rate, left = self.stats["frames"] / wall, wall / n * (todo - n)
+                _say(
+                    self.log,
                     f"{self.prefix}[{n}/{todo}] {entry.name}: {record['frames']} frames; "
-                    f"{self.stats['frames'] / wall:.1f} frames/s overall, "
-                    f"~{wall / n * (todo - n):.0f} s left"
+                    f"{rate:.1f} frames/s overall, ~{left:.0f} s left",
+                    recording=entry.name,
+                    done=n,
+                    todo=todo,
+                    frames=record["frames"],
+                    frames_per_s=round(rate, 3),
+                    left_s=round(left, 1),
+                    process=self.index,
                 )
 
     def run(self, todo: list, key: str, devices: list) -> None:
@@ -232,7 +259,7 @@ def run_batch(
     sync: Callable[[str], None] | None = None,
     restart: bool = False,
     devices: int | None = None,
-    log: Callable[[str], None] | None = _stderr,
+    log: Callable[[str], None] | None = log_records,
 ) -> dict:
     """Score every recording of ``entries`` into the job folder ``out`` (module docstring).
 
@@ -250,7 +277,9 @@ def run_batch(
         restart: discard the results of a job with other settings in ``out``.
         devices: how many of this process's local devices score recordings side by side
             (one thread each; default all).
-        log: where progress lines go (None: nowhere).
+        log: where progress lines go: :func:`log_records` (the default: records of the
+            logger ``jaxrisk.jobs``, shown as your logging configuration says), any
+            ``log(line)`` callable, or None (nowhere).
 
     Returns:
         This process's counts and timings; with ``"merged"`` (the merged summary) in
@@ -299,9 +328,11 @@ def run_batch(
             r for r in records.wait_for_processes(out, process_count, doc["run"]) if r.get("error")
         ]
         for r in stopped:
-            log(
+            _say(
+                log,
                 f"{_prefix(process_index, process_count)}process {r['process']} stopped: "
-                f"{r['error']}"
+                f"{r['error']}",
+                logging.WARNING,
             )
     if process_index == 0:
         stats = dict(stats, merged=merge_job(out, entries, doc["key"], process_count))
@@ -322,10 +353,11 @@ def _run_share(rgbd, held, out, options, mine, key, devices, log, index, count) 
         else:
             todo.append(entry)
             if why != "not scored yet":
-                log(f"{job.prefix}{entry.name}: redo ({why})")
-    log(
+                _say(log, f"{job.prefix}{entry.name}: redo ({why})")
+    _say(
+        log,
         f"{job.prefix}{len(mine)} recordings: {len(job.stats['skipped'])} done earlier "
-        f"(checked), {len(todo)} to score"
+        f"(checked), {len(todo)} to score",
     )
     job.run(todo, key, _devices(devices))
     return job.stats

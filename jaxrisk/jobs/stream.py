@@ -156,8 +156,7 @@ def score_recordings(
     Returns:
         :class:`RecordingScores`.
     """
-    from tqdm import tqdm
-
+    from jaxrisk.core.progress import bar as progress_bar
     from jaxrisk.core.values import ranking, trajectory_values
 
     config = scorer.scorer.config
@@ -168,11 +167,12 @@ def score_recordings(
     m = held.m
     timings = {"read": 0.0, "first call": 0.0, "score": 0.0, "frames": 0}
     values, valid, corrupt = [], [], []
-    bar = tqdm(
+    bar = progress_bar(
         total=sum(len(s) for s in sources),
+        desc="frames",
         unit="frame",
-        file=sys.stderr,
-        disable=not (progress and sys.stderr.isatty()),
+        enabled=progress and sys.stderr.isatty(),
+        records=progress,
     )
     first = True
     with bar:

@@ -64,8 +64,14 @@ def test_batch_scores_the_recordings_own_feature_grids(dataset, tmp_path, capsys
     manifest = _manifest(str(tmp_path), "m.txt", paths)
     out = str(tmp_path / "out")
     argv = ["batch", "--manifest", manifest, "--bundle", bundle, "--distance", "depth",
-            "--held", "solo cup", "--held", "knife", "--chunk", "2", "--out", out]  # fmt: skip
-    assert main(argv) == 0, capsys.readouterr().err
+            "--held", "solo cup", "--held", "knife", "--chunk", "2", "--out", out,
+            "--log-json"]  # fmt: skip
+    assert main(argv) == 0
+    records = [json.loads(line) for line in capsys.readouterr().err.splitlines()]  # JSON only
+    done = [r for r in records if "recording" in r]
+    assert [r["recording"] for r in done] == ["a", "b", "c"]
+    assert [r["frames"] for r in done] == [5, 3, 4] and done[-1]["done"] == done[-1]["todo"] == 3
+    assert all(r["logger"] == "jaxrisk.jobs" and r["frames_per_s"] > 0 for r in done)
     with open(os.path.join(out, "merged", "values.csv")) as f:
         rows = list(csv.DictReader(f))
     for name, path in zip(["a", "b", "c"], paths, strict=True):

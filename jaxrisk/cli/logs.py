@@ -1,0 +1,158 @@
+"""How a command reports on stderr: log levels, ``--quiet``, ``--verbose`` and ``--log-json``.
+
+Every command takes the same three options (:func:`add_logging_options`). The library logs through
+:mod:`logging` under ``jaxrisk.*`` (:mod:`jaxrisk.core.progress`); :func:`configure` gives
+the ``jaxrisk`` logger one handler on stderr for the command's run:
+
+- text (the default): INFO lines as they are, ``warning:``/``error:``/``debug:`` before the
+  others; the progress records of a bar that is shown are left out (the bar says the same);
+- ``--log-json``: one JSON object per line (``time``, ``level``, ``logger``, ``message`` and
+  the record's fields, e.g. a progress record's ``desc``, ``n``, ``total``, ``elapsed_s``,
+  losses), progress bars off — for cluster jobs whose logs a collector parses;
+- ``--quiet``: warnings and errors only, no progress bars; ``--verbose``: DEBUG too.
+
+What a command *returns* (a ranking, a summary table) stays on stdout, as plain text.
+"""
+
+import contextlib
+import json
+import logging
+import sys
+import time
+
+LOGGER = "jaxrisk"
+_PREFIX = {logging.DEBUG: "debug: ", logging.WARNING: "warning: ", logging.ERROR: "error: "}
+
+
+def add_logging_options(parser, _top: bool = True) -> None:
+    """``--quiet``, ``--verbose`` and ``--log-json`` on ``parser`` and every subcommand
+    below it (given before or after a command's name)."""
+    import argparse
+
+    # below the top, an option not given leaves the namespace alone (argparse would
+    # otherwise reset `jaxrisk --quiet batch ...` to the subcommand's default)
+    default = False if _top else argparse.SUPPRESS
+    group = parser.add_argument_group("logging (stderr)")
+    level = group.add_mutually_exclusive_group()
+    level.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        default=default,
+        help="warnings and errors only, no progress bars",
+    )
+    level.add_argument(
+        "-v", "--verbose", action="store_true", default=default, help="debug records too"
+    )
+    group.add_argument(
+        "--log-json",
+        action="store_true",
+        default=default,
+        help="log records as JSON lines (time, level, logger, message, fields); no bars",
+    )
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                add_logging_options(sub, _top=False)
+
+
+class _Stderr(logging.Handler):
+    """Writes to whatever ``sys.stderr`` is when a record comes (tests swap it)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            sys.stderr.write(self.format(record) + "\n")
+            sys.stderr.flush()
+        except Exception:  # noqa: BLE001 - logging must never end a command
+            self.handleError(record)
+
+
+class TextFormatter(logging.Formatter):
+    """INFO as it is; other levels prefixed ``warning:``, ``error:``, ``debug:``."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        text = record.getMessage()
+        if record.exc_info and record.levelno < logging.ERROR:
+            text += "\n" + self.formatException(record.exc_info)
+        return _PREFIX.get(record.levelno, "") + text
+
+
+class JsonFormatter(logging.Formatter):
+    """One JSON object per record: ``time`` (UTC ISO 8601, ms), ``level``, ``logger``,
+    ``message``, then the record's ``fields`` (non-finite numbers as null)."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        from jaxrisk.writers.atomic import json_number
+
+        stamp = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(record.created))
+        doc = dict(
+            time=f"{stamp}.{int(record.msecs):03d}Z",
+            level=record.levelname.lower(),
+            logger=record.name,
+            message=record.getMessage(),
+        )
+        for key, value in (getattr(record, "fields", None) or {}).items():
+            doc.setdefault(key, json_number(value) if isinstance(value, float) else value)
+        return json.dumps(doc, ensure_ascii=False, default=str)
+
+
+class _HideShownBars(logging.Filter):
+    """Text mode: a progress record is left out while bars are shown (the bar says it)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        from jaxrisk.core.progress import bars_on
+
+        return not (record.name == "jaxrisk.progress" and bars_on())
+
+
+@contextlib.contextmanager
+def configured(quiet: bool = False, verbose: bool = False, as_json: bool = False):
+    """For the ``with`` block (one command): the ``jaxrisk`` logger's stderr handler, its
+    level and the progress-bar switch; what was there before is restored after."""
+    from jaxrisk.core.progress import bars_on, set_bars
+
+    logger = logging.getLogger(LOGGER)
+    before = (logger.level, logger.propagate, bars_on())
+    handler = _Stderr()
+    handler.setFormatter(JsonFormatter() if as_json else TextFormatter())
+    if not as_json:
+        handler.addFilter(_HideShownBars())
+    logger.addHandler(handler)
+    logger.setLevel(logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO)
+    logger.propagate = False  # one line per record, whatever the root logger has
+    set_bars(not (quiet or as_json))
+    try:
+        yield logger
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(before[0])
+        logger.propagate = before[1]
+        set_bars(before[2])
+
+
+def from_args(args):
+    """:func:`configured` from a command's parsed options."""
+    return configured(
+        quiet=getattr(args, "quiet", False),
+        verbose=getattr(args, "verbose", False),
+        as_json=getattr(args, "log_json", False),
+    )
+
+
+def error(message: str, args) -> None:
+    """A command's closing ``error:`` line (its message without the prefix): plain text, or
+    one JSON record with ``--log-json``."""
+    if getattr(args, "log_json", False):
+        sys.stderr.write(JsonFormatter().format(_error_record(logging.ERROR, message)) + "\n")
+    else:
+        sys.stderr.write(f"error: {message}\n")
+    sys.stderr.flush()
+
+
+def _error_record(level: int, message: str) -> logging.LogRecord:
+    return logging.LogRecord("jaxrisk.cli", level, __file__, 0, message, None, None)
+
+
+def log(name: str = "jaxrisk.cli") -> logging.Logger:
+    """The logger commands report through."""
+    return logging.getLogger(name)

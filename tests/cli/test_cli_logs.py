@@ -1,0 +1,84 @@
+"""Logging of long work: progress records beside the bars, ``--quiet``, ``--verbose`` and
+``--log-json`` (every stderr line a JSON object), restored after each command."""
+
+import json
+import logging
+
+import pytest
+
+from jaxrisk.cli import logs
+from jaxrisk.core import progress
+
+
+@pytest.fixture(autouse=True)
+def _every_record(monkeypatch):
+    monkeypatch.setattr(progress, "INTERVAL", 0.0)  # a record per item
+
+
+def _loop(n: int = 3, **kwargs) -> None:
+    epochs = progress.bar(range(n), desc="epochs", **kwargs)
+    for i in epochs:
+        epochs.set_postfix(train_mse=0.5 / (i + 1), val_mse=float("nan"))
+
+
+def test_json_lines_carry_the_progress_fields_and_nan_as_null(capsys):
+    with logs.configured(as_json=True):
+        assert not progress.bars_on()  # bars off: the records say it
+        _loop()
+        logging.getLogger("jaxrisk.jobs").warning("rec_1: FAILED (open): gone")
+    lines = capsys.readouterr().err.strip().splitlines()
+    docs = [json.loads(line) for line in lines]  # every line is one JSON object
+    assert [d["n"] for d in docs[:3]] == [1, 2, 3] and docs[0]["total"] == 3
+    assert docs[0]["logger"] == "jaxrisk.progress" and docs[0]["level"] == "info"
+    assert docs[2]["train_mse"] == pytest.approx(0.5 / 3) and docs[2]["val_mse"] is None
+    assert docs[0]["message"].startswith("epochs: 1/3 (train_mse 0.5")
+    assert docs[3]["level"] == "warning" and docs[3]["logger"] == "jaxrisk.jobs"
+    assert docs[3]["time"].endswith("Z")
+    assert progress.bars_on()  # restored after the command
+
+
+def test_text_mode_hides_what_a_shown_bar_says_and_prefixes_levels(capsys):
+    with logs.configured():
+        _loop(enabled=False)  # this bar is hidden, bars are on: its records are left out
+        logging.getLogger("jaxrisk.cli").info("scoring 2 recordings")
+        logging.getLogger("jaxrisk.cli").warning("bfloat16 is emulated")
+        logging.getLogger("jaxrisk.cli").debug("not shown")
+    err = capsys.readouterr().err
+    assert err == "scoring 2 recordings\nwarning: bfloat16 is emulated\n"
+    with logs.configured(verbose=True):
+        progress.set_bars(False)  # e.g. evaluate --no-progress: the records are the progress
+        _loop(2)
+        logging.getLogger("jaxrisk.cli").debug("shown")
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("epochs: 1/2") and err[-1] == "debug: shown"
+
+
+def test_quiet_keeps_warnings_only_and_records_can_be_off(capsys):
+    with logs.configured(quiet=True):
+        assert not progress.bars_on()
+        _loop()
+        logging.getLogger("jaxrisk.cli").info("scoring")
+        logging.getLogger("jaxrisk.cli").warning("careful")
+    assert capsys.readouterr().err == "warning: careful\n"
+    with logs.configured(as_json=True):
+        _loop(records=False)  # a loop inside one that reports
+    assert capsys.readouterr().err == ""
+    assert logging.getLogger("jaxrisk").level == logging.NOTSET  # restored
+
+
+def test_a_command_error_is_one_json_line_and_the_options_go_anywhere(tmp_path, capsys):
+    from jaxrisk.cli import main, parser
+
+    missing = str(tmp_path / "none.npz")
+    assert main(["score", "--input", missing, "--out", str(tmp_path / "o"), "--log-json"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1
+    doc = json.loads(lines[0])
+    assert doc["level"] == "error" and doc["message"] == f"no input {missing!r}"
+    assert main(["-q", "score", "--input", missing, "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err == f"error: no input {missing!r}\n"  # errors stay
+    p = parser()
+    assert p.parse_args(["--quiet", "bundle", "info", "B"]).quiet  # before the command
+    assert p.parse_args(["bundle", "info", "B", "--log-json"]).log_json  # or after it
+    with pytest.raises(SystemExit):
+        p.parse_args(["score", "--quiet", "--verbose", "--input", "x", "--out", "o"])
