@@ -48,6 +48,7 @@ nav:
       - Backbone: backbone.md
       - Model bundles: bundles.md
       - Command line: cli.md
+      - Viewing in Rerun: rerun.md
   - API reference: api.md
   - Benchmarks: benchmarks.md
   - Architecture: layout.md

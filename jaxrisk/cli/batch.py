@@ -4,7 +4,12 @@ import os
 
 from jaxrisk.cli.help import positive_int
 from jaxrisk.cli.logs import log
-from jaxrisk.cli.options import add_model_options, add_picture_options, add_reading_options
+from jaxrisk.cli.options import (
+    add_model_options,
+    add_picture_options,
+    add_reading_options,
+    check_rerun,
+)
 
 EXAMPLES = """examples:
   jaxrisk batch --backbone dino/ --bundle B --manifest recordings.txt --held "solo cup" \\
@@ -15,7 +20,7 @@ EXAMPLES = """examples:
 
 manifest: one recording per line (# comments; key=value options after the path:
 name, depth, intrinsics, held_trajectory, held_masks, fps, depth_scale).
-job folder: recordings/<name>/ (values.csv, record.json, pictures), failed/<name>.json,
+job folder: recordings/<name>/ (values.csv, record.json, pictures, rerun.rrd), failed/<name>.json,
 merged/ (values.csv, trajectories.csv, ranking.json, summary.json).
 exit code: 0 when every recording finished, 1 when some failed (see merged/summary.json;
 --failed-ok: 0 then too) or were not scored.
@@ -66,7 +71,8 @@ def cmd_batch(args) -> int:
     if not args.backbone:
         _check_features(args, entries)
     processes = join(args)
-    images = args.pictures or args.video or bool(args.ply)
+    check_rerun(args)
+    images = args.pictures or args.video or bool(args.ply) or bool(args.rerun)
     args.images = images
     if args.backbone:
         rgbd = rgbd_from_args(args, images=images)
@@ -89,6 +95,7 @@ def cmd_batch(args) -> int:
         info_topic=args.info_topic,
         loaders=args.loaders,
         ahead=args.ahead,
+        rerun=bool(args.rerun),
     )
     stats = run_batch(
         rgbd,
@@ -101,6 +108,7 @@ def cmd_batch(args) -> int:
         sync=processes.sync,
         restart=args.restart,
         devices=args.devices,
+        rerun=args.rerun,
     )
     own = (f"process {processes.index}/{processes.count}: " if processes.count > 1 else "") + (
         f"scored {len(stats['scored'])}, skipped {len(stats['skipped'])} done earlier, "
@@ -112,6 +120,8 @@ def cmd_batch(args) -> int:
         return failed if stats["failed"] else 0
     merged = stats["merged"]
     print(summary_line(merged) + f"; merged table in {os.path.join(args.out, 'merged')}")
+    if stats.get("rerun"):
+        print(f"Rerun recording of every finished recording: {stats['rerun']}")
     for f in merged["failed"][:10]:
         log().warning(f"failed: {f['name']} ({f['stage']}): {f['error']}")
     if len(merged["failed"]) > 10:
@@ -168,5 +178,11 @@ def add_parsers(sub) -> None:
     out = p.add_argument_group("outputs per recording (values.csv and record.json always)")
     add_picture_options(out)
     out.add_argument("--plots", action="store_true", help="value curves per held object")
+    out.add_argument(
+        "--rerun",
+        metavar="FILE.rrd",
+        help="a Rerun recording per recording (recordings/<name>/rerun.rrd) and all of them "
+        "merged into FILE.rrd at the end (pip install 'jaxrisk[rerun]'; rerun FILE.rrd)",
+    )
     add_options(p)
     p.set_defaults(func=cmd_batch)

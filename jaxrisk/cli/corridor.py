@@ -37,8 +37,9 @@ def add_corridor_options(pl) -> None:
     )
 
 
-def cmd_corridor(args, rmap, map_s: float) -> int:
-    """Plan, write the set, print a summary (the map is built by ``cmd_plan``)."""
+def cmd_corridor(args, rmap, map_s: float, on_plan=None) -> int:
+    """Plan, write the set, print a summary (the map is built by ``cmd_plan``);
+    ``on_plan(one, alpha, plan)`` sees the single-held map and the plan (``--rerun``)."""
     from jaxrisk.maps.buffer import buffer_radii
     from jaxrisk.plan.corridor import balls_of
     from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
@@ -107,6 +108,8 @@ def cmd_corridor(args, rmap, map_s: float) -> int:
         write_curve_ply(os.path.join(tmp, "curve.ply"), plan, clearance)
         write_corridor_ply(os.path.join(tmp, "corridor.ply"), plan)
         export_map(os.path.join(tmp, "map"), one, alpha=alpha)
+    if on_plan is not None:
+        on_plan(one, alpha, dict(positions=plan.samples["position"]))
     verdict = "certified" if plan.certified else "NOT certified"
     gaps = (
         f"clearance ≥ {plan.clearance_bound:.4f} m (hull bound), {plan.clearance_sampled:.4f} m"

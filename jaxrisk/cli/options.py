@@ -212,3 +212,22 @@ def add_source_options(p, per: str, chunk: bool = True) -> None:
         metavar="S",
         help="seconds between a frame and its nearest pose" + D,
     )
+
+
+def add_rerun_option(p) -> None:
+    """``--rerun FILE.rrd``: a Rerun recording of the run (the rerun-sdk extra)."""
+    p.add_argument(
+        "--rerun",
+        metavar="FILE.rrd",
+        help="also write a Rerun recording of the run: frames, risk images, map, paths, "
+        "values on one timeline (pip install 'jaxrisk[rerun]'; open with: rerun FILE.rrd)",
+    )
+
+
+def check_rerun(args) -> None:
+    """``--rerun``, when given, checked before any work (a writable ``.rrd`` path; rerun-sdk
+    installed)."""
+    if getattr(args, "rerun", None):
+        from jaxrisk.writers.rerun_log import check_rrd_path
+
+        check_rrd_path(args.rerun)

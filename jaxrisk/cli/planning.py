@@ -32,9 +32,33 @@ def make_planner(args):
     return GradientPlanner(steps=args.iterations * 10, restarts=max(1, args.samples // 64))
 
 
+def rerun_plan(args, bundle, obs, one, alpha, plan, line=None, samples=None) -> None:
+    """``--rerun``: the observation's frames, the map with its α-balls, the plan (and its
+    values), the straight line and the planner's samples coloured by their cost."""
+    if not args.rerun:
+        return
+    from jaxrisk.writers.rerun_log import RerunLog
+
+    with RerunLog(args.rerun, bundle, [args.held]) as rlog:
+        rlog.observation(obs)
+        rlog.risk_map(one, alpha=alpha)
+        rlog.path("plan", plan["positions"])
+        if "values" in plan:
+            rlog.plan_values(plan["values"], plan.get("valid"))
+        if line is not None:
+            rlog.path("line", line["positions"])
+        if samples is not None:
+            paths, costs = (np.asarray(a) for a in samples)
+            finite = np.isfinite(costs)
+            low, high = (costs[finite].min(), costs[finite].max()) if finite.any() else (0, 1)
+            shade = np.where(finite, (costs - low) / max(float(high - low), 1e-12), 1.0)
+            rlog.path("samples", paths, values=shade)
+
+
 def cmd_plan(args) -> int:
     import jax
 
+    from jaxrisk.cli.options import check_rerun
     from jaxrisk.core.config import ScoreConfig
     from jaxrisk.core.inputs import held_objects
     from jaxrisk.core.values import FrameQuantile
@@ -53,6 +77,7 @@ def cmd_plan(args) -> int:
     from jaxrisk.writers.plans import path_document, plan_csv, plan_figure
 
     check_output_set(args.out, "plan.json", "plan")
+    check_rerun(args)
     if not 0.0 <= args.quantile <= 1.0:
         raise ValueError(f"--quantile must be in [0, 1], got {args.quantile}")
     if args.costmap is not None and (args.planner == "corridor" or args.alpha is not None):
@@ -86,7 +111,10 @@ def cmd_plan(args) -> int:
     if args.planner == "corridor":
         from jaxrisk.cli.corridor import cmd_corridor
 
-        return cmd_corridor(args, rmap, map_s)
+        def on_plan(one, alpha, plan):
+            rerun_plan(args, bundle, obs, one, alpha, plan)
+
+        return cmd_corridor(args, rmap, map_s, on_plan)
     planner = make_planner(args)
     kwargs = dict(
         planner=planner,
@@ -161,6 +189,8 @@ def cmd_plan(args) -> int:
             frame = "camera" if obs["poses"] is None else "world"
             where = os.path.join(tmp, "costmap")
             export_costmap(cmap, where, [args.held], height=args.start[2], frame=frame)
+    samples = None if result.samples is None else (result.samples, result.sample_costs)
+    rerun_plan(args, bundle, obs, one, args.alpha or 0.1, report["plan"], report["line"], samples)
     line = report["line"]
     print(
         f"map: {rmap.size:,} points ({args.points}) in {map_s:.2f} s; {args.planner} plan in "
@@ -276,4 +306,7 @@ def add_parsers(sub) -> None:
     from jaxrisk.cli.corridor import add_corridor_options
 
     add_corridor_options(pl)
+    from jaxrisk.cli.options import add_rerun_option
+
+    add_rerun_option(pl)
     pl.set_defaults(func=cmd_plan)

@@ -1,12 +1,14 @@
 """``jaxrisk score`` on recordings of any kind: opened lazily, streamed in chunks, one output
 set (``jaxrisk.writers.recording_outputs``) swapped in whole when complete."""
 
+import contextlib
 import os
 import time
 
 from jaxrisk.cli.help import check_output_set
 from jaxrisk.cli.logs import log
 from jaxrisk.cli.models import held_from_args, rgbd_from_args
+from jaxrisk.cli.options import check_rerun
 
 
 def open_sources(args, paths: list[str] | None = None, option: str = "--input") -> list:
@@ -102,6 +104,28 @@ def _run_record(sources, names, scores, args) -> dict:
     )
 
 
+class _NoRerun:
+    def chain(self, on_chunk):
+        return on_chunk
+
+    def finish(self, scores) -> None:
+        pass
+
+
+@contextlib.contextmanager
+def rerun_for(path, bundle, held_names, sources, names=None):
+    """``--rerun``: a :class:`~jaxrisk.writers.rerun_log.ChunkLogger` whose ``chain``
+    adds its logging to an ``on_chunk`` (the file moved into place when the block ends
+    without an error); nothing without ``path``."""
+    if not path:
+        yield _NoRerun()
+        return
+    from jaxrisk.writers.rerun_log import ChunkLogger, RerunLog
+
+    with RerunLog(path, bundle, held_names) as rlog:
+        yield ChunkLogger(rlog, sources, names)
+
+
 def cmd_score_recordings(args) -> int:
     """Recordings of any kind, streamed chunk by chunk."""
     from jaxrisk.jobs.stream import check_scorable, score_recordings
@@ -121,7 +145,8 @@ def cmd_score_recordings(args) -> int:
         raise ValueError(f"--ply frames {missing} are in no recording (frame numbers {ranges})")
     for s, pos in zip(sources, positions or [None] * len(sources), strict=True):
         check_scorable(s, args.distance, pos)  # before the backbone loads
-    images = args.pictures or args.video or bool(args.ply)
+    check_rerun(args)
+    images = args.pictures or args.video or bool(args.ply) or bool(args.rerun)
     rgbd = rgbd_from_args(args, images=images)
     held = held_from_args(args, rgbd)
     names = tuple(unique_names(list(held.names)))
@@ -143,17 +168,19 @@ def cmd_score_recordings(args) -> int:
             video=args.video,
             ply=args.ply,
         )
-        try:
-            scores = score_recordings(
-                rgbd,
-                sources,
-                held,
-                chunk=args.chunk,
-                positions=positions,
-                on_chunk=outputs.on_chunk,
-            )
-        finally:
-            videos = outputs.close()
+        with rerun_for(args.rerun, rgbd.scorer.bundle, names, sources) as hooks:
+            try:
+                scores = score_recordings(
+                    rgbd,
+                    sources,
+                    held,
+                    chunk=args.chunk,
+                    positions=positions,
+                    on_chunk=hooks.chain(outputs.on_chunk),
+                )
+            finally:
+                videos = outputs.close()
+            hooks.finish(scores)
         write_atomic(os.path.join(tmp, "values.csv"), recordings_csv(scores, names))
         write_json(os.path.join(tmp, "ranking.json"), recordings_ranking(scores, names))
         plots = value_plots(tmp, scores, names)

@@ -6,7 +6,13 @@ import os
 from jaxrisk.cli.help import check_output_set
 from jaxrisk.cli.logs import log
 from jaxrisk.cli.models import bundle_from_args, config_from_args, held_from_args, rgbd_from_args
-from jaxrisk.cli.options import add_model_options, add_picture_options, add_source_options
+from jaxrisk.cli.options import (
+    add_model_options,
+    add_picture_options,
+    add_rerun_option,
+    add_source_options,
+    check_rerun,
+)
 from jaxrisk.cli.scoring import ranking_summary, timed_call, write_result_set
 from jaxrisk.readers.arrays import NpzArrays
 
@@ -17,6 +23,7 @@ EXAMPLES = """examples:
       --intrinsics intrinsics.json --held-trajectory cup.csv --out out/
   jaxrisk score --backbone dino/ --bundle B --input bag/ --rgb-topic /zed/rgb \\
       --distance depth --out out/
+  jaxrisk score --backbone dino/ --bundle B --input scene/ --out out/ --rerun scene.rrd
 """
 
 
@@ -36,20 +43,47 @@ def cmd_score(args) -> int:
     if args.held_image:
         raise ValueError("--held-image needs --backbone")
     check_output_set(args.out, "values.csv", "score")
+    check_rerun(args)
     with NpzArrays(path) as f:
         batch = dict(f)
     missing = {"features", "depth"} - set(batch)
     if missing:
         hint = " (an rgb batch or recording needs --backbone)" if "rgb" in batch else ""
         raise ValueError(f"{path!r} lacks arrays {sorted(missing)}{hint}")
-    cfg = config_from_args(args)
+    cfg = config_from_args(args, images=args.images or bool(args.rerun))
     scorer = Scorer(bundle_from_args(args.bundle), cfg)
     held = scorer.held(names=args.held or ["solo cup"])
     result, seconds = timed_call(scorer, batch, held)
-    paths = write_result_set(args.out, result, held.names, scorer.bundle)
+    _rerun_batch(args, result, batch, held.names, scorer.bundle)
+    paths = write_result_set(args.out, _asked(args, result), held.names, scorer.bundle)
     print(ranking_summary(result, held.names))
     print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
     return 0
+
+
+def _asked(args, result):
+    """The result without the images computed only for --rerun (images.npz: --images)."""
+    import dataclasses
+
+    return result if args.images else dataclasses.replace(result, images=None)
+
+
+def _rerun_batch(args, result, batch: dict, held_names, bundle) -> None:
+    """``--rerun`` for a batch file: each rollout a recording ``rollout_<i>``."""
+    if not args.rerun:
+        return
+    from jaxrisk.writers.rerun_log import RerunLog, log_result
+
+    with RerunLog(args.rerun, bundle, held_names) as rlog:
+        log_result(
+            rlog,
+            [f"rollout_{i}" for i in range(len(batch["depth"]))],
+            result,
+            rgb=batch.get("rgb"),
+            depth=batch["depth"],
+            intrinsics=batch.get("intrinsics"),
+            held_position=batch.get("held_position"),
+        )
 
 
 def _rgb_batch(paths: list[str]) -> dict | None:
@@ -73,7 +107,8 @@ def cmd_score_rgbd(args) -> int:
 
         return cmd_score_recordings(args)
     check_output_set(args.out, "values.csv", "score")
-    rgbd = rgbd_from_args(args)
+    check_rerun(args)
+    rgbd = rgbd_from_args(args, images=args.images or bool(args.rerun))
     held = held_from_args(args, rgbd)
     b, t, height, width = batch["rgb"].shape[:4]
     log().info(
@@ -81,7 +116,8 @@ def cmd_score_rgbd(args) -> int:
         f"features {rgbd.grid_shape(height, width)}",
     )
     result, seconds = timed_call(rgbd, batch, held, inputs="rgb")
-    paths = write_result_set(args.out, result, held.names, rgbd.scorer.bundle)
+    _rerun_batch(args, result, batch, held.names, rgbd.scorer.bundle)
+    paths = write_result_set(args.out, _asked(args, result), held.names, rgbd.scorer.bundle)
     print(ranking_summary(result, held.names))
     print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
     return 0
@@ -114,4 +150,5 @@ def add_parser(sub) -> None:
     add_source_options(sc, "--input")
     out = sc.add_argument_group("outputs (recordings; values.csv, ranking.json, plots always)")
     add_picture_options(out)
+    add_rerun_option(out)
     sc.set_defaults(func=cmd_score)

@@ -15,6 +15,8 @@ class BatchOptions:
         pictures, every, video, ply: per-recording pictures (every N-th frame), MP4s and
             PLY frame numbers, as ``jaxrisk score``.
         plots: a value-curve PNG per recording and held object.
+        rerun: a Rerun recording ``rerun.rrd`` per recording (merged at the end by
+            :func:`jaxrisk.jobs.job.run_batch` ``rerun=FILE``).
         intrinsics, fps, depth_scale, tolerance, rgb_topic, depth_topic, info_topic: reading
             defaults for every recording (a manifest line's own keys win).
         loaders: loader threads; ahead: decoded chunks waiting per recording.
@@ -35,6 +37,7 @@ class BatchOptions:
     info_topic: str | None = None
     loaders: int = 1
     ahead: int = 2
+    rerun: bool = False
 
     @property
     def needs_images(self) -> bool:
@@ -42,7 +45,7 @@ class BatchOptions:
         return self.pictures or self.video or bool(self.ply)
 
     def outputs(self) -> dict:
-        keys = ("pictures", "every", "video", "ply", "plots")
+        keys = ("pictures", "every", "video", "ply", "plots", "rerun")
         return {k: list(v) if k == "ply" else v for k, v in asdict(self).items() if k in keys}
 
     def reading(self) -> dict:

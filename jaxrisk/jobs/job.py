@@ -90,7 +90,9 @@ class _Job:
                 video=o.video,
                 ply=o.ply,
             )
+            rerun = self._rerun(tmp, source, entry)
             try:
+                on_chunk = outputs.on_chunk if rerun is None else rerun.chain(outputs.on_chunk)
                 scores = score_recordings(
                     rgbd,
                     [source],
@@ -98,12 +100,19 @@ class _Job:
                     chunk=o.chunk,
                     positions=[opened.positions],
                     progress=False,
-                    on_chunk=outputs.on_chunk,
+                    on_chunk=on_chunk,
                 )
+            except BaseException:
+                if rerun is not None:
+                    rerun.log.discard()
+                raise
             finally:
                 outputs.close()
             start = time.perf_counter()
             scores.names = [entry.name]
+            if rerun is not None:
+                rerun.finish(scores)
+                rerun.log.close()
             write_atomic(os.path.join(tmp, "values.csv"), recordings_csv(scores, self.held_names))
             if o.plots:
                 value_plots(tmp, scores, self.held_names)
@@ -113,6 +122,15 @@ class _Job:
             record["timings"]["write"] = round(time.perf_counter() - start, 4)  # record.json aside
             write_json(os.path.join(tmp, "record.json"), record)
         return record
+
+    def _rerun(self, folder: str, source, entry):
+        """``rerun.rrd`` of this recording (a ChunkLogger), or None."""
+        if not self.options.rerun:
+            return None
+        from jaxrisk.writers.rerun_log import ChunkLogger, RerunLog
+
+        log = RerunLog(os.path.join(folder, "rerun.rrd"), self.rgbd.scorer.bundle, self.held_names)
+        return ChunkLogger(log, [source], [entry.name])
 
     def _record(self, entry, opened, scores) -> dict:
         from jaxrisk.writers.results import file_value
@@ -260,6 +278,7 @@ def run_batch(
     restart: bool = False,
     devices: int | None = None,
     log: Callable[[str], None] | None = log_records,
+    rerun: str | None = None,
 ) -> dict:
     """Score every recording of ``entries`` into the job folder ``out`` (module docstring).
 
@@ -277,6 +296,8 @@ def run_batch(
         restart: discard the results of a job with other settings in ``out``.
         devices: how many of this process's local devices score recordings side by side
             (one thread each; default all).
+        rerun: with ``options.rerun``, the ``.rrd`` file the recordings' Rerun logs are
+            merged into at the end (process 0).
         log: where progress lines go: :func:`log_records` (the default: records of the
             logger ``jaxrisk.jobs``, shown as your logging configuration says), any
             ``log(line)`` callable, or None (nowhere).
@@ -336,7 +357,18 @@ def run_batch(
             )
     if process_index == 0:
         stats = dict(stats, merged=merge_job(out, entries, doc["key"], process_count))
+        if rerun is not None and options.rerun:
+            stats["rerun"] = _merge_rerun(out, entries, rerun)
     return stats
+
+
+def _merge_rerun(out: str, entries: list, path: str) -> str | None:
+    """Every finished recording's ``rerun.rrd`` (manifest order) as one file ``path``."""
+    from jaxrisk.writers.rerun_log import merge_rrd
+
+    parts = [os.path.join(records.recording_dir(out, e.name), "rerun.rrd") for e in entries]
+    parts = [p for p in parts if os.path.isfile(p)]
+    return merge_rrd(parts, path) if parts else None
 
 
 def _prefix(index: int, count: int) -> str:

@@ -88,21 +88,50 @@ def rollouts(world: World, frames: int, extra: list[np.ndarray] = ()):
     return out
 
 
-def run(out_dir: str, bundle: ModelBundle, frames: int = 12, seed: int = 0) -> dict:
+def run(
+    out_dir: str, bundle: ModelBundle, frames: int = 12, seed: int = 0, rerun: str | None = None
+) -> dict:
     """Plan, render, score and write the demo into ``out_dir``; returns a summary.
 
     The pictures, values, ranking and summary are one output set: built in a temporary
     sibling directory and swapped in whole, so an interrupted run leaves the previous set
     (or none), never a mix. ``out_dir`` must be new, empty or an earlier demo output.
+    ``rerun``: also a Rerun recording of it all (:mod:`jaxrisk.writers.rerun_log`).
     """
     if isinstance(frames, bool) or not isinstance(frames, int) or frames < 2:
         raise ValueError(f"frames must be an integer ≥ 2 (start and goal), got {frames!r}")
     check_output_set(out_dir, "summary.json", "demo")
+    if rerun is not None:
+        from jaxrisk.writers.rerun_log import check_rrd_path
+
+        check_rrd_path(rerun)
     with atomic_directory(out_dir, marker="summary.json", what="demo", option="--out") as tmp:
-        return _demo(tmp, bundle, frames, seed)
+        return _demo(tmp, bundle, frames, seed, rerun)
 
 
-def _demo(out_dir: str, bundle: ModelBundle, frames: int, seed: int) -> dict:
+def _log_rerun(path, bundle, held, result, rgb, depth, intrinsics, pos, rmap, plan) -> None:
+    """The demo as a Rerun recording: every rollout's frames and values, the map with its
+    α-balls, the candidate paths coloured by their trajectory risk, MPPI's samples and the
+    two plans."""
+    from jaxrisk.writers.rerun_log import RerunLog, log_result
+
+    names = [f"rollout_{i}" for i in range(len(rgb))]
+    with RerunLog(path, bundle, held.names) as log:
+        log_result(
+            log, names, result, rgb=np.asarray(rgb), depth=depth, intrinsics=intrinsics,
+            held_position=pos,
+        )  # fmt: skip
+        log.risk_map(rmap, alpha=0.1)
+        traj = np.asarray(result.trajectory_values)[:, 0]
+        log.path("rollouts", pos[:, :, 0], values=traj)
+        costs = np.asarray(plan.sample_costs)
+        spread = (costs - costs.min()) / max(float(np.ptp(costs)), 1e-12)
+        log.path("samples", np.asarray(plan.samples), values=spread)
+        log.path("plan", pos[len(OFFSETS), :, 0])
+        log.path("corridor", pos[len(OFFSETS) + 1, :, 0])
+
+
+def _demo(out_dir: str, bundle: ModelBundle, frames: int, seed: int, rerun=None) -> dict:
     cfg = WorldConfig(
         height=192, width=256, focal=220.0, stride=16, features=bundle.config.features, seed=seed
     )
@@ -202,4 +231,7 @@ def _demo(out_dir: str, bundle: ModelBundle, frames: int, seed: int) -> dict:
         planning=planning,
     )
     write_json(os.path.join(out_dir, "summary.json"), summary)
+    if rerun is not None:
+        pos = np.array(pos)  # [b, t, 1, 3]
+        _log_rerun(rerun, bundle, held, result, rgb, depth, cfg.intrinsics, pos, info["rmap"], plan)
     return summary

@@ -3,5 +3,6 @@ swapped in whole), ``names`` (portable, unique file-name parts), ``results`` (va
 ranking JSON, images NPZ), ``recording_outputs`` (a scored recording's output set),
 ``media`` and ``pictures`` (PNG images with colour bars and legends, plots), ``ply`` and
 ``maps`` (point clouds, risk maps and α-buffer meshes), ``plans``, ``corridors`` and
-``corridor_picture`` (plans as files), ``costmaps`` (costmaps as robots consume them).
+``corridor_picture`` (plans as files), ``costmaps`` (costmaps as robots consume them),
+``rerun_log`` (a run as a Rerun recording).
 """

@@ -40,6 +40,48 @@ def _radius(buffer: Buffer, held: int, used: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(radius), radius, NEVER_RADIUS).astype(np.float32)
 
 
+def map_point_fields(
+    rmap: RiskMap,
+    position=None,
+    held: int = 0,
+    alpha: float = 0.1,
+    buffer: Buffer | None = None,
+) -> dict:
+    """The map's used points (weight > 0) with their risk and α-ball radius for ``held``.
+
+    Args:
+        rmap: the map.
+        position: ``[3]`` world position of the held object for the risk; None: at contact
+            (d = 0), each point's worst case.
+        held: which held object.
+        alpha, buffer: the buffer level, or a precomputed :func:`buffer_radii`.
+
+    Returns:
+        ``used [P]`` (bool), ``points [U, 3]``, ``risk [U]``, ``radius [U]`` (never safe:
+        ``NEVER_RADIUS``) and ``where`` (the position in words).
+    """
+    held = _held_index(rmap, held)
+    buffer = buffer_radii(rmap, alpha) if buffer is None else buffer
+    used = np.asarray(rmap.weight) > 0
+    if position is None:
+        r = np.asarray(_contact_risk(rmap))[held][used]
+        where = "at contact (d = 0)"
+    else:
+        position = np.asarray(position, np.float32)
+        if position.shape != (3,) or not np.all(np.isfinite(position)):
+            raise ValueError(f"position must be a finite [3] array, got {position!r}")
+        x = jnp.broadcast_to(jnp.asarray(position), (rmap.m, 3))
+        r = np.asarray(point_risk(rmap, x))[held][used]
+        where = f"with the held object at {tuple(float(v) for v in position)}"
+    return dict(
+        used=used,
+        points=np.asarray(rmap.points, np.float32)[used],
+        risk=np.asarray(r, np.float32),
+        radius=_radius(buffer, held, used),
+        where=where,
+    )
+
+
 def write_map_points(
     path: str | os.PathLike,
     rmap: RiskMap,
@@ -61,18 +103,8 @@ def write_map_points(
     """
     held = _held_index(rmap, held)
     buffer = buffer_radii(rmap, alpha) if buffer is None else buffer
-    used = np.asarray(rmap.weight) > 0
-    points = np.asarray(rmap.points, np.float32)[used]
-    if position is None:
-        r = np.asarray(_contact_risk(rmap))[held][used]
-        where = "at contact (d = 0)"
-    else:
-        position = np.asarray(position, np.float32)
-        if position.shape != (3,) or not np.all(np.isfinite(position)):
-            raise ValueError(f"position must be a finite [3] array, got {position!r}")
-        x = jnp.broadcast_to(jnp.asarray(position), (rmap.m, 3))
-        r = np.asarray(point_risk(rmap, x))[held][used]
-        where = f"with the held object at {tuple(float(v) for v in position)}"
+    fields = map_point_fields(rmap, position, held, alpha, buffer)
+    used, points, r, where = fields["used"], fields["points"], fields["risk"], fields["where"]
     spread = (
         {} if rmap.spread is None else {"spread": np.asarray(rmap.spread[held], np.float32)[used]}
     )
@@ -84,7 +116,7 @@ def write_map_points(
             z=points[:, 2],
             risk=r,
             viability=1.0 - r,
-            radius=_radius(buffer, held, used),
+            radius=fields["radius"],
             status=np.asarray(buffer.status[held], np.uint8)[used],
             prior=np.asarray(rmap.prior[held], np.float32)[used],
             category=np.asarray(rmap.category, np.int32)[used],

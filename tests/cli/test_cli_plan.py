@@ -157,9 +157,11 @@ def test_an_observation_with_poses_uses_every_frame(observation, single_plan, tm
     multi = tmp_path / "two_views.npz"
     np.savez(multi, **two)
     out = tmp_path / "plan"
-    assert main(args((str(multi), start, goal), out)) == 0
+    rrd = tmp_path / "plan.rrd"
+    assert main(args((str(multi), start, goal), out, "--rerun", str(rrd))) == 0
     doc = json.loads((out / "plan.json").read_text())
     assert doc["map"]["frames"] == 2
+    _check_rerun(rrd, out, doc, poses)
     single = tmp_path / "single"
     assert main(args(observation, single)) == 0
     assert (
@@ -215,8 +217,9 @@ def test_a_bfloat16_plan_records_its_precision(
 
 
 def test_the_corridor_planner_writes_a_certified_curve(observation, tmp_path, capsys):
-    out = tmp_path / "corridor"
-    assert main(args(observation, out, "--planner", "corridor", "--pieces", "8")) == 0
+    out, rrd = tmp_path / "corridor", tmp_path / "corridor.rrd"
+    argv = args(observation, out, "--planner", "corridor", "--pieces", "8", "--rerun", str(rrd))
+    assert main(argv) == 0
     assert "certified outside the α = 0.1 balls" in capsys.readouterr().out
     assert sorted(p.name for p in out.iterdir()) == [
         "corridor.ply", "curve.ply", "map", "plan.csv", "plan.json", "plan.png",
@@ -235,6 +238,10 @@ def test_the_corridor_planner_writes_a_certified_curve(observation, tmp_path, ca
     corridor = read_ply(out / "corridor.ply")
     assert len(corridor.vertex["x"]) > 0 and corridor.faces.shape[1] == 3
     assert len(read_ply(out / "curve.ply").vertex["x"]) == len(rows) - 1
+    from jaxrisk.writers.rerun_log import read_rrd
+
+    strip = read_rrd(rrd)["/world/plan/solo_cup"][0]["LineStrips3D:strips"][0]
+    np.testing.assert_allclose(strip, table[:, 1:4], atol=1e-5)  # the curve as plan.csv has it
 
 
 def test_the_corridor_planner_names_a_start_inside_a_ball(observation, tmp_path, capsys):
@@ -264,3 +271,29 @@ def test_a_plan_on_the_costmap_is_reranked_on_the_map_and_exported(observation, 
         assert f["values"].shape == (1, *doc["costmap"]["nodes"]) and str(f["frame"]) == "camera"
     yaml = (out / "costmap" / "solo_cup.yaml").read_text()
     assert "image: solo_cup.pgm" in yaml and "resolution: 0.05" in yaml
+
+
+def _check_rerun(rrd, out, doc, poses) -> None:
+    """The plan's Rerun log read back: both views placed by their poses, the map's points,
+    the plan and its values as plan.csv has them, the straight line, MPPI's samples."""
+    from jaxrisk.writers.rerun_log import read_rrd
+
+    got = read_rrd(rrd)
+    placed = got["/observation"]
+    assert [r["frame"] for r in placed] == [0, 1]
+    np.testing.assert_allclose(placed[1]["Transform3D:translation"][0], poses[1, :3, 3], atol=1e-6)
+    assert len(got["/observation/camera/depth"]) == 2
+    points = got["/world/map/solo_cup"][0]["Points3D:positions"]
+    assert len(points) == doc["map"]["points"]
+    with open(out / "plan.csv") as f:
+        rows = list(csv.DictReader(f))
+    strip = got["/world/plan/solo_cup"][0]["LineStrips3D:strips"][0]
+    np.testing.assert_allclose(strip, [[float(r[k]) for k in "xyz"] for r in rows], atol=1e-5)
+    values = got["/world/plan/solo_cup/risk"]
+    assert [r["step"] for r in values] == [int(r["step"]) for r in rows if r["risk"]]
+    np.testing.assert_allclose(
+        [r["Scalars:scalars"][0] for r in values], [float(r["risk"]) for r in rows], atol=1e-5
+    )
+    assert len(got["/world/line/solo_cup"][0]["LineStrips3D:strips"][0]) == HORIZON + 1
+    samples = got["/world/samples/solo_cup"][0]
+    assert len(samples["LineStrips3D:strips"]) == len(samples["LineStrips3D:colors"]) == 32

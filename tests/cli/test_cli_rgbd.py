@@ -76,7 +76,7 @@ def test_recordings_euclidean(files, capsys):
     argv = ["score", "--backbone", str(root / "dino"), "--bundle", str(root / "bundle")]
     argv += ["--input", str(root / "rec0.npz"), "--input", str(root / "rec1.npz")]
     argv += ["--held", "solo cup", "--held", "knife", "--out", str(out)]
-    assert main(argv) == 0
+    assert main([*argv, "--rerun", str(root / "rec.rrd")]) == 0
     lines = (out / "values.csv").read_text().splitlines()
     assert len(lines) == 1 + 2 * T * 2
     assert lines[0] == "recording,frame,time_s,held,risk,valid"
@@ -87,6 +87,29 @@ def test_recordings_euclidean(files, capsys):
     ranking = json.loads((out / "ranking.json").read_text())
     assert set(ranking) == {"solo cup", "knife"}
     assert "features (4, 6)" in capsys.readouterr().err
+    _check_rerun(root / "rec.rrd", rows, ranking)
+
+
+def _check_rerun(rrd, rows, ranking) -> None:
+    """The recordings' Rerun log read back: valid frame values as values.csv has them, the
+    held object where it was seen, the trajectory values as ranking.json."""
+    from jaxrisk.writers.rerun_log import read_rrd
+
+    got = read_rrd(rrd)
+    for rec in ("rec0", "rec1"):
+        for held, key in (("solo cup", "solo_cup"), ("knife", "knife")):
+            want = [
+                (int(r[1]), float(r[4])) for r in rows if (r[0], r[3], r[5]) == (rec, held, "1")
+            ]
+            logged = [(r["frame"], r["Scalars:scalars"][0]) for r in got[f"/{rec}/values/{key}"]]
+            assert [f for f, _ in logged] == [f for f, _ in want] == [0, 1]  # frame 2: invalid
+            np.testing.assert_allclose([v for _, v in logged], [v for _, v in want], atol=1e-6)
+            entry = next(e for e in ranking[held] if e["recording"] == rec)
+            traj = got[f"/{rec}/trajectory/{key}"][0]["Scalars:scalars"][0]
+            assert traj == pytest.approx(entry["risk"], abs=1e-6)
+        assert [r["frame"] for r in got[f"/{rec}/held/solo_cup"]] == [0, 1]  # seen, held
+        assert len(got[f"/{rec}/held_path"][0]["LineStrips3D:strips"][0]) == 2
+        assert len(got[f"/{rec}/camera/risk/knife"]) == T and len(got[f"/{rec}/camera/rgb"]) == T
 
 
 def test_rgb_batch_reference_image_shift_trick(files):

@@ -65,7 +65,7 @@ def test_batch_scores_the_recordings_own_feature_grids(dataset, tmp_path, capsys
     out = str(tmp_path / "out")
     argv = ["batch", "--manifest", manifest, "--bundle", bundle, "--distance", "depth",
             "--held", "solo cup", "--held", "knife", "--chunk", "2", "--out", out,
-            "--log-json"]  # fmt: skip
+            "--log-json", "--rerun", str(tmp_path / "job.rrd")]  # fmt: skip
     assert main(argv) == 0
     records = [json.loads(line) for line in capsys.readouterr().err.splitlines()]  # JSON only
     done = [r for r in records if "recording" in r]
@@ -74,11 +74,19 @@ def test_batch_scores_the_recordings_own_feature_grids(dataset, tmp_path, capsys
     assert all(r["logger"] == "jaxrisk.jobs" and r["frames_per_s"] > 0 for r in done)
     with open(os.path.join(out, "merged", "values.csv")) as f:
         rows = list(csv.DictReader(f))
+    from jaxrisk.writers.rerun_log import read_rrd
+
+    rerun = read_rrd(tmp_path / "job.rrd")  # every recording's log, merged
     for name, path in zip(["a", "b", "c"], paths, strict=True):
         want = _reference(bundle, path)
         mine = [r for r in rows if r["recording"] == name]
         got = np.array([float(r["risk"]) for r in mine]).reshape(want.shape)
         np.testing.assert_allclose(got, want, atol=2e-6)
+        record = json.loads((tmp_path / "out" / "recordings" / name / "record.json").read_text())
+        assert "rerun.rrd" in record["outputs"]  # hashed like every output
+        logged = rerun[f"/{name}/values/knife"]
+        assert [r["frame"] for r in logged] == list(range(len(want)))
+        np.testing.assert_allclose([r["Scalars:scalars"][0] for r in logged], want[:, 1], atol=2e-6)
     with open(os.path.join(out, "job.json")) as f:
         settings = json.load(f)["settings"]
     assert settings["backbone"] is None and "feature grids" in settings["inputs"]

@@ -210,8 +210,18 @@ def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
     o = tmp_path / "upper"
     cmd = ["score", "--input", str(batch), "--bundle", out, "--distance", "depth", "--held",
            rec.categories[1], "--risk", "upper", "--kappa", "2", "--out", str(o),
-           "--images"]  # fmt: skip
+           "--images", "--rerun", str(tmp_path / "s.rrd")]  # fmt: skip
     assert main(cmd) == 0
+    from jaxrisk.writers.names import file_name
+    from jaxrisk.writers.rerun_log import read_rrd
+
+    logged = read_rrd(tmp_path / "s.rrd")  # the batch's one rollout, three frames
+    values = (o / "values.csv").read_text().splitlines()[1:]
+    key = file_name(rec.categories[1])
+    got = [r["Scalars:scalars"][0] for r in logged[f"/rollout_0/values/{key}"]]
+    want = [float(line.split(",")[-2]) for line in values if line.endswith(",1")]
+    np.testing.assert_allclose(got, want, atol=1e-6)
+    assert len(logged[f"/rollout_0/camera/risk/{key}"]) == 3
     with np.load(o / "images.npz") as f:
         assert f["spread"].shape == f["risk"].shape  # where the members disagree
         assert np.nanmax(f["spread"]) > 0

@@ -19,7 +19,9 @@ def test_default_bundle_loads_and_knows_the_demo_objects():
 
 
 def test_demo_writes_images_values_curves_and_ranking(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path), "--frames", "6"]) == 0
+    rrd = str(tmp_path) + ".rrd"
+    assert main(["demo", "--out", str(tmp_path), "--frames", "6", "--rerun", rrd]) == 0
+    _check_rerun(rrd, tmp_path)
     names = {p.name for p in tmp_path.iterdir()}
     assert {"values.csv", "ranking.json", "value_curves.png", "risk_rollout_0.png"} <= names
     assert {"plan.png", "risk_rollout_5.png", "frame_pictures.png"} <= names
@@ -61,3 +63,50 @@ def test_demo_writes_images_values_curves_and_ranking(tmp_path, capsys):
 
 def ranking_entry(ranking: list[dict], rollout: int) -> dict:
     return next(r for r in ranking if r["rollout"] == rollout)
+
+
+def _check_rerun(rrd: str, out) -> None:
+    """The demo's Rerun recording, read back with Rerun's own reader: every rollout's frame
+    values and trajectory value as values.csv and ranking.json give them, its images with
+    their annotation contexts, the map and the paths."""
+    import csv
+
+    from jaxrisk.writers.rerun_log import REASON_OFFSET, read_rrd
+
+    got = read_rrd(rrd)
+    with open(out / "values.csv") as f:
+        rows = list(csv.DictReader(f))
+    ranking = json.loads((out / "ranking.json").read_text())["solo cup"]
+    for i in range(7):
+        values = got[f"/rollout_{i}/values/solo_cup"]
+        assert [r["frame"] for r in values] == list(range(6))
+        want = [float(r["risk"]) for r in rows if r["rollout"] == str(i)]
+        np.testing.assert_allclose([r["Scalars:scalars"][0] for r in values], want, atol=1e-6)
+        traj = got[f"/rollout_{i}/trajectory/solo_cup"][0]["Scalars:scalars"][0]
+        assert traj == pytest.approx(ranking_entry(ranking, i)["risk"], abs=1e-6)
+        for entity in ("camera", "camera/rgb", "camera/depth", "camera/risk/solo_cup",
+                       "camera/reason/solo_cup", "held/solo_cup"):  # fmt: skip
+            assert len(got[f"/rollout_{i}/{entity}"]) == 6, entity
+    bundle = default_bundle()
+    context = got["/rollout_0/camera/reason"][0]["AnnotationContext:context"][0]
+    labels = {c["class_id"]: c["class_description"]["info"]["label"] for c in context}
+    spillage = bundle.risk_lut.reasons.index("spillage")
+    assert labels[spillage + REASON_OFFSET] == "spillage" and labels[0] == "no depth"
+    image = got["/rollout_5/camera/reason/solo_cup"][3]
+    size = image["SegmentationImage:format"][0]
+    ids = np.array(image["SegmentationImage:buffer"][0], np.uint8).view(np.uint16)
+    assert ids.size == size["width"] * size["height"] and set(np.unique(ids)) <= set(labels)
+    categories = got["/rollout_0/camera/category"]
+    context = next(r for r in categories if "AnnotationContext:context" in r)
+    names = {
+        c["class_description"]["info"]["label"] for c in context["AnnotationContext:context"][0]
+    }
+    assert {"laptop", "solo cup", "unknown object"} <= names
+    points = got["/world/map/solo_cup"][0]
+    radii = np.array(points["Points3D:radii"])
+    assert len(points["Points3D:positions"]) == len(radii) > 50 and (radii <= 0.5).all()
+    rollouts = got["/world/rollouts/solo_cup"][0]
+    assert len(rollouts["LineStrips3D:strips"]) == 7 and len(rollouts["LineStrips3D:colors"]) == 7
+    assert len(got["/world/samples/solo_cup"][0]["LineStrips3D:strips"]) > 7  # MPPI's samples
+    plan = got["/world/plan/solo_cup"][0]["LineStrips3D:strips"][0]
+    assert len(plan) == 6 and not any(p.name.endswith(".tmp") for p in out.parent.iterdir())
