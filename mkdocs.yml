@@ -49,6 +49,7 @@ nav:
       - Model bundles: bundles.md
       - Command line: cli.md
       - Viewing in Rerun: rerun.md
+      - From PyTorch: torch.md
   - API reference: api.md
   - Benchmarks: benchmarks.md
   - Architecture: layout.md

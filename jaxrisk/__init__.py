@@ -15,7 +15,9 @@ Packages by concern; each imports only the ones listed before it (tested):
 - :mod:`jaxrisk.train` — demonstrations → a trained bundle;
 - :mod:`jaxrisk.evaluate` — the paper's two protocols;
 - :mod:`jaxrisk.jobs` — long recordings in bounded memory, resumable dataset jobs;
-- :mod:`jaxrisk.cli` — the ``jaxrisk`` command.
+- :mod:`jaxrisk.cli` — the ``jaxrisk`` command;
+
+and :mod:`jaxrisk.torch` — the scorer and the map queries on PyTorch tensors (DLPack).
 
 The top level exports a curated API (:data:`__all__`, one way to do each thing); everything
 else is imported from its module. Names are imported on first use, so ``import

@@ -1,5 +1,5 @@
 """Command line: ``jaxrisk demo | example | score | batch | plan | train | evaluate | bundle |
-prior``.
+prior | report``.
 
 Every user error ends in one ``error:`` line on stderr and exit code 2; Ctrl-C in one
 ``error: interrupted`` line and exit code 130 (``interrupts``); jaxrisk's own warnings
@@ -9,7 +9,8 @@ One module per command: ``scoring`` (demo, example), ``score`` with ``recordings
 ``models``/``options`` (what it builds from its options), ``batch``, ``planning`` with
 ``corridor``, ``training`` (train: ``train_run``; adapt: ``adapt_command``;
 build-default: ``build_default``), ``evaluate``, ``bundles``, ``prior`` with
-``prior_edit`` and ``prior_tables``; ``help`` (shared help text and argument types),
+``prior_edit`` and ``prior_tables``, ``report`` (report.html of a job or an evaluation);
+``help`` (shared help text and argument types),
 ``compile_cache`` (the persistent XLA cache), ``distributed`` (multi-process jobs) and
 ``logs`` (``--quiet``, ``--verbose``, ``--log-json`` on every command).
 """
@@ -44,6 +45,7 @@ def parser() -> argparse.ArgumentParser:
         logs,
         planning,
         prior,
+        report,
         score,
         scoring,
         training,
@@ -64,6 +66,7 @@ def parser() -> argparse.ArgumentParser:
     evaluate.add_parsers(sub)
     bundles.add_parsers(sub)
     prior.add_parsers(sub)
+    report.add_parsers(sub)
     logs.add_logging_options(p)
     return p
 

@@ -21,7 +21,8 @@ EXAMPLES = """examples:
 manifest: one recording per line (# comments; key=value options after the path:
 name, depth, intrinsics, held_trajectory, held_masks, fps, depth_scale).
 job folder: recordings/<name>/ (values.csv, record.json, pictures, rerun.rrd), failed/<name>.json,
-merged/ (values.csv, trajectories.csv, ranking.json, summary.json).
+merged/ (values.csv, trajectories.csv, ranking.json, summary.json), report.html (open it in
+a browser: ranking, value curves, riskiest frames, failures, settings, timings).
 exit code: 0 when every recording finished, 1 when some failed (see merged/summary.json;
 --failed-ok: 0 then too) or were not scored.
 """
@@ -120,6 +121,8 @@ def cmd_batch(args) -> int:
         return failed if stats["failed"] else 0
     merged = stats["merged"]
     print(summary_line(merged) + f"; merged table in {os.path.join(args.out, 'merged')}")
+    if stats.get("report"):
+        print(f"report: {stats['report']}")
     if stats.get("rerun"):
         print(f"Rerun recording of every finished recording: {stats['rerun']}")
     for f in merged["failed"][:10]:

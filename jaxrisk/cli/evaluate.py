@@ -8,7 +8,7 @@ clearance). With --recordings: the planners against your own recorded carries in
 recordings in the project format with feature grids as they are, any recording of
 `jaxrisk score`'s kinds (the authors' folders, videos with depth, TUM, ROS 2 bags) with
 --backbone and the held object's positions (--held-trajectory, --held-masks, --held-pose).
-One output set: report.md, summary.json, values.csv, trajectories.csv, dtw.png, scenes/
+One output set: report.md, report.html, summary.json, values.csv, trajectories.csv, dtw.png, scenes/
 (recorded.csv with --recordings).
 """
 
@@ -196,5 +196,5 @@ def run(args) -> int:
         print(trajectory_table(summary["trajectory"]))
     if "recorded" in summary:
         print(recorded_table(summary["recorded"]))
-    print(f"wrote {args.out}/report.md ({summary['seconds']:.0f} s)")
+    print(f"wrote {args.out}/report.md and report.html ({summary['seconds']:.0f} s)")
     return 0

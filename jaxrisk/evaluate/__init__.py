@@ -8,5 +8,5 @@
   your own recordings;
 - ``scenes``: the held-out scenes both use;
 - ``run``: :func:`~jaxrisk.evaluate.run.evaluate_bundle`, both, written as one output set
-  with ``report`` (``jaxrisk evaluate``).
+  with ``report`` (tables, CSVs, pictures) and ``html`` (report.html) (``jaxrisk evaluate``).
 """

@@ -1,7 +1,8 @@
 """``evaluate_bundle``: the protocols, written as one output set.
 
 The set (``summary.json`` is its marker; built beside ``out`` and swapped in whole):
-``report.md`` (the tables), ``summary.json`` (every number and setting, the seeds),
+``report.md`` (the tables), ``report.html`` (one self-contained page: tables, value
+curves, pictures), ``summary.json`` (every number and setting, the seeds),
 ``values.csv`` (every stream's risk per model / ablation), ``trajectories.csv`` (every
 path), ``dtw.png`` (DTW box plots per method), ``scenes/scene_XXX.png`` (top views) and,
 for your recordings, ``recorded.csv`` (every carry's paths).
@@ -16,6 +17,7 @@ import warnings
 import numpy as np
 
 from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.evaluate.html import write_evaluation_report
 from jaxrisk.evaluate.policy import PolicyConfig
 from jaxrisk.evaluate.recorded import Carries, recordings_protocol
 from jaxrisk.evaluate.report import (
@@ -148,6 +150,7 @@ def evaluate_bundle(
             cases = summary["recorded"]["cases"]
             write_atomic(os.path.join(tmp, "recorded.csv"), trajectories_csv(cases, "case"))
         write_json(os.path.join(tmp, "summary.json"), _json_ready(summary))
+        write_evaluation_report(tmp, shown=out)
     return summary
 
 

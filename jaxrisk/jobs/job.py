@@ -359,7 +359,19 @@ def run_batch(
         stats = dict(stats, merged=merge_job(out, entries, doc["key"], process_count))
         if rerun is not None and options.rerun:
             stats["rerun"] = _merge_rerun(out, entries, rerun)
+        stats["report"] = _write_report(out, log)
     return stats
+
+
+def _write_report(out: str, log) -> str | None:
+    """``report.html`` of the job (a failure to write it is reported, the job stands)."""
+    from jaxrisk.jobs.report import write_job_report
+
+    try:
+        return write_job_report(out)
+    except (OSError, ValueError, KeyError) as err:
+        _say(log, f"report.html not written: {err}", logging.WARNING)
+        return None
 
 
 def _merge_rerun(out: str, entries: list, path: str) -> str | None:

@@ -180,8 +180,8 @@ def quick(tmp_path_factory):
 
 def test_quick_evaluation_writes_one_set(quick):
     names = sorted(os.listdir(quick))
-    assert names == ["dtw.png", "report.md", "scenes", "summary.json", "trajectories.csv",
-                     "values.csv"]  # fmt: skip
+    assert names == ["dtw.png", "report.html", "report.md", "scenes", "summary.json",
+                     "trajectories.csv", "values.csv"]  # fmt: skip
     summary = json.loads((quick / "summary.json").read_text())
     value, traj = summary["value"], summary["trajectory"]
     assert set(value["methods"]) == {"full", "likelihood only", "prior only", "distance only",
@@ -204,6 +204,31 @@ def test_quick_evaluation_writes_one_set(quick):
     rows = (quick / "trajectories.csv").read_text().splitlines()
     assert rows[0] == "scene,method,index,x,y,z" and len(rows) > 10
     assert len(os.listdir(quick / "scenes")) == len(traj["scenes"])
+
+
+def test_the_quick_evaluations_report_in_a_browser(quick, tmp_path):
+    """report.html opened in headless chromium, offline: the methods ranked as summary.json
+    has them, a curve per method and the raters per value scene, the pictures decoded."""
+    import re
+
+    from tests.browser import render, self_contained
+
+    summary = json.loads((quick / "summary.json").read_text())
+    self_contained((quick / "report.html").read_text())
+    dom, shot = render(quick / "report.html", tmp_path)
+    assert 'data-ready="1"' in dom and str(quick) in dom
+    value = dom.split('id="value-protocol"')[1].split("</table>")[0]
+    shown = re.findall(r"<tr><td>([a-z ]+)</td>", value)
+    want = sorted(
+        summary["value"]["methods"], key=lambda m: -summary["value"]["methods"][m]["spearman"]
+    )
+    assert shown == want  # ranked by Spearman ρ
+    scenes = len(summary["value"]["scenes"])
+    assert dom.count('class="curve"') >= scenes * (1 + len(want))  # raters + every method
+    images = int(re.search(r'data-images="(\d+)"', dom).group(1))
+    assert images == 1 + len(summary["trajectory"]["scenes"])  # dtw.png and every top view
+    assert "corridor" in dom.split('id="trajectory-protocol"')[1]
+    assert (shot.min(-1) < 128).mean() > 0.01
 
 
 def test_evaluate_refuses_a_foreign_folder_and_bad_options(tmp_path, capsys):

@@ -162,7 +162,8 @@ def test_pictures_and_a_foreign_out_folder(env):
     pictures = BatchOptions(chunk=4, pictures=True, every=2, plots=True)
     dino = DINOv3.from_pretrained(os.path.join(root, "dino"))
     images = RGBDScorer(dino, rgbd.scorer.bundle, ScoreConfig("depth", outputs="images"))
-    run_batch(images, held, entries[1:2], out, pictures, log=_quiet)
+    stats = run_batch(images, held, entries[1:2], out, pictures, log=_quiet)
+    _check_thumbnails(stats["report"], root)
     folder = os.path.join(out, "recordings", "rec_01")
     record = json.load(open(os.path.join(folder, "record.json")))
     assert "frames/rec_01/solo_cup/000000_risk.png" in record["outputs"]
@@ -218,3 +219,17 @@ def test_a_frame_that_does_not_decode_fails_its_recording_at_decode(env):
     failed = stats["merged"]["failed"]
     assert [(f["name"], f["stage"]) for f in failed] == [("rec_dir", "decode")]
     assert stats["scored"] == ["a"]
+
+
+def _check_thumbnails(report: str, root: str) -> None:
+    """The report embeds the riskiest frames' pictures, and the browser decodes them."""
+    import re
+
+    from tests.browser import render
+
+    dom, _ = render(report, os.path.join(root, "browser"))
+    assert 'data-ready="1"' in dom
+    shown = int(re.search(r'data-images="(\d+)"', dom).group(1))
+    embedded = dom.count('src="data:image/png;base64,')
+    assert shown == embedded >= 2  # overlay and risk of the frames pictured (every 2nd)
+    assert re.search(r"rec_01, frame [02]: risk 0\.\d{3}", dom)

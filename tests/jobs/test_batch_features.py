@@ -107,3 +107,48 @@ def test_a_recording_without_features_is_named_before_anything_runs(dataset, tmp
     argv = ["batch", "--manifest", manifest, "--held-image", picture, "--out", out]
     assert main(argv) == 2
     assert "--held-image needs --backbone" in capsys.readouterr().err
+
+
+def test_the_report_shows_the_ranking_curves_and_settings_in_a_browser(dataset, tmp_path):
+    """report.html of a finished job, opened in headless chromium with the network off."""
+    import re
+
+    from jaxrisk.writers.pictures import hue
+    from tests.browser import render, self_contained
+
+    _, bundle, paths, _ = dataset
+    manifest = _manifest(str(tmp_path), "m.txt", [*paths, str(tmp_path / "gone.npz")])
+    bad = fx.recording(str(tmp_path / "gone.npz"), 2, 9)
+    rec = read_npz(bad)
+    rec.feature_grid = np.ones((2, 3, 4, 16), np.float32)  # c = 16, the bundle's is 32:
+    write_npz(bad, rec)  # it fails when scored, and the others go on
+    out = str(tmp_path / "out")
+    argv = ["batch", "--manifest", manifest, "--bundle", bundle, "--distance", "depth",
+            "--held", "solo cup", "--held", "knife", "--out", out, "-q"]  # fmt: skip
+    assert main(argv) == 1  # one failed
+    page = os.path.join(out, "report.html")
+    with open(page) as f:
+        text = f.read()
+    self_contained(text)
+    dom, shot = render(page, tmp_path / "browser")
+    assert 'data-ready="1"' in dom  # the page's script ran
+    assert "3 of 4 recordings finished" in dom and "1 failed" in dom
+    for held in ("solo cup", "knife"):
+        table = dom.split(f"held: {held} — safest first")[1].split("</table>")[0]
+        ranked = re.findall(r"<td>(a|b|c)</td>", table)
+        assert sorted(ranked) == ["a", "b", "c"]
+        risks = [float(x) for x in re.findall(r'data-value="([0-9.e-]+)">0\.', table)]
+        assert risks == sorted(risks) and len(risks) == 3  # safest first
+    assert dom.count('class="curve"') == 3 * 2  # a curve per recording and held object
+    assert "gone" in dom.split("Failures")[-1] and "riskiest frames' risk images" in dom
+    assert '"held_features"' in dom  # the settings
+    # what the screenshot shows: the first two curve colours are on the page
+    for k in (0, 1):
+        colour = np.array(hue(k))
+        assert (np.abs(shot.astype(int) - colour).sum(-1) < 40).sum() > 20, f"curve {k}"
+    assert (shot.min(-1) < 128).mean() > 0.01  # text and tables, not a blank page
+    os.remove(page)  # jaxrisk report rebuilds it from the folder alone
+    assert main(["report", out]) == 0
+    with open(page) as f:
+        assert "3 of 4 recordings finished" in f.read()
+    assert main(["report", str(tmp_path)]) == 2  # not a job folder: one error line

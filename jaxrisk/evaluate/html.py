@@ -1,0 +1,125 @@
+"""``report.html`` of an evaluation: one self-contained page of ``jaxrisk evaluate``'s output.
+
+Built from the output folder alone (``summary.json``, ``dtw.png``, ``scenes/``): the
+methods ranked per protocol, each value scene's risk curves against the raters', the
+scenes' top views, failures, the settings and the time taken.
+"""
+
+import glob
+import os
+
+import numpy as np
+
+from jaxrisk.readers.tables import read_json
+from jaxrisk.writers import report_html as h
+from jaxrisk.writers.atomic import write_atomic
+from jaxrisk.writers.report_html import number_cell as cell
+
+REPORT = "report.html"
+SCENES = 12  # value scenes charted, trajectory scenes shown
+
+
+def _value_section(v: dict) -> str:
+    rows = [
+        [name, cell(s["least_hits"]), cell(s["most_hits"]), cell(s["scenes"]),
+         cell(s["spearman"]), cell(s["kendall"])]
+        for name, s in sorted(v["methods"].items(), key=lambda kv: -kv[1]["spearman"])
+    ]  # fmt: skip
+    head = ["model (by Spearman ρ)", "least-risky hits", "most-risky hits", "scenes",
+            "Spearman ρ", "Kendall τ"]  # fmt: skip
+    charts = []
+    for s in v["scenes"][:SCENES]:
+        order = np.argsort(np.asarray(s["raters"], float), kind="stable")
+        xs = list(range(len(order)))
+        series = [("raters", xs, [s["raters"][i] for i in order])]
+        series += [(m, xs, [s["methods"][m]["risk"][i] for i in order]) for m in s["methods"]]
+        title = f"scene {s['scene']}, held {s['held']}"
+        charts.append(h.curves_svg(series, title=title, x_label="candidate (by raters' risk)"))
+    return (
+        h.table(head, rows)
+        + "<h3>risk per candidate stream, safest by the raters first</h3>"
+        + f'<div class="grid">{"".join(charts)}</div>'
+    )
+
+
+def _trajectory_rows(methods: dict, total_key: str) -> list:
+    return [
+        [name, cell(s["dtw_median_cm"], ".1f"), cell(s["dtw_mean_best95_cm"], ".1f"),
+         cell(s.get("hazard_cost_mean")), cell(s["length_mean_m"]),
+         cell(s["reached"]), cell(s[total_key]), cell(s["failed"])]
+        for name, s in sorted(methods.items(), key=lambda kv: kv[1]["dtw_median_cm"])
+    ]  # fmt: skip
+
+
+HEAD = ["method (by DTW)", "DTW median (cm)", "DTW mean, best 95 % (cm)", "hazard cost",
+        "length (m)", "reached", "of", "failed"]  # fmt: skip
+
+
+def _scene_pictures(folder: str) -> str:
+    paths = sorted(glob.glob(os.path.join(glob.escape(folder), "scenes", "scene_*.png")))
+    figures = [
+        f"<figure>{h.png_image(p, os.path.basename(p), 280)}"
+        f"<figcaption>{h.esc(os.path.basename(p))}</figcaption></figure>"
+        for p in paths[:SCENES]
+    ]
+    return f'<div class="grid">{"".join(figures)}</div>' if figures else ""
+
+
+def evaluation_report(folder: str, shown: str | None = None) -> str:
+    """The report of the evaluation output ``folder`` as an HTML document (``shown``: the
+    folder's name on the page, when it is being built under a temporary name)."""
+    summary = read_json(os.path.join(folder, "summary.json"))
+    v, t, r = summary.get("value"), summary.get("trajectory"), summary.get("recorded")
+    about = (
+        f"bundle {summary['bundle']}; world seed {summary['world_seed']}, evaluation seed "
+        f"{summary['seed']}; {summary['seconds']:.0f} s"
+    )
+    sections = [("Summary", f'<p id="counts">{h.esc(about)}</p>')]
+    if v:
+        sections.append(("Value protocol", _value_section(v)))
+    if t:
+        dtw = os.path.join(folder, "dtw.png")
+        box = h.png_image(dtw, "DTW per method", 640) if os.path.isfile(dtw) else ""
+        sections.append(
+            (
+                "Trajectory protocol",
+                h.table(HEAD, _trajectory_rows(t["methods"], "scenes"))
+                + box
+                + _scene_pictures(folder),
+            )
+        )
+    if r:
+        cases = [
+            [c.get("recording", "?"), c["held"], f"{c['frames'][0]}–{c['frames'][1]}"]
+            + [cell(c["methods"][m].get("dtw_cm"), ".1f") for m in r["methods"]]
+            for c in r["cases"]
+        ]
+        sections.append(
+            (
+                "Your recordings",
+                h.table(HEAD, _trajectory_rows(r["methods"], "cases"))
+                + "<h3>every carry: DTW to the recorded path (cm)</h3>"
+                + h.table(["recording", "held", "frames", *r["methods"]], cases),
+            )
+        )
+    failed = []
+    for name, part in (("trajectory", t), ("recorded", r)):
+        for method, s in (part or {}).get("methods", {}).items():
+            if s.get("failed"):
+                failed.append([name, method, cell(s["failed"])])
+    sections.append(
+        ("Failures", h.table(["protocol", "method", "failed"], failed) if failed else "<p>none</p>")
+    )
+    settings = {
+        k: part["config"] for k, part in (("value", v), ("trajectory", t), ("recorded", r)) if part
+    }
+    sections.append(("Settings", h.pretty_json(settings)))
+    sections.append(("Timings", f"<p>{summary['seconds']:.1f} s in all</p>"))
+    return h.page("jaxrisk evaluate", os.path.abspath(shown or folder), sections)
+
+
+def write_evaluation_report(folder: str, shown: str | None = None) -> str:
+    """Write ``report.html`` in ``folder`` (atomically); returns its path."""
+    path = os.path.join(folder, REPORT)
+    write_atomic(path, evaluation_report(folder, shown))
+    return path

@@ -1,0 +1,173 @@
+"""PyTorch interop: call the scorer, map and costmap queries on ``torch.Tensor`` s.
+
+World models and planners written in PyTorch (DINO-WM, diffusion policies, ...) hand
+their imagined frames, features or held-object paths to jaxrisk without NumPy copies:
+tensors cross through DLPack, zero-copy where the device is shared (CPU tensors to JAX's
+CPU backend, CUDA tensors to a CUDA-enabled JAX on the same GPU), and results come back as
+tensors on the device of the inputs (``pip install 'jaxrisk[torch]'``)::
+
+    import jaxrisk, jaxrisk.torch as jt
+
+    rmap = jaxrisk.risk_map(bundle, features, depth, ["solo cup"], intrinsics=K)
+    paths = world_model.imagine(state, actions)          # torch [N, T, 1, 3], metres
+    result = jt.map_trajectory_values(rmap, paths)       # a ScoreResult of tensors
+    best = paths[result.ranking[0, 0]]                   # the safest imagined rollout
+
+    scorer = jt.TorchScorer(jaxrisk.Scorer(bundle))      # predicted feature grids
+    values = scorer(pred_features, pred_depth, ["knife"]).trajectory_values  # torch [b, m]
+
+Conventions: a tensor that needs a gradient is detached (jaxrisk's gradients are JAX's:
+``jax.grad`` the same functions); a non-contiguous tensor is made contiguous (a copy); a
+tensor on a device JAX does not have (a CUDA tensor with CPU-only JAX) goes through host
+memory once, with one warning, and its results return to that device. JAX arrays are
+immutable: do not write into a tensor in place while a call that reads it runs. Dtypes
+are kept (float32, bfloat16, int, bool), except float64, which JAX reads as float32 unless
+``jax_enable_x64`` is on.
+"""
+
+import warnings
+from collections.abc import Callable
+from functools import wraps
+
+import jax
+
+INSTALL = "pip install 'jaxrisk[torch]' (PyTorch; a CPU build: --index-url of PyTorch's CPU wheels)"
+_warned: set[str] = set()
+
+
+def _torch():
+    try:
+        import torch
+    except ImportError as err:
+        raise ImportError(f"jaxrisk.torch needs PyTorch: {INSTALL}") from err
+    return torch
+
+
+def _jax_device_for(tensor):
+    """The JAX device sharing the tensor's memory, or None."""
+    kind = tensor.device.type
+    if kind == "cpu":
+        return jax.devices("cpu")[0]
+    if kind == "cuda":
+        try:
+            gpus = jax.devices("gpu")
+        except RuntimeError:
+            return None
+        index = tensor.device.index or 0
+        return gpus[index] if index < len(gpus) else None
+    return None
+
+
+def to_jax(tensor) -> jax.Array:
+    """A ``torch.Tensor`` as a JAX array, zero-copy through DLPack where JAX has the
+    tensor's device (module docstring for the conventions); anything else is returned as
+    it is, so pytrees of mixed leaves convert with :func:`tree_to_jax`."""
+    torch = _torch()
+    if not isinstance(tensor, torch.Tensor):
+        return tensor
+    t = tensor.detach()
+    if _jax_device_for(t) is None:
+        where = str(t.device)
+        if where not in _warned:
+            _warned.add(where)
+            warnings.warn(
+                f"jaxrisk.torch: JAX has no device for tensors on {where!r} "
+                f"(JAX devices: {[str(d) for d in jax.devices()]}); they are copied through "
+                "host memory",
+                stacklevel=3,
+            )
+        t = t.cpu()
+    if not t.is_contiguous():
+        t = t.contiguous()
+    if t.dtype == torch.float64 and not jax.config.jax_enable_x64:
+        t = t.float()  # JAX would truncate it anyway, with a warning per call
+    return jax.dlpack.from_dlpack(t)
+
+
+def to_torch(array, device=None):
+    """A JAX array as a ``torch.Tensor`` (zero-copy through DLPack), moved to ``device``
+    when given and different; other leaves are returned as they are."""
+    torch = _torch()
+    if not isinstance(array, jax.Array):
+        return array
+    out = torch.from_dlpack(array)
+    if device is not None and out.device != torch.device(device):
+        out = out.to(device)
+    return out
+
+
+def tree_to_jax(tree):
+    """Every tensor leaf of ``tree`` as a JAX array (:func:`to_jax`)."""
+    torch = _torch()
+    return jax.tree.map(to_jax, tree, is_leaf=lambda x: isinstance(x, torch.Tensor))
+
+
+def tree_to_torch(tree, device=None):
+    """Every JAX-array leaf of ``tree`` as a tensor (:func:`to_torch`)."""
+    return jax.tree.map(lambda x: to_torch(x, device), tree)
+
+
+def _device_of(tree):
+    torch = _torch()
+    leaves = [x for x in jax.tree.leaves(tree, is_leaf=lambda x: isinstance(x, torch.Tensor))]
+    tensors = [x for x in leaves if isinstance(x, torch.Tensor)]
+    return tensors[0].device if tensors else None
+
+
+def wrap(fn: Callable) -> Callable:
+    """``fn`` (any jaxrisk function of pytrees) called on tensors: tensor arguments to JAX
+    (:func:`to_jax`), array results back to tensors on the first tensor argument's device.
+
+    Example: ``jaxrisk.torch.wrap(jaxrisk.maps.buffer.trajectory_clearance)(rmap, buffer, paths)``.
+    """
+
+    @wraps(fn)
+    def call(*args, **kwargs):
+        device = _device_of((args, kwargs))
+        out = fn(*tree_to_jax(args), **tree_to_jax(kwargs))
+        return tree_to_torch(out, device)
+
+    return call
+
+
+def _on_tensors(name: str, module: str, shapes: str) -> Callable:
+    """The query ``name`` of ``jaxrisk.maps.<module>`` wrapped by :func:`wrap`."""
+
+    def call(target, positions):
+        from jaxrisk.maps import costmap, query
+
+        fn = getattr(query if module == "query" else costmap, name)
+        return wrap(fn)(target, positions)
+
+    call.__name__ = call.__qualname__ = name
+    call.__doc__ = f":func:`jaxrisk.maps.{module}.{name}` on tensors: {shapes}."
+    return call
+
+
+map_trajectory_values = _on_tensors(
+    "map_trajectory_values", "query", "``trajectories [N, T, m, 3]`` → a ScoreResult of tensors"
+)
+map_frame_values = _on_tensors("map_frame_values", "query", "``positions [..., m, 3]``")
+costmap_trajectory_values = _on_tensors(
+    "costmap_trajectory_values", "costmap", "``trajectories [N, T, m, 3]``"
+)
+costmap_frame_values = _on_tensors("costmap_frame_values", "costmap", "``positions [..., m, 3]``")
+
+
+class TorchScorer:
+    """A :class:`jaxrisk.Scorer` or :class:`jaxrisk.RGBDScorer` called with tensors.
+
+    ``scorer(features_or_rgb, depth, held, intrinsics=..., held_position=..., valid=...)``
+    takes tensors (``held`` as the scorer takes it: names or
+    :class:`jaxrisk.HeldObjects`) and returns a :class:`jaxrisk.ScoreResult` of tensors on
+    the inputs' device.
+
+    Args:
+        scorer: the JAX scorer (its bundle, config and compiled programs).
+    """
+
+    def __init__(self, scorer):
+        self.scorer = scorer
+
+    def __call__(self, frames, depth, held, **kwargs):
+        return wrap(self.scorer)(frames, depth, held, **kwargs)

@@ -1,0 +1,135 @@
+"""``jaxrisk.torch``: tensors in, tensors out, zero-copy on a shared device; the worked
+example — ranking a (tiny, random) PyTorch world model's imagined rollouts — equal to the
+same ranking computed in JAX."""
+
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+import jaxrisk  # noqa: E402
+import jaxrisk.torch as jt  # noqa: E402
+
+B, T, h, w, H, W = 2, 3, 3, 4, 6, 8
+K = np.array([8.0, 8.0, 4.0, 3.0], np.float32)
+
+
+@pytest.fixture(scope="module")
+def scene(bundle):
+    rng = np.random.default_rng(4)
+    cents = np.asarray(bundle.object_lut.centroids)
+    feats = cents[rng.integers(0, len(cents), (B, T, h, w))]
+    feats = (feats + 0.2 * rng.normal(size=feats.shape)).astype(np.float32)
+    depth = rng.uniform(0.3, 0.9, (B, T, H, W)).astype(np.float32)
+    return feats, depth
+
+
+@pytest.fixture(scope="module")
+def rmap(bundle, scene):
+    feats, depth = scene
+    return jaxrisk.risk_map(bundle, feats[0], depth[0], ["solo cup"], intrinsics=K)
+
+
+def test_tensors_cross_without_copies_both_ways():
+    t = torch.arange(12, dtype=torch.float32).reshape(3, 4)
+    x = jt.to_jax(t)
+    assert isinstance(x, jax.Array) and x.unsafe_buffer_pointer() == t.data_ptr()  # zero-copy
+    back = jt.to_torch(x * 2)
+    y = jnp.ones((2, 5), jnp.bfloat16)
+    u = jt.to_torch(y)
+    assert u.dtype == torch.bfloat16 and u.data_ptr() == y.unsafe_buffer_pointer()
+    np.testing.assert_array_equal(back.numpy(), 2 * t.numpy())
+    grad = torch.ones(3, requires_grad=True)  # detached, not refused
+    assert jt.to_jax(grad).shape == (3,)
+    strided = t.t()  # not contiguous: made contiguous (a copy), values kept
+    np.testing.assert_array_equal(np.asarray(jt.to_jax(strided)), t.numpy().T)
+    assert jt.to_jax(torch.ones(2, dtype=torch.float64)).dtype == jnp.float32
+    assert jt.to_jax(torch.tensor([True, False])).dtype == jnp.bool_
+    tree = jt.tree_to_jax({"a": t, "b": [torch.zeros(1, dtype=torch.int32)], "c": "text"})
+    assert isinstance(tree["b"][0], jax.Array) and tree["c"] == "text"
+
+
+def test_the_scorer_on_tensors_equals_the_scorer(bundle, scene):
+    feats, depth = scene
+    scorer = jaxrisk.Scorer(bundle, jaxrisk.ScoreConfig("depth"))
+    want = scorer(feats, depth, ["solo cup", "knife"])
+    got = jt.TorchScorer(scorer)(
+        torch.from_numpy(feats), torch.from_numpy(depth), ["solo cup", "knife"]
+    )
+    assert isinstance(got.trajectory_values, torch.Tensor) and got.ranking.dtype == torch.int32
+    np.testing.assert_allclose(got.frame_values.numpy(), np.asarray(want.frame_values), atol=1e-6)
+    np.testing.assert_array_equal(got.ranking.numpy(), np.asarray(want.ranking))
+
+
+def test_map_and_costmap_queries_on_tensors(rmap):
+    rng = np.random.default_rng(5)
+    paths = rng.uniform(-0.2, 0.2, (16, 5, 1, 3)).astype(np.float32)
+    paths[..., 2] += 0.5
+    want = jaxrisk.map_trajectory_values(rmap, paths)
+    got = jt.map_trajectory_values(rmap, torch.from_numpy(paths))
+    np.testing.assert_allclose(
+        got.trajectory_values.numpy(), np.asarray(want.trajectory_values), atol=1e-6
+    )
+    frame = jt.map_frame_values(rmap, torch.from_numpy(paths[0]))
+    assert isinstance(frame.values, torch.Tensor) and frame.values.shape == (5, 1)
+    cmap = jaxrisk.build_costmap(rmap, resolution=0.1)
+    c = jt.costmap_trajectory_values(cmap, torch.from_numpy(paths))
+    np.testing.assert_allclose(
+        c.trajectory_values.numpy(),
+        np.asarray(jaxrisk.costmap_trajectory_values(cmap, paths).trajectory_values),
+        atol=1e-6,
+    )
+
+
+def test_a_device_jax_lacks_is_copied_once_with_a_warning(rmap, monkeypatch):
+    monkeypatch.setattr(jt, "_jax_device_for", lambda tensor: None)
+    monkeypatch.setattr(jt, "_warned", set())
+    paths = torch.full((2, 3, 1, 3), 0.5)
+    with pytest.warns(UserWarning, match="copied through host memory"):
+        first = jt.map_trajectory_values(rmap, paths)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # once per device
+        jt.map_trajectory_values(rmap, paths)
+    assert first.trajectory_values.device == paths.device
+
+
+class WorldModel(torch.nn.Module):
+    """A stand-in for a learned world model: a small random MLP dynamics model that
+    imagines the held object's positions under a sequence of actions."""
+
+    def __init__(self):
+        super().__init__()
+        torch.manual_seed(0)
+        self.step = torch.nn.Sequential(
+            torch.nn.Linear(6, 32), torch.nn.Tanh(), torch.nn.Linear(32, 3)
+        )
+
+    @torch.no_grad()
+    def imagine(self, start: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """``start [3]``, ``actions [N, T, 3]`` → positions ``[N, T, 3]``."""
+        x = start.expand(actions.shape[0], 3)
+        out = []
+        for t in range(actions.shape[1]):
+            x = x + 0.05 * actions[:, t] + 0.01 * self.step(torch.cat([x, actions[:, t]], -1))
+            out.append(x)
+        return torch.stack(out, 1)
+
+
+def test_rank_a_torch_world_models_imagined_rollouts(rmap):
+    """The worked example: imagine 64 rollouts in PyTorch, rank them on the risk map."""
+    model = WorldModel()
+    actions = torch.randn(64, 8, 3, generator=torch.Generator().manual_seed(1))
+    start = torch.tensor([-0.15, 0.0, 0.5])
+    imagined = model.imagine(start, actions)  # [N, T, 3], torch
+    result = jt.map_trajectory_values(rmap, imagined[:, :, None])  # held objects: m = 1
+    safest = imagined[result.ranking[0, 0]]  # indexes the tensors directly
+    # the same ranking computed in JAX on a NumPy copy
+    want = jaxrisk.map_trajectory_values(rmap, imagined[:, :, None].numpy())
+    np.testing.assert_array_equal(result.ranking.numpy(), np.asarray(want.ranking))
+    risks = result.trajectory_values[:, 0]
+    assert float(risks[result.ranking[0, 0]]) == pytest.approx(float(risks.min()))
+    assert safest.shape == (8, 3) and torch.isfinite(risks).all()
