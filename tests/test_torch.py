@@ -76,7 +76,14 @@ def test_map_and_costmap_queries_on_tensors(rmap):
     )
     frame = jt.map_frame_values(rmap, torch.from_numpy(paths[0]))
     assert isinstance(frame.values, torch.Tensor) and frame.values.shape == (5, 1)
-    cmap = jaxrisk.build_costmap(rmap, resolution=0.1)
+    from jaxrisk.maps.costmap import CostMap
+
+    cmap = CostMap(  # a costmap of its own (building one is tested with the costmap)
+        values=jnp.asarray(rng.uniform(size=(1, 6, 6, 6)), jnp.float32),
+        origin=jnp.array([-0.3, -0.3, 0.2]),
+        resolution=0.12,
+        config=rmap.config,
+    )
     c = jt.costmap_trajectory_values(cmap, torch.from_numpy(paths))
     np.testing.assert_allclose(
         c.trajectory_values.numpy(),

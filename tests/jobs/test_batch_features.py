@@ -124,7 +124,8 @@ def test_the_report_shows_the_ranking_curves_and_settings_in_a_browser(dataset, 
     write_npz(bad, rec)  # it fails when scored, and the others go on
     out = str(tmp_path / "out")
     argv = ["batch", "--manifest", manifest, "--bundle", bundle, "--distance", "depth",
-            "--held", "solo cup", "--held", "knife", "--out", out, "-q"]  # fmt: skip
+            "--held", "solo cup", "--held", "knife", "--chunk", "2", "--out", out,
+            "-q"]  # fmt: skip
     assert main(argv) == 1  # one failed
     page = os.path.join(out, "report.html")
     with open(page) as f:
