@@ -145,16 +145,27 @@ def _grid_steps(cmap: CostMap, positions: jax.Array) -> dict:
 def costmap_frame_values(cmap: CostMap, positions: jax.Array) -> StepValues:
     """Interpolated frame values of held positions ``[..., m, 3]`` → ``[..., m]``."""
     _check_query(cmap, positions, "positions", "[..., m, 3]")
-    out = _grid_steps(cmap, jnp.asarray(positions))
-    return StepValues(out["values"], out["valid"])
+    return _cost_frame_program(cmap, jnp.asarray(positions))
 
 
 def costmap_trajectory_values(cmap: CostMap, trajectories: jax.Array) -> ScoreResult:
     """Score candidate rollouts ``[N, T, m, 3]`` on the costmap: the same
     :class:`ScoreResult` as :func:`~jaxrisk.map_trajectory_values`, interpolated."""
     _check_query(cmap, trajectories, "trajectories", "[N, T, m, 3]", ndim=4)
-    out = _grid_steps(cmap, jnp.asarray(trajectories))
-    return steps_result(out, cmap.config.trajectory_stat)
+    return _cost_trajectory_program(cmap, jnp.asarray(trajectories))
+
+
+# compiled once per costmap structure and input shape (as the map's queries): one program
+# outside a jit, inlined inside a user's jit, vmap or grad
+@jax.jit
+def _cost_frame_program(cmap: CostMap, positions: jax.Array) -> StepValues:
+    out = _grid_steps(cmap, positions)
+    return StepValues(out["values"], out["valid"])
+
+
+@jax.jit
+def _cost_trajectory_program(cmap: CostMap, trajectories: jax.Array) -> ScoreResult:
+    return steps_result(_grid_steps(cmap, trajectories), cmap.config.trajectory_stat)
 
 
 def _check_query(cmap: CostMap, x, name: str, dims: str, ndim: int | None = None) -> None:
