@@ -152,14 +152,29 @@ def check_output_set(path: str | os.PathLike, marker: str, what: str, option: st
         ) from err
 
 
-_IN_FLIGHT: set[str] = set()  # temporary directories of the output sets being built
+_IN_FLIGHT: set[str] = set()  # temporary directories (and files) of outputs being built
+
+
+def hold_in_flight(tmp: str) -> None:
+    """Register the temporary file or folder ``tmp`` of an output still being built (e.g. a
+    recording streamed to disk): an interrupted process ending at once removes it."""
+    _IN_FLIGHT.add(os.fspath(tmp))
+
+
+def release_in_flight(tmp: str) -> None:
+    """``tmp`` is finished (renamed into place) or removed: no longer in flight."""
+    _IN_FLIGHT.discard(os.fspath(tmp))
 
 
 def discard_in_flight() -> None:
-    """Remove the temporary directories of every output set still being built (an
-    interrupted process ending at once: the previous sets stay as they were)."""
+    """Remove the temporary directories (and files) of every output still being built (an
+    interrupted process ending at once: the previous outputs stay as they were)."""
     for tmp in list(_IN_FLIGHT):
-        shutil.rmtree(tmp, ignore_errors=True)
+        if os.path.isdir(tmp) and not os.path.islink(tmp):
+            shutil.rmtree(tmp, ignore_errors=True)
+        elif os.path.lexists(tmp):
+            with contextlib.suppress(OSError):
+                os.remove(tmp)
         _IN_FLIGHT.discard(tmp)
 
 

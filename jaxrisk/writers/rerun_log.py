@@ -38,6 +38,7 @@ import os
 import numpy as np
 
 from jaxrisk.core.prior import MISSING_PAIR, NO_REASON, UNKNOWN_OBJECT
+from jaxrisk.writers.atomic import hold_in_flight, release_in_flight
 from jaxrisk.writers.names import file_name, unique_names
 from jaxrisk.writers.pictures import NO_DEPTH, hue
 
@@ -129,6 +130,7 @@ class RerunLog:
         self._categories = bundle.categories
         self._tmp = f"{self.file}.tmp-{os.getpid()}"
         self.stream = rr.RecordingStream(application_id)
+        hold_in_flight(self._tmp)  # an interrupted run that ends at once removes it
         self.stream.save(self._tmp)
         self._contexts: set[str] = set()
         self._closed = False
@@ -308,6 +310,7 @@ class RerunLog:
             self.stream.flush()
             self.stream.disconnect()
             os.replace(self._tmp, self.file)
+            release_in_flight(self._tmp)
         return self.file
 
     def discard(self) -> None:
@@ -317,6 +320,7 @@ class RerunLog:
             self.stream.disconnect()
             if os.path.exists(self._tmp):
                 os.remove(self._tmp)
+            release_in_flight(self._tmp)
 
     def __enter__(self):
         return self

@@ -83,3 +83,15 @@ def test_merged_files_hold_every_recording(tmp_path):
     rl.merge_rrd(parts, tmp_path / "all.rrd")
     got = rl.read_rrd(tmp_path / "all.rrd")
     assert len(got["/a/camera/risk/knife"]) == len(got["/b/camera/risk/knife"]) == 2
+
+
+def test_an_interrupted_process_leaves_no_temporary_recording(tmp_path):
+    from jaxrisk.writers.atomic import discard_in_flight
+
+    log = rl.RerunLog(tmp_path / "x.rrd", default_bundle(), ["knife"])
+    _frames(log, "r", 1)
+    log.stream.flush()
+    assert [p for p in os.listdir(tmp_path) if ".tmp" in p]  # being written
+    discard_in_flight()  # what Ctrl-C's immediate exit runs
+    assert os.listdir(tmp_path) == []
+    log.discard()
