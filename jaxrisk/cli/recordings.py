@@ -7,7 +7,7 @@ import time
 
 from jaxrisk.cli.help import check_output_set
 from jaxrisk.cli.logs import log
-from jaxrisk.cli.models import held_from_args, rgbd_from_args
+from jaxrisk.cli.models import grid_scorer_from_args, held_from_args, rgbd_from_args
 from jaxrisk.cli.options import check_rerun
 
 
@@ -143,18 +143,30 @@ def cmd_score_recordings(args) -> int:
     if missing:
         ranges = ", ".join(f"{s.name}: {s.numbers[0]}…{s.numbers[-1]}" for s in sources)
         raise ValueError(f"--ply frames {missing} are in no recording (frame numbers {ranges})")
-    for s, pos in zip(sources, positions or [None] * len(sources), strict=True):
-        check_scorable(s, args.distance, pos)  # before the backbone loads
-    check_rerun(args)
+    inputs = "rgb" if args.backbone else "features"
     images = args.pictures or args.video or bool(args.ply) or bool(args.rerun)
-    rgbd = rgbd_from_args(args, images=images)
+    pictures = args.pictures or args.video or bool(args.ply)
+    for s, pos in zip(sources, positions or [None] * len(sources), strict=True):
+        check_scorable(s, args.distance, pos, inputs, rgb=pictures)  # before models load
+    check_rerun(args)
+    if args.backbone:
+        rgbd = rgbd_from_args(args, images=images)
+    else:
+        if args.held_image:
+            raise ValueError("--held-image needs --backbone (its features come from the backbone)")
+        rgbd = grid_scorer_from_args(args, images=images)
     held = held_from_args(args, rgbd)
     names = tuple(unique_names(list(held.names)))
     height, width = sources[0].size
+    how = (
+        f"rgb {height}×{width} → network {rgbd.input_size(height, width)} → features "
+        f"{rgbd.grid_shape(height, width)}"
+        if args.backbone
+        else "on the recordings' own feature grids"
+    )
     log().info(
         f"scoring {_count(len(sources), 'recording')} ({sum(len(s) for s in sources)} frames) × "
-        f"{_count(held.m, 'held object')}, {args.chunk} frames per call: rgb {height}×{width} "
-        f"→ network {rgbd.input_size(height, width)} → features {rgbd.grid_shape(height, width)}",
+        f"{_count(held.m, 'held object')}, {args.chunk} frames per call: {how}",
     )
     start = time.perf_counter()
     with atomic_directory(args.out, marker="values.csv", what="score", option="--out") as tmp:

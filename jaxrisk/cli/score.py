@@ -24,6 +24,7 @@ EXAMPLES = """examples:
   jaxrisk score --backbone dino/ --bundle B --input bag/ --rgb-topic /zed/rgb \\
       --distance depth --out out/
   jaxrisk score --backbone dino/ --bundle B --input scene/ --out out/ --rerun scene.rrd
+  jaxrisk score --bundle B --input 'recs/*.npz' --distance depth --out out/  # own feature grids
 """
 
 
@@ -33,11 +34,10 @@ def cmd_score(args) -> int:
     from jaxrisk.core.scorer import Scorer
 
     path = args.input[0]
-    if len(args.input) != 1 or not path.endswith(".npz"):
-        raise ValueError(
-            f"without --backbone, give one feature batch .npz, got {args.input!r} "
-            "(recordings and videos need --backbone)"
-        )
+    if not _feature_batch(args.input):  # recordings: their own feature grids (or an error)
+        from jaxrisk.cli.recordings import cmd_score_recordings
+
+        return cmd_score_recordings(args)
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no input {path!r}")
     if args.held_image:
@@ -59,6 +59,17 @@ def cmd_score(args) -> int:
     print(ranking_summary(result, held.names))
     print(f"scored in {seconds:.2f} s (compilation included); wrote {', '.join(paths)}")
     return 0
+
+
+def _feature_batch(paths: list[str]) -> bool:
+    """One ``.npz`` holding ``features`` (a feature batch), or a missing ``.npz`` (named by
+    the batch reader's error); anything else is recordings."""
+    if len(paths) != 1 or not paths[0].endswith(".npz"):
+        return False
+    if not os.path.isfile(paths[0]):
+        return True
+    with NpzArrays(paths[0]) as f:
+        return "features" in f.files or "feature_grid" not in f.files
 
 
 def _asked(args, result):
@@ -131,7 +142,9 @@ def add_parser(sub) -> None:
         "valid]) or, with --backbone, RGB-D input: one .npz with rgb [b,t,H,W,3] and depth "
         "[b,t,H,W], or recordings of any kind (--input repeated, one rollout each): jaxrisk "
         "recordings, the original authors' folders and extracts, videos, TUM RGB-D folders "
-        "and ROS 2 bags. Recordings are streamed --chunk frames at a time.",
+        "and ROS 2 bags. Recordings are streamed --chunk frames at a time. Without --backbone, "
+        "recordings that carry their own feature grids (jaxrisk recordings with feature_grid) "
+        "are scored on them.",
         epilog=EXAMPLES,
     )
     sc.add_argument(

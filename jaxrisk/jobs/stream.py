@@ -90,7 +90,8 @@ def needs_features(source: FrameSource) -> None:
     """Raise a ValueError when ``source`` carries no feature grid of its own."""
     if not source.has_features:
         raise ValueError(
-            f"{source.path}: no feature grid (a {source.kind} recording without feature_grid); "
+            f"{source.path}: no feature grid (a recording of kind {source.kind} without "
+            "feature_grid); "
             "without --backbone every recording must carry its own features — give --backbone "
             "to compute them from its RGB frames"
         )

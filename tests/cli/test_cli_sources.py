@@ -106,7 +106,7 @@ def test_errors_are_one_line(env, capsys):
         (["--input", os.path.join(root, "nope")], "no recording at"),
     ]
     cases = [([*base, *argv, "--out", out], message) for argv, message in cases]
-    cases.append((["score", "--input", p["folder"], "--out", out], "need --backbone"))
+    cases.append((["score", "--input", p["folder"], "--out", out], "give --backbone"))
     for argv, message in cases:
         assert main(argv) == 2, message
         err = capsys.readouterr().err

@@ -70,7 +70,9 @@ def test_output_paths_are_checked_before_any_compute(files, capsys):
 def test_bad_files_name_themselves(files, capsys):
     d = str(files)
     score = ["score", "--bundle", f"{d}/B", "--out", f"{d}/s"]
-    _one_error(capsys, [*score, "--input", f"{d}/batch.npy"], "give one feature batch .npz")
+    _one_error(
+        capsys, [*score, "--input", f"{d}/batch.npy"], "batch.npy: not a recording (expected .npz"
+    )
     _one_error(capsys, [*score, "--input", f"{d}/trunc.npz"], "trunc.npz: not a readable .npz")
     plan = ["plan", "--input", f"{d}/trunc.npz", *GOAL, "--out", f"{d}/p"]
     _one_error(capsys, plan, "trunc.npz: not a readable .npz")

@@ -153,3 +153,24 @@ def test_the_report_shows_the_ranking_curves_and_settings_in_a_browser(dataset, 
     with open(page) as f:
         assert "3 of 4 recordings finished" in f.read()
     assert main(["report", str(tmp_path)]) == 2  # not a job folder: one error line
+
+
+def test_score_takes_recordings_with_feature_grids_without_a_backbone(dataset, tmp_path, capsys):
+    root, bundle, paths, plain = dataset
+    out = tmp_path / "scores"
+    argv = ["score", "--input", *paths, "--bundle", bundle, "--distance", "depth",
+            "--held", "solo cup", "--held", "knife", "--chunk", "2", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    assert "on the recordings' own feature grids" in capsys.readouterr().err
+    with open(out / "values.csv") as f:
+        rows = list(csv.DictReader(f))
+    for name, path in zip(["a", "b", "c"], paths, strict=True):
+        want = _reference(bundle, path)
+        got = [float(r["risk"]) for r in rows if r["recording"] == name]
+        np.testing.assert_allclose(np.reshape(got, want.shape), want, atol=2e-6)
+    argv = ["score", "--input", paths[0], plain, "--bundle", bundle, "--out", str(tmp_path / "x")]
+    assert main(argv) == 2  # a recording without a feature grid: named, nothing written
+    err = capsys.readouterr().err.strip().splitlines()  # the recordings described, then:
+    assert [e for e in err if e.startswith("error:")] == err[-1:]
+    assert "plain.npz: no feature grid" in err[-1]
+    assert not (tmp_path / "x").exists()
