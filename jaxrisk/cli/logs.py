@@ -5,7 +5,7 @@ Every command takes the same three options (:func:`add_logging_options`). The li
 the ``jaxrisk`` logger one handler on stderr for the command's run:
 
 - text (the default): INFO lines as they are, ``warning:``/``error:``/``debug:`` before the
-  others; the progress records of a bar that is shown are left out (the bar says the same);
+  others; the progress records of a bar that is on screen are left out (it says the same);
 - ``--log-json``: one JSON object per line (``time``, ``level``, ``logger``, ``message`` and
   the record's fields, e.g. a progress record's ``desc``, ``n``, ``total``, ``elapsed_s``,
   losses), progress bars off — for cluster jobs whose logs a collector parses;
@@ -97,12 +97,11 @@ class JsonFormatter(logging.Formatter):
 
 
 class _HideShownBars(logging.Filter):
-    """Text mode: a progress record is left out while bars are shown (the bar says it)."""
+    """Text mode: the progress record of a bar that is on screen is left out (the bar says
+    it); a hidden bar's records (``--no-progress``, not a terminal) are the progress."""
 
     def filter(self, record: logging.LogRecord) -> bool:
-        from jaxrisk.core.progress import bars_on
-
-        return not (record.name == "jaxrisk.progress" and bars_on())
+        return not getattr(record, "bar_shown", False)
 
 
 @contextlib.contextmanager

@@ -4,7 +4,8 @@ Every long loop of the library (training epochs, dataset jobs, evaluation scenes
 ratings) goes through :func:`bar`: a ``tqdm`` bar on stderr, and — rate-limited, every
 :data:`INTERVAL` seconds and at the end — an INFO record on the logger
 ``jaxrisk.progress`` with the fields ``desc``, ``n``, ``total``, ``elapsed_s`` and the bar's
-postfix (e.g. the epoch's losses). The library logs through :mod:`logging` under
+postfix (e.g. the epoch's losses), and the attribute ``bar_shown`` (whether its bar is on
+screen: a text log may leave those records out). The library logs through :mod:`logging` under
 ``jaxrisk.*`` and installs no handler but a :class:`logging.NullHandler`: your
 application's logging configuration decides what is shown. The command line's
 ``--quiet``, ``--verbose`` and ``--log-json`` configure it (:mod:`jaxrisk.cli.logs`).
@@ -90,7 +91,7 @@ class Progress:
         fields.update({k: _scalar(v) for k, v in self._postfix.items()})
         _log.info(
             f"{self.desc}: {self.n}/{total}" + (f" ({extra})" if extra else ""),
-            extra={"fields": fields},
+            extra={"fields": fields, "bar_shown": not self._bar.disable},
         )
 
     def close(self) -> None:

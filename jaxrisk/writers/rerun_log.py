@@ -350,7 +350,7 @@ class ChunkLogger:
 
     def on_chunk(self, i: int, chunk, result) -> None:
         """Every frame of ``chunk`` (source ``i``) with the scorer's ``result`` for it."""
-        source, im = self.sources[i], result.images
+        source, im = self.sources[i], _host_images(result.images)  # one transfer per chunk
         values = np.asarray(result.frame_values)[0]
         ok = np.asarray(result.frame_valid)[0]
         for j, number in enumerate(chunk.numbers):
@@ -362,10 +362,10 @@ class ChunkLogger:
                 rgb=None if chunk.rgb is None else chunk.rgb[j],
                 depth=None if chunk.depth is None else chunk.depth[j],
                 intrinsics=source.intrinsics,
-                risk=None if im is None else np.asarray(im.risk[0, j]),
-                valid=None if im is None else np.asarray(im.valid[0, j]),
-                reason=None if im is None else np.asarray(im.reason[0, j]),
-                category=None if im is None else np.asarray(im.category[0, j]),
+                risk=None if im is None else im["risk"][0, j],
+                valid=None if im is None else im["valid"][0, j],
+                reason=None if im is None else im["reason"][0, j],
+                category=None if im is None else im["category"][0, j],
                 values=values[j],
                 values_valid=ok[j],
                 held_position=None if pos is None else np.broadcast_to(pos, (len(values[j]), 3)),
@@ -395,6 +395,13 @@ class ChunkLogger:
                 )
 
 
+def _host_images(images) -> dict | None:
+    """The scorer's risk images as NumPy arrays, copied from the device once."""
+    if images is None:
+        return None
+    return {k: np.asarray(getattr(images, k)) for k in ("risk", "valid", "reason", "category")}
+
+
 def log_result(
     log: RerunLog,
     names,
@@ -418,7 +425,7 @@ def log_result(
     """
     values = np.asarray(result.frame_values)
     ok = np.asarray(result.frame_valid)
-    im = result.images
+    im = _host_images(result.images)
     k = None if intrinsics is None else np.asarray(intrinsics, np.float32)
     for i, name in enumerate(names):
         for f in range(values.shape[1]):
@@ -429,10 +436,10 @@ def log_result(
                 rgb=None if rgb is None else np.asarray(rgb[i, f]),
                 depth=None if depth is None else np.asarray(depth[i, f]),
                 intrinsics=kk,
-                risk=None if im is None else np.asarray(im.risk[i, f]),
-                valid=None if im is None else np.asarray(im.valid[i, f]),
-                reason=None if im is None else np.asarray(im.reason[i, f]),
-                category=None if im is None else np.asarray(im.category[i, f]),
+                risk=None if im is None else im["risk"][i, f],
+                valid=None if im is None else im["valid"][i, f],
+                reason=None if im is None else im["reason"][i, f],
+                category=None if im is None else im["category"][i, f],
                 values=values[i, f],
                 values_valid=ok[i, f],
                 held_position=None if held_position is None else np.asarray(held_position[i, f]),
@@ -453,6 +460,7 @@ def merge_rrd(paths, out, application_id: str = "jaxrisk") -> str:
     out = os.fspath(out)
     tmp = f"{out}.tmp-{os.getpid()}"
     streams = [RrdReader(os.fspath(p)).store().stream() for p in paths]
+    hold_in_flight(tmp)  # an interrupted process that ends at once removes it
     try:
         merged = LazyChunkStream.merge(*streams) if len(streams) > 1 else streams[0]
         merged.write_rrd(tmp, application_id=application_id, recording_id=str(uuid.uuid4()))
@@ -460,6 +468,7 @@ def merge_rrd(paths, out, application_id: str = "jaxrisk") -> str:
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
+        release_in_flight(tmp)
     return out
 
 

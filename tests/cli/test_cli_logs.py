@@ -39,18 +39,21 @@ def test_json_lines_carry_the_progress_fields_and_nan_as_null(capsys):
 
 def test_text_mode_hides_what_a_shown_bar_says_and_prefixes_levels(capsys):
     with logs.configured():
-        _loop(enabled=False)  # this bar is hidden, bars are on: its records are left out
+        _loop()  # the bar is on screen: its records are left out
         logging.getLogger("jaxrisk.cli").info("scoring 2 recordings")
         logging.getLogger("jaxrisk.cli").warning("bfloat16 is emulated")
         logging.getLogger("jaxrisk.cli").debug("not shown")
     err = capsys.readouterr().err
-    assert err == "scoring 2 recordings\nwarning: bfloat16 is emulated\n"
+    assert "3/3" in err and "epochs: 1/3" not in err  # the bar, not the records
+    assert err.endswith("scoring 2 recordings\nwarning: bfloat16 is emulated\n")
     with logs.configured(verbose=True):
-        progress.set_bars(False)  # e.g. evaluate --no-progress: the records are the progress
-        _loop(2)
+        _loop(2, enabled=False)  # a hidden bar (not a terminal): its records are the progress
+        progress.set_bars(False)  # e.g. evaluate --no-progress: the same
+        _loop(1)
         logging.getLogger("jaxrisk.cli").debug("shown")
     err = capsys.readouterr().err.splitlines()
-    assert err[0].startswith("epochs: 1/2") and err[-1] == "debug: shown"
+    assert err[0].startswith("epochs: 1/2 (train_mse 0.5") and err[2].startswith("epochs: 1/1")
+    assert err[-1] == "debug: shown"
 
 
 def test_quiet_keeps_warnings_only_and_records_can_be_off(capsys):
