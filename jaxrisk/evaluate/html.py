@@ -35,10 +35,12 @@ def _value_section(v: dict) -> str:
         series += [(m, xs, [s["methods"][m]["risk"][i] for i in order]) for m in s["methods"]]
         title = f"scene {s['scene']}, held {s['held']}"
         charts.append(h.curves_svg(series, title=title, x_label="candidate (by raters' risk)"))
-    return (
-        h.table(head, rows)
-        + "<h3>risk per candidate stream, safest by the raters first</h3>"
-        + f'<div class="grid">{"".join(charts)}</div>'
+    return h.join(
+        [
+            h.table(head, rows),
+            h.element("h3", "risk per candidate stream, safest by the raters first"),
+            h.element("div", charts, class_="grid"),
+        ]
     )
 
 
@@ -58,11 +60,14 @@ HEAD = ["method (by DTW)", "DTW median (cm)", "DTW mean, best 95 % (cm)", "hazar
 def _scene_pictures(folder: str) -> str:
     paths = sorted(glob.glob(os.path.join(glob.escape(folder), "scenes", "scene_*.png")))
     figures = [
-        f"<figure>{h.png_image(p, os.path.basename(p), 280)}"
-        f"<figcaption>{h.esc(os.path.basename(p))}</figcaption></figure>"
+        h.element(
+            "figure",
+            h.png_image(p, os.path.basename(p), 280),
+            h.element("figcaption", os.path.basename(p)),
+        )
         for p in paths[:SCENES]
     ]
-    return f'<div class="grid">{"".join(figures)}</div>' if figures else ""
+    return h.element("div", figures, class_="grid") if figures else h.join([])
 
 
 def evaluation_report(folder: str, shown: str | None = None) -> str:
@@ -74,18 +79,22 @@ def evaluation_report(folder: str, shown: str | None = None) -> str:
         f"bundle {summary['bundle']}; world seed {summary['world_seed']}, evaluation seed "
         f"{summary['seed']}; {summary['seconds']:.0f} s"
     )
-    sections = [("Summary", f'<p id="counts">{h.esc(about)}</p>')]
+    sections = [("Summary", h.element("p", about, id="counts"))]
     if v:
         sections.append(("Value protocol", _value_section(v)))
     if t:
         dtw = os.path.join(folder, "dtw.png")
-        box = h.png_image(dtw, "DTW per method", 640) if os.path.isfile(dtw) else ""
+        box = h.png_image(dtw, "DTW per method", 640) if os.path.isfile(dtw) else None
         sections.append(
             (
                 "Trajectory protocol",
-                h.table(HEAD, _trajectory_rows(t["methods"], "scenes"))
-                + box
-                + _scene_pictures(folder),
+                h.join(
+                    [
+                        h.table(HEAD, _trajectory_rows(t["methods"], "scenes")),
+                        box,
+                        _scene_pictures(folder),
+                    ]
+                ),  # fmt: skip
             )
         )
     if r:
@@ -97,9 +106,13 @@ def evaluation_report(folder: str, shown: str | None = None) -> str:
         sections.append(
             (
                 "Your recordings",
-                h.table(HEAD, _trajectory_rows(r["methods"], "cases"))
-                + "<h3>every carry: DTW to the recorded path (cm)</h3>"
-                + h.table(["recording", "held", "frames", *r["methods"]], cases),
+                h.join(
+                    [
+                        h.table(HEAD, _trajectory_rows(r["methods"], "cases")),
+                        h.element("h3", "every carry: DTW to the recorded path (cm)"),
+                        h.table(["recording", "held", "frames", *r["methods"]], cases),
+                    ]
+                ),
             )
         )
     failed = []
@@ -108,13 +121,16 @@ def evaluation_report(folder: str, shown: str | None = None) -> str:
             if s.get("failed"):
                 failed.append([name, method, cell(s["failed"])])
     sections.append(
-        ("Failures", h.table(["protocol", "method", "failed"], failed) if failed else "<p>none</p>")
+        (
+            "Failures",
+            h.table(["protocol", "method", "failed"], failed) if failed else h.element("p", "none"),
+        )
     )
     settings = {
         k: part["config"] for k, part in (("value", v), ("trajectory", t), ("recorded", r)) if part
     }
     sections.append(("Settings", h.pretty_json(settings)))
-    sections.append(("Timings", f"<p>{summary['seconds']:.1f} s in all</p>"))
+    sections.append(("Timings", h.element("p", f"{summary['seconds']:.1f} s in all")))
     return h.page("jaxrisk evaluate", os.path.abspath(shown or folder), sections)
 
 

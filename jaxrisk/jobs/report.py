@@ -40,6 +40,8 @@ def _pictures(out: str, name: str, key: str, frame: int) -> list[tuple[str, str]
     """The overlay and risk pictures of a frame, where the job wrote them (a recording's
     folder holds one recording's ``frames/<its file name>/<held key>/``)."""
     found = []
+    if "\x00" in name or "\x00" in key:
+        return found  # not a name a job writes (it could not be a path)
     for kind in ("overlay", "risk"):
         pattern = os.path.join(
             glob.escape(records.recording_dir(out, name)), "frames", "*", glob.escape(key),
@@ -57,19 +59,24 @@ def _ranking_section(ranking: dict) -> str:
              cell(r["frames"])]
             for i, r in enumerate(rows)
         ]  # fmt: skip
-        parts.append(f"<h3>held: {h.esc(held)} — safest first</h3>")
+        parts.append(h.element("h3", f"held: {held} — safest first"))
         parts.append(h.table(["rank", "recording", "risk", "valid", "frames"], cells))
-    return "".join(parts) or '<p class="note">no recording finished</p>'
+    return h.join(parts) if parts else h.element("p", "no recording finished", class_="note")
 
 
 def _curves_section(values: dict) -> str:
     charts = []
     for name in list(values)[:CURVES]:
         series = [(held, frames, risks) for held, (frames, risks) in values[name].items()]
-        charts.append(f'<figure class="chart">{h.curves_svg(series, title=name)}</figure>')
+        charts.append(h.element("figure", h.curves_svg(series, title=name), class_="chart"))
     more = len(values) - CURVES
-    note = f'<p class="note">… and {more} more recordings (in the tables)</p>' if more > 0 else ""
-    return f'<div class="grid">{"".join(charts)}</div>{note}' if charts else ""
+    note = f"… and {more} more recordings (in the tables)"
+    return h.join(
+        [
+            h.element("div", charts, class_="grid") if charts else None,
+            h.element("p", note, class_="note") if more > 0 else None,
+        ]
+    )
 
 
 def _riskiest_section(out: str, values: dict, held_names: list[str]) -> str:
@@ -87,19 +94,20 @@ def _riskiest_section(out: str, values: dict, held_names: list[str]) -> str:
         for risk, name, frame in frames[:RISKIEST]:
             found = _pictures(out, name, key, frame)
             pictures_seen |= bool(found)
-            images = "".join(h.png_image(p, f"{name} frame {frame} {kind}") for kind, p in found)
+            images = [h.png_image(p, f"{name} frame {frame} {kind}") for kind, p in found]
             caption = f"{name}, frame {frame}: risk {risk:.3f}"
             figures.append(
-                f'<figure class="riskiest">{images}'
-                f"<figcaption>{h.esc(caption)}</figcaption></figure>"
+                h.element("figure", images, h.element("figcaption", caption), class_="riskiest")
             )
-        parts.append(f'<h3>held: {h.esc(held)}</h3><div class="grid">{"".join(figures)}</div>')
+        parts.append(h.element("h3", f"held: {held}"))
+        parts.append(h.element("div", figures, class_="grid"))
     if not pictures_seen:
-        parts.append(
-            '<p class="note">no pictures in this job: run it with --pictures to see the '
-            "riskiest frames' risk images here</p>"
+        note = (
+            "no pictures in this job: run it with --pictures to see the riskiest frames' "
+            "risk images here"
         )
-    return "".join(parts)
+        parts.append(h.element("p", note, class_="note"))
+    return h.join(parts)
 
 
 def _failures_section(summary: dict) -> str:
@@ -111,9 +119,9 @@ def _failures_section(summary: dict) -> str:
     if rows:
         parts.append(h.table(["recording", "stage", "error"], rows, cls="bad"))
     if missing:
-        parts.append("<h3>not scored (rerun the job to score them)</h3>")
+        parts.append(h.element("h3", "not scored (rerun the job to score them)"))
         parts.append(h.table(["recording", "path"], missing))
-    return "".join(parts) or "<p>none</p>"
+    return h.join(parts) if parts else h.element("p", "none")
 
 
 def _timings_section(summary: dict) -> str:
@@ -129,7 +137,7 @@ def _timings_section(summary: dict) -> str:
         )  # fmt: skip
     head = ["process", "scored", "skipped", "failed", "frames", "wall (s)", "frames/s",
             "first call (s)", "score (s)", "open (s)", "write (s)"]  # fmt: skip
-    return h.table(head, rows) if rows else '<p class="note">no process report</p>'
+    return h.table(head, rows) if rows else h.element("p", "no process report", class_="note")
 
 
 def job_report(out: str) -> str:
@@ -145,7 +153,7 @@ def job_report(out: str) -> str:
         f"{len(summary['missing'])} not scored; held objects: {', '.join(held) or 'none'}"
     )
     sections = [
-        ("Summary", f'<p id="counts">{h.esc(counts)}</p>'),
+        ("Summary", h.element("p", counts, id="counts")),
         ("Ranking", _ranking_section(ranking)),
         ("Value curves", _curves_section(values)),
         ("Riskiest frames", _riskiest_section(out, values, held)),

@@ -4,5 +4,6 @@ ranking JSON, images NPZ), ``recording_outputs`` (a scored recording's output se
 ``media`` and ``pictures`` (PNG images with colour bars and legends, plots), ``ply`` and
 ``maps`` (point clouds, risk maps and α-buffer meshes), ``plans``, ``corridors`` and
 ``corridor_picture`` (plans as files), ``costmaps`` (costmaps as robots consume them),
-``rerun_log`` (a run as a Rerun recording), ``report_html`` (self-contained HTML pages).
+``rerun_log`` (a run as a Rerun recording), ``report_html`` (self-contained HTML pages),
+``text`` (user strings shown with control characters spelled out).
 """

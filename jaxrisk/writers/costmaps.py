@@ -8,8 +8,11 @@
 - per held object ``KEY.pgm`` + ``KEY.yaml``: a 2-D slice in the ROS ``map_server`` format
   (8-bit greyscale, ``negate: 0``, so a pixel's occupancy (255 − p)/255 is its risk;
   ``mode: scale`` passes intermediate risks to the costmap as costs); rows run from +y at
-  the top, ``origin`` is the lower-left pixel's (x, y, yaw) — the slice is of the x–y
-  plane at ``height`` (nearest node layer; a 2-D costmap's own plane);
+  the top; ``origin`` is the lower-left *corner* of the lower-left cell (x, y, yaw), as
+  map_server and costmap_2d read it: cell (i, j)'s centre, origin + (i + ½, j + ½) ·
+  resolution, is node (i, j), where its value was computed — so the YAML's origin is the
+  first node less half a cell. The slice is of the x–y plane at ``height`` (nearest node
+  layer; a 2-D costmap's own plane);
 - per held object ``KEY.png``: that slice, turbo-coloured, enlarged, with a colour bar.
 """
 
@@ -60,15 +63,16 @@ def pgm(values: np.ndarray) -> bytes:
     return f"P5\n{cols} {rows}\n255\n".encode() + pixels.tobytes()
 
 
-def map_yaml(image: str, resolution: float, origin, occupied: float, free: float, note: str):
-    """The ``map_server`` YAML of ``image``."""
-    x, y = (float(v) for v in origin)
+def map_yaml(image: str, resolution: float, node, occupied: float, free: float, note: str):
+    """The ``map_server`` YAML of ``image`` whose cell (0, 0) is centred on ``node`` (x, y):
+    the YAML's ``origin`` is that cell's lower-left corner (numbers written exactly)."""
+    x, y = (float(v) - 0.5 * float(resolution) for v in node)
     return (
         f"# {note}\n"
         f"image: {image}\n"
         "mode: scale\n"
-        f"resolution: {resolution:.6g}\n"
-        f"origin: [{x:.6g}, {y:.6g}, 0.0]\n"
+        f"resolution: {float(resolution)!r}\n"
+        f"origin: [{x!r}, {y!r}, 0.0]\n"
         "negate: 0\n"
         f"occupied_thresh: {occupied:.6g}\n"
         f"free_thresh: {free:.6g}\n"

@@ -3,9 +3,16 @@
 Everything a page needs is inside the one file — styles, the small script that sorts
 tables and marks the page ready, SVG charts and PNG pictures as ``data:`` URIs — so a
 report opens from a cluster's scratch folder, an e-mail or an air-gapped robot alike.
+
+One escaping rule: markup is an :class:`Html` value, and only this module's builders
+(:func:`element`, :func:`join`, :func:`table`, …) make one; every other value — a
+recording's name, a category, an error message — is text, escaped where it is placed, so
+no string can become an element or an attribute. The page's policy allows no inline
+script or style but the page's own (by their SHA-256), and no network at all.
 """
 
 import base64
+import hashlib
 import html
 import json
 import time
@@ -14,6 +21,7 @@ import cv2
 import numpy as np
 
 from jaxrisk.writers.pictures import hue
+from jaxrisk.writers.text import visible
 
 STYLE = """
 body{font:14px/1.45 system-ui,-apple-system,"Segoe UI",sans-serif;margin:24px auto;
@@ -57,34 +65,131 @@ window.addEventListener("load", function () {
 """
 
 
+_MADE = object()  # only this module's builders make an Html
+
+# the elements and attributes the pages use (a builder refuses any other: a typo in a
+# report is an error, not markup nobody meant)
+TAGS = frozenset(
+    "a code div figcaption figure h1 h2 h3 img li line nav p polyline pre rect section "
+    "span svg table tbody td text th thead tr ul".split()
+)
+VOID = frozenset({"img", "line", "polyline", "rect"})
+ATTRIBUTES = frozenset(
+    "alt aria-label class data-label data-value fill height href id points role src "
+    "stroke stroke-width text-anchor transform width x x1 x2 xmlns y y1 y2".split()
+)
+
+
+class Html:
+    """Markup made by this module's builders (never from a plain string: text is escaped).
+
+    ``tag`` is the outermost element's name where the markup is one element (``""``
+    otherwise). An ``Html`` is placed with :func:`element` or :func:`join`; formatting one
+    into a string (an f-string) is refused, so markup is never assembled by hand.
+    """
+
+    __slots__ = ("markup", "tag")
+
+    def __init__(self, markup: str, tag: str, made: object):
+        if made is not _MADE:
+            raise TypeError("Html is made by jaxrisk.writers.report_html's builders only")
+        self.markup, self.tag = markup, tag
+
+    def __str__(self) -> str:
+        return self.markup
+
+    def __format__(self, spec: str) -> str:
+        raise TypeError("an Html is placed with element() or join(), not formatted into a string")
+
+    def __add__(self, other) -> "Html":
+        return join([self, other])
+
+    def __radd__(self, other) -> "Html":
+        return join([other, self])
+
+    def __repr__(self) -> str:
+        return f"Html({self.markup[:60]!r}…)"
+
+
 def esc(value) -> str:
-    """``value`` as HTML text."""
-    return html.escape(str(value), quote=True)
+    """``value`` as HTML text (attribute-safe: quotes escaped; control characters and lone
+    surrogates spelled out, :func:`~jaxrisk.writers.text.visible`)."""
+    return html.escape(visible(value), quote=True)
 
 
-def number_cell(value, fmt: str = ".3f") -> str:
+def _flat(children) -> list:
+    out = []
+    for c in children:
+        if isinstance(c, list | tuple):
+            out += _flat(c)
+        elif c is not None:
+            out.append(c)
+    return out
+
+
+def _inner(children) -> str:
+    return "".join(c.markup if isinstance(c, Html) else esc(c) for c in _flat(children))
+
+
+def text(value) -> Html:
+    """``value`` as escaped text."""
+    return Html(esc(value), "", _MADE)
+
+
+def join(children) -> Html:
+    """``children`` one after another: :class:`Html` as it is, anything else as text."""
+    return Html(_inner(children), "", _MADE)
+
+
+def _attribute(name: str) -> str:
+    name = name.rstrip("_").replace("_", "-")
+    if name not in ATTRIBUTES:
+        raise ValueError(f"attribute {name!r} is not one the reports use ({sorted(ATTRIBUTES)})")
+    return name
+
+
+def element(tag: str, *children, **attributes) -> Html:
+    """``<tag attributes>children</tag>``: children as in :func:`join`; attribute values are
+    escaped text (``None``: left out); keyword ``class_`` is ``class``, ``data_value``
+    is ``data-value``."""
+    if tag not in TAGS:
+        raise ValueError(f"element {tag!r} is not one the reports use ({sorted(TAGS)})")
+    attrs = "".join(f' {_attribute(k)}="{esc(v)}"' for k, v in attributes.items() if v is not None)
+    if tag in VOID:
+        if _flat(children):
+            raise ValueError(f"<{tag}> takes no children")
+        return Html(f"<{tag}{attrs}/>" if tag != "img" else f"<{tag}{attrs}>", tag, _MADE)
+    return Html(f"<{tag}{attrs}>{_inner(children)}</{tag}>", tag, _MADE)
+
+
+def number_cell(value, fmt: str = ".3f") -> Html:
     """A table cell for a number (right-aligned, sortable by value; non-finite: —)."""
     if value is None or (isinstance(value, float) and not np.isfinite(value)):
-        return '<td class="num" data-value="">—</td>'
+        return element("td", "—", class_="num", data_value="")
     if isinstance(value, bool | int | np.integer):
-        return f'<td class="num" data-value="{int(value)}">{int(value)}</td>'
-    return f'<td class="num" data-value="{float(value):.9g}">{format(float(value), fmt)}</td>'
+        return element("td", str(int(value)), class_="num", data_value=str(int(value)))
+    v = float(value)
+    if not np.isfinite(v):
+        return element("td", "—", class_="num", data_value="")
+    return element("td", format(v, fmt), class_="num", data_value=f"{v:.9g}")
 
 
-def table(head, rows, *, sortable: bool = True, cls: str = "") -> str:
-    """A table: ``head`` names, ``rows`` of cells (strings starting with ``<td`` are kept
-    as they are — see :func:`number_cell` —, anything else is escaped text)."""
+def table(head, rows, *, sortable: bool = True, cls: str = "") -> Html:
+    """A table: ``head`` names, ``rows`` of cells — a ``<td>`` :class:`Html` (e.g.
+    :func:`number_cell`) as it is, other :class:`Html` inside a cell, anything else as
+    text."""
     classes = " ".join(c for c in ("sortable" if sortable else "", cls) if c)
-    out = [f'<table class="{classes}"><thead><tr>']
-    out += [f"<th>{esc(h)}</th>" for h in head]
-    out.append("</tr></thead><tbody>")
-    for row in rows:
-        cells = [
-            c if isinstance(c, str) and c.startswith("<td") else f"<td>{esc(c)}</td>" for c in row
-        ]
-        out.append("<tr>" + "".join(cells) + "</tr>")
-    out.append("</tbody></table>")
-    return "".join(out)
+    cells = [
+        element("tr", [c if isinstance(c, Html) and c.tag == "td" else element("td", c)
+                       for c in row])
+        for row in rows
+    ]  # fmt: skip
+    return element(
+        "table",
+        element("thead", element("tr", [element("th", x) for x in head])),
+        element("tbody", cells),
+        class_=classes or None,
+    )
 
 
 def curves_svg(
@@ -96,7 +201,7 @@ def curves_svg(
     y_range: tuple[float, float] = (0.0, 1.0),
     x_label: str = "frame",
     y_label: str = "risk",
-) -> str:
+) -> Html:
     """An SVG line chart: ``series`` of ``(label, xs, ys)`` (NaN ys: gaps), a legend."""
     left, right, top, bottom = 40, 8, 18, 26
     pw, ph = width - left - right, height - top - bottom
@@ -111,27 +216,31 @@ def curves_svg(
     def sy(y):
         return top + (1.0 - (min(max(float(y), y0), y1) - y0) / (y1 - y0)) * ph
 
+    def f(v) -> str:
+        return f"{v:.1f}"
+
     out = [
-        f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
-        f'role="img" aria-label="{esc(title)}"><rect width="100%" height="100%" fill="#fff"/>',
-        f'<text x="{left}" y="12">{esc(title)}</text>',
+        element("rect", width="100%", height="100%", fill="#fff"),
+        element("text", title, x=left, y=12),
     ]
     for frac in (0.0, 0.5, 1.0):
         y = y0 + frac * (y1 - y0)
         out.append(
-            f'<line x1="{left}" x2="{left + pw}" y1="{sy(y):.1f}" y2="{sy(y):.1f}" '
-            'stroke="#e5e5e5"/>'
-            f'<text x="{left - 4}" y="{sy(y) + 4:.1f}" text-anchor="end">{y:g}</text>'
+            element("line", x1=left, x2=left + pw, y1=f(sy(y)), y2=f(sy(y)), stroke="#e5e5e5")
         )
+        out.append(element("text", f"{y:g}", x=left - 4, y=f(sy(y) + 4), text_anchor="end"))
     for x in (x0, x1):
-        out.append(f'<text x="{sx(x):.1f}" y="{top + ph + 12}" text-anchor="middle">{x:g}</text>')
+        out.append(element("text", f"{x:g}", x=f(sx(x)), y=top + ph + 12, text_anchor="middle"))
+    out.append(element("text", x_label, x=left + pw / 2, y=height - 6, text_anchor="middle"))
     out.append(
-        f'<text x="{left + pw / 2}" y="{height - 6}" text-anchor="middle">{esc(x_label)}</text>'
-        f'<text x="10" y="{top + ph / 2}" transform="rotate(-90 10 {top + ph / 2})" '
-        f'text-anchor="middle">{esc(y_label)}</text>'
-    )
+        element(
+            "text", y_label, x=10, y=top + ph / 2, transform=f"rotate(-90 10 {top + ph / 2})",
+            text_anchor="middle",
+        )
+    )  # fmt: skip
     for k, (label, xs, ys) in enumerate(series):
         r, g, b = hue(k)
+        colour = f"rgb({r},{g},{b})"
         runs, run = [], []
         for x, y in zip(xs, ys, strict=True):
             if y is None or not np.isfinite(y):
@@ -141,20 +250,22 @@ def curves_svg(
         runs += [run] if run else []
         for points in runs:
             out.append(
-                f'<polyline class="curve" data-label="{esc(label)}" fill="none" '
-                f'stroke="rgb({r},{g},{b})" stroke-width="1.6" points="{" ".join(points)}"/>'
-            )
+                element(
+                    "polyline", class_="curve", data_label=label, fill="none", stroke=colour,
+                    stroke_width="1.6", points=" ".join(points),
+                )
+            )  # fmt: skip
         lx = left + 6 + 130 * (k % 4)
         ly = top + 10 + 12 * (k // 4)
-        out.append(
-            f'<rect x="{lx}" y="{ly - 8}" width="10" height="3" fill="rgb({r},{g},{b})"/>'
-            f'<text x="{lx + 14}" y="{ly - 4}">{esc(str(label)[:20])}</text>'
-        )
-    out.append("</svg>")
-    return "".join(out)
+        out.append(element("rect", x=lx, y=ly - 8, width=10, height=3, fill=colour))
+        out.append(element("text", str(label)[:20], x=lx + 14, y=ly - 4))
+    return element(
+        "svg", out, xmlns="http://www.w3.org/2000/svg", width=width, height=height, role="img",
+        aria_label=title,
+    )  # fmt: skip
 
 
-def png_image(picture, alt: str, max_width: int = 320) -> str:
+def png_image(picture, alt: str, max_width: int = 320) -> Html:
     """An ``<img>`` of an RGB ``uint8`` picture (or PNG file bytes / a PNG path), downscaled
     to ``max_width``, embedded as a ``data:`` URI."""
     if isinstance(picture, str | bytes) and not isinstance(picture, np.ndarray):
@@ -172,33 +283,53 @@ def png_image(picture, alt: str, max_width: int = 320) -> str:
     if not ok:
         raise ValueError(f"could not encode the picture {alt!r} as PNG")
     encoded = base64.b64encode(data.tobytes()).decode("ascii")
-    return (
-        f'<img alt="{esc(alt)}" width="{rgb.shape[1]}" height="{rgb.shape[0]}" '
-        f'src="data:image/png;base64,{encoded}">'
-    )
+    return element(
+        "img", alt=alt, width=rgb.shape[1], height=rgb.shape[0],
+        src=f"data:image/png;base64,{encoded}",
+    )  # fmt: skip
 
 
-def pretty_json(doc) -> str:
+def pretty_json(doc) -> Html:
     """``doc`` as indented JSON in a ``<pre>``."""
-    return f"<pre>{esc(json.dumps(doc, indent=2, sort_keys=True, default=str))}</pre>"
+    return element("pre", json.dumps(doc, indent=2, sort_keys=True, default=str))
 
 
-def page(title: str, subtitle: str, sections: list[tuple[str, str]]) -> str:
-    """The whole document: ``sections`` of ``(heading, html)``, styles and script inline."""
+def _digest(source: str) -> str:
+    return "'sha256-" + base64.b64encode(hashlib.sha256(source.encode()).digest()).decode() + "'"
+
+
+# the page's policy: nothing from the network, pictures only as data: URIs, and no inline
+# style or script but the page's own, by their hashes (an injected <script>, an onerror=
+# handler or a style attribute would not run even if escaping ever failed)
+POLICY = (
+    f"default-src 'none'; img-src data:; style-src {_digest(STYLE)}; "
+    f"script-src {_digest(SCRIPT)}; base-uri 'none'; form-action 'none'"
+)
+
+
+def page(title: str, subtitle: str, sections: list[tuple[str, Html]]) -> str:
+    """The whole document: ``sections`` of ``(heading, Html)``, styles and script inline."""
+    for heading, content in sections:
+        if not isinstance(content, Html):
+            raise TypeError(
+                f"section {heading!r}: content must be Html from report_html's builders, got "
+                f"{type(content).__name__} (text would be markup)"
+            )
     stamp = time.strftime("%Y-%m-%d %H:%M:%S %Z")
-    body = "".join(
-        f'<section id="{esc(_anchor(h))}"><h2>{esc(h)}</h2>{content}</section>'
-        for h, content in sections
+    body = join(
+        element("section", element("h2", h), content, id=_anchor(h)) for h, content in sections
     )
-    toc = " · ".join(f'<a href="#{esc(_anchor(h))}">{esc(h)}</a>' for h, _ in sections)
+    links = [element("a", h, href="#" + _anchor(h)) for h, _ in sections]
+    toc = element("nav", [[" · ", a] if i else a for i, a in enumerate(links)])
+    heading = element("h1", title)
+    meta = element("p", f"{subtitle} · generated {stamp}", class_="meta")
     return (
         '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
-        '<meta http-equiv="Content-Security-Policy" content="default-src \'none\'; '
-        "img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'\">"
+        f'<meta http-equiv="Content-Security-Policy" content="{POLICY}">'
         f"<title>{esc(title)}</title><style>{STYLE}</style></head><body>"
-        f'<h1>{esc(title)}</h1><p class="meta">{esc(subtitle)} · generated {esc(stamp)}</p>'
-        f"<nav>{toc}</nav>{body}<script>{SCRIPT}</script></body></html>"
+        f"{heading.markup}{meta.markup}{toc.markup}{body.markup}"
+        f"<script>{SCRIPT}</script></body></html>"
     )
 
 

@@ -243,9 +243,9 @@ def test_export_for_map_server_npz_and_pictures(cmap, tmp_path):
     layer = np.asarray(cmap.values[0, :, :, 3])  # [nx, ny] at the nearest layer
     np.testing.assert_array_equal(image[::-1].T, np.round(255 * (1 - layer)).astype(np.uint8))
     doc = (out / "solo_cup.yaml").read_text()
-    ox, oy = float(cmap.origin[0]), float(cmap.origin[1])
+    ox, oy = float(cmap.origin[0]) - RES / 2, float(cmap.origin[1]) - RES / 2  # cell corner
     assert "image: solo_cup.pgm" in doc and "negate: 0" in doc and "mode: scale" in doc
-    assert f"origin: [{ox:.6g}, {oy:.6g}, 0.0]" in doc and f"resolution: {RES:.6g}" in doc
+    assert f"origin: [{ox!r}, {oy!r}, 0.0]" in doc and f"resolution: {RES!r}" in doc
     with np.load(out / "costmap.npz") as f:
         np.testing.assert_array_equal(f["values"], np.asarray(cmap.values))
         assert str(f["frame"]) == "camera" and f["held_names"].tolist() == ["solo cup"] * 2
