@@ -12,7 +12,8 @@ build-default: ``build_default``), ``evaluate``, ``bundles``, ``prior`` with
 ``prior_edit`` and ``prior_tables``, ``report`` (report.html of a job or an evaluation);
 ``help`` (shared help text and argument types),
 ``compile_cache`` (the persistent XLA cache), ``distributed`` (multi-process jobs) and
-``logs`` (``--quiet``, ``--verbose``, ``--log-json`` on every command).
+``logs`` (``--quiet``, ``--verbose``, ``--log-json`` on every command) and ``budget``
+(``--memory-budget`` on every command).
 """
 
 import argparse
@@ -40,6 +41,7 @@ def parser() -> argparse.ArgumentParser:
     # before anything slow runs (:func:`entry`)
     from jaxrisk.cli import (
         batch,
+        budget,
         bundles,
         evaluate,
         logs,
@@ -68,6 +70,7 @@ def parser() -> argparse.ArgumentParser:
     prior.add_parsers(sub)
     report.add_parsers(sub)
     logs.add_logging_options(p)
+    budget.add_budget_option(p)
     return p
 
 
@@ -86,10 +89,10 @@ def _show_warning(message, category, filename, lineno, file=None, line=None, *, 
 
 
 def main(argv: list[str] | None = None) -> int:
-    from jaxrisk.cli import logs
+    from jaxrisk.cli import budget, logs
 
     args = parser().parse_args(argv)
-    with logs.from_args(args):
+    with logs.from_args(args), budget.budget_of(args):
         try:
             with warnings.catch_warnings():
                 shown = warnings.showwarning

@@ -37,15 +37,29 @@ def add_corridor_options(pl) -> None:
     )
 
 
+def corridor_planner(args):
+    """The :class:`~jaxrisk.plan.corridor_planner.CorridorPlanner` of the options."""
+    from jaxrisk.plan.corridor_planner import CorridorPlanner
+    from jaxrisk.plan.smooth import CurveConfig
+
+    return CorridorPlanner(
+        pieces=args.pieces,
+        margin=args.margin,
+        speed=args.speed,
+        dt=args.dt,
+        snap=args.snap,
+        curve=CurveConfig(risk_weight=args.risk_weight),
+    )
+
+
 def cmd_corridor(args, rmap, map_s: float, on_plan=None) -> int:
     """Plan, write the set, print a summary (the map is built by ``cmd_plan``);
     ``on_plan(one, alpha, plan)`` sees the single-held map and the plan (``--rerun``)."""
     from jaxrisk.maps.buffer import buffer_radii
     from jaxrisk.plan.corridor import balls_of
-    from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
+    from jaxrisk.plan.corridor_planner import plan_corridor
     from jaxrisk.plan.costs import held_object
     from jaxrisk.plan.seeds import clearance_at
-    from jaxrisk.plan.smooth import CurveConfig
     from jaxrisk.writers.atomic import atomic_directory, write_atomic, write_json
     from jaxrisk.writers.corridor_picture import corridor_figure, section
     from jaxrisk.writers.corridors import (
@@ -58,14 +72,7 @@ def cmd_corridor(args, rmap, map_s: float, on_plan=None) -> int:
     from jaxrisk.writers.media import write_png
 
     alpha = 0.1 if args.alpha is None else args.alpha
-    planner = CorridorPlanner(
-        pieces=args.pieces,
-        margin=args.margin,
-        speed=args.speed,
-        dt=args.dt,
-        snap=args.snap,
-        curve=CurveConfig(risk_weight=args.risk_weight),
-    )
+    planner = corridor_planner(args)
     t0 = time.perf_counter()
     plan = plan_corridor(rmap, args.start, args.goal, planner=planner, alpha=alpha)
     first_s = time.perf_counter() - t0

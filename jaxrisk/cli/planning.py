@@ -32,6 +32,21 @@ def make_planner(args):
     return GradientPlanner(steps=args.iterations * 10, restarts=max(1, args.samples // 64))
 
 
+def check_counts(args) -> None:
+    """Refuse a planner's counts over the memory budget before the map is built (the
+    library checks them again where it reads them)."""
+    distance = float(np.linalg.norm(np.subtract(args.goal, args.start)))
+    if args.planner == "corridor":
+        from jaxrisk.cli.corridor import corridor_planner
+        from jaxrisk.plan.corridor_planner import check_corridor_budget
+
+        check_corridor_budget(corridor_planner(args), args.pieces, distance)
+    else:
+        from jaxrisk.plan.paths import check_plan_budget
+
+        check_plan_budget(make_planner(args), args.horizon)
+
+
 def rerun_plan(args, bundle, obs, one, alpha, plan, line=None, samples=None) -> None:
     """``--rerun``: the observation's frames, the map with its α-balls, the plan (and its
     values), the straight line and the planner's samples coloured by their cost."""
@@ -85,6 +100,7 @@ def cmd_plan(args) -> int:
             "--costmap: the α-balls (--alpha, --planner corridor) need the exact map's points; "
             "drop --costmap, or plan with mppi|cem|gradient without --alpha"
         )
+    check_counts(args)  # every count within the memory budget before any work
     obs = read_observation(args.input, args.frame)
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
     config = ScoreConfig(

@@ -9,6 +9,7 @@ network or the centroid likelihood, grid → pixel resampling, pixel fields), ``
 pure scoring function, cell-level scoring included) and ``scorer`` (its checked, jitted
 wrapper; ``sharding`` splits the rollouts over devices); the pytrees ``bundle`` (model +
 LUTs), ``inputs`` (frames and held objects) and ``results`` (outputs); ``config``,
-``modes``, ``checks``, ``hardware`` and ``chunking`` support them; ``progress`` (bars and
+``modes``, ``checks``, ``hardware``, ``chunking`` and ``budget`` (the memory budget
+every count is checked against) support them; ``progress`` (bars and
 progress records of long work) serves every package above.
 """

@@ -35,7 +35,7 @@ def _value_section(v: dict) -> str:
         series += [(m, xs, [s["methods"][m]["risk"][i] for i in order]) for m in s["methods"]]
         title = f"scene {s['scene']}, held {s['held']}"
         charts.append(h.curves_svg(series, title=title, x_label="candidate (by raters' risk)"))
-    return h.join(
+    return h.fragment(
         [
             h.table(head, rows),
             h.element("h3", "risk per candidate stream, safest by the raters first"),
@@ -67,7 +67,7 @@ def _scene_pictures(folder: str) -> str:
         )
         for p in paths[:SCENES]
     ]
-    return h.element("div", figures, class_="grid") if figures else h.join([])
+    return h.element("div", figures, class_="grid") if figures else h.fragment([])
 
 
 def evaluation_report(folder: str, shown: str | None = None) -> str:
@@ -88,7 +88,7 @@ def evaluation_report(folder: str, shown: str | None = None) -> str:
         sections.append(
             (
                 "Trajectory protocol",
-                h.join(
+                h.fragment(
                     [
                         h.table(HEAD, _trajectory_rows(t["methods"], "scenes")),
                         box,
@@ -106,7 +106,7 @@ def evaluation_report(folder: str, shown: str | None = None) -> str:
         sections.append(
             (
                 "Your recordings",
-                h.join(
+                h.fragment(
                     [
                         h.table(HEAD, _trajectory_rows(r["methods"], "cases")),
                         h.element("h3", "every carry: DTW to the recorded path (cm)"),

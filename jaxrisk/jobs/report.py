@@ -61,7 +61,7 @@ def _ranking_section(ranking: dict) -> str:
         ]  # fmt: skip
         parts.append(h.element("h3", f"held: {held} — safest first"))
         parts.append(h.table(["rank", "recording", "risk", "valid", "frames"], cells))
-    return h.join(parts) if parts else h.element("p", "no recording finished", class_="note")
+    return h.fragment(parts) if parts else h.element("p", "no recording finished", class_="note")
 
 
 def _curves_section(values: dict) -> str:
@@ -71,7 +71,7 @@ def _curves_section(values: dict) -> str:
         charts.append(h.element("figure", h.curves_svg(series, title=name), class_="chart"))
     more = len(values) - CURVES
     note = f"… and {more} more recordings (in the tables)"
-    return h.join(
+    return h.fragment(
         [
             h.element("div", charts, class_="grid") if charts else None,
             h.element("p", note, class_="note") if more > 0 else None,
@@ -107,7 +107,7 @@ def _riskiest_section(out: str, values: dict, held_names: list[str]) -> str:
             "risk images here"
         )
         parts.append(h.element("p", note, class_="note"))
-    return h.join(parts)
+    return h.fragment(parts)
 
 
 def _failures_section(summary: dict) -> str:
@@ -121,7 +121,7 @@ def _failures_section(summary: dict) -> str:
     if missing:
         parts.append(h.element("h3", "not scored (rerun the job to score them)"))
         parts.append(h.table(["recording", "path"], missing))
-    return h.join(parts) if parts else h.element("p", "none")
+    return h.fragment(parts) if parts else h.element("p", "none")
 
 
 def _timings_section(summary: dict) -> str:

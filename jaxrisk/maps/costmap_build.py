@@ -16,11 +16,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxrisk.core import checks
+from jaxrisk.core.budget import check_budget
 from jaxrisk.maps.costmap import CostMap, node_positions
 from jaxrisk.maps.query import map_frame_values
 from jaxrisk.maps.riskmap import RiskMap
 
 NODES_PER_CALL = 4096  # nodes per compiled build call (one program whatever the grid)
+NODE_BYTES = 48  # a node's position (float64) and refinement masks; + 16 per held object
 
 
 def point_reach(rmap: RiskMap) -> tuple[np.ndarray, np.ndarray]:
@@ -62,12 +64,18 @@ def grid_box(
         if not (isinstance(height, int | float) and np.isfinite(height)):
             raise ValueError(f"height must be a finite number of metres, got {height!r}")
         lo[axis], count[axis] = height, 1
-    nodes = int(np.prod(count))
-    if nodes > 50_000_000:
+    extent = float(np.max(np.where(count > 1, hi - lo, 0.0)))
+    if resolution >= extent:
         raise ValueError(
-            f"a costmap of {count.tolist()} = {nodes:,} nodes at {resolution} m is too large: "
-            "use a coarser resolution or smaller bounds"
+            f"resolution {resolution:g} m is not finer than the costmap's box ({extent:.3g} m "
+            "along its longest side): it would be one cell — use a finer resolution"
         )
+    nodes = int(np.prod(count))
+    check_budget(
+        f"a costmap of {count.tolist()} = {nodes:,} nodes at {resolution:g} m",
+        nodes * (NODE_BYTES + 16 * rmap.m),
+        "a coarser resolution or smaller bounds",
+    )
     return lo.astype(np.float32), tuple(int(c) for c in count), covers
 
 

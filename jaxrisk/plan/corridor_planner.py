@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxrisk.plan.seeds as seeds
+from jaxrisk.core.budget import check_budget
 from jaxrisk.maps.buffer import buffer_radii
 from jaxrisk.maps.riskmap import RiskMap
 from jaxrisk.plan.corridor import Balls, balls_of, corridor, host_float64, trim
@@ -72,6 +73,31 @@ class CorridorPlanner:
                 raise ValueError(f"CorridorPlanner.{name} must be a number {want}, got {value!r}")
         if not isinstance(self.curve, CurveConfig):
             raise TypeError(f"CorridorPlanner.curve must be a CurveConfig, got {self.curve!r}")
+
+
+# bytes held per unit of each count (estimates of the arrays held at once, with copies)
+SAMPLE_BYTES = 512  # a dense curve sample: time, position, velocity, acceleration (host
+# float64 and device float32, padded to a power of two), clearance, and its plan.csv row
+QP_ENTRY_BYTES = 32  # an entry of the QP's dense (3·S·(n+1))² matrices (energy, scaled)
+GRID_CELL_BYTES = 64  # a cell of the seed search grid: centre, clearance, cost, parent
+
+
+def check_corridor_budget(planner: CorridorPlanner, pieces: int, length: float) -> None:
+    """Refuse a plan whose curve samples (``length / speed / dt``), QP (``pieces``) or
+    search grid (``grid³``) would exceed the memory budget (:mod:`jaxrisk.core.budget`)."""
+    seconds = length / planner.speed
+    samples = seconds / planner.dt + 2
+    check_budget(
+        f"dt = {planner.dt:g} s at speed {planner.speed:g} m/s over {length:.3g} m: "
+        f"{samples:,.0f} curve samples",
+        samples * SAMPLE_BYTES,
+        "a larger dt or speed",
+    )
+    size = 3 * pieces * (planner.curve.degree + 1)
+    qp = f"{pieces:,} Bézier pieces: a QP of {size:,} variables"
+    check_budget(qp, size**2 * QP_ENTRY_BYTES, "fewer pieces")
+    grid = f"a seed search grid of {planner.grid:,}³ cells"
+    check_budget(grid, planner.grid**3 * GRID_CELL_BYTES, "a smaller grid")
 
 
 _polytopes = jax.jit(corridor, static_argnames=("max_planes", "margin"))
@@ -172,6 +198,7 @@ def plan_corridor(
     bounds = _workspace(map_bounds(rmap), bounds)
     start = check_endpoint("start", start, bounds).astype(np.float64)
     goal = check_endpoint("goal", goal, bounds).astype(np.float64)
+    check_corridor_budget(planner, planner.pieces, float(np.linalg.norm(goal - start)))
     one = held_object(rmap, held)
     if balls is None:
         balls = balls_of(one, _buffers(one, alpha=float(alpha)))
@@ -220,6 +247,8 @@ def plan_corridor(
     if np.linalg.norm(goal - start) < 1e-6:
         return stay_plan(one, balls, start, alpha, margin, planner, notes)
     seed, kind = seeds.seed_path(start, goal, balls, lo, hi, planner.pieces, margin, planner.grid)
+    length = float(np.sum(np.linalg.norm(np.diff(seed, axis=0), axis=-1)))
+    check_corridor_budget(planner, len(seed) - 1, length)  # a searched seed: longer, more pieces
     found = _polytopes(
         jnp.asarray(seed, jnp.float32),
         balls,

@@ -13,6 +13,7 @@ from typing import Literal
 import jax
 import jax.numpy as jnp
 
+from jaxrisk.core.budget import check_budget
 from jaxrisk.core.modes import check_mode
 from jaxrisk.maps.buffer import buffer_radii
 from jaxrisk.maps.costmap import CostMap
@@ -53,6 +54,22 @@ def path_problem(
     if constraint == "projection":
         return Problem(cost, project=ClearProjection(margin))
     return Problem(cost)
+
+
+WAYPOINT_BYTES = 12 * 24  # a candidate's waypoint: float32 xyz in ~24 arrays held at once
+# (noise, controls, states, projections, gradients and the optimiser's moments)
+
+
+def check_plan_budget(planner, horizon: int) -> None:
+    """Refuse candidates × horizon whose rollouts would exceed the memory budget
+    (:mod:`jaxrisk.core.budget`); the map's risks are costed in bounded batches."""
+    count = getattr(planner, "samples", None) or getattr(planner, "restarts", 1)
+    kind = "samples" if hasattr(planner, "samples") else "restarts"
+    check_budget(
+        f"{type(planner).__name__} {kind} {count:,} × horizon {horizon:,}",
+        count * (horizon + 1) * WAYPOINT_BYTES,
+        f"fewer {kind} or a shorter horizon",
+    )
 
 
 def plan_path(
@@ -113,6 +130,7 @@ def plan_path(
     if not isinstance(horizon, int) or horizon < 1:
         raise ValueError(f"horizon must be an int ≥ 1, got {horizon!r}")
     check_mode("constraint", constraint, Constraint)
+    check_plan_budget(planner, horizon)
     bounds = map_bounds(rmap)
     start = check_endpoint("start", start, bounds)
     goal = check_endpoint("goal", goal, bounds)

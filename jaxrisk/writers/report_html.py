@@ -5,7 +5,7 @@ tables and marks the page ready, SVG charts and PNG pictures as ``data:`` URIs �
 report opens from a cluster's scratch folder, an e-mail or an air-gapped robot alike.
 
 One escaping rule: markup is an :class:`Html` value, and only this module's builders
-(:func:`element`, :func:`join`, :func:`table`, …) make one; every other value — a
+(:func:`element`, :func:`fragment`, :func:`table`, …) make one; every other value — a
 recording's name, a category, an error message — is text, escaped where it is placed, so
 no string can become an element or an attribute. The page's policy allows no inline
 script or style but the page's own (by their SHA-256), and no network at all.
@@ -84,7 +84,7 @@ class Html:
     """Markup made by this module's builders (never from a plain string: text is escaped).
 
     ``tag`` is the outermost element's name where the markup is one element (``""``
-    otherwise). An ``Html`` is placed with :func:`element` or :func:`join`; formatting one
+    otherwise). An ``Html`` is placed with :func:`element` or :func:`fragment`; formatting one
     into a string (an f-string) is refused, so markup is never assembled by hand.
     """
 
@@ -99,13 +99,15 @@ class Html:
         return self.markup
 
     def __format__(self, spec: str) -> str:
-        raise TypeError("an Html is placed with element() or join(), not formatted into a string")
+        raise TypeError(
+            "an Html is placed with element() or fragment(), not formatted into a string"
+        )
 
     def __add__(self, other) -> "Html":
-        return join([self, other])
+        return fragment([self, other])
 
     def __radd__(self, other) -> "Html":
-        return join([other, self])
+        return fragment([other, self])
 
     def __repr__(self) -> str:
         return f"Html({self.markup[:60]!r}…)"
@@ -117,26 +119,26 @@ def esc(value) -> str:
     return html.escape(visible(value), quote=True)
 
 
-def _flat(children) -> list:
+def _children(children) -> list:
     out = []
     for c in children:
         if isinstance(c, list | tuple):
-            out += _flat(c)
+            out += _children(c)
         elif c is not None:
             out.append(c)
     return out
 
 
 def _inner(children) -> str:
-    return "".join(c.markup if isinstance(c, Html) else esc(c) for c in _flat(children))
+    return "".join(c.markup if isinstance(c, Html) else esc(c) for c in _children(children))
 
 
-def text(value) -> Html:
+def escaped(value) -> Html:
     """``value`` as escaped text."""
     return Html(esc(value), "", _MADE)
 
 
-def join(children) -> Html:
+def fragment(children) -> Html:
     """``children`` one after another: :class:`Html` as it is, anything else as text."""
     return Html(_inner(children), "", _MADE)
 
@@ -149,14 +151,14 @@ def _attribute(name: str) -> str:
 
 
 def element(tag: str, *children, **attributes) -> Html:
-    """``<tag attributes>children</tag>``: children as in :func:`join`; attribute values are
+    """``<tag attributes>children</tag>``: children as in :func:`fragment`; attribute values are
     escaped text (``None``: left out); keyword ``class_`` is ``class``, ``data_value``
     is ``data-value``."""
     if tag not in TAGS:
         raise ValueError(f"element {tag!r} is not one the reports use ({sorted(TAGS)})")
     attrs = "".join(f' {_attribute(k)}="{esc(v)}"' for k, v in attributes.items() if v is not None)
     if tag in VOID:
-        if _flat(children):
+        if _children(children):
             raise ValueError(f"<{tag}> takes no children")
         return Html(f"<{tag}{attrs}/>" if tag != "img" else f"<{tag}{attrs}>", tag, _MADE)
     return Html(f"<{tag}{attrs}>{_inner(children)}</{tag}>", tag, _MADE)
@@ -294,7 +296,7 @@ def pretty_json(doc) -> Html:
     return element("pre", json.dumps(doc, indent=2, sort_keys=True, default=str))
 
 
-def _digest(source: str) -> str:
+def _policy_hash(source: str) -> str:
     return "'sha256-" + base64.b64encode(hashlib.sha256(source.encode()).digest()).decode() + "'"
 
 
@@ -302,8 +304,8 @@ def _digest(source: str) -> str:
 # style or script but the page's own, by their hashes (an injected <script>, an onerror=
 # handler or a style attribute would not run even if escaping ever failed)
 POLICY = (
-    f"default-src 'none'; img-src data:; style-src {_digest(STYLE)}; "
-    f"script-src {_digest(SCRIPT)}; base-uri 'none'; form-action 'none'"
+    f"default-src 'none'; img-src data:; style-src {_policy_hash(STYLE)}; "
+    f"script-src {_policy_hash(SCRIPT)}; base-uri 'none'; form-action 'none'"
 )
 
 
@@ -316,7 +318,7 @@ def page(title: str, subtitle: str, sections: list[tuple[str, Html]]) -> str:
                 f"{type(content).__name__} (text would be markup)"
             )
     stamp = time.strftime("%Y-%m-%d %H:%M:%S %Z")
-    body = join(
+    body = fragment(
         element("section", element("h2", h), content, id=_anchor(h)) for h, content in sections
     )
     links = [element("a", h, href="#" + _anchor(h)) for h, _ in sections]

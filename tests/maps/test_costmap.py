@@ -16,6 +16,7 @@ from jaxrisk import (
     costmap_trajectory_values,
     risk_map,
 )
+from jaxrisk.core.budget import BudgetError, memory_budget
 from jaxrisk.core.values import EMPTY_RISK
 from jaxrisk.maps.costmap import costmap_frame_values
 from jaxrisk.maps.query import map_frame_values
@@ -196,8 +197,12 @@ def test_bad_input(rmap, cmap):
             build_costmap(rmap, res)
     with pytest.raises(ValueError, match="lo < hi"):
         build_costmap(rmap, 0.1, bounds=((0, 0, 0), (1, -1, 1)))
-    with pytest.raises(ValueError, match="too large"):
-        build_costmap(rmap, 1e-4)
+    with pytest.raises(BudgetError, match="nodes at 0.0001 m would take about"):
+        build_costmap(rmap, 1e-4)  # before any node is computed
+    with memory_budget("10MiB"), pytest.raises(BudgetError, match="memory budget of 10 MiB"):
+        build_costmap(rmap, 0.01)
+    with pytest.raises(ValueError, match="not finer than the costmap's box"):
+        build_costmap(rmap, 100.0)  # one cell: nothing a planner could use
     with pytest.raises(ValueError, match="axis"):
         build_costmap(rmap, 0.1, height=0.5, axis=3)
     with pytest.raises(TypeError, match="RiskMap"):
