@@ -321,7 +321,10 @@ def test_a_format_1_bundle_loads_with_a_warning_until_saved_again(tmp_path, bund
     path = _saved(tmp_path, bundle)
     meta = json.loads((path / "meta.json").read_text())
     meta.pop("seal")
-    meta.update(format="jaxrisk.bundle/1", checksums=checksums(str(path), arrays_only=True))
+    meta.update(
+        format="jaxrisk.bundle/1",
+        checksums={k: v for k, v in checksums(str(path)).items() if k.startswith("arrays/")},
+    )
     (path / "meta.json").write_text(json.dumps(meta))
     with pytest.warns(BundleFormatWarning, match="save it again"):
         old = load_bundle(path)

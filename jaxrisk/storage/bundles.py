@@ -39,7 +39,14 @@ from jaxrisk.core.nn import Network
 from jaxrisk.core.prior import MISSING_PAIR, ObjectLUT, PriorConfig, RiskLUT
 from jaxrisk.readers.tables import read_json
 from jaxrisk.storage import trees
-from jaxrisk.storage.integrity import FORMAT, check_integrity, checksums, seal, verify
+from jaxrisk.storage.integrity import (
+    FORMAT,
+    bundle_files,
+    check_integrity,
+    checksums,
+    seal,
+    verify,
+)
 from jaxrisk.storage.keys import mismatch_report
 from jaxrisk.writers.atomic import atomic_directory, check_output_set, write_atomic, write_json
 
@@ -259,10 +266,9 @@ def extra_files(path: str | os.PathLike, drop: tuple[str, ...] = ()) -> dict[str
     """A bundle's files besides ``meta.json`` and ``arrays/`` (a training report, the prior's
     edit log), name → content, to travel with an edited copy; ``drop`` leaves some out."""
     path = os.fspath(path)
-    names = sorted(n for n in os.listdir(path) if n != "meta.json" and n not in drop)
     out = {}
-    for name in names:
-        if os.path.isfile(os.path.join(path, name)):
+    for name in bundle_files(path):  # plain files only, never a link or a FIFO
+        if "/" not in name and name not in drop:
             with open(os.path.join(path, name), "rb") as f:
                 out[name] = f.read()
     return out

@@ -4,14 +4,17 @@ every other file.
 Format ``jaxrisk.bundle/2``: ``meta.json`` lists ``checksums`` (SHA-256 of every file of the
 bundle but itself: arrays and extra files) and its ``seal`` (SHA-256 of its own content as
 canonical JSON, without the seal), so that a flipped byte anywhere or a hand edit of
-``meta.json`` is an error naming the file. Format ``jaxrisk.bundle/1`` (checksums of the
-arrays only, no seal) and bundles without checksums still load, with a
-:class:`BundleFormatWarning`, until saved again.
+``meta.json`` is an error naming the file. Only listed files are read; anything else in
+the folder — a file ``meta.json`` does not list, a link, a FIFO, a device — is refused by
+name, so nothing unverified travels into a bundle saved from this one. Format
+``jaxrisk.bundle/1`` (checksums of the arrays only, no seal) and bundles without checksums
+still load, with a :class:`BundleFormatWarning`, until saved again.
 """
 
 import hashlib
 import json
 import os
+import stat
 import warnings
 
 FORMAT = "jaxrisk.bundle/2"
@@ -52,34 +55,100 @@ def check_integrity(meta, path: str) -> None:
         )
 
 
-def checksums(bundle_dir: str, arrays_only: bool = False) -> dict[str, str]:
-    """SHA-256 of every file of a bundle but ``meta.json``, by path relative to the bundle
-    (``arrays_only``: under ``arrays/``, as format 1 recorded them)."""
-    out = {}
-    root = os.path.join(bundle_dir, "arrays") if arrays_only else bundle_dir
-    for folder, _, files in os.walk(root):
-        for name in files:
-            full = os.path.join(folder, name)
-            if os.path.relpath(full, bundle_dir) == "meta.json":
-                continue
-            digest = hashlib.sha256()
-            with open(full, "rb") as f:
-                for block in iter(lambda: f.read(1 << 20), b""):
-                    digest.update(block)
-            out[os.path.relpath(full, bundle_dir).replace(os.sep, "/")] = digest.hexdigest()
-    return dict(sorted(out.items()))
+_KINDS = (
+    (stat.S_ISLNK, "a symbolic link"),
+    (stat.S_ISFIFO, "a FIFO"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+)
+
+
+def _kind(mode: int) -> str:
+    for test, name in _KINDS:
+        if test(mode):
+            return name
+    return "a special file"
+
+
+def bundle_files(bundle_dir: str) -> list[str]:
+    """Every file in a bundle, as paths relative to it with ``/`` (``meta.json`` left out),
+    read without following links.
+
+    Raises:
+        ValueError: an entry that is not a regular file or a folder (a link, a FIFO, a
+            device, a socket), by name: a bundle holds plain files only, and reading one of
+            those could hang or read what is not the bundle's.
+    """
+    out = []
+    pending = [""]
+    while pending:
+        below = pending.pop()
+        with os.scandir(os.path.join(bundle_dir, below)) as found:
+            for entry in found:
+                rel = f"{below}/{entry.name}" if below else entry.name
+                mode = entry.stat(follow_symlinks=False).st_mode
+                if stat.S_ISDIR(mode):
+                    pending.append(rel)
+                elif stat.S_ISREG(mode):
+                    if rel != "meta.json":
+                        out.append(rel)
+                else:
+                    raise ValueError(
+                        f"bundle {bundle_dir!r} holds {_kind(mode)}, {rel!r}: a bundle holds "
+                        "plain files only — remove it (save_bundle never writes one)"
+                    )
+    return sorted(out)
+
+
+def _sha256(bundle_dir: str, rel: str) -> str:
+    """SHA-256 of a bundle's regular file (opened without following a link or blocking on a
+    FIFO put there since it was listed)."""
+    flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
+    fd = os.open(os.path.join(bundle_dir, rel), flags)
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+            raise ValueError(f"bundle {bundle_dir!r}: {rel!r} is not a plain file")
+        digest = hashlib.sha256()
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def checksums(bundle_dir: str) -> dict[str, str]:
+    """SHA-256 of every file of a bundle but ``meta.json``, by path relative to the bundle."""
+    return {rel: _sha256(bundle_dir, rel) for rel in bundle_files(bundle_dir)}
 
 
 def verify(bundle_dir: str, meta: dict) -> None:
-    """Raise a ValueError naming the first array file missing or changed since saving."""
+    """Check the files of a bundle against its ``meta.json``, reading only those it lists.
+
+    Raises:
+        ValueError: naming the first entry that is not a plain file, a file ``meta.json``
+            does not list (format 2: every file is listed; format 1: every array), or a
+            listed file missing or changed since saving.
+    """
+    present = bundle_files(bundle_dir)
     want = meta.get("checksums")
     if want is None:
         return  # saved before checksums existed
-    have = checksums(bundle_dir, arrays_only=meta.get("format") != FORMAT)
+    if not isinstance(want, dict) or not all(isinstance(v, str) for v in want.values()):
+        raise ValueError(f"bundle {bundle_dir!r}: meta.json's checksums are not a table")
+    listed_only = present if meta.get("format") == FORMAT else [
+        rel for rel in present if rel.startswith("arrays/")
+    ]  # fmt: skip
+    for rel in listed_only:
+        if rel not in want:
+            raise ValueError(
+                f"bundle {bundle_dir!r} holds {rel!r}, which its meta.json does not list: "
+                "not part of the bundle as saved — remove it, or load the bundle without it "
+                "and save it again (jaxrisk.save_bundle) to include a file"
+            )
+    have = set(present)
     for name, digest in want.items():
         if name not in have:
             raise ValueError(f"bundle {bundle_dir!r} is incomplete: {name} is missing")
-        if have[name] != digest:
+        if _sha256(bundle_dir, name) != digest:
             raise ValueError(
                 f"bundle {bundle_dir!r} is corrupt: {name} changed since it was saved "
                 "(SHA-256 mismatch); restore it from a copy or save the bundle again"
