@@ -29,6 +29,9 @@ EXAMPLES = """examples:
 
 
 def cmd_score(args) -> int:
+    from jaxrisk.readers.datasets import expand_patterns
+
+    args.input = expand_patterns(args.input)  # a pattern's matches decide the input's kind
     if args.backbone:
         return cmd_score_rgbd(args)
     from jaxrisk.core.scorer import Scorer

@@ -168,6 +168,13 @@ def test_score_takes_recordings_with_feature_grids_without_a_backbone(dataset, t
         want = _reference(bundle, path)
         got = [float(r["risk"]) for r in rows if r["recording"] == name]
         np.testing.assert_allclose(np.reshape(got, want.shape), want, atol=2e-6)
+    # the documented form: one quoted pattern ending in .npz is the recordings it matches
+    pattern = os.path.join(root, "[ab].npz")
+    argv = ["score", "--input", pattern, "--bundle", bundle, "--distance", "depth",
+            "--out", str(tmp_path / "pattern")]  # fmt: skip
+    assert main(argv) == 0, capsys.readouterr().err
+    with open(tmp_path / "pattern" / "values.csv") as f:
+        assert {r["recording"] for r in csv.DictReader(f)} == {"a", "b"}
     argv = ["score", "--input", paths[0], plain, "--bundle", bundle, "--out", str(tmp_path / "x")]
     assert main(argv) == 2  # a recording without a feature grid: named, nothing written
     err = capsys.readouterr().err.strip().splitlines()  # the recordings described, then:

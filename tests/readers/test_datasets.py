@@ -5,7 +5,7 @@ import os
 
 import pytest
 
-from jaxrisk.readers.datasets import expand_inputs, find_recordings
+from jaxrisk.readers.datasets import DatasetWarning, expand_inputs, find_recordings
 from tests import sources_fixtures as fx
 
 
@@ -32,10 +32,22 @@ def root(tmp_path_factory):
 
 
 def test_a_dataset_root_gives_its_recordings_named_by_their_folders(root):
-    found = find_recordings(root)
+    # the recording four levels down is not taken, and the warning names it
+    with pytest.warns(DatasetWarning, match="more than 3 folder levels.*a/b/c/d/take"):
+        found = find_recordings(root)
     assert [name for name, _ in found] == ["kitchen/take_1", "kitchen/take_2", "office/take_1"]
     assert all(os.path.isdir(os.path.join(p, "rgb_png")) for _, p in found)
-    assert expand_inputs([root]) == found
+    with pytest.warns(DatasetWarning):
+        assert expand_inputs([root]) == found
+    with pytest.warns(DatasetWarning):  # a pattern that names the root is the root
+        assert expand_inputs([root[:-1] + "?"]) == found
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert find_recordings(os.path.join(root, "kitchen")) == [
+            ("take_1", found[0][1]), ("take_2", found[1][1])
+        ]  # fmt: skip
 
 
 def test_a_recording_is_itself_and_patterns_expand_sorted(root):
@@ -68,6 +80,7 @@ def test_sources_opened_from_a_root_carry_their_names(root):
         intrinsics=None, depth=None, fps=10.0, depth_scale=None, tolerance=0.02,
         rgb_topic=None, depth_topic=None, info_topic=None,
     )  # fmt: skip
-    sources, positions = open_sources(args)
+    with pytest.warns(DatasetWarning):
+        sources, positions = open_sources(args)
     assert [s.name for s in sources] == ["kitchen/take_1", "kitchen/take_2", "office/take_1"]
     assert positions is None and all(len(s) == fx.T for s in sources)
