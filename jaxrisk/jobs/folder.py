@@ -274,7 +274,14 @@ def unfinished(out: str, entry, key: str) -> str | None:
 
 def write_failure(out: str, entry, stage: str, err: BaseException, process: int) -> dict:
     """Record why ``entry`` failed (one line) in ``failed/<name>.json``."""
-    doc = dict(
+    doc = failure_document(entry, stage, err, process)
+    write_json(failure_path(out, entry.name), doc)
+    return doc
+
+
+def failure_document(entry, stage: str, err: BaseException, process: int) -> dict:
+    """Why ``entry`` failed, as ``failed/<name>.json`` and the summary hold it."""
+    return dict(
         name=entry.name,
         path=entry.path,
         stage=stage,
@@ -283,8 +290,6 @@ def write_failure(out: str, entry, stage: str, err: BaseException, process: int)
         process=process,
         time=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     )
-    write_json(failure_path(out, entry.name), doc)
-    return doc
 
 
 def clear_failure(out: str, name: str) -> None:

@@ -165,7 +165,17 @@ class _Job:
         )
 
     def fail(self, entry, stage: str, err: Exception) -> None:
-        doc = records.write_failure(self.out, entry, stage, err, self.index)
+        try:
+            doc = records.write_failure(self.out, entry, stage, err, self.index)
+        except OSError as unwritten:  # the recording's own failure: the job goes on
+            doc = records.failure_document(entry, stage, err, self.index)
+            _say(
+                self.log,
+                f"{self.prefix}{entry.name}: its failure record could not be written "
+                f"({unwritten.strerror or unwritten}); it is in the summary",
+                logging.WARNING,
+                recording=entry.name,
+            )
         with self.lock:
             self.stats["failed"].append(doc)
             _say(

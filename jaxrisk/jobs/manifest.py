@@ -11,16 +11,16 @@ this recording needs::
     bags/run_3                   held_trajectory=bags/run_3_cup.csv
 
 Relative paths are relative to the manifest's folder. Keys: ``name`` (the recording's
-name in the outputs; default: its file name without extension, made unique by ``-2``,
-``-3`` in manifest order), ``depth``, ``intrinsics``, ``held_trajectory``, ``held_masks``,
-``fps``, ``depth_scale``.
+name in the outputs, at most 128 characters; default: its file name without extension —
+shortened with a digest past 128 —, made unique by ``-2``, ``-3`` in manifest order),
+``depth``, ``intrinsics``, ``held_trajectory``, ``held_masks``, ``fps``, ``depth_scale``.
 """
 
 import os
 import shlex
 from dataclasses import dataclass, field
 
-from jaxrisk.writers.names import file_name
+from jaxrisk.writers.names import MAX_NAME, file_name
 
 KEYS = ("name", "depth", "intrinsics", "held_trajectory", "held_masks", "fps", "depth_scale")
 PATH_KEYS = ("depth", "held_trajectory", "held_masks")  # and intrinsics when it is a file
@@ -110,6 +110,11 @@ def parse_manifest(text: str, root: str, source: str = "manifest") -> list[Manif
     for n, _, o in rows:
         if "name" not in o:
             continue
+        if len(o["name"]) > MAX_NAME:
+            raise ValueError(
+                f"{source} line {n}: name {o['name'][:24]!r}… is {len(o['name'])} characters "
+                f"long; a recording's name (its outputs' file names) is at most {MAX_NAME}"
+            )
         if file_name(o["name"], "recording") != o["name"]:
             raise ValueError(
                 f"{source} line {n}: name {o['name']!r} is not a portable file name "

@@ -64,9 +64,24 @@ def _process_stats(out: str, count: int) -> list[dict]:
     return stats
 
 
+def _reported_failures(out: str, count: int) -> dict[str, dict]:
+    """Failures the processes' reports of this run hold, by recording name."""
+    found: dict[str, dict] = {}
+    for i in range(count):
+        try:
+            doc = read_json(os.path.join(out, "processes", f"{i}.json"))
+        except (OSError, ValueError):
+            continue
+        for failure in doc.get("failed", []) if doc.get("count") == count else []:
+            if isinstance(failure, dict) and isinstance(failure.get("name"), str):
+                found[failure["name"]] = failure
+    return found
+
+
 def merge_job(out: str, entries: list, key: str, process_count: int = 1) -> dict:
     """Write ``merged/`` for ``entries`` (module docstring); returns the summary."""
     finished, failed, missing = [], [], []
+    reported = _reported_failures(out, process_count)
     for entry in entries:
         got = _finished(out, entry, key)
         if got is not None:
@@ -76,7 +91,10 @@ def merge_job(out: str, entries: list, key: str, process_count: int = 1) -> dict
         try:
             failed.append(read_json(path))
         except (OSError, ValueError):
-            missing.append(dict(name=entry.name, path=entry.path))
+            if entry.name in reported:  # its own record could not be written: the report's
+                failed.append(reported[entry.name])
+            else:
+                missing.append(dict(name=entry.name, path=entry.path))
     held = [t["held"] for t in finished[0][1]["trajectory"]] if finished else []
     summary = dict(
         key=key,

@@ -100,6 +100,29 @@ def test_a_corrupt_recording_is_reported_and_the_rest_complete(env):
     assert not os.path.exists(os.path.join(out, "failed", "rec_01.json"))
 
 
+def test_a_failure_record_that_cannot_be_written_fails_that_recording_alone(env, monkeypatch):
+    """A recording whose own failure cannot be recorded (the file system refuses the name,
+    the disk is full) is failed in the summary; the others are scored and merged."""
+    import errno
+
+    from jaxrisk.jobs import folder
+
+    def refuse(*args, **kwargs):
+        raise OSError(errno.ENAMETOOLONG, "File name too long")
+
+    monkeypatch.setattr(folder, "write_failure", refuse)
+    root, rgbd, held = env
+    out, entries = _job(os.path.join(root, "unwritable"), corrupt=(2,))
+    lines = []
+    stats = run_batch(rgbd, held, entries, out, OPTIONS, log=lines.append)
+    merged = stats["merged"]
+    assert merged["finished"] == 3 and [f["name"] for f in merged["failed"]] == ["rec_02"]
+    assert any("rec_02: its failure record could not be written" in line for line in lines)
+    names = {r["recording"] for r in _rows(os.path.join(out, "merged", "values.csv"))}
+    assert names == {"rec_00", "rec_01", "rec_03"}
+    assert os.path.isfile(os.path.join(out, "report.html"))
+
+
 def test_rerun_skips_what_is_done_and_redoes_what_changed(env):
     root, rgbd, held = env
     out, entries = _job(os.path.join(root, "resume"))

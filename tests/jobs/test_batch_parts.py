@@ -50,6 +50,10 @@ def test_manifest_lines_names_and_keys(tmp_path):
         ("a.npz fps=nan\n", "fps must be a positive number"),
         ("a.npz name=x\nb.npz name=x\n", "lines 1 and 2: name 'x' twice"),
         ("a.npz name=../up\n", "not a portable file name"),
+        (
+            "a.npz name=" + "x" * 129 + "\n",
+            "line 1: name 'xxxxxxxxxxxxxxxxxxxxxxxx'… is 129 characters",
+        ),
         ("a.npz fps=3 fps=4\n", "fps given twice"),
         ("'unclosed.npz\n", "line 1: No closing quotation"),
     ],
@@ -57,6 +61,15 @@ def test_manifest_lines_names_and_keys(tmp_path):
 def test_manifest_errors_name_the_line(tmp_path, text, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace("[", r"\[")):
         parse_manifest(text, str(tmp_path))
+
+
+def test_long_names_fit_a_file_system_with_room_for_the_outputs_copies(tmp_path):
+    assert parse_manifest("a.npz name=" + "x" * 128 + "\n", str(tmp_path))[0].name == "x" * 128
+    long = "r" * 240
+    entries = parse_manifest(f"{long}a.npz\n{long}b.npz\n", str(tmp_path))
+    names = [e.name for e in entries]
+    assert all(len(n) == 128 for n in names) and names[0] != names[1]  # a digest keeps them apart
+    assert names[0].startswith("r" * 100)
 
 
 def test_manifest_file_errors(tmp_path):
