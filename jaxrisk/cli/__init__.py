@@ -92,18 +92,33 @@ def main(argv: list[str] | None = None) -> int:
     from jaxrisk.cli import budget, logs
 
     args = parser().parse_args(argv)
-    with logs.from_args(args), budget.budget_of(args):
+    with logs.from_args(args), budget.budget_of(args), logs.visible_stdout():
         try:
             with warnings.catch_warnings():
                 shown = warnings.showwarning
                 warnings.showwarning = lambda *a, **k: _show_warning(*a, **k, shown=shown)
                 return args.func(args)
+        except BrokenPipeError:  # `jaxrisk prior show | head`: the reader has what it wanted
+            _quiet_stdout()
+            return 141  # as a process ended by SIGPIPE
         except USER_ERRORS as err:
             logs.error(one_line(err).removeprefix("error: "), args)
             return 2
         except KeyboardInterrupt:  # outputs are written atomically: nothing half-written remains
             logs.error("interrupted", args)
             return 130
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null: the interpreter's last flush must not fail again."""
+    import os
+    import sys
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 def entry() -> None:

@@ -20,6 +20,8 @@ import logging
 import sys
 import time
 
+from jaxrisk.writers.text import visible
+
 LOGGER = "jaxrisk"
 _PREFIX = {logging.DEBUG: "debug: ", logging.WARNING: "warning: ", logging.ERROR: "error: "}
 
@@ -74,7 +76,38 @@ class TextFormatter(logging.Formatter):
         text = record.getMessage()
         if record.exc_info and record.levelno < logging.ERROR:
             text += "\n" + self.formatException(record.exc_info)
-        return _PREFIX.get(record.levelno, "") + text
+        return _PREFIX.get(record.levelno, "") + visible(text)
+
+
+class VisibleStream:
+    """A text stream whose written text has its control characters spelled out
+    (:func:`~jaxrisk.writers.text.visible`): a name a user gave — a category, a file name —
+    can never set a terminal's title or clear its screen. Everything else is the stream's."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        self._stream.write(visible(text))
+        return len(text)
+
+    def writelines(self, lines) -> None:
+        for line in lines:
+            self.write(line)
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def visible_stdout():
+    """``sys.stdout`` as a :class:`VisibleStream` for the block."""
+    before = sys.stdout
+    sys.stdout = VisibleStream(before)
+    try:
+        yield
+    finally:
+        sys.stdout = before
 
 
 class JsonFormatter(logging.Formatter):
@@ -144,7 +177,7 @@ def error(message: str, args) -> None:
     if getattr(args, "log_json", False):
         sys.stderr.write(JsonFormatter().format(_error_record(logging.ERROR, message)) + "\n")
     else:
-        sys.stderr.write(f"error: {message}\n")
+        sys.stderr.write(f"error: {visible(message, newlines=False)}\n")
     sys.stderr.flush()
 
 

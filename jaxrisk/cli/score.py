@@ -53,6 +53,9 @@ def cmd_score(args) -> int:
     if missing:
         hint = " (an rgb batch or recording needs --backbone)" if "rgb" in batch else ""
         raise ValueError(f"{path!r} lacks arrays {sorted(missing)}{hint}")
+    from jaxrisk.readers.observation import metres
+
+    batch["depth"] = metres(batch["depth"], repr(path))  # uint16 mm; float m, plausible
     cfg = config_from_args(args, images=args.images or bool(args.rerun))
     scorer = Scorer(bundle_from_args(args.bundle), cfg)
     held = scorer.held(names=args.held or ["solo cup"])

@@ -26,10 +26,32 @@ def read_mask(path: str) -> np.ndarray:
     return (img.reshape(*img.shape[:2], -1) > 0).any(-1)
 
 
+UNIT_ADVICE = "store depth as float metres, or as uint16 millimetres"
+
+
+def metres(depth: np.ndarray, where: str) -> np.ndarray:
+    """Depth ``[..., H, W]`` of an array file as float32 metres: uint16 is millimetres (as
+    in recordings); float is metres, refused where its median is implausible (millimetres
+    stored as float: a 700 m scene where every risk is "safe")."""
+    from jaxrisk.readers.frames import plausible_depth
+
+    depth = np.asarray(depth)
+    if depth.dtype == np.uint16:
+        return depth.astype(np.float32) * np.float32(0.001)
+    if not np.issubdtype(depth.dtype, np.floating):
+        raise ValueError(f"{where}: depth is {depth.dtype}; {UNIT_ADVICE}")
+    frames = depth.reshape(-1, *depth.shape[-2:]) if depth.ndim >= 2 else depth[None, None]
+    for i, image in enumerate(frames):
+        plausible_depth(image, f"{where}, depth frame {i}", UNIT_ADVICE)
+    return depth.astype(np.float32)
+
+
 def read_observation(path: str, frame: int | None = None) -> dict:
     """One observation of a static scene for a risk map, from an ``.npz`` or a recording.
 
-    An ``.npz`` with ``features`` (``[t, h, w, c]`` or ``[h, w, c]``), ``depth`` metres,
+    An ``.npz`` with ``features`` (``[t, h, w, c]`` or ``[h, w, c]``), ``depth`` (float
+    metres or uint16 millimetres; float with a median beyond 20 m is refused as a unit
+    mix-up),
     ``intrinsics`` and optionally ``poses [t, 4, 4]`` (camera to world), ``valid``, ``rgb``;
     or a recording (``.npz`` or directory) with a ``feature_grid``. Without poses, frames
     do not share a world frame: one frame is used (``frame``, default 0).
@@ -66,9 +88,10 @@ def read_observation(path: str, frame: int | None = None) -> dict:
             f"{path}: features must be [t, h, w, c] and depth [t, H, W] with the same t, got "
             f"{feats.shape} and {depth.shape}"
         )
+    depth = metres(depth, path)
     out = dict(
         features=feats.astype(np.float32),
-        depth=depth.astype(np.float32),
+        depth=depth,
         intrinsics=np.asarray(arrays["intrinsics"], np.float32),
         poses=arrays.get("poses"),
         valid=arrays.get("valid"),

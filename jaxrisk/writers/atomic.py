@@ -12,10 +12,15 @@ The rules for what an output may replace, the same for every writer:
   what it points to, under the same rules;
 - an output **set** replaces only a missing path, an empty directory, or an earlier output
   of the same kind (recognised by its marker file); a regular file or a directory of
-  something else is refused with an error before any work, and never renamed or deleted.
+  something else is refused with an error before any work, and never renamed or deleted;
+- one **writer** at a time: a set being built holds a lock (``.NAME.lock`` beside it, an
+  advisory ``flock``), and a second process writing the same set ends with an error naming
+  the first, its own work left alone.
 """
 
 import contextlib
+import errno
+import fcntl
 import glob
 import json
 import math
@@ -178,6 +183,49 @@ def discard_in_flight() -> None:
         _IN_FLIGHT.discard(tmp)
 
 
+class OutputBusyError(OSError):
+    """Another process is writing the same output set."""
+
+
+@contextlib.contextmanager
+def writer_lock(target: str, option: str = "path"):
+    """Hold the lock of the output set ``target`` (``.NAME.lock`` beside it) while the block
+    runs; removed after.
+
+    Raises:
+        OutputBusyError: another process holds it (naming its process id).
+    """
+    lock = os.path.join(os.path.dirname(target), f".{os.path.basename(target)}.lock")
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as err:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            if err.errno not in (errno.EWOULDBLOCK, errno.EACCES):
+                raise
+            raise OutputBusyError(
+                f"{option} {target!r} is being written by another process (pid {holder}); "
+                "wait for it to finish, or give another output",
+            ) from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino  # not unlinked by a finisher
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # locked a file the last holder had already removed: take the new one
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(lock)
+        os.close(fd)
+
+
 @contextlib.contextmanager
 def atomic_directory(path: str | os.PathLike, *, marker: str, what: str, option: str = "path"):
     """Build an output set in a temporary sibling directory; on success it replaces ``path``.
@@ -194,8 +242,15 @@ def atomic_directory(path: str | os.PathLike, *, marker: str, what: str, option:
         ValueError: ``path`` is a file or a foreign directory (nothing is touched).
     """
     target = output_target(path)
-    recover(target)
-    _check_replaceable(path, target, marker, what, option)
+    with writer_lock(target, option):
+        recover(target)  # a killed run's leftovers (no live writer: the lock is ours)
+        _check_replaceable(path, target, marker, what, option)
+        with _built(path, target, marker, what, option) as tmp:
+            yield tmp
+
+
+@contextlib.contextmanager
+def _built(path, target: str, marker: str, what: str, option: str):
     tmp = f"{target}.partial-{uuid.uuid4().hex[:8]}"
     _IN_FLIGHT.add(tmp)
     try:

@@ -85,3 +85,40 @@ def test_a_command_error_is_one_json_line_and_the_options_go_anywhere(tmp_path, 
     assert p.parse_args(["bundle", "info", "B", "--log-json"]).log_json  # or after it
     with pytest.raises(SystemExit):
         p.parse_args(["score", "--quiet", "--verbose", "--input", "x", "--out", "o"])
+
+
+ESCAPES = "\x1b]0;owned\x07\x1b[2J"  # set the terminal's title, clear its screen
+
+
+def test_user_strings_reach_the_terminal_with_control_characters_spelled_out(tmp_path, capsys):
+    from jaxrisk.cli import main
+
+    ratings = tmp_path / "r.csv"
+    ratings.write_text(
+        f"object_a,object_b,rating_1_unsafe_5_safe,reason\nknife,{ESCAPES}laptop,1,cut\n"
+    )
+    assert main(["prior", "show", "--held", "knife", "--ratings", str(ratings)]) == 0
+    out = capsys.readouterr().out
+    assert "\x1b" not in out and "\x07" not in out
+    assert "\\x1b]0;owned\\x07\\x1b[2jlaptop" in out  # shown as what it is (lower case)
+    assert main(["prior", "show", "--held", f"{ESCAPES}knife"]) == 2
+    err = capsys.readouterr().err
+    assert "\x1b" not in err and err.startswith("error:") and err.count("\n") == 1
+    with logs.configured():
+        logs.log().warning(f"category {ESCAPES}x\nnext line")
+    err = capsys.readouterr().err
+    assert "\x1b" not in err and "\\x1b]0;owned" in err and "\nnext line" in err
+
+
+def test_a_closed_pipe_ends_the_output_quietly(tmp_path):
+    """``jaxrisk prior show | head -1``: no "Broken pipe" error, no traceback."""
+    import subprocess
+    import sys
+
+    code = "from jaxrisk.cli import entry; entry()"
+    run = subprocess.run(
+        f"{sys.executable} -c '{code}' prior show --held knife | head -1",
+        shell=True, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert run.stdout.startswith("held 'knife'") and run.stdout.count("\n") == 1
+    assert "Broken pipe" not in run.stderr and "Traceback" not in run.stderr, run.stderr

@@ -196,3 +196,51 @@ def test_every_writer_follows_the_rule(tmp_path, bundle, small_map, writer, stat
         assert _snapshot(tmp_path) == before
         return
     _check(str(tmp_path), path, state, before, write, marker)
+
+
+def test_a_second_writer_of_a_set_is_refused_and_the_first_finishes(tmp_path):
+    """Two processes writing one set: the second ends with an error naming the first (its
+    temporary work is its own and is not swept away), the first's set lands whole."""
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "plan"
+    ready = tmp_path / "ready"
+    script = (
+        "import os, sys, time\n"
+        "from jaxrisk.writers import atomic\n"
+        f"with atomic.atomic_directory({str(out)!r}, marker='plan.json', what='plan') as tmp:\n"
+        "    open(os.path.join(tmp, 'plan.json'), 'w').write('{\"first\": 1}')\n"
+        f"    open({str(ready)!r}, 'w').close()\n"
+        "    time.sleep(3)\n"
+    )
+    first = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        for _ in range(300):
+            if ready.exists():
+                break
+            time.sleep(0.05)
+        with pytest.raises(
+            atomic.OutputBusyError, match=rf"being written by another process \(pid {first.pid}\)"
+        ):
+            with atomic.atomic_directory(out, marker="plan.json", what="plan", option="--out"):
+                pass
+        partial = [p for p in os.listdir(tmp_path) if ".partial-" in p]
+        assert len(partial) == 1  # the first writer's, untouched
+    finally:
+        assert first.wait(timeout=60) == 0
+    assert (out / "plan.json").read_text() == '{"first": 1}'
+    assert sorted(os.listdir(tmp_path)) == ["plan", "ready"]  # no lock, no partial left
+    with atomic.atomic_directory(out, marker="plan.json", what="plan") as tmp:  # free again
+        (open(os.path.join(tmp, "plan.json"), "w")).write("{}")
+    assert (out / "plan.json").read_text() == "{}"
+
+
+def test_one_process_cannot_write_one_set_twice_at_once(tmp_path):
+    with atomic.atomic_directory(tmp_path / "s", marker="m", what="score") as tmp:
+        open(os.path.join(tmp, "m"), "w").close()
+        with pytest.raises(atomic.OutputBusyError, match="being written"):
+            with atomic.atomic_directory(tmp_path / "s", marker="m", what="score"):
+                pass
+    assert os.listdir(tmp_path / "s") == ["m"]
