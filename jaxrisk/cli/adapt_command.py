@@ -25,7 +25,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         nargs="+",
         required=True,
         metavar="PATH",
-        help="the new demonstrations (.npz files or folders)",
+        help="the new demonstrations: .npz files, folders, quoted glob patterns or a folder "
+        "of recordings (a dataset root)",
     )
     p.add_argument("--out", required=True, help="bundle to write (may be --bundle itself)")
     p.add_argument("--ratings", help="ratings CSV for the pairs of categories new to the bundle")
@@ -77,7 +78,9 @@ def run(args: argparse.Namespace) -> int:
             "anchor alone",
             flush=True,
         )
-    recs = [read_recording(r) for r in args.recordings]
+    from jaxrisk.readers.datasets import expand_inputs
+
+    recs = [read_recording(path) for _, path in expand_inputs(args.recordings, "--recordings")]
     adapted, r = adapt_bundle(
         bundle, recs, replay=replay, held_out=held_out, ratings=args.ratings, cfg=cfg
     )

@@ -55,6 +55,7 @@ def corridor_planner(args):
 def cmd_corridor(args, rmap, map_s: float, on_plan=None) -> int:
     """Plan, write the set, print a summary (the map is built by ``cmd_plan``);
     ``on_plan(one, alpha, plan)`` sees the single-held map and the plan (``--rerun``)."""
+    from jaxrisk.cli.logs import log
     from jaxrisk.maps.buffer import buffer_radii
     from jaxrisk.plan.corridor import balls_of
     from jaxrisk.plan.corridor_planner import plan_corridor
@@ -133,5 +134,7 @@ def cmd_corridor(args, rmap, map_s: float, on_plan=None) -> int:
         f"curve {verdict} outside the α = {alpha:g} balls: {gaps}; length {plan.length:.2f} m, "
         f"{float(np.sum(plan.durations)):.2f} s; map risk {plan.risk:.3f}"
     )
+    for note in plan.notes:
+        log().warning(note)
     print(f"wrote plan.json, plan.csv, plan.png, curve.ply, corridor.ply, map/ to {args.out}")
     return 0

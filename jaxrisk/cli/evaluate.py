@@ -118,6 +118,15 @@ def recorded_carries(args, bundle) -> list:
             f"{others[0]}: a {kind} recording has no feature grids: give --backbone (the "
             "DINOv3 checkpoint the bundle was trained on)"
         )
+    given = {
+        flag: getattr(args, flag.lstrip("-").replace("-", "_"), None) or []
+        for flag in ("--held-trajectory", "--held-masks", "--held-pose", "--camera-pose")
+    }
+    if not others and (used := [flag for flag, v in given.items() if v]):
+        raise ValueError(
+            f"{used[0]}: every --recordings is a project recording, which carries its own "
+            "held positions and poses; the option applies to other kinds only — drop it"
+        )
     opened = iter([])
     if others:
         sources, positions = open_sources(args, others, "non-project --recordings")
@@ -125,11 +134,17 @@ def recorded_carries(args, bundle) -> list:
         opened = iter(zip(sources, positions, strict=True))
     carries = []
     for (name, path), kind in zip(named, kinds, strict=True):
-        if kind == "project":
-            carries.append(project_carries(path, features, name))
-        else:
-            source, pos = next(opened)
-            carries.append(source_carries(source, args.held, features, pos, args.held_radius))
+        try:
+            if kind == "project":
+                carries.append(project_carries(path, features, name))
+            else:
+                source, pos = next(opened)
+                carries.append(source_carries(source, args.held, features, pos, args.held_radius))
+        except (ValueError, KeyError) as err:  # which of several recordings it was
+            message = str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
+            if path in message or (name and name in message):
+                raise
+            raise ValueError(f"--recordings {name or path}: {message}") from err
     return carries
 
 

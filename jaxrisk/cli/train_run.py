@@ -26,7 +26,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         nargs="+",
         required=True,
         metavar="PATH",
-        help="recordings (.npz files or folders) with object_features or feature_grid",
+        help="recordings with object_features or feature_grid: .npz files, folders, quoted "
+        "glob patterns or a folder of recordings (a dataset root)",
     )
     p.add_argument("--out", required=True, help="bundle directory to write")
     p.add_argument(
@@ -78,8 +79,11 @@ def run(args: argparse.Namespace) -> int:
     cfg = TrainConfig(
         epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.lr, seed=args.seed
     )
+    from jaxrisk.readers.datasets import expand_inputs
+
+    paths = [path for _, path in expand_inputs(args.recordings, "--recordings")]
     s = train_on_recordings(
-        args.recordings,
+        paths,
         args.out,
         ratings=args.ratings,
         ratings_held=args.ratings_held,

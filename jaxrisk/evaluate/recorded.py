@@ -201,15 +201,20 @@ def recordings_protocol(
     for carries in bar(recordings, desc="recordings", enabled=progress):
         for case in carries.read():
             obs, ref = case.pop("observation"), case.pop("reference")
-            rmap = risk_map(
-                bundle,
-                obs["features"],
-                obs["depth"],
-                [case["held"]],
-                intrinsics=obs["intrinsics"],
-                valid=obs["valid"],
-                config=config,
-            )
+            try:
+                rmap = risk_map(
+                    bundle,
+                    obs["features"],
+                    obs["depth"],
+                    [case["held"]],
+                    intrinsics=obs["intrinsics"],
+                    valid=obs["valid"],
+                    config=config,
+                )
+            except ValueError as err:  # e.g. a held category the bundle does not know
+                raise ValueError(
+                    f"recording {carries.name!r}, held {case['held']!r}: {err}"
+                ) from err
             one = held_object(rmap, 0)
             buffer = buffer_radii(one, protocol.alpha)
             planned = planned_paths(one, ref[0], ref[-1], len(ref) - 1, protocol, seed)

@@ -249,6 +249,11 @@ def plan_corridor(
     seed, kind = seeds.seed_path(start, goal, balls, lo, hi, planner.pieces, margin, planner.grid)
     length = float(np.sum(np.linalg.norm(np.diff(seed, axis=0), axis=-1)))
     check_corridor_budget(planner, len(seed) - 1, length)  # a searched seed: longer, more pieces
+    if len(seed) - 1 > planner.pieces:
+        notes.append(
+            f"the searched seed path has {len(seed) - 1} segments, more than pieces = "
+            f"{planner.pieces}: one piece per segment, {len(seed) - 1} pieces"
+        )
     found = _polytopes(
         jnp.asarray(seed, jnp.float32),
         balls,

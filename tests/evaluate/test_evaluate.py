@@ -337,6 +337,22 @@ def test_recordings_protocol_plans_every_carry(world, tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("error:") and "bare.npz" in err and "feature grids" in err
     assert not (tmp_path / "o2").exists()
+    # a held trajectory given for project recordings (which carry their own): refused
+    argv = ["evaluate", "--recordings", str(tmp_path / "root"), "--held-trajectory",
+            str(tmp_path / "no.csv"), "--out", str(tmp_path / "o3"), "--no-progress"]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--held-trajectory: every --recordings is a project" in err[0]
+    # of several recordings, the one whose held category the bundle does not know is named
+    held = truth[0]["held_category"]
+    odd = [("no such thing" if c == held else c) for c in rec.categories]
+    write_npz(tmp_path / "root" / "odd.npz", dataclasses.replace(rec, categories=odd))
+    argv = ["evaluate", "--recordings", str(tmp_path / "root"), "--pieces", "6", "--out",
+            str(tmp_path / "o4"), "--no-progress"]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "recording 'odd', held 'no such thing'" in err and "unknown object category" in err
+    assert not (tmp_path / "o4").exists()
 
 
 def test_world_seed_comes_from_the_training_record(tmp_path, capsys):

@@ -122,16 +122,15 @@ def test_train_command_on_recording_files(tmp_path, capsys):
     from jaxrisk.readers.recording import write_npz
 
     world = World(WorldConfig(features=16, height=48, width=64, focal=55.0, frames=12, seed=4))
-    paths = []
+    (tmp_path / "recs").mkdir()
     for i in range(3):
         rec = recording(world, i)[0]
-        paths.append(str(tmp_path / f"rec{i}.npz"))
-        write_npz(paths[-1], rec)
+        write_npz(tmp_path / "recs" / f"rec{i}.npz", rec)
     out = tmp_path / "bundle"
     args = [
         "train",
         "--recordings",
-        *paths,
+        f"{tmp_path / 'recs'}/",  # the documented form: a folder of recordings
         "--out",
         str(out),
         "--epochs",

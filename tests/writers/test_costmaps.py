@@ -33,6 +33,23 @@ def read_map_server(folder, key: str) -> tuple[np.ndarray, np.ndarray]:
     return centres, risks.reshape(-1)
 
 
+def trilinear64(values: np.ndarray, origin, res: float, x: np.ndarray) -> np.ndarray:
+    """Float64 trilinear interpolation of nodes ``values [nx, ny, nz]`` at ``x [N, 3]``."""
+    size = np.array(values.shape)
+    u = np.clip((x - np.asarray(origin, np.float64)) / res, 0, size - 1)
+    i0 = np.minimum(np.floor(u).astype(int), np.maximum(size - 2, 0))
+    f = u - i0
+    out = np.zeros(len(x))
+    for corner in np.ndindex(2, 2, 2):
+        c = np.array(corner)
+        idx = np.minimum(i0 + c, size - 1)
+        out += np.prod(np.where(c, f, 1 - f), axis=1) * values[idx[:, 0], idx[:, 1], idx[:, 2]]
+    return out
+
+
+QUANTUM = 0.5 / 255  # the 8-bit PGM's rounding
+
+
 @settings(
     max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
@@ -46,21 +63,34 @@ def test_a_map_server_round_trip_puts_every_value_where_it_was_computed(
     res, origin, seed, layer, tmp_path_factory
 ):
     values = np.random.default_rng(seed).uniform(0, 1, (1, *SHAPE)).astype(np.float32)
-    cmap = CostMap(
-        values, np.asarray(origin, np.float32), float(res), ScoreConfig(frame_stat=FrameMean())
-    )
+    config = ScoreConfig(frame_stat=FrameMean())
+    cmap = CostMap(values, np.asarray(origin, np.float32), float(res), config)
     out = tmp_path_factory.mktemp("ros") / "cm"
-    z = float(cmap.origin[2]) + layer * res
+    node0 = np.asarray(cmap.origin, np.float64)
+    z = node0[2] + layer * res
     export_costmap(cmap, out, ["cup"], height=z + 0.3 * res)  # the nearest layer
     centres, risks = read_map_server(out, "cup")
+    at = np.concatenate([centres, np.full((len(centres), 1), z)], -1)
+    want = trilinear64(values[0].astype(np.float64), node0, res, at)  # the costmap, float64
+    assert np.max(np.abs(risks - want)) <= QUANTUM + 1e-6
+    # and half a cell off (where the old origin put them) is measurably wrong
+    off = trilinear64(values[0].astype(np.float64), node0, res, at + [0.5 * res, 0.5 * res, 0])
+    assert np.max(np.abs(risks - off)) > 0.01
+
+
+def test_a_map_server_round_trip_at_4_cm_matches_the_costmaps_own_queries(tmp_path):
+    """The target: read back at the cell centres, the export is the costmap's query (float32,
+    as a planner reads it) to within 0.002."""
+    yy, xx, zz = np.meshgrid(*[np.arange(n) for n in SHAPE], indexing="ij")
+    values = (0.5 + 0.4 * np.sin(0.7 * yy + 0.3 * xx) * np.cos(0.5 * zz))[None].astype(np.float32)
+    cmap = CostMap(values, np.array([-0.9, 0.35, 0.6], np.float32), 0.04,
+                   ScoreConfig(frame_stat=FrameMean()))  # fmt: skip
+    z = 0.6 + 2 * 0.04
+    export_costmap(cmap, tmp_path / "cm", ["cup"], height=z)
+    centres, risks = read_map_server(tmp_path / "cm", "cup")
     at = np.concatenate([centres, np.full((len(centres), 1), z)], -1)[:, None]  # [N, 1, 3]
     want = np.asarray(costmap_frame_values(cmap, at.astype(np.float32)).values)[:, 0]
-    # the 8-bit PGM rounds to 1/255 (≤ 0.00196); the rest is float32 position error
     assert np.max(np.abs(risks - want)) < 0.002
-    # and half a cell off (the old origin) is measurably wrong
-    shifted = at + np.array([0.5 * res, 0.5 * res, 0.0])
-    off = np.asarray(costmap_frame_values(cmap, shifted.astype(np.float32)).values)[:, 0]
-    assert np.max(np.abs(risks - off)) > 0.01
 
 
 def test_a_map_server_export_of_a_plane_and_its_geometry(tmp_path):
