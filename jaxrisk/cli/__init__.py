@@ -17,6 +17,7 @@ build-default: ``build_default``), ``evaluate``, ``bundles``, ``prior`` with
 """
 
 import argparse
+import logging
 import warnings
 
 from jaxrisk.cli.help import USER_ERRORS, Parser, one_line
@@ -89,9 +90,15 @@ def _show_warning(message, category, filename, lineno, file=None, line=None, *, 
 
 
 def main(argv: list[str] | None = None) -> int:
+    import sys
+
     from jaxrisk.cli import budget, logs
 
-    args = parser().parse_args(argv)
+    logs.set_command_line(sys.argv[1:] if argv is None else argv)
+    p = parser()
+    args = p.parse_args(argv)
+    if getattr(args, "quiet", False) and getattr(args, "verbose", False):  # one each side
+        p.error("argument --verbose/-v: not allowed with argument --quiet/-q")
     with logs.from_args(args), budget.budget_of(args), logs.visible_stdout():
         try:
             with warnings.catch_warnings():
@@ -107,6 +114,17 @@ def main(argv: list[str] | None = None) -> int:
         except KeyboardInterrupt:  # outputs are written atomically: nothing half-written remains
             logs.error("interrupted", args)
             return 130
+        except Exception as err:  # a bug: its traceback, as one JSON record under --log-json
+            if not getattr(args, "log_json", False):
+                raise
+            import traceback
+
+            logs.emit_line(
+                logging.CRITICAL,
+                f"internal error: {type(err).__name__}: {err}",
+                traceback=traceback.format_exc(),
+            )
+            return 1
 
 
 def _quiet_stdout() -> None:

@@ -92,11 +92,12 @@ def enable(environ: dict[str, str] | None = None) -> str | None:
         usable = False
     if not usable:
         if environ.get(ENV):  # the user's own folder: say so (the default one: quietly off)
-            print(
-                f"warning: {ENV}={environ[ENV]!r}: cannot write a cache there; "
-                "compiling without one",
-                file=sys.stderr,
-            )
+            import logging
+
+            from jaxrisk.cli.logs import emit_line
+
+            emit_line(logging.WARNING, f"{ENV}={environ[ENV]!r}: cannot write a cache there; "
+                "compiling without one")  # fmt: skip
         return None
     if find_spec("filelock") is None:
         return None  # no lock without filelock: JAX refuses a size cap, writes would race

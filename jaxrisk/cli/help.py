@@ -78,10 +78,12 @@ class Parser(argparse.ArgumentParser):
     argparse's usage block."""
 
     def error(self, message: str):
-        print(
-            f"error: {self.prog}: {' '.join(message.split())} (see '{self.prog} --help')",
-            file=sys.stderr,
-        )
+        import logging
+
+        from jaxrisk.cli.logs import emit_line
+
+        text = " ".join(message.split())
+        emit_line(logging.ERROR, f"{self.prog}: {text} (see '{self.prog} --help')")
         self.exit(2)
 
     def __init__(self, *args, **kwargs):

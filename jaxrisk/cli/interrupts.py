@@ -74,8 +74,18 @@ def _leave_now() -> None:
 
     discard_in_flight()  # (a thread still writing into one may leave a remnant: the next
     # run's recover() removes it)
-    print("\nerror: interrupted", file=sys.stderr, flush=True)  # (a progress bar may be mid-line)
+    _interrupted(fresh_line=True)  # (a progress bar may be mid-line)
     os._exit(130)
+
+
+def _interrupted(fresh_line: bool = False) -> None:
+    import logging
+
+    from jaxrisk.cli.logs import emit_line, json_wanted
+
+    if fresh_line and not json_wanted():
+        sys.stderr.write("\n")
+    emit_line(logging.ERROR, "interrupted")
 
 
 def _on_signal(signum, frame) -> None:
@@ -128,7 +138,7 @@ def run_command(main: Callable[[list[str] | None], int], argv: list[str] | None 
     try:
         code = main(argv)
     except KeyboardInterrupt:  # raised before main could catch it
-        print("error: interrupted", file=sys.stderr)
+        _interrupted()
         code = 130
     # finished: an interrupt still held (it came while a compiled call was ending) has
     # nothing left to stop, and must not be raised during the exit

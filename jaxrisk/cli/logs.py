@@ -171,6 +171,34 @@ def from_args(args):
     )
 
 
+_command_line: list[list[str]] = []  # the arguments of the command being run (main sets it)
+
+
+def set_command_line(argv: list[str]) -> None:
+    """The arguments the current command was given: what :func:`json_wanted` reads before
+    (or without) a parse — a usage error, an interrupt, a cache warning at start-up."""
+    _command_line[:] = [list(argv)]
+
+
+def json_wanted() -> bool:
+    """Whether the command line asks for ``--log-json`` (before ``--``)."""
+    argv = _command_line[0] if _command_line else sys.argv[1:]
+    words = argv[: argv.index("--")] if "--" in argv else argv
+    return "--log-json" in words
+
+
+def emit_line(level: int, message: str, **fields) -> None:
+    """One line on stderr outside the logger (no command is configured yet, or it is
+    ending): ``warning: …`` / ``error: …``, or one JSON record under ``--log-json``."""
+    if json_wanted():
+        record = _error_record(level, message)
+        record.fields = fields
+        sys.stderr.write(JsonFormatter().format(record) + "\n")
+    else:
+        sys.stderr.write(f"{_PREFIX.get(level, '')}{visible(message, newlines=False)}\n")
+    sys.stderr.flush()
+
+
 def error(message: str, args) -> None:
     """A command's closing ``error:`` line (its message without the prefix): plain text, or
     one JSON record with ``--log-json``."""

@@ -122,3 +122,63 @@ def test_a_closed_pipe_ends_the_output_quietly(tmp_path):
     )  # fmt: skip
     assert run.stdout.startswith("held 'knife'") and run.stdout.count("\n") == 1
     assert "Broken pipe" not in run.stderr and "Traceback" not in run.stderr, run.stderr
+
+
+def test_log_json_leaves_no_plain_line(tmp_path, capsys, monkeypatch):
+    """Under --log-json every line on stderr is a JSON record: a usage error, a bug's
+    traceback, an interrupt, the compilation cache's warning."""
+    import jaxrisk.cli as cli
+    from jaxrisk.cli import compile_cache, interrupts
+
+    def records() -> list[dict]:
+        return [json.loads(line) for line in capsys.readouterr().err.strip().splitlines()]
+
+    with pytest.raises(SystemExit):
+        cli.main(["--log-json", "plan", "--samples", "many"])
+    (doc,) = records()
+    assert doc["level"] == "error" and "--samples" in doc["message"]
+
+    def bug(args):
+        raise RuntimeError("a bug")
+
+    real = cli.parser
+
+    def every_command_a_bug(p):
+        for action in p._actions:
+            choices = getattr(action, "choices", None)
+            for sub in choices.values() if isinstance(choices, dict) else ():
+                if hasattr(sub, "_actions"):
+                    sub.set_defaults(func=bug)
+                    every_command_a_bug(sub)
+        return p
+
+    def buggy():
+        return every_command_a_bug(real())
+
+    monkeypatch.setattr(cli, "parser", buggy)
+    assert cli.main(["bundle", "info", "B", "--log-json"]) == 1
+    (doc,) = records()
+    assert doc["level"] == "critical" and "RuntimeError: a bug" in doc["message"]
+    assert "Traceback" in doc["traceback"]
+    with pytest.raises(RuntimeError, match="a bug"):  # in text mode a bug is its traceback
+        cli.main(["bundle", "info", "B"])
+    logs.set_command_line(["--log-json"])
+    compile_cache.enable({compile_cache.ENV: "/proc/forbidden"})
+    (doc,) = records()
+    assert doc["level"] == "warning" and "cannot write a cache" in doc["message"]
+    interrupts._interrupted(fresh_line=True)
+    (doc,) = records()
+    assert doc["level"] == "error" and doc["message"] == "interrupted"
+    logs.set_command_line([])
+
+
+def test_quiet_and_verbose_are_refused_together_on_either_side(capsys):
+    from jaxrisk.cli import main
+
+    for argv in (["--quiet", "bundle", "info", "B", "--verbose"],
+                 ["-v", "bundle", "info", "B", "-q"]):  # fmt: skip
+        with pytest.raises(SystemExit) as code:
+            main(argv)
+        assert code.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "not allowed with argument --quiet" in err[0]
