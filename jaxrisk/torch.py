@@ -20,16 +20,28 @@ Conventions: a tensor that needs a gradient is detached (jaxrisk's gradients are
 ``jax.grad`` the same functions); a non-contiguous tensor is made contiguous (a copy); a
 tensor on a device JAX does not have (a CUDA tensor with CPU-only JAX) goes through host
 memory once, with one warning, and its results return to that device. JAX arrays are
-immutable: do not write into a tensor in place while a call that reads it runs. Dtypes
-are kept (float32, bfloat16, int, bool), except float64, which JAX reads as float32 unless
-``jax_enable_x64`` is on.
+immutable: do not write into a tensor in place while a call that reads it runs, nor into
+a tensor :func:`to_torch` made of a map's or a bundle's leaves (``copy=True`` for one of
+its own). Dtypes are kept (float32, bfloat16, int32, bool), except float64, int64 and
+complex128, which JAX reads as float32, int32 and complex64 unless ``jax_enable_x64`` is on
+(an error about such an input names the dtype it was given).
 """
 
+import contextvars
 import warnings
 from collections.abc import Callable
 from functools import wraps
 
 import jax
+
+# inside a wrapped call: what its tensors were read as (for its error messages)
+_read_as: contextvars.ContextVar[list[str] | None] = contextvars.ContextVar("read_as", default=None)
+
+
+def _narrowed():
+    torch = _torch()
+    return {torch.float64: "float32", torch.int64: "int32", torch.complex128: "complex64"}
+
 
 INSTALL = "pip install 'jaxrisk[torch]' (PyTorch; a CPU build: --index-url of PyTorch's CPU wheels)"
 _warned: set[str] = set()
@@ -79,18 +91,30 @@ def to_jax(tensor) -> jax.Array:
         t = t.cpu()
     if not t.is_contiguous():
         t = t.contiguous()
-    if t.dtype == torch.float64 and not jax.config.jax_enable_x64:
-        t = t.float()  # JAX would truncate it anyway, with a warning per call
+    narrowed = _narrowed()
+    if not jax.config.jax_enable_x64 and t.dtype in narrowed:
+        read_as = narrowed[t.dtype]
+        if (notes := _read_as.get()) is not None:
+            notes.append(f"a {t.dtype} tensor {list(t.shape)} is read as {read_as}")
+        t = t.to(getattr(torch, read_as))  # JAX would narrow it anyway, with a warning a call
     return jax.dlpack.from_dlpack(t)
 
 
-def to_torch(array, device=None):
-    """A JAX array as a ``torch.Tensor`` (zero-copy through DLPack), moved to ``device``
-    when given and different; other leaves are returned as they are."""
+def to_torch(array, device=None, *, copy: bool = False):
+    """A JAX array as a ``torch.Tensor``, moved to ``device`` when given and different;
+    other leaves are returned as they are.
+
+    Zero-copy through DLPack: the tensor *is* the array's memory. JAX arrays are immutable
+    and a map or bundle is frozen, so never write into such a tensor in place (``+=``,
+    ``[...] =``, ``.clamp_()``): it would change ``rmap.points`` under every later query.
+    ``copy=True`` gives a tensor of its own.
+    """
     torch = _torch()
     if not isinstance(array, jax.Array):
         return array
     out = torch.from_dlpack(array)
+    if copy:
+        out = out.clone()
     if device is not None and out.device != torch.device(device):
         out = out.to(device)
     return out
@@ -124,7 +148,20 @@ def wrap(fn: Callable) -> Callable:
     @wraps(fn)
     def call(*args, **kwargs):
         device = _device_of((args, kwargs))
-        out = fn(*tree_to_jax(args), **tree_to_jax(kwargs))
+        token = _read_as.set([])
+        try:
+            jax_args, jax_kwargs = tree_to_jax(args), tree_to_jax(kwargs)
+            notes = _read_as.get()
+            try:
+                out = fn(*jax_args, **jax_kwargs)
+            except (ValueError, TypeError) as err:  # name the dtype the user gave
+                if notes:
+                    raise type(err)(
+                        f"{err} (note: {'; '.join(notes)} — JAX without jax_enable_x64)"
+                    ) from err
+                raise
+        finally:
+            _read_as.reset(token)
         return tree_to_torch(out, device)
 
     return call

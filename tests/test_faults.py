@@ -314,7 +314,7 @@ def test_a_hand_edited_meta_json_is_refused(tmp_path, bundle, change):
     assert main(["bundle", "info", str(path)]) == 2  # not a silent exit 0
 
 
-def test_a_format_1_bundle_loads_with_a_warning_until_saved_again(tmp_path, bundle):
+def test_a_format_1_bundle_loads_with_a_warning_until_saved_again(tmp_path, bundle, capsys):
     from jaxrisk import load_bundle, save_bundle
     from jaxrisk.storage.integrity import BundleFormatWarning, checksums
 
@@ -326,6 +326,14 @@ def test_a_format_1_bundle_loads_with_a_warning_until_saved_again(tmp_path, bund
         checksums={k: v for k, v in checksums(str(path)).items() if k.startswith("arrays/")},
     )
     (path / "meta.json").write_text(json.dumps(meta))
+    import shutil
+
+    from jaxrisk.cli import main
+
+    shutil.copytree(path, tmp_path / "copy")
+    assert main(["bundle", "info", str(tmp_path / "copy")]) == 0
+    err = capsys.readouterr().err
+    assert err.count("warning:") == 1 and "category and reason names" in err  # once, not twice
     with pytest.warns(BundleFormatWarning, match="save it again"):
         old = load_bundle(path)
     assert _same_bundle(old, bundle)

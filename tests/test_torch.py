@@ -92,6 +92,18 @@ def test_map_and_costmap_queries_on_tensors(rmap):
     )
 
 
+def test_an_error_names_the_dtype_the_user_gave_and_copies_are_asked_for(rmap):
+    paths = torch.zeros((4, 3, 1, 3), dtype=torch.int64)
+    with pytest.raises((ValueError, TypeError)) as err:
+        jt.map_trajectory_values(rmap, paths)
+    assert "a torch.int64 tensor [4, 3, 1, 3] is read as int32" in str(err.value)
+    shared = jt.to_torch(rmap.points)  # zero-copy: the map's own memory
+    own = jt.to_torch(rmap.points, copy=True)
+    own += 1.0  # a copy of its own may be written
+    np.testing.assert_array_equal(shared.numpy(), np.asarray(rmap.points))
+    assert own.data_ptr() != shared.data_ptr()
+
+
 def test_a_device_jax_lacks_is_copied_once_with_a_warning(rmap, monkeypatch):
     monkeypatch.setattr(jt, "_jax_device_for", lambda tensor: None)
     monkeypatch.setattr(jt, "_warned", set())

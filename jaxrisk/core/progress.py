@@ -35,6 +35,15 @@ def bars_on() -> bool:
     return _bars["on"]
 
 
+def _on_terminal() -> bool:
+    """Whether stderr is a terminal: a bar redrawn into a file or a pipe is noise there (the
+    progress records say it instead, a line every few seconds)."""
+    try:
+        return bool(sys.stderr.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
 class Progress:
     """A ``tqdm`` bar that also logs its progress (use :func:`bar`).
 
@@ -55,7 +64,7 @@ class Progress:
             desc=desc,
             total=total,
             file=sys.stderr,
-            disable=not (enabled and _bars["on"]),
+            disable=not (enabled and _bars["on"] and _on_terminal()),
             **kwargs,
         )
 

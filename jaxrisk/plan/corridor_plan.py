@@ -103,11 +103,15 @@ def curve_samples(ctrl: np.ndarray, times: np.ndarray, t: np.ndarray) -> dict:
 
 
 def curve_plan(rmap, balls, out, seed, kind, start, goal, alpha, margin, planner, notes):
-    length = float(np.sum(np.linalg.norm(np.diff(seed, axis=0), axis=-1)))
     pieces = seed.shape[0] - 1
-    scale = max(length, 1e-9) / (pieces * planner.speed)  # seconds per unit of solve time
-    times = np.asarray(out["times"], np.float64) * scale
+    unit = np.asarray(out["times"], np.float64)  # solve time: mean 1 per piece
     ctrl = np.asarray(out["ctrl"], np.float64)
+    # the time scale that makes the curve's own mean speed `speed` (a risk-weighted curve is
+    # longer than its seed: timed by the seed it would run faster than asked)
+    probe = curve_samples(ctrl, unit, np.linspace(0.0, float(unit.sum()), 32 * pieces + 1))
+    length = float(np.sum(np.linalg.norm(np.diff(probe["position"], axis=0), axis=-1)))
+    scale = max(length, 1e-9) / (float(unit.sum()) * planner.speed)  # seconds per solve time
+    times = unit * scale
     total = float(times.sum())
     t = np.append(np.arange(0.0, total, planner.dt), total)
     dense = curve_samples(ctrl, times, t)

@@ -41,13 +41,17 @@ def read_json(path: str | os.PathLike):
         raise ValueError(f"{path}: not valid JSON ({err})") from err
 
 
-def read_rows(path: str | os.PathLike, required: tuple[str, ...]) -> list[tuple[int, dict]]:
-    """``(line number, row)`` pairs of a CSV file with a header.
+def read_rows(
+    path: str | os.PathLike, required: tuple[str, ...], optional: tuple[str, ...] | None = None
+) -> list[tuple[int, dict]]:
+    """``(line number, row)`` pairs of a CSV file with a header; with ``optional``, the
+    header may name only ``required`` and ``optional`` columns (a misspelt ``reasn`` would
+    otherwise be dropped without a word).
 
     Raises:
         FileNotFoundError: no file.
-        ValueError: not UTF-8 text, a directory, missing or repeated columns, or a row
-            whose field count differs from the header's (each naming the file and line).
+        ValueError: not UTF-8 text, a directory, missing, unknown or repeated columns, or a
+            row whose field count differs from the header's (each naming the file and line).
     """
     path = os.fspath(path)
     if os.path.isdir(path):
@@ -65,6 +69,16 @@ def read_rows(path: str | os.PathLike, required: tuple[str, ...]) -> list[tuple[
     missing = [c for c in required if c not in fields]
     if missing:
         raise ValueError(f"{path}: missing columns {missing} (has {fields})")
+    if optional is not None:
+        known = (*required, *optional)
+        if unknown := [c for c in fields if c not in known]:
+            import difflib
+
+            close = difflib.get_close_matches(unknown[0], known, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ValueError(
+                f"{path}: unknown column {unknown[0]!r}{hint}; the columns are {list(known)}"
+            )
     rows = []
     for row in reader:
         line = reader.line_num

@@ -25,6 +25,9 @@ class BundleFormatWarning(UserWarning):
     """A bundle of an older format was loaded: parts of it are not verified."""
 
 
+_warned: set[str] = set()  # bundles already warned about in this process
+
+
 def seal(meta: dict) -> str:
     """SHA-256 of ``meta`` without its ``seal``: sorted keys, compact, UTF-8 JSON."""
     body = {k: v for k, v in meta.items() if k != "seal"}
@@ -44,10 +47,12 @@ def check_integrity(meta, path: str) -> None:
             "(its seal does not match its content); restore it from a copy, or load the "
             "original and save it again (jaxrisk.save_bundle) to change it"
         )
-    if form != FORMAT or "checksums" not in meta:
+    if (form != FORMAT or "checksums" not in meta) and os.path.abspath(path) not in _warned:
+        _warned.add(os.path.abspath(path))  # once per bundle and process: it is read twice
         warnings.warn(
             f"bundle {path!r} is of format {form} "
-            f"{'with' if 'checksums' in meta else 'without'} array checksums: its meta.json"
+            f"{'with' if 'checksums' in meta else 'without'} array checksums: its meta.json "
+            "(the category and reason names, the model's settings)"
             f"{'' if 'checksums' in meta else ' and arrays'} cannot be verified; save it "
             f"again to upgrade it to {FORMAT}",
             BundleFormatWarning,

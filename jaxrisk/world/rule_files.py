@@ -27,6 +27,7 @@ from jaxrisk.readers.tables import read_json, read_rows
 EDITS_FILE = "prior_edits.json"
 EDITS_FORMAT = "jaxrisk.prior_edits/1"
 _YES, _NO = ("1", "yes", "true", "y"), ("", "0", "no", "false", "n")
+RULE_COLUMNS = ("rating", "at_least", "at_most", "reason", "both_orders")  # besides held, scene
 
 
 def _rule_number(path: str, line: int, row: dict, column: str) -> float | None:
@@ -48,7 +49,7 @@ def read_rules(path: str | os.PathLike) -> list[PriorRule]:
     """
     path = os.fspath(path)
     rules = []
-    for line, row in read_rows(path, ("held", "scene")):
+    for line, row in read_rows(path, ("held", "scene"), RULE_COLUMNS):
         if (row["held"] or "").lstrip().startswith("#"):
             continue
         both = (row.get("both_orders") or "").strip().lower()

@@ -37,7 +37,12 @@ def test_json_lines_carry_the_progress_fields_and_nan_as_null(capsys):
     assert progress.bars_on()  # restored after the command
 
 
-def test_text_mode_hides_what_a_shown_bar_says_and_prefixes_levels(capsys):
+def test_text_mode_hides_what_a_shown_bar_says_and_prefixes_levels(capsys, monkeypatch):
+    with logs.configured():
+        _loop(2)  # stderr is not a terminal here: no bar is drawn, the records say it
+    err = capsys.readouterr().err
+    assert "2/2 [" not in err and err.startswith("epochs: 1/2 (train_mse 0.5")
+    monkeypatch.setattr(progress, "_on_terminal", lambda: True)
     with logs.configured():
         _loop()  # the bar is on screen: its records are left out
         logging.getLogger("jaxrisk.cli").info("scoring 2 recordings")

@@ -194,6 +194,9 @@ def test_rule_file_rows_and_their_errors(tmp_path):
         f.write_text(RULES + row)
         with pytest.raises(ValueError, match=match):
             read_rules(f)
+    f.write_text("held,scene,rating,reasn\nknife,person,1,cut\n")  # a misspelt column
+    with pytest.raises(ValueError, match="unknown column 'reasn' \\(did you mean 'reason'\\?\\)"):
+        read_rules(f)
 
 
 def test_prior_set_show_diff_and_the_log(tmp_path, bundle, capsys):

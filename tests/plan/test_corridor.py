@@ -224,6 +224,9 @@ def test_risk_in_the_loop_never_takes_a_riskier_curve(small_map):
     r_paper = risk(paper.ctrl, durations(paper.seed))[0]
     r_aware = risk(aware.ctrl, durations(aware.seed))[0]
     assert r_aware < r_paper
+    # both run at the asked mean speed along their own curve (a longer curve takes longer)
+    for plan in (paper, aware):
+        assert plan.length / float(np.sum(plan.durations)) == pytest.approx(0.2, rel=0.01)
 
 
 def test_the_corridor_stages_compose_with_jit():
