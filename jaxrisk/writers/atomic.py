@@ -196,6 +196,7 @@ def writer_lock(target: str, option: str = "path"):
         OutputBusyError: another process holds it (naming its process id).
     """
     lock = os.path.join(os.path.dirname(target), f".{os.path.basename(target)}.lock")
+    os.makedirs(os.path.dirname(target), exist_ok=True)
     while True:
         fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
         try:

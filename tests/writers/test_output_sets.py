@@ -244,3 +244,9 @@ def test_one_process_cannot_write_one_set_twice_at_once(tmp_path):
             with atomic.atomic_directory(tmp_path / "s", marker="m", what="score"):
                 pass
     assert os.listdir(tmp_path / "s") == ["m"]
+
+
+def test_a_set_whose_parent_folders_do_not_exist_yet(tmp_path):
+    with atomic.atomic_directory(tmp_path / "a" / "b" / "s", marker="m", what="score") as tmp:
+        open(os.path.join(tmp, "m"), "w").close()
+    assert os.listdir(tmp_path / "a" / "b") == ["s"]  # the set, and no lock left beside it
