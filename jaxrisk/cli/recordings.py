@@ -158,6 +158,11 @@ def cmd_score_recordings(args) -> int:
     held = held_from_args(args, rgbd)
     names = tuple(unique_names(list(held.names)))
     height, width = sources[0].size
+    from jaxrisk.core.budget import check_frame_memory
+
+    for s in sources:  # a chunk of every recording's frame size, scored at once
+        check_frame_memory(f"--chunk {args.chunk} ({s.name})", args.chunk, *s.size, held.m,
+                     "a smaller --chunk")  # fmt: skip
     how = (
         f"rgb {height}×{width} → network {rgbd.input_size(height, width)} → features "
         f"{rgbd.grid_shape(height, width)}"

@@ -73,6 +73,7 @@ def write_result_set(out: str, result, held_names, bundle) -> list[str]:
 
 
 def cmd_example(args) -> int:
+    from jaxrisk.core.budget import check_frame_memory
     from jaxrisk.core.bundle import random_bundle
     from jaxrisk.core.config import ScoreConfig
     from jaxrisk.core.likelihood import RiskFieldConfig
@@ -80,6 +81,9 @@ def cmd_example(args) -> int:
     from jaxrisk.storage.shipped import categories
 
     check_output_set(args.out, "values.csv", "score")
+    held_count = len(args.held or ["solo cup"])
+    check_frame_memory(f"--b {args.b} × --t {args.t}", args.b * args.t, *args.size, held_count,
+                 "fewer or smaller frames")  # fmt: skip
     bundle = random_bundle(RiskFieldConfig.small(), categories(), seed=args.seed)
     scorer = Scorer(bundle, ScoreConfig(outputs="images" if args.images else "values"))
     height, width = args.size
@@ -100,10 +104,15 @@ def cmd_example(args) -> int:
 
 
 def cmd_demo(args) -> int:
+    from jaxrisk.core.budget import check_frame_memory
     from jaxrisk.storage.bundles import load_bundle
     from jaxrisk.storage.shipped import default_bundle
-    from jaxrisk.world.demo import run
+    from jaxrisk.world.demo import ROLLOUTS, run
+    from jaxrisk.world.sim import WorldConfig
 
+    world = WorldConfig()
+    check_frame_memory(f"--frames {args.frames} × {ROLLOUTS} rollouts", args.frames * ROLLOUTS,
+                 world.height, world.width, 1, "fewer frames")  # fmt: skip
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
     start = time.perf_counter()
     summary = run(args.out, bundle, frames=args.frames, seed=args.seed, rerun=args.rerun)

@@ -97,3 +97,21 @@ def check_budget(what: str, nbytes: float, hint: str = "") -> None:
             f"{size_text(limit)}" + (f": {hint}" if hint else "")
             + f" (or raise the budget: --memory-budget, ${ENV})"
         )  # fmt: skip
+
+
+FRAME_PIXEL_BYTES = 8  # a frame's pixel read: RGB and depth
+HELD_PIXEL_BYTES = 24  # and per held object scored on it: the per-pixel fields in flight
+# (distance, prior, viability, risk) and the risk/reason/category images
+
+
+def check_frame_memory(
+    what: str, frames: int, height: int, width: int, held: int = 1, hint: str = ""
+):
+    """Refuse ``frames`` frames of ``height × width`` held in memory at once (``held`` held
+    objects scored on each) over the budget."""
+    per_pixel = FRAME_PIXEL_BYTES + HELD_PIXEL_BYTES * max(held, 1)
+    check_budget(
+        f"{what}: {frames:,} frames of {height:,}×{width:,} at once",
+        float(frames) * height * width * per_pixel,
+        hint,
+    )

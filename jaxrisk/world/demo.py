@@ -44,6 +44,7 @@ SCENE = (  # category, centre (x, y) in metres, size (sx, sy, height)
     ("plant pot", (-0.34, -0.05), (0.1, 0.1, 0.12)),
 )
 OFFSETS = (-0.3, -0.15, 0.0, 0.15, 0.3)  # lateral detour at mid-path, metres
+ROLLOUTS = len(OFFSETS) + 2  # and the MPPI and corridor plans
 STRAIGHT = OFFSETS.index(0.0)
 QUANTILE = 0.99
 START, GOAL = np.array([-0.45, 0.02]), np.array([0.45, 0.0])  # the cup's (x, y), metres

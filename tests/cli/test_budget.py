@@ -49,3 +49,19 @@ def test_the_budget_is_an_option_of_every_command_before_or_after_its_name(tmp_p
             main([*command, "--help"])
         shown = capsys.readouterr().out
         assert "--memory-budget" in shown and "4 GiB" in shown, command
+
+
+@pytest.mark.parametrize(
+    "argv, said",
+    [
+        (["demo", "--frames", "100000000"], "--frames 100000000 × 7 rollouts"),
+        (["example", "--b", "100000", "--t", "100"], "--b 100000 × --t 100"),
+        (["example", "--size", "100000x100000"], "frames of 100,000×100,000"),
+    ],
+)
+def test_generated_frames_over_the_budget_end_in_one_error_line(argv, said, tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and said in err[0] and "memory budget" in err[0], err
+    assert not out.exists()

@@ -117,3 +117,12 @@ def test_the_default_budget_refuses_the_counts_that_took_a_machine_down():
         check_plan_budget(MPPI(), 16)
         check_plan_budget(GradientPlanner(), 16)
     assert np.isfinite(DEFAULT)
+
+
+def test_frames_at_the_edge():
+    from jaxrisk.core.budget import FRAME_PIXEL_BYTES, HELD_PIXEL_BYTES, check_frame_memory
+
+    estimate = 16 * 480 * 640 * (FRAME_PIXEL_BYTES + 2 * HELD_PIXEL_BYTES)
+    _edge(estimate, lambda allowed: check_frame_memory("--chunk 16", 16, 480, 640, 2))
+    with memory_budget(DEFAULT):
+        check_frame_memory("--chunk 16", 16, 1080, 1920, 2)  # a 1080p recording at the default

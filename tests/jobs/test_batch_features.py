@@ -168,6 +168,12 @@ def test_score_takes_recordings_with_feature_grids_without_a_backbone(dataset, t
         want = _reference(bundle, path)
         got = [float(r["risk"]) for r in rows if r["recording"] == name]
         np.testing.assert_allclose(np.reshape(got, want.shape), want, atol=2e-6)
+    argv = ["score", "--input", paths[0], "--bundle", bundle, "--distance", "depth",
+            "--chunk", "100000000", "--out", str(tmp_path / "big")]  # fmt: skip
+    assert main(argv) == 2  # a chunk over the memory budget: one line, before any scoring
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "--chunk 100000000 (a)" in err[-1] and "memory budget" in err[-1]
+    assert not (tmp_path / "big").exists()
     # the documented form: one quoted pattern ending in .npz is the recordings it matches
     pattern = os.path.join(root, "[ab].npz")
     argv = ["score", "--input", pattern, "--bundle", bundle, "--distance", "depth",
