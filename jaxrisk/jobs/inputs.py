@@ -65,6 +65,7 @@ class Opened:
 def open_entry(entry, options: BatchOptions, distance: str, inputs: str = "rgb") -> Opened:
     """Hash ``entry``'s inputs and open it (:func:`jaxrisk.readers.sources.open_recording`);
     ``inputs`` is the scorer's (``rgb``, or ``features`` for a :class:`GridScorer`)."""
+    from jaxrisk.core.budget import check_frame_memory
     from jaxrisk.jobs.stream import check_scorable
     from jaxrisk.readers.observation import read_trajectory
     from jaxrisk.readers.sources import WithHeldMasks, open_recording
@@ -88,6 +89,9 @@ def open_entry(entry, options: BatchOptions, distance: str, inputs: str = "rgb")
     if "held_trajectory" in entry.options:
         positions = read_trajectory(entry.options["held_trajectory"], source)
     check_scorable(source, distance, positions, inputs, rgb=options.needs_images)
+    frames = options.chunk * (options.ahead * options.loaders + 1)  # decoded ahead + scored
+    what = f"--chunk {options.chunk} × (--ahead {options.ahead} × --loaders {options.loaders} + 1)"
+    check_frame_memory(what, frames, *source.size, 1, "a smaller --chunk, --ahead or --loaders")
     return Opened(source, positions, prints)
 
 

@@ -123,6 +123,16 @@ def test_a_failure_record_that_cannot_be_written_fails_that_recording_alone(env,
     assert os.path.isfile(os.path.join(out, "report.html"))
 
 
+def test_a_chunk_over_the_memory_budget_fails_each_recording_with_the_reason(env):
+    root, rgbd, held = env
+    out, entries = _job(os.path.join(root, "budget"))
+    big = dataclasses.replace(OPTIONS, chunk=10**8)
+    stats = run_batch(rgbd, held, entries, out, big, log=_quiet)
+    merged = stats["merged"]
+    assert merged["finished"] == 0 and len(merged["failed"]) == len(entries)
+    assert all(f["stage"] == "open" and "memory budget" in f["error"] for f in merged["failed"])
+
+
 def test_rerun_skips_what_is_done_and_redoes_what_changed(env):
     root, rgbd, held = env
     out, entries = _job(os.path.join(root, "resume"))
