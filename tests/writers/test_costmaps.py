@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from jaxrisk import CostMap, FrameMean, ScoreConfig
 from jaxrisk.maps.costmap import costmap_frame_values
 from jaxrisk.writers.costmaps import export_costmap
+from tests.maps.test_costmap import trilinear64  # the float64 reference of the costmap
 
 SHAPE = (7, 5, 3)  # nodes: one compiled query per resolution
 
@@ -31,20 +32,6 @@ def read_map_server(folder, key: str) -> tuple[np.ndarray, np.ndarray]:
     centres = np.stack([ox + (i + 0.5) * res, oy + (j + 0.5) * res], -1).reshape(-1, 2)
     risks = (255.0 - image[height - 1 - j, i]) / 255.0
     return centres, risks.reshape(-1)
-
-
-def trilinear64(values: np.ndarray, origin, res: float, x: np.ndarray) -> np.ndarray:
-    """Float64 trilinear interpolation of nodes ``values [nx, ny, nz]`` at ``x [N, 3]``."""
-    size = np.array(values.shape)
-    u = np.clip((x - np.asarray(origin, np.float64)) / res, 0, size - 1)
-    i0 = np.minimum(np.floor(u).astype(int), np.maximum(size - 2, 0))
-    f = u - i0
-    out = np.zeros(len(x))
-    for corner in np.ndindex(2, 2, 2):
-        c = np.array(corner)
-        idx = np.minimum(i0 + c, size - 1)
-        out += np.prod(np.where(c, f, 1 - f), axis=1) * values[idx[:, 0], idx[:, 1], idx[:, 2]]
-    return out
 
 
 QUANTUM = 0.5 / 255  # the 8-bit PGM's rounding
