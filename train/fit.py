@@ -157,6 +157,31 @@ def validate(state: TrainState, pairs: PairSet | None, chunk: int = 4096) -> flo
     return total / count
 
 
+PARAMETER_BYTES = 16  # a parameter in training: its value, gradient and two Adam moments
+# a row's share of a step's working memory, 32 KiB + 320 bytes per feature: XLA's memory
+# analysis of train_step (float32, 2 blocks) gives 52 / 119 / 357 KB a row at c = 64 / 256 / 1024
+ROW_BYTES, ROW_BYTES_PER_FEATURE = 32 * 1024, 320
+
+
+def check_training_budget(
+    model_cfg: RiskFieldConfig, cfg: TrainConfig, rows: int, members: int = 1
+):
+    """Refuse training whose parameters and one step's activations (``min(batch_size,
+    rows)`` rows, ``members`` networks at once) would exceed the memory budget."""
+    from jaxrisk.core.budget import check_budget
+
+    shapes = nnx.state(nnx.eval_shape(lambda: RiskField(model_cfg, rngs=nnx.Rngs(0))))
+    params = sum(int(np.prod(x.shape)) for x in jax.tree.leaves(shapes))
+    batch = min(cfg.batch_size, max(rows, 1))
+    per_row = (ROW_BYTES + ROW_BYTES_PER_FEATURE * model_cfg.features) * model_cfg.layers / 2
+    check_budget(
+        f"--ensemble {members} × (a network of {params:,} parameters + --batch-size {batch:,} "
+        "rows a step)",
+        members * (params * PARAMETER_BYTES + batch * per_row),
+        "fewer members or a smaller --batch-size",
+    )
+
+
 def epoch_order(shuffle_key: jax.Array, epoch: int, n: int, batch: int) -> list[np.ndarray]:
     """The rows of each step of ``epoch``: a permutation drawn from ``(shuffle key, epoch)``."""
     order = np.asarray(jax.random.permutation(jax.random.fold_in(shuffle_key, epoch), n))

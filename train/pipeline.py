@@ -95,6 +95,7 @@ def train_on_recordings(
         for cat in seen:
             category_index(risk.names, cat)  # unknown categories: error with close matches
     model_cfg = RiskFieldConfig(features=c, heads=heads, max_distance=max_distance)
+    fit.check_training_budget(model_cfg, train_cfg, int(np.sum(train_mask)), ensemble)
     members = None
     if ensemble > 1:  # K networks as one vmapped program; the first scores risk="single"
         from .ensemble import train_ensemble

@@ -126,3 +126,20 @@ def test_frames_at_the_edge():
     _edge(estimate, lambda allowed: check_frame_memory("--chunk 16", 16, 480, 640, 2))
     with memory_budget(DEFAULT):
         check_frame_memory("--chunk 16", 16, 1080, 1920, 2)  # a 1080p recording at the default
+
+
+def test_training_at_the_edge():
+    """Parameters (value, gradient, Adam moments) and one step's rows, per ensemble member;
+    a batch is at most the training rows there are."""
+    from jaxrisk.core.likelihood import RiskFieldConfig
+    from jaxrisk.train.fit import TrainConfig, check_training_budget
+
+    model = RiskFieldConfig(features=64, heads=8)
+    cfg = TrainConfig(batch_size=4096)
+    with memory_budget(DEFAULT):
+        check_training_budget(model, cfg, rows=10**6, members=5)  # the documented ensemble
+        with pytest.raises(BudgetError, match="--ensemble 1000 "):
+            check_training_budget(model, cfg, rows=10**6, members=1000)
+        check_training_budget(model, TrainConfig(batch_size=10**9), rows=100, members=1)
+        with pytest.raises(BudgetError, match="--batch-size 65,536 rows"):  # paper size
+            check_training_budget(RiskFieldConfig(), TrainConfig(), rows=10**6, members=1)
