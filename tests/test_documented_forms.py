@@ -50,7 +50,41 @@ def _forms() -> list[tuple[str, str]]:
     ]  # fmt: skip
 
 
-FORMS = _forms()
+def _shape(line: str) -> tuple:
+    """What a form says about its inputs: the command and, per input option, the kind of
+    each value (a folder, a quoted or an unquoted pattern, a file by its extension)."""
+    words = shlex.split(line)
+    quoted = {w for w in words if f"'{w}'" in line or f'"{w}"' in line}
+    shape, option = [words[1]], None
+    for word in words[2:]:
+        if word.startswith("--"):
+            option = (
+                word if word in ("--input", "--recordings", "--manifest", "--ratings") else None
+            )
+        elif option:
+            kind = (
+                ("quoted pattern" if word in quoted else "pattern")
+                if set("*?[") & set(word)
+                else "folder"
+                if word.endswith("/")
+                else os.path.splitext(word)[1] or "folder"
+            )
+            shape.append((option, kind))
+    return tuple(shape)
+
+
+def _distinct(forms: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    """One form of each shape (the first documented): the same inputs named the same way
+    run the same code."""
+    seen, out = set(), []
+    for where, line in forms:
+        if (shape := _shape(line)) not in seen:
+            seen.add(shape)
+            out.append((where, line))
+    return out
+
+
+FORMS = _distinct(_forms())
 
 
 @pytest.fixture(scope="module")
@@ -168,7 +202,7 @@ def test_the_forms_are_found():
     lines = [line for _, line in FORMS]
     assert any("train --recordings recs/ " in x for x in lines)
     assert any("'recs/*.npz'" in x for x in lines)  # score --help's quoted pattern
-    assert len(FORMS) >= 8
+    assert len(FORMS) >= 6 and len({_shape(x) for x in lines}) == len(FORMS)
 
 
 @pytest.mark.parametrize("where, line", FORMS, ids=[f"{w}: {x}" for w, x in FORMS])

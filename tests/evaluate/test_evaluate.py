@@ -346,12 +346,12 @@ def test_recordings_protocol_plans_every_carry(world, tmp_path, capsys):
     # of several recordings, the one whose held category the bundle does not know is named
     held = truth[0]["held_category"]
     odd = [("no such thing" if c == held else c) for c in rec.categories]
-    write_npz(tmp_path / "root" / "odd.npz", dataclasses.replace(rec, categories=odd))
+    write_npz(tmp_path / "root" / "a_odd.npz", dataclasses.replace(rec, categories=odd))
     argv = ["evaluate", "--recordings", str(tmp_path / "root"), "--pieces", "6", "--out",
             str(tmp_path / "o4"), "--no-progress"]  # fmt: skip
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "recording 'odd', held 'no such thing'" in err and "unknown object category" in err
+    assert "recording 'a_odd', held 'no such thing'" in err and "unknown object category" in err
     assert not (tmp_path / "o4").exists()
 
 
