@@ -103,12 +103,6 @@ class Html:
             "an Html is placed with element() or fragment(), not formatted into a string"
         )
 
-    def __add__(self, other) -> "Html":
-        return fragment([self, other])
-
-    def __radd__(self, other) -> "Html":
-        return fragment([other, self])
-
     def __repr__(self) -> str:
         return f"Html({self.markup[:60]!r}…)"
 
@@ -131,11 +125,6 @@ def _children(children) -> list:
 
 def _inner(children) -> str:
     return "".join(c.markup if isinstance(c, Html) else esc(c) for c in _children(children))
-
-
-def escaped(value) -> Html:
-    """``value`` as escaped text."""
-    return Html(esc(value), "", _MADE)
 
 
 def fragment(children) -> Html:
