@@ -161,8 +161,8 @@ def cmd_score_recordings(args) -> int:
     from jaxrisk.core.budget import check_frame_memory
 
     for s in sources:  # a chunk of every recording's frame size, scored at once
-        check_frame_memory(f"--chunk {args.chunk} ({s.name})", args.chunk, *s.size, held.m,
-                     "a smaller --chunk")  # fmt: skip
+        what = f"--chunk {args.chunk} ({s.name})"
+        check_frame_memory(what, args.chunk, *s.size, held.m, "a smaller --chunk")
     how = (
         f"rgb {height}×{width} → network {rgbd.input_size(height, width)} → features "
         f"{rgbd.grid_shape(height, width)}"

@@ -82,8 +82,8 @@ def cmd_example(args) -> int:
 
     check_output_set(args.out, "values.csv", "score")
     held_count = len(args.held or ["solo cup"])
-    check_frame_memory(f"--b {args.b} × --t {args.t}", args.b * args.t, *args.size, held_count,
-                 "fewer or smaller frames")  # fmt: skip
+    what = f"--b {args.b} × --t {args.t}"
+    check_frame_memory(what, args.b * args.t, *args.size, held_count, "fewer or smaller frames")
     bundle = random_bundle(RiskFieldConfig.small(), categories(), seed=args.seed)
     scorer = Scorer(bundle, ScoreConfig(outputs="images" if args.images else "values"))
     height, width = args.size
@@ -111,8 +111,8 @@ def cmd_demo(args) -> int:
     from jaxrisk.world.sim import WorldConfig
 
     world = WorldConfig()
-    check_frame_memory(f"--frames {args.frames} × {ROLLOUTS} rollouts", args.frames * ROLLOUTS,
-                 world.height, world.width, 1, "fewer frames")  # fmt: skip
+    what = f"--frames {args.frames} × {ROLLOUTS} rollouts"
+    check_frame_memory(what, args.frames * ROLLOUTS, world.height, world.width, 1, "fewer frames")
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
     start = time.perf_counter()
     summary = run(args.out, bundle, frames=args.frames, seed=args.seed, rerun=args.rerun)

@@ -90,6 +90,8 @@ def check_budget(what: str, nbytes: float, hint: str = "") -> None:
         BudgetError: naming ``what``, the estimate, the budget and how to change either.
     """
     limit = budget()
+    if math.isinf(limit):
+        return  # no limit
     if not nbytes <= limit:  # NaN or inf: over any finite budget
         estimate = size_text(nbytes) if math.isfinite(nbytes) else "an unbounded amount"
         raise BudgetError(

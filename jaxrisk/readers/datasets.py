@@ -13,7 +13,7 @@ paths) into recordings, each with the name its outputs use:
   without its extension: ``scene/take.npz`` is ``scene/take``). A
   recording's own folders are not searched; hidden entries (``.name``) and files that are
   not recordings are skipped. A root with no recording is an error naming the rule; a
-  recording one level past the limit is named in a :class:`DatasetWarning`.
+  recording up to three levels past the limit is named in a :class:`DatasetWarning`.
 
 Patterns are expanded first (:func:`expand_patterns`), so a pattern's match is whatever it
 names — a recording, a feature batch, a dataset root — as if it had been given itself.
@@ -60,7 +60,7 @@ def find_recordings(root: str, max_depth: int = MAX_DEPTH) -> list[tuple[str, st
                 found.append((name, path))
             elif os.path.isdir(path) and depth < max_depth:
                 walk(path, depth + 1)
-            elif os.path.isdir(path):  # at the limit: say so if a recording is just past it
+            elif os.path.isdir(path):  # at the limit: say so if a recording is a little past it
                 deeper.extend(_recordings_in(path, root))
 
     walk(root, 1)

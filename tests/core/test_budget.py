@@ -69,12 +69,12 @@ def test_a_refusal_names_the_count_the_estimate_and_the_budget():
         check_budget("x", float("nan"))  # never allowed by a failed estimate
 
 
-def _edge(estimate, refused_at) -> None:
-    """Allowed with the budget at exactly its estimate, refused one byte below it."""
+def _edge(estimate, check) -> None:
+    """``check()`` allowed with the budget at exactly its estimate, refused one byte below."""
     with memory_budget(estimate):
-        refused_at(allowed=True)
+        check()
     with memory_budget(estimate - 1), pytest.raises(BudgetError):
-        refused_at(allowed=False)
+        check()
 
 
 @pytest.mark.parametrize("planner", [MPPI(samples=1000), CEM(samples=1000, elites=10),
@@ -82,9 +82,7 @@ def _edge(estimate, refused_at) -> None:
 def test_sampling_planners_at_the_edge(planner):
     horizon = 50
     count = getattr(planner, "samples", None) or planner.restarts
-    _edge(
-        count * (horizon + 1) * WAYPOINT_BYTES, lambda allowed: check_plan_budget(planner, horizon)
-    )
+    _edge(count * (horizon + 1) * WAYPOINT_BYTES, lambda: check_plan_budget(planner, horizon))
 
 
 def test_the_corridor_planners_counts_at_the_edge():
@@ -93,12 +91,12 @@ def test_the_corridor_planners_counts_at_the_edge():
     samples = length / big.speed / big.dt + 2
     # the samples' estimate dominates: the other two fit
     assert samples * SAMPLE_BYTES > (3 * 4 * 6) ** 2 * QP_ENTRY_BYTES
-    _edge(samples * SAMPLE_BYTES, lambda allowed: check_corridor_budget(big, 4, length))
+    _edge(samples * SAMPLE_BYTES, lambda: check_corridor_budget(big, 4, length))
     pieces = CorridorPlanner(pieces=300, dt=1.0, grid=8)
     size = 3 * 300 * (pieces.curve.degree + 1)
-    _edge(size**2 * QP_ENTRY_BYTES, lambda allowed: check_corridor_budget(pieces, 300, 0.001))
+    _edge(size**2 * QP_ENTRY_BYTES, lambda: check_corridor_budget(pieces, 300, 0.001))
     grid = CorridorPlanner(pieces=2, dt=1.0, grid=400)
-    _edge(400**3 * GRID_CELL_BYTES, lambda allowed: check_corridor_budget(grid, 2, 0.001))
+    _edge(400**3 * GRID_CELL_BYTES, lambda: check_corridor_budget(grid, 2, 0.001))
 
 
 def test_the_default_budget_refuses_the_counts_that_took_a_machine_down():
@@ -123,7 +121,7 @@ def test_frames_at_the_edge():
     from jaxrisk.core.budget import FRAME_PIXEL_BYTES, HELD_PIXEL_BYTES, check_frame_memory
 
     estimate = 16 * 480 * 640 * (FRAME_PIXEL_BYTES + 2 * HELD_PIXEL_BYTES)
-    _edge(estimate, lambda allowed: check_frame_memory("--chunk 16", 16, 480, 640, 2))
+    _edge(estimate, lambda: check_frame_memory("--chunk 16", 16, 480, 640, 2))
     with memory_budget(DEFAULT):
         check_frame_memory("--chunk 16", 16, 1080, 1920, 2)  # a 1080p recording at the default
 
@@ -143,3 +141,9 @@ def test_training_at_the_edge():
         check_training_budget(model, TrainConfig(batch_size=10**9), rows=100, members=1)
         with pytest.raises(BudgetError, match="--batch-size 65,536 rows"):  # paper size
             check_training_budget(RiskFieldConfig(), TrainConfig(), rows=10**6, members=1)
+
+
+def test_no_limit_allows_anything():
+    with memory_budget("none"):
+        check_budget("x", math.inf)
+        check_plan_budget(MPPI(samples=10**12), 10**6)
