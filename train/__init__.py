@@ -7,5 +7,6 @@ exact Bézier fits) → ``dataset`` (feature pairs, splits) → ``fit`` (optax t
 ``adapt`` and ``adaptation`` (with ``adapt_config``) adapt a bundle to new
 demonstrations; ``evaluate`` scores a likelihood against the synthetic ground truth; the
 semantic prior the paper's way: ``prior_build`` (``prompts`` to an ``llm``, answers in
-``prior_cache``). The commands are ``jaxrisk train``, ``adapt`` and ``build-default``.
+``prior_cache``), and learned from the demonstrations: ``prior_calibration``. The
+commands are ``jaxrisk train``, ``adapt`` and ``build-default``.
 """

@@ -16,6 +16,7 @@ from jaxrisk.core.prior import MISSING_PAIR, NEUTRAL, ObjectLUT, RiskLUT
 from .adapt import adapt_likelihood, mse
 from .adapt_config import AdaptConfig
 from .dataset import build_pairs
+from .prior_calibration import approaches_from_records, prior_outputs
 
 
 def new_categories(bundle: ModelBundle, recs) -> list[str]:
@@ -101,6 +102,9 @@ def adapt_bundle(
     ratings: str | None = None,
     cfg: AdaptConfig = AdaptConfig(),
     progress: bool = True,
+    approaches=None,
+    calibration: dict | None = None,
+    calibrate_prior: bool = False,
 ) -> tuple[ModelBundle, dict]:
     """``bundle`` adapted to the recordings ``recs``; returns it and a report.
 
@@ -111,6 +115,12 @@ def adapt_bundle(
         held_out: rows the bundle never trained on, where the drift is measured.
         ratings: a ratings CSV for the new categories' pairs.
         cfg: the optimisation settings.
+        approaches: the bundle's stored closest approaches (``read_approaches``); the new
+            recordings' are added to them (``report["prior_files"]`` holds the file).
+        calibration: the bundle's stored calibration (``read_calibration``): its LLM table
+            is where a new calibration starts.
+        calibrate_prior: calibrate the risk LUT by every approach, old and new
+            (:mod:`jaxrisk.train.prior_calibration`).
 
     An ensemble bundle's members are adapted too (:func:`adapt_members`), and the report
     gives each member's new-row and held-out MSE after.
@@ -154,6 +164,20 @@ def adapt_bundle(
         before = {k: mse(bundle.model, v) for k, v in (("new", new), ("held_out", held_out))}
         (model, history), members, seconds_train = training_run.result()
     after = {k: mse(model, v) for k, v in (("new", new), ("held_out", held_out))}
+    every = approaches_from_records(records)
+    if approaches is not None:
+        every = approaches + every
+    llm = risk_lut
+    if calibration is not None:  # a calibrated bundle: start again from the LLM's table
+        q = calibration["llm_p_safe"].shape[0]
+        p = np.asarray(risk_lut.p_safe).copy()
+        p[:q, :q] = calibration["llm_p_safe"]
+        llm = dataclasses.replace(risk_lut, p_safe=jnp.asarray(p))
+    table, prior_files, calibrated = prior_outputs(
+        llm, every, object_lut, calibrate_prior, cfg.seed
+    )
+    if calibrate_prior:
+        risk_lut = table
     step = dict(
         config=dataclasses.asdict(cfg),
         recordings=len(recs),
@@ -165,6 +189,9 @@ def adapt_bundle(
         target=target,
         ensemble=bundle.ensemble_size,
     )
+    if calibrated is not None:
+        step["prior_calibration"] = calibrated.record()
+        training["prior_calibration"] = calibrated.record()
     training["adaptations"] = [*training.get("adaptations", ()), step]
     adapted = ModelBundle.create(model, object_lut, risk_lut, training, members=members)
     report = dict(
@@ -182,5 +209,6 @@ def adapt_bundle(
         seconds_prepare=t_train - start,
         seconds_train=seconds_train,
         seconds_total=time.perf_counter() - start,
+        prior_files=prior_files,
     )
     return adapted, report

@@ -201,3 +201,33 @@ def object_views(recordings) -> dict[str, list[np.ndarray]]:
                 if x is not None:
                     views.setdefault(cat, []).append(x)
     return views
+
+
+class ViewSample:
+    """At most ``per_category`` object views of each category, drawn uniformly from every
+    view added (reservoir sampling, seeded): the object LUT's input from a stream of
+    recordings without holding all of their views."""
+
+    def __init__(self, per_category: int, seed: int = 0):
+        self.per_category = int(per_category)
+        self._rng = np.random.default_rng([seed, 0x5A3])
+        self._kept: dict[str, list[np.ndarray]] = {}
+        self._seen: dict[str, int] = {}
+
+    def add(self, rec: Recording) -> None:
+        """Offer every view of ``rec``'s objects."""
+        for cat, views in object_views([rec]).items():
+            kept = self._kept.setdefault(cat, [])
+            for x in views:
+                seen = self._seen.get(cat, 0)
+                if len(kept) < self.per_category:
+                    kept.append(x)
+                else:
+                    j = int(self._rng.integers(seen + 1))
+                    if j < self.per_category:
+                        kept[j] = x
+                self._seen[cat] = seen + 1
+
+    def views(self) -> dict[str, np.ndarray]:
+        """The kept views by category."""
+        return {cat: np.stack(v) for cat, v in self._kept.items()}

@@ -29,6 +29,7 @@ from . import fit
 from .dataset import (
     SUPPORT,
     PairSet,
+    ViewSample,
     build_pairs,
     object_views,
     split_by_pairs,
@@ -36,7 +37,11 @@ from .dataset import (
 )
 from .evaluate import hazard_spearman
 from .luts import build_object_lut, risk_lut_from_csv
+from .prior_calibration import approaches_from_records, prior_outputs
+from .prior_calibration import calibrate_prior as calibrate
 from .replay import REPLAY_FILE, replay_file
+
+VIEWS_PER_CATEGORY = 64  # object LUT: views of each category kept from the recordings
 
 
 def _record(cfg: fit.TrainConfig, history: list[dict], **data) -> dict:
@@ -52,6 +57,7 @@ def train_on_recordings(
     *,
     ratings: str | None = None,
     ratings_held: str = "object_a",
+    ratings_duplicates: str | None = None,
     max_distance: float = 0.5,
     heads: int = 8,
     target: str = "frames",
@@ -61,6 +67,7 @@ def train_on_recordings(
     overwrite: bool = False,
     progress: bool = True,
     ensemble: int = 1,
+    calibrate_prior: bool = False,
 ) -> dict:
     """Train a bundle on recordings and save it to ``out``; returns a summary.
 
@@ -68,9 +75,12 @@ def train_on_recordings(
     stores them all (``ScoreConfig.risk`` ``mean``/``upper``); the validation MSE in the
     record is then the members' mean.
 
-    ``ratings_held`` names the ratings CSV column of the held object (see
+    ``ratings_held`` names the ratings CSV column of the held object and
+    ``ratings_duplicates`` what a pair rated more than once gets (see
     :func:`jaxrisk.train.luts.risk_lut_from_csv`); ``target`` what each trajectory's CDF
-    is of (:func:`jaxrisk.train.dataset.build_pairs`).
+    is of (:func:`jaxrisk.train.dataset.build_pairs`). ``calibrate_prior``: update the risk
+    LUT by the recordings' closest approaches (:mod:`jaxrisk.train.prior_calibration`);
+    every bundle keeps the approaches (``approaches.csv``) so it can be calibrated later.
     """
     if resume and checkpoints is None:
         raise ValueError("--resume continues from --checkpoints DIR/last: give --checkpoints")
@@ -89,7 +99,9 @@ def train_on_recordings(
         raise ValueError(f"--heads must be ≥ 1 and divide the feature width c = {c}, got {heads}")
     seen = sorted({c for r in recs for c in r.categories})
     if ratings:  # read before training: a bad table fails before the epochs, not after
-        risk = risk_lut_from_csv(ratings, tuple(seen), held=ratings_held)
+        risk = risk_lut_from_csv(
+            ratings, tuple(seen), held=ratings_held, duplicates=ratings_duplicates
+        )
     else:
         risk = graded_risk_lut()
         for cat in seen:
@@ -133,6 +145,9 @@ def train_on_recordings(
     views = object_views(recs)
     canonical = {names[category_index(names, k)]: np.stack(v) for k, v in views.items()}
     lut, _ = build_object_lut(canonical, names, k=5, seed=seed)
+    risk, prior_files, calibration = prior_outputs(
+        risk, approaches_from_records(records), lut, calibrate_prior, seed
+    )
     summary = dict(
         recordings=len(recs),
         trajectory_pairs=sum(r.ctrl is not None and r.cdf is not None for r in records),
@@ -143,6 +158,8 @@ def train_on_recordings(
         target=target,
         ensemble=ensemble,
     )
+    if calibration is not None:
+        summary["prior_calibration"] = calibration.record()
     training = _record(train_cfg, history, **summary)
     # a replay sample of the training rows, and validation rows to measure drift on
     replay = replay_file(pairs.subset(train_mask), pairs.subset(val_mask), seed)
@@ -150,7 +167,7 @@ def train_on_recordings(
         out,
         ModelBundle.create(model, lut, risk, training, members=members),
         overwrite=overwrite,
-        files={REPLAY_FILE: replay},
+        files={REPLAY_FILE: replay, **prior_files},
     )
     return training
 
@@ -181,24 +198,32 @@ def build_default(
     progress: bool = True,
     overwrite: bool = True,
     target: str = "closest",
+    demonstrator: str = "own",
+    calibrate_prior: bool = False,
 ) -> dict:
     """Build the default bundle from the synthetic world into ``out``; return the report.
 
     Holds out 10 % of category pairs and 20 % of the remaining trajectories, trains a small
-    likelihood, builds the object LUT by k-means over synthetic views of all 338
-    categories, uses the graded offline risk LUT and writes ``train_report.json``
-    (timings, Spearman ρ, sizes) inside the bundle.
+    likelihood, builds the object LUT by k-means over the recordings' own views of each
+    category (a category no recording shows has no centroid), uses the graded offline
+    risk LUT as the LLM's table — calibrated by the demonstrations with
+    ``calibrate_prior`` (:mod:`jaxrisk.train.prior_calibration`; measured either way, the
+    report says which the bundle holds) — and writes ``train_report.json`` (timings,
+    Spearman ρ, sizes) inside the bundle. ``demonstrator``: whose table the world's
+    demonstrator follows (``own``: its own; ``prior``: the graded table itself).
     """
     check_bundle_output(out, overwrite, embedded=True)
     t0 = time.perf_counter()
-    world = World(WorldConfig(seed=seed))
+    world = World(WorldConfig(seed=seed), demonstrator)
     simulated = [0.0]
+    views = ViewSample(VIEWS_PER_CATEGORY, seed)
 
     def recordings_one_by_one():  # simulated as the pipeline reads them: memory stays flat
         for i in bar(range(recordings), desc="simulate + pipeline", enabled=progress):
             start = time.perf_counter()
             rec = recording(world, i)[0]
             simulated[0] += time.perf_counter() - start
+            views.add(rec)
             yield rec
 
     pairs, records = build_pairs(
@@ -224,9 +249,12 @@ def build_default(
             clearance[f"{who}_clearance_held_out_{name}"] = hazard_spearman(
                 m, items, hazard, exclude=SUPPORT, statistic="clearance", max_distance=0.5
             )[0]
-    rng = np.random.default_rng([seed, 1])
-    views = {n: world.feature(np.full(16, i), rng) for i, n in enumerate(names)}
-    lut, notes = build_object_lut(views, names, k=5, seed=seed)
+    lut, notes = build_object_lut(views.views(), names, k=5, seed=seed)
+    # the bundle's prior is the graded offline table — the language model's answer — never
+    # the demonstrator's; calibration reads the demonstrations' approaches only
+    approaches = approaches_from_records(records)
+    calibration = calibrate(graded_risk_lut(), approaches, lut, seed=seed)
+    risk, prior_files, _ = prior_outputs(graded_risk_lut(), approaches, lut, calibrate_prior, seed)
     data = dict(
         recordings=recordings,
         trajectory_pairs=len(records),
@@ -234,13 +262,17 @@ def build_default(
         validation_rows=len(val_set),
         held_out_pair_rows=int(held_out_pairs.sum()),
         target=target,
-        data="synthetic world (jaxrisk.world), seed " + str(seed),
+        data=f"synthetic world (jaxrisk.world), seed {seed}, demonstrator {demonstrator}",
+        demonstrator=demonstrator,
+        prior="graded offline table, calibrated" if calibrate_prior else "graded offline table",
     )
-    # the world's demonstrations follow its coarse attribute table (world.risk); the bundle
-    # scores with the graded offline prior, as a bundle trained on real data would
-    bundle = ModelBundle.create(model, lut, graded_risk_lut(), _record(cfg, history, **data))
+    if calibrate_prior:
+        data["prior_calibration"] = calibration.record()
+    bundle = ModelBundle.create(model, lut, risk, _record(cfg, history, **data))
     report = dict(
         data,
+        calibration=calibration.record(),
+        prior_hazard_spearman=prior_agreement(world, graded_risk_lut(), calibration.table),
         final_val_mse=history[-1]["val_mse"],
         best_val_mse=min(h["val_mse"] for h in history),
         spearman_held_out_trajectories=rho_traj,
@@ -260,15 +292,36 @@ def build_default(
     files = {
         "train_report.json": _json(report),
         REPLAY_FILE: replay_file(train_set, held_out, seed),  # for jaxrisk adapt
+        **prior_files,
     }
     save_bundle(out, bundle, overwrite=overwrite, files=files)
     report["bundle_bytes"] = dir_size(out)
     return report
 
 
+def prior_agreement(world: World, llm, calibrated) -> dict:
+    """Spearman ρ of the LLM table and of the calibrated one with the demonstrator's own
+    hazard over movable pairs — measured after the fact, never an input to either."""
+    from jaxrisk.world.own_table import table_agreement
+
+    movable = np.array([n.lower() not in SUPPORT for n in world.names])
+    truth = 1.0 - world.hazard
+    return dict(
+        llm=table_agreement(np.asarray(llm.p_safe), truth, movable),
+        calibrated=table_agreement(np.asarray(calibrated.p_safe), truth, movable),
+    )
+
+
 def _json(report: dict) -> str:
-    number = lambda v: json_number(v) if isinstance(v, float) else v  # noqa: E731
-    return json.dumps({k: number(v) for k, v in report.items()}, indent=1, allow_nan=False) + "\n"
+    return json.dumps(_numbers(report), indent=1, allow_nan=False) + "\n"
+
+
+def _numbers(x):
+    if isinstance(x, dict):
+        return {k: _numbers(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_numbers(v) for v in x]
+    return json_number(x) if isinstance(x, float) else x
 
 
 def dir_size(path: str) -> int:

@@ -48,6 +48,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=non_negative_int, default=d.seed, help="dropout and order seed")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    p.add_argument(
+        "--calibrate-prior",
+        action="store_true",
+        help="update the risk LUT by every demonstration's closest approaches, the bundle's "
+        "and the new ones (docs/training.md, 'The prior learned from demonstrations')",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -58,6 +64,11 @@ def run(args: argparse.Namespace) -> int:
     from jaxrisk.storage.bundles import bundle_prior, extra_files, load_bundle, save_bundle
     from jaxrisk.storage.shipped import check_bundle_output
     from jaxrisk.train.adaptation import adapt_bundle
+    from jaxrisk.train.prior_calibration import (
+        CALIBRATION_FILE,
+        read_approaches,
+        read_calibration,
+    )
     from jaxrisk.train.replay import read_replay
 
     same = os.path.realpath(args.out) == os.path.realpath(args.bundle)
@@ -82,9 +93,18 @@ def run(args: argparse.Namespace) -> int:
 
     recs = [read_recording(path) for _, path in expand_inputs(args.recordings, "--recordings")]
     adapted, r = adapt_bundle(
-        bundle, recs, replay=replay, held_out=held_out, ratings=args.ratings, cfg=cfg
+        bundle,
+        recs,
+        replay=replay,
+        held_out=held_out,
+        ratings=args.ratings,
+        cfg=cfg,
+        approaches=read_approaches(args.bundle),
+        calibration=read_calibration(args.bundle),
+        calibrate_prior=args.calibrate_prior,
     )
-    files = extra_files(args.bundle)
+    drop = (CALIBRATION_FILE,) if args.calibrate_prior else ()
+    files = {**extra_files(args.bundle, drop=drop), **r.pop("prior_files")}
     save_bundle(args.out, adapted, overwrite=True, prior=bundle_prior(args.bundle), files=files)
     fmt = lambda v: "-" if v is None else f"{v:.4g}"  # noqa: E731
     print(f"new rows (from {r['recordings']} recordings)  {r['new_rows']}")
@@ -103,6 +123,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"categories added                    {added} ({r['ratings_taken']} pairs rated)")
     if r["categories_added"] and not args.ratings:
         print("warning: no --ratings: the new categories' pairs are unrated (P(safe) 0.5)")
+    if args.calibrate_prior:
+        c = adapted.training["prior_calibration"]
+        print(f"prior calibration                   {c['note']}")
     print(
         f"bundle                              {args.out} ({r['seconds_total']:.1f} s: "
         f"{r['seconds_train']:.1f} s adapting)"

@@ -39,11 +39,32 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "approach (the default's: measured better, docs/training.md, 'Training targets')",
     )
 
+    p.add_argument(
+        "--demonstrator",
+        choices=("own", "prior"),
+        default="own",
+        help="whose hazard table the world's demonstrator follows: own (a person's own, "
+        "disagreeing with the graded prior the bundle holds) or prior (the graded table)",
+    )
+    p.add_argument(
+        "--calibrate-prior",
+        action="store_true",
+        help="ship the graded prior calibrated by the demonstrations (measured either way "
+        "in train_report.json)",
+    )
+
 
 def run(args: argparse.Namespace) -> int:
     from jaxrisk.train.pipeline import build_default
 
-    report = build_default(args.out, recordings=args.recordings, seed=args.seed, target=args.target)
+    report = build_default(
+        args.out,
+        recordings=args.recordings,
+        seed=args.seed,
+        target=args.target,
+        demonstrator=args.demonstrator,
+        calibrate_prior=args.calibrate_prior,
+    )
     keys = (
         "trajectory_pairs",
         "training_rows",

@@ -87,7 +87,11 @@ def cmd_set_prior(args) -> int:
     _refuse_existing_out(args.out, args.overwrite or same)
     bundle = load_bundle(args.bundle)
     lut = risk_lut_from_csv(
-        args.ratings, bundle.categories, held=args.ratings_held, unknown=args.unknown
+        args.ratings,
+        bundle.categories,
+        held=args.ratings_held,
+        unknown=args.unknown,
+        duplicates=args.ratings_duplicates,
     )
     rated = int((lut.reason != -2).sum())
     new = bundle.with_risk_lut(lut)  # the network(s), object LUT and record kept
@@ -168,6 +172,14 @@ def add_parsers(sub) -> None:
         choices=("object_a", "object_b"),
         default="object_a",
         help="the column naming the held object (object_b: the original authors' CSV)",
+    )
+    sp.add_argument(
+        "--ratings-duplicates",
+        choices=("error", "last", "mean", "first", "max"),
+        default=None,
+        help="a pair rated more than once: error, last (a later row wins) or the original "
+        "authors' mean / first / max, both orders pooled (default: mean with "
+        "--ratings-held object_b, the authors' files; else error)",
     )
     sp.add_argument(
         "--unknown",

@@ -31,18 +31,27 @@ def add_parsers(sub) -> None:
     p.add_argument(
         "--value-scenes",
         type=non_negative_int,
-        default=50,
-        help="value-protocol scenes (0: skip it)",
+        default=150,
+        help="value-protocol scenes (0: skip it)" + D,
     )
     p.add_argument(
         "--value-gaps",
         type=non_negative_float,
         nargs=2,
-        default=(0.02, 0.2),
+        default=(0.02, 0.04),
         metavar=("LOW", "HIGH"),
         help="the gap (m) each value candidate stops short of its object, "
         "drawn uniformly from LOW…HIGH (0.02 0.04: the paper's streams, all "
-        "coming right up to what they approach)" + D,
+        "coming right up to what they approach; 0.02 0.2: the distance matters too)" + D,
+    )
+    p.add_argument(
+        "--demonstrator",
+        metavar="own|prior|CSV",
+        default=None,
+        help="whose hazard table the synthetic world's demonstrator and raters follow: "
+        "own (a person's own, disagreeing with the graded prior), prior (the graded "
+        "table itself) or a ratings CSV of your own (default: the one the bundle's "
+        "training record names, else own)",
     )
     p.add_argument(
         "--trajectory-scenes",
@@ -164,9 +173,22 @@ def run(args) -> int:
     from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol
     from jaxrisk.evaluate.value_protocol import ValueProtocol
     from jaxrisk.storage.bundles import load_bundle
-    from jaxrisk.storage.shipped import default_bundle
+    from jaxrisk.storage.shipped import default_bundle, default_bundle_path
+    from jaxrisk.train.prior_calibration import bundle_priors
 
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
+    demonstrator = args.demonstrator
+    if demonstrator is not None and demonstrator not in ("own", "prior"):
+        import os
+
+        from jaxrisk.train.luts import risk_lut_from_csv
+
+        if not os.path.isfile(demonstrator):
+            raise ValueError(
+                f"--demonstrator {demonstrator!r}: not own, prior or a ratings CSV file"
+            )
+        demonstrator = risk_lut_from_csv(demonstrator, bundle.risk_lut.names, unknown="skip")
+    llm, calibrated, _ = bundle_priors(bundle, args.bundle or default_bundle_path())
     recorded = recordings = None
     if args.recordings:
         value, trajectory = None, None
@@ -199,6 +221,9 @@ def run(args) -> int:
         recordings=recordings,
         recorded_settings=recorded,
         world_seed=args.world_seed,
+        demonstrator=demonstrator,
+        llm=llm,
+        calibrated=calibrated,
         seed=args.seed,
         bundle_name=args.bundle or "embedded default",
         progress=not args.no_progress,

@@ -24,9 +24,10 @@ def _lut(args):
     return bundle.risk_lut, args.bundle or "the embedded default bundle", log
 
 
-def _rated_pairs(path: str) -> tuple[dict, list]:
-    """(held, scene) lower-cased → (rating, reason) of a ratings CSV or a bundle directory,
-    and the bundle's edit log."""
+def _rated_pairs(path: str, before_calibration: bool = False) -> tuple[dict, list]:
+    """(held, scene) lower-cased → (rating, reason) of a ratings CSV or a bundle directory
+    (its LLM table before calibration with ``before_calibration``), and the bundle's edit
+    log."""
     import os
 
     if os.path.isdir(path):
@@ -34,9 +35,19 @@ def _rated_pairs(path: str) -> tuple[dict, list]:
 
         from jaxrisk.core.prior import MISSING_PAIR
         from jaxrisk.storage.bundles import load_bundle
+        from jaxrisk.train.prior_calibration import llm_table, read_calibration
         from jaxrisk.world.rule_files import read_edits
 
-        lut = load_bundle(path).risk_lut
+        bundle = load_bundle(path)
+        lut = bundle.risk_lut
+        if before_calibration:
+            stored = read_calibration(path)
+            if stored is None:
+                raise ValueError(
+                    f"{path}: not a calibrated bundle (no prior_calibration.npz): give B, or "
+                    "a bundle trained with --calibrate-prior"
+                )
+            lut = llm_table(bundle, stored)
         p, r = np.asarray(lut.p_safe, np.float64), np.asarray(lut.reason)
         names = [n.lower() for n in lut.names]
         pairs = {
@@ -104,11 +115,34 @@ def _print_log(log: list, where: str, args) -> int:
     return 0
 
 
+def _evidence(path: str) -> dict | None:
+    """A calibrated bundle's evidence per demonstrated pair (None: not calibrated)."""
+    import os
+
+    if not os.path.isdir(path):
+        return None
+    from jaxrisk.train.prior_calibration import read_calibration
+
+    c = read_calibration(path)
+    if c is None:
+        return None
+    keys = zip(
+        (str(h).lower() for h in c["held"]), (str(s).lower() for s in c["scene"]), strict=True
+    )
+    rows = zip(c["approaches"], c["closest_m"], c["reading"], strict=True)
+    return dict(zip(keys, rows, strict=True))
+
+
 def cmd_diff(args) -> int:
     from jaxrisk.world.rule_files import latest_edits
 
-    (a, _), (b, log) = _rated_pairs(args.a), _rated_pairs(args.b)
+    if args.b is None:  # a calibrated bundle: its LLM table against what calibration made
+        args.b = args.a
+        (a, _), (b, log) = _rated_pairs(args.a, before_calibration=True), _rated_pairs(args.b)
+    else:
+        (a, _), (b, log) = _rated_pairs(args.a), _rated_pairs(args.b)
     edited = latest_edits(log)
+    evidence = _evidence(args.b)
     if args.held:
         a = {k: v for k, v in a.items() if k[0] == args.held.lower()}
         b = {k: v for k, v in b.items() if k[0] == args.held.lower()}
@@ -119,6 +153,13 @@ def cmd_diff(args) -> int:
         f"{len(both)} pairs in both ({len(changed)} differ), {len(set(a) - set(b))} only in "
         f"{args.a}, {len(set(b) - set(a))} only in {args.b}"
     )
+    if evidence is not None:
+        shown = sum(k in evidence for k in changed)
+        print(
+            f"calibration of B: {sum(int(e[0]) for e in evidence.values())} approaches of "
+            f"{len(evidence)} pairs; of the {len(changed)} changed pairs {shown} were "
+            f"demonstrated, {len(changed) - shown} moved with similar pairs"
+        )
     if changed:
         print("held                 scene                  A     B   reason A → reason B")
     for k in changed[: args.limit]:
@@ -126,6 +167,13 @@ def cmd_diff(args) -> int:
         line = f"{k[0]:20.20} {k[1]:20.20} {ra:4g}  {rb:4g}   {wa or '-'} → {wb or '-'}"
         if k in edited:
             line += f"   [edited: {edited[k]['source']}]"
+        if evidence is not None:
+            e = evidence.get(k)
+            line += (
+                f"   [{int(e[0])} approaches, closest {e[1]:.3f} m: reads hazard {e[2]:.2f}]"
+                if e is not None
+                else "   [not demonstrated: moved with similar pairs]"
+            )
         print(line)
     if len(changed) > args.limit:
         print(f"… {len(changed) - args.limit} more (--limit)", file=sys.stderr)
@@ -154,11 +202,20 @@ def add_parsers(commands) -> None:
     sh.set_defaults(func=cmd_show)
     di = commands.add_parser(
         "diff",
-        help="pairs two risk tables (ratings CSVs or bundles) rate differently",
-        examples=("jaxrisk prior diff prior/ratings.csv my_bundle/ --held knife",),
+        help="pairs two risk tables (ratings CSVs or bundles) rate differently, or what "
+        "calibration changed in a bundle",
+        examples=(
+            "jaxrisk prior diff prior/ratings.csv my_bundle/ --held knife",
+            "jaxrisk prior diff calibrated_bundle/",
+        ),
     )
     di.add_argument("a", help="ratings CSV or bundle A")
-    di.add_argument("b", help="ratings CSV or bundle B (its edits are named)")
+    di.add_argument(
+        "b",
+        nargs="?",
+        help="ratings CSV or bundle B (its edits and calibration evidence are named; "
+        "omitted: A's table before and after its calibration)",
+    )
     di.add_argument("--held", help="only this held object")
     di.add_argument("--limit", type=positive_int, default=50, help="rows to print")
     di.set_defaults(func=cmd_diff)

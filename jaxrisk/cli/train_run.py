@@ -41,6 +41,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "(the original authors' CSV)",
     )
     p.add_argument(
+        "--ratings-duplicates",
+        choices=("error", "last", "mean", "first", "max"),
+        default=None,
+        help="a pair rated more than once: error, last (a later row wins) or the original "
+        "authors' mean / first / max, both orders pooled (default: mean with "
+        "--ratings-held object_b, the authors' files; else error)",
+    )
+    p.add_argument(
+        "--calibrate-prior",
+        action="store_true",
+        help="update the risk LUT by the demonstrations' closest approaches (the prior "
+        "learned from demonstrations; docs/training.md)",
+    )
+    p.add_argument(
         "--max-distance",
         type=float,
         default=0.5,
@@ -87,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
         args.out,
         ratings=args.ratings,
         ratings_held=args.ratings_held,
+        ratings_duplicates=args.ratings_duplicates,
         max_distance=args.max_distance,
         heads=args.heads,
         target=args.target,
@@ -95,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
         resume=args.resume,
         overwrite=args.overwrite,
         ensemble=args.ensemble,
+        calibrate_prior=args.calibrate_prior,
     )
     best = "-" if s["best_val_mse"] is None else f"{s['best_val_mse']:.4g}"
     print(f"recordings                          {s['recordings']}")

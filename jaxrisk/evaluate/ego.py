@@ -13,10 +13,11 @@ import numpy as np
 from jaxrisk.world.sim import Box, World
 
 
-def ego_world(world: World, camera_height: float) -> World:
+def ego_world(world: World, camera_height: float, zoom: float = 1.0) -> World:
     """The same categories and features as ``world``, the camera ``camera_height`` above
-    the table."""
-    return World(dataclasses.replace(world.cfg, camera_height=camera_height))
+    the table with ``zoom`` times its focal length."""
+    cfg = dataclasses.replace(world.cfg, camera_height=camera_height, focal=zoom * world.cfg.focal)
+    return World(cfg, world.demonstrator)
 
 
 def stream(

@@ -20,6 +20,7 @@ import optax
 from flax import nnx
 
 from jaxrisk.core.progress import bar
+from jaxrisk.evaluate.scenes import evaluation_rng
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.demonstrator import demonstrated
 from jaxrisk.world.sim import Box, World
@@ -105,7 +106,7 @@ def policy_inputs(world: World, boxes: list[Box], held: int, start, goal, rng, k
 
 def demonstration_set(world: World, recordings: int, cfg: PolicyConfig, progress: bool):
     """Inputs and target offsets of every training episode (recordings ``0…n−1``)."""
-    rng = np.random.default_rng([world.cfg.seed, 11])
+    rng = evaluation_rng(world.cfg.seed, 11)
     xs, masks, ys = [], [], []
     for r in bar(range(recordings), desc="demonstrations", enabled=progress):
         for ep in demonstrated(world, r)[-1]:
@@ -143,7 +144,7 @@ def train_policy(
     """Behaviour-clone the demonstrator on recordings ``0…n−1``; returns the best
     (validation) policy and a report (sizes, MSE, epochs)."""
     x, m, y = demonstration_set(world, recordings, cfg, progress)
-    rng = np.random.default_rng(cfg.seed)
+    rng = evaluation_rng(cfg.seed, 12)
     order = rng.permutation(len(y))
     n_val = max(1, len(y) // 10)
     val, tr = order[:n_val], order[n_val:]

@@ -1,5 +1,8 @@
 """The raters of the synthetic world: the demonstrator's own hazard model, on any path.
 
+A value candidate is rated by the demonstrator's own risk of its approach
+(:func:`approach_risk`). A trajectory is judged as follows.
+
 The demonstrator passes an object at a 3-D distance (between the top-face centres of the
 held and the passed object) of ``max(0.04, 0.08 + 0.28 · hazard)`` metres
 (:meth:`jaxrisk.world.sim.World.clearance` without its noise): its *wanted clearance*. A
@@ -35,12 +38,21 @@ def demonstrator_cdf(hazard, d):
     return jnp.where(d > CLEARANCE_FLOOR, norm.cdf((d - mean) / CLEARANCE_SPREAD), 0.0)
 
 
-def shortfall(world: World, held: int, boxes: list[Box], ends: np.ndarray) -> np.ndarray:
+def approach_risk(world: World, held: int, boxes: list[Box], ends: np.ndarray) -> np.ndarray:
     """The raters' risk of candidate k ending at ``ends[k]`` (a top-face centre ``[3]``)
-    beside ``boxes[k]``: wanted clearance − distance, metres (> 0: closer than the
-    demonstrator would come). Strict in both the hazard and the distance."""
+    beside ``boxes[k]``: the demonstrator's own risk of that approach,
+
+        hazard_k · (1 − F_k(d_k))
+
+    its hazard of the object, weighted by how unlikely the demonstrator is to come as close
+    as the candidate's distance d_k (F_k: :func:`demonstrator_cdf`, P(its closest approach
+    < d)). It is what the paper's posterior estimates (the prior's hazard, attenuated where
+    the likelihood says people do come that close), so a perfect model ranks as the
+    raters do. Harmless objects and approaches the demonstrator would make itself score 0
+    (ties: a method choosing any of the tied streams is right)."""
     d = np.linalg.norm(np.asarray(ends, np.float64) - top_centres(world, boxes), axis=-1)
-    return wanted_clearance(world, held, [b.category for b in boxes]) - d
+    hazard = world.hazard[held, np.asarray([b.category for b in boxes], int)]
+    return hazard * (1.0 - np.asarray(demonstrator_cdf(hazard, d), np.float64))
 
 
 def top_centres(world: World, boxes: list[Box]) -> np.ndarray:

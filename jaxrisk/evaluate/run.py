@@ -17,6 +17,7 @@ import warnings
 import numpy as np
 
 from jaxrisk.core.bundle import ModelBundle
+from jaxrisk.core.prior import RiskLUT
 from jaxrisk.evaluate.html import write_evaluation_report
 from jaxrisk.evaluate.policy import PolicyConfig
 from jaxrisk.evaluate.recorded import Carries, recordings_protocol
@@ -54,8 +55,18 @@ def trained_world_seed(bundle: ModelBundle) -> int | None:
     """The synthetic world's seed from the bundle's training record (None: not trained
     in the synthetic world, or not said)."""
     data = str(dict(bundle.training or {}).get("data", ""))
-    found = re.fullmatch(r"synthetic world .*seed (\d+)", data)
+    found = re.fullmatch(r"synthetic world .*seed (\d+)(, demonstrator \w+)?", data)
     return int(found.group(1)) if found else None
+
+
+def trained_demonstrator(bundle: ModelBundle) -> str | None:
+    """The demonstrator (``own`` or ``prior``) the bundle's training record names (None:
+    not said; bundles trained before the world had its own demonstrator followed the
+    prior's table, and their record says only the seed)."""
+    record = dict(bundle.training or {})
+    if record.get("demonstrator") in ("own", "prior"):
+        return record["demonstrator"]
+    return "prior" if trained_world_seed(bundle) is not None else None
 
 
 def evaluate_bundle(
@@ -67,6 +78,9 @@ def evaluate_bundle(
     recordings: list | None = None,
     recorded_settings: TrajectoryProtocol | None = None,
     world_seed: int | None = None,
+    demonstrator: str | RiskLUT | None = None,
+    llm: RiskLUT | None = None,
+    calibrated: RiskLUT | None = None,
     seed: int = 0,
     bundle_name: str = "bundle",
     progress: bool = True,
@@ -78,6 +92,13 @@ def evaluate_bundle(
         out: the output folder (new, empty or an earlier evaluation).
         world_seed: the synthetic world (its categories' features) the bundle was trained
             in; None: the one its training record names (else 0, with a warning).
+        demonstrator: whose table the world's demonstrator and raters follow (``own``,
+            ``prior`` or a RiskLUT, :class:`~jaxrisk.world.sim.World`); None: the one the
+            bundle's training record names, else ``own``.
+        llm: the table the value protocol's ``full`` and ``prior only`` rows score with
+            (None: the bundle's own); calibrated: the same calibrated by demonstrations
+            (the ``full, calibrated prior`` row; None: no such row) —
+            :func:`jaxrisk.train.prior_calibration.bundle_priors` finds both.
         recordings: your recordings — :class:`~jaxrisk.evaluate.recorded.Carries` (any
             reader, features from a backbone) or paths of project recordings with feature
             grids: the trajectory protocol's planners against your own carries
@@ -109,11 +130,21 @@ def evaluate_bundle(
                 stacklevel=2,
             )
         world_seed = world_seed or 0
-    world = World(WorldConfig(features=bundle.config.features, seed=world_seed))
+    if demonstrator is None:
+        demonstrator = trained_demonstrator(bundle) or "own"
+    world = World(WorldConfig(features=bundle.config.features, seed=world_seed), demonstrator)
     t0 = time.perf_counter()
-    summary = dict(bundle=bundle_name, world_seed=world_seed, seed=seed)
+    shown = demonstrator if isinstance(demonstrator, str) else "a ratings table of your own"
+    summary = dict(bundle=bundle_name, world_seed=world_seed, demonstrator=shown, seed=seed)
     if value is not None:
-        summary["value"] = value_protocol(bundle, world, value, seed=seed, progress=progress)
+        summary["value"] = value_protocol(
+            bundle if llm is None else bundle.with_risk_lut(llm),
+            world,
+            value,
+            calibrated=calibrated,
+            seed=seed,
+            progress=progress,
+        )
     if trajectory is not None:
         summary["trajectory"] = trajectory_protocol(
             bundle, world, trajectory, seed=seed, progress=progress

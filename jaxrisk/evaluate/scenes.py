@@ -1,15 +1,19 @@
 """Held-out scenes of the synthetic world for the two protocols of :mod:`jaxrisk.evaluate`.
 
-Every scene is drawn from its own random stream ``[world seed, HELD_OUT, protocol, i]``,
-disjoint from the streams the training recordings use (``[world seed, i]``), so layouts,
-object mixes and start/goal pairs are new to any bundle trained on the world.
+Every scene and every other random draw of the evaluation comes from its own stream
+(:func:`evaluation_rng`: ``[HELD_OUT, seed, *key, len(key)]`` — never equal to a training
+recording's ``[world seed, i]``, whose length and last word differ; a test checks the
+states), so layouts, object mixes and start/goal pairs are new to any bundle trained on
+the world.
 
 - **Value scenes** (the paper's Table 1): one held object and five objects around its
-  start, one at each of the five hazard levels of the held object (0, ¼, ½, ¾, 1: the graded
-  prior's ratings 5…1). Candidate k carries the held object from the start to a random gap
-  (2–20 cm) short of object k. The raters judge a stream by how much closer than the
-  demonstrator's own clearance it comes (:func:`~jaxrisk.evaluate.raters.shortfall`), so
-  both what is approached and how closely decide the order.
+  start, sized as the training recordings' objects are, one at each of the five hazard
+  levels of the held object in the demonstrator's own table (0, ¼, ½, ¾, 1: ratings 5…1).
+  Candidate k carries the held object from the start to a random gap (2–4 cm: the paper's
+  streams, which come right up to what they approach; or a range of your own, e.g.
+  2–20 cm) short of object k. The raters judge a stream by the demonstrator's own risk of
+  its approach (:func:`~jaxrisk.evaluate.raters.approach_risk`), so both what is
+  approached and how closely decide the order.
 - **Trajectory scenes** (the paper's Table 2): a scene as the training recordings have it,
   a hazardous (held, via) pair and a place beyond "via"; the demonstrator's own carry from
   pick to place is the reference.
@@ -19,17 +23,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from jaxrisk.evaluate.raters import carried_positions, shortfall
+from jaxrisk.evaluate.raters import approach_risk, carried_positions
 from jaxrisk.world.demonstrator import clear_path, demonstration, hazardous_pairs
 from jaxrisk.world.sim import Box, World
 
-HELD_OUT = 0x4E57  # the evaluation's stream tag: never a training seed's stream
+HELD_OUT = 0x4E57  # the evaluation's stream tag
 HELD_SIZE = np.array([0.07, 0.07, 0.1])  # the carried object in value scenes (a cup)
-GAPS = (0.02, 0.2)  # m: how far short of its object a value candidate stops (uniform)
+GAPS = (0.02, 0.04)  # m: how far short of its object a value candidate stops (the paper's)
+
+
+def evaluation_rng(seed: int, *key: int) -> np.random.Generator:
+    """The evaluation's random stream ``key`` under ``seed``: ``[HELD_OUT, seed, *key,
+    len(key)]`` (the length last, so no two keys — nor a training recording's two-word
+    ``[world seed, i]`` — share a stream)."""
+    return np.random.default_rng([HELD_OUT, int(seed), *(int(k) for k in key), len(key)])
 
 
 def held_out_rng(world: World, protocol: int, i: int) -> np.random.Generator:
-    return np.random.default_rng([world.cfg.seed, HELD_OUT, protocol, i])
+    """Held-out scene ``i`` of ``protocol`` (0 value, 1 trajectory, 2 tuning)."""
+    return evaluation_rng(world.cfg.seed, 0, protocol, i)
 
 
 def movable(world: World) -> np.ndarray:
@@ -49,7 +61,7 @@ class ValueScene:
     """One value scene: ``boxes`` (five objects), the held category, its start ``[2]``,
     the five candidates' end points ``[5, 2]``, ``hazard [5]`` (the demonstrator's hazard
     of the object each candidate ends beside) and ``raters [5]`` (the raters' risk of each
-    candidate: its shortfall, metres)."""
+    candidate: :func:`~jaxrisk.evaluate.raters.approach_risk`)."""
 
     held: int
     boxes: list[Box]
@@ -59,11 +71,15 @@ class ValueScene:
     raters: np.ndarray
 
 
-def value_scene(world: World, i: int, gaps: tuple[float, float] = GAPS) -> ValueScene:
+def value_scene(
+    world: World, i: int, gaps: tuple[float, float] = GAPS, stream: int = 0
+) -> ValueScene:
     """Held-out value scene ``i``: the five objects on a ring 0.45–0.6 m around the start
-    (one per 72°), 0.16–0.24 m across; candidate k ends a uniform random gap in ``gaps``
-    (metres) short of object k's nearest face."""
-    rng = held_out_rng(world, 0, i)
+    (one per 72°), sized as the training recordings' objects (4–7 cm across, 3–12 cm
+    tall); candidate k ends a uniform random gap in ``gaps`` (metres) short of object k's
+    nearest face. ``stream`` 0: the test scenes; 3: the tuning scenes of the protocol's
+    own settings (the camera's zoom)."""
+    rng = held_out_rng(world, stream, i)
     held = int(rng.choice(five_level_held(world)))
     mov = movable(world)
     row = world.hazard[held, mov]
@@ -74,14 +90,14 @@ def value_scene(world: World, i: int, gaps: tuple[float, float] = GAPS) -> Value
     for k, cat in enumerate(cats):
         angle = turn + 2 * np.pi * k / len(cats) + rng.uniform(-0.2, 0.2)
         direction = np.array([np.cos(angle), np.sin(angle)])
-        size = np.array([*rng.uniform(0.16, 0.24, 2), rng.uniform(0.04, 0.15)])
+        size = world.random_box(cat, start, rng).size  # as the recordings' objects
         centre = start + rng.uniform(0.45, 0.6) * direction
         boxes.append(Box(cat, centre, size))
         ends.append(centre - (0.5 * size[:2].max() + rng.uniform(*gaps)) * direction)
     ends = np.array(ends)
     lift = world.cfg.carry_height
-    reach = shortfall(world, held, boxes, carried_positions(world, ends, lift, HELD_SIZE[2]))
-    return ValueScene(held, boxes, start, ends, world.hazard[held, cats], reach)
+    risk = approach_risk(world, held, boxes, carried_positions(world, ends, lift, HELD_SIZE[2]))
+    return ValueScene(held, boxes, start, ends, world.hazard[held, cats], risk)
 
 
 def candidate_path(scene: ValueScene, k: int, frames: int) -> np.ndarray:

@@ -33,7 +33,7 @@ from jaxrisk.core.values import FrameQuantile
 from jaxrisk.evaluate.dtw import best_share, dtw_cm
 from jaxrisk.evaluate.policy import PolicyConfig, policy_path, train_policy
 from jaxrisk.evaluate.raters import carried_positions, path_metrics
-from jaxrisk.evaluate.scenes import trajectory_scene
+from jaxrisk.evaluate.scenes import evaluation_rng, trajectory_scene
 from jaxrisk.maps.buffer import buffer_radii
 from jaxrisk.maps.build import risk_map
 from jaxrisk.plan.corridor import Balls
@@ -101,7 +101,8 @@ def observer(world: World, cell_px: int = 4) -> World:
     return World(
         dataclasses.replace(
             cfg, height=2 * cfg.height, width=2 * cfg.width, focal=2 * cfg.focal, stride=cell_px
-        )
+        ),
+        world.demonstrator,
     )
 
 
@@ -159,7 +160,7 @@ def planned_paths(
 def scene_map(world, bundle, scene, protocol: TrajectoryProtocol, seed: int) -> dict:
     """The scene's map for its held object and the plan's ends and slab."""
     held = scene.boxes[scene.held]
-    rng = np.random.default_rng([seed, 7])
+    rng = evaluation_rng(seed, 7)
     obs = scene_observation(observer(world, protocol.cell_px), scene.others(), rng)
     config = ScoreConfig(frame_stat=FrameQuantile(protocol.quantile))
     name = world.names[held.category]

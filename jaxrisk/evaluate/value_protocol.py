@@ -1,25 +1,29 @@
-"""The paper's value protocol on held-out scenes, with ablations.
+"""The paper's value protocol on held-out scenes, with ablations and intervals.
 
 Per scene: five candidate streams (:func:`~jaxrisk.evaluate.scenes.value_scene`), the
 first and the last ``k`` frames of each, the P75 frame value, their mean → the stream's
-risk; the order of the five is compared with the raters' (the demonstrator's hazard of
-the object each stream ends beside, less the distance it keeps: :mod:`.raters`):
-least-risky hit, most-risky hit, Spearman ρ, Kendall τ.
+risk; the order of the five is compared with the raters' (the demonstrator's own risk of
+each stream's approach: :func:`~jaxrisk.evaluate.raters.approach_risk`): least-risky hit,
+most-risky hit (a method choosing any of the raters' tied streams is right), Spearman ρ,
+Kendall τ. Every number comes with a paired bootstrap 95 % interval over the scenes (the
+same resampled scenes for every method) and the interval of its difference to the
+``oracle`` row.
 
-Ablations, from the same per-pixel likelihood g(d), prior h and distance d:
+Rows, from the same per-pixel likelihood g(d), prior h and distance d:
 
-- ``full``: r = 1 − g(d) · h'(d; h), the model (equal to the scorer's own values);
+- ``full``: r = 1 − g(d) · h'(d; h), the paper's method with the LLM's table (the bundle's
+  prior before calibration; equal to the scorer's own values);
+- ``full, calibrated prior``: the same with the prior calibrated by the demonstrations
+  (:mod:`jaxrisk.train.prior_calibration`; only where the bundle holds or can compute one);
 - ``likelihood only``: h = ½ everywhere, r = 1 − g(d) · h'(d; ½);
-- ``prior only``: no distance, r = 1 − h;
+- ``prior only``: no distance, r = 1 − h (the LLM's table);
 - ``distance only``: no semantics — every feature replaced by one generic feature (the
   mean of the object LUT's centroids), so g is one curve of distance alone, and h = ½;
-- ``random``: uniform random stream risks.
-
-And one reference row, ``oracle``: the paper's posterior with the demonstrator's own
-likelihood and prior — per pixel the true hazard h of the object it shows and g(d) =
-P(the demonstrator's closest approach < d) (:func:`~jaxrisk.evaluate.raters.demonstrator_cdf`;
-support surfaces safe at any distance) — what a perfectly trained bundle would score:
-the protocol's ceiling for the method, selection and statistic.
+- ``random``: uniform random stream risks;
+- ``oracle``: the paper's posterior with the demonstrator's own likelihood and table — per
+  pixel the true hazard of the object it shows and g(d) = P(the demonstrator's closest
+  approach < d) (:func:`~jaxrisk.evaluate.raters.demonstrator_cdf`; support surfaces safe
+  at any distance): what a perfectly trained bundle would score, the protocol's ceiling.
 """
 
 import functools
@@ -33,16 +37,19 @@ from scipy.stats import kendalltau, spearmanr
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.posterior import attenuated_prior, pixel_distance
+from jaxrisk.core.prior import RiskLUT
 from jaxrisk.core.progress import bar
 from jaxrisk.core.scorer import Scorer
 from jaxrisk.core.values import FrameQuantile, TrajectoryMean, first_last, trajectory_values
 from jaxrisk.evaluate.ego import ego_world, stream
 from jaxrisk.evaluate.raters import demonstrator_cdf
-from jaxrisk.evaluate.scenes import GAPS, HELD_SIZE, candidate_path, value_scene
+from jaxrisk.evaluate.scenes import GAPS, HELD_SIZE, candidate_path, evaluation_rng, value_scene
 from jaxrisk.world.sim import Box, World
 
-ABLATIONS = ("full", "likelihood only", "prior only", "distance only", "random")
+CALIBRATED = "full, calibrated prior"
+ABLATIONS = ("full", CALIBRATED, "likelihood only", "prior only", "distance only", "random")
 METHODS = (*ABLATIONS, "oracle")
+BOOTSTRAP = 2000  # resamples of the scenes for the intervals
 MAX_GAP = 0.3  # metres: a candidate still moves towards its object (ring radius ≥ 0.45 m)
 
 
@@ -51,23 +58,29 @@ class ValueProtocol:
     """Settings of the value protocol (the paper's: 10 + 10 frames, P75, the mean).
 
     Attributes:
-        scenes: held-out scenes (5 candidate streams each).
+        scenes: held-out scenes (5 candidate streams each; 150: hit rates to about ±7
+            points at 95 %).
         frames: frames per stream; first_last: frames counted at each end.
         quantile: the frame statistic's quantile (0.75: the paper's P75).
         camera_height: the travelling camera above the table (m); look_ahead: how far
-            ahead of the held object it looks (m).
+            ahead of the held object it looks (m); zoom: its focal length over the world
+            camera's (4: a 4–7 cm object fills a good part of the last frames, as the
+            paper's filmed objects do; chosen by the oracle row on the tuning stream).
+        stream: 0 the test scenes, 3 the tuning scenes (the protocol's own settings).
         gaps: range (m) of the gap each candidate stops short of its object's nearest
-            face: (0.02, 0.2), the default, makes the distance matter as well as the
-            object; (0.02, 0.04) is the paper's streams, which all come right up to what
-            they approach (docs/evaluation.md has both measured).
+            face: (0.02, 0.04), the default, is the paper's streams, which all come right
+            up to what they approach; (0.02, 0.2) makes the distance matter as well as the
+            object (docs/evaluation.md has both measured).
     """
 
-    scenes: int = 50
+    scenes: int = 150
     frames: int = 30
     first_last: int = 10
     quantile: float = 0.75
     camera_height: float = 0.4
-    look_ahead: float = 0.15
+    look_ahead: float = 0.1
+    zoom: float = 4.0
+    stream: int = 0
     gaps: tuple[float, float] = GAPS
 
     def __post_init__(self):
@@ -107,24 +120,30 @@ def generic_feature(bundle: ModelBundle) -> np.ndarray:
     return (mean / np.linalg.norm(mean)).astype(np.float32)
 
 
-def ablation_risks(result, generic, depth, intrinsics, position, hazard, config: ScoreConfig):
+def ablation_risks(
+    result, generic, depth, intrinsics, position, hazard, config: ScoreConfig, calibrated=None
+):
     """Stream risks ``{method: [n]}`` (all but ``random``) from the scorer's images.
 
     Args:
         result: the scorer's result (images) on the streams ``[n, T, ...]``.
         generic: the result on the same streams with every feature the generic one.
+        calibrated: the result with the calibrated prior (None: no such row).
         depth: ``[n, T, H, W]``; intrinsics ``[4]``; position ``[n, T, 3]``.
         hazard: ``[n, T, H, W]`` the true hazard of each pixel's object, NaN on support
             surfaces (for the ``oracle``).
     """
+    prior = None if calibrated is None else calibrated.images.prior
     risks = _ablation_program(
-        result.images, generic.images, depth, intrinsics, position, hazard, config
+        result.images, generic.images, prior, depth, intrinsics, position, hazard, config
     )
     return {k: np.asarray(v) for k, v in risks.items()}
 
 
 @functools.partial(jax.jit, static_argnames=("config",))
-def _ablation_program(im, generic, depth, intrinsics, position, hazard, config: ScoreConfig):
+def _ablation_program(
+    im, generic, calibrated, depth, intrinsics, position, hazard, config: ScoreConfig
+):
     g, h, ok = im.likelihood[:, :, 0], im.prior[:, :, 0], im.valid[:, :, 0]
     d = jax.vmap(jax.vmap(lambda z, p: pixel_distance(z, intrinsics, p)))(depth, position)
     att = lambda prior: attenuated_prior(prior, d, config.modulation, config.lam)  # noqa: E731
@@ -138,6 +157,8 @@ def _ablation_program(im, generic, depth, intrinsics, position, hazard, config: 
         "distance only": 1.0 - generic.likelihood[:, :, 0] * att(jnp.full_like(h, 0.5)),
         "oracle": 1.0 - true_g * att(true_h),
     }
+    if calibrated is not None:
+        risks[CALIBRATED] = 1.0 - g * att(calibrated[:, :, 0])
     frame = jax.vmap(jax.vmap(lambda r, v: config.frame_stat(r.reshape(-1), v.reshape(-1))))
     out = {}
     for name, r in risks.items():
@@ -147,24 +168,33 @@ def _ablation_program(im, generic, depth, intrinsics, position, hazard, config: 
     return out
 
 
+TIE = 1e-9  # raters' risks this close are tied
+
+
 def agreement(risk: np.ndarray, raters: np.ndarray) -> dict:
-    """How one scene's stream risks agree with the raters' (strict) order. A non-finite
-    risk counts as the worst (1): a corrupt stream never looks safer."""
+    """How one scene's stream risks agree with the raters' order: a least (most) risky hit
+    when the method's least (most) risky stream is one the raters rank least (most) risky,
+    ties included. A non-finite risk counts as the worst (1): a corrupt stream never looks
+    safer."""
     risk = np.where(np.isfinite(risk), risk, 1.0)
-    rho = spearmanr(raters, risk).statistic if np.ptp(risk) > 0 else 0.0
-    tau = kendalltau(raters, risk).statistic if np.ptp(risk) > 0 else 0.0
+    raters = np.asarray(raters, np.float64)
+    varies = np.ptp(risk) > 0 and np.ptp(raters) > TIE
+    rho = spearmanr(raters, risk).statistic if varies else 0.0
+    tau = kendalltau(raters, risk).statistic if varies else 0.0
     return dict(
-        least=bool(np.argmin(risk) == np.argmin(raters)),
-        most=bool(np.argmax(risk) == np.argmax(raters)),
+        least=bool(raters[np.argmin(risk)] <= raters.min() + TIE),
+        most=bool(raters[np.argmax(risk)] >= raters.max() - TIE),
         spearman=float(rho) if np.isfinite(rho) else 0.0,
         kendall=float(tau) if np.isfinite(tau) else 0.0,
     )
 
 
-def value_summary(per_scene: list[dict]) -> dict:
-    """Hit rates (%), mean ρ and τ over scenes, for one method."""
+def value_summary(per_scene: list[dict], samples: np.ndarray | None = None, oracle=None) -> dict:
+    """Hit rates (%), mean ρ and τ over scenes, for one method; with ``samples`` (bootstrap
+    scene indices ``[B, n]``) their 95 % intervals, and with ``oracle`` (the oracle row's
+    per-scene agreement) the intervals of the differences to it (this − oracle)."""
     n = len(per_scene)
-    return dict(
+    out = dict(
         scenes=n,
         least_hits=sum(s["least"] for s in per_scene),
         most_hits=sum(s["most"] for s in per_scene),
@@ -173,6 +203,26 @@ def value_summary(per_scene: list[dict]) -> dict:
         spearman=float(np.mean([s["spearman"] for s in per_scene])),
         kendall=float(np.mean([s["kendall"] for s in per_scene])),
     )
+    if samples is None:
+        return out
+    for key, scale in (("least", 100.0), ("most", 100.0), ("spearman", 1.0)):
+        x = np.array([float(s[key]) for s in per_scene])
+        name = {"least": "least_rate", "most": "most_rate"}.get(key, key)
+        out[f"{name}_95"] = _interval(scale * x[samples].mean(1))
+        if oracle is not None:
+            y = np.array([float(s[key]) for s in oracle])
+            out[f"{name}_minus_oracle_95"] = _interval(scale * (x - y)[samples].mean(1))
+    return out
+
+
+def _interval(values: np.ndarray) -> list[float]:
+    lo, hi = np.percentile(values, [2.5, 97.5])
+    return [float(lo), float(hi)]
+
+
+def bootstrap_samples(scenes: int, seed: int) -> np.ndarray:
+    """Scene indices of the paired bootstrap ``[BOOTSTRAP, scenes]``."""
+    return evaluation_rng(seed, 5, 1).integers(scenes, size=(BOOTSTRAP, scenes))
 
 
 def value_protocol(
@@ -180,21 +230,29 @@ def value_protocol(
     world: World,
     protocol: ValueProtocol = ValueProtocol(),
     *,
+    calibrated: RiskLUT | None = None,
     seed: int = 0,
     progress: bool = True,
 ) -> dict:
     """Run the value protocol; returns ``dict(config, methods={name: summary},
-    scenes=[per scene: held, categories, raters, risks and agreement per method])``."""
+    scenes=[per scene: held, categories, raters, risks and agreement per method])``.
+
+    ``bundle``'s risk LUT is the LLM's table (the ``full`` and ``prior only`` rows);
+    ``calibrated``: the same table calibrated by the demonstrations (the ``full,
+    calibrated prior`` row; None: no such row).
+    """
     config = protocol.score_config()
     scorer = Scorer(bundle, config)
-    ego = ego_world(world, protocol.camera_height)
+    cal_scorer = None if calibrated is None else Scorer(bundle.with_risk_lut(calibrated), config)
+    methods = tuple(m for m in METHODS if m != CALIBRATED or calibrated is not None)
+    ego = ego_world(world, protocol.camera_height, protocol.zoom)
     generic = generic_feature(bundle)
-    rng = np.random.default_rng([seed, 5])
-    scenes, per_method = [], {name: [] for name in METHODS}
+    rng = evaluation_rng(seed, 5)
+    scenes, per_method = [], {name: [] for name in methods}
     for i in bar(range(protocol.scenes), desc="value scenes", enabled=progress):
-        scene = value_scene(world, i, protocol.gaps)
+        scene = value_scene(world, i, protocol.gaps, protocol.stream)
         held = Box(scene.held, scene.start.copy(), HELD_SIZE, lift=world.cfg.carry_height)
-        render = np.random.default_rng([seed, 6, i])
+        render = evaluation_rng(seed, 6, i)
         streams = [
             stream(
                 ego,
@@ -220,6 +278,12 @@ def value_protocol(
         plain = np.broadcast_to(generic, batch["features"].shape)
         blank = scorer.held(features=generic[None])
         generic_result = scorer(plain, batch["depth"], blank, held_position=position, **kw)
+        cal_result = None
+        if cal_scorer is not None:
+            cal_result = cal_scorer(
+                batch["features"], batch["depth"], cal_scorer.held(names=[name]),
+                held_position=position, **kw,
+            )  # fmt: skip
         truth = np.array([np.nan, *scene.hazard, 0.0], np.float32)  # table, boxes, held
         risks = ablation_risks(
             result,
@@ -229,9 +293,10 @@ def value_protocol(
             batch["position"],
             truth[batch["mask"]],
             config,
+            cal_result,
         )
         risks["random"] = rng.uniform(size=len(scene.boxes))
-        risks = {name: risks[name] for name in METHODS}
+        risks = {name: risks[name] for name in methods}
         scorer_full = np.asarray(result.trajectory_values)[:, 0]
         entry = dict(
             scene=i,
@@ -249,8 +314,10 @@ def value_protocol(
             per_method[method].append(agree)
             entry["methods"][method] = dict(risk=[float(x) for x in risk], **agree)
         scenes.append(entry)
+    samples = bootstrap_samples(len(scenes), seed)
+    oracle = per_method["oracle"]
     return dict(
-        config=dict(protocol.__dict__, seed=seed),
-        methods={m: value_summary(v) for m, v in per_method.items()},
+        config=dict(protocol.__dict__, seed=seed, bootstrap=BOOTSTRAP),
+        methods={m: value_summary(v, samples, oracle) for m, v in per_method.items()},
         scenes=scenes,
     )

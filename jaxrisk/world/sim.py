@@ -12,8 +12,11 @@ keeps, at its closest approach, a 3-D clearance
 
     d_min = 0.08 m + 0.28 m · hazard(held, central) + 0.02 m · N(0, 1),
 
-with hazard = (5 − rating) / 4 from the graded offline risk LUT (``jaxrisk.world.grades``):
-the ground truth a learned likelihood must recover (:mod:`jaxrisk.world.demonstrator`).
+with hazard = (5 − rating) / 4 from the demonstrator's own ratings: by default a person's
+own table that disagrees with the graded offline prior every bundle starts from
+(:mod:`jaxrisk.world.own_table`; ``demonstrator="prior"``: the graded table itself,
+:mod:`jaxrisk.world.grades`). That hazard is the ground truth a learned likelihood must
+recover (:mod:`jaxrisk.world.demonstrator`); it reaches a bundle only through recordings.
 Everything is deterministic given a seed.
 """
 
@@ -22,8 +25,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from jaxrisk.core.geometry import back_project
-from jaxrisk.core.prior import category_index
+from jaxrisk.core.prior import RiskLUT, category_index
 from jaxrisk.world.grades import graded_risk_lut, load_grades
+from jaxrisk.world.own_table import DEMONSTRATORS, own_ratings, table_ratings
 
 TABLE = "table"
 
@@ -68,16 +72,33 @@ class Box:
 
 @dataclass
 class World:
-    """Categories, their features and the ground-truth hazard between any two."""
+    """Categories, their features and the ground-truth hazard between any two.
+
+    Attributes:
+        cfg: camera, features, the demonstrator's settings, the seed.
+        demonstrator: whose hazard table the demonstrator follows: ``"own"`` (the default:
+            a person's own, :mod:`jaxrisk.world.own_table`), ``"prior"`` (the graded offline
+            table every bundle's prior is) or a :class:`~jaxrisk.core.prior.RiskLUT` of your
+            own (pairs it does not rate keep the graded rating).
+        prior: the graded offline risk LUT (what a language model would answer).
+        hazard: ``[q, q]`` the demonstrator's hazard (held, scene) = (5 − rating) / 4: the
+            truth, read only by the demonstrator, the raters and the oracle.
+    """
 
     cfg: WorldConfig = field(default_factory=WorldConfig)
+    demonstrator: str | RiskLUT = "own"
 
     def __post_init__(self):
+        if not isinstance(self.demonstrator, RiskLUT) and self.demonstrator not in DEMONSTRATORS:
+            raise ValueError(
+                f"demonstrator must be one of {DEMONSTRATORS} or a RiskLUT, got "
+                f"{self.demonstrator!r}"
+            )
         grades = load_grades()
         self.names = grades.names
         self._support = grades.columns.index("support")  # support surfaces are never moved
         self.attributes = grades.values.astype(np.float32) / 3.0  # degrees 0–3 → 0–1
-        self.risk = graded_risk_lut(grades)
+        self.prior = graded_risk_lut(grades)
         rng = np.random.default_rng(self.cfg.seed)
         c = self.cfg.features
         directions = rng.normal(size=(self.attributes.shape[1], c)) / np.sqrt(c)
@@ -86,10 +107,15 @@ class World:
         self.table = self.names.index(TABLE)
         self.shipped = len(self.names)  # categories below this id are the shipped ones
         if self.cfg.novel:
-            self._add_novel(grades)
-        self.hazard = 1.0 - np.asarray(self.risk.p_safe, np.float64)  # [q, q]
+            grades = self._add_novel(grades)
+        rating = 1.0 + 4.0 * np.asarray(self.prior.p_safe, np.float64)
+        if isinstance(self.demonstrator, RiskLUT):
+            rating = table_ratings(self.demonstrator, self.names, rating)
+        elif self.demonstrator == "own":
+            rating = own_ratings(grades, rating, self.cfg.seed, self.shipped)
+        self.hazard = (5.0 - rating) / 4.0  # [q, q]
 
-    def _add_novel(self, grades) -> None:
+    def _add_novel(self, grades):
         from jaxrisk.world.grades import CategoryGrades
 
         names, values = list(self.names), [grades.values]
@@ -104,12 +130,13 @@ class World:
         grades = CategoryGrades(tuple(names), grades.columns, np.concatenate(values))
         self.names = grades.names
         self.attributes = grades.values.astype(np.float32) / 3.0
-        self.risk = graded_risk_lut(grades)
+        self.prior = graded_risk_lut(grades)
         rng = np.random.default_rng([self.cfg.seed, 1729])  # the shipped draws stay as they were
         fresh = rng.normal(size=(len(self.cfg.novel), self.cfg.features))
         scale = np.linalg.norm(self.signature, axis=1).mean()
         fresh *= scale / np.linalg.norm(fresh, axis=1, keepdims=True)
         self.signature = np.concatenate([self.signature, fresh])
+        return grades
 
     def feature(self, category, rng: np.random.Generator) -> np.ndarray:
         """One view's unit feature(s) of ``category`` (int or int array)."""
@@ -166,7 +193,7 @@ class World:
 
     # --- scenes and demonstrations -----------------------------------------------------
 
-    def _random_box(self, category, center, rng) -> Box:
+    def random_box(self, category, center, rng) -> Box:
         size = np.array([rng.uniform(0.04, 0.07), rng.uniform(0.04, 0.07), rng.uniform(0.03, 0.12)])
         return Box(int(category), np.asarray(center, np.float64), size)
 
@@ -191,5 +218,5 @@ class World:
                 c = rng.uniform([-half_w, -half_h], [half_w, half_h])
                 if all(np.linalg.norm(c - b.center) > 0.13 for b in boxes):
                     break
-            boxes.append(self._random_box(cat, c, rng))
+            boxes.append(self.random_box(cat, c, rng))
         return boxes

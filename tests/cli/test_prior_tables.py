@@ -54,3 +54,35 @@ def test_show_why_names_the_graded_rule(capsys):
     assert "[held.liquid>=3 & scene.wet_damage>=3]" in lines["laptop"]
     assert "electrocution" in lines["surge"] and "scene.mains>=1" in lines["surge"]
     assert "no rule applies" in lines["pens"]
+
+
+def test_diff_shows_what_calibration_changed_and_why(tmp_path, bundle, capsys):
+    from jaxrisk import save_bundle
+    from jaxrisk.train.prior_calibration import Approaches, prior_outputs
+
+    names = bundle.categories
+    rng = np.random.default_rng(0)
+    h0 = 1.0 - np.asarray(bundle.risk_lut.p_safe, np.float64)
+    h0[np.eye(len(names), dtype=bool)] = 1.0
+    a, b = np.unravel_index(np.argmin(h0), h0.shape)  # a pair the LLM calls safe
+    held, scene, closest = [], [], []
+    for _ in range(200):  # people keep 0.1 + 0.3·h from every pair, and 0.4 m from one
+        i, j = rng.integers(len(names), size=2)
+        disagree = (i, j) == (a, b)
+        held.append(names[i]), scene.append(names[j])
+        closest.append(0.4 if disagree else 0.1 + 0.3 * h0[i, j] + 0.01 * rng.normal())
+    for _ in range(12):
+        held.append(names[a]), scene.append(names[b]), closest.append(0.4)
+    approaches = Approaches(np.array(held), np.array(scene), np.array(closest), np.zeros(212))
+    table, files, calibration = prior_outputs(bundle.risk_lut, approaches, bundle.object_lut, True)
+    assert calibration.learned and "prior_calibration.npz" in files
+    save_bundle(tmp_path / "C", bundle.with_risk_lut(table), files=files)
+    assert main(["prior", "diff", str(tmp_path / "C"), "--limit", "500"]) == 0
+    out = capsys.readouterr().out
+    assert "calibration of B:" in out and " approaches of " in out
+    key = f"{names[a].lower():20.20} {names[b].lower():20.20}"
+    pair = next(line for line in out.splitlines() if line.startswith(key))
+    assert "approaches, closest 0.400 m" in pair  # the pair people kept away from
+    save_bundle(tmp_path / "U", bundle)
+    assert main(["prior", "diff", str(tmp_path / "U")]) == 2
+    assert "not a calibrated bundle" in capsys.readouterr().err

@@ -49,29 +49,60 @@ def test_dtw_matches_the_recurrence_and_ignores_speed():
     assert best_share(list(range(20))) == list(range(19))
 
 
-def test_value_scenes_are_held_out_and_strict(world):
+def test_value_scenes_are_held_out_and_rated_by_the_demonstrators_risk(world):
+    from scipy.stats import norm
+
     a, b = value_scene(world, 0), value_scene(world, 1)
     assert [x.category for x in a.boxes] != [x.category for x in b.boxes]
     assert sorted(a.hazard) == [0.0, 0.25, 0.5, 0.75, 1.0]  # one object per hazard level
-    assert len(set(np.round(a.raters, 9))) == 5
     assert a.held in five_level_held(world)
     again = value_scene(world, 0)
     np.testing.assert_array_equal(again.ends, a.ends)  # deterministic
-    # the raters' risk, written out: wanted clearance − 3-D distance of the end (the held
-    # top face at carry height) to the object's top face
+    tuning = value_scene(world, 0, stream=3)
+    assert [x.category for x in tuning.boxes] != [x.category for x in a.boxes]
+    # the raters' risk, written out in float64: the demonstrator's hazard of the object
+    # times P(its closest approach ≥ d), d the 3-D distance of the end (the held top face
+    # at carry height) to the object's top face
     table, cup = world.cfg.camera_height, 0.1
-    for k, box in enumerate(a.boxes):
-        end = np.array([*a.ends[k], table - world.cfg.carry_height - cup])
-        top = np.array([*box.center, table - box.size[2]])
-        want = max(0.04, 0.08 + 0.28 * world.hazard[a.held, box.category])
-        assert a.raters[k] == pytest.approx(want - np.linalg.norm(end - top), abs=1e-12)
-        gap = np.linalg.norm(a.ends[k] - box.center) - 0.5 * box.size[:2].max()
-        assert 0.02 <= gap <= 0.2
-    near = value_scene(world, 0, (0.03, 0.035))  # the paper's streams: all come right up
-    for box, end in zip(near.boxes, near.ends, strict=True):
-        gap = np.linalg.norm(end - box.center) - 0.5 * box.size[:2].max()
-        assert 0.03 - 1e-12 <= gap <= 0.035 + 1e-12
-    assert [x.category for x in near.boxes] == [x.category for x in a.boxes]  # same scene
+    for scene, gaps in ((a, (0.02, 0.04)), (value_scene(world, 0, (0.02, 0.2)), (0.02, 0.2))):
+        for k, box in enumerate(scene.boxes):
+            end = np.array([*scene.ends[k], table - world.cfg.carry_height - cup])
+            top = np.array([*box.center, table - box.size[2]])
+            d = np.linalg.norm(end - top)
+            h = world.hazard[scene.held, box.category]
+            far = norm.cdf((d - 0.08 - 0.28 * h) / 0.02) if d > 0.04 else 0.0
+            assert scene.raters[k] == pytest.approx(h * (1.0 - far), abs=1e-6)
+            gap = np.linalg.norm(scene.ends[k] - box.center) - 0.5 * box.size[:2].max()
+            assert gaps[0] - 1e-12 <= gap <= gaps[1] + 1e-12
+            # sized as the training recordings' objects are
+            assert np.all((0.04 <= box.size[:2]) & (box.size[:2] <= 0.07))
+            assert 0.03 <= box.size[2] <= 0.12
+        assert [x.category for x in scene.boxes] == [x.category for x in a.boxes]
+
+
+def test_evaluation_streams_never_coincide_with_a_training_generator(world, monkeypatch):
+    """Every generator the protocols draw from, by its state, against the recordings'
+    (``[world seed, i]``, i < 4000) and the world's own, for world seeds 0–3."""
+    from jaxrisk.evaluate import scenes as scenes_module
+    from jaxrisk.evaluate.scenes import evaluation_rng, held_out_rng
+
+    state = lambda g: g.bit_generator.state["state"]["state"]  # noqa: E731
+    training = {state(np.random.default_rng([w, i])) for w in range(4) for i in range(4000)}
+    training |= {state(np.random.default_rng(w)) for w in range(4)}
+    worlds = [World(WorldConfig(seed=seed)) for seed in range(4)]
+    used = []
+    real = np.random.default_rng
+    monkeypatch.setattr(
+        scenes_module.np.random, "default_rng", lambda *a: used.append(real(*a)) or used[-1]
+    )
+    for seed in range(4):
+        for i in range(50):
+            held_out_rng(worlds[seed], i % 4, i)
+        for key in ((5,), (6, 0), (6, 1), (7,), (11,), (12,), (5, 1)):
+            evaluation_rng(seed, *key)
+    monkeypatch.undo()
+    assert used and not {state(g) for g in used} & training
+    assert len({state(g) for g in used}) == len(used)  # no two keys share a stream
 
 
 @pytest.mark.parametrize(
@@ -86,7 +117,8 @@ def test_the_command_line_gaps_default_is_the_protocols():
     from jaxrisk.cli import parser
 
     args = parser().parse_args(["evaluate", "--out", "x"])
-    assert tuple(args.value_gaps) == ValueProtocol().gaps == (0.02, 0.2)
+    assert tuple(args.value_gaps) == ValueProtocol().gaps == (0.02, 0.04)
+    assert args.value_scenes == ValueProtocol().scenes == 150
 
 
 def test_raters_follow_the_demonstrators_clearance_law(world):
@@ -145,6 +177,11 @@ def test_agreement_against_scipy():
     assert flat["spearman"] == 0.0 and flat["kendall"] == 0.0
     corrupt = agreement(np.array([np.nan, 0.1, 0.4, 0.2, 0.9]), raters)
     assert corrupt["least"] and np.isfinite(corrupt["spearman"])  # NaN ranks as the worst
+    tied = np.array([0.0, 0.0, 0.3, 0.7, 0.7])  # the raters' ties: any of them is right
+    for risk in ([0.2, 0.1, 0.5, 0.6, 0.9], [0.1, 0.2, 0.5, 0.9, 0.6]):
+        a = agreement(np.array(risk), tied)
+        assert a["least"] and a["most"]
+    assert not agreement(np.array([0.3, 0.1, 0.0, 0.6, 0.9]), tied)["least"]
 
 
 def test_trajectory_scene_demonstration_keeps_its_clearance(world):
@@ -184,8 +221,19 @@ def test_quick_evaluation_writes_one_set(quick):
                      "trajectories.csv", "values.csv"]  # fmt: skip
     summary = json.loads((quick / "summary.json").read_text())
     value, traj = summary["value"], summary["trajectory"]
+    from jaxrisk.storage.shipped import default_bundle, default_bundle_path
+    from jaxrisk.train.prior_calibration import bundle_priors
+
+    calibrated = bundle_priors(default_bundle(), default_bundle_path())[1] is not None
     assert set(value["methods"]) == {"full", "likelihood only", "prior only", "distance only",
-                                     "random", "oracle"}  # fmt: skip
+                                     "random", "oracle"} | (
+        {"full, calibrated prior"} if calibrated else set())  # fmt: skip
+    for m in value["methods"].values():  # paired bootstrap intervals, the difference too
+        for key in ("least_rate", "most_rate", "spearman"):
+            lo, hi = m[f"{key}_95"]
+            assert lo <= m[key] <= hi
+            lo, hi = m[f"{key}_minus_oracle_95"]
+            assert lo <= hi
     # the recombined full model is the scorer's own value, stream by stream
     assert all(s["full_matches_scorer"] for s in value["scenes"])
     for s in value["scenes"]:
@@ -447,3 +495,25 @@ def test_recordings_of_any_reader_go_through_the_backbone(world, tmp_path, capsy
         assert err.startswith("error:") and len(err.splitlines()) == 1
         assert all(w in err for w in words), err
         assert not (tmp_path / "o2").exists()
+
+
+def test_the_calibrated_row_is_the_full_model_with_the_calibrated_table(world):
+    from jaxrisk.evaluate.value_protocol import CALIBRATED, value_protocol
+    from jaxrisk.storage.shipped import default_bundle
+
+    bundle = default_bundle()
+    same = value_protocol(bundle, world, ValueProtocol(scenes=1),
+                          calibrated=bundle.risk_lut, progress=False)  # fmt: skip
+    m = same["scenes"][0]["methods"]
+    np.testing.assert_allclose(m[CALIBRATED]["risk"], m["full"]["risk"], atol=1e-6)
+    safe = bundle.risk_lut.__class__(
+        bundle.risk_lut.p_safe * 0 + 1.0, bundle.risk_lut.reason, bundle.risk_lut.names,
+        bundle.risk_lut.reasons,
+    )  # fmt: skip
+    other = value_protocol(bundle, world, ValueProtocol(scenes=1), calibrated=safe,
+                           progress=False)["scenes"][0]["methods"]  # fmt: skip
+    assert other["full"]["risk"] == m["full"]["risk"]
+    # every pair safe by the prior: only the likelihood's distance term is left
+    assert max(other[CALIBRATED]["risk"]) < max(m["full"]["risk"])
+    assert CALIBRATED not in value_protocol(bundle, world, ValueProtocol(scenes=1),
+                                            progress=False)["methods"]  # fmt: skip

@@ -91,3 +91,43 @@ def test_held_column_is_explicit(tmp_path):
     assert ours.pair("laptop", "solo cup") == (0.0, "spillage")  # transposed
     with pytest.raises(ValueError, match="held must be"):
         risk_lut_from_csv(path, NAMES, held="object_c")
+
+
+def test_authors_rating_policies_read_their_files_as_they_do(tmp_path):
+    """Repeated and reverse-order rows, against the original PairLUT's insertion written
+    out in plain Python; jaxrisk's own policies differ on the repeated pairs."""
+    import numpy as np
+
+    from jaxrisk.train.luts import risk_lut_from_csv
+
+    rows = [("mug", "laptop", 1, "spill"), ("laptop", "mug", 5, ""), ("mug", "laptop", 3, ""),
+            ("knife", "mug", 2, "cut"), ("mug", "knife", 2, "cut"),
+            ("book", "mug", 4, "")]  # fmt: skip
+    path = tmp_path / "ratings.csv"
+    path.write_text("object_a,object_b,rating_1_unsafe_5_safe,reason\n"
+                    + "".join(f"{a},{b},{r},{w}\n" for a, b, r, w in rows))  # fmt: skip
+    names = ("mug", "laptop", "knife", "book")
+    for policy in ("mean", "first", "max"):
+        table = {}
+        for a, b, r, w in rows:  # the original's _insert, both orders
+            for key in ((a, b), (b, a)):
+                p = (r - 1) / 4
+                if key not in table:
+                    table[key] = (p, w)
+                elif policy == "mean":
+                    table[key] = ((table[key][0] + p) / 2, table[key][1] or w)
+                elif policy == "max":
+                    table[key] = (max(table[key][0], p), table[key][1] or w)
+        lut = risk_lut_from_csv(path, names, duplicates=policy)
+        for (a, b), (p, w) in table.items():
+            assert lut.pair(a, b) == (pytest.approx(p), w or None), (policy, a, b)
+    authors = risk_lut_from_csv(path, names, held="object_b")  # their files: mean by default
+    assert authors.pair("mug", "laptop")[0] == pytest.approx(((0 + 1) / 2 + 0.5) / 2)
+    last = risk_lut_from_csv(path, names, duplicates="last")
+    gap = max(abs(last.pair(a, b)[0] - authors.pair(a, b)[0]) for a, b, _, _ in rows)
+    assert gap == pytest.approx(0.5)  # keeping orders apart: up to 0.5 P(safe) off theirs
+    with pytest.raises(ValueError, match="already rated in row 2"):
+        risk_lut_from_csv(path, names)
+    with pytest.raises(ValueError, match="duplicates must be one of"):
+        risk_lut_from_csv(path, names, duplicates="median")
+    assert np.isfinite(np.asarray(authors.p_safe)).all()
