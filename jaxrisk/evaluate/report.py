@@ -16,15 +16,24 @@ def _markdown(head: tuple[str, ...], rows: list[str]) -> str:
     return "\n".join(["| " + " | ".join(head) + " |", "|---" * len(head) + "|", *rows])
 
 
+def _ci(s: dict, key: str, fmt: str) -> str:
+    """`` [lo, hi]`` of a summary's 95 % interval (empty without one)."""
+    lo_hi = s.get(f"{key}_95")
+    return "" if lo_hi is None else f" [{format(lo_hi[0], fmt)}, {format(lo_hi[1], fmt)}]"
+
+
 def value_table(value: dict) -> str:
-    """Table 1's form: one row per model / ablation."""
+    """Table 1's form: one row per model / ablation, with paired bootstrap 95 % intervals
+    and the difference of ρ to the oracle row."""
     rows = [
-        f"| {name} | {s['least_hits']}/{s['scenes']} ({s['least_rate']:.0f} %) | "
-        f"{s['most_hits']}/{s['scenes']} ({s['most_rate']:.0f} %) | "
-        f"{s['spearman']:.3f} | {s['kendall']:.3f} |"
+        f"| {name} | {s['least_hits']}/{s['scenes']} ({s['least_rate']:.0f} %"
+        f"{_ci(s, 'least_rate', '.0f')}) | "
+        f"{s['most_hits']}/{s['scenes']} ({s['most_rate']:.0f} %{_ci(s, 'most_rate', '.0f')}) | "
+        f"{s['spearman']:.3f}{_ci(s, 'spearman', '.3f')} | {s['kendall']:.3f} | "
+        f"{_ci(s, 'spearman_minus_oracle', '+.3f').strip() or '—'} |"
         for name, s in value["methods"].items()
     ]
-    return _markdown(("model", *COLUMNS_VALUE), rows)
+    return _markdown(("model", *COLUMNS_VALUE, "ρ − oracle, 95 %"), rows)
 
 
 def _cell(x, fmt: str) -> str:

@@ -16,7 +16,8 @@ Rows, from the same per-pixel likelihood g(d), prior h and distance d:
 - ``full, calibrated prior``: the same with the prior calibrated by the demonstrations
   (:mod:`jaxrisk.train.prior_calibration`; only where the bundle holds or can compute one);
 - ``likelihood only``: h = ½ everywhere, r = 1 − g(d) · h'(d; ½);
-- ``prior only``: no distance, r = 1 − h (the LLM's table);
+- ``prior only``: no distance, r = 1 − h (the LLM's table); ``prior only, calibrated``:
+  the same with the calibrated table;
 - ``distance only``: no semantics — every feature replaced by one generic feature (the
   mean of the object LUT's centroids), so g is one curve of distance alone, and h = ½;
 - ``random``: uniform random stream risks;
@@ -47,7 +48,9 @@ from jaxrisk.evaluate.scenes import GAPS, HELD_SIZE, candidate_path, evaluation_
 from jaxrisk.world.sim import Box, World
 
 CALIBRATED = "full, calibrated prior"
-ABLATIONS = ("full", CALIBRATED, "likelihood only", "prior only", "distance only", "random")
+CALIBRATED_PRIOR_ONLY = "prior only, calibrated"
+ABLATIONS = ("full", CALIBRATED, "likelihood only", "prior only", CALIBRATED_PRIOR_ONLY,
+             "distance only", "random")  # fmt: skip
 METHODS = (*ABLATIONS, "oracle")
 BOOTSTRAP = 2000  # resamples of the scenes for the intervals
 MAX_GAP = 0.3  # metres: a candidate still moves towards its object (ring radius ≥ 0.45 m)
@@ -128,14 +131,13 @@ def ablation_risks(
     Args:
         result: the scorer's result (images) on the streams ``[n, T, ...]``.
         generic: the result on the same streams with every feature the generic one.
-        calibrated: the result with the calibrated prior (None: no such row).
+        calibrated: the calibrated prior per pixel ``[n, T, H, W]`` (None: no such row).
         depth: ``[n, T, H, W]``; intrinsics ``[4]``; position ``[n, T, 3]``.
         hazard: ``[n, T, H, W]`` the true hazard of each pixel's object, NaN on support
             surfaces (for the ``oracle``).
     """
-    prior = None if calibrated is None else calibrated.images.prior
     risks = _ablation_program(
-        result.images, generic.images, prior, depth, intrinsics, position, hazard, config
+        result.images, generic.images, calibrated, depth, intrinsics, position, hazard, config
     )
     return {k: np.asarray(v) for k, v in risks.items()}
 
@@ -158,7 +160,8 @@ def _ablation_program(
         "oracle": 1.0 - true_g * att(true_h),
     }
     if calibrated is not None:
-        risks[CALIBRATED] = 1.0 - g * att(calibrated[:, :, 0])
+        risks[CALIBRATED] = 1.0 - g * att(calibrated)
+        risks[CALIBRATED_PRIOR_ONLY] = 1.0 - calibrated
     frame = jax.vmap(jax.vmap(lambda r, v: config.frame_stat(r.reshape(-1), v.reshape(-1))))
     out = {}
     for name, r in risks.items():
@@ -169,6 +172,16 @@ def _ablation_program(
 
 
 TIE = 1e-9  # raters' risks this close are tied
+
+
+def calibrated_prior(scorer: Scorer, batch: dict, position, name: str, kw: dict) -> np.ndarray:
+    """The calibrated table's prior per pixel ``[n, T, H, W]``: the scorer again with the
+    calibrated table (the network's program is shared: only the table's leaves differ)."""
+    again = scorer(
+        batch["features"], batch["depth"], scorer.held(names=[name]), held_position=position,
+        **kw,
+    )  # fmt: skip
+    return np.asarray(again.images.prior)[:, :, 0]
 
 
 def agreement(risk: np.ndarray, raters: np.ndarray) -> dict:
@@ -244,7 +257,9 @@ def value_protocol(
     config = protocol.score_config()
     scorer = Scorer(bundle, config)
     cal_scorer = None if calibrated is None else Scorer(bundle.with_risk_lut(calibrated), config)
-    methods = tuple(m for m in METHODS if m != CALIBRATED or calibrated is not None)
+    methods = tuple(
+        m for m in METHODS if calibrated is not None or m not in (CALIBRATED, CALIBRATED_PRIOR_ONLY)
+    )
     ego = ego_world(world, protocol.camera_height, protocol.zoom)
     generic = generic_feature(bundle)
     rng = evaluation_rng(seed, 5)
@@ -278,12 +293,9 @@ def value_protocol(
         plain = np.broadcast_to(generic, batch["features"].shape)
         blank = scorer.held(features=generic[None])
         generic_result = scorer(plain, batch["depth"], blank, held_position=position, **kw)
-        cal_result = None
-        if cal_scorer is not None:
-            cal_result = cal_scorer(
-                batch["features"], batch["depth"], cal_scorer.held(names=[name]),
-                held_position=position, **kw,
-            )  # fmt: skip
+        cal_prior = None
+        if calibrated is not None:
+            cal_prior = calibrated_prior(cal_scorer, batch, position, name, kw)
         truth = np.array([np.nan, *scene.hazard, 0.0], np.float32)  # table, boxes, held
         risks = ablation_risks(
             result,
@@ -293,7 +305,7 @@ def value_protocol(
             batch["position"],
             truth[batch["mask"]],
             config,
-            cal_result,
+            cal_prior,
         )
         risks["random"] = rng.uniform(size=len(scene.boxes))
         risks = {name: risks[name] for name in methods}

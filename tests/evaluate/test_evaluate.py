@@ -227,7 +227,7 @@ def test_quick_evaluation_writes_one_set(quick):
     calibrated = bundle_priors(default_bundle(), default_bundle_path())[1] is not None
     assert set(value["methods"]) == {"full", "likelihood only", "prior only", "distance only",
                                      "random", "oracle"} | (
-        {"full, calibrated prior"} if calibrated else set())  # fmt: skip
+        {"full, calibrated prior", "prior only, calibrated"} if calibrated else set())  # fmt: skip
     for m in value["methods"].values():  # paired bootstrap intervals, the difference too
         for key in ("least_rate", "most_rate", "spearman"):
             lo, hi = m[f"{key}_95"]
@@ -515,5 +515,6 @@ def test_the_calibrated_row_is_the_full_model_with_the_calibrated_table(world):
     assert other["full"]["risk"] == m["full"]["risk"]
     # every pair safe by the prior: only the likelihood's distance term is left
     assert max(other[CALIBRATED]["risk"]) < max(m["full"]["risk"])
+    assert other["prior only, calibrated"]["risk"] == pytest.approx([0.0] * 5, abs=1e-6)
     assert CALIBRATED not in value_protocol(bundle, world, ValueProtocol(scenes=1),
                                             progress=False)["methods"]  # fmt: skip
