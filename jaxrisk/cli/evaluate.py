@@ -35,14 +35,21 @@ def add_parsers(sub) -> None:
         help="value-protocol scenes (0: skip it)" + D,
     )
     p.add_argument(
+        "--value-protocol",
+        choices=("paper", "distance"),
+        default="paper",
+        help="paper: the paper's streams, all coming right up to what they approach (gaps "
+        "2–4 cm, P75 of a frame); distance: gaps 2–20 cm, so how close matters too (P99 of "
+        "a frame, the camera further ahead; docs/evaluation.md)" + D,
+    )
+    p.add_argument(
         "--value-gaps",
         type=non_negative_float,
         nargs=2,
-        default=(0.02, 0.04),
+        default=None,
         metavar=("LOW", "HIGH"),
-        help="the gap (m) each value candidate stops short of its object, "
-        "drawn uniformly from LOW…HIGH (0.02 0.04: the paper's streams, all "
-        "coming right up to what they approach; 0.02 0.2: the distance matters too)" + D,
+        help="the gap (m) each value candidate stops short of its object, drawn uniformly "
+        "from LOW…HIGH (default: the --value-protocol's, 0.02 0.04 or 0.02 0.2)",
     )
     p.add_argument(
         "--demonstrator",
@@ -202,7 +209,9 @@ def run(args) -> int:
         value, trajectory = QUICK["value"], QUICK["trajectory"]
     else:
         try:  # the gaps are checked even when the protocol is skipped
-            value = ValueProtocol(scenes=args.value_scenes or 1, gaps=tuple(args.value_gaps))
+            preset = ValueProtocol.distance if args.value_protocol == "distance" else ValueProtocol
+            changes = {} if args.value_gaps is None else dict(gaps=tuple(args.value_gaps))
+            value = preset(scenes=args.value_scenes or 1, **changes)
         except ValueError as e:
             raise ValueError(f"--value-gaps {' '.join(map(str, args.value_gaps))}: {e}") from None
         value = value if args.value_scenes else None

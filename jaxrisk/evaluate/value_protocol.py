@@ -109,6 +109,15 @@ class ValueProtocol:
                 f"stand 0.45–0.6 m from the start), got {gaps!r}"
             )
 
+    @classmethod
+    def distance(cls, **changes) -> "ValueProtocol":
+        """The distance-varying protocol: gaps 2–20 cm, so how close matters as well as
+        what is approached. A 4–7 cm object 20 cm away fills little of any frame, so the
+        frame statistic is P99 (as the demo's) and the camera looks 20 cm ahead at 2× zoom
+        — chosen by the oracle row on the tuning stream (P75 there: oracle ρ ≈ 0)."""
+        preset = dict(gaps=(0.02, 0.2), quantile=0.99, zoom=2.0, look_ahead=0.2)
+        return cls(**{**preset, **changes})
+
     def score_config(self) -> ScoreConfig:
         return ScoreConfig(
             outputs="images",

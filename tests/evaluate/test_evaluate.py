@@ -117,8 +117,11 @@ def test_the_command_line_gaps_default_is_the_protocols():
     from jaxrisk.cli import parser
 
     args = parser().parse_args(["evaluate", "--out", "x"])
-    assert tuple(args.value_gaps) == ValueProtocol().gaps == (0.02, 0.04)
+    assert args.value_gaps is None and args.value_protocol == "paper"
+    assert ValueProtocol().gaps == (0.02, 0.04) and ValueProtocol().quantile == 0.75
     assert args.value_scenes == ValueProtocol().scenes == 150
+    far = ValueProtocol.distance(scenes=3)
+    assert far.gaps == (0.02, 0.2) and far.quantile == 0.99 and far.scenes == 3
 
 
 def test_raters_follow_the_demonstrators_clearance_law(world):
