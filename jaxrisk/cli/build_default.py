@@ -4,8 +4,9 @@
 
 Simulate recordings → pipeline (trajectories, central objects, distances, CDFs, exact
 Bézier fits, feature pairs) → hold out 10 % of category pairs and 20 % of the remaining
-trajectories → train a small likelihood → object LUT by k-means over synthetic views of
-all 338 categories → the graded offline risk LUT → save the bundle with
+trajectories → train a small likelihood → object LUT by k-means over the recordings' own
+views of each category → the graded offline risk LUT (the language model's stand-in),
+calibrated by the demonstrations with --calibrate-prior → save the bundle with
 ``train_report.json`` (timings, Spearman ρ, sizes) inside it, replacing the old one only
 when the new one is complete.
 """

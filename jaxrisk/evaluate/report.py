@@ -109,9 +109,11 @@ def report_markdown(summary: dict) -> str:
             f"{100 * c['gaps'][0]:g}–{100 * c['gaps'][1]:g} cm short of its object; first and "
             f"last {c['first_last']} of {c['frames']} frames, "
             f"P{100 * c['quantile']:.0f} frame value, mean; raters: "
-            "the demonstrator's wanted clearance of the object approached, less the "
-            "distance kept. The oracle row is the same posterior with the demonstrator's "
-            "own likelihood and prior: what a perfectly trained bundle would score.",
+            "the demonstrator's own risk of each approach (its hazard of the object "
+            "approached, times P(it would not come as close)); 95 % intervals: paired "
+            "bootstrap over the scenes. The oracle row is the same posterior with the "
+            "demonstrator's own likelihood and table: what a perfectly trained bundle would "
+            "score.",
             "",
             value_table(v),
         ]

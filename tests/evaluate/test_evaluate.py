@@ -251,7 +251,7 @@ def test_quick_evaluation_writes_one_set(quick):
             assert m["reached"] or m["failed"], name
     report = (quick / "report.md").read_text()
     assert "Table 1" in report and "Table 2" in report
-    assert "each stopping 2–20 cm short of its object" in report  # the gaps it ran with
+    assert "each stopping 2–4 cm short of its object" in report  # the gaps it ran with
     rows = (quick / "trajectories.csv").read_text().splitlines()
     assert rows[0] == "scene,method,index,x,y,z" and len(rows) > 10
     assert len(os.listdir(quick / "scenes")) == len(traj["scenes"])
@@ -269,7 +269,7 @@ def test_the_quick_evaluations_report_in_a_browser(quick, tmp_path):
     dom, shot = render(quick / "report.html", tmp_path)
     assert 'data-ready="1"' in dom and str(quick) in dom
     value = dom.split('id="value-protocol"')[1].split("</table>")[0]
-    shown = re.findall(r"<tr><td>([a-z ]+)</td>", value)
+    shown = re.findall(r"<tr><td>([a-z ,]+)</td>", value)
     want = sorted(
         summary["value"]["methods"], key=lambda m: -summary["value"]["methods"][m]["spearman"]
     )

@@ -15,7 +15,8 @@ pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" 
 def test_default_bundle_loads_and_knows_the_demo_objects():
     bundle = default_bundle()
     assert len(bundle.categories) == 338 and bundle.config.max_distance == 0.5
-    assert bundle.risk_lut.pair("solo cup", "laptop") == (0.0, "spillage")
+    p_safe, reason = bundle.risk_lut.pair("solo cup", "laptop")
+    assert p_safe <= 0.25 and reason == "spillage"  # the graded 1, calibrated or not
 
 
 def test_demo_writes_images_values_curves_and_ranking(tmp_path, capsys):

@@ -74,10 +74,18 @@ def test_named_pairs_and_their_explanations(lut, held, scene, value, reason):
         assert "[" in why and "held." in why  # names the rule that decided it
 
 
-def test_the_default_bundle_scores_with_the_graded_table(lut):
+def test_the_default_bundle_starts_from_the_graded_table(lut):
+    """Its prior is the graded table, calibrated by its demonstrations when it says so."""
+    from jaxrisk.storage.shipped import default_bundle_path
+    from jaxrisk.train.prior_calibration import llm_table, read_calibration
+
     b = default_bundle()
-    np.testing.assert_array_equal(np.asarray(b.risk_lut.p_safe), np.asarray(lut.p_safe))
+    stored = read_calibration(default_bundle_path())
+    start = llm_table(b, stored)
+    np.testing.assert_array_equal(np.asarray(start.p_safe), np.asarray(lut.p_safe))
     assert b.risk_lut.reasons == lut.reasons
+    calibrated = "calibrated" in str((b.training or {}).get("prior", ""))
+    assert calibrated == (stored is not None)
 
 
 def test_bad_files_name_the_row(tmp_path):
