@@ -296,6 +296,14 @@ def test_evaluate_refuses_a_foreign_folder_and_bad_options(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: --value-gaps 0.2 0.1: gaps must be")
     assert not os.path.exists(out)
+    assert main(["evaluate", "--demonstrator", "mine", "--out", out]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: --demonstrator 'mine': not own, prior or a ratings CSV file"]
+    bad = tmp_path / "bad.csv"
+    bad.write_text("object_a,object_b,rating_1_unsafe_5_safe,reason\nsolo cup,laptop,9,x\n")
+    assert main(["evaluate", "--demonstrator", str(bad), "--out", out]) == 2
+    assert "rating 9.0 outside 1…5" in capsys.readouterr().err
+    assert not os.path.exists(out)
 
 
 def test_demonstrated_episodes_are_the_recordings_carries(world):

@@ -225,3 +225,29 @@ def test_a_trained_bundle_carries_its_replay_file(trained):
     assert len(replay) <= REPLAY_ROWS and replay.held.dtype == np.float32
     norms = np.linalg.norm(replay.held, axis=1)
     np.testing.assert_allclose(norms, 1.0, atol=2e-3)  # float16 storage of unit features
+
+
+def test_train_and_adapt_calibrate_the_prior_from_every_approach(trained, capsys):
+    from jaxrisk.storage.bundles import load_bundle
+    from jaxrisk.train.prior_calibration import read_approaches
+
+    tmp, world, new = trained
+    before = read_approaches(tmp / "B")  # every trained bundle keeps its approaches
+    assert before is not None and len(before) > 0
+    old = [str(tmp / f"old{i}.npz") for i in range(3)]
+    argv = ["train", "--recordings", *old, "--out", str(tmp / "C"), "--epochs", "1",
+            "--heads", "4", "--calibrate-prior"]  # fmt: skip
+    assert main(argv) == 0
+    record = load_bundle(tmp / "C").training["prior_calibration"]
+    assert record["approaches"] in (0, len(before)) and "note" in record
+    out = tmp / "C2"
+    argv = ["adapt", "--bundle", str(tmp / "C"), "--recordings", *new, "--out", str(out),
+            "--epochs", "1", "--calibrate-prior"]  # fmt: skip
+    assert main(argv) == 0
+    assert "prior calibration" in capsys.readouterr().out
+    after = read_approaches(out)
+    assert len(after) > len(before)  # the bundle's approaches and the new ones
+    adapted = load_bundle(out)
+    assert adapted.training["adaptations"][-1]["prior_calibration"]["note"]
+    assert adapted.training["prior_calibration"] == adapted.training["adaptations"][-1][
+        "prior_calibration"]  # fmt: skip
