@@ -2,6 +2,8 @@
 
 import os
 
+from jaxrisk.cli.options import add_ratings_options
+
 IMPORT_EXAMPLE = """examples:
   jaxrisk bundle import-original --checkpoint best.pt --lut-model lut_model/ --out B
   jaxrisk score --backbone facebook/dinov3-vitl16-pretrain-lvd1689m --bundle B ...
@@ -167,20 +169,7 @@ def add_parsers(sub) -> None:
     )
     sp.add_argument("--bundle", required=True, help="bundle to start from")
     sp.add_argument("--ratings", required=True, help="ratings CSV (e.g. from jaxrisk prior build)")
-    sp.add_argument(
-        "--ratings-held",
-        choices=("object_a", "object_b"),
-        default="object_a",
-        help="the column naming the held object (object_b: the original authors' CSV)",
-    )
-    sp.add_argument(
-        "--ratings-duplicates",
-        choices=("error", "last", "mean", "first", "max"),
-        default=None,
-        help="a pair rated more than once: error, last (a later row wins) or the original "
-        "authors' mean / first / max, both orders pooled (default: mean with "
-        "--ratings-held object_b, the authors' files; else error)",
-    )
+    add_ratings_options(sp)
     sp.add_argument(
         "--unknown",
         choices=("error", "skip"),

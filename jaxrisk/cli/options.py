@@ -1,5 +1,5 @@
-"""Options shared by ``jaxrisk score`` and ``jaxrisk batch``: the models, held objects,
-how recordings are read and which pictures are written."""
+"""Options shared by several commands: the models, held objects, how recordings are read,
+which pictures are written and how a ratings table is read."""
 
 from jaxrisk.cli.help import non_negative_float, positive_float, positive_int
 
@@ -58,6 +58,25 @@ def add_model_options(p, *, backbone_required: bool = False) -> None:
     )
     add_matmul_option(p)
     add_risk_options(p)
+
+
+def add_ratings_options(p) -> None:
+    """``--ratings-held`` and ``--ratings-duplicates``: how a ratings CSV is read."""
+    p.add_argument(
+        "--ratings-held",
+        choices=("object_a", "object_b"),
+        default="object_a",
+        help="the ratings column naming the held object: object_a (jaxrisk) or object_b "
+        "(the original authors' CSV)" + D,
+    )
+    p.add_argument(
+        "--ratings-duplicates",
+        choices=("error", "last", "mean", "first", "max"),
+        default=None,
+        help="a pair rated more than once: error, last (a later row wins) or the original "
+        "authors' mean / first / max, both orders pooled (default: mean with "
+        "--ratings-held object_b, the authors' files; else error)",
+    )
 
 
 def add_risk_options(p) -> None:

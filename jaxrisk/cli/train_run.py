@@ -17,6 +17,7 @@ import argparse
 import time
 
 from jaxrisk.cli.help import positive_int
+from jaxrisk.cli.options import add_ratings_options
 from jaxrisk.train.targets import TARGETS
 
 
@@ -33,21 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--ratings", help="risk LUT CSV (object_a, object_b, rating_1_unsafe_5_safe, reason)"
     )
-    p.add_argument(
-        "--ratings-held",
-        choices=("object_a", "object_b"),
-        default="object_a",
-        help="the ratings column naming the held object: object_a (jaxrisk) or object_b "
-        "(the original authors' CSV)",
-    )
-    p.add_argument(
-        "--ratings-duplicates",
-        choices=("error", "last", "mean", "first", "max"),
-        default=None,
-        help="a pair rated more than once: error, last (a later row wins) or the original "
-        "authors' mean / first / max, both orders pooled (default: mean with "
-        "--ratings-held object_b, the authors' files; else error)",
-    )
+    add_ratings_options(p)
     p.add_argument(
         "--calibrate-prior",
         action="store_true",
