@@ -67,6 +67,19 @@ def add_parsers(sub) -> None:
         help="trajectory-protocol scenes (0: skip it)",
     )
     p.add_argument(
+        "--policy-epochs",
+        type=positive_int,
+        default=400,
+        help="the learned policy's most training epochs" + D,
+    )
+    p.add_argument(
+        "--policy-patience",
+        type=non_negative_int,
+        default=40,
+        help="stop the policy's training after this many epochs without a better "
+        "validation loss (0: train every epoch)" + D,
+    )
+    p.add_argument(
         "--quick",
         action="store_true",
         help="a smoke test of every stage: 2 value, 1 trajectory scene",
@@ -176,6 +189,7 @@ def backbone_features(path: str, bundle):
 
 
 def run(args) -> int:
+    from jaxrisk.evaluate.policy import PolicyConfig
     from jaxrisk.evaluate.run import QUICK, evaluate_bundle
     from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol
     from jaxrisk.evaluate.value_protocol import ValueProtocol
@@ -215,8 +229,9 @@ def run(args) -> int:
         except ValueError as e:
             raise ValueError(f"--value-gaps {' '.join(map(str, args.value_gaps))}: {e}") from None
         value = value if args.value_scenes else None
+        policy = PolicyConfig(epochs=args.policy_epochs, patience=args.policy_patience or None)
         trajectory = (
-            TrajectoryProtocol(scenes=args.trajectory_scenes, pieces=args.pieces)
+            TrajectoryProtocol(scenes=args.trajectory_scenes, pieces=args.pieces, policy=policy)
             if args.trajectory_scenes
             else None
         )
@@ -237,12 +252,18 @@ def run(args) -> int:
         bundle_name=args.bundle or "embedded default",
         progress=not args.no_progress,
     )
-    from jaxrisk.evaluate.report import recorded_table, trajectory_table, value_table
+    from jaxrisk.evaluate.report import (
+        kinds_table,
+        recorded_table,
+        trajectory_table,
+        value_table,
+    )
 
     if "value" in summary:
         print(value_table(summary["value"]))
     if "trajectory" in summary:
         print(trajectory_table(summary["trajectory"]))
+        print(kinds_table(summary["trajectory"]))
     if "recorded" in summary:
         print(recorded_table(summary["recorded"]))
     print(f"wrote {args.out}/report.md and report.html ({summary['seconds']:.0f} s)")

@@ -4,9 +4,9 @@
   ``ego`` streams (a camera travelling with the held object);
 - :func:`~jaxrisk.evaluate.trajectory_protocol.trajectory_protocol` (Table 2): plans
   against the demonstrator, the ``policy`` baseline (a learned policy on the same
-  demonstrations), rated by ``raters`` and compared by ``dtw``; ``recorded`` runs it on
-  your own recordings;
-- ``scenes``: the held-out scenes both use;
+  demonstrations, seeing the objects ``detected`` in the camera's frame), rated by
+  ``raters`` and compared by ``dtw``; ``recorded`` runs it on your own recordings;
+- ``scenes``: the held-out scenes both use; ``bootstrap``: their paired 95 % intervals;
 - ``run``: :func:`~jaxrisk.evaluate.run.evaluate_bundle`, both, written as one output set
   with ``report`` (tables, CSVs, pictures) and ``html`` (report.html) (``jaxrisk evaluate``).
 """

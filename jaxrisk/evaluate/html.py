@@ -47,14 +47,26 @@ def _value_section(v: dict) -> str:
 def _trajectory_rows(methods: dict, total_key: str) -> list:
     return [
         [name, cell(s["dtw_median_cm"], ".1f"), cell(s["dtw_mean_best95_cm"], ".1f"),
+         cell(s.get("dtw_step_mean_cm"), ".1f"),
          cell(s.get("hazard_cost_mean")), cell(s["length_mean_m"]),
          cell(s["reached"]), cell(s[total_key]), cell(s["failed"])]
         for name, s in sorted(methods.items(), key=lambda kv: kv[1]["dtw_median_cm"])
     ]  # fmt: skip
 
 
-HEAD = ["method (by DTW)", "DTW median (cm)", "DTW mean, best 95 % (cm)", "hazard cost",
-        "length (m)", "reached", "of", "failed"]  # fmt: skip
+HEAD = ["method (by DTW)", "DTW median (cm)", "DTW mean, best 95 % (cm)",
+        "DTW per step, mean (cm)", "hazard cost", "length (m)", "reached", "of",
+        "failed"]  # fmt: skip
+KIND_HEAD = ["scenes", "method", "n", "DTW median (cm)", "DTW per step (cm)", "hazard cost"]
+
+
+def _kind_rows(kinds: dict) -> list:
+    return [
+        [kind, name, cell(s["scenes"]), cell(s["dtw_median_cm"], ".1f"),
+         cell(s["dtw_step_mean_cm"], ".1f"), cell(s["hazard_cost_mean"])]
+        for kind, methods in kinds.items()
+        for name, s in methods.items()
+    ]  # fmt: skip
 
 
 def _scene_pictures(folder: str) -> str:
@@ -91,6 +103,8 @@ def evaluation_report(folder: str, shown: str | None = None) -> str:
                 h.fragment(
                     [
                         h.table(HEAD, _trajectory_rows(t["methods"], "scenes")),
+                        h.element("h3", "by kind of scene (central objects passed)"),
+                        h.table(KIND_HEAD, _kind_rows(t.get("kinds", {}))),
                         box,
                         _scene_pictures(folder),
                     ]

@@ -1,13 +1,17 @@
 """A learned policy trained on the same demonstrations: the paper's DP / VLA analogue.
 
 Behaviour cloning of the demonstrator's carries (the training recordings' episodes,
-:func:`~jaxrisk.world.demonstrator.demonstrated`). Everything is put in the pick → place
+:func:`~jaxrisk.world.demonstrator.demonstrated`). The policy sees what the planners see:
+each scene rendered by the same top-down camera (noisy depth, feature grid) and the
+objects detected from that frame (:mod:`.detected`) — the held one is the detection at
+the pick — never the simulator's boxes. Everything is put in the pick → place
 frame (origin at the pick, x along the line), so the policy only has to learn the
 lateral offset (metres) of the path at ``stations`` evenly spaced points along the line —
-exactly how the demonstrator's paths are made. One MLP per (object, station) gives that
-object's push there (:class:`Policy`); pushes are summed (a set model: any number of
-objects, order-free). Trained with optax AdamW on MSE, 10 % of the demonstrations held
-out for early stopping (the best validation epoch is kept).
+exactly how the demonstrator's paths are made (the strong, structured baseline). One MLP
+per (object, station) gives that object's push there (:class:`Policy`); pushes are summed
+(a set model: any number of objects, order-free). Trained with optax AdamW on MSE, 10 %
+of the demonstrations held out: the best validation epoch is kept, and training stops
+after ``patience`` epochs without a better one.
 """
 
 import dataclasses
@@ -20,24 +24,42 @@ import optax
 from flax import nnx
 
 from jaxrisk.core.progress import bar
+from jaxrisk.evaluate.detected import Detections, detect_objects
 from jaxrisk.evaluate.scenes import evaluation_rng
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
+from jaxrisk.world.demo_plan import scene_observation
 from jaxrisk.world.demonstrator import demonstrated
 from jaxrisk.world.sim import Box, World
 
 
 @dataclass(frozen=True)
 class PolicyConfig:
-    """Size and training of the policy."""
+    """Size and training of the policy.
+
+    Attributes:
+        objects: the detections it reads (nearest the line first); stations: path points.
+        epochs: the most epochs; patience: stop after this many without a better
+            validation loss (None: run every epoch).
+    """
 
     objects: int = 8
     stations: int = 24
     hidden: int = 128
     epochs: int = 400
+    patience: int | None = 40
     batch_size: int = 128
     learning_rate: float = 2e-3
     weight_decay: float = 1e-4
     seed: int = 0
+
+    def __post_init__(self):
+        for name in ("objects", "stations", "hidden", "epochs", "batch_size"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"policy {name} must be an int ≥ 1, got {value!r}")
+        p = self.patience
+        if p is not None and (isinstance(p, bool) or not isinstance(p, int) or p < 1):
+            raise ValueError(f"policy patience must be an int ≥ 1 or None, got {self.patience!r}")
 
 
 class Policy(nnx.Module):
@@ -82,30 +104,46 @@ def frame_of(start: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return along, np.array([-along[1], along[0]]), length
 
 
-def policy_inputs(world: World, boxes: list[Box], held: int, start, goal, rng, k: int):
-    """Objects ``[k, 7 + 2c]`` and their mask ``[k]``: per other object (nearest the line
-    first) its along (as a fraction of the line and in metres) and lateral position, the
-    line's length, its size (metres), its observed feature and the held object's."""
-    along, normal, length = frame_of(start, goal)
-    feats = world.feature(np.array([b.category for b in boxes]), rng)
+def policy_view(camera: World, boxes: list[Box], rng: np.random.Generator) -> Detections:
+    """What the policy sees of ``boxes``: one frame of ``camera`` and its detections."""
+    obs = scene_observation(camera, boxes, rng)
+    return detect_objects(obs["depth"][0], obs["features"][0], obs["intrinsics"])
+
+
+def policy_inputs(view: Detections, start, goal, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Objects ``[k, 7 + 2c]`` and their mask ``[k]`` from the detections ``view``: per
+    detection other than the held one (the one at ``start``), nearest the line first, its
+    along (as a fraction of the line and in metres) and lateral position, the line's
+    length, its size (metres), its feature and the held object's (zeros if none is seen
+    at the pick)."""
+    start = np.asarray(start, np.float64)[:2]
+    along, normal, length = frame_of(start, np.asarray(goal, np.float64)[:2])
+    c = view.feature.shape[1]
+    held = view.nearest(start)
+    if held is not None and np.linalg.norm(view.centre[held] - start) > 0.05:
+        held = None  # nothing seen at the pick
+    held_feature = np.zeros(c, np.float32) if held is None else view.feature[held]
     rows = []
-    for j, b in enumerate(boxes):
+    for j in range(len(view)):
         if j == held:
             continue
-        rel = np.asarray(b.center, np.float64) - start
+        rel = view.centre[j] - start
         a, lat = rel @ along, rel @ normal
-        rows.append((abs(lat), [a / length, a, lat, length, *b.size], feats[j]))
+        rows.append((abs(lat), [a / length, a, lat, length, *view.size[j]], view.feature[j]))
     rows.sort(key=lambda r: r[0])
-    out = np.zeros((k, 7 + 2 * world.cfg.features), np.float32)
+    out = np.zeros((k, 7 + 2 * c), np.float32)
     mask = np.zeros(k, np.float32)
     for i, (_, geo, f) in enumerate(rows[:k]):
-        out[i] = np.concatenate([geo, f, feats[held]])
+        out[i] = np.concatenate([geo, f, held_feature])
         mask[i] = 1.0
     return out, mask
 
 
-def demonstration_set(world: World, recordings: int, cfg: PolicyConfig, progress: bool):
-    """Inputs and target offsets of every training episode (recordings ``0…n−1``)."""
+def demonstration_set(
+    world: World, camera: World, recordings: int, cfg: PolicyConfig, progress: bool
+):
+    """Inputs (each episode's scene seen by ``camera``) and target offsets of every
+    training episode (recordings ``0…n−1``)."""
     rng = evaluation_rng(world.cfg.seed, 11)
     xs, masks, ys = [], [], []
     for r in bar(range(recordings), desc="demonstrations", enabled=progress):
@@ -118,7 +156,8 @@ def demonstration_set(world: World, recordings: int, cfg: PolicyConfig, progress
             lateral = (path - start) @ normal
             if np.any(np.diff(t) < -1e-9):
                 continue  # not a monotone carry (never, for this demonstrator)
-            x, m = policy_inputs(world, ep["boxes"], ep["held"], start, goal, rng, cfg.objects)
+            view = policy_view(camera, ep["boxes"], rng)
+            x, m = policy_inputs(view, start, goal, cfg.objects)
             xs.append(x), masks.append(m), ys.append(np.interp(s, t, lateral))
     return np.stack(xs), np.stack(masks), np.stack(ys).astype(np.float32)
 
@@ -134,16 +173,26 @@ def _policy_step(model, optimizer, x, m, y):
     return loss
 
 
+def stalled(history: list[float], patience: int | None) -> bool:
+    """Whether ``patience`` epochs have passed since the best validation loss of
+    ``history`` (None: never)."""
+    if patience is None or not history:
+        return False
+    return len(history) - 1 - int(np.argmin(history)) >= patience
+
+
 def train_policy(
     world: World,
     cfg: PolicyConfig = PolicyConfig(),
     *,
+    camera: World | None = None,
     recordings: int = DEFAULT_RECORDINGS,
     progress=True,
 ) -> tuple[Policy, dict]:
-    """Behaviour-clone the demonstrator on recordings ``0…n−1``; returns the best
-    (validation) policy and a report (sizes, MSE, epochs)."""
-    x, m, y = demonstration_set(world, recordings, cfg, progress)
+    """Behaviour-clone the demonstrator on recordings ``0…n−1``, each scene seen by
+    ``camera`` (None: the world's own); returns the best (validation) policy and a report
+    (sizes, MSE, epochs run, the best epoch)."""
+    x, m, y = demonstration_set(world, camera or world, recordings, cfg, progress)
     rng = evaluation_rng(cfg.seed, 12)
     order = rng.permutation(len(y))
     n_val = max(1, len(y) // 10)
@@ -156,6 +205,8 @@ def train_policy(
     optimizer = nnx.Optimizer(model, tx, wrt=nnx.Param)
     best, best_state, history = np.inf, nnx.state(model), []
     for _ in bar(range(cfg.epochs), desc="policy epochs", enabled=progress):
+        if stalled(history, cfg.patience):
+            break
         perm = rng.permutation(tr)
         for i in range(max(1, len(tr) // cfg.batch_size)):
             b = perm[i * cfg.batch_size : (i + 1) * cfg.batch_size]
@@ -171,15 +222,18 @@ def train_policy(
         validation=int(n_val),
         best_val_mse=best,
         best_epoch=int(np.argmin(history)) + 1,
+        epochs_run=len(history),
         offset_rms=float(np.sqrt(np.mean(np.square(y[val])))),
     )
     return model, report
 
 
-def policy_path(policy: Policy, world: World, boxes, held, start, goal, rng, z: float):
-    """The policy's path ``[stations, 3]`` from ``start`` to ``goal`` (``[2]``) at height z."""
+def policy_path(policy: Policy, view: Detections, start, goal, z: float) -> np.ndarray:
+    """The policy's path ``[stations, 3]`` from ``start`` to ``goal`` (``[2]``) at height
+    ``z``, from the detections ``view`` of the scene (the held object at ``start``)."""
     cfg = policy.cfg
-    x, m = policy_inputs(world, boxes, held, start, goal, rng, cfg.objects)
+    start, goal = np.asarray(start, np.float64)[:2], np.asarray(goal, np.float64)[:2]
+    x, m = policy_inputs(view, start, goal, cfg.objects)
     offset = np.asarray(policy(jnp.asarray(x[None]), jnp.asarray(m[None])))[0].astype(np.float64)
     offset[0] = offset[-1] = 0.0  # it starts at the pick and ends at the place
     along, normal, length = frame_of(start, goal)

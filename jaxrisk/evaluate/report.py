@@ -40,13 +40,17 @@ def _cell(x, fmt: str) -> str:
     return "—" if x is None else format(x, fmt)
 
 
-def trajectory_table(trajectory: dict) -> str:
-    """Table 2's form: DTW to the demonstration and the raters' judgement, per method."""
+def trajectory_table(trajectory: dict, methods: dict | None = None) -> str:
+    """Table 2's form: DTW to the demonstration (the paper's form and the mean per-step
+    deviation) and the raters' judgement, per method, with paired bootstrap 95 % intervals
+    and the difference of median DTW to MPPI (``methods``: one kind of scene's summaries)."""
     head = (
         "method",
         "DTW median (cm)",
         "DTW mean, best 95 % (cm)",
+        "DTW per step, mean (cm)",
         "hazard cost (mean)",
+        "DTW median − MPPI, 95 %",
         "min clearance to hazardous, median (m)",
         "collisions",
         "length (m)",
@@ -54,12 +58,29 @@ def trajectory_table(trajectory: dict) -> str:
         "failed",
     )
     rows = [
-        f"| {name} | {s['dtw_median_cm']:.1f} | {s['dtw_mean_best95_cm']:.1f} | "
-        f"{s['hazard_cost_mean']:.3f} | {_cell(s['min_clearance_hazardous_median_m'], '+.3f')}"
+        f"| {name} | {s['dtw_median_cm']:.1f}{_ci(s, 'dtw_median_cm', '.1f')} | "
+        f"{s['dtw_mean_best95_cm']:.1f} | "
+        f"{s['dtw_step_mean_cm']:.1f}{_ci(s, 'dtw_step_mean_cm', '.1f')} | "
+        f"{s['hazard_cost_mean']:.3f}{_ci(s, 'hazard_cost_mean', '.3f')} | "
+        f"{_ci(s, 'dtw_median_cm_minus_mppi', '+.1f').strip() or '—'} | "
+        f"{_cell(s['min_clearance_hazardous_median_m'], '+.3f')}"
         f" | {s['collisions']} | {s['length_mean_m']:.3f} | {s['reached']}/{s['scenes']} | "
         f"{s['failed']} |"
-        for name, s in trajectory["methods"].items()
+        for name, s in (methods or trajectory["methods"]).items()
     ]
+    return _markdown(head, rows)
+
+
+def kinds_table(trajectory: dict) -> str:
+    """Per kind of scene (no, one, several central objects): each method's median DTW,
+    mean per-step DTW and hazard cost."""
+    rows = [
+        f"| {kind} | {name} | {s['scenes']} | {s['dtw_median_cm']:.1f} | "
+        f"{s['dtw_step_mean_cm']:.1f} | {s['hazard_cost_mean']:.3f} |"
+        for kind, methods in trajectory.get("kinds", {}).items()
+        for name, s in methods.items()
+    ]
+    head = ("scenes", "method", "n", "DTW median (cm)", "DTW per step (cm)", "hazard cost")
     return _markdown(head, rows)
 
 
@@ -126,9 +147,17 @@ def report_markdown(summary: dict) -> str:
             f"{c['scenes']} scenes; α = {c['alpha']}; DTW in the top view, each path "
             f"resampled to {c['dtw_points']} points by arc length; uniform radius "
             f"{t['uniform_radius']['radius']:g} m"
-            + (" (tuned on separate scenes)." if c["uniform_radius"] is None else "."),
+            + (" (tuned on separate scenes)." if c["uniform_radius"] is None else ".")
+            + " The learned policy sees the objects detected in the same camera's frame."
+            " DTW per step: the mean deviation along the optimal warping (the paper's form"
+            " grows with the warping's length). 95 % intervals: paired bootstrap over the"
+            " scenes.",
             "",
             trajectory_table(t),
+            "",
+            "By kind of scene (the central objects the demonstration passed):",
+            "",
+            kinds_table(t),
         ]
     if r:
         c = r["config"]

@@ -11,7 +11,8 @@ object, and each method plans from the pick to the place at the carry height:
 - ``uniform radius``: the corridor planner around one radius for every object point
   (points above the table plane), no semantics — geometric avoidance;
 - ``learned policy``: behaviour cloning of the same demonstrations the bundle is trained
-  on (:mod:`.policy`), from the objects' positions, sizes and features, pick and place.
+  on (:mod:`.policy`), from the objects detected in a frame of the same camera (the
+  scene with the held object at its pick), pick and place.
 
 Each path is compared with the demonstrator's own carry (DTW in the top view,
 :mod:`.dtw`) and judged by the raters (:func:`~jaxrisk.evaluate.raters.path_metrics`).
@@ -30,8 +31,9 @@ from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.progress import bar
 from jaxrisk.core.values import FrameQuantile
-from jaxrisk.evaluate.dtw import best_share, dtw_cm
-from jaxrisk.evaluate.policy import PolicyConfig, policy_path, train_policy
+from jaxrisk.evaluate.bootstrap import BOOTSTRAP, TRAJECTORY, bootstrap_samples, interval
+from jaxrisk.evaluate.dtw import best_share, dtw_cm, dtw_step_cm
+from jaxrisk.evaluate.policy import PolicyConfig, policy_path, policy_view, train_policy
 from jaxrisk.evaluate.raters import carried_positions, path_metrics
 from jaxrisk.evaluate.scenes import evaluation_rng, trajectory_scene
 from jaxrisk.maps.buffer import buffer_radii
@@ -45,6 +47,8 @@ from jaxrisk.world.demo_plan import PLANNER, planar, scene_observation
 from jaxrisk.world.sim import World
 
 METHODS = ("corridor", "mppi", "straight", "uniform radius", "learned policy")
+KINDS = ("no central object", "one central object", "several central objects")
+REFERENCE = "mppi"  # the method every other is compared with, scene by scene
 RADII = (0.04, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2)  # the uniform radii tried (m)
 
 
@@ -185,7 +189,11 @@ def plan_methods(world, bundle, scene, protocol, seed: int, policy, radius: floa
     extra = {
         "uniform radius": lambda corridor: corridor(uniform_balls(one, radius, table)),
         "learned policy": lambda _: policy_path(
-            policy, world, scene.boxes, scene.held, scene.pick, scene.place, m["rng"], m["z"]
+            policy,
+            policy_view(observer(world, protocol.cell_px), scene.boxes, m["rng"]),
+            scene.pick,
+            scene.place,
+            m["z"],
         ),
     }
     steps = len(scene.path) - 1
@@ -236,7 +244,11 @@ def trajectory_protocol(
     scenes=[per scene: objects, demonstration, per method path, DTW and metrics])``."""
     scenes, per_method = [], {m: [] for m in (*METHODS, "demonstration")}
     policy, policy_report = train_policy(
-        world, protocol.policy, recordings=protocol.policy_recordings, progress=progress
+        world,
+        protocol.policy,
+        camera=observer(world, protocol.cell_px),
+        recordings=protocol.policy_recordings,
+        progress=progress,
     )
     radius, tuning = tune_uniform_radius(world, bundle, protocol, seed, progress)
     for i in bar(range(protocol.scenes), desc="trajectory scenes", enabled=progress):
@@ -255,35 +267,61 @@ def trajectory_protocol(
                 for b in others
             ],
             central=[world.names[scene.boxes[c].category] for c in scene.central],
+            kind=scene_kind(scene.central),
             failed=planned["failed"],
             methods={},
         )
         for method, path in (("demonstration", reference), *planned["paths"].items()):
             metrics = path_metrics(world, held, others, path, scene.place)
             metrics["dtw_cm"] = dtw_cm(path, reference, protocol.dtw_points)
+            metrics["dtw_step_cm"] = dtw_step_cm(path, reference, protocol.dtw_points)
             metrics["failed"] = method in planned["failed"]
             per_method[method].append(metrics)
             entry["methods"][method] = dict(metrics, path=np.round(path, 5).tolist())
         scenes.append(entry)
+    samples = bootstrap_samples(len(scenes), seed, TRAJECTORY)
+    kinds = [s["kind"] for s in scenes]
+    by_kind = {}
+    for kind in KINDS:
+        keep = [i for i, k in enumerate(kinds) if k == kind]
+        if keep:
+            by_kind[kind] = {
+                m: trajectory_summary([v[i] for i in keep]) for m, v in per_method.items()
+            }
     return dict(
-        config=dict(protocol.__dict__, seed=seed),
+        config=dict(protocol.__dict__, seed=seed, bootstrap=BOOTSTRAP),
         policy=policy_report,
         uniform_radius=dict(radius=radius, tuning_median_dtw_cm=tuning),
-        methods={m: trajectory_summary(v) for m, v in per_method.items()},
+        methods={
+            m: trajectory_summary(v, samples, per_method[REFERENCE]) for m, v in per_method.items()
+        },
+        kinds=by_kind,
         scenes=scenes,
     )
 
 
-def trajectory_summary(rows: list[dict]) -> dict:
-    """DTW median / mean of the best 95 %, hazard cost, clearance, length, goal reached."""
+def scene_kind(central: list) -> str:
+    """A scene's row of :data:`KINDS` by how many central objects its demonstration passed."""
+    return KINDS[min(len(central), 2)]
+
+
+def trajectory_summary(rows: list[dict], samples=None, reference=None) -> dict:
+    """DTW (the paper's form: median, mean of the best 95 %; the mean per-step deviation:
+    mean, median), hazard cost, clearance, length, goal reached; with ``samples``
+    (bootstrap scene indices ``[B, n]``) the 95 % intervals of the DTW medians, the mean
+    per-step DTW and the mean hazard cost, and with ``reference`` (another method's rows,
+    the same scenes) the intervals of the differences to it (this − reference)."""
     dtw = [r["dtw_cm"] for r in rows]
+    step = [r["dtw_step_cm"] for r in rows]
     hazardous = [
         r["min_clearance_hazardous"] for r in rows if r["min_clearance_hazardous"] is not None
     ]
-    return dict(
+    out = dict(
         scenes=len(rows),
         dtw_median_cm=float(np.median(dtw)),
         dtw_mean_best95_cm=float(np.mean(best_share(dtw))),
+        dtw_step_mean_cm=float(np.mean(step)),
+        dtw_step_median_cm=float(np.median(step)),
         hazard_cost_mean=float(np.mean([r["hazard_cost"] for r in rows])),
         hazard_cost_median=float(np.median([r["hazard_cost"] for r in rows])),
         min_clearance_hazardous_median_m=float(np.median(hazardous)) if hazardous else None,
@@ -292,3 +330,17 @@ def trajectory_summary(rows: list[dict]) -> dict:
         reached=int(sum(r["reached"] for r in rows)),
         failed=int(sum(r["failed"] for r in rows)),
     )
+    if samples is None:
+        return out
+    statistics = dict(
+        dtw_median_cm=("dtw_cm", lambda x: np.median(x[samples], 1)),
+        dtw_step_mean_cm=("dtw_step_cm", lambda x: x[samples].mean(1)),
+        hazard_cost_mean=("hazard_cost", lambda x: x[samples].mean(1)),
+    )
+    for name, (key, statistic) in statistics.items():
+        x = np.array([r[key] for r in rows], np.float64)
+        out[f"{name}_95"] = interval(statistic(x))
+        if reference is not None:
+            y = np.array([r[key] for r in reference], np.float64)
+            out[f"{name}_minus_{REFERENCE}_95"] = interval(statistic(x) - statistic(y))
+    return out

@@ -42,6 +42,7 @@ from jaxrisk.core.prior import RiskLUT
 from jaxrisk.core.progress import bar
 from jaxrisk.core.scorer import Scorer
 from jaxrisk.core.values import FrameQuantile, TrajectoryMean, first_last, trajectory_values
+from jaxrisk.evaluate.bootstrap import BOOTSTRAP, bootstrap_samples, interval
 from jaxrisk.evaluate.ego import ego_world, stream
 from jaxrisk.evaluate.raters import demonstrator_cdf
 from jaxrisk.evaluate.scenes import GAPS, HELD_SIZE, candidate_path, evaluation_rng, value_scene
@@ -52,7 +53,6 @@ CALIBRATED_PRIOR_ONLY = "prior only, calibrated"
 ABLATIONS = ("full", CALIBRATED, "likelihood only", "prior only", CALIBRATED_PRIOR_ONLY,
              "distance only", "random")  # fmt: skip
 METHODS = (*ABLATIONS, "oracle")
-BOOTSTRAP = 2000  # resamples of the scenes for the intervals
 MAX_GAP = 0.3  # metres: a candidate still moves towards its object (ring radius ≥ 0.45 m)
 
 
@@ -230,21 +230,11 @@ def value_summary(per_scene: list[dict], samples: np.ndarray | None = None, orac
     for key, scale in (("least", 100.0), ("most", 100.0), ("spearman", 1.0)):
         x = np.array([float(s[key]) for s in per_scene])
         name = {"least": "least_rate", "most": "most_rate"}.get(key, key)
-        out[f"{name}_95"] = _interval(scale * x[samples].mean(1))
+        out[f"{name}_95"] = interval(scale * x[samples].mean(1))
         if oracle is not None:
             y = np.array([float(s[key]) for s in oracle])
-            out[f"{name}_minus_oracle_95"] = _interval(scale * (x - y)[samples].mean(1))
+            out[f"{name}_minus_oracle_95"] = interval(scale * (x - y)[samples].mean(1))
     return out
-
-
-def _interval(values: np.ndarray) -> list[float]:
-    lo, hi = np.percentile(values, [2.5, 97.5])
-    return [float(lo), float(hi)]
-
-
-def bootstrap_samples(scenes: int, seed: int) -> np.ndarray:
-    """Scene indices of the paired bootstrap ``[BOOTSTRAP, scenes]``."""
-    return evaluation_rng(seed, 5, 1).integers(scenes, size=(BOOTSTRAP, scenes))
 
 
 def value_protocol(

@@ -245,12 +245,24 @@ def test_quick_evaluation_writes_one_set(quick):
     assert set(traj["methods"]) == {"corridor", "mppi", "straight", "uniform radius",
                                     "learned policy", "demonstration"}  # fmt: skip
     assert traj["methods"]["demonstration"]["dtw_median_cm"] == 0.0
+    assert traj["methods"]["demonstration"]["dtw_step_mean_cm"] == 0.0
+    for m in traj["methods"].values():  # paired intervals, and the difference to MPPI
+        lo, hi = m["dtw_median_cm_95"]
+        assert lo <= m["dtw_median_cm"] <= hi
+        assert m["hazard_cost_mean_minus_mppi_95"][0] <= m["hazard_cost_mean_minus_mppi_95"][1]
+    assert traj["methods"]["mppi"]["dtw_median_cm_minus_mppi_95"] == [0.0, 0.0]
+    kinds = {s["kind"] for s in traj["scenes"]}
+    assert set(traj["kinds"]) == kinds and all(
+        set(v) == set(traj["methods"]) for v in traj["kinds"].values()
+    )
+    assert traj["policy"]["epochs_run"] <= traj["policy"]["config"]["epochs"]
     assert traj["uniform_radius"] == dict(radius=0.1, tuning_median_dtw_cm=None)  # quick: fixed
     for s in traj["scenes"]:
         for name, m in s["methods"].items():
             assert m["reached"] or m["failed"], name
     report = (quick / "report.md").read_text()
     assert "Table 1" in report and "Table 2" in report
+    assert "DTW per step, mean (cm)" in report and "By kind of scene" in report
     assert "each stopping 2–4 cm short of its object" in report  # the gaps it ran with
     rows = (quick / "trajectories.csv").read_text().splitlines()
     assert rows[0] == "scene,method,index,x,y,z" and len(rows) > 10
