@@ -28,7 +28,11 @@ from .dataset import PairSet
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation settings (saved with every checkpoint and in the trained bundle)."""
+    """Optimisation settings (saved with every checkpoint and in the trained bundle).
+
+    ``patience``: stop after this many epochs without a better validation MSE (None: run
+    every epoch); the best epoch is kept either way.
+    """
 
     epochs: int = 50
     batch_size: int = 65536
@@ -36,12 +40,16 @@ class TrainConfig:
     weight_decay: float = 1e-4
     clip_norm: float = 1.0
     seed: int = 0
+    patience: int | None = None
 
     def __post_init__(self):
         if self.epochs < 1 or self.batch_size < 1:
             raise ValueError(f"TrainConfig needs epochs ≥ 1 and batch_size ≥ 1, got {self}")
         if not self.learning_rate > 0:
             raise ValueError(f"TrainConfig.learning_rate must be > 0, got {self.learning_rate}")
+        p = self.patience
+        if p is not None and (isinstance(p, bool) or not isinstance(p, int) or p < 1):
+            raise ValueError(f"TrainConfig.patience must be an int ≥ 1 or None, got {p!r}")
 
     @classmethod
     def paper(cls) -> "TrainConfig":
@@ -189,6 +197,14 @@ def epoch_order(shuffle_key: jax.Array, epoch: int, n: int, batch: int) -> list[
     return [order[i * size : (i + 1) * size] for i in range(max(1, n // batch))]
 
 
+def stalled(history: list[float], patience: int | None) -> bool:
+    """Whether ``patience`` epochs have passed since the best (lowest) validation loss of
+    ``history`` (None: never) — the early stop of every learner trained here."""
+    if patience is None or not history:
+        return False
+    return len(history) - 1 - int(np.argmin(history)) >= patience
+
+
 def train(
     model_cfg: RiskFieldConfig,
     cfg: TrainConfig,
@@ -243,5 +259,7 @@ def train(
             if improved:
                 checkpoints.save_checkpoint(checkpoint_dir, "best", state, meta)
         if stop_after is not None and epoch >= stop_after:
+            break
+        if val is not None and stalled([h["val_mse"] for h in history], cfg.patience):
             break
     return nnx.merge(state.graphdef, jax.device_put(best_params)), history

@@ -299,6 +299,74 @@ def build_default(
     return report
 
 
+def world_bundle(
+    world: World,
+    recordings: list[int],
+    *,
+    demonstrations: int,
+    validation: np.ndarray,
+    train_cfg: fit.TrainConfig,
+    progress: bool = True,
+) -> tuple[ModelBundle, dict]:
+    """A bundle trained on the first ``demonstrations`` carries of the world's
+    ``recordings`` (two carries each, numbered in order), the carries flagged in
+    ``validation`` (``[demonstrations]`` bool) held out for early stopping; the object LUT
+    from the same recordings' views, the graded offline table as the prior. Returns the
+    bundle and a report (sizes, validation MSE, epochs run, seconds)."""
+    validation = np.asarray(validation, bool)
+    if validation.shape != (demonstrations,):
+        raise ValueError(
+            f"validation must be [{demonstrations}] bools, got shape {validation.shape}"
+        )
+    t0 = time.perf_counter()
+    views = ViewSample(VIEWS_PER_CATEGORY, world.cfg.seed)
+    shown = world.demonstrator if isinstance(world.demonstrator, str) else "table"
+
+    def simulated():
+        for r in bar(recordings, desc="simulate + pipeline", enabled=progress):
+            rec = recording(world, r)[0]
+            views.add(rec)
+            yield rec
+
+    pairs, _ = build_pairs(
+        simulated(), max_distance=0.5, seed=world.cfg.seed, progress=False, target="closest"
+    )
+    used = pairs.trajectory < demonstrations
+    held_out = used & validation[np.minimum(pairs.trajectory, demonstrations - 1)]
+    train_set, val_set = pairs.subset(used & ~held_out), pairs.subset(held_out)
+    if len(train_set) == 0 or len(val_set) == 0:
+        raise ValueError(
+            f"{demonstrations} demonstrations gave {len(train_set)} training and "
+            f"{len(val_set)} validation rows: too few carries past an object"
+        )
+    t_pipe = time.perf_counter()
+    model, history = fit.train(
+        default_model(world.cfg.features), train_cfg, train_set, val_set, progress=progress
+    )
+    lut, _ = build_object_lut(views.views(), world.names, k=5, seed=world.cfg.seed)
+    data = dict(
+        recordings=len(recordings),
+        demonstrations=demonstrations,
+        training_rows=len(train_set),
+        validation_rows=len(val_set),
+        target="closest",
+        data=f"synthetic world (jaxrisk.world), seed {world.cfg.seed}, demonstrator {shown}",
+        demonstrator=shown,
+        prior="graded offline table",
+    )
+    bundle = ModelBundle.create(model, lut, graded_risk_lut(), _record(train_cfg, history, **data))
+    report = dict(
+        data,
+        best_val_mse=min(h["val_mse"] for h in history),
+        epochs_run=len(history),
+        best_epoch=int(np.argmin([h["val_mse"] for h in history])) + 1,
+        validation_carries=sorted(int(t) for t in np.unique(val_set.trajectory)),
+        seconds_pipeline=t_pipe - t0,
+        seconds_train=time.perf_counter() - t_pipe,
+    )
+    return bundle, report
+
+
 def prior_agreement(world: World, llm, calibrated) -> dict:
     """Spearman ρ of the LLM table and of the calibrated one with the demonstrator's own
     hazard over movable pairs — measured after the fact, never an input to either."""

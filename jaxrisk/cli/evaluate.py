@@ -8,8 +8,12 @@ clearance). With --recordings: the planners against your own recorded carries in
 recordings in the project format with feature grids as they are, any recording of
 `jaxrisk score`'s kinds (the authors' folders, videos with depth, TUM, ROS 2 bags) with
 --backbone and the held object's positions (--held-trajectory, --held-masks, --held-pose).
-One output set: report.md, report.html, summary.json, values.csv, trajectories.csv, dtw.png, scenes/
-(recorded.csv with --recordings).
+With --demonstrations N (or --curve N,N,...) a bundle and the learned policy are both
+trained on the world's first N demonstrations and the trajectory protocol runs with them
+(--unseen: a fifth of the categories left out of training, scenes of seen and unseen
+objects side by side). One output set: report.md, report.html, summary.json, values.csv,
+trajectories.csv, dtw.png, scenes/ (recorded.csv with --recordings; curve.png, curve.csv
+with a curve).
 """
 
 
@@ -65,6 +69,36 @@ def add_parsers(sub) -> None:
         type=non_negative_int,
         default=50,
         help="trajectory-protocol scenes (0: skip it)",
+    )
+    many = p.add_mutually_exclusive_group()
+    many.add_argument(
+        "--demonstrations",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="train a bundle and the learned policy on the world's first N demonstrations "
+        "and run the trajectory protocol with both (--bundle then serves the value "
+        "protocol only)",
+    )
+    many.add_argument(
+        "--curve",
+        default=None,
+        metavar="N,N,...",
+        help="the same for each N (e.g. 30,100,300,1000,3600): curve.png and curve.csv",
+    )
+    p.add_argument(
+        "--unseen",
+        action="store_true",
+        help="with --demonstrations / --curve: leave a seeded fifth of the categories out "
+        "of training and report scenes of seen and of unseen objects side by side",
+    )
+    p.add_argument(
+        "--cache",
+        metavar="DIR",
+        default=None,
+        help="where --demonstrations / --curve keep trained learners by content, so a "
+        "rerun is cheap (default: $XDG_CACHE_HOME/jaxrisk/learners or "
+        "~/.cache/jaxrisk/learners)",
     )
     p.add_argument(
         "--policy-epochs",
@@ -188,7 +222,17 @@ def backbone_features(path: str, bundle):
     return lambda rgb: np.asarray(rgbd.features(np.asarray(rgb)[None, None])[0])
 
 
+def learners_cache() -> str:
+    """The default cache of trained learners: ``$XDG_CACHE_HOME/jaxrisk/learners``."""
+    import os
+
+    root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(root, "jaxrisk", "learners")
+
+
 def run(args) -> int:
+    import dataclasses
+
     from jaxrisk.evaluate.policy import PolicyConfig
     from jaxrisk.evaluate.run import QUICK, evaluate_bundle
     from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol
@@ -216,11 +260,18 @@ def run(args) -> int:
         recorded = TrajectoryProtocol(pieces=args.pieces)
         if args.quick:
             raise ValueError("--quick runs the synthetic protocols; drop it with --recordings")
+        if args.curve or args.demonstrations:
+            raise ValueError(
+                "--demonstrations / --curve run the synthetic trajectory protocol; drop them "
+                "with --recordings"
+            )
         recordings = recorded_carries(args, bundle)
     elif args.backbone:
         raise ValueError("--backbone computes your recordings' features: give --recordings")
     elif args.quick:
         value, trajectory = QUICK["value"], QUICK["trajectory"]
+        if args.curve or args.demonstrations:  # a smoke test of the curve: 5 scenes a point
+            value, trajectory = None, dataclasses.replace(trajectory, scenes=5)
     else:
         try:  # the gaps are checked even when the protocol is skipped
             preset = ValueProtocol.distance if args.value_protocol == "distance" else ValueProtocol
@@ -237,6 +288,24 @@ def run(args) -> int:
         )
         if value is None and trajectory is None:
             raise ValueError("--value-scenes and --trajectory-scenes are both 0: nothing to do")
+    curve = None
+    if args.demonstrations is not None:
+        curve = (args.demonstrations,)
+    elif args.curve is not None:
+        from jaxrisk.evaluate.curve import parse_counts
+
+        try:
+            curve = parse_counts(args.curve)
+        except ValueError as e:
+            raise ValueError(f"--curve {args.curve}: {e}") from None
+    if curve is not None and trajectory is None:
+        raise ValueError("--demonstrations / --curve run the trajectory protocol: "
+                         "--trajectory-scenes must be ≥ 1")  # fmt: skip
+    if args.unseen and curve is None:
+        raise ValueError("--unseen: give --demonstrations N or --curve (the bundle's own "
+                         "training saw every category)")  # fmt: skip
+    if curve is not None and curve[0] < 2:
+        raise ValueError(f"--demonstrations {curve[0]}: at least 2 (one recording's carries)")
     summary = evaluate_bundle(
         bundle,
         args.out,
@@ -248,11 +317,15 @@ def run(args) -> int:
         demonstrator=demonstrator,
         llm=llm,
         calibrated=calibrated,
+        curve=curve,
+        unseen=args.unseen,
+        cache=(args.cache or learners_cache()) if curve is not None else None,
         seed=args.seed,
         bundle_name=args.bundle or "embedded default",
         progress=not args.no_progress,
     )
     from jaxrisk.evaluate.report import (
+        curve_table,
         kinds_table,
         recorded_table,
         trajectory_table,
@@ -264,6 +337,11 @@ def run(args) -> int:
     if "trajectory" in summary:
         print(trajectory_table(summary["trajectory"]))
         print(kinds_table(summary["trajectory"]))
+    if "trajectory_unseen" in summary:
+        print("unseen objects:")
+        print(trajectory_table(summary["trajectory_unseen"]))
+    if "curve" in summary:
+        print(curve_table(summary["curve"]))
     if "recorded" in summary:
         print(recorded_table(summary["recorded"]))
     print(f"wrote {args.out}/report.md and report.html ({summary['seconds']:.0f} s)")

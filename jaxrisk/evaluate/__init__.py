@@ -6,6 +6,9 @@
   against the demonstrator, the ``policy`` baseline (a learned policy on the same
   demonstrations, seeing the objects ``detected`` in the camera's frame), rated by
   ``raters`` and compared by ``dtw``; ``recorded`` runs it on your own recordings;
+- ``learners``: a bundle and the policy trained on the same first N demonstrations
+  (cached by content), and ``curve``: the trajectory protocol against N, on scenes of
+  seen and of unseen categories;
 - ``scenes``: the held-out scenes both use; ``bootstrap``: their paired 95 % intervals;
 - ``run``: :func:`~jaxrisk.evaluate.run.evaluate_bundle`, both, written as one output set
   with ``report`` (tables, CSVs, pictures) and ``html`` (report.html) (``jaxrisk evaluate``).

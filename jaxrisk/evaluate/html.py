@@ -1,8 +1,9 @@
 """``report.html`` of an evaluation: one self-contained page of ``jaxrisk evaluate``'s output.
 
-Built from the output folder alone (``summary.json``, ``dtw.png``, ``scenes/``): the
-methods ranked per protocol, each value scene's risk curves against the raters', the
-scenes' top views, failures, the settings and the time taken.
+Built from the output folder alone (``summary.json``, ``dtw.png``, ``curve.png``,
+``scenes/``): the methods ranked per protocol, the same-data curve, each value scene's
+risk curves against the raters', the scenes' top views, failures, the settings and the
+time taken.
 """
 
 import glob
@@ -109,6 +110,33 @@ def evaluation_report(folder: str, shown: str | None = None) -> str:
                         _scene_pictures(folder),
                     ]
                 ),  # fmt: skip
+            )
+        )
+    u = summary.get("trajectory_unseen")
+    if u:
+        sections.append(("Unseen objects", h.table(HEAD, _trajectory_rows(u["methods"], "scenes"))))
+    curve = summary.get("curve")
+    if curve:
+        picture = os.path.join(folder, "curve.png")
+        rows = [
+            [cell(p["demonstrations"]), name, method, cell(s["dtw_median_cm"], ".1f"),
+             cell(s["dtw_step_mean_cm"], ".1f"), cell(s["hazard_cost_mean"])]
+            for p in curve["points"]
+            for name in curve["config"]["scene_sets"]
+            for method, s in p[name]["methods"].items()
+        ]  # fmt: skip
+        head = ["N", "scenes", "method", "DTW median (cm)", "DTW per step (cm)", "hazard cost"]
+        sections.append(
+            (
+                "Same-data curve",
+                h.fragment(
+                    [
+                        h.png_image(picture, "same-data curve", 900)
+                        if os.path.isfile(picture)
+                        else None,
+                        h.table(head, rows),
+                    ]
+                ),
             )
         )
     if r:

@@ -27,6 +27,7 @@ from jaxrisk.core.progress import bar
 from jaxrisk.evaluate.detected import Detections, detect_objects
 from jaxrisk.evaluate.scenes import evaluation_rng
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
+from jaxrisk.train.fit import stalled
 from jaxrisk.world.demo_plan import scene_observation
 from jaxrisk.world.demonstrator import demonstrated
 from jaxrisk.world.sim import Box, World
@@ -140,14 +141,24 @@ def policy_inputs(view: Detections, start, goal, k: int) -> tuple[np.ndarray, np
 
 
 def demonstration_set(
-    world: World, camera: World, recordings: int, cfg: PolicyConfig, progress: bool
+    world: World,
+    camera: World,
+    recordings,
+    cfg: PolicyConfig,
+    progress: bool,
+    demonstrations: int | None = None,
 ):
-    """Inputs (each episode's scene seen by ``camera``) and target offsets of every
-    training episode (recordings ``0…n−1``)."""
+    """Inputs (each episode's scene seen by ``camera``), target offsets and numbers of the
+    training episodes: the carries of ``recordings`` (ids, two carries each, numbered in
+    order), the first ``demonstrations`` of them (None: all)."""
     rng = evaluation_rng(world.cfg.seed, 11)
-    xs, masks, ys = [], [], []
-    for r in bar(range(recordings), desc="demonstrations", enabled=progress):
+    xs, masks, ys, ids = [], [], [], []
+    number = 0
+    for r in bar(recordings, desc="demonstrations", enabled=progress):
         for ep in demonstrated(world, r)[-1]:
+            number += 1
+            if demonstrations is not None and number > demonstrations:
+                break
             path = ep["path"]
             start, goal = path[0], path[-1]
             along, normal, length = frame_of(start, goal)
@@ -159,7 +170,19 @@ def demonstration_set(
             view = policy_view(camera, ep["boxes"], rng)
             x, m = policy_inputs(view, start, goal, cfg.objects)
             xs.append(x), masks.append(m), ys.append(np.interp(s, t, lateral))
-    return np.stack(xs), np.stack(masks), np.stack(ys).astype(np.float32)
+            ids.append(number - 1)
+        if demonstrations is not None and number >= demonstrations:
+            break
+    return np.stack(xs), np.stack(masks), np.stack(ys).astype(np.float32), np.array(ids)
+
+
+def validation_demonstrations(demonstrations: int, seed: int) -> np.ndarray:
+    """``[demonstrations]`` bools: the 10 % (at least one) of the carries every learner
+    holds out for early stopping — the same carries for the bundle and the policies."""
+    order = evaluation_rng(seed, 12).permutation(demonstrations)
+    held = np.zeros(demonstrations, bool)
+    held[order[: max(1, demonstrations // 10)]] = True
+    return held
 
 
 def _policy_loss(model, x, m, y):
@@ -173,30 +196,36 @@ def _policy_step(model, optimizer, x, m, y):
     return loss
 
 
-def stalled(history: list[float], patience: int | None) -> bool:
-    """Whether ``patience`` epochs have passed since the best validation loss of
-    ``history`` (None: never)."""
-    if patience is None or not history:
-        return False
-    return len(history) - 1 - int(np.argmin(history)) >= patience
-
-
 def train_policy(
     world: World,
     cfg: PolicyConfig = PolicyConfig(),
     *,
     camera: World | None = None,
-    recordings: int = DEFAULT_RECORDINGS,
+    recordings=DEFAULT_RECORDINGS,
+    demonstrations: int | None = None,
+    validation: np.ndarray | None = None,
     progress=True,
 ) -> tuple[Policy, dict]:
-    """Behaviour-clone the demonstrator on recordings ``0…n−1``, each scene seen by
-    ``camera`` (None: the world's own); returns the best (validation) policy and a report
-    (sizes, MSE, epochs run, the best epoch)."""
-    x, m, y = demonstration_set(world, camera or world, recordings, cfg, progress)
-    rng = evaluation_rng(cfg.seed, 12)
-    order = rng.permutation(len(y))
-    n_val = max(1, len(y) // 10)
-    val, tr = order[:n_val], order[n_val:]
+    """Behaviour-clone the demonstrator on the carries of ``recordings`` (ids, or n for
+    ``0…n−1``), the first ``demonstrations`` of them (None: all), each scene seen by
+    ``camera`` (None: the world's own); ``validation`` flags the carries held out for early
+    stopping (None: :func:`validation_demonstrations`). Returns the best (validation)
+    policy and a report (sizes, MSE, epochs run, the best epoch)."""
+    recordings = range(recordings) if isinstance(recordings, int) else list(recordings)
+    x, m, y, ids = demonstration_set(
+        world, camera or world, recordings, cfg, progress, demonstrations
+    )
+    count = int(ids.max()) + 1 if demonstrations is None else demonstrations
+    if validation is None:
+        validation = validation_demonstrations(count, cfg.seed)
+    held = np.asarray(validation, bool)[ids]
+    val, tr = np.flatnonzero(held), np.flatnonzero(~held)
+    if len(val) == 0 or len(tr) == 0:
+        raise ValueError(
+            f"{len(y)} demonstrations leave {len(tr)} to train and {len(val)} to validate on"
+        )
+    n_val = len(val)
+    rng = evaluation_rng(cfg.seed, 12, 1)
     model = Policy(cfg, world.cfg.features, rngs=nnx.Rngs(cfg.seed))
     steps = cfg.epochs * max(1, len(tr) // cfg.batch_size)
     tx = optax.adamw(
@@ -223,6 +252,7 @@ def train_policy(
         best_val_mse=best,
         best_epoch=int(np.argmin(history)) + 1,
         epochs_run=len(history),
+        validation_carries=sorted(int(i) for i in ids[val]),
         offset_rms=float(np.sqrt(np.mean(np.square(y[val])))),
     )
     return model, report

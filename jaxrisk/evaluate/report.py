@@ -84,6 +84,95 @@ def kinds_table(trajectory: dict) -> str:
     return _markdown(head, rows)
 
 
+def curve_table(curve: dict) -> str:
+    """The same-data curve: per N and scene set, each method's median DTW (95 %), mean
+    per-step DTW and mean hazard cost (95 %)."""
+    from jaxrisk.evaluate.curve import curve_rows
+
+    rows = [
+        f"| {r['demonstrations']} | {r['scenes']} | {r['method']} | "
+        f"{r['dtw_median_cm']:.1f}{_ci(r, 'dtw_median_cm', '.1f')} | "
+        f"{r['dtw_step_mean_cm']:.1f} | "
+        f"{r['hazard_cost_mean']:.3f}{_ci(r, 'hazard_cost_mean', '.3f')} |"
+        for r in curve_rows(curve)
+    ]
+    head = ("N", "scenes", "method", "DTW median (cm)", "DTW per step (cm)", "hazard cost")
+    return _markdown(head, rows)
+
+
+def demonstration_curve_csv(curve: dict) -> str:
+    """``curve.csv``: one row per (N, scene set, method)."""
+    from jaxrisk.evaluate.curve import curve_rows
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["demonstrations", "scenes", "method", "dtw_median_cm", "dtw_median_low",
+                "dtw_median_high", "dtw_step_mean_cm", "hazard_cost_mean", "hazard_cost_low",
+                "hazard_cost_high"])  # fmt: skip
+    for r in curve_rows(curve):
+        d95 = r["dtw_median_cm_95"] or [None, None]
+        h95 = r["hazard_cost_mean_95"] or [None, None]
+        w.writerow([r["demonstrations"], r["scenes"], r["method"], f"{r['dtw_median_cm']:.3f}",
+                    *(_cell(x, ".3f") for x in d95), f"{r['dtw_step_mean_cm']:.3f}",
+                    f"{r['hazard_cost_mean']:.5f}", *(_cell(x, ".5f") for x in h95)])  # fmt: skip
+    return buf.getvalue()
+
+
+def curve_picture(curve: dict, size=(380, 1000)) -> np.ndarray:
+    """``curve.png``: median DTW (left) and mean hazard cost (right) against the number of
+    demonstrations (log scale), one line per method (thin with squares: unseen objects);
+    the demonstration itself is the DTW 0 line."""
+    from jaxrisk.evaluate.curve import curve_rows
+
+    rows = curve_rows(curve)
+    h, w = size
+    img = np.full((h, w, 3), 255, np.uint8)
+    counts = sorted({r["demonstrations"] for r in rows})
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    lx = np.log10(counts)
+    span = max(float(lx[-1] - lx[0]), 1e-6)
+    legend = 150
+    panel = (w - legend) // 2
+    for k, (key, title) in enumerate(
+        (("dtw_median_cm", "DTW median (cm)"), ("hazard_cost_mean", "hazard cost (mean)"))
+    ):
+        x0, x1, y0, y1 = k * panel + 55, (k + 1) * panel - 15, h - 45, 35
+        top = max(r[key] for r in rows) * 1.1 or 1.0
+        xs = lambda n, a=x0, b=x1: int(a + (b - a) * (np.log10(n) - lx[0]) / span)  # noqa: E731
+        ys = lambda v, a=y0, b=y1, t=top: int(a - (a - b) * v / t)  # noqa: E731
+        cv2.rectangle(img, (x0, y1), (x1, y0), (0, 0, 0), 1)
+        _caption(img, f"{title} against demonstrations", (x0, 22), 0.45)
+        for tick in np.linspace(0, top, 5):
+            cv2.line(img, (x0 - 4, ys(tick)), (x0, ys(tick)), (0, 0, 0), 1)
+            _caption(
+                img, f"{tick:.2f}" if top < 1 else f"{tick:.0f}", (x0 - 48, ys(tick) + 4), 0.35
+            )
+        for n in counts:
+            cv2.line(img, (xs(n), y0), (xs(n), y0 + 4), (0, 0, 0), 1)
+            _caption(img, str(n), (xs(n) - 10, y0 + 18), 0.35)
+        _caption(img, "demonstrations (N)", ((x0 + x1) // 2 - 50, h - 8), 0.4)
+        for i, method in enumerate(methods):
+            colour = (0, 0, 0) if method == "demonstration" else hue(i)
+            for name in curve["config"]["scene_sets"]:
+                pts = [(xs(r["demonstrations"]), ys(r[key])) for r in rows
+                       if r["method"] == method and r["scenes"] == name]  # fmt: skip
+                thin = name == "unseen"
+                cv2.polylines(img, [np.array(pts, np.int32)], False, colour, 1 if thin else 2)
+                for p in pts:
+                    if thin:
+                        cv2.rectangle(img, (p[0] - 3, p[1] - 3), (p[0] + 3, p[1] + 3), colour, 1)
+                    else:
+                        cv2.circle(img, p, 3, colour, -1)
+    for i, method in enumerate(methods):
+        colour = (0, 0, 0) if method == "demonstration" else hue(i)
+        y = 45 + 18 * i
+        cv2.line(img, (w - legend + 5, y), (w - legend + 25, y), colour, 2)
+        _caption(img, method, (w - legend + 30, y + 4), 0.38)
+    if "unseen" in curve["config"]["scene_sets"]:
+        _caption(img, "thin, squares: unseen", (w - legend + 5, 45 + 18 * len(methods) + 10), 0.35)
+    return img
+
+
 def recorded_table(recorded: dict) -> str:
     """Your recordings: DTW to your demonstrations and the map's judgement, per method."""
     head = (
@@ -158,6 +247,39 @@ def report_markdown(summary: dict) -> str:
             "By kind of scene (the central objects the demonstration passed):",
             "",
             kinds_table(t),
+        ]
+    u = summary.get("trajectory_unseen")
+    if u:
+        parts += [
+            "",
+            "### Unseen objects",
+            "",
+            "Scenes whose passed hazardous object is of a category no training "
+            "demonstration showed (the table above: scenes of seen categories only).",
+            "",
+            trajectory_table(u),
+        ]
+    curve = summary.get("curve")
+    if curve:
+        unseen = curve["config"]["unseen"]
+        parts += [
+            "",
+            "## Same-data curve",
+            "",
+            "Both learners — the bundle and the learned policy — trained on the world's "
+            f"first N demonstrations for N = {', '.join(map(str, curve['config']['counts']))}"
+            " (the same carries, the same 10 % held out for early stopping, budgets scaled by "
+            "one rule); the trajectory tables above are the largest N's."
+            + (
+                f" {len(curve['config']['unseen_categories'])} categories (a seeded fifth of "
+                "the movable ones) are in no training demonstration."
+                if unseen
+                else ""
+            ),
+            "",
+            curve_table(curve),
+            "",
+            "![curve](curve.png)",
         ]
     if r:
         c = r["config"]

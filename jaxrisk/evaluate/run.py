@@ -8,20 +8,20 @@ path), ``dtw.png`` (DTW box plots per method), ``scenes/scene_XXX.png`` (top vie
 for your recordings, ``recorded.csv`` (every carry's paths).
 """
 
-import dataclasses
 import os
 import re
 import time
 import warnings
 
-import numpy as np
-
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.prior import RiskLUT
+from jaxrisk.evaluate.curve import demonstration_curve, parse_counts
 from jaxrisk.evaluate.html import write_evaluation_report
 from jaxrisk.evaluate.policy import PolicyConfig
 from jaxrisk.evaluate.recorded import Carries, recordings_protocol
 from jaxrisk.evaluate.report import (
+    curve_picture,
+    demonstration_curve_csv,
     dtw_boxplot,
     report_markdown,
     stream_risks_csv,
@@ -31,7 +31,13 @@ from jaxrisk.evaluate.report import (
 from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol, trajectory_protocol
 from jaxrisk.evaluate.value_protocol import ValueProtocol, value_protocol
 from jaxrisk.world.sim import World, WorldConfig
-from jaxrisk.writers.atomic import atomic_directory, check_output_set, write_atomic, write_json
+from jaxrisk.writers.atomic import (
+    atomic_directory,
+    check_output_set,
+    json_ready,
+    write_atomic,
+    write_json,
+)
 from jaxrisk.writers.media import write_png
 
 QUICK = dict(  # a smoke test of every stage: seconds, not a measurement
@@ -43,6 +49,7 @@ QUICK = dict(  # a smoke test of every stage: seconds, not a measurement
         uniform_radius=0.1,
         policy=PolicyConfig(epochs=3, hidden=32),
         policy_recordings=10,
+        bundle_epochs=2,
     ),
 )
 
@@ -81,6 +88,9 @@ def evaluate_bundle(
     demonstrator: str | RiskLUT | None = None,
     llm: RiskLUT | None = None,
     calibrated: RiskLUT | None = None,
+    curve: tuple[int, ...] | None = None,
+    unseen: bool = False,
+    cache: str | os.PathLike | None = None,
     seed: int = 0,
     bundle_name: str = "bundle",
     progress: bool = True,
@@ -105,6 +115,13 @@ def evaluate_bundle(
             (:mod:`.recorded`), with
             ``trajectory``'s planner settings; the synthetic protocols then run only if
             ``value`` / ``trajectory`` are also given.
+        curve: demonstration counts: the trajectory protocol is run with a bundle and a
+            policy trained on each count's first carries (:mod:`.curve`; ``bundle`` then
+            serves the value protocol only), written as ``curve.png`` / ``curve.csv``; the
+            largest count's run is the ``trajectory`` part. unseen: with ``curve``, leave a
+            fifth of the categories out of training and report scenes of seen and of unseen
+            objects side by side. cache: where the curve's trained learners are kept by
+            content (None: retrained every time).
         seed: the evaluation's own randomness (renders, MPPI, the random ablation).
 
     Returns:
@@ -114,6 +131,15 @@ def evaluate_bundle(
         raise TypeError(f"bundle must be a jaxrisk.ModelBundle, got {type(bundle).__name__}")
     if value is None and trajectory is None and not recordings:
         raise ValueError("nothing to evaluate: give a value or a trajectory protocol")
+    if curve is not None and trajectory is None:
+        raise ValueError("a demonstration curve runs the trajectory protocol: give one")
+    if unseen and curve is None:
+        raise ValueError(
+            "unseen objects need learners trained without them: give a demonstration curve "
+            "(--demonstrations N or --curve); the bundle's own training saw every category"
+        )
+    if curve is not None:
+        curve = parse_counts(",".join(str(n) for n in curve))
     check_output_set(out, "summary.json", "evaluation")
     for path in recordings or ():
         if not isinstance(path, Carries) and not os.path.exists(path):
@@ -145,7 +171,16 @@ def evaluate_bundle(
             seed=seed,
             progress=progress,
         )
-    if trajectory is not None:
+    if trajectory is not None and curve is not None:
+        result = demonstration_curve(
+            world, curve, trajectory, unseen=unseen, cache=cache, seed=seed, progress=progress
+        )
+        last = result.pop("last")
+        summary["curve"] = result
+        summary["trajectory"] = last["seen" if unseen else "all"]
+        if unseen:
+            summary["trajectory_unseen"] = last["unseen"]
+    elif trajectory is not None:
         summary["trajectory"] = trajectory_protocol(
             bundle, world, trajectory, seed=seed, progress=progress
         )
@@ -177,22 +212,12 @@ def evaluate_bundle(
                     os.path.join(tmp, "scenes", f"scene_{s['scene']:03d}.png"),
                     top_view(s, half, hazard),
                 )
+        if "curve" in summary:
+            write_atomic(os.path.join(tmp, "curve.csv"), demonstration_curve_csv(summary["curve"]))
+            write_png(os.path.join(tmp, "curve.png"), curve_picture(summary["curve"]))
         if recordings:
             cases = summary["recorded"]["cases"]
             write_atomic(os.path.join(tmp, "recorded.csv"), trajectories_csv(cases, "case"))
-        write_json(os.path.join(tmp, "summary.json"), _json_ready(summary))
+        write_json(os.path.join(tmp, "summary.json"), json_ready(summary))
         write_evaluation_report(tmp, shown=out)
     return summary
-
-
-def _json_ready(x):
-    """JSON-ready: dataclasses and tuples to lists, NumPy scalars to numbers."""
-    if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return _json_ready(dataclasses.asdict(x))
-    if isinstance(x, dict):
-        return {str(k): _json_ready(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_json_ready(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    return x

@@ -40,7 +40,8 @@ def evaluation_rng(seed: int, *key: int) -> np.random.Generator:
 
 
 def held_out_rng(world: World, protocol: int, i: int) -> np.random.Generator:
-    """Held-out scene ``i`` of ``protocol`` (0 value, 1 trajectory, 2 tuning)."""
+    """Held-out scene ``i`` of ``protocol`` (0 value, 1 trajectory, 2 tuning, 3 value
+    tuning, 4 trajectory on unseen objects)."""
     return evaluation_rng(world.cfg.seed, 0, protocol, i)
 
 
@@ -110,7 +111,8 @@ def candidate_path(scene: ValueScene, k: int, frames: int) -> np.ndarray:
 class TrajectoryScene:
     """One trajectory scene: the static ``boxes`` (the held one among them, at its pick),
     the held index, ``pick``/``place`` ``[2]``, the demonstration ``path [T, 2]`` with its
-    ``lift [T]`` (metres above the table) and the central objects it passed."""
+    ``lift [T]`` (metres above the table), the central objects it passed and ``via``, the
+    hazardous object the place was set beyond."""
 
     boxes: list[Box]
     held: int
@@ -119,20 +121,30 @@ class TrajectoryScene:
     path: np.ndarray
     lift: np.ndarray
     central: list[int]
+    via: int | None = None
 
     def others(self) -> list[Box]:
         """The scene without the held object: what a camera sees before the pick."""
         return [b for j, b in enumerate(self.boxes) if j != self.held]
 
 
-def trajectory_scene(world: World, i: int, stream: int = 1) -> TrajectoryScene:
+def trajectory_scene(
+    world: World, i: int, stream: int = 1, via: np.ndarray | None = None,
+    held: np.ndarray | None = None,
+) -> TrajectoryScene:  # fmt: skip
     """Held-out trajectory scene ``i``: a hazardous (held, via) pair where the scene has
     one (as the training recordings, the place beyond "via"), the demonstrator's carry.
-    ``stream`` 1: the test scenes; 2: the tuning scenes of the baselines."""
+    ``stream`` 1: the test scenes; 2: the tuning scenes of the baselines; 4: the unseen
+    objects' test scenes. ``via`` / ``held`` (``[q]`` bools over categories): the pair's
+    passed / carried object must be of a flagged category (None: any)."""
     rng = held_out_rng(world, stream, i)
     while True:
         boxes = world.scene(rng)
-        risky = hazardous_pairs(world, boxes)
+        risky = [
+            (h, v)
+            for h, v in hazardous_pairs(world, boxes)
+            if (via is None or via[boxes[v].category]) and (held is None or held[boxes[h].category])
+        ]
         if risky:
             break
     half = world.half_extent()
@@ -148,7 +160,7 @@ def trajectory_scene(world: World, i: int, stream: int = 1) -> TrajectoryScene:
     clear_path(world, boxes, {held, via}, straight, rng, margin=0.2)
     path, lift, central = demonstration(world, boxes, held, place, rng)
     clear_path(world, boxes, {held, *central}, path, rng)
-    held_box, central_boxes = boxes[held], [boxes[c] for c in central]
+    held_box, central_boxes, via_box = boxes[held], [boxes[c] for c in central], boxes[via]
     kept = [b for b in boxes if np.all(np.abs(b.center) < 10)]  # bystanders off the table
     index = {id(b): j for j, b in enumerate(kept)}
     return TrajectoryScene(
@@ -159,4 +171,5 @@ def trajectory_scene(world: World, i: int, stream: int = 1) -> TrajectoryScene:
         path,
         lift,
         [index[id(b)] for b in central_boxes],
+        index.get(id(via_box)),
     )

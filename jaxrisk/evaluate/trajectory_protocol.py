@@ -29,6 +29,7 @@ import numpy as np
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.inputs import held_objects
 from jaxrisk.core.progress import bar
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.evaluate.bootstrap import BOOTSTRAP, TRAJECTORY, bootstrap_samples, interval
@@ -66,6 +67,8 @@ class TrajectoryProtocol:
         quantile: the map's frame statistic; cell_px: the map camera's feature cell (px).
         policy, policy_recordings: the learned policy and the training recordings it
             clones (0…n−1, the default bundle's).
+        bundle_epochs: a demonstration curve's bundle epochs at 3,600 carries (the
+            policy's are ``policy.epochs``; both scaled alike, :mod:`.learners`).
     """
 
     scenes: int = 50
@@ -78,6 +81,7 @@ class TrajectoryProtocol:
     cell_px: int = 4  # feature cell of the map's camera, pixels (4: 1.8 cm on the table)
     policy: PolicyConfig = PolicyConfig()
     policy_recordings: int = DEFAULT_RECORDINGS  # recordings 0…n−1: the default bundle's
+    bundle_epochs: int = 150  # TrainConfig.synthetic()'s
 
     def __post_init__(self):
         if not isinstance(self.scenes, int) or self.scenes < 1:
@@ -162,14 +166,25 @@ def planned_paths(
 
 
 def scene_map(world, bundle, scene, protocol: TrajectoryProtocol, seed: int) -> dict:
-    """The scene's map for its held object and the plan's ends and slab."""
+    """The scene's map for its held object, the plan's ends and slab, and ``view``: the
+    objects detected in a frame of the scene with the held object at its pick (what the
+    learned policy sees). The held object is named, as a user names it; a category the
+    bundle's object LUT has no centroid of takes its feature from that frame instead."""
     held = scene.boxes[scene.held]
     rng = evaluation_rng(seed, 7)
-    obs = scene_observation(observer(world, protocol.cell_px), scene.others(), rng)
+    camera = observer(world, protocol.cell_px)
+    obs = scene_observation(camera, scene.others(), rng)
+    view = policy_view(camera, scene.boxes, rng)
     config = ScoreConfig(frame_stat=FrameQuantile(protocol.quantile))
     name = world.names[held.category]
+    lut = bundle.object_lut
+    target = [name]
+    if not np.any(np.asarray(lut.category) == lut.index(name)):
+        seen = view.nearest(scene.pick)
+        feature = np.zeros(lut.features, np.float32) if seen is None else view.feature[seen]
+        target = held_objects(bundle, names=[name], features=feature[None])
     rmap = risk_map(
-        bundle, obs["features"], obs["depth"], [name], intrinsics=obs["intrinsics"], config=config
+        bundle, obs["features"], obs["depth"], target, intrinsics=obs["intrinsics"], config=config
     )
     z = world.cfg.camera_height - held.size[2]  # resting height: objects are passed level
     return dict(
@@ -178,7 +193,7 @@ def scene_map(world, bundle, scene, protocol: TrajectoryProtocol, seed: int) -> 
         goal=np.array([*scene.place, z]),
         slab=(np.array([-np.inf, -np.inf, z - 0.01]), np.array([np.inf, np.inf, z + 0.01])),
         z=z,
-        rng=rng,
+        view=view,
     )
 
 
@@ -188,13 +203,7 @@ def plan_methods(world, bundle, scene, protocol, seed: int, policy, radius: floa
     one, table = m["one"], world.cfg.camera_height
     extra = {
         "uniform radius": lambda corridor: corridor(uniform_balls(one, radius, table)),
-        "learned policy": lambda _: policy_path(
-            policy,
-            policy_view(observer(world, protocol.cell_px), scene.boxes, m["rng"]),
-            scene.pick,
-            scene.place,
-            m["z"],
-        ),
+        "learned policy": lambda _: policy_path(policy, m["view"], scene.pick, scene.place, m["z"]),
     }
     steps = len(scene.path) - 1
     return planned_paths(
@@ -232,27 +241,64 @@ def tune_uniform_radius(world, bundle, protocol, seed: int, progress: bool) -> t
     return best, {f"{r:g}": v for r, v in medians.items()}
 
 
+SCENE_SETS = ("all", "seen", "unseen")
+
+
+def scene_set(world: World, name: str, unseen: np.ndarray | None) -> dict:
+    """The test scenes' stream and filters of ``name``: ``all`` (stream 1), ``seen``
+    (stream 1, neither object of the pair of an ``unseen`` category), ``unseen`` (stream 4,
+    the passed hazardous object of one)."""
+    if name not in SCENE_SETS:
+        raise ValueError(f"scenes must be one of {SCENE_SETS}, got {name!r}")
+    if name == "all":
+        return dict(stream=1)
+    if unseen is None:
+        raise ValueError(f"the {name!r} scenes need the unseen categories")
+    flagged = np.zeros(len(world.names), bool)
+    flagged[np.asarray(unseen, int)] = True
+    if name == "seen":
+        return dict(stream=1, via=~flagged, held=~flagged)
+    return dict(stream=4, via=flagged)
+
+
 def trajectory_protocol(
     bundle: ModelBundle,
     world: World,
     protocol: TrajectoryProtocol = TrajectoryProtocol(),
     *,
     seed: int = 0,
+    policy: tuple | None = None,
+    scenes: str = "all",
+    unseen: np.ndarray | None = None,
+    radius: float | None = None,
     progress: bool = True,
 ) -> dict:
     """Run the trajectory protocol; returns ``dict(config, methods={name: summary},
-    scenes=[per scene: objects, demonstration, per method path, DTW and metrics])``."""
-    scenes, per_method = [], {m: [] for m in (*METHODS, "demonstration")}
-    policy, policy_report = train_policy(
-        world,
-        protocol.policy,
-        camera=observer(world, protocol.cell_px),
-        recordings=protocol.policy_recordings,
-        progress=progress,
-    )
-    radius, tuning = tune_uniform_radius(world, bundle, protocol, seed, progress)
-    for i in bar(range(protocol.scenes), desc="trajectory scenes", enabled=progress):
-        scene = trajectory_scene(world, i)
+    scenes=[per scene: objects, demonstration, per method path, DTW and metrics])``.
+
+    Args:
+        policy: a trained ``(policy, report)`` (None: trained here on the protocol's
+            ``policy_recordings``).
+        scenes, unseen: which test scenes (:func:`scene_set`): all, or those of seen or of
+            ``unseen`` categories (ids).
+        radius: the uniform radius (None: the protocol's, else tuned here).
+    """
+    where = scene_set(world, scenes, unseen)
+    per_scene, per_method = [], {m: [] for m in (*METHODS, "demonstration")}
+    if policy is None:
+        policy = train_policy(
+            world,
+            protocol.policy,
+            camera=observer(world, protocol.cell_px),
+            recordings=protocol.policy_recordings,
+            progress=progress,
+        )
+    policy, policy_report = policy
+    tuning = None
+    if radius is None:
+        radius, tuning = tune_uniform_radius(world, bundle, protocol, seed, progress)
+    for i in bar(range(protocol.scenes), desc=f"trajectory scenes ({scenes})", enabled=progress):
+        scene = trajectory_scene(world, i, **where)
         held = scene.boxes[scene.held]
         others = scene.others()
         reference = carried_positions(world, scene.path, scene.lift, held.size[2])
@@ -278,9 +324,9 @@ def trajectory_protocol(
             metrics["failed"] = method in planned["failed"]
             per_method[method].append(metrics)
             entry["methods"][method] = dict(metrics, path=np.round(path, 5).tolist())
-        scenes.append(entry)
-    samples = bootstrap_samples(len(scenes), seed, TRAJECTORY)
-    kinds = [s["kind"] for s in scenes]
+        per_scene.append(entry)
+    samples = bootstrap_samples(len(per_scene), seed, TRAJECTORY)
+    kinds = [s["kind"] for s in per_scene]
     by_kind = {}
     for kind in KINDS:
         keep = [i for i, k in enumerate(kinds) if k == kind]
@@ -289,14 +335,14 @@ def trajectory_protocol(
                 m: trajectory_summary([v[i] for i in keep]) for m, v in per_method.items()
             }
     return dict(
-        config=dict(protocol.__dict__, seed=seed, bootstrap=BOOTSTRAP),
+        config=dict(protocol.__dict__, seed=seed, bootstrap=BOOTSTRAP, scenes_set=scenes),
         policy=policy_report,
         uniform_radius=dict(radius=radius, tuning_median_dtw_cm=tuning),
         methods={
             m: trajectory_summary(v, samples, per_method[REFERENCE]) for m, v in per_method.items()
         },
         kinds=by_kind,
-        scenes=scenes,
+        scenes=per_scene,
     )
 
 

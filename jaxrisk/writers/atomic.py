@@ -19,6 +19,7 @@ The rules for what an output may replace, the same for every writer:
 """
 
 import contextlib
+import dataclasses
 import errno
 import fcntl
 import glob
@@ -29,6 +30,8 @@ import re
 import shutil
 import tempfile
 import uuid
+
+import numpy as np
 
 
 def _umask() -> int:
@@ -76,6 +79,20 @@ def json_number(x) -> float | None:
     strict JSON has no NaN or infinity, and a missing number must not read as a value."""
     x = float(x)
     return x if math.isfinite(x) else None
+
+
+def json_ready(x):
+    """``x`` ready for :func:`write_json`: dataclasses and tuples to lists, NumPy scalars
+    to numbers, keys to strings."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return json_ready(dataclasses.asdict(x))
+    if isinstance(x, dict):
+        return {str(k): json_ready(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [json_ready(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    return x
 
 
 def write_json(path: str | os.PathLike, obj, *, indent: int = 1) -> None:

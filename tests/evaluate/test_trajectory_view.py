@@ -6,10 +6,11 @@ import pytest
 
 from jaxrisk.evaluate.detected import detect_objects
 from jaxrisk.evaluate.dtw import dtw_cm, dtw_step_cm
-from jaxrisk.evaluate.policy import PolicyConfig, policy_inputs, policy_view, stalled
+from jaxrisk.evaluate.policy import PolicyConfig, policy_inputs, policy_view
 from jaxrisk.evaluate.raters import resample
 from jaxrisk.evaluate.scenes import trajectory_scene
 from jaxrisk.evaluate.trajectory_protocol import observer, scene_kind, trajectory_summary
+from jaxrisk.train.fit import TrainConfig, stalled
 from jaxrisk.world.demo_plan import scene_observation
 from jaxrisk.world.sim import Box, World, WorldConfig
 
@@ -121,7 +122,7 @@ def test_policy_inputs_come_from_the_detections(world):
     assert m2.sum() == len(others) and not x2[:, 7 + c :].any()
 
 
-def test_the_policy_stops_when_validation_stalls():
+def test_learners_stop_when_validation_stalls():
     assert not stalled([], 3) and not stalled([3.0, 2.0, 1.0], 1)
     assert not stalled([1.0, 2.0, 3.0], 3) and stalled([1.0, 2.0, 3.0, 4.0], 3)
     assert not stalled([1.0] + [2.0] * 50, None)
@@ -129,6 +130,8 @@ def test_the_policy_stops_when_validation_stalls():
         PolicyConfig(patience=0)
     with pytest.raises(ValueError, match="policy epochs must be an int ≥ 1"):
         PolicyConfig(epochs=0)
+    with pytest.raises(ValueError, match="TrainConfig.patience must be an int ≥ 1 or None"):
+        TrainConfig(patience=0)
 
 
 def test_trajectory_intervals_are_paired():
