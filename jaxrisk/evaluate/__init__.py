@@ -4,7 +4,8 @@
   ``ego`` streams (a camera travelling with the held object);
 - :func:`~jaxrisk.evaluate.trajectory_protocol.trajectory_protocol` (Table 2): plans
   against the demonstrator, the ``policy`` baseline (a learned policy on the same
-  demonstrations, seeing the objects ``detected`` in the camera's frame), rated by
+  demonstrations, seeing the objects ``detected`` in the camera's frame) and the generic
+  ``flow_policy`` (flow matching on waypoints from the same detections), rated by
   ``raters`` and compared by ``dtw``; ``recorded`` runs it on your own recordings;
 - ``learners``: a bundle and the policy trained on the same first N demonstrations
   (cached by content), and ``curve``: the trajectory protocol against N, on scenes of

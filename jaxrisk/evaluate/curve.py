@@ -1,9 +1,9 @@
 """Same-data curves: the trajectory protocol against the number of demonstrations.
 
-For each N of a curve, both learners are trained on the world's first N carries
+For each N of a curve, every learner is trained on the world's first N carries
 (:mod:`.learners`: the same carries, the same early stopping, budgets scaled by one rule)
 and the trajectory protocol runs on the same held-out scenes with that bundle's map and
-that policy. With ``unseen`` the carries showing a fifth of the categories are left out,
+those policies. With ``unseen`` the carries showing a fifth of the categories are left out,
 and the protocol runs twice — on scenes whose pair is of seen categories and on scenes
 whose passed hazardous object is of an unseen one — side by side. The uniform radius is
 tuned once, on the first N's map (geometry only: its balls do not depend on the
@@ -61,7 +61,7 @@ def demonstration_curve(
     for n in counts:
         t0 = time.perf_counter()
         learners = train_learners(
-            world, n, camera=camera, policy=protocol.policy,
+            world, n, camera=camera, policy=protocol.policy, flow=protocol.flow,
             bundle_epochs=protocol.bundle_epochs, unseen=unseen, cache=cache, progress=progress,
         )  # fmt: skip
         t_train = time.perf_counter() - t0
@@ -69,7 +69,7 @@ def demonstration_curve(
         for name in sets:
             result = trajectory_protocol(
                 learners.bundle, world, protocol, seed=seed,
-                policy=(learners.policy, learners.report["policy"]), scenes=name,
+                policies=learners.policies, scenes=name,
                 unseen=hidden, radius=radius, progress=progress,
             )  # fmt: skip
             radius = result["uniform_radius"]["radius"]

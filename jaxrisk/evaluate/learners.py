@@ -1,13 +1,13 @@
-"""Both learners on the same first N demonstrations: a bundle and the learned policy.
+"""Every learner on the same first N demonstrations: a bundle and the learned policies.
 
-``jaxrisk evaluate --demonstrations N`` (and ``--curve``) trains the risk field's bundle
-and the behaviour-cloned policy on the same carries — the world's first N, two per
-recording, in order — and holds out the same 10 % of them for early stopping
-(:func:`~jaxrisk.evaluate.policy.validation_demonstrations`). Their budgets scale with N
-by one rule (:func:`budgets`): the epochs the 3,600-carry setting uses, times 3,600 / N up
-to 20×, and a patience of the same share of them for both, so neither gets more tuning
-than the other. The bundle's prior is the graded offline table (what a language model
-would answer), its object LUT built from the same recordings' views.
+``jaxrisk evaluate --demonstrations N`` (and ``--curve``) trains the risk field's bundle,
+the structured behaviour-cloned policy and the flow-matching policy on the same carries —
+the world's first N, two per recording, in order — and holds out the same 10 % of them
+for early stopping (:func:`~jaxrisk.evaluate.policy.validation_demonstrations`). Their
+budgets scale with N by one rule (:func:`budgets`): the epochs each uses at 3,600
+carries, times 3,600 / N up to 20×, and a patience of the same share of them for all, so
+none gets more tuning than another. The bundle's prior is the graded offline table (what
+a language model would answer), its object LUT built from the same recordings' views.
 
 With ``unseen``, a fixed, seeded fifth of the movable categories
 (:func:`unseen_categories`) appears in no training demonstration: a recording whose
@@ -29,8 +29,10 @@ import numpy as np
 from flax import nnx, serialization
 
 from jaxrisk.core.bundle import ModelBundle
-from jaxrisk.evaluate.policy import Policy, PolicyConfig, train_policy, validation_demonstrations
+from jaxrisk.evaluate.flow_policy import FlowPolicy, FlowPolicyConfig
+from jaxrisk.evaluate.policy import Policy, PolicyConfig, validation_demonstrations
 from jaxrisk.evaluate.scenes import evaluation_rng, movable
+from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol, train_policies
 from jaxrisk.storage.bundles import load_bundle, save_bundle
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
 from jaxrisk.train.fit import TrainConfig
@@ -72,28 +74,27 @@ def training_recordings(world: World, demonstrations: int, unseen: bool = False)
 
 
 def budgets(
-    demonstrations: int, policy: PolicyConfig, bundle_epochs: int = 150
-) -> tuple[TrainConfig, PolicyConfig]:
-    """Both learners' budgets for ``demonstrations`` carries: each one's epochs at 3,600
+    demonstrations: int, policy: PolicyConfig, bundle_epochs: int = 150,
+    flow: FlowPolicyConfig = FlowPolicyConfig(),
+) -> tuple[TrainConfig, PolicyConfig, FlowPolicyConfig]:  # fmt: skip
+    """Every learner's budget for ``demonstrations`` carries: each one's epochs at 3,600
     carries (``bundle_epochs`` with :meth:`TrainConfig.synthetic`'s other settings, the
-    policy's own) times min(3,600 / N, 20) (at least ×1), and a patience of the same share
-    of those epochs (the policy's patience / epochs; None: none for either)."""
+    policies' own) times min(3,600 / N, 20) (at least ×1), and a patience of the same share
+    of those epochs (the structured policy's patience / epochs; None: none for any)."""
     scale = min(max(1.0, REFERENCE / demonstrations), MOST_SCALE)
     share = None if policy.patience is None else policy.patience / policy.epochs
     base = dataclasses.replace(TrainConfig.synthetic(), epochs=bundle_epochs)
-    epochs = {"bundle": math.ceil(base.epochs * scale), "policy": math.ceil(policy.epochs * scale)}
-    patience = {
-        k: None if share is None else max(1, math.ceil(share * v)) for k, v in epochs.items()
-    }
-    return (
-        dataclasses.replace(base, epochs=epochs["bundle"], patience=patience["bundle"]),
-        dataclasses.replace(policy, epochs=epochs["policy"], patience=patience["policy"]),
-    )
+    out = []
+    for cfg in (base, policy, flow):
+        epochs = math.ceil(cfg.epochs * scale)
+        patience = None if share is None else max(1, math.ceil(share * epochs))
+        out.append(dataclasses.replace(cfg, epochs=epochs, patience=patience))
+    return tuple(out)
 
 
 def learners_key(
     world: World, demonstrations: int, unseen: bool, bundle: TrainConfig, policy: PolicyConfig,
-    camera: World,
+    flow: FlowPolicyConfig, camera: World,
 ) -> str:  # fmt: skip
     """The cache key: a hash of everything the two learners are a function of."""
     who = world.demonstrator
@@ -108,6 +109,7 @@ def learners_key(
         unseen=bool(unseen),
         bundle=dataclasses.asdict(bundle),
         policy=dataclasses.asdict(policy),
+        flow=dataclasses.asdict(flow),
     )
     text = json.dumps(content, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
@@ -115,10 +117,12 @@ def learners_key(
 
 @dataclass
 class Learners:
-    """The two learners of one N: the ``bundle``, the ``policy`` and what training did."""
+    """The learners of one N: the ``bundle``, the ``policies`` (``dict(policy=(model,
+    report), flow=(model, report))``, as the trajectory protocol takes them) and what
+    training did."""
 
     bundle: ModelBundle
-    policy: Policy
+    policies: dict
     report: dict
 
 
@@ -128,6 +132,7 @@ def train_learners(
     *,
     camera: World,
     policy: PolicyConfig = PolicyConfig(),
+    flow: FlowPolicyConfig = FlowPolicyConfig(),
     bundle_epochs: int = 150,
     unseen: bool = False,
     cache: str | os.PathLike | None = None,
@@ -137,16 +142,16 @@ def train_learners(
     ``demonstrations`` carries; the policy sees each scene through ``camera``.
 
     Args:
-        policy, bundle_epochs: the policy's settings and the bundle's epochs at 3,600
-            carries (:func:`budgets` scales both).
+        policy, flow, bundle_epochs: the policies' settings and the bundle's epochs at
+            3,600 carries (:func:`budgets` scales them all).
         unseen: leave out every recording showing an :func:`unseen_categories` category.
         cache: a folder of trained learners by content (None: train, keep nothing).
     """
-    bundle_cfg, policy_cfg = budgets(demonstrations, policy, bundle_epochs)
-    key = learners_key(world, demonstrations, unseen, bundle_cfg, policy_cfg, camera)
+    bundle_cfg, policy_cfg, flow_cfg = budgets(demonstrations, policy, bundle_epochs, flow)
+    key = learners_key(world, demonstrations, unseen, bundle_cfg, policy_cfg, flow_cfg, camera)
     folder = None if cache is None else os.path.join(os.fspath(cache), key)
     if folder is not None and os.path.isfile(os.path.join(folder, MARKER)):
-        return _load(folder, world, policy_cfg)
+        return _load(folder, world, policy_cfg, flow_cfg)
     recordings = training_recordings(world, demonstrations, unseen)
     validation = validation_demonstrations(demonstrations, world.cfg.seed)
     bundle, bundle_report = world_bundle(
@@ -157,13 +162,14 @@ def train_learners(
         train_cfg=bundle_cfg,
         progress=progress,
     )
-    model, policy_report = train_policy(
+    policies = train_policies(
         world,
-        policy_cfg,
-        camera=camera,
+        TrajectoryProtocol(cell_px=camera.cfg.stride),
         recordings=recordings,
         demonstrations=demonstrations,
         validation=validation,
+        policy=policy_cfg,
+        flow=flow_cfg,
         progress=progress,
     )
     report = dict(
@@ -174,23 +180,31 @@ def train_learners(
         unseen=bool(unseen),
         unseen_categories=[world.names[c] for c in unseen_categories(world)] if unseen else [],
         bundle=bundle_report,
-        policy=policy_report,
+        policy=policies["policy"][1],
+        flow=policies["flow"][1],
     )
     if folder is not None:
         with atomic_directory(folder, marker=MARKER, what="learners", option="cache") as tmp:
             save_bundle(os.path.join(tmp, "bundle"), bundle)
-            state = serialization.msgpack_serialize(nnx.to_pure_dict(nnx.state(model, nnx.Param)))
-            write_atomic(os.path.join(tmp, "policy.msgpack"), state)
+            for name, (model, _) in policies.items():
+                state = serialization.msgpack_serialize(nnx.to_pure_dict(nnx.state(model)))
+                write_atomic(os.path.join(tmp, f"{name}.msgpack"), state)
             write_json(os.path.join(tmp, MARKER), json_ready(report))
-    return Learners(bundle, model, dict(report, cached=False))
+    return Learners(bundle, policies, dict(report, cached=False))
 
 
-def _load(folder: str, world: World, cfg: PolicyConfig) -> Learners:
+def _load(folder: str, world: World, policy: PolicyConfig, flow: FlowPolicyConfig) -> Learners:
     with open(os.path.join(folder, MARKER), encoding="utf-8") as f:
         report = json.load(f)
-    model = Policy(cfg, world.cfg.features, rngs=nnx.Rngs(cfg.seed))
-    state = nnx.state(model, nnx.Param)
-    with open(os.path.join(folder, "policy.msgpack"), "rb") as f:
-        nnx.replace_by_pure_dict(state, serialization.msgpack_restore(f.read()))
-    nnx.update(model, state)
-    return Learners(load_bundle(os.path.join(folder, "bundle")), model, dict(report, cached=True))
+    policies = {}
+    for name, model in (
+        ("policy", Policy(policy, world.cfg.features, rngs=nnx.Rngs(policy.seed))),
+        ("flow", FlowPolicy(flow, world.cfg.features, rngs=nnx.Rngs(flow.seed))),
+    ):
+        state = nnx.state(model)
+        with open(os.path.join(folder, f"{name}.msgpack"), "rb") as f:
+            nnx.replace_by_pure_dict(state, serialization.msgpack_restore(f.read()))
+        nnx.update(model, state)
+        policies[name] = (model, report[name])
+    bundle = load_bundle(os.path.join(folder, "bundle"))
+    return Learners(bundle, policies, dict(report, cached=True))

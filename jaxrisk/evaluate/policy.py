@@ -25,6 +25,7 @@ from flax import nnx
 
 from jaxrisk.core.progress import bar
 from jaxrisk.evaluate.detected import Detections, detect_objects
+from jaxrisk.evaluate.raters import resample
 from jaxrisk.evaluate.scenes import evaluation_rng
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
 from jaxrisk.train.fit import stalled
@@ -140,6 +141,29 @@ def policy_inputs(view: Detections, start, goal, k: int) -> tuple[np.ndarray, np
     return out, mask
 
 
+@dataclass
+class Demonstrations:
+    """The training carries as the policies learn them.
+
+    Attributes:
+        x, mask: each carry's inputs ``[n, k, 7 + 2c]`` / ``[n, k]`` (:func:`policy_inputs`
+            of its scene as the camera saw it).
+        offsets: ``[n, stations]`` the path's lateral offset at evenly spaced stations
+            along the pick → place line (the structured policy's target).
+        paths: ``[n, PATH_POINTS, 2]`` the path resampled by arc length (top view).
+        ids: ``[n]`` each carry's number (two per recording, in order).
+    """
+
+    x: np.ndarray
+    mask: np.ndarray
+    offsets: np.ndarray
+    paths: np.ndarray
+    ids: np.ndarray
+
+
+PATH_POINTS = 32
+
+
 def demonstration_set(
     world: World,
     camera: World,
@@ -147,12 +171,11 @@ def demonstration_set(
     cfg: PolicyConfig,
     progress: bool,
     demonstrations: int | None = None,
-):
-    """Inputs (each episode's scene seen by ``camera``), target offsets and numbers of the
-    training episodes: the carries of ``recordings`` (ids, two carries each, numbered in
-    order), the first ``demonstrations`` of them (None: all)."""
+) -> Demonstrations:
+    """The training carries of ``recordings`` (ids, two carries each, numbered in order),
+    the first ``demonstrations`` of them (None: all), each scene seen by ``camera``."""
     rng = evaluation_rng(world.cfg.seed, 11)
-    xs, masks, ys, ids = [], [], [], []
+    xs, masks, ys, paths, ids = [], [], [], [], []
     number = 0
     for r in bar(recordings, desc="demonstrations", enabled=progress):
         for ep in demonstrated(world, r)[-1]:
@@ -170,10 +193,16 @@ def demonstration_set(
             view = policy_view(camera, ep["boxes"], rng)
             x, m = policy_inputs(view, start, goal, cfg.objects)
             xs.append(x), masks.append(m), ys.append(np.interp(s, t, lateral))
-            ids.append(number - 1)
+            paths.append(resample(path, PATH_POINTS)), ids.append(number - 1)
         if demonstrations is not None and number >= demonstrations:
             break
-    return np.stack(xs), np.stack(masks), np.stack(ys).astype(np.float32), np.array(ids)
+    return Demonstrations(
+        np.stack(xs),
+        np.stack(masks),
+        np.stack(ys).astype(np.float32),
+        np.stack(paths),
+        np.array(ids),
+    )
 
 
 def validation_demonstrations(demonstrations: int, seed: int) -> np.ndarray:
@@ -183,6 +212,15 @@ def validation_demonstrations(demonstrations: int, seed: int) -> np.ndarray:
     held = np.zeros(demonstrations, bool)
     held[order[: max(1, demonstrations // 10)]] = True
     return held
+
+
+def held_out(data: Demonstrations, validation, demonstrations: int | None, seed: int):
+    """``[n]`` bools: which of ``data``'s carries are held out for early stopping
+    (``validation`` over carry numbers; None: :func:`validation_demonstrations`)."""
+    count = int(data.ids.max()) + 1 if demonstrations is None else demonstrations
+    if validation is None:
+        validation = validation_demonstrations(count, seed)
+    return np.asarray(validation, bool)[data.ids]
 
 
 def _policy_loss(model, x, m, y):
@@ -204,21 +242,20 @@ def train_policy(
     recordings=DEFAULT_RECORDINGS,
     demonstrations: int | None = None,
     validation: np.ndarray | None = None,
+    data: Demonstrations | None = None,
     progress=True,
 ) -> tuple[Policy, dict]:
     """Behaviour-clone the demonstrator on the carries of ``recordings`` (ids, or n for
     ``0…n−1``), the first ``demonstrations`` of them (None: all), each scene seen by
     ``camera`` (None: the world's own); ``validation`` flags the carries held out for early
-    stopping (None: :func:`validation_demonstrations`). Returns the best (validation)
+    stopping (None: :func:`validation_demonstrations`); ``data``: the carries, already
+    seen (:func:`demonstration_set`; None: made here). Returns the best (validation)
     policy and a report (sizes, MSE, epochs run, the best epoch)."""
-    recordings = range(recordings) if isinstance(recordings, int) else list(recordings)
-    x, m, y, ids = demonstration_set(
-        world, camera or world, recordings, cfg, progress, demonstrations
-    )
-    count = int(ids.max()) + 1 if demonstrations is None else demonstrations
-    if validation is None:
-        validation = validation_demonstrations(count, cfg.seed)
-    held = np.asarray(validation, bool)[ids]
+    if data is None:
+        recordings = range(recordings) if isinstance(recordings, int) else list(recordings)
+        data = demonstration_set(world, camera or world, recordings, cfg, progress, demonstrations)
+    x, m, y, ids = data.x, data.mask, data.offsets, data.ids
+    held = held_out(data, validation, demonstrations, cfg.seed)
     val, tr = np.flatnonzero(held), np.flatnonzero(~held)
     if len(val) == 0 or len(tr) == 0:
         raise ValueError(

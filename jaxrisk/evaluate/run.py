@@ -16,6 +16,7 @@ import warnings
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.prior import RiskLUT
 from jaxrisk.evaluate.curve import demonstration_curve, parse_counts
+from jaxrisk.evaluate.flow_policy import FlowPolicyConfig
 from jaxrisk.evaluate.html import write_evaluation_report
 from jaxrisk.evaluate.policy import PolicyConfig
 from jaxrisk.evaluate.recorded import Carries, recordings_protocol
@@ -48,6 +49,8 @@ QUICK = dict(  # a smoke test of every stage: seconds, not a measurement
         cell_px=8,
         uniform_radius=0.1,
         policy=PolicyConfig(epochs=3, hidden=32),
+        flow=FlowPolicyConfig(epochs=3, width=16, hidden=32, steps=4),
+        tune_scenes=2,
         policy_recordings=10,
         bundle_epochs=2,
     ),

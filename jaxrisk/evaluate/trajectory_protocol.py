@@ -12,7 +12,11 @@ object, and each method plans from the pick to the place at the carry height:
   (points above the table plane), no semantics — geometric avoidance;
 - ``learned policy``: behaviour cloning of the same demonstrations the bundle is trained
   on (:mod:`.policy`), from the objects detected in a frame of the same camera (the
-  scene with the held object at its pick), pick and place.
+  scene with the held object at its pick), pick and place — the strong baseline, given
+  the demonstrator's structure (a lateral push per object along the line);
+- ``flow policy``: the paper's kind of baseline, a flow-matching policy generating the
+  whole path from the same detections through a set encoder (:mod:`.flow_policy`), its
+  samples per scene tuned on the tuning stream.
 
 Each path is compared with the demonstrator's own carry (DTW in the top view,
 :mod:`.dtw`) and judged by the raters (:func:`~jaxrisk.evaluate.raters.path_metrics`).
@@ -34,7 +38,14 @@ from jaxrisk.core.progress import bar
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.evaluate.bootstrap import BOOTSTRAP, TRAJECTORY, bootstrap_samples, interval
 from jaxrisk.evaluate.dtw import best_share, dtw_cm, dtw_step_cm
-from jaxrisk.evaluate.policy import PolicyConfig, policy_path, policy_view, train_policy
+from jaxrisk.evaluate.flow_policy import FlowPolicyConfig, flow_path, train_flow_policy
+from jaxrisk.evaluate.policy import (
+    PolicyConfig,
+    demonstration_set,
+    policy_path,
+    policy_view,
+    train_policy,
+)
 from jaxrisk.evaluate.raters import carried_positions, path_metrics
 from jaxrisk.evaluate.scenes import evaluation_rng, trajectory_scene
 from jaxrisk.maps.buffer import buffer_radii
@@ -47,7 +58,8 @@ from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.demo_plan import PLANNER, planar, scene_observation
 from jaxrisk.world.sim import World
 
-METHODS = ("corridor", "mppi", "straight", "uniform radius", "learned policy")
+METHODS = ("corridor", "mppi", "straight", "uniform radius", "learned policy", "flow policy")
+SAMPLES = (1, 4, 16)  # the flow policy's samples averaged per scene, tuned
 KINDS = ("no central object", "one central object", "several central objects")
 REFERENCE = "mppi"  # the method every other is compared with, scene by scene
 RADII = (0.04, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2)  # the uniform radii tried (m)
@@ -66,7 +78,8 @@ class TrajectoryProtocol:
         dtw_points: arc-length resampling before DTW.
         quantile: the map's frame statistic; cell_px: the map camera's feature cell (px).
         policy, policy_recordings: the learned policy and the training recordings it
-            clones (0…n−1, the default bundle's).
+            clones (0…n−1, the default bundle's); flow: the flow policy (its ``samples``
+            tuned of :data:`SAMPLES` on ``tune_scenes`` scenes of the tuning stream).
         bundle_epochs: a demonstration curve's bundle epochs at 3,600 carries (the
             policy's are ``policy.epochs``; both scaled alike, :mod:`.learners`).
     """
@@ -80,6 +93,7 @@ class TrajectoryProtocol:
     quantile: float = 0.99  # the map's frame statistic (the top view is mostly table)
     cell_px: int = 4  # feature cell of the map's camera, pixels (4: 1.8 cm on the table)
     policy: PolicyConfig = PolicyConfig()
+    flow: FlowPolicyConfig = FlowPolicyConfig()
     policy_recordings: int = DEFAULT_RECORDINGS  # recordings 0…n−1: the default bundle's
     bundle_epochs: int = 150  # TrainConfig.synthetic()'s
 
@@ -197,18 +211,74 @@ def scene_map(world, bundle, scene, protocol: TrajectoryProtocol, seed: int) -> 
     )
 
 
-def plan_methods(world, bundle, scene, protocol, seed: int, policy, radius: float) -> dict:
-    """Every method's path ``[T, 3]`` (top-face centres) and failures, on one scene."""
+def plan_methods(
+    world, bundle, scene, protocol, seed: int, policies: dict, radius: float, index: int = 0
+) -> dict:
+    """Every method's path ``[T, 3]`` (top-face centres) and failures, on one scene
+    (``policies``: the trained ``policy`` and ``flow``; ``index``: the scene's number,
+    the flow policy's sampling seed)."""
     m = scene_map(world, bundle, scene, protocol, seed)
     one, table = m["one"], world.cfg.camera_height
+    policy, flow = policies["policy"], policies["flow"]
     extra = {
         "uniform radius": lambda corridor: corridor(uniform_balls(one, radius, table)),
         "learned policy": lambda _: policy_path(policy, m["view"], scene.pick, scene.place, m["z"]),
+        "flow policy": lambda _: flow_path(
+            flow, m["view"], scene.pick, scene.place, m["z"], seed=1000 * seed + index
+        ),
     }
     steps = len(scene.path) - 1
     return planned_paths(
         one, m["start"], m["goal"], steps, protocol, seed, bounds=m["slab"], extra=extra
     )
+
+
+def train_policies(
+    world: World,
+    protocol: TrajectoryProtocol,
+    *,
+    recordings=None,
+    demonstrations: int | None = None,
+    validation: np.ndarray | None = None,
+    policy: PolicyConfig | None = None,
+    flow: FlowPolicyConfig | None = None,
+    progress: bool = True,
+) -> dict:
+    """Both learned policies on the same carries, each scene seen by the protocol's camera
+    (``recordings``: ids or a count, None: the protocol's ``policy_recordings``; the
+    first ``demonstrations`` carries; ``validation`` over carry numbers): ``dict(policy=
+    (model, report), flow=(model, report))``."""
+    policy, flow = policy or protocol.policy, flow or protocol.flow
+    camera = observer(world, protocol.cell_px)
+    recordings = protocol.policy_recordings if recordings is None else recordings
+    recordings = range(recordings) if isinstance(recordings, int) else list(recordings)
+    data = demonstration_set(world, camera, recordings, policy, progress, demonstrations)
+    common = dict(validation=validation, demonstrations=demonstrations, progress=progress)
+    return dict(
+        policy=train_policy(world, policy, data=data, **common),
+        flow=train_flow_policy(world.cfg.features, flow, data, **common),
+    )
+
+
+def tune_flow_samples(world, flow, protocol, seed: int, progress: bool) -> tuple:
+    """The flow policy's samples per scene (of :data:`SAMPLES`) with the lowest median DTW
+    on the tuning stream's scenes, and the median DTW of each; sets it on ``flow``."""
+    camera = observer(world, protocol.cell_px)
+    dtw = {k: [] for k in SAMPLES}
+    for i in bar(range(protocol.tune_scenes), desc="tune flow samples", enabled=progress):
+        scene = trajectory_scene(world, i, stream=2)
+        held = scene.boxes[scene.held]
+        reference = carried_positions(world, scene.path, scene.lift, held.size[2])
+        view = policy_view(camera, scene.boxes, evaluation_rng(seed, 7, i))
+        z = world.cfg.camera_height - held.size[2]
+        for k in SAMPLES:
+            flow.cfg = dataclasses.replace(flow.cfg, samples=k)
+            path = flow_path(flow, view, scene.pick, scene.place, z, seed=1000 * seed + i)
+            dtw[k].append(dtw_cm(path, reference, protocol.dtw_points))
+    medians = {k: float(np.median(v)) for k, v in dtw.items()}
+    best = min(medians, key=medians.get)
+    flow.cfg = dataclasses.replace(flow.cfg, samples=best)
+    return best, {str(k): v for k, v in medians.items()}
 
 
 def tune_uniform_radius(world, bundle, protocol, seed: int, progress: bool) -> tuple:
@@ -267,7 +337,7 @@ def trajectory_protocol(
     protocol: TrajectoryProtocol = TrajectoryProtocol(),
     *,
     seed: int = 0,
-    policy: tuple | None = None,
+    policies: dict | None = None,
     scenes: str = "all",
     unseen: np.ndarray | None = None,
     radius: float | None = None,
@@ -277,7 +347,8 @@ def trajectory_protocol(
     scenes=[per scene: objects, demonstration, per method path, DTW and metrics])``.
 
     Args:
-        policy: a trained ``(policy, report)`` (None: trained here on the protocol's
+        policies: trained ``dict(policy=(model, report), flow=(model, report))``
+            (:func:`train_policies`; None: trained here on the protocol's
             ``policy_recordings``).
         scenes, unseen: which test scenes (:func:`scene_set`): all, or those of seen or of
             ``unseen`` categories (ids).
@@ -285,15 +356,11 @@ def trajectory_protocol(
     """
     where = scene_set(world, scenes, unseen)
     per_scene, per_method = [], {m: [] for m in (*METHODS, "demonstration")}
-    if policy is None:
-        policy = train_policy(
-            world,
-            protocol.policy,
-            camera=observer(world, protocol.cell_px),
-            recordings=protocol.policy_recordings,
-            progress=progress,
-        )
-    policy, policy_report = policy
+    if policies is None:
+        policies = train_policies(world, protocol, progress=progress)
+    (policy, policy_report), (flow, flow_report) = policies["policy"], policies["flow"]
+    flow_samples, sample_tuning = tune_flow_samples(world, flow, protocol, seed, progress)
+    trained = dict(policy=policy, flow=flow)
     tuning = None
     if radius is None:
         radius, tuning = tune_uniform_radius(world, bundle, protocol, seed, progress)
@@ -302,7 +369,7 @@ def trajectory_protocol(
         held = scene.boxes[scene.held]
         others = scene.others()
         reference = carried_positions(world, scene.path, scene.lift, held.size[2])
-        planned = plan_methods(world, bundle, scene, protocol, seed, policy, radius)
+        planned = plan_methods(world, bundle, scene, protocol, seed, trained, radius, i)
         entry = dict(
             scene=i,
             held=world.names[held.category],
@@ -337,6 +404,7 @@ def trajectory_protocol(
     return dict(
         config=dict(protocol.__dict__, seed=seed, bootstrap=BOOTSTRAP, scenes_set=scenes),
         policy=policy_report,
+        flow_policy=dict(flow_report, samples=flow_samples, tuning_median_dtw_cm=sample_tuning),
         uniform_radius=dict(radius=radius, tuning_median_dtw_cm=tuning),
         methods={
             m: trajectory_summary(v, samples, per_method[REFERENCE]) for m, v in per_method.items()

@@ -43,7 +43,8 @@ class CorridorPlanner:
         curve: degree, solver tolerance and the optional risk term
             (``CurveConfig(risk_weight=…)``; 0, the default, is the paper's planner).
         speed: mean speed, m/s, that sets the time scale of the curve.
-        grid: cells per side of the search grid, when the straight line is blocked.
+        grid: the search grid has about grid³ cubic cells, spread over the workspace
+            box (a thin slab: fine cells in its plane), when the straight line is blocked.
         snap: move a start or goal that lies inside a ball to the nearest safe point
             (default: an error naming the ball).
         dt: seconds between the dense samples of ``CorridorPlan.samples``.

@@ -3,10 +3,13 @@
 A seed is a polyline from start to goal whose every segment clears every α-ball by more
 than the margin (checked exactly: the distance from each ball's centre to the segment).
 The straight line is tried first; when it is blocked, Dijkstra's search (SciPy) runs on a
-26-connected grid of cells over the map's bounds whose clearance exceeds the margin plus
-half a diagonal move (then every straight move between two free cells is clear: the
-clearance is 1-Lipschitz), the path is shortened greedily by line of sight, and its
-segments are split into the requested number of pieces, in proportion to their length.
+grid of cubic cells over the workspace box — ``cells³`` cells in all, spread over the
+box's shape (:func:`grid_shape`: a thin slab gets fine cells in its plane, one layer
+across it) — connected to every neighbour, keeping the cells whose clearance exceeds the
+margin plus half the longest move (then every straight move between two free cells is
+clear: the clearance is 1-Lipschitz); the path is shortened greedily by line of sight,
+and its segments are split into the requested number of pieces, in proportion to their
+length.
 Host code (NumPy/SciPy) around jitted clearance queries: a graph search is not a program
 of fixed shape.
 """
@@ -80,9 +83,28 @@ def split(path: np.ndarray, pieces: int) -> np.ndarray:
     return np.array(out)
 
 
+def grid_shape(lo, hi, cells: int) -> tuple[float, np.ndarray]:
+    """The cubic cell size and the cells per axis of a grid of about ``cells³`` cells over
+    the box ``lo…hi``: an axis shorter than a cell gets one layer, and the others share
+    the cells (a 2 cm slab over a 1.3 m table: ~1 cm cells, one layer)."""
+    extent = np.maximum(np.asarray(hi, np.float64) - np.asarray(lo, np.float64), 0.0)
+    flat = np.zeros(3, bool)
+    for _ in range(3):  # an axis thinner than the cell drops out; the others refine
+        spread = extent[~flat & (extent > 0)]
+        if not len(spread):
+            return 1.0, np.ones(3, int)
+        step = (float(np.prod(spread)) / cells**3) ** (1 / len(spread))
+        thin = ~flat & (extent < step)
+        if not thin.any():
+            break
+        flat |= thin
+    shape = np.where(flat, 1, np.maximum(np.ceil(extent / step), 1)).astype(int)
+    return step, shape
+
+
 def grid_path(start, goal, balls: Balls, lo, hi, margin: float, cells: int) -> np.ndarray:
-    """A free-space polyline from start to goal by Dijkstra's search on a grid of
-    ``cells`` per longest side, shortened by line of sight.
+    """A free-space polyline from start to goal by Dijkstra's search on a grid of about
+    ``cells³`` cells over the box (:func:`grid_shape`), shortened by line of sight.
 
     Raises:
         ValueError: no free path on the grid (the corridor cannot exist at this margin
@@ -92,11 +114,16 @@ def grid_path(start, goal, balls: Balls, lo, hi, margin: float, cells: int) -> n
     from scipy.sparse.csgraph import dijkstra
 
     lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
-    step = float(np.max(hi - lo)) / cells
-    shape = np.maximum(np.ceil((hi - lo) / step).astype(int), 1)
-    axes = [lo[d] + (np.arange(shape[d]) + 0.5) * step for d in range(3)]
+    step, shape = grid_shape(lo, hi, cells)
+    axes = [
+        lo[d] + (np.arange(shape[d]) + 0.5) * step
+        if shape[d] > 1
+        else np.array([(lo[d] + hi[d]) / 2])
+        for d in range(3)
+    ]
     centres = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-    free = clearance_at(centres, balls) > margin + step * np.sqrt(3) / 2
+    moving = int(np.sum(shape > 1))  # a move spans at most √moving cells
+    free = clearance_at(centres, balls) > margin + step * np.sqrt(max(moving, 1)) / 2
     index = np.arange(len(centres)).reshape(shape)
     rows, cols, weights = [], [], []
     for move in np.stack(np.meshgrid(*[[-1, 0, 1]] * 3, indexing="ij"), -1).reshape(-1, 3):

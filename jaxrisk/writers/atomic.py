@@ -83,7 +83,7 @@ def json_number(x) -> float | None:
 
 def json_ready(x):
     """``x`` ready for :func:`write_json`: dataclasses and tuples to lists, NumPy scalars
-    to numbers, keys to strings."""
+    and arrays to numbers and lists, keys to strings."""
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
         return json_ready(dataclasses.asdict(x))
     if isinstance(x, dict):
@@ -92,6 +92,8 @@ def json_ready(x):
         return [json_ready(v) for v in x]
     if isinstance(x, np.generic):
         return x.item()
+    if isinstance(x, np.ndarray):
+        return json_ready(x.tolist())
     return x
 
 

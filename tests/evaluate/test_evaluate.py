@@ -243,7 +243,8 @@ def test_quick_evaluation_writes_one_set(quick):
         for m in s["methods"].values():
             assert all(np.isfinite(m["risk"]))
     assert set(traj["methods"]) == {"corridor", "mppi", "straight", "uniform radius",
-                                    "learned policy", "demonstration"}  # fmt: skip
+                                    "learned policy", "flow policy", "demonstration"}  # fmt: skip
+    assert traj["flow_policy"]["samples"] in (1, 4, 16)
     assert traj["methods"]["demonstration"]["dtw_median_cm"] == 0.0
     assert traj["methods"]["demonstration"]["dtw_step_mean_cm"] == 0.0
     for m in traj["methods"].values():  # paired intervals, and the difference to MPPI

@@ -1,15 +1,18 @@
 """Both learners on the same first N demonstrations, unseen categories, the cache and
 the same-data curve."""
 
+import dataclasses
 import json
 import os
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxrisk.cli import main
 from jaxrisk.evaluate.curve import ahead_of_policy, parse_counts
+from jaxrisk.evaluate.flow_policy import FlowPolicyConfig
 from jaxrisk.evaluate.learners import (
     budgets,
     train_learners,
@@ -31,15 +34,15 @@ def world():
 
 def test_budgets_scale_both_learners_by_one_rule():
     policy = PolicyConfig(epochs=400, patience=40)
-    bundle, same = budgets(3600, policy)
-    assert bundle == TrainConfig.synthetic().__class__(**{**TrainConfig.synthetic().__dict__,
-                                                          "patience": 15})  # fmt: skip
-    assert same.epochs == 400 and same.patience == 40
-    bundle, small = budgets(30, policy)  # 3,600 / 30 = 120: capped at 20×
-    assert (bundle.epochs, small.epochs) == (3000, 8000)
+    bundle, same, flow = budgets(3600, policy)
+    assert bundle == dataclasses.replace(TrainConfig.synthetic(), patience=15)
+    assert (same.epochs, same.patience, flow.epochs, flow.patience) == (400, 40, 400, 40)
+    bundle, small, flow = budgets(30, policy)  # 3,600 / 30 = 120: capped at 20×
+    assert (bundle.epochs, small.epochs, flow.epochs) == (3000, 8000, 8000)
     assert bundle.patience / bundle.epochs == small.patience / small.epochs == 0.1
-    bundle, none = budgets(300, PolicyConfig(patience=None))
-    assert bundle.patience is None and none.patience is None
+    assert flow.patience / flow.epochs == 0.1
+    bundle, none, flow = budgets(300, PolicyConfig(patience=None))
+    assert bundle.patience is None and none.patience is None and flow.patience is None
     assert budgets(7200, policy)[0].epochs == 150  # never fewer than at 3,600
 
 
@@ -75,27 +78,33 @@ def test_scene_sets_split_by_the_unseen_categories(world):
 def test_both_learners_learn_from_the_same_carries_and_are_cached(world, tmp_path):
     camera = observer(world, 8)
     small = PolicyConfig(epochs=2, hidden=16, patience=None)
-    a = train_learners(world, 12, camera=camera, policy=small, bundle_epochs=1, unseen=True,
-                       cache=tmp_path, progress=False)  # fmt: skip
+    tiny = dict(policy=small, flow=FlowPolicyConfig(epochs=2, width=8, hidden=16, steps=2),
+                bundle_epochs=1, cache=tmp_path, progress=False)  # fmt: skip
+    a = train_learners(world, 12, camera=camera, unseen=True, **tiny)
     flagged = set(np.flatnonzero(validation_demonstrations(12, world.cfg.seed)).tolist())
     bundle_val = set(a.report["bundle"]["validation_carries"])
     policy_val = set(a.report["policy"]["validation_carries"])
     assert bundle_val <= policy_val == flagged  # the bundle's: the carries past an object
+    assert set(a.report["flow"]["validation_carries"]) == flagged
     assert a.report["policy"]["demonstrations"] == 12 and a.report["bundle"]["demonstrations"] == 12
     assert a.report["recordings"] == 6 and not a.report["cached"]
     lut = a.bundle.object_lut  # unseen categories: no centroid, known by features only
     assert not set(np.asarray(lut.category).tolist()) & set(unseen_categories(world).tolist())
-    b = train_learners(world, 12, camera=camera, policy=small, bundle_epochs=1, unseen=True,
-                       cache=tmp_path, progress=False)  # fmt: skip
+    b = train_learners(world, 12, camera=camera, unseen=True, **tiny)
     assert b.report["cached"] and b.report["key"] == a.report["key"]
     x = jnp.asarray(np.random.default_rng(0).normal(size=(2, 8, 7 + 2 * 64)), jnp.float32)
     m = jnp.ones((2, 8))
-    np.testing.assert_array_equal(np.asarray(a.policy(x, m)), np.asarray(b.policy(x, m)))
+    (pa, _), (pb, _) = a.policies["policy"], b.policies["policy"]
+    np.testing.assert_array_equal(np.asarray(pa(x, m)), np.asarray(pb(x, m)))
+    (fa, _), (fb, _) = a.policies["flow"], b.policies["flow"]
+    key = jax.random.key(0)
+    np.testing.assert_array_equal(
+        np.asarray(fa.sample(x, m, key)), np.asarray(fb.sample(x, m, key))
+    )
     np.testing.assert_array_equal(
         np.asarray(a.bundle.object_lut.centroids), np.asarray(b.bundle.object_lut.centroids)
     )
-    c = train_learners(world, 12, camera=camera, policy=small, bundle_epochs=1, unseen=False,
-                       cache=tmp_path, progress=False)  # fmt: skip
+    c = train_learners(world, 12, camera=camera, unseen=False, **tiny)
     assert c.report["key"] != a.report["key"] and len(os.listdir(tmp_path)) == 2
 
 
@@ -152,7 +161,7 @@ def test_quick_curve_writes_the_curve_and_caches_its_learners(tmp_path):
     assert summary["trajectory_unseen"]["config"]["scenes_set"] == "unseen"
     assert len(summary["trajectory"]["scenes"]) == 5
     rows = (out / "curve.csv").read_text().splitlines()
-    assert rows[0].startswith("demonstrations,scenes,method") and len(rows) == 1 + 2 * 2 * 6
+    assert rows[0].startswith("demonstrations,scenes,method") and len(rows) == 1 + 2 * 2 * 7
     report = (out / "report.md").read_text()
     assert "## Same-data curve" in report and "### Unseen objects" in report
     assert "Same-data curve" in (out / "report.html").read_text()

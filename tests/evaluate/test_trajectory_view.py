@@ -151,3 +151,60 @@ def test_trajectory_intervals_are_paired():
     assert [scene_kind(c) for c in ([], [3], [1, 2], [1, 2, 3])] == [
         "no central object", "one central object", "several central objects",
         "several central objects"]  # fmt: skip
+
+
+def test_flow_policy_is_a_set_model_that_learns_a_conditional_path():
+    import jax
+    import jax.numpy as jnp
+
+    from jaxrisk.evaluate.flow_policy import (
+        FlowPolicyConfig,
+        train_flow_policy,
+        waypoint_targets,
+    )
+    from jaxrisk.evaluate.policy import Demonstrations
+
+    rng = np.random.default_rng(0)
+    n, k, c, w = 256, 3, 2, 8
+    x = rng.normal(size=(n, k, 7 + 2 * c)).astype(np.float32)
+    x[..., 3] = 1.0  # the line's length
+    mask = np.ones((n, k), np.float32)
+    side = np.sign(x[:, :, 7].sum(1))  # the objects' features say which side to pass
+    s = np.linspace(0, 1, 24)
+    bump = 0.05 * np.sin(np.pi * s)
+    paths = np.stack([np.stack([s, side[i] * bump], -1) for i in range(n)])
+    data = Demonstrations(x, mask, np.zeros((n, 24), np.float32), paths, np.arange(n))
+    y = waypoint_targets(data, w).reshape(n, w, 2)
+    np.testing.assert_allclose(y[:, [0, -1]], 0.0, atol=1e-9)  # the ends are the line's
+    np.testing.assert_allclose(np.abs(y[:, w // 2, 1]), 0.05 * np.sin(np.pi * 0.5), atol=4e-3)
+    cfg = FlowPolicyConfig(objects=k, waypoints=w, width=32, hidden=64, epochs=300, patience=None,
+                           batch_size=64, learning_rate=2e-3, steps=8)  # fmt: skip
+    model, report = train_flow_policy(c, cfg, data, progress=False)
+    assert report["epochs_run"] == 300 and report["validation"] == n // 10
+    out = np.asarray(model.sample(jnp.asarray(x), jnp.asarray(mask), jax.random.key(1)))
+    assert out.shape == (n, w, 2)
+    lateral = out[:, w // 2, 1]
+    assert np.mean(np.sign(lateral) == side) > 0.9  # the side follows the condition
+    # order-free and blind to masked objects
+    key = jax.random.key(2)
+    ctx = model.context(jnp.asarray(x), jnp.asarray(mask))
+    np.testing.assert_allclose(model.context(jnp.asarray(x[:, ::-1]), jnp.asarray(mask)), ctx,
+                               atol=1e-5)  # fmt: skip
+    m2 = mask.copy()
+    m2[:, 2] = 0
+    x2 = x.copy()
+    x2[:, 2] = 99.0
+    hidden = model.context(jnp.asarray(x2), jnp.asarray(m2))
+    np.testing.assert_allclose(hidden, model.context(jnp.asarray(x), jnp.asarray(m2)), atol=1e-5)
+    # inside a user's jit, vmap and grad
+    f = jax.jit(lambda x: model.sample(x, jnp.asarray(mask[:4]), key))
+    np.testing.assert_allclose(f(jnp.asarray(x[:4])), model.sample(x[:4], mask[:4], key),
+                               atol=1e-5)  # fmt: skip
+    v = jax.vmap(lambda xi, mi: model.context(xi[None], mi[None])[0])(
+        jnp.asarray(x), jnp.asarray(mask)
+    )
+    np.testing.assert_allclose(v, ctx, atol=1e-5)
+    g = jax.grad(lambda x: jnp.sum(model.sample(x, jnp.asarray(mask[:4]), key)))(jnp.asarray(x[:4]))
+    assert np.all(np.isfinite(g)) and np.abs(g).max() > 0
+    with pytest.raises(ValueError, match="flow policy waypoints must be ≥ 3"):
+        FlowPolicyConfig(waypoints=2)

@@ -284,3 +284,27 @@ def test_a_corrupt_map_has_no_safe_position(small_map):
     assert np.isinf(np.asarray(balls.radii)[np.asarray(bad.weight) > 0]).all()
     with pytest.raises(ValueError, match="corrupt"):
         plan_corridor(bad, np.array([-0.4, -0.3, 0.62]), np.array([0.4, 0.3, 0.65]))
+
+
+def test_the_search_grid_spreads_its_cells_over_a_thin_slab():
+    step, shape = seeds.grid_shape([-0.65, -0.5, 0.95], [0.65, 0.5, 0.97], 32)
+    assert 32**3 <= np.prod(shape) <= 1.5 * 32**3 and shape[2] == 3  # 2 cm / ~0.9 cm
+    assert step == pytest.approx((1.3 * 1.0 * 0.02 / 32**3) ** (1 / 3), rel=1e-9)
+    step, shape = seeds.grid_shape([-0.65, -0.5, 0.96], [0.65, 0.5, 0.96], 32)  # no thickness
+    assert shape[2] == 1 and step == pytest.approx((1.3 * 1.0 / 32**3) ** 0.5, rel=1e-9)
+    assert seeds.grid_shape([0, 0, 0], [1, 1, 1], 16) == (
+        pytest.approx(1 / 16),
+        pytest.approx([16] * 3),
+    )
+    # two big balls 3 cm apart across the way: the path goes through the gap, as a
+    # demonstrator does — not around both (a grid of 32 cells per side closed the gap)
+    r, gap, z = 0.3, 0.03, 0.96
+    centres = np.array([[0.0, r + gap / 2, z], [0.0, -(r + gap / 2), z]])
+    balls = Balls(jnp.asarray(centres, jnp.float32), jnp.full(2, r), jnp.ones(2, bool))
+    lo, hi = np.array([-0.65, -0.7, z - 0.01]), np.array([0.65, 0.7, z + 0.01])
+    start, goal = np.array([-0.5, 0.25, z]), np.array([0.5, -0.25, z])
+    assert seeds.blocked(np.stack([start, goal]), balls, 0.0) is not None
+    path, how = seeds.seed_path(start, goal, balls, lo, hi, 8, 0.0, 32)
+    assert how == "search" and seeds.blocked(path, balls, 0.0) is None
+    length = np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))
+    assert length < 1.25  # through the gap (the way around both is over 1.6 m)
