@@ -116,6 +116,16 @@ def test_training_lowers_the_loss(pairs):
     assert history[-1]["train_mse"] < 0.7 * history[0]["train_mse"]
 
 
+def test_training_stops_when_validation_stalls(pairs):
+    data, _ = pairs
+    n = len(data)
+    train, val = data.subset(np.arange(n) < n // 2), data.subset(np.arange(n) >= n // 2)
+    cfg = fit.TrainConfig(epochs=300, batch_size=16, learning_rate=3e-2, patience=3)
+    _, history = fit.train(CFG, cfg, train, val, progress=False)
+    vals = [h["val_mse"] for h in history]
+    assert len(history) < 300 and len(history) - 1 - int(np.argmin(vals)) == 3
+
+
 def test_train_command_on_recording_files(tmp_path, capsys):
     from jaxrisk import ScoreConfig, Scorer, load_bundle
     from jaxrisk.cli import main
