@@ -155,7 +155,7 @@ def add_parsers(sub) -> None:
         "its training record names)",
     )
     p.add_argument("--seed", type=non_negative_int, default=0, help="the evaluation's seed")
-    p.add_argument("--pieces", type=positive_int, default=12, help="corridor Bézier pieces")
+    p.add_argument("--pieces", type=positive_int, default=32, help="corridor Bézier pieces" + D)
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_source_options(p, "non-project --recordings", chunk=False)
     p.set_defaults(func=run)

@@ -71,7 +71,9 @@ class TrajectoryProtocol:
 
     Attributes:
         scenes: held-out scenes; alpha: the α-buffer level (the paper: 0.1).
-        pieces: corridor Bézier pieces.
+        pieces: corridor Bézier pieces (32: chosen on the tuning stream — 12, 16, 24 and 32
+            pieces gave median DTW 55.5, 54.1, 43.3 and 39.9 cm there; the seed path is
+            cut into as many segments, so more pieces follow it more closely).
         uniform_radius: the geometric baseline's radius (m); None: tuned — the radius of
             ``RADII`` with the lowest median DTW on ``tune_scenes`` scenes of their own
             stream (neither training nor held-out scenes).
@@ -86,7 +88,7 @@ class TrajectoryProtocol:
 
     scenes: int = 50
     alpha: float = 0.1
-    pieces: int = 12
+    pieces: int = 32
     uniform_radius: float | None = None
     tune_scenes: int = 20
     dtw_points: int = 64
