@@ -148,21 +148,27 @@ def test_the_curve_options_refuse_what_cannot_be_run(tmp_path, capsys):
 @pytest.mark.slow
 def test_quick_curve_writes_the_curve_and_caches_its_learners(tmp_path):
     out, cache = tmp_path / "out", tmp_path / "cache"
-    argv = ["evaluate", "--quick", "--curve", "10,20", "--unseen", "--out", str(out),
-            "--cache", str(cache), "--no-progress"]  # fmt: skip
+    argv = ["evaluate", "--quick", "--curve", "10,20", "--out", str(out), "--cache", str(cache),
+            "--no-progress"]  # fmt: skip
     assert main(argv) == 0
     names = sorted(os.listdir(out))
     assert {"curve.png", "curve.csv", "summary.json", "report.md", "report.html"} <= set(names)
     summary = json.loads((out / "summary.json").read_text())
     curve = summary["curve"]
     assert [p["demonstrations"] for p in curve["points"]] == [10, 20]
-    assert all(set(p) >= {"seen", "unseen"} for p in curve["points"])
-    assert summary["trajectory"]["config"]["scenes_set"] == "seen"
-    assert summary["trajectory_unseen"]["config"]["scenes_set"] == "unseen"
+    assert all("all" in p and "unseen" not in p for p in curve["points"])
+    assert summary["trajectory"]["config"]["scenes_set"] == "all"
+    assert "trajectory_unseen" not in summary
     assert len(summary["trajectory"]["scenes"]) == 5
     rows = (out / "curve.csv").read_text().splitlines()
-    assert rows[0].startswith("demonstrations,scenes,method") and len(rows) == 1 + 2 * 2 * 7
+    assert rows[0].startswith("demonstrations,scenes,method") and len(rows) == 1 + 2 * 7
     report = (out / "report.md").read_text()
-    assert "## Same-data curve" in report and "### Unseen objects" in report
+    assert "## Same-data curve" in report and "### Unseen objects" not in report
     assert "Same-data curve" in (out / "report.html").read_text()
+    # seen and unseen side by side: the report's sections from such a summary
+    from jaxrisk.evaluate.report import report_markdown
+
+    side = dict(summary, trajectory_unseen=summary["trajectory"])
+    side["curve"] = dict(curve, config=dict(curve["config"], unseen=True, unseen_categories=["x"]))
+    assert "### Unseen objects" in report_markdown(side)
     assert sorted(os.listdir(cache)) == sorted(p["learners"]["key"] for p in curve["points"])
