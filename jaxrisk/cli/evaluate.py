@@ -306,6 +306,13 @@ def run(args) -> int:
                          "training saw every category)")  # fmt: skip
     if curve is not None and curve[0] < 2:
         raise ValueError(f"--demonstrations {curve[0]}: at least 2 (one recording's carries)")
+    cache = None
+    if curve is not None:
+        import os
+
+        cache = args.cache or learners_cache()
+        if os.path.exists(cache) and not os.path.isdir(cache):
+            raise ValueError(f"--cache {cache}: a file, not a folder of trained learners")
     summary = evaluate_bundle(
         bundle,
         args.out,
@@ -319,7 +326,7 @@ def run(args) -> int:
         calibrated=calibrated,
         curve=curve,
         unseen=args.unseen,
-        cache=(args.cache or learners_cache()) if curve is not None else None,
+        cache=cache,
         seed=args.seed,
         bundle_name=args.bundle or "embedded default",
         progress=not args.no_progress,

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from flax import nnx, serialization
 
+from jaxrisk.core.budget import check_budget
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.evaluate.flow_policy import FlowPolicy, FlowPolicyConfig
 from jaxrisk.evaluate.policy import Policy, PolicyConfig, validation_demonstrations
@@ -46,6 +47,8 @@ MOST_SCALE = 20  # the budgets grow as 3,600 / N up to this factor
 UNSEEN_SHARE = 0.2
 CACHE_VERSION = 1
 MARKER = "learners.json"
+DEMONSTRATION_BYTES = 16384  # held per carry while training: ~10 pair rows of two features
+# and targets, the policies' inputs (8 objects × 2 features) and paths, with copies
 
 
 def unseen_categories(world: World) -> np.ndarray:
@@ -90,6 +93,16 @@ def budgets(
         patience = None if share is None else max(1, math.ceil(share * epochs))
         out.append(dataclasses.replace(cfg, epochs=epochs, patience=patience))
     return tuple(out)
+
+
+def check_learners_budget(demonstrations: int, features: int) -> None:
+    """Refuse, before any work, learners whose training data would exceed the memory
+    budget (:mod:`jaxrisk.core.budget`)."""
+    check_budget(
+        f"{demonstrations:,} demonstrations",
+        demonstrations * DEMONSTRATION_BYTES * max(1, features // 64),
+        "fewer demonstrations",
+    )
 
 
 def learners_key(
@@ -147,6 +160,7 @@ def train_learners(
         unseen: leave out every recording showing an :func:`unseen_categories` category.
         cache: a folder of trained learners by content (None: train, keep nothing).
     """
+    check_learners_budget(demonstrations, world.cfg.features)
     bundle_cfg, policy_cfg, flow_cfg = budgets(demonstrations, policy, bundle_epochs, flow)
     key = learners_key(world, demonstrations, unseen, bundle_cfg, policy_cfg, flow_cfg, camera)
     folder = None if cache is None else os.path.join(os.fspath(cache), key)

@@ -18,6 +18,7 @@ from jaxrisk.core.prior import RiskLUT
 from jaxrisk.evaluate.curve import demonstration_curve, parse_counts
 from jaxrisk.evaluate.flow_policy import FlowPolicyConfig
 from jaxrisk.evaluate.html import write_evaluation_report
+from jaxrisk.evaluate.learners import check_learners_budget
 from jaxrisk.evaluate.policy import PolicyConfig
 from jaxrisk.evaluate.recorded import Carries, recordings_protocol
 from jaxrisk.evaluate.report import (
@@ -143,6 +144,7 @@ def evaluate_bundle(
         )
     if curve is not None:
         curve = parse_counts(",".join(str(n) for n in curve))
+        check_learners_budget(max(curve), bundle.config.features)
     check_output_set(out, "summary.json", "evaluation")
     for path in recordings or ():
         if not isinstance(path, Carries) and not os.path.exists(path):

@@ -133,6 +133,8 @@ def test_the_curve_options_refuse_what_cannot_be_run(tmp_path, capsys):
         (["--curve", "100,30"], "--curve 100,30: counts must increase"),
         (["--demonstrations", "1"], "--demonstrations 1: at least 2"),
         (["--demonstrations", "30", "--trajectory-scenes", "0"], "--demonstrations / --curve run"),
+        (["--demonstrations", "30", "--cache", __file__], f"--cache {__file__}: a file"),
+        (["--demonstrations", "100000000"], "100,000,000 demonstrations would take about"),
     ):
         assert main(["evaluate", *argv, "--out", out]) == 2
         err = capsys.readouterr().err.strip().splitlines()
