@@ -134,7 +134,7 @@ def _mppi(one, start, goal, steps: int, seed: int, alpha: float) -> np.ndarray:
     """MPPI on the map's trajectory value with the α-ball penalty (the buffer)."""
     start32, goal32 = jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32)
     params = PathParams(one, start32, goal32, buffer_radii(one, alpha))
-    problem = Problem(PathCost(), dynamics=planar(float(start[2])))
+    problem = Problem(PathCost(), dynamics=planar)
     s = jnp.arange(1, steps + 1, dtype=jnp.float32)[:, None] / steps
     controls = params.start[:2] + s * (params.goal[:2] - params.start[:2])
     plan = _MPPI(problem, params, params.start, controls, jax.random.key(seed))
@@ -217,16 +217,16 @@ def plan_methods(
     world, bundle, scene, protocol, seed: int, policies: dict, radius: float, index: int = 0
 ) -> dict:
     """Every method's path ``[T, 3]`` (top-face centres) and failures, on one scene
-    (``policies``: the trained ``policy`` and ``flow``; ``index``: the scene's number,
-    the flow policy's sampling seed)."""
+    (``policies``: the trained ``policy`` and ``flow``, and the flow policy's
+    ``flow_samples`` per scene; ``index``: the scene's number, its sampling seed)."""
     m = scene_map(world, bundle, scene, protocol, seed)
     one, table = m["one"], world.cfg.camera_height
-    policy, flow = policies["policy"], policies["flow"]
+    policy, flow, samples = policies["policy"], policies["flow"], policies["flow_samples"]
     extra = {
         "uniform radius": lambda corridor: corridor(uniform_balls(one, radius, table)),
         "learned policy": lambda _: policy_path(policy, m["view"], scene.pick, scene.place, m["z"]),
         "flow policy": lambda _: flow_path(
-            flow, m["view"], scene.pick, scene.place, m["z"], seed=1000 * seed + index
+            flow, m["view"], scene.pick, scene.place, m["z"], 1000 * seed + index, samples
         ),
     }
     steps = len(scene.path) - 1
@@ -237,22 +237,19 @@ def plan_methods(
 
 def train_policies(
     world: World,
-    protocol: TrajectoryProtocol,
+    camera: World,
+    recordings,
+    policy: PolicyConfig,
+    flow: FlowPolicyConfig,
     *,
-    recordings=None,
     demonstrations: int | None = None,
     validation: np.ndarray | None = None,
-    policy: PolicyConfig | None = None,
-    flow: FlowPolicyConfig | None = None,
     progress: bool = True,
 ) -> dict:
-    """Both learned policies on the same carries, each scene seen by the protocol's camera
-    (``recordings``: ids or a count, None: the protocol's ``policy_recordings``; the
-    first ``demonstrations`` carries; ``validation`` over carry numbers): ``dict(policy=
-    (model, report), flow=(model, report))``."""
-    policy, flow = policy or protocol.policy, flow or protocol.flow
-    camera = observer(world, protocol.cell_px)
-    recordings = protocol.policy_recordings if recordings is None else recordings
+    """Both learned policies on the same carries, each scene seen through ``camera``
+    (:func:`observer`; ``recordings``: ids or a count; the first ``demonstrations``
+    carries; ``validation`` over carry numbers): ``dict(policy=(model, report),
+    flow=(model, report))``."""
     recordings = range(recordings) if isinstance(recordings, int) else list(recordings)
     data = demonstration_set(world, camera, recordings, policy, progress, demonstrations)
     common = dict(validation=validation, demonstrations=demonstrations, progress=progress)
@@ -264,7 +261,7 @@ def train_policies(
 
 def tune_flow_samples(world, flow, protocol, seed: int, progress: bool) -> tuple:
     """The flow policy's samples per scene (of :data:`SAMPLES`) with the lowest median DTW
-    on the tuning stream's scenes, and the median DTW of each; sets it on ``flow``."""
+    on the tuning stream's scenes, and the median DTW of each (``flow`` is not changed)."""
     camera = observer(world, protocol.cell_px)
     dtw = {k: [] for k in SAMPLES}
     for i in bar(range(protocol.tune_scenes), desc="tune flow samples", enabled=progress):
@@ -274,12 +271,10 @@ def tune_flow_samples(world, flow, protocol, seed: int, progress: bool) -> tuple
         view = policy_view(camera, scene.boxes, evaluation_rng(seed, 7, i))
         z = world.cfg.camera_height - held.size[2]
         for k in SAMPLES:
-            flow.cfg = dataclasses.replace(flow.cfg, samples=k)
-            path = flow_path(flow, view, scene.pick, scene.place, z, seed=1000 * seed + i)
+            path = flow_path(flow, view, scene.pick, scene.place, z, 1000 * seed + i, k)
             dtw[k].append(dtw_cm(path, reference, protocol.dtw_points))
     medians = {k: float(np.median(v)) for k, v in dtw.items()}
     best = min(medians, key=medians.get)
-    flow.cfg = dataclasses.replace(flow.cfg, samples=best)
     return best, {str(k): v for k, v in medians.items()}
 
 
@@ -343,6 +338,7 @@ def trajectory_protocol(
     scenes: str = "all",
     unseen: np.ndarray | None = None,
     radius: float | None = None,
+    flow_samples: int | None = None,
     progress: bool = True,
 ) -> dict:
     """Run the trajectory protocol; returns ``dict(config, methods={name: summary},
@@ -355,14 +351,21 @@ def trajectory_protocol(
         scenes, unseen: which test scenes (:func:`scene_set`): all, or those of seen or of
             ``unseen`` categories (ids).
         radius: the uniform radius (None: the protocol's, else tuned here).
+        flow_samples: the flow policy's samples per scene (None: tuned here).
     """
     where = scene_set(world, scenes, unseen)
     per_scene, per_method = [], {m: [] for m in (*METHODS, "demonstration")}
     if policies is None:
-        policies = train_policies(world, protocol, progress=progress)
+        camera = observer(world, protocol.cell_px)
+        policies = train_policies(
+            world, camera, protocol.policy_recordings, protocol.policy, protocol.flow,
+            progress=progress,
+        )  # fmt: skip
     (policy, policy_report), (flow, flow_report) = policies["policy"], policies["flow"]
-    flow_samples, sample_tuning = tune_flow_samples(world, flow, protocol, seed, progress)
-    trained = dict(policy=policy, flow=flow)
+    sample_tuning = None
+    if flow_samples is None:
+        flow_samples, sample_tuning = tune_flow_samples(world, flow, protocol, seed, progress)
+    trained = dict(policy=policy, flow=flow, flow_samples=flow_samples)
     tuning = None
     if radius is None:
         radius, tuning = tune_uniform_radius(world, bundle, protocol, seed, progress)

@@ -308,3 +308,24 @@ def test_the_search_grid_spreads_its_cells_over_a_thin_slab():
     assert how == "search" and seeds.blocked(path, balls, 0.0) is None
     length = np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))
     assert length < 1.25  # through the gap (the way around both is over 1.6 m)
+
+
+@pytest.mark.parametrize("threshold", [0.0, 0.013])
+def test_the_grids_free_cells_are_every_pairs_clearance_bit_for_bit(threshold):
+    rng = np.random.default_rng(3)
+    n = 200
+    centres = np.c_[rng.uniform(-0.6, 0.6, n), rng.uniform(-0.5, 0.5, n), rng.uniform(0.9, 1.0, n)]
+    radii = rng.uniform(0, 0.15, n)
+    radii[:3] = [0.0, np.inf, 0.05]  # a point ball, a ball that is all of space, an unusable one
+    usable = np.ones(n, bool)
+    usable[1:3] = [False, False]
+    balls = Balls(jnp.asarray(centres), jnp.asarray(radii), jnp.asarray(usable))
+    axes = [np.linspace(-0.7, 0.7, 41), np.linspace(-0.55, 0.55, 33), np.array([0.94, 0.96])]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
+    free = seeds.clear_cells(grid, axes, balls, threshold)
+    every = seeds.clearance_at(grid.reshape(-1, 3), balls).reshape(free.shape) > threshold
+    assert 0.05 < free.mean() < 0.95
+    np.testing.assert_array_equal(free, every)
+    usable[1] = True  # the ball of all space blocks every cell
+    all_space = Balls(jnp.asarray(centres), jnp.asarray(radii), jnp.asarray(usable))
+    assert not seeds.clear_cells(grid, axes, all_space, threshold).any()
