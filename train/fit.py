@@ -43,13 +43,9 @@ class TrainConfig:
     patience: int | None = None
 
     def __post_init__(self):
-        if self.epochs < 1 or self.batch_size < 1:
-            raise ValueError(f"TrainConfig needs epochs ≥ 1 and batch_size ≥ 1, got {self}")
+        check_schedule(self, "TrainConfig.", ("epochs", "batch_size"))
         if not self.learning_rate > 0:
             raise ValueError(f"TrainConfig.learning_rate must be > 0, got {self.learning_rate}")
-        p = self.patience
-        if p is not None and (isinstance(p, bool) or not isinstance(p, int) or p < 1):
-            raise ValueError(f"TrainConfig.patience must be an int ≥ 1 or None, got {p!r}")
 
     @classmethod
     def paper(cls) -> "TrainConfig":
@@ -195,6 +191,18 @@ def epoch_order(shuffle_key: jax.Array, epoch: int, n: int, batch: int) -> list[
     order = np.asarray(jax.random.permutation(jax.random.fold_in(shuffle_key, epoch), n))
     size = min(batch, n)
     return [order[i * size : (i + 1) * size] for i in range(max(1, n // batch))]
+
+
+def check_schedule(cfg, owner: str, counts: tuple[str, ...]) -> None:
+    """The counts of a learner's settings ``cfg`` (ints ≥ 1) and its ``patience`` (an int
+    ≥ 1 or None), each error naming ``owner + field`` — one rule for every learner here."""
+    for name in counts:
+        value = getattr(cfg, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{owner}{name} must be an int ≥ 1, got {value!r}")
+    p = cfg.patience
+    if p is not None and (isinstance(p, bool) or not isinstance(p, int) or p < 1):
+        raise ValueError(f"{owner}patience must be an int ≥ 1 or None, got {p!r}")
 
 
 def stalled(history: list[float], patience: int | None) -> bool:

@@ -96,9 +96,9 @@ def add_parsers(sub) -> None:
         "--cache",
         metavar="DIR",
         default=None,
-        help="where --demonstrations / --curve keep trained learners by content, so a "
-        "rerun is cheap (default: $XDG_CACHE_HOME/jaxrisk/learners or "
-        "~/.cache/jaxrisk/learners)",
+        help="where --demonstrations / --curve keep trained learners by content and each "
+        "point's results, so a rerun or an interrupted curve is cheap (default: "
+        "$XDG_CACHE_HOME/jaxrisk/learners or ~/.cache/jaxrisk/learners)",
     )
     p.add_argument(
         "--policy-epochs",

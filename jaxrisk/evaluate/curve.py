@@ -7,12 +7,21 @@ those policies. With ``unseen`` the carries showing a fifth of the categories ar
 and the protocol runs twice — on scenes whose pair is of seen categories and on scenes
 whose passed hazardous object is of an unseen one — side by side. The uniform radius is
 tuned once, on the first N's map (geometry only: its balls do not depend on the
-bundle's semantics), and reused.
+bundle's semantics), and reused; the flow policy's samples are tuned once per N.
+
+With a cache, each point's protocol result is kept beside its learners, keyed by the
+protocol's settings: an interrupted curve loses at most the point it was planning, and a
+rerun plans only what it has not.
 """
 
+import hashlib
+import json
+import os
 import time
 
-from jaxrisk.evaluate.learners import train_learners, unseen_categories
+import numpy as np
+
+from jaxrisk.evaluate.learners import Learners, train_learners, unseen_categories
 from jaxrisk.evaluate.trajectory_protocol import (
     METHODS,
     TrajectoryProtocol,
@@ -20,8 +29,10 @@ from jaxrisk.evaluate.trajectory_protocol import (
     trajectory_protocol,
 )
 from jaxrisk.world.sim import World
+from jaxrisk.writers.atomic import json_ready, write_json
 
 CURVE = (30, 100, 300, 1000, 3600)  # the default curve's demonstration counts
+RESULT_VERSION = 1  # of a cached protocol result: raise it when the protocol's code changes
 
 
 def parse_counts(text: str) -> tuple[int, ...]:
@@ -66,13 +77,14 @@ def demonstration_curve(
         )  # fmt: skip
         t_train = time.perf_counter() - t0
         point = dict(demonstrations=n, learners=learners.report, seconds_train=t_train)
+        samples = None  # the flow policy's, tuned once per N
         for name in sets:
-            result = trajectory_protocol(
-                learners.bundle, world, protocol, seed=seed,
-                policies=learners.policies, scenes=name,
-                unseen=hidden, radius=radius, progress=progress,
+            result = point_result(
+                learners, world, protocol, cache, seed=seed, scenes=name, unseen=hidden,
+                radius=radius, flow_samples=samples, progress=progress,
             )  # fmt: skip
             radius = result["uniform_radius"]["radius"]
+            samples = result["flow_policy"]["samples"]
             point[name] = dict(methods=result["methods"], kinds=result["kinds"])
             last[name] = result
         point["seconds"] = time.perf_counter() - t0
@@ -89,6 +101,35 @@ def demonstration_curve(
         points=points,
         last=last,
     )
+
+
+def point_result(
+    learners: Learners, world: World, protocol: TrajectoryProtocol, cache, **settings
+) -> dict:
+    """:func:`trajectory_protocol` with ``learners`` under ``settings``; with a ``cache``
+    (the learners' folder), read from or written to ``results/<key>.json`` there."""
+    path = None
+    if cache is not None:
+        unseen = settings.get("unseen")
+        content = dict(
+            version=RESULT_VERSION,
+            protocol=protocol.__dict__,
+            **{k: v for k, v in settings.items() if k not in ("progress", "unseen")},
+            unseen=None if unseen is None else np.asarray(unseen, int).tolist(),
+        )
+        text = json.dumps(content, sort_keys=True, default=str)
+        key = hashlib.sha256(text.encode()).hexdigest()[:20]
+        path = os.path.join(os.fspath(cache), learners.report["key"], "results", f"{key}.json")
+        if os.path.isfile(path):
+            with open(path, encoding="utf-8") as f:
+                return dict(json.load(f), cached=True)
+    result = trajectory_protocol(
+        learners.bundle, world, protocol, policies=learners.policies, **settings
+    )
+    if path is not None:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        write_json(path, json_ready(result))
+    return result
 
 
 def curve_rows(curve: dict) -> list[dict]:

@@ -28,7 +28,7 @@ from jaxrisk.core.progress import bar
 from jaxrisk.evaluate.policy import Demonstrations, frame_of, held_out, policy_inputs
 from jaxrisk.evaluate.raters import resample
 from jaxrisk.evaluate.scenes import evaluation_rng
-from jaxrisk.train.fit import stalled
+from jaxrisk.train.fit import check_schedule, stalled
 
 
 @dataclass(frozen=True)
@@ -56,16 +56,10 @@ class FlowPolicyConfig:
     seed: int = 0
 
     def __post_init__(self):
-        for name in ("objects", "waypoints", "width", "hidden", "epochs", "batch_size",
-                     "steps", "samples"):  # fmt: skip
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"flow policy {name} must be an int ≥ 1, got {value!r}")
+        counts = ("objects", "waypoints", "width", "hidden", "epochs", "batch_size", "steps")
+        check_schedule(self, "flow policy ", (*counts, "samples"))
         if self.waypoints < 3:
             raise ValueError(f"flow policy waypoints must be ≥ 3, got {self.waypoints}")
-        p = self.patience
-        if p is not None and (isinstance(p, bool) or not isinstance(p, int) or p < 1):
-            raise ValueError(f"flow policy patience must be an int ≥ 1 or None, got {p!r}")
 
 
 class Statistic(nnx.Variable):
@@ -221,14 +215,20 @@ def train_flow_policy(
     return model, report
 
 
-def flow_path(model: FlowPolicy, view, start, goal, z: float, seed: int = 0) -> np.ndarray:
+def flow_path(
+    model: FlowPolicy, view, start, goal, z: float, seed: int = 0, samples: int | None = None
+) -> np.ndarray:
     """The flow policy's path ``[waypoints, 3]`` from ``start`` to ``goal`` at height ``z``:
-    the mean of ``cfg.samples`` samples (seeded), from the detections ``view``."""
+    the mean of ``samples`` samples (seeded; None: ``cfg.samples``), from the detections
+    ``view``."""
     cfg = model.cfg
+    samples = cfg.samples if samples is None else samples
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise ValueError(f"flow policy samples must be an int ≥ 1, got {samples!r}")
     start, goal = np.asarray(start, np.float64)[:2], np.asarray(goal, np.float64)[:2]
     x, m = policy_inputs(view, start, goal, cfg.objects)
-    objects = jnp.broadcast_to(jnp.asarray(x[None]), (cfg.samples, *x.shape))
-    mask = jnp.broadcast_to(jnp.asarray(m[None]), (cfg.samples, *m.shape))
+    objects = jnp.broadcast_to(jnp.asarray(x[None]), (samples, *x.shape))
+    mask = jnp.broadcast_to(jnp.asarray(m[None]), (samples, *m.shape))
     d = np.asarray(_flow_samples(model, objects, mask, jax.random.key(seed))).mean(0)
     d[0] = d[-1] = 0.0  # it starts at the pick and ends at the place
     along, normal, length = frame_of(start, goal)

@@ -33,7 +33,7 @@ from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.evaluate.flow_policy import FlowPolicy, FlowPolicyConfig
 from jaxrisk.evaluate.policy import Policy, PolicyConfig, validation_demonstrations
 from jaxrisk.evaluate.scenes import evaluation_rng, movable
-from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol, train_policies
+from jaxrisk.evaluate.trajectory_protocol import train_policies
 from jaxrisk.storage.bundles import load_bundle, save_bundle
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
 from jaxrisk.train.fit import TrainConfig
@@ -178,12 +178,12 @@ def train_learners(
     )
     policies = train_policies(
         world,
-        TrajectoryProtocol(cell_px=camera.cfg.stride),
-        recordings=recordings,
+        camera,
+        recordings,
+        policy_cfg,
+        flow_cfg,
         demonstrations=demonstrations,
         validation=validation,
-        policy=policy_cfg,
-        flow=flow_cfg,
         progress=progress,
     )
     report = dict(

@@ -28,7 +28,7 @@ from jaxrisk.evaluate.detected import Detections, detect_objects
 from jaxrisk.evaluate.raters import resample
 from jaxrisk.evaluate.scenes import evaluation_rng
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
-from jaxrisk.train.fit import stalled
+from jaxrisk.train.fit import check_schedule, stalled
 from jaxrisk.world.demo_plan import scene_observation
 from jaxrisk.world.demonstrator import demonstrated
 from jaxrisk.world.sim import Box, World
@@ -55,13 +55,7 @@ class PolicyConfig:
     seed: int = 0
 
     def __post_init__(self):
-        for name in ("objects", "stations", "hidden", "epochs", "batch_size"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"policy {name} must be an int ≥ 1, got {value!r}")
-        p = self.patience
-        if p is not None and (isinstance(p, bool) or not isinstance(p, int) or p < 1):
-            raise ValueError(f"policy patience must be an int ≥ 1 or None, got {self.patience!r}")
+        check_schedule(self, "policy ", ("objects", "stations", "hidden", "epochs", "batch_size"))
 
 
 class Policy(nnx.Module):

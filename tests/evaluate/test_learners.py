@@ -148,7 +148,7 @@ def test_the_curve_options_refuse_what_cannot_be_run(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_quick_curve_writes_the_curve_and_caches_its_learners(tmp_path):
+def test_quick_curve_writes_the_curve_and_caches_its_learners(tmp_path, monkeypatch):
     out, cache = tmp_path / "out", tmp_path / "cache"
     argv = ["evaluate", "--quick", "--curve", "10,20", "--out", str(out), "--cache", str(cache),
             "--no-progress"]  # fmt: skip
@@ -174,3 +174,15 @@ def test_quick_curve_writes_the_curve_and_caches_its_learners(tmp_path):
     side["curve"] = dict(curve, config=dict(curve["config"], unseen=True, unseen_categories=["x"]))
     assert "### Unseen objects" in report_markdown(side)
     assert sorted(os.listdir(cache)) == sorted(p["learners"]["key"] for p in curve["points"])
+    # a rerun plans nothing: every point's protocol result is in the cache
+    import jaxrisk.evaluate.curve as curve_module
+
+    def planned_again(*args, **kwargs):
+        raise AssertionError("a cached point was planned again")
+
+    monkeypatch.setattr(curve_module, "trajectory_protocol", planned_again)
+    again = tmp_path / "again"
+    assert main([*argv[:5], str(again), *argv[6:]]) == 0
+    rerun = json.loads((again / "summary.json").read_text())["curve"]
+    assert [p["all"] for p in rerun["points"]] == [p["all"] for p in curve["points"]]
+    assert all(p["learners"]["cached"] for p in rerun["points"])
