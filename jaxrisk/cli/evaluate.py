@@ -11,9 +11,10 @@ recordings in the project format with feature grids as they are, any recording o
 With --demonstrations N (or --curve N,N,...) a bundle and the learned policy are both
 trained on the world's first N demonstrations and the trajectory protocol runs with them
 (--unseen: a fifth of the categories left out of training, scenes of seen and unseen
-objects side by side). One output set: report.md, report.html, summary.json, values.csv,
-trajectories.csv, dtw.png, scenes/ (recorded.csv with --recordings; curve.png, curve.csv
-with a curve).
+objects side by side). --cluttered: the trajectory protocol on cluttered scenes too
+(objects added beside the carry's line), a table of its own. One output set: report.md,
+report.html, summary.json, values.csv, trajectories.csv, dtw.png, scenes/ (recorded.csv
+with --recordings; curve.png, curve.csv with a curve).
 """
 
 
@@ -91,6 +92,12 @@ def add_parsers(sub) -> None:
         action="store_true",
         help="with --demonstrations / --curve: leave a seeded fifth of the categories out "
         "of training and report scenes of seen and of unseen objects side by side",
+    )
+    p.add_argument(
+        "--cluttered",
+        action="store_true",
+        help="the trajectory protocol on cluttered scenes too (1–2 objects more beside the "
+        "carry's line: the demonstration passes several central objects), a table of its own",
     )
     p.add_argument(
         "--cache",
@@ -260,10 +267,10 @@ def run(args) -> int:
         recorded = TrajectoryProtocol(pieces=args.pieces)
         if args.quick:
             raise ValueError("--quick runs the synthetic protocols; drop it with --recordings")
-        if args.curve or args.demonstrations:
+        if args.curve or args.demonstrations or args.cluttered:
             raise ValueError(
-                "--demonstrations / --curve run the synthetic trajectory protocol; drop them "
-                "with --recordings"
+                "--demonstrations / --curve / --cluttered run the synthetic trajectory "
+                "protocol; drop them with --recordings"
             )
         recordings = recorded_carries(args, bundle)
     elif args.backbone:
@@ -301,6 +308,10 @@ def run(args) -> int:
     if curve is not None and trajectory is None:
         raise ValueError("--demonstrations / --curve run the trajectory protocol: "
                          "--trajectory-scenes must be ≥ 1")  # fmt: skip
+    if args.cluttered and trajectory is None:
+        raise ValueError(
+            "--cluttered runs the trajectory protocol: --trajectory-scenes must be ≥ 1"
+        )
     if args.unseen and curve is None:
         raise ValueError("--unseen: give --demonstrations N or --curve (the bundle's own "
                          "training saw every category)")  # fmt: skip
@@ -326,6 +337,7 @@ def run(args) -> int:
         calibrated=calibrated,
         curve=curve,
         unseen=args.unseen,
+        cluttered=args.cluttered,
         cache=cache,
         seed=args.seed,
         bundle_name=args.bundle or "embedded default",
@@ -347,6 +359,10 @@ def run(args) -> int:
     if "trajectory_unseen" in summary:
         print("unseen objects:")
         print(trajectory_table(summary["trajectory_unseen"]))
+    if "trajectory_cluttered" in summary:
+        print("cluttered scenes:")
+        print(trajectory_table(summary["trajectory_cluttered"]))
+        print(kinds_table(summary["trajectory_cluttered"]))
     if "curve" in summary:
         print(curve_table(summary["curve"]))
     if "recorded" in summary:

@@ -5,7 +5,8 @@ For each N of a curve, every learner is trained on the world's first N carries
 and the trajectory protocol runs on the same held-out scenes with that bundle's map and
 those policies. With ``unseen`` the carries showing a fifth of the categories are left out,
 and the protocol runs twice — on scenes whose pair is of seen categories and on scenes
-whose passed hazardous object is of an unseen one — side by side. The uniform radius is
+whose passed hazardous object is of an unseen one — side by side; with ``cluttered``, once
+more on scenes with objects added beside the carry's line. The uniform radius is
 tuned once, on the first N's map (geometry only: its balls do not depend on the
 bundle's semantics), and reused; the flow policy's samples are tuned once per N.
 
@@ -54,11 +55,13 @@ def demonstration_curve(
     protocol: TrajectoryProtocol = TrajectoryProtocol(),
     *,
     unseen: bool = False,
+    cluttered: bool = False,
     cache=None,
     seed: int = 0,
     progress: bool = True,
 ) -> dict:
-    """Run the trajectory protocol for each count of demonstrations.
+    """Run the trajectory protocol for each count of demonstrations (``cluttered``: on the
+    cluttered scenes too, a scene set of its own).
 
     Returns:
         ``dict(config, points=[per N: demonstrations, learners' report, per scene set
@@ -66,7 +69,7 @@ def demonstration_curve(
         last={scene set: the largest N's whole trajectory result})``.
     """
     hidden = unseen_categories(world) if unseen else None
-    sets = ("seen", "unseen") if unseen else ("all",)
+    sets = (("seen", "unseen") if unseen else ("all",)) + (("cluttered",) if cluttered else ())
     camera = observer(world, protocol.cell_px)
     points, last, radius = [], {}, protocol.uniform_radius
     for n in counts:

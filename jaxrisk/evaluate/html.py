@@ -115,6 +115,20 @@ def evaluation_report(folder: str, shown: str | None = None) -> str:
     u = summary.get("trajectory_unseen")
     if u:
         sections.append(("Unseen objects", h.table(HEAD, _trajectory_rows(u["methods"], "scenes"))))
+    c = summary.get("trajectory_cluttered")
+    if c:
+        sections.append(
+            (
+                "Cluttered scenes",
+                h.fragment(
+                    [
+                        h.table(HEAD, _trajectory_rows(c["methods"], "scenes")),
+                        h.element("h3", "by kind of scene (central objects passed)"),
+                        h.table(KIND_HEAD, _kind_rows(c.get("kinds", {}))),
+                    ]
+                ),
+            )
+        )
     curve = summary.get("curve")
     if curve:
         picture = os.path.join(folder, "curve.png")

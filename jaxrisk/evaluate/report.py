@@ -120,8 +120,8 @@ def demonstration_curve_csv(curve: dict) -> str:
 
 def curve_picture(curve: dict, size=(380, 1000)) -> np.ndarray:
     """``curve.png``: median DTW (left) and mean hazard cost (right) against the number of
-    demonstrations (log scale), one line per method (thin with squares: unseen objects);
-    the demonstration itself is the DTW 0 line."""
+    demonstrations (log scale), one line per method (thin with squares: unseen objects;
+    cluttered scenes are in the table only); the demonstration itself is the DTW 0 line."""
     from jaxrisk.evaluate.curve import curve_rows
 
     rows = curve_rows(curve)
@@ -154,6 +154,8 @@ def curve_picture(curve: dict, size=(380, 1000)) -> np.ndarray:
         for i, method in enumerate(methods):
             colour = (0, 0, 0) if method == "demonstration" else hue(i)
             for name in curve["config"]["scene_sets"]:
+                if name == "cluttered":
+                    continue
                 pts = [(xs(r["demonstrations"]), ys(r[key])) for r in rows
                        if r["method"] == method and r["scenes"] == name]  # fmt: skip
                 thin = name == "unseen"
@@ -258,6 +260,19 @@ def report_markdown(summary: dict) -> str:
             "demonstration showed (the table above: scenes of seen categories only).",
             "",
             trajectory_table(u),
+        ]
+    c = summary.get("trajectory_cluttered")
+    if c:
+        parts += [
+            "",
+            "### Cluttered scenes",
+            "",
+            "Scenes of their own stream with one or two objects more beside the carry's line "
+            "(the demonstration passes several central objects), every method as above.",
+            "",
+            trajectory_table(c),
+            "",
+            kinds_table(c),
         ]
     curve = summary.get("curve")
     if curve:

@@ -30,7 +30,12 @@ from jaxrisk.evaluate.report import (
     top_view,
     trajectories_csv,
 )
-from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol, trajectory_protocol
+from jaxrisk.evaluate.trajectory_protocol import (
+    TrajectoryProtocol,
+    observer,
+    train_policies,
+    trajectory_protocol,
+)
 from jaxrisk.evaluate.value_protocol import ValueProtocol, value_protocol
 from jaxrisk.world.sim import World, WorldConfig
 from jaxrisk.writers.atomic import (
@@ -94,6 +99,7 @@ def evaluate_bundle(
     calibrated: RiskLUT | None = None,
     curve: tuple[int, ...] | None = None,
     unseen: bool = False,
+    cluttered: bool = False,
     cache: str | os.PathLike | None = None,
     seed: int = 0,
     bundle_name: str = "bundle",
@@ -124,8 +130,10 @@ def evaluate_bundle(
             serves the value protocol only), written as ``curve.png`` / ``curve.csv``; the
             largest count's run is the ``trajectory`` part. unseen: with ``curve``, leave a
             fifth of the categories out of training and report scenes of seen and of unseen
-            objects side by side. cache: where the curve's trained learners are kept by
-            content (None: retrained every time).
+            objects side by side. cluttered: run the trajectory protocol on the cluttered
+            scenes too (objects added beside the carry's line), a table of its own.
+            cache: where the curve's trained learners are kept by content (None:
+            retrained every time).
         seed: the evaluation's own randomness (renders, MPPI, the random ablation).
 
     Returns:
@@ -137,6 +145,8 @@ def evaluate_bundle(
         raise ValueError("nothing to evaluate: give a value or a trajectory protocol")
     if curve is not None and trajectory is None:
         raise ValueError("a demonstration curve runs the trajectory protocol: give one")
+    if cluttered and trajectory is None:
+        raise ValueError("cluttered scenes are trajectory scenes: give a trajectory protocol")
     if unseen and curve is None:
         raise ValueError(
             "unseen objects need learners trained without them: give a demonstration curve "
@@ -178,17 +188,32 @@ def evaluate_bundle(
         )
     if trajectory is not None and curve is not None:
         result = demonstration_curve(
-            world, curve, trajectory, unseen=unseen, cache=cache, seed=seed, progress=progress
-        )
+            world, curve, trajectory, unseen=unseen, cluttered=cluttered, cache=cache,
+            seed=seed, progress=progress,
+        )  # fmt: skip
         last = result.pop("last")
         summary["curve"] = result
         summary["trajectory"] = last["seen" if unseen else "all"]
         if unseen:
             summary["trajectory_unseen"] = last["unseen"]
+        if cluttered:
+            summary["trajectory_cluttered"] = last["cluttered"]
     elif trajectory is not None:
-        summary["trajectory"] = trajectory_protocol(
-            bundle, world, trajectory, seed=seed, progress=progress
+        camera = observer(world, trajectory.cell_px)
+        policies = train_policies(
+            world, camera, trajectory.policy_recordings, trajectory.policy, trajectory.flow,
+            progress=progress,
+        )  # fmt: skip
+        t = trajectory_protocol(
+            bundle, world, trajectory, seed=seed, policies=policies, progress=progress
         )
+        summary["trajectory"] = t
+        if cluttered:
+            summary["trajectory_cluttered"] = trajectory_protocol(
+                bundle, world, trajectory, seed=seed, policies=policies, scenes="cluttered",
+                radius=t["uniform_radius"]["radius"], flow_samples=t["flow_policy"]["samples"],
+                progress=progress,
+            )  # fmt: skip
     if recordings:
         summary["recorded"] = recordings_protocol(
             bundle,

@@ -16,14 +16,15 @@ the world.
   approached and how closely decide the order.
 - **Trajectory scenes** (the paper's Table 2): a scene as the training recordings have it,
   a hazardous (held, via) pair and a place beyond "via"; the demonstrator's own carry from
-  pick to place is the reference.
+  pick to place is the reference. Cluttered scenes (``crowd``) have one or more objects
+  more beside the carry's line, so the demonstration passes several central objects.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from jaxrisk.evaluate.raters import approach_risk, carried_positions
+from jaxrisk.evaluate.raters import approach_risk, carried_positions, path_metrics
 from jaxrisk.world.demonstrator import clear_path, demonstration, hazardous_pairs
 from jaxrisk.world.sim import Box, World
 
@@ -130,14 +131,19 @@ class TrajectoryScene:
 
 def trajectory_scene(
     world: World, i: int, stream: int = 1, via: np.ndarray | None = None,
-    held: np.ndarray | None = None,
+    held: np.ndarray | None = None, crowd: int = 0,
 ) -> TrajectoryScene:  # fmt: skip
     """Held-out trajectory scene ``i``: a hazardous (held, via) pair where the scene has
     one (as the training recordings, the place beyond "via"), the demonstrator's carry.
     ``stream`` 1: the test scenes; 2: the tuning scenes of the baselines; 4: the unseen
-    objects' test scenes. ``via`` / ``held`` (``[q]`` bools over categories): the pair's
-    passed / carried object must be of a flagged category (None: any)."""
+    objects' test scenes; 5: the cluttered test scenes. ``via`` / ``held`` (``[q]`` bools
+    over categories): the pair's passed / carried object must be of a flagged category
+    (None: any). ``crowd``: 1 to ``crowd`` objects more (of ``held``'s flagged categories,
+    when given) beside the straight line, 15–85 % of the way (:func:`crowd_line`), drawn
+    again (up to 20 times, else none) until the demonstration passes more central objects
+    by its law (:func:`passes`)."""
     rng = held_out_rng(world, stream, i)
+    held_flags = held
     while True:
         boxes = world.scene(rng)
         risky = [
@@ -159,6 +165,13 @@ def trajectory_scene(
     straight = np.stack([boxes[held].center, place])
     clear_path(world, boxes, {held, via}, straight, rng, margin=0.2)
     path, lift, central = demonstration(world, boxes, held, place, rng)
+    for _ in range(20 if crowd else 0):  # a crowd the demonstration can pass by its law
+        count = int(rng.integers(1, crowd + 1))
+        more = boxes + crowd_line(world, boxes, straight, count, rng, allowed=held_flags)
+        carry = demonstration(world, more, held, place, rng)
+        if len(carry[2]) > len(central) and passes(world, more, held, carry, place):
+            boxes, (path, lift, central) = more, carry
+            break
     clear_path(world, boxes, {held, *central}, path, rng)
     held_box, central_boxes, via_box = boxes[held], [boxes[c] for c in central], boxes[via]
     kept = [b for b in boxes if np.all(np.abs(b.center) < 10)]  # bystanders off the table
@@ -173,3 +186,40 @@ def trajectory_scene(
         [index[id(b)] for b in central_boxes],
         index.get(id(via_box)),
     )
+
+
+def passes(world: World, boxes: list[Box], held: int, carry: tuple, place) -> bool:
+    """Whether the demonstration ``carry`` (path, lift, central) touches no object and
+    passes each central one at its clearance law, within 3σ of its noise (6 cm): one way
+    round one object can bring the carry onto another."""
+    path, lift, central = carry
+    others = [b for j, b in enumerate(boxes) if j != held]
+    positions = carried_positions(world, path, lift, boxes[held].size[2])
+    m = path_metrics(world, boxes[held], others, positions, place)
+    gaps = [m["clearance"][c - (c > held)] for c in central]  # index among the others
+    return m["collisions"] == 0 and min(gaps, default=0.0) >= -0.06
+
+
+def crowd_line(
+    world: World, boxes: list[Box], line: np.ndarray, count: int, rng, allowed=None
+) -> list[Box]:
+    """Up to ``count`` new boxes (movable categories, ``allowed`` ``[q]`` bools when given)
+    beside the segment ``line [2, 2]``: a random 15–85 % of the way along it, at most 6 cm
+    to its side, each more than 10 cm from every box on the table (3 cm apart at least:
+    objects are 4–7 cm across) and from the segment's ends. Fewer where there is no room."""
+    mov = movable(world)
+    if allowed is not None:
+        mov = mov[np.asarray(allowed, bool)[mov]]
+    a, b = np.asarray(line[0], np.float64), np.asarray(line[-1], np.float64)
+    normal = np.array([a[1] - b[1], b[0] - a[0]]) / max(np.linalg.norm(b - a), 1e-9)
+    half = world.half_extent()
+    taken = [x.center for x in boxes if np.all(np.abs(x.center) < 10)] + [a, b]
+    added = []
+    for _ in range(count):
+        for _ in range(100):
+            c = a + rng.uniform(0.15, 0.85) * (b - a) + rng.uniform(-0.06, 0.06) * normal
+            if np.all(np.abs(c) <= half) and all(np.linalg.norm(c - t) > 0.1 for t in taken):
+                added.append(world.random_box(int(rng.choice(mov)), c, rng))
+                taken.append(c)
+                break
+    return added

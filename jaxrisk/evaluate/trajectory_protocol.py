@@ -308,21 +308,27 @@ def tune_uniform_radius(world, bundle, protocol, seed: int, progress: bool) -> t
     return best, {f"{r:g}": v for r, v in medians.items()}
 
 
-SCENE_SETS = ("all", "seen", "unseen")
+SCENE_SETS = ("all", "seen", "unseen", "cluttered")
+CROWD = 2  # a cluttered scene's objects added beside the carry's line: 1 or 2
 
 
 def scene_set(world: World, name: str, unseen: np.ndarray | None) -> dict:
     """The test scenes' stream and filters of ``name``: ``all`` (stream 1), ``seen``
     (stream 1, neither object of the pair of an ``unseen`` category), ``unseen`` (stream 4,
-    the passed hazardous object of one)."""
+    the passed hazardous object of one), ``cluttered`` (stream 5, 1 to :data:`CROWD`
+    objects more beside the carry's line; with ``unseen``, all of seen categories)."""
     if name not in SCENE_SETS:
         raise ValueError(f"scenes must be one of {SCENE_SETS}, got {name!r}")
     if name == "all":
         return dict(stream=1)
+    if name == "cluttered" and unseen is None:
+        return dict(stream=5, crowd=CROWD)
     if unseen is None:
         raise ValueError(f"the {name!r} scenes need the unseen categories")
     flagged = np.zeros(len(world.names), bool)
     flagged[np.asarray(unseen, int)] = True
+    if name == "cluttered":
+        return dict(stream=5, crowd=CROWD, via=~flagged, held=~flagged)
     if name == "seen":
         return dict(stream=1, via=~flagged, held=~flagged)
     return dict(stream=4, via=flagged)

@@ -211,10 +211,41 @@ def test_trajectory_scene_demonstration_keeps_its_clearance(world):
     assert passed >= 4
 
 
+def test_cluttered_scenes_pass_several_central_objects(world):
+    from jaxrisk.evaluate.learners import unseen_categories
+    from jaxrisk.evaluate.raters import carried_positions
+    from jaxrisk.evaluate.trajectory_protocol import scene_set
+
+    several = 0
+    for i in range(12):
+        s = trajectory_scene(world, i, **scene_set(world, "cluttered", None))
+        held, others = s.boxes[s.held], s.others()
+        demo = carried_positions(world, s.path, s.lift, held.size[2])
+        z = demo[0, 2]
+        line = np.stack([[*s.pick, z], [*s.place, z]])
+        m_demo = path_metrics(world, held, others, demo, s.place)
+        m_line = path_metrics(world, held, others, line, s.place)
+        assert m_demo["collisions"] == 0
+        detours = 0
+        for c in s.central:  # each passed at its clearance law, within 3σ of its noise
+            j = others.index(s.boxes[c])
+            assert m_demo["clearance"][j] >= -0.06
+            detours += m_line["clearance"][j] < m_demo["clearance"][j]
+        assert detours >= 1
+        several += len(s.central) >= 2
+    assert several >= 10
+    assert len(trajectory_scene(world, 0, stream=5).central) == 1  # a crowd only when asked
+    unseen = unseen_categories(world)
+    for i in range(4):  # with unseen categories, every central object is of a seen one
+        s = trajectory_scene(world, i, **scene_set(world, "cluttered", unseen))
+        assert len(s.central) >= 1
+        assert not set(s.boxes[c].category for c in s.central) & set(unseen.tolist())
+
+
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("eval") / "out"
-    assert main(["evaluate", "--quick", "--out", str(out), "--no-progress"]) == 0
+    assert main(["evaluate", "--quick", "--cluttered", "--out", str(out), "--no-progress"]) == 0
     return out
 
 
@@ -261,7 +292,12 @@ def test_quick_evaluation_writes_one_set(quick):
     for s in traj["scenes"]:
         for name, m in s["methods"].items():
             assert m["reached"] or m["failed"], name
+    cluttered = summary["trajectory_cluttered"]
+    assert cluttered["config"]["scenes_set"] == "cluttered"
+    assert set(cluttered["methods"]) == set(traj["methods"])
+    assert cluttered["flow_policy"]["samples"] == traj["flow_policy"]["samples"]  # tuned once
     report = (quick / "report.md").read_text()
+    assert "### Cluttered scenes" in report
     assert "Table 1" in report and "Table 2" in report
     assert "DTW per step, mean (cm)" in report and "By kind of scene" in report
     assert "each stopping 2–4 cm short of its object" in report  # the gaps it ran with
