@@ -9,11 +9,16 @@ Piece durations are proportional to segment length, with mean 1 while solving (t
 geometric optimum does not depend on the time scale); the caller scales them to a speed.
 
 The QP is sparse (three non-zeros per polytope row) and solved in float64 by Clarabel, an
-interior-point solver: on the demo's map a 16-piece problem (288 variables, ~150
-equalities, ~1,200 inequalities) takes ~20 ms to a relative accuracy of 1e-8, and the
-solution satisfies its polytopes to ~1e-7 m, so the convex-hull certificate holds at the
-margin asked for. (qpax, the JAX interior-point solver, was tried first: dense float32
-factorisations made the same problem take seconds without converging to 1e-5.)
+interior-point solver, in units of the rest-to-rest minimum jerk between start and goal
+(:func:`jerk_bound`: the optimum is ≥ 1), then polished on its active set (the planes it
+touches held as equalities, the KKT system solved exactly): the minimum-jerk curve over
+many pieces lies so near the energy's null space that the interior-point iterates can
+stop far from it (a straight corridor of 32 pieces: 7–9× the minimum jerk), the polished
+one is the optimum. On the demo's map a 16-piece problem (288 variables, ~150
+equalities, ~1,200 inequalities) takes ~20 ms; the solution satisfies its polytopes to
+~1e-7 m, so the convex-hull certificate holds at the margin asked for. (qpax, the JAX
+interior-point solver, was tried first: dense float32 factorisations made the same
+problem take seconds without converging to 1e-5.)
 
 Risk in the loop (``risk_weight > 0``): a few sequential convex steps add the linearised
 map risk of the sampled curve, w·∇R(P_k)·P, inside a trust region ‖P − P_k‖∞ ≤ δ; every
@@ -21,6 +26,7 @@ iterate is feasible, and the one with the lowest jerk / jerk₀ + w·R is return
 the paper's curve's).
 """
 
+import warnings
 from dataclasses import dataclass
 
 import jax
@@ -72,6 +78,17 @@ class CurveConfig:
             raise ValueError(f"CurveConfig.risk_weight must be a number ≥ 0, got {w!r}")
 
 
+def jerk_bound(path: np.ndarray, times: np.ndarray) -> float:
+    """720 D² / T⁵: the jerk of the minimum-jerk rest-to-rest straight line from the path's
+    start to its goal (D apart) in the total time T — a lower bound on every rest-to-rest
+    curve's jerk between them, so the QP in its units has an optimum ≥ 1. The interior
+    point solver's tolerances are absolute as well as relative: in units whose optimum is
+    ~1e-7 (e.g. the energy's mean diagonal) it stops far from the optimum."""
+    path = np.asarray(path, np.float64)
+    d = max(float(np.linalg.norm(path[-1] - path[0])), 1e-3)
+    return 720.0 * d**2 / float(np.sum(times)) ** 5
+
+
 def durations(path: np.ndarray) -> np.ndarray:
     """Piece durations ``[S]`` ∝ segment length, mean 1 (a zero-length segment gets a
     small share, so no division by zero)."""
@@ -107,6 +124,8 @@ def problem(polytopes: Corridor, path: np.ndarray, degree: int) -> dict:
 
 
 def _clarabel(q, linear, a, b, g, h, config: CurveConfig):
+    """min ½ xᵀqx + linearᵀx s.t. a x = b, g x ≤ h, by Clarabel, then polished
+    (:func:`_polish`): ``(x, ok, iterations, status)``, ok when x is feasible."""
     import clarabel
 
     settings = clarabel.DefaultSettings()
@@ -126,8 +145,57 @@ def _clarabel(q, linear, a, b, g, h, config: CurveConfig):
         settings,
     )
     sol = solver.solve()
-    ok = str(sol.status) in ("Solved", "AlmostSolved")
-    return np.array(sol.x), ok, int(sol.iterations), str(sol.status)
+    status = str(sol.status)
+    x = np.array(sol.x)
+    if status not in ("Solved", "AlmostSolved", "InsufficientProgress", "MaxIterations"):
+        return x, False, int(sol.iterations), status  # infeasible, or numerically lost
+    polished = _polish(q, linear, a, b, g, h, x)
+    if polished is not None:
+        x = polished
+    return x, _feasible(a, b, g, h, x), int(sol.iterations), status
+
+
+def _feasible(a, b, g, h, x, tol: float = 1e-7) -> bool:
+    """a x = b and g x ≤ h to ``tol`` (metres: the QP's rows are positions and planes)."""
+    if not np.all(np.isfinite(x)):
+        return False
+    eq = np.max(np.abs(a @ x - b), initial=0.0)
+    return bool(eq <= tol and np.max(g @ x - h, initial=-np.inf) <= tol)
+
+
+def _polish(q, linear, a, b, g, h, x, active_tol: float = 1e-6):
+    """The exact optimum on the interior-point solution's active set (as OSQP polishes):
+    the planes within ``active_tol`` of x held as equalities, the KKT system solved
+    exactly (LDLᵀ; least squares when redundant rows make it singular). The
+    interior-point method stops where its tolerances say, and the minimum-jerk problem
+    over many pieces sits so near the energy's null space (a straight corridor's optimum
+    is one quintic) that there it can stop far from the optimum; the polished point is
+    returned when it is feasible and no worse, else None."""
+    import scipy.linalg
+
+    g = sp.csr_matrix(g)
+    rows = np.flatnonzero(h - g @ x <= active_tol)
+    c = np.vstack([np.asarray(a, np.float64), g[rows].toarray()])
+    n, m = q.shape[0], c.shape[0]
+    kkt = np.block([[np.asarray(q, np.float64), c.T], [c, np.zeros((m, m))]])
+    rhs = np.concatenate([-np.asarray(linear, np.float64), b, h[rows]])
+    try:  # LU keeps the tiny curvature the optimum lives in; least squares if singular
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
+            sol = scipy.linalg.solve(kkt, rhs, assume_a="sym")
+    except (ValueError, np.linalg.LinAlgError):
+        try:
+            sol = scipy.linalg.lstsq(kkt, rhs)[0]
+        except (ValueError, np.linalg.LinAlgError):
+            return None
+    new = sol[:n]
+    if not _feasible(a, b, g, h, new):
+        return None
+
+    def cost(z):
+        return 0.5 * z @ q @ z + linear @ z
+
+    return new if cost(new) <= cost(x) + 1e-12 * max(1.0, abs(cost(x))) else None
 
 
 def solve(
@@ -156,8 +224,7 @@ def solve(
     n = config.degree
     data = problem(polytopes, path, n)
     energy = data["energy"]
-    scale = np.trace(energy) / energy.shape[0]  # the QP in units of its mean diagonal
-    q = energy / scale
+    q = energy / jerk_bound(path, data["times"])  # the optimum is ≥ 1 in these units
     s = np.asarray(path).shape[0] - 1
     size = q.shape[0]
     args = (data["a"], data["b"], data["g"], data["h"])

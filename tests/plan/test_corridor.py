@@ -329,3 +329,22 @@ def test_the_grids_free_cells_are_every_pairs_clearance_bit_for_bit(threshold):
     usable[1] = True  # the ball of all space blocks every cell
     all_space = Balls(jnp.asarray(centres), jnp.asarray(radii), jnp.asarray(usable))
     assert not seeds.clear_cells(grid, axes, all_space, threshold).any()
+
+
+@pytest.mark.parametrize("pieces", [4, 32, 64])
+def test_a_free_corridors_curve_is_the_minimum_jerk_straight_line(pieces):
+    """Nothing in the way: the QP's optimum is the rest-to-rest minimum-jerk line, jerk
+    720 D²/T⁵ in closed form, whatever the pieces (a solver stopped on its absolute
+    tolerances gives a longer, jerkier curve)."""
+    a, b = np.array([-0.4, -0.3, 0.8]), np.array([0.35, 0.2, 0.8])
+    seed = a + np.linspace(0, 1, pieces + 1)[:, None] * (b - a)
+    nothing = Balls(jnp.zeros((1, 3)), jnp.zeros(1), jnp.zeros(1, bool))
+    cor = _corridor(jnp.asarray(seed, jnp.float32), nothing, jnp.asarray(LO, jnp.float32),
+                    jnp.asarray(HI, jnp.float32), max_planes=4, margin=0.0)  # fmt: skip
+    out = solve(jax.device_get(cor), seed, CurveConfig())
+    total = float(np.sum(out["times"]))
+    d = float(np.linalg.norm(b - a))
+    np.testing.assert_allclose(out["jerk"], 720 * d**2 / total**5, rtol=1e-4)
+    ctrl = out["ctrl"].reshape(-1, 3)
+    off = np.linalg.norm(np.cross(ctrl - a, (b - a) / d), axis=-1)
+    assert off.max() < 1e-6  # every control point on the line
