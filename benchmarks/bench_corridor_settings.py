@@ -24,15 +24,19 @@ from bench_core import cpu_name  # noqa: E402
 SETTINGS = {
     "12 pieces": dict(pieces=12),
     "16 pieces": dict(pieces=16),
-    "24 pieces": dict(pieces=24),
     "32 pieces": dict(pieces=32),
-    "12 pieces, α 0.25": dict(pieces=12, alpha=0.25),
-    "12 pieces, α 0.5": dict(pieces=12, alpha=0.5),
+    "16 pieces, α 0.25": dict(pieces=16, alpha=0.25),
     "12 pieces, margin 5 cm": dict(pieces=12, margin=0.05),
-    "24 pieces, margin 3 cm": dict(pieces=24, margin=0.03),
-    "24 pieces, margin 5 cm": dict(pieces=24, margin=0.05),
-    "12 pieces, risk w = 1": dict(pieces=12, risk=1.0),
-    "12 pieces, risk w = 10": dict(pieces=12, risk=10.0),
+    "12 pieces, margin 8 cm": dict(pieces=12, margin=0.08),
+    "16 pieces, margin 3 cm": dict(pieces=16, margin=0.03),
+    "16 pieces, margin 5 cm": dict(pieces=16, margin=0.05),
+    "16 pieces, margin 8 cm": dict(pieces=16, margin=0.08),
+    "32 pieces, margin 5 cm": dict(pieces=32, margin=0.05),
+    "32 pieces, margin 8 cm": dict(pieces=32, margin=0.08),
+    "16 pieces, margin 10 cm": dict(pieces=16, margin=0.1),
+    "16 pieces, margin 12 cm": dict(pieces=16, margin=0.12),
+    "32 pieces, margin 10 cm": dict(pieces=32, margin=0.1),
+    "16 pieces, risk w = 10": dict(pieces=16, risk=10.0),
 }
 
 
@@ -41,6 +45,7 @@ def main() -> None:
     p.add_argument("--scenes", type=int, default=20, help="tuning-stream scenes")
     p.add_argument("--bundle", help="bundle directory (default: the embedded one)")
     p.add_argument("--stream", type=int, default=2, help="2: the tuning stream")
+    p.add_argument("--only", nargs="*", help="the settings to run (default: all)")
     args = p.parse_args()
     from jaxrisk.evaluate.dtw import dtw_cm, dtw_step_cm
     from jaxrisk.evaluate.raters import carried_positions, path_metrics
@@ -57,14 +62,16 @@ def main() -> None:
     seed = trained_world_seed(bundle) or 0
     world = World(WorldConfig(seed=seed), trained_demonstrator(bundle) or "own")
     protocol = TrajectoryProtocol()
-    rows = {name: [] for name in (*SETTINGS, "MPPI")}
+    settings = {k: v for k, v in SETTINGS.items() if not args.only or k in args.only}
+    rows = {name: [] for name in (*settings, "MPPI")}
+    failed = dict.fromkeys(rows, 0)
     for i in range(args.scenes):
         scene = trajectory_scene(world, i, stream=args.stream)
         held = scene.boxes[scene.held]
         reference = carried_positions(world, scene.path, scene.lift, held.size[2])
         m = scene_map(world, bundle, scene, protocol, 0)
         paths = {}
-        for name, s in SETTINGS.items():
+        for name, s in settings.items():
             planner = CorridorPlanner(
                 pieces=s["pieces"], snap=True, margin=s.get("margin", 0.0),
                 curve=CurveConfig(risk_weight=s.get("risk", 0.0)),
@@ -75,20 +82,26 @@ def main() -> None:
                 paths[name] = np.asarray(plan.samples["position"], np.float64)
             except ValueError:
                 paths[name] = m["start"][None]  # a failed plan stays: never a better score
+                failed[name] += 1
         steps = len(scene.path) - 1
         planned = planned_paths(
             m["one"], m["start"], m["goal"], steps, protocol, 0, bounds=m["slab"]
         )
         paths["MPPI"] = planned["paths"]["mppi"]
+        failed["MPPI"] += "mppi" in planned["failed"]
         for name, path in paths.items():
             hazard = path_metrics(world, held, scene.others(), path, scene.place)["hazard_cost"]
             rows[name].append((dtw_cm(path, reference), dtw_step_cm(path, reference), hazard))
     print(f"{cpu_name()}; world seed {seed}; stream {args.stream}, {args.scenes} scenes")
-    print("| corridor | DTW median (cm) | DTW per step (cm) | hazard cost |\n|---|---|---|---|")
+    print(
+        "| corridor | DTW median (cm) | DTW per step (cm) | hazard cost | failed |\n"
+        "|---|---|---|---|---|"
+    )
     for name, r in rows.items():
         r = np.asarray(r)
         print(
-            f"| {name} | {np.median(r[:, 0]):.1f} | {r[:, 1].mean():.2f} | {r[:, 2].mean():.3f} |"
+            f"| {name} | {np.median(r[:, 0]):.1f} | {r[:, 1].mean():.2f} | {r[:, 2].mean():.3f}"
+            f" | {failed[name]} |"
         )
 
 

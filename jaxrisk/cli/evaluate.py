@@ -163,6 +163,13 @@ def add_parsers(sub) -> None:
     )
     p.add_argument("--seed", type=non_negative_int, default=0, help="the evaluation's seed")
     p.add_argument("--pieces", type=positive_int, default=32, help="corridor Bézier pieces" + D)
+    p.add_argument(
+        "--corridor-margin",
+        type=non_negative_float,
+        default=0.08,
+        metavar="M",
+        help="metres the corridor keeps beyond the α-balls" + D,
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_source_options(p, "non-project --recordings", chunk=False)
     p.set_defaults(func=run)
@@ -264,7 +271,7 @@ def run(args) -> int:
     recorded = recordings = None
     if args.recordings:
         value, trajectory = None, None
-        recorded = TrajectoryProtocol(pieces=args.pieces)
+        recorded = TrajectoryProtocol(pieces=args.pieces, margin=args.corridor_margin)
         if args.quick:
             raise ValueError("--quick runs the synthetic protocols; drop it with --recordings")
         if args.curve or args.demonstrations or args.cluttered:
@@ -289,7 +296,12 @@ def run(args) -> int:
         value = value if args.value_scenes else None
         policy = PolicyConfig(epochs=args.policy_epochs, patience=args.policy_patience or None)
         trajectory = (
-            TrajectoryProtocol(scenes=args.trajectory_scenes, pieces=args.pieces, policy=policy)
+            TrajectoryProtocol(
+                scenes=args.trajectory_scenes,
+                pieces=args.pieces,
+                margin=args.corridor_margin,
+                policy=policy,
+            )
             if args.trajectory_scenes
             else None
         )

@@ -33,7 +33,7 @@ from jaxrisk.world.sim import World
 from jaxrisk.writers.atomic import json_ready, write_json
 
 CURVE = (30, 100, 300, 1000, 3600)  # the default curve's demonstration counts
-RESULT_VERSION = 1  # of a cached protocol result: raise it when the protocol's code changes
+RESULT_VERSION = 2  # of a cached protocol result: raise it when the protocol's code changes
 
 
 def parse_counts(text: str) -> tuple[int, ...]:

@@ -71,9 +71,12 @@ class TrajectoryProtocol:
 
     Attributes:
         scenes: held-out scenes; alpha: the α-buffer level (the paper: 0.1).
-        pieces: corridor Bézier pieces (32: chosen on the tuning stream — 12, 16, 24 and 32
-            pieces gave median DTW 55.5, 54.1, 43.3 and 39.9 cm there; the seed path is
-            cut into as many segments, so more pieces follow it more closely).
+        pieces, margin: the corridor's Bézier pieces and its margin beyond the α-balls
+            (m), chosen together on the tuning stream by median DTW
+            (``benchmarks/bench_corridor_settings.py``): at margin 0 the minimum-jerk curve
+            grazes the balls where the demonstrator keeps its own clearance; 32 pieces at
+            8 cm gave 35.8 cm, 16 pieces 36.2, 12 pieces 36.3, margin 5 cm 46.6–53.5 and
+            margin 0 51.9–55.7.
         uniform_radius: the geometric baseline's radius (m); None: tuned — the radius of
             ``RADII`` with the lowest median DTW on ``tune_scenes`` scenes of their own
             stream (neither training nor held-out scenes).
@@ -89,6 +92,7 @@ class TrajectoryProtocol:
     scenes: int = 50
     alpha: float = 0.1
     pieces: int = 32
+    margin: float = 0.08
     uniform_radius: float | None = None
     tune_scenes: int = 20
     dtw_points: int = 64
@@ -106,6 +110,8 @@ class TrajectoryProtocol:
             raise ValueError(f"alpha must be in (0, 1), got {self.alpha!r}")
         if not isinstance(self.cell_px, int) or self.cell_px < 1:
             raise ValueError(f"cell_px must be an int ≥ 1, got {self.cell_px!r}")
+        if not (isinstance(self.margin, int | float) and 0 <= self.margin < np.inf):
+            raise ValueError(f"margin must be a number of metres ≥ 0, got {self.margin!r}")
         if self.uniform_radius is not None and not self.uniform_radius >= 0:
             raise ValueError(f"uniform_radius must be ≥ 0 m, got {self.uniform_radius!r}")
 
@@ -145,8 +151,10 @@ _MPPI = jax.jit(PLANNER.plan)
 
 
 def corridor_curve(one, start, goal, protocol, bounds, balls=None) -> np.ndarray:
-    """The corridor planner's dense curve ``[N, 3]`` (the map's α-balls, or ``balls``)."""
-    planner = CorridorPlanner(pieces=protocol.pieces, snap=True)
+    """The corridor planner's dense curve ``[N, 3]``: outside the map's α-balls by the
+    protocol's margin, or outside ``balls`` (the uniform radius: its radius is its margin)."""
+    margin = protocol.margin if balls is None else 0.0
+    planner = CorridorPlanner(pieces=protocol.pieces, margin=margin, snap=True)
     plan = plan_corridor(
         one, start, goal, planner=planner, alpha=protocol.alpha, bounds=bounds, balls=balls
     )
