@@ -83,6 +83,15 @@ def _scene_pictures(folder: str) -> str:
     return h.element("div", figures, class_="grid") if figures else h.fragment([])
 
 
+def _trajectory_tables(t: dict) -> list:
+    """A trajectory result's methods table and its table per kind of scene."""
+    return [
+        h.table(HEAD, _trajectory_rows(t["methods"], "scenes")),
+        h.element("h3", "by kind of scene (central objects passed)"),
+        h.table(KIND_HEAD, _kind_rows(t.get("kinds", {}))),
+    ]
+
+
 def evaluation_report(folder: str, shown: str | None = None) -> str:
     """The report of the evaluation output ``folder`` as an HTML document (``shown``: the
     folder's name on the page, when it is being built under a temporary name)."""
@@ -101,15 +110,7 @@ def evaluation_report(folder: str, shown: str | None = None) -> str:
         sections.append(
             (
                 "Trajectory protocol",
-                h.fragment(
-                    [
-                        h.table(HEAD, _trajectory_rows(t["methods"], "scenes")),
-                        h.element("h3", "by kind of scene (central objects passed)"),
-                        h.table(KIND_HEAD, _kind_rows(t.get("kinds", {}))),
-                        box,
-                        _scene_pictures(folder),
-                    ]
-                ),  # fmt: skip
+                h.fragment([*_trajectory_tables(t), box, _scene_pictures(folder)]),
             )
         )
     u = summary.get("trajectory_unseen")
@@ -117,18 +118,7 @@ def evaluation_report(folder: str, shown: str | None = None) -> str:
         sections.append(("Unseen objects", h.table(HEAD, _trajectory_rows(u["methods"], "scenes"))))
     c = summary.get("trajectory_cluttered")
     if c:
-        sections.append(
-            (
-                "Cluttered scenes",
-                h.fragment(
-                    [
-                        h.table(HEAD, _trajectory_rows(c["methods"], "scenes")),
-                        h.element("h3", "by kind of scene (central objects passed)"),
-                        h.table(KIND_HEAD, _kind_rows(c.get("kinds", {}))),
-                    ]
-                ),
-            )
-        )
+        sections.append(("Cluttered scenes", h.fragment(_trajectory_tables(c))))
     curve = summary.get("curve")
     if curve:
         picture = os.path.join(folder, "curve.png")

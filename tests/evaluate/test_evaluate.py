@@ -298,6 +298,7 @@ def test_quick_evaluation_writes_one_set(quick):
     assert cluttered["flow_policy"]["samples"] == traj["flow_policy"]["samples"]  # tuned once
     report = (quick / "report.md").read_text()
     assert "### Cluttered scenes" in report
+    assert "Cluttered scenes" in (quick / "report.html").read_text()
     assert "Table 1" in report and "Table 2" in report
     assert "DTW per step, mean (cm)" in report and "By kind of scene" in report
     assert "each stopping 2–4 cm short of its object" in report  # the gaps it ran with
