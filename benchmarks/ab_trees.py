@@ -23,7 +23,7 @@ import numpy as np
 
 CHILD = r"""
 import json, sys
-sys.path[:0] = [ROOT, ROOT + "/benchmarks"]
+sys.path[:0] = [ROOT + "/benchmarks"]
 import jax
 import bench_core as bc
 from jaxrisk import ScoreConfig, Scorer

@@ -21,14 +21,12 @@ Sections:
 
 import argparse
 import os
-import sys
 import tempfile
 import time
 
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 from bench_core import cpu_name  # noqa: E402  (this folder is on sys.path when run as a script)

@@ -36,7 +36,6 @@ import cv2
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
 
 from bench_core import cpu_name  # noqa: E402
 

@@ -19,7 +19,6 @@ import numpy as np
 from scipy.stats import spearmanr
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
 sys.path.insert(0, HERE)
 
 from bench_core import cpu_name  # noqa: E402

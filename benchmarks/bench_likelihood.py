@@ -29,7 +29,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 CHILD = r"""
 import json, sys, time
-sys.path[:0] = [ROOT, ROOT + "/benchmarks"]
+sys.path[:0] = [ROOT + "/benchmarks"]
 import numpy as np
 import jax, jax.numpy as jnp
 import torch

@@ -36,7 +36,6 @@ import sys
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
 sys.path.insert(0, HERE)
 
 from bench_core import cpu_name, paper_bundle, scene_batch  # noqa: E402

@@ -23,7 +23,6 @@ import time
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
 
 from bench_core import cpu_name  # noqa: E402
 

@@ -12,6 +12,10 @@ if ! "$py" -c "import jax, sys; sys.exit(0 if jax.default_backend() == 'gpu' els
   "$py" -m pip install -q -U "jax[cuda12]"
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader || true
-# the project from this checkout, without installing it (the machine may reach no index)
-export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" HF_HUB_OFFLINE=1 JAXRISK_COMPILATION_CACHE=off
+# the project from this checkout, laid out as it installs (train/ as jaxrisk.train) without
+# installing it: the machine may reach no index
+site="$(mktemp -d)"
+trap 'rm -rf "$site"' EXIT
+cp -r jaxrisk "$site/jaxrisk" && cp -r train "$site/jaxrisk/train"
+export PYTHONPATH="$site:$PWD/benchmarks${PYTHONPATH:+:$PYTHONPATH}" HF_HUB_OFFLINE=1 JAXRISK_COMPILATION_CACHE=off
 "$py" benchmarks/bench_gpu.py --out "$out"

@@ -22,19 +22,13 @@ and :mod:`jaxrisk.torch` — the scorer and the map queries on PyTorch tensors (
 The top level exports a curated API (:data:`__all__`, one way to do each thing); everything
 else is imported from its module. Names are imported on first use, so ``import
 jaxrisk.writers.results`` (say) does not pull in the scoring program; type checkers and
-IDEs see them through the ``TYPE_CHECKING`` block below. Names and module paths of the
-previous release (``jaxrisk.rank_rollouts``, ``jaxrisk.io.*``, …) still work, with a
-``DeprecationWarning`` naming the new spelling.
+IDEs see them through the ``TYPE_CHECKING`` block below.
 """
 
 import importlib
-import warnings
 from typing import TYPE_CHECKING
 
-from jaxrisk import _moved
-
 __version__ = "0.1.0"
-_moved.install_aliases()
 
 if TYPE_CHECKING:  # what type checkers and IDEs see; at run time these load on first use
     from jaxrisk.backbone.rgbd import RGBDScorer as RGBDScorer
@@ -102,42 +96,6 @@ _API = {
 }  # fmt: skip
 _WHERE = {name: module for module, names in _API.items() for name in names}
 
-# top-level names of the previous release, kept one release: where they live now
-_DEPRECATED = {
-    "bernstein_basis": "jaxrisk.core.bezier",
-    "bezier_cdf": "jaxrisk.core.bezier",
-    "Buffer": "jaxrisk.maps.buffer",
-    "trajectory_clearance": "jaxrisk.maps.buffer",
-    "costmap_frame_values": "jaxrisk.maps.costmap",
-    "RiskField": "jaxrisk.core.likelihood",
-    "StepValues": "jaxrisk.maps.query",
-    "map_frame_values": "jaxrisk.maps.query",
-    "attenuated_prior": "jaxrisk.core.posterior",
-    "viability_at": "jaxrisk.core.posterior",
-    "ObjectLUT": "jaxrisk.core.prior",
-    "RiskLUT": "jaxrisk.core.prior",
-    "PriorEdit": "jaxrisk.core.prior_rules",
-    "Crossing": "jaxrisk.maps.radius",
-    "radius_at": "jaxrisk.maps.radius",
-    "Observation": "jaxrisk.maps.riskmap",
-    "build_map": "jaxrisk.maps.riskmap",
-    "RiskImages": "jaxrisk.core.results",
-    "FrameSmoothQuantile": "jaxrisk.core.values",
-    "FrameSoftMax": "jaxrisk.core.values",
-    "first_last": "jaxrisk.core.values",
-    "DINOv3Config": "jaxrisk.backbone.config",
-    "DenseConfig": "jaxrisk.backbone.dense",
-    "DINOv3": "jaxrisk.backbone.model",
-    "score_rgbd": "jaxrisk.backbone.rgbd",
-    "export_map": "jaxrisk.writers.maps",
-}
-_REPLACED = {  # names whose job another spelling does
-    "rank_rollouts": (
-        "jaxrisk.maps.query",
-        "jaxrisk.map_trajectory_values(rmap, trajectories).ranking",
-    ),
-}
-
 __all__ = sorted(_WHERE)
 
 
@@ -146,15 +104,6 @@ def __getattr__(name: str):
         value = getattr(importlib.import_module(_WHERE[name]), name)
         globals()[name] = value
         return value
-    if name in _DEPRECATED or name in _REPLACED:
-        module, instead = _REPLACED.get(name, (_DEPRECATED.get(name), None))
-        instead = instead or f"from {module} import {name}"
-        warnings.warn(
-            f"jaxrisk.{name} is deprecated and goes in the next release: use {instead}",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return getattr(importlib.import_module(module), name)
     raise AttributeError(f"module 'jaxrisk' has no attribute {name!r}")
 
 

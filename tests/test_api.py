@@ -1,5 +1,5 @@
-"""The curated top-level API: explicit, typed, light, one way to do each thing; the
-previous release's names still work, with a warning naming the new spelling."""
+"""The curated top-level API: explicit, typed, light, one way to do each thing;
+names outside it are not top-level attributes."""
 
 import ast
 import importlib
@@ -50,15 +50,10 @@ def test_import_jaxrisk_is_light():
     assert out.stdout.strip() == "False", out.stderr
 
 
-@pytest.mark.parametrize(
-    "name,module",
-    [("build_map", "jaxrisk.maps.riskmap"), ("export_map", "jaxrisk.writers.maps"),
-     ("DINOv3", "jaxrisk.backbone.model"), ("rank_rollouts", "jaxrisk.maps.query")],
-)  # fmt: skip
-def test_previous_names_warn_and_give_the_same_object(name, module):
-    with pytest.warns(DeprecationWarning, match="next release"):
-        value = getattr(jaxrisk, name)
-    assert value is getattr(importlib.import_module(module), name)
+@pytest.mark.parametrize("name", ["build_map", "export_map", "DINOv3", "rank_rollouts"])
+def test_names_outside_the_api_are_not_top_level(name):
+    with pytest.raises(AttributeError, match=f"no attribute '{name}'"):
+        getattr(jaxrisk, name)
 
 
 def test_an_unknown_name_is_an_attribute_error():

@@ -1,8 +1,7 @@
 """The package's shape: packages by concern whose imports only run downwards (the allowed
 package → package imports are listed here), no module importing another's private name,
 no import cycle, every module named in its package's docstring, no helper defined twice,
-no torch in the library, no top-level ``train`` module installed, old module paths kept as
-deprecated aliases."""
+no torch in the library, no top-level ``train`` module installed, no import hook."""
 
 import ast
 import os
@@ -178,7 +177,7 @@ def test_pyproject_installs_every_package():
     with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
         listed = set(tomllib.load(f)["tool"]["setuptools"]["packages"])
     packages = {m for m, p in modules().items() if p.endswith("__init__.py")}
-    assert listed == packages
+    assert {m for m in listed if not m.startswith("jaxrisk.data")} == packages
 
 
 def test_no_helper_defined_in_two_modules():
@@ -232,27 +231,24 @@ def test_train_installs_as_jaxrisk_train_only():
     assert _fresh_python(code).split() == ["True", "jaxrisk.train.fit"]
 
 
-def test_old_module_paths_are_deprecated_aliases_of_the_new_modules():
+def test_import_jaxrisk_installs_no_import_hook():
     code = (
-        "import warnings\n"
-        "warnings.simplefilter('error', DeprecationWarning)\n"
-        "import jaxrisk.storage.bundles as new\n"
-        "try:\n"
-        "    import jaxrisk.io.bundles\n"
-        "except DeprecationWarning as w:\n"
-        "    print('warned', 'jaxrisk.storage.bundles' in str(w))\n"
-        "warnings.simplefilter('ignore', DeprecationWarning)\n"
-        "from jaxrisk.io.bundles import load_bundle\n"
-        "from jaxrisk.core.riskmap import RiskMap\n"
-        "import jaxrisk.maps.riskmap as m\n"
-        "import jaxrisk.io\n"
-        "print(load_bundle is new.load_bundle, RiskMap is m.RiskMap,\n"
-        "      new.__spec__.name, m.__name__, jaxrisk.io.trees.__name__)\n"
+        "import sys\n"
+        "before = list(sys.meta_path), list(sys.path_hooks)\n"
+        "import jaxrisk\n"
+        "print((list(sys.meta_path), list(sys.path_hooks)) == before)\n"
+        "import jaxrisk.core.score, jaxrisk.cli\n"
+        "print(any(type(h).__module__.startswith('jaxrisk') for h in sys.meta_path))\n"
     )
-    assert _fresh_python(code).split() == [
-        "warned", "True", "True", "True", "jaxrisk.storage.bundles", "jaxrisk.maps.riskmap",
-        "jaxrisk.storage.trees",
-    ]  # fmt: skip
+    assert _fresh_python(code).split() == ["True", "False"]
+
+
+def test_no_earlier_module_path_resolves():
+    code = (
+        "import importlib.util as u\n"
+        "print(*(u.find_spec(n) is None for n in ('jaxrisk.io', 'jaxrisk._moved')))\n"
+    )
+    assert _fresh_python(code).split() == ["True", "True"]
 
 
 def test_every_import_in_the_library_resolves():
@@ -288,3 +284,21 @@ def test_every_import_in_the_library_resolves():
                 if not hasattr(target, alias.name) and f"{module}.{alias.name}" not in mods:
                     broken.append(f"{name}:{node.lineno}: {module}.{alias.name}")
     assert not broken, "imports that fail:\n" + "\n".join(broken)
+
+
+def test_every_data_folder_is_declared_so_installs_are_quiet():
+    """setuptools warns "package would be ignored" for a folder inside a package that is not
+    in ``packages``: every data folder with an importable name is listed there."""
+    import tomllib
+
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
+        declared = set(tomllib.load(f)["tool"]["setuptools"]["packages"])
+    data = os.path.join(ROOT, "jaxrisk", "data")
+    missing = []
+    for here, dirs, _ in os.walk(data):
+        rel = os.path.relpath(here, os.path.join(ROOT, "jaxrisk"))
+        parts = ["jaxrisk", *rel.split(os.sep)]
+        if all(p.isidentifier() for p in parts) and ".".join(parts) not in declared:
+            missing.append(".".join(parts))
+        dirs[:] = [d for d in dirs if d.isidentifier()]
+    assert not missing, f"add to [tool.setuptools] packages in pyproject.toml: {missing}"

@@ -12,11 +12,10 @@ from flax import nnx
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.prior import MISSING_PAIR, NEUTRAL, ObjectLUT, RiskLUT
-
-from .adapt import adapt_likelihood, mse
-from .adapt_config import AdaptConfig
-from .dataset import build_pairs
-from .prior_calibration import approaches_from_records, prior_outputs
+from jaxrisk.train.adapt import adapt_likelihood, mse
+from jaxrisk.train.adapt_config import AdaptConfig
+from jaxrisk.train.dataset import build_pairs
+from jaxrisk.train.prior_calibration import approaches_from_records, prior_outputs
 
 
 def new_categories(bundle: ModelBundle, recs) -> list[str]:
@@ -35,8 +34,8 @@ def extend_luts(
     """The bundle's LUTs with ``added`` categories: their centroids from ``recs``' views
     and, from ``ratings``, the rows naming one of them; returns the LUTs and the rated
     pairs taken from ``ratings``."""
-    from .dataset import object_views
-    from .luts import build_object_lut, risk_lut_from_csv
+    from jaxrisk.train.dataset import object_views
+    from jaxrisk.train.luts import build_object_lut, risk_lut_from_csv
 
     old, risk = bundle.object_lut, bundle.risk_lut
     names = (*old.names, *added)
@@ -146,7 +145,7 @@ def adapt_bundle(
     added = new_categories(bundle, recs)
 
     if ratings:  # a malformed table fails now, not after the adaptation ran
-        from .luts import read_ratings
+        from jaxrisk.train.luts import read_ratings
 
         read_ratings(ratings)
 

@@ -17,9 +17,8 @@ import numpy as np
 from jaxrisk.core.geometry import unit
 from jaxrisk.core.progress import bar
 from jaxrisk.readers.recording import Recording
-
-from .targets import TARGETS, fit_bezier, trajectory_cdf
-from .trajectories import Trajectory, central_objects, distances, segment
+from jaxrisk.train.targets import TARGETS, fit_bezier, trajectory_cdf
+from jaxrisk.train.trajectories import Trajectory, central_objects, distances, segment
 
 SUPPORT = frozenset({"table", "desk", "counter", "work bench", "coffee table", "nightstand"})
 

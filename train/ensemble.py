@@ -21,11 +21,10 @@ from flax import nnx
 
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
 from jaxrisk.core.progress import bar
+from jaxrisk.train import checkpoints
+from jaxrisk.train.dataset import PairSet
+from jaxrisk.train.fit import Batch, TrainConfig, optimizer
 from jaxrisk.writers.atomic import json_number
-
-from . import checkpoints
-from .dataset import PairSet
-from .fit import Batch, TrainConfig, optimizer
 
 
 def _member_loss(params, graphdef, batch: Batch, key) -> jax.Array:

@@ -22,8 +22,7 @@ from scipy.stats import spearmanr
 from jaxrisk.core.bezier import bezier_cdf
 from jaxrisk.core.likelihood import RiskField
 from jaxrisk.maps.radius import radius_at
-
-from .dataset import PairSet
+from jaxrisk.train.dataset import PairSet
 
 STATISTICS = ("risk", "clearance")
 

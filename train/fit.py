@@ -21,9 +21,8 @@ from flax import nnx
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
 from jaxrisk.core.nn import Network
 from jaxrisk.core.progress import bar
-
-from . import checkpoints
-from .dataset import PairSet
+from jaxrisk.train import checkpoints
+from jaxrisk.train.dataset import PairSet
 
 
 @dataclass(frozen=True)

@@ -20,13 +20,8 @@ from jaxrisk.core.progress import bar
 from jaxrisk.readers.recording import read_recording
 from jaxrisk.storage.bundles import save_bundle
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS, check_bundle_output
-from jaxrisk.world.demonstrator import recording
-from jaxrisk.world.grades import graded_risk_lut
-from jaxrisk.world.sim import World, WorldConfig
-from jaxrisk.writers.atomic import json_number
-
-from . import fit
-from .dataset import (
+from jaxrisk.train import fit
+from jaxrisk.train.dataset import (
     SUPPORT,
     PairSet,
     ViewSample,
@@ -35,11 +30,15 @@ from .dataset import (
     split_by_pairs,
     split_by_trajectory,
 )
-from .evaluate import hazard_spearman
-from .luts import build_object_lut, risk_lut_from_csv
-from .prior_calibration import approaches_from_records, prior_outputs
-from .prior_calibration import calibrate_prior as calibrate
-from .replay import REPLAY_FILE, replay_file
+from jaxrisk.train.evaluate import hazard_spearman
+from jaxrisk.train.luts import build_object_lut, risk_lut_from_csv
+from jaxrisk.train.prior_calibration import approaches_from_records, prior_outputs
+from jaxrisk.train.prior_calibration import calibrate_prior as calibrate
+from jaxrisk.train.replay import REPLAY_FILE, replay_file
+from jaxrisk.world.demonstrator import recording
+from jaxrisk.world.grades import graded_risk_lut
+from jaxrisk.world.sim import World, WorldConfig
+from jaxrisk.writers.atomic import json_number
 
 VIEWS_PER_CATEGORY = 64  # object LUT: views of each category kept from the recordings
 
@@ -110,7 +109,7 @@ def train_on_recordings(
     fit.check_training_budget(model_cfg, train_cfg, int(np.sum(train_mask)), ensemble)
     members = None
     if ensemble > 1:  # K networks as one vmapped program; the first scores risk="single"
-        from .ensemble import train_ensemble
+        from jaxrisk.train.ensemble import train_ensemble
 
         members, per_member = train_ensemble(
             model_cfg,

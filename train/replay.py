@@ -12,7 +12,7 @@ import os
 
 import numpy as np
 
-from .dataset import PAIR_FIELDS, PairSet
+from jaxrisk.train.dataset import PAIR_FIELDS, PairSet
 
 REPLAY_FILE = "replay.npz"
 REPLAY_ROWS = 2048

@@ -11,7 +11,6 @@ the top centroids into P(safe) (:class:`PriorConfig`): ``top1`` (the paper), ``e
 import difflib
 import math
 import numbers
-import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
@@ -185,8 +184,7 @@ class PriorConfig:
             ``expected`` (the original code's default: P(safe) = Σₖ wₖ h(categoryₖ) over the
             ``top_k`` nearest centroids, wₖ = softmax(temperature · cosₖ); category images
             show the nearest centroid's category); ``vote`` (the category with the largest
-            summed weight over the ``top_k``, and its P(safe)). ``soft``, this mode's old
-            name, is read as ``vote``.
+            summed weight over the ``top_k``, and its P(safe)).
         top_k: centroids in ``expected`` and ``vote``.
         temperature: softmax temperature of the cosine weights.
         tau: open-set threshold: best cosine below it → unknown (h = 0.5, category −1).
@@ -198,14 +196,6 @@ class PriorConfig:
     tau: float = 0.65
 
     def __post_init__(self):
-        if self.mode == "soft":  # the name before `expected` existed; same computation
-            warnings.warn(
-                "PriorConfig(mode='soft') is now called mode='vote' ('expected' is the "
-                "original code's expectation)",
-                DeprecationWarning,
-                stacklevel=3,
-            )
-            object.__setattr__(self, "mode", "vote")
         check_mode("PriorConfig.mode", self.mode, PriorMode)
         if not isinstance(self.top_k, int) or self.top_k < 1:
             raise ValueError(f"PriorConfig.top_k must be an int ≥ 1, got {self.top_k!r}")

@@ -11,7 +11,6 @@ rollout never looks safer than a clean one. A map built from an observation with
 non-finite feature (``RiskMap.corrupt``) answers every query so.
 """
 
-import warnings
 from dataclasses import dataclass
 
 import jax
@@ -140,18 +139,6 @@ def steps_result(out: dict, stat) -> ScoreResult:
         trajectory_valid=jnp.any(out["counted"], axis=1),
         ranking=ranking(traj),
     )
-
-
-def rank_rollouts(rmap: RiskMap, trajectories: jax.Array) -> jax.Array:
-    """Deprecated (goes in the next release): ``map_trajectory_values(rmap,
-    trajectories).ranking`` is the same ``[N, m]`` ordering, safest first."""
-    warnings.warn(
-        "rank_rollouts is deprecated and goes in the next release: use "
-        "map_trajectory_values(rmap, trajectories).ranking",
-        DeprecationWarning,
-        stacklevel=2,
-    )
-    return map_trajectory_values(rmap, trajectories).ranking
 
 
 def _check_positions(rmap: RiskMap, x, name: str, dims: str, ndim: int | None = None) -> None:

@@ -145,10 +145,9 @@ def test_expected_differs_from_vote_and_top1():
     np.testing.assert_allclose(got["expected"][2], w[1] + w[2], rtol=1e-6)  # E[P(safe)]
 
 
-def test_soft_is_read_as_vote():
-    with pytest.warns(DeprecationWarning, match="'vote'"):
-        cfg = PriorConfig(mode="soft", tau=0.2)
-    assert cfg == PriorConfig(mode="vote", tau=0.2)
+def test_an_unknown_prior_mode_is_refused():
+    with pytest.raises(ValueError, match=r"PriorConfig.mode must be one of \('top1', 'expected'"):
+        PriorConfig(mode="soft")
     with pytest.raises(ValueError, match=r"PriorConfig.mode must be one of \('top1', 'expected'"):
         PriorConfig(mode="nearest")
 

@@ -21,7 +21,7 @@ from jaxrisk import (
 from jaxrisk.core.geometry import back_project
 from jaxrisk.core.prior import PriorConfig
 from jaxrisk.core.values import FrameSmoothQuantile, FrameSoftMax
-from jaxrisk.maps.query import map_frame_values, rank_rollouts
+from jaxrisk.maps.query import map_frame_values
 from jaxrisk.maps.riskmap import Observation, build_map, compact
 
 pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
@@ -87,8 +87,6 @@ def test_pixel_map_equals_scorer(scorer, scene, pixel_map):
     np.testing.assert_allclose(got.frame_values, want.frame_values, rtol=0, atol=2e-6)
     np.testing.assert_allclose(got.trajectory_values, want.trajectory_values, atol=2e-6)
     np.testing.assert_array_equal(got.ranking, want.ranking)
-    with pytest.warns(DeprecationWarning, match="map_trajectory_values"):
-        np.testing.assert_array_equal(rank_rollouts(pixel_map, scene["pos"]), want.ranking)
 
 
 def test_posed_map_equals_scorer_in_world_frame(bundle, scorer, scene):
