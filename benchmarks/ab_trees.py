@@ -37,7 +37,7 @@ CASES = [(1, "images", 3, "float32"), (1, "values", 3, "float32"), (6, "values",
 for m, outputs, t, dtype in CASES[:CASE_COUNT]:
     feats, depth, k, pos = bc.scene_batch(bundle, 1, t, grid, size, m)
     scorer = Scorer(bundle, ScoreConfig(outputs=outputs, matmul_dtype=dtype))
-    held = scorer.held(names=names[:m])
+    held = held_objects(scorer.bundle, names=names[:m])
     dev = [jax.device_put(x) for x in (feats, depth, pos)]
     call = lambda: jax.block_until_ready(
         scorer(dev[0], dev[1], held, intrinsics=k, held_position=dev[2])

@@ -150,7 +150,7 @@ def section_end_to_end(args, rows, shift_rows):
     import jax
     import torch  # noqa: F401  (transformers needs it for the random weights)
 
-    from jaxrisk import RiskFieldConfig, ScoreConfig, random_bundle
+    from jaxrisk import RiskFieldConfig, ScoreConfig, held_objects, random_bundle
     from jaxrisk.backbone import DINOv3, DINOv3Config
     from jaxrisk.backbone.dense import DenseConfig
     from jaxrisk.backbone.rgbd import RGBDScorer
@@ -177,7 +177,7 @@ def section_end_to_end(args, rows, shift_rows):
                 ScoreConfig(distance="depth", outputs="images"),
                 DenseConfig(stride=stride, images_per_chunk=2),
             )
-            held = rgbd.scorer.held(names=["solo cup"])
+            held = held_objects(rgbd.scorer.bundle, names=["solo cup"])
             start = time.perf_counter()
             result = rgbd(rgb, depth, held)
             jax.block_until_ready(result)

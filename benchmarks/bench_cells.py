@@ -48,7 +48,7 @@ def dot_rate(c: int, cells: int, centroids: int, repeats: int) -> float:
 def compare(args, rows, bundle, label, feats, depth, valid, pos, k, base) -> None:
     import jax
 
-    from jaxrisk import Scorer
+    from jaxrisk import Scorer, held_objects
 
     n, t = feats.shape[:2]
     modes = {}
@@ -60,7 +60,7 @@ def compare(args, rows, bundle, label, feats, depth, valid, pos, k, base) -> Non
     results = {}
     for (likelihood, resolution), config in modes.items():
         scorer = Scorer(bundle, config)
-        held = scorer.held(names=["solo cup"])
+        held = held_objects(scorer.bundle, names=["solo cup"])
 
         def call(scorer=scorer, held=held):
             out = scorer(feats, depth, held, intrinsics=k, held_position=pos, valid=valid)

@@ -201,7 +201,7 @@ def paper_bundle(quick):
 def section_scorer(args, out):
     import jax
 
-    from jaxrisk import ScoreConfig, Scorer
+    from jaxrisk import ScoreConfig, Scorer, held_objects
 
     bundle = paper_bundle(args.quick)
     size, grid = ((64, 112), (4, 7)) if args.quick else ((512, 896), (32, 56))
@@ -211,7 +211,7 @@ def section_scorer(args, out):
             t = 2 if m == 6 else 3
             feats, depth, k, pos = scene_batch(bundle, 1, t, grid, size, m)
             scorer = Scorer(bundle, ScoreConfig(outputs=outputs))
-            held = scorer.held(names=names[:m])
+            held = held_objects(scorer.bundle, names=names[:m])
             dev = [jax.device_put(x) for x in (feats, depth, pos)]
 
             def call(dev=dev, scorer=scorer, held=held, k=k):
@@ -252,7 +252,7 @@ def memory_child(t: int, quick: bool) -> None:
     """Working memory of one values-only call: peak RSS during the call minus RSS before."""
     import jax
 
-    from jaxrisk import ScoreConfig, Scorer
+    from jaxrisk import ScoreConfig, Scorer, held_objects
 
     bundle = paper_bundle(quick)
     size, grid = ((64, 112), (4, 7)) if quick else ((512, 896), (32, 56))
@@ -261,7 +261,7 @@ def memory_child(t: int, quick: bool) -> None:
     depth = np.broadcast_to(depth, (1, t, *depth.shape[2:]))
     pos = np.broadcast_to(pos[:, :1], (1, t, 1, 3))
     scorer = Scorer(bundle, ScoreConfig(outputs="values"))
-    held = scorer.held(names=["solo cup"])
+    held = held_objects(scorer.bundle, names=["solo cup"])
     dev = [jax.device_put(x) for x in (feats, depth, pos)]  # one copy each, no temporaries
     batch = scorer.batch(dev[0], dev[1], held, intrinsics=k, held_position=dev[2])
     args = (bundle, batch)
@@ -303,7 +303,7 @@ def memory_child(t: int, quick: bool) -> None:
 def section_grid(args, out):
     import jax
 
-    from jaxrisk import ScoreConfig, Scorer
+    from jaxrisk import ScoreConfig, Scorer, held_objects
 
     bundle = paper_bundle(args.quick)
     size, grid = ((48, 80), (3, 5)) if args.quick else ((128, 224), (8, 14))
@@ -311,7 +311,7 @@ def section_grid(args, out):
     res, secs = {}, {}
     for resolution in ("grid", "pixel"):
         scorer = Scorer(bundle, ScoreConfig(outputs="images", resolution=resolution))
-        held = scorer.held(names=["solo cup"])
+        held = held_objects(scorer.bundle, names=["solo cup"])
 
         def call(scorer=scorer, held=held):
             r = scorer(feats, depth, held, intrinsics=k, held_position=pos)

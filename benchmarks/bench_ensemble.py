@@ -95,7 +95,7 @@ def scoring(members: int, frames: int = 8) -> None:
     import jax
     from flax import nnx
 
-    from jaxrisk import ModelBundle, ScoreConfig, Scorer
+    from jaxrisk import ModelBundle, ScoreConfig, Scorer, held_objects
     from jaxrisk.core.likelihood import RiskField
     from jaxrisk.storage.shipped import default_bundle
 
@@ -114,7 +114,9 @@ def scoring(members: int, frames: int = 8) -> None:
         scorer = Scorer(bundle, ScoreConfig(risk=risk, outputs=outputs))
 
         def call(s=scorer):
-            out = s(feats, depth, ["solo cup"], intrinsics=k, held_position=pos)
+            out = s(
+                feats, depth, held_objects(s.bundle, ["solo cup"]), intrinsics=k, held_position=pos
+            )
             jax.block_until_ready(out.trajectory_values)
 
         start = time.perf_counter()

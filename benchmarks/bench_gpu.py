@@ -39,11 +39,11 @@ def device_line() -> str:
 def scorer_row(rows, bundle, repeats: int) -> None:
     import jax
 
-    from jaxrisk import ScoreConfig, Scorer
+    from jaxrisk import ScoreConfig, Scorer, held_objects
 
     feats, depth, k, pos = scene_batch(bundle, 1, 8, (32, 56), (512, 896), 1)
     scorer = Scorer(bundle, ScoreConfig())
-    held = scorer.held(names=["solo cup"])
+    held = held_objects(scorer.bundle, names=["solo cup"])
 
     def call():
         out = scorer(feats, depth, held, intrinsics=k, held_position=pos)

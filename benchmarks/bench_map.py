@@ -55,7 +55,7 @@ def main():
     import jax
     import jax.numpy as jnp
 
-    from jaxrisk import PointSet, ScoreConfig, Scorer, map_trajectory_values, risk_map
+    from jaxrisk import PointSet, ScoreConfig, Scorer, held_objects, map_trajectory_values, risk_map
     from jaxrisk.maps.build import _build
     from jaxrisk.maps.riskmap import Observation, compact
 
@@ -65,14 +65,14 @@ def main():
     feats, depth, k, _ = scene_batch(bundle, 1, 1, grid, size, 1)
     config = ScoreConfig()
     scorer = Scorer(bundle, config)
-    held = scorer.held(names=["solo cup"])
+    held = held_objects(scorer.bundle, names=["solo cup"])
     x = candidates(n, t, 1)
     rows = []
 
     sets = {
-        "pixels": PointSet.pixels(),
-        "cells": PointSet.cells(),
-        "1 cm voxels": PointSet.voxels(),
+        "pixels": PointSet("pixels"),
+        "cells": PointSet("cells"),
+        "1 cm voxels": PointSet("voxels"),
     }
     maps = {}
     obs = Observation(jnp.asarray(feats[0]), jnp.asarray(depth[0]), jnp.asarray(k))
@@ -151,9 +151,9 @@ def main():
         bundle,
         feats[0],
         depth[0],
-        ["solo cup", "knife", "laptop", "mug", "bowl", "scissors"],
+        held_objects(bundle, ["solo cup", "knife", "laptop", "mug", "bowl", "scissors"]),
         intrinsics=k,
-        points=PointSet.cells(),
+        points=PointSet("cells"),
     )
     nbytes = sum(leaf.nbytes for leaf in jax.tree_util.tree_leaves(six))
     rows.append(

@@ -55,11 +55,13 @@ def planners(quick: bool) -> dict:
 
 def part1_map(args, bundle):
     """Part 1's cell map, start and goal (also the corridor section's second map)."""
-    from jaxrisk import risk_map
+    from jaxrisk import held_objects, risk_map
 
     size, grid = ((64, 112), (4, 7)) if args.quick else ((512, 896), (32, 56))
     feats, depth, k, _ = scene_batch(bundle, 1, 1, grid, size, 1)
-    rmap = risk_map(bundle, feats[0, 0], depth[0, 0], ["solo cup"], intrinsics=k)
+    rmap = risk_map(
+        bundle, feats[0, 0], depth[0, 0], held_objects(bundle, ["solo cup"]), intrinsics=k
+    )
     return rmap, np.array([-0.35, 0.0, 0.6]), np.array([0.35, 0.05, 0.6])
 
 
@@ -187,7 +189,7 @@ def _compare_likelihoods(args, rows, bundle, label, feats, depth, valid, pos, k,
 
     import jax
 
-    from jaxrisk import Scorer
+    from jaxrisk import Scorer, held_objects
 
     n, t = feats.shape[:2]
     modes = {
@@ -201,7 +203,7 @@ def _compare_likelihoods(args, rows, bundle, label, feats, depth, valid, pos, k,
     results = {}
     for name, config in modes.items():
         scorer = Scorer(bundle, config)
-        held = scorer.held(names=["solo cup"])
+        held = held_objects(scorer.bundle, names=["solo cup"])
 
         def call(scorer=scorer, held=held):
             return jax.block_until_ready(
@@ -237,7 +239,7 @@ def section_precision(args, bundle, rows) -> None:
     import jax.numpy as jnp
     from bench_map import candidates
 
-    from jaxrisk import ScoreConfig, map_trajectory_values, risk_map
+    from jaxrisk import ScoreConfig, held_objects, map_trajectory_values, risk_map
     from jaxrisk.plan import MPPI, plan_path
 
     size, grid = ((64, 112), (4, 7)) if args.quick else ((512, 896), (32, 56))
@@ -251,7 +253,12 @@ def section_precision(args, bundle, rows) -> None:
 
         def build(config=config):
             m = risk_map(
-                bundle, feats[0, 0], depth[0, 0], ["solo cup"], intrinsics=k, config=config
+                bundle,
+                feats[0, 0],
+                depth[0, 0],
+                held_objects(bundle, ["solo cup"]),
+                intrinsics=k,
+                config=config,
             )
             return jax.block_until_ready(m)
 

@@ -41,7 +41,7 @@ def frame(bundle):
 def main() -> None:
     import jax
 
-    from jaxrisk import PriorRule, ScoreConfig, Scorer, apply_rules
+    from jaxrisk import PriorRule, ScoreConfig, Scorer, apply_rules, held_objects
     from jaxrisk.storage.shipped import default_bundle, default_bundle_path
     from jaxrisk.world.rule_files import category_degrees
 
@@ -52,7 +52,7 @@ def main() -> None:
 
     def scored(b) -> float:
         s = Scorer(b, cfg)
-        out = s(feats, depth, ["knife"], intrinsics=k, held_position=pos)
+        out = s(feats, depth, held_objects(s.bundle, ["knife"]), intrinsics=k, held_position=pos)
         return float(jax.block_until_ready(out.frame_values)[0, 0, 0])
 
     start = time.perf_counter()

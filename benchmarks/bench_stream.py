@@ -58,6 +58,7 @@ def child(folder: str, chunk: int, eager: bool) -> dict:
     from jaxrisk.backbone.rgbd import RGBDScorer
     from jaxrisk.core.bundle import random_bundle
     from jaxrisk.core.config import ScoreConfig
+    from jaxrisk.core.inputs import held_objects
     from jaxrisk.core.likelihood import RiskFieldConfig
     from jaxrisk.jobs.stream import score_recordings
     from jaxrisk.readers.sources import open_recording
@@ -70,7 +71,7 @@ def child(folder: str, chunk: int, eager: bool) -> dict:
     names = ("solo cup", *[n for n in categories() if n != "solo cup"][:31])
     bundle = random_bundle(RiskFieldConfig.tiny(features=64), names, seed=0)
     rgbd = RGBDScorer(backbone, bundle, ScoreConfig(distance="depth"))
-    held = rgbd.scorer.held(names=["solo cup"])
+    held = held_objects(rgbd.scorer.bundle, names=["solo cup"])
     source = open_recording(folder)
     start = time.perf_counter()
     if eager:

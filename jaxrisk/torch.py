@@ -8,13 +8,15 @@ tensors on the device of the inputs (``pip install 'jaxrisk[torch]'``)::
 
     import jaxrisk, jaxrisk.torch as jt
 
-    rmap = jaxrisk.risk_map(bundle, features, depth, ["solo cup"], intrinsics=K)
+    held = jaxrisk.held_objects(bundle, names=["solo cup"])
+    rmap = jaxrisk.risk_map(bundle, features, depth, held, intrinsics=K)
     paths = world_model.imagine(state, actions)          # torch [N, T, 1, 3], metres
     result = jt.map_trajectory_values(rmap, paths)       # a ScoreResult of tensors
     best = paths[result.ranking[0, 0]]                   # the safest imagined rollout
 
     scorer = jt.TorchScorer(jaxrisk.Scorer(bundle))      # predicted feature grids
-    values = scorer(pred_features, pred_depth, ["knife"]).trajectory_values  # torch [b, m]
+    knife = jaxrisk.held_objects(bundle, names=["knife"])
+    values = scorer(pred_features, pred_depth, knife).trajectory_values  # torch [b, m]
 
 Conventions: a tensor that needs a gradient is detached (jaxrisk's gradients are JAX's:
 ``jax.grad`` the same functions); a non-contiguous tensor is made contiguous (a copy); a
@@ -195,9 +197,8 @@ class TorchScorer:
     """A :class:`jaxrisk.Scorer` or :class:`jaxrisk.RGBDScorer` called with tensors.
 
     ``scorer(features_or_rgb, depth, held, intrinsics=..., held_position=..., valid=...)``
-    takes tensors (``held`` as the scorer takes it: names or
-    :class:`jaxrisk.HeldObjects`) and returns a :class:`jaxrisk.ScoreResult` of tensors on
-    the inputs' device.
+    takes tensors (``held``: :class:`jaxrisk.HeldObjects`) and returns a
+    :class:`jaxrisk.ScoreResult` of tensors on the inputs' device.
 
     Args:
         scorer: the JAX scorer (its bundle, config and compiled programs).

@@ -58,10 +58,14 @@ def rollouts() -> dict:
 
 
 def _map(bundle, obs):
-    from jaxrisk import risk_map
+    from jaxrisk import held_objects, risk_map
 
     return risk_map(
-        bundle, obs["features"], obs["depth"], ["solo cup"], intrinsics=obs["intrinsics"]
+        bundle,
+        obs["features"],
+        obs["depth"],
+        held_objects(bundle, ["solo cup"]),
+        intrinsics=obs["intrinsics"],
     )
 
 

@@ -33,11 +33,17 @@ def ens_frames(bundle):
 
 def run(bundle, frames, **cfg):
     """Score ``frames`` with images for a cup and a knife."""
-    from jaxrisk import ScoreConfig, Scorer
+    from jaxrisk import ScoreConfig, Scorer, held_objects
 
     feats, depth, pos = frames
     scorer = Scorer(bundle, ScoreConfig(outputs="images", **cfg))
-    return scorer(feats, depth, ["solo cup", "knife"], intrinsics=K4, held_position=pos)
+    return scorer(
+        feats,
+        depth,
+        held_objects(scorer.bundle, ["solo cup", "knife"]),
+        intrinsics=K4,
+        held_position=pos,
+    )
 
 
 def member_networks(bundle):

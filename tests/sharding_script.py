@@ -9,7 +9,7 @@ os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=8"
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxrisk import RiskFieldConfig, ScoreConfig, Scorer, random_bundle  # noqa: E402
+from jaxrisk import RiskFieldConfig, ScoreConfig, Scorer, held_objects, random_bundle  # noqa: E402
 from jaxrisk.core.sharding import rollout_mesh  # noqa: E402
 from jaxrisk.maps.query import map_trajectory_values, sharded_map_values  # noqa: E402
 from jaxrisk.maps.riskmap import Observation, build_map  # noqa: E402
@@ -26,7 +26,7 @@ for b, cfg in ((16, ScoreConfig()), (5, ScoreConfig(outputs="images"))):
     depth = rng.uniform(0.3, 1.0, (b, 2, 6, 8)).astype(np.float32)
     pos = np.zeros((b, 2, 2, 3), np.float32)
     pos[..., 2] = rng.uniform(0.2, 0.6, (b, 2, 2))
-    args = (feats, depth, ["solo cup", "knife"])
+    args = (feats, depth, held_objects(bundle, names=["solo cup", "knife"]))
     kw = dict(intrinsics=K, held_position=pos)
     one = Scorer(bundle, cfg)(*args, **kw)
     many = Scorer(bundle, cfg, mesh=mesh)(*args, **kw)
@@ -47,7 +47,7 @@ obs = Observation(
     np.ones((1, 6, 8), np.float32),
     K,
 )
-held = Scorer(bundle).held(names=["solo cup"])
+held = held_objects(bundle, names=["solo cup"])
 rmap = build_map(bundle, obs, held, ScoreConfig(distance="euclidean"))
 for n in (16, 13):
     x = rng.normal(size=(n, 4, 1, 3)).astype(np.float32) * 0.1

@@ -5,7 +5,7 @@ import re
 import numpy as np
 import pytest
 
-from jaxrisk import HeldObjects, ScoreConfig, Scorer
+from jaxrisk import HeldObjects, ScoreConfig, Scorer, held_objects
 
 K = np.array([10.0, 10.0, 4.0, 3.0], np.float32)
 
@@ -26,7 +26,8 @@ def good():
 
 
 def call(scorer, held=("solo cup",), **kw):
-    return scorer(kw.pop("features"), kw.pop("depth"), list(held), **kw)
+    held = held_objects(scorer.bundle, names=list(held))
+    return scorer(kw.pop("features"), kw.pop("depth"), held, **kw)
 
 
 @pytest.mark.parametrize(
@@ -108,20 +109,31 @@ def test_no_held_object(scorer, good):
     with pytest.raises(ValueError, match=r"m = 0"):
         call(scorer, held=[], **good)
     with pytest.raises(ValueError, match="held objects need names, features, or both"):
-        scorer.held()
+        held_objects(scorer.bundle)
+
+
+def test_held_objects_are_one_type(scorer, good):
+    """Category names are made into held objects by jaxrisk.held_objects only."""
+    for held in (["knife"], "knife", None):
+        with pytest.raises(TypeError, match="held must be jaxrisk.HeldObjects .*held_objects"):
+            scorer(good["features"], good["depth"], held, intrinsics=good.get("intrinsics"))
+    from jaxrisk import risk_map
+
+    with pytest.raises(TypeError, match="held must be jaxrisk.HeldObjects"):
+        risk_map(scorer.bundle, good["features"][0], good["depth"][0], ["knife"], intrinsics=K)
 
 
 def test_held_names_and_features_must_agree(scorer):
     with pytest.raises(ValueError, match="2 held names but 1 held features"):
-        scorer.held(names=["knife", "table"], features=np.ones((1, 32), np.float32))
+        held_objects(scorer.bundle, names=["knife", "table"], features=np.ones((1, 32), np.float32))
     with pytest.raises(ValueError, match=r"held.features has c = 8"):
-        scorer.held(features=np.ones((1, 8), np.float32))
+        held_objects(scorer.bundle, features=np.ones((1, 8), np.float32))
     with pytest.raises(ValueError, match="held.features must be finite"):
-        scorer.held(features=np.full((1, 32), np.nan, np.float32))
+        held_objects(scorer.bundle, features=np.full((1, 32), np.nan, np.float32))
 
 
 def test_held_category_out_of_range(scorer, good):
-    held = scorer.held(names=["knife"])
+    held = held_objects(scorer.bundle, names=["knife"])
     bad = HeldObjects(held.features, held.category + 999)  # knife is 3: 1002 of 6 categories
     with pytest.raises(ValueError, match=r"held.category must be −1 \(unknown\) or in \[0, 6\)"):
         scorer(
@@ -170,14 +182,19 @@ def test_frame_selections_as_lists_become_tuples():
 
 
 def test_empty_map_queries_are_named(bundle):
-    from jaxrisk import PointSet, map_trajectory_values, risk_map
+    from jaxrisk import PointSet, held_objects, map_trajectory_values, risk_map
     from jaxrisk.maps.query import map_frame_values
 
     rng = np.random.default_rng(0)
     rmap = risk_map(
-        bundle, rng.normal(size=(2, 2, 32)).astype(np.float32), np.ones((4, 4), np.float32),
-        ["solo cup"], intrinsics=K, points=PointSet.pixels(), config=ScoreConfig(),
-    )  # fmt: skip
+        bundle,
+        rng.normal(size=(2, 2, 32)).astype(np.float32),
+        np.ones((4, 4), np.float32),
+        held_objects(bundle, ["solo cup"]),
+        intrinsics=K,
+        points=PointSet("pixels"),
+        config=ScoreConfig(),
+    )
     for shape in ((0, 4, 1, 3), (3, 0, 1, 3)):
         with pytest.raises(ValueError, match=rf"trajectories .* got shape {re.escape(str(shape))}"):
             map_trajectory_values(rmap, np.zeros(shape, np.float32))

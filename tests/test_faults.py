@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from jaxrisk import FrameMax, FrameMean, FrameQuantile, ScoreConfig, Scorer
+from jaxrisk import FrameMax, FrameMean, FrameQuantile, ScoreConfig, Scorer, held_objects
 from jaxrisk.writers.results import ranking_json, values_csv
 
 B, T, h, w, C, HH, WW = 2, 3, 4, 5, 32, 8, 10
@@ -38,7 +38,9 @@ def _batch(seed: int = 0):
 
 
 def _score(scorer, feats, depth, pos):
-    return scorer(feats, depth, ["solo cup"], intrinsics=K, held_position=pos)
+    return scorer(
+        feats, depth, held_objects(scorer.bundle, ["solo cup"]), intrinsics=K, held_position=pos
+    )
 
 
 @pytest.mark.parametrize("stat", ["quantile", "mean", "max"])

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import jaxrisk
-from jaxrisk import FrameBatch, HeldObjects, ScoreConfig, Scorer
+from jaxrisk import FrameBatch, HeldObjects, ScoreConfig, Scorer, held_objects
 from jaxrisk.core.prior import NEUTRAL, Classes, prior
 from jaxrisk.maps.buffer import buffer_radii, clearance
 from jaxrisk.maps.build import risk_map
@@ -23,7 +23,7 @@ def scene(bundle):
     rng = np.random.default_rng(0)
     feats = rng.normal(size=(2, 2, 2, bundle.config.features)).astype(np.float32)
     depth = np.ones((2, 32, 32), np.float32)
-    held = Scorer(bundle, ScoreConfig()).held(names=[bundle.categories[0]])
+    held = held_objects(bundle, names=[bundle.categories[0]])
     return feats, depth, held
 
 

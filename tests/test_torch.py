@@ -31,7 +31,9 @@ def scene(bundle):
 @pytest.fixture(scope="module")
 def rmap(bundle, scene):
     feats, depth = scene
-    return jaxrisk.risk_map(bundle, feats[0], depth[0], ["solo cup"], intrinsics=K)
+    return jaxrisk.risk_map(
+        bundle, feats[0], depth[0], jaxrisk.held_objects(bundle, ["solo cup"]), intrinsics=K
+    )
 
 
 def test_tensors_cross_without_copies_both_ways():
@@ -56,9 +58,11 @@ def test_tensors_cross_without_copies_both_ways():
 def test_the_scorer_on_tensors_equals_the_scorer(bundle, scene):
     feats, depth = scene
     scorer = jaxrisk.Scorer(bundle, jaxrisk.ScoreConfig("depth"))
-    want = scorer(feats, depth, ["solo cup", "knife"])
+    want = scorer(feats, depth, jaxrisk.held_objects(scorer.bundle, ["solo cup", "knife"]))
     got = jt.TorchScorer(scorer)(
-        torch.from_numpy(feats), torch.from_numpy(depth), ["solo cup", "knife"]
+        torch.from_numpy(feats),
+        torch.from_numpy(depth),
+        jaxrisk.held_objects(scorer.bundle, ["solo cup", "knife"]),
     )
     assert isinstance(got.trajectory_values, torch.Tensor) and got.ranking.dtype == torch.int32
     np.testing.assert_allclose(got.frame_values.numpy(), np.asarray(want.frame_values), atol=1e-6)

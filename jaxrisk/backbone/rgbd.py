@@ -7,7 +7,7 @@ feature grids into the scorer's stages — inside the scorer's fixed-size frame 
 (``ScoreConfig.frames_per_chunk`` frames, ``DenseConfig.images_per_chunk`` images per
 backbone call), so neither activations nor feature grids grow with ``b·t``.
 :class:`RGBDScorer` checks inputs and jits it; held objects come from reference images
-and masks through the same backbone (:meth:`RGBDScorer.held`).
+and masks through the same backbone (:meth:`RGBDScorer.reference_features`).
 """
 
 import functools
@@ -96,8 +96,10 @@ class RGBDScorer:
     Example::
 
         backbone = DINOv3.from_pretrained("facebook/dinov3-vitl16-pretrain-lvd1689m")
-        rgbd = RGBDScorer(backbone, load_bundle("bundle/"), ScoreConfig(distance="depth"))
-        held = rgbd.held(reference_rgb, reference_mask, names=["solo cup"])   # [m, H, W, ...]
+        bundle = load_bundle("bundle/")
+        rgbd = RGBDScorer(backbone, bundle, ScoreConfig(distance="depth"))
+        feats = rgbd.reference_features(reference_rgb, reference_mask)  # [m, H, W, ...]
+        held = held_objects(bundle, names=["solo cup"], features=feats)
         result = rgbd(rgb, depth, held)     # rgb [b, t, H, W, 3] uint8, depth [b, t, H, W] m
         result.frame_values, result.ranking
     """
@@ -155,13 +157,14 @@ class RGBDScorer:
         out = self._features(self.backbone, frames, size=self.input_size(height, width))
         return out.reshape(b, t, *out.shape[1:])
 
-    def held(self, rgb, mask, names: list[str] | None = None) -> HeldObjects:
-        """Held objects from reference images: the unit mean feature over each mask.
+    def reference_features(self, rgb, mask) -> jax.Array:
+        """Held objects' features ``[m, c]`` from reference images: the mean feature over
+        each mask, for :func:`jaxrisk.held_objects` (with category names, or classified by
+        the object LUT without).
 
         Args:
             rgb: ``[m, H, W, 3]`` reference images (uint8 or float in [0, 1]).
             mask: ``[m, H, W]`` bool, the held object's pixels in each image.
-            names: optional category names (else the object LUT classifies the features).
 
         Each grid cell is weighted by the fraction of its area the mask covers.
         """
@@ -187,13 +190,13 @@ class RGBDScorer:
         )
         mean = jnp.einsum("mhw,mhwc->mc", jnp.asarray(cover, jnp.float32), grids)
         mean = mean / jnp.asarray(cover.sum((1, 2))[:, None], jnp.float32)
-        return self.scorer.held(names=names, features=np.asarray(mean))
+        return mean
 
     def __call__(
         self,
         rgb,
         depth,
-        held: HeldObjects | list[str],
+        held: HeldObjects,
         *,
         intrinsics=None,
         held_position=None,

@@ -35,6 +35,7 @@ def config_from_args(args, images: bool | None = None):
 
 def held_from_args(args, rgbd):
     """Held objects: reference images (masks given or automatic), else category names."""
+    from jaxrisk.core.inputs import held_objects
     from jaxrisk.readers.observation import auto_mask, read_image, read_mask
 
     if args.held_mask and len(args.held_image) != len(args.held_mask):
@@ -43,7 +44,7 @@ def held_from_args(args, rgbd):
             "background)"
         )
     if not args.held_image:
-        return rgbd.scorer.held(names=args.held or ["solo cup"])
+        return held_objects(rgbd.scorer.bundle, names=args.held or ["solo cup"])
     images = np.stack([read_image(p) for p in args.held_image])
     if args.held_mask:
         masks = np.stack([read_mask(p) for p in args.held_mask])
@@ -51,7 +52,8 @@ def held_from_args(args, rgbd):
         masks = np.stack([auto_mask(p) for p in args.held_image])
     if args.held is not None and len(args.held) != len(images):
         raise ValueError("give one --held name per --held-image, or none")
-    return rgbd.held(images, masks, names=args.held)
+    features = rgbd.reference_features(images, masks)
+    return held_objects(rgbd.scorer.bundle, args.held, features, rgbd.scorer.config.prior)
 
 
 def rgbd_from_args(args, images: bool | None = None):

@@ -110,7 +110,7 @@ def cmd_plan(args) -> int:
         kappa=args.kappa,
     )
     held = held_objects(bundle, names=[args.held], prior=config.prior)
-    points = PointSet.voxels(args.voxel_size) if args.points == "voxels" else PointSet(args.points)
+    points = PointSet(args.points, args.voxel_size)
     t0 = time.perf_counter()
     rmap = risk_map(
         bundle,

@@ -34,6 +34,7 @@ def cmd_score(args) -> int:
     args.input = expand_patterns(args.input)  # a pattern's matches decide the input's kind
     if args.backbone:
         return cmd_score_rgbd(args)
+    from jaxrisk.core.inputs import held_objects
     from jaxrisk.core.scorer import Scorer
 
     path = args.input[0]
@@ -58,7 +59,7 @@ def cmd_score(args) -> int:
     batch["depth"] = metres(batch["depth"], repr(path))  # uint16 mm; float m, plausible
     cfg = config_from_args(args, images=args.images or bool(args.rerun))
     scorer = Scorer(bundle_from_args(args.bundle), cfg)
-    held = scorer.held(names=args.held or ["solo cup"])
+    held = held_objects(scorer.bundle, names=args.held or ["solo cup"])
     result, seconds = timed_call(scorer, batch, held)
     _rerun_batch(args, result, batch, held.names, scorer.bundle)
     paths = write_result_set(args.out, _asked(args, result), held.names, scorer.bundle)

@@ -76,6 +76,7 @@ def cmd_example(args) -> int:
     from jaxrisk.core.budget import check_frame_memory
     from jaxrisk.core.bundle import random_bundle
     from jaxrisk.core.config import ScoreConfig
+    from jaxrisk.core.inputs import held_objects
     from jaxrisk.core.likelihood import RiskFieldConfig
     from jaxrisk.core.scorer import Scorer
     from jaxrisk.storage.shipped import categories
@@ -88,7 +89,7 @@ def cmd_example(args) -> int:
     scorer = Scorer(bundle, ScoreConfig(outputs="images" if args.images else "values"))
     height, width = args.size
     batch = _example_batch(bundle, args.b, args.t, height, width, args.seed)
-    held = scorer.held(names=args.held or ["solo cup"])
+    held = held_objects(scorer.bundle, names=args.held or ["solo cup"])
     log().info(
         f"scoring {args.b} rollouts × {args.t} frames × {held.m} held objects at {height}×{width} "
         "(random, untrained weights: a smoke run of the pipeline)",

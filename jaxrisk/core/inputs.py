@@ -58,6 +58,16 @@ class FrameBatch:
     valid: jax.Array | None = None
 
 
+def check_held(held, name: str = "held") -> None:
+    """A TypeError naming ``name`` unless ``held`` is :class:`HeldObjects`."""
+    if not isinstance(held, HeldObjects):
+        raise TypeError(
+            f"{name} must be jaxrisk.HeldObjects — made by jaxrisk.held_objects(bundle, "
+            f"names=[...]) or held_objects(bundle, features=[m, c]) — got {type(held).__name__}"
+            + (f" {held!r}" if isinstance(held, str | list | tuple) else "")
+        )
+
+
 def held_objects(
     bundle: ModelBundle,
     names: Sequence[str] | str | None = None,

@@ -9,7 +9,7 @@ import numpy as np
 from jaxrisk.core import checks
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
-from jaxrisk.core.inputs import FrameBatch, HeldObjects, held_objects
+from jaxrisk.core.inputs import FrameBatch, HeldObjects, check_held
 from jaxrisk.core.results import ScoreResult
 from jaxrisk.core.score import score
 from jaxrisk.core.stages import likelihood_weights, network_constants
@@ -29,7 +29,7 @@ class Scorer:
     Example::
 
         scorer = Scorer(bundle, ScoreConfig(distance="depth"))
-        held = scorer.held(names=["solo cup"])
+        held = held_objects(bundle, names=["solo cup"])
         result = scorer(features, depth, held)        # features [b,t,h,w,c], depth [b,t,H,W]
         result.trajectory_values, result.ranking      # [b, m], [b, m]
     """
@@ -52,18 +52,11 @@ class Scorer:
         self._score = functools.partial(_SCORE, config=config)  # programs shared by Scorers
         self._curves: dict[bytes, jax.Array] = {}  # centroid curves per held objects
 
-    def held(self, names: list[str] | str | None = None, features=None) -> HeldObjects:
-        """Held objects by category name, by feature ``[m, c]``, or both.
-
-        See :func:`jaxrisk.core.inputs.held_objects`.
-        """
-        return held_objects(self.bundle, names, features, self.config.prior)
-
     def batch(
         self,
         features,
         depth,
-        held: HeldObjects | list[str] | str,
+        held: HeldObjects,
         *,
         intrinsics=None,
         held_position=None,
@@ -74,8 +67,7 @@ class Scorer:
         Held objects lose their names here (labels are not part of the program, so new
         names with equal shapes do not retrace).
         """
-        if not isinstance(held, HeldObjects):
-            held = self.held(names=held)
+        check_held(held)
         if isinstance(intrinsics, list | tuple):  # (fx, fy, cx, cy) as numbers
             intrinsics = jnp.stack([jnp.asarray(x, jnp.float32) for x in intrinsics], -1)
         checks.held(held.features, held.category, self.bundle.config.features)
@@ -96,7 +88,7 @@ class Scorer:
         self,
         features,
         depth,
-        held: HeldObjects | list[str] | str,
+        held: HeldObjects,
         *,
         intrinsics=None,
         held_position=None,
@@ -107,7 +99,7 @@ class Scorer:
         Args:
             features: ``[b, t, h, w, c]`` float feature grids (normalised here).
             depth: ``[b, t, H, W]`` float depth in metres; ≤ 0, NaN or inf is invalid.
-            held: :class:`HeldObjects` (see :meth:`held`) or category names.
+            held: :class:`HeldObjects` (:func:`jaxrisk.held_objects`).
             intrinsics: (fx, fy, cx, cy) of the ``H × W`` depth image, ``[4]``, ``[b, 4]`` or
                 ``[b, t, 4]`` (``euclidean`` mode only).
             held_position: ``[b, t, m, 3]`` held-object positions in the camera frame,

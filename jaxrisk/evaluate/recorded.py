@@ -30,6 +30,7 @@ import numpy as np
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.geometry import back_project, valid_depth
+from jaxrisk.core.inputs import held_objects
 from jaxrisk.core.progress import bar
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.evaluate.dtw import best_share, dtw_cm
@@ -206,7 +207,7 @@ def recordings_protocol(
                     bundle,
                     obs["features"],
                     obs["depth"],
-                    [case["held"]],
+                    held_objects(bundle, names=[case["held"]]),
                     intrinsics=obs["intrinsics"],
                     valid=obs["valid"],
                     config=config,

@@ -202,11 +202,12 @@ def scene_map(world, bundle, scene, protocol: TrajectoryProtocol, seed: int) -> 
     config = ScoreConfig(frame_stat=FrameQuantile(protocol.quantile))
     name = world.names[held.category]
     lut = bundle.object_lut
-    target = [name]
+    feature = None  # a category with centroids: its mean centroid
     if not np.any(np.asarray(lut.category) == lut.index(name)):
         seen = view.nearest(scene.pick)
         feature = np.zeros(lut.features, np.float32) if seen is None else view.feature[seen]
-        target = held_objects(bundle, names=[name], features=feature[None])
+        feature = feature[None]
+    target = held_objects(bundle, names=[name], features=feature)
     rmap = risk_map(
         bundle, obs["features"], obs["depth"], target, intrinsics=obs["intrinsics"], config=config
     )

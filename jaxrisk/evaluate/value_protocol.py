@@ -37,6 +37,7 @@ from scipy.stats import kendalltau, spearmanr
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.inputs import held_objects
 from jaxrisk.core.posterior import attenuated_prior, pixel_distance
 from jaxrisk.core.prior import RiskLUT
 from jaxrisk.core.progress import bar
@@ -186,10 +187,8 @@ TIE = 1e-9  # raters' risks this close are tied
 def calibrated_prior(scorer: Scorer, batch: dict, position, name: str, kw: dict) -> np.ndarray:
     """The calibrated table's prior per pixel ``[n, T, H, W]``: the scorer again with the
     calibrated table (the network's program is shared: only the table's leaves differ)."""
-    again = scorer(
-        batch["features"], batch["depth"], scorer.held(names=[name]), held_position=position,
-        **kw,
-    )  # fmt: skip
+    held = held_objects(scorer.bundle, names=[name])
+    again = scorer(batch["features"], batch["depth"], held, held_position=position, **kw)
     return np.asarray(again.images.prior)[:, :, 0]
 
 
@@ -285,12 +284,12 @@ def value_protocol(
         result = scorer(
             batch["features"],
             batch["depth"],
-            scorer.held(names=[name]),
+            held_objects(scorer.bundle, names=[name]),
             held_position=position,
             **kw,
         )
         plain = np.broadcast_to(generic, batch["features"].shape)
-        blank = scorer.held(features=generic[None])
+        blank = held_objects(scorer.bundle, features=generic[None], prior=scorer.config.prior)
         generic_result = scorer(plain, batch["depth"], blank, held_position=position, **kw)
         cal_prior = None
         if calibrated is not None:

@@ -6,7 +6,7 @@ Example::
     from jaxrisk.jobs.manifest import read_manifest
 
     rgbd = RGBDScorer(DINOv3.from_pretrained(hub_id), load_bundle("B"), ScoreConfig("depth"))
-    summary = run_batch(rgbd, rgbd.scorer.held(names=["solo cup"]),
+    summary = run_batch(rgbd, held_objects(rgbd.scorer.bundle, names=["solo cup"]),
                         read_manifest("recordings.txt"), "scores/", BatchOptions(chunk=16))
     summary["merged"]["failed"]          # recordings that failed, with their errors
 

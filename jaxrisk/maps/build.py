@@ -13,7 +13,7 @@ import numpy as np
 from jaxrisk.core import checks
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
-from jaxrisk.core.inputs import HeldObjects, held_objects
+from jaxrisk.core.inputs import HeldObjects, check_held
 from jaxrisk.maps.riskmap import Observation, PointSet, RiskMap, build_map, compact
 
 _build = jax.jit(build_map)
@@ -23,7 +23,7 @@ def risk_map(
     bundle: ModelBundle,
     features,
     depth,
-    held: HeldObjects | list[str] | str,
+    held: HeldObjects,
     *,
     intrinsics,
     poses=None,
@@ -38,7 +38,7 @@ def risk_map(
         features: ``[t, h, w, c]`` feature grids of the observation's frames (``[h, w, c]``
             for one frame).
         depth: ``[t, H, W]`` (or ``[H, W]``) metres; ≤ 0, NaN or inf is an invalid pixel.
-        held: :class:`HeldObjects` or category names.
+        held: :class:`HeldObjects` (:func:`jaxrisk.held_objects`).
         intrinsics: (fx, fy, cx, cy) of the depth image, ``[4]`` or ``[t, 4]``.
         poses: optional camera-to-world ``[t, 4, 4]`` (``[4, 4]`` for one frame); None:
             positions are given in the (first) camera's frame.
@@ -54,8 +54,7 @@ def risk_map(
         raise TypeError(f"bundle must be a jaxrisk.ModelBundle, got {type(bundle).__name__}")
     if not isinstance(points, PointSet):
         raise TypeError(f"points must be a jaxrisk.PointSet, got {points!r}")
-    if not isinstance(held, HeldObjects):
-        held = held_objects(bundle, names=held, prior=config.prior)
+    check_held(held)
     single = checks.shape(features) and len(checks.shape(features)) == 3
     if single:
         features = jnp.asarray(features)[None]

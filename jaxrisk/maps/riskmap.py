@@ -42,7 +42,8 @@ PointKind = Literal["pixels", "cells", "voxels"]
 @jax.tree_util.register_static
 @dataclass(frozen=True)
 class PointSet:
-    """Which scene points a map keeps (static: a new point set is a new program).
+    """Which scene points a map keeps (static: a new point set is a new program):
+    ``PointSet("pixels")``, ``PointSet("cells")``, ``PointSet("voxels", 0.01)``.
 
     Attributes:
         kind: ``pixels`` (exact), ``cells`` (one point per feature cell) or ``voxels``.
@@ -56,18 +57,6 @@ class PointSet:
         check_mode("PointSet.kind", self.kind, PointKind)
         if not (isinstance(self.voxel_size, int | float) and self.voxel_size > 0):
             raise ValueError(f"PointSet.voxel_size must be > 0 metres, got {self.voxel_size!r}")
-
-    @classmethod
-    def pixels(cls) -> "PointSet":
-        return cls("pixels")
-
-    @classmethod
-    def cells(cls) -> "PointSet":
-        return cls("cells")
-
-    @classmethod
-    def voxels(cls, size: float = 0.01) -> "PointSet":
-        return cls("voxels", size)
 
 
 @jax.tree_util.register_dataclass

@@ -76,7 +76,7 @@ def hazard_image(
         None if valid is None else jnp.asarray(valid)[None],
     )
     first = HeldObjects(held.features[:1], held.category[:1])
-    pixels = _pixel_map(bundle, obs, first, config, PointSet.pixels())
+    pixels = _pixel_map(bundle, obs, first, config, PointSet("pixels"))
     height, width = np.shape(depth)
     risk = np.asarray(risk_at_distance(pixels, distance))[0].reshape(height, width)
     ok = np.asarray(pixels.weight > 0).reshape(height, width)

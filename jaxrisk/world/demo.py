@@ -14,6 +14,7 @@ import numpy as np
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.inputs import held_objects
 from jaxrisk.core.scorer import Scorer
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.plan.report import HAZARD_DISTANCE, picture_data, plan_report
@@ -142,7 +143,7 @@ def _demo(out_dir: str, bundle: ModelBundle, frames: int, seed: int, rerun=None)
     # the table, so the demo ranks by the 99th percentile (the riskiest 1 % of pixels).
     config = ScoreConfig(outputs="images", frame_stat=FrameQuantile(QUANTILE))
     scorer = Scorer(bundle, config)
-    held = scorer.held(names=[HELD])
+    held = held_objects(scorer.bundle, names=[HELD])
     observation = scene_observation(world, table_scene(world), rng)
     z = carry_z(world)
     start, goal = np.array([*START, z]), np.array([*GOAL, z])

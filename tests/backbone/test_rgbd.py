@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from flax import nnx
 
-from jaxrisk import RiskFieldConfig, ScoreConfig, Scorer, random_bundle
+from jaxrisk import RiskFieldConfig, ScoreConfig, Scorer, held_objects, random_bundle
 from jaxrisk.backbone import DINOv3, DINOv3Config
 from jaxrisk.backbone.dense import DenseConfig, dense_features
 from jaxrisk.backbone.preprocess import preprocess
@@ -46,7 +46,7 @@ def rgbd(backbone, bundle):
 
 
 def test_end_to_end_equals_features_then_scorer(rgbd, backbone, bundle, batch):
-    held = rgbd.scorer.held(names=["solo cup", "knife"])
+    held = held_objects(rgbd.scorer.bundle, names=["solo cup", "knife"])
     kw = dict(intrinsics=batch["intrinsics"], held_position=batch["held_position"])
     result = rgbd(batch["rgb"], batch["depth"], held, **kw)
     # independent route: preprocess, backbone, normalise, core scorer — separate calls
@@ -64,7 +64,7 @@ def test_end_to_end_equals_features_then_scorer(rgbd, backbone, bundle, batch):
 
 
 def test_frame_chunks_do_not_change_values(rgbd, backbone, bundle, batch):
-    held = rgbd.scorer.held(names=["solo cup", "knife"])
+    held = held_objects(rgbd.scorer.bundle, names=["solo cup", "knife"])
     kw = dict(intrinsics=batch["intrinsics"], held_position=batch["held_position"])
     one = rgbd(batch["rgb"], batch["depth"], held, **kw)
     # b·t = 6 frames in chunks of 4: the last chunk overlaps the first
@@ -86,10 +86,15 @@ def test_second_call_does_not_retrace(backbone, bundle, batch, monkeypatch):
     program = jax.jit(counted, static_argnames=("config", "dense"))
     monkeypatch.setattr(module, "_SCORE_RGBD", program)
     rgbd = RGBDScorer(backbone, bundle, ScoreConfig(), DenseConfig(images_per_chunk=4))
-    held = rgbd.scorer.held(names=["laptop"])
+    held = held_objects(rgbd.scorer.bundle, names=["laptop"])
     kw = dict(intrinsics=batch["intrinsics"], held_position=batch["held_position"][:, :, :1])
     rgbd(batch["rgb"], batch["depth"], held, **kw)
-    rgbd(batch["rgb"][::-1].copy(), batch["depth"] + 0.1, rgbd.scorer.held(names=["knife"]), **kw)
+    rgbd(
+        batch["rgb"][::-1].copy(),
+        batch["depth"] + 0.1,
+        held_objects(rgbd.scorer.bundle, names=["knife"]),
+        **kw,
+    )
     assert len(traces) == 1
     again = RGBDScorer(backbone, bundle, ScoreConfig(), DenseConfig(images_per_chunk=4))
     again(batch["rgb"], batch["depth"], held, **kw)  # another scorer, equal configs
@@ -101,7 +106,8 @@ def test_held_from_reference_images(rgbd, batch):
     mask = np.zeros((2, H, W), bool)
     mask[0] = True  # whole image: the plain mean of all cells
     mask[1, :16, :24] = True  # exactly the top-left 2×3 cells of the 5×7 grid
-    held = rgbd.held(ref_rgb, mask, names=["solo cup", "knife"])
+    feats = rgbd.reference_features(ref_rgb, mask)
+    held = held_objects(rgbd.scorer.bundle, names=["solo cup", "knife"], features=feats)
     grid = np.asarray(rgbd.features(batch["rgb"][:1, :2]))[0]  # [2, 5, 7, c]
     want0 = grid[0].reshape(-1, 32).mean(0)
     want1 = grid[1, :2, :3].reshape(-1, 32).mean(0)
@@ -109,7 +115,7 @@ def test_held_from_reference_images(rgbd, batch):
     want /= np.linalg.norm(want, axis=-1, keepdims=True)
     np.testing.assert_allclose(np.asarray(held.features), want, atol=1e-5)
     assert held.names == ("solo cup", "knife")
-    unnamed = rgbd.held(ref_rgb, mask)  # classified by the object LUT
+    unnamed = held_objects(rgbd.scorer.bundle, features=feats)  # classified by the object LUT
     assert unnamed.m == 2 and len(unnamed.names) == 2
 
 
@@ -121,7 +127,9 @@ def test_shift_trick_end_to_end_images(backbone, bundle, batch):
         DenseConfig(stride=4, images_per_chunk=8),
     )
     assert rgbd.grid_shape(H, W) == (10, 14)
-    result = rgbd(batch["rgb"][:1, :2], batch["depth"][:1, :2], ["solo cup"])
+    result = rgbd(
+        batch["rgb"][:1, :2], batch["depth"][:1, :2], held_objects(rgbd.scorer.bundle, ["solo cup"])
+    )
     assert result.images.risk.shape == (1, 2, 1, 20, 28)
     assert np.isfinite(np.asarray(result.images.risk)).all()
     assert np.isfinite(np.asarray(result.frame_values)).all()
@@ -130,7 +138,7 @@ def test_shift_trick_end_to_end_images(backbone, bundle, batch):
 
 
 def test_bad_input(rgbd, backbone, batch):
-    held = rgbd.scorer.held(names=["laptop"])
+    held = held_objects(rgbd.scorer.bundle, names=["laptop"])
     with pytest.raises(ValueError, match=r"rgb must have shape \[b, t, H, W, 3\]"):
         rgbd(batch["rgb"][0], batch["depth"], held)
     with pytest.raises(ValueError, match="depth must have shape"):
@@ -144,7 +152,9 @@ def test_bad_input(rgbd, backbone, batch):
     with pytest.raises(ValueError, match="intrinsics"):
         rgbd(batch["rgb"], batch["depth"], held)
     with pytest.raises(ValueError, match="masks \\[1\\] are empty"):
-        rgbd.held(batch["rgb"][0, :2], np.stack([np.ones((H, W), bool), np.zeros((H, W), bool)]))
+        rgbd.reference_features(
+            batch["rgb"][0, :2], np.stack([np.ones((H, W), bool), np.zeros((H, W), bool)])
+        )
     with pytest.raises(ValueError, match="stride 3 must divide the patch size 8"):
         RGBDScorer(backbone, rgbd.scorer.bundle, dense=DenseConfig(stride=3))
     other = random_bundle(RiskFieldConfig.tiny(features=64), CATEGORIES, seed=1)

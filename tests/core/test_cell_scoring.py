@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxrisk import FrameBatch, FrameMean, FrameQuantile, ScoreConfig, Scorer, score
+from jaxrisk import FrameBatch, FrameMean, FrameQuantile, ScoreConfig, Scorer, held_objects, score
 from jaxrisk.core.prior import PriorConfig
 from jaxrisk.core.stages import grid_cells, nearest_index
 from jaxrisk.core.values import EMPTY_RISK
@@ -33,7 +33,7 @@ def data(bundle):
     depth[0, 1, :4, :5] = np.nan  # a hole: cells with fewer pixels, one with none
     pos = rng.uniform(-0.2, 0.2, size=(B, T, 2, 3)).astype(np.float32)
     pos[..., 2] += 0.6
-    held = Scorer(bundle, CELLS).held(names=["solo cup", "knife"])
+    held = held_objects(bundle, names=["solo cup", "knife"])
     return dict(features=feats, depth=depth, pos=pos, held=dataclasses.replace(held, names=()))
 
 
@@ -147,6 +147,6 @@ def test_the_scorer_keeps_the_centroid_curves_of_its_held_objects(bundle, data):
     curves = network_constants(bundle, held, cfg, likelihood_weights(bundle, cfg))
     given = score(bundle, batch(data), cfg, curves=curves)
     np.testing.assert_allclose(given.frame_values, plain.frame_values, atol=1e-6)
-    knife = scorer.held(names=["knife", "solo cup"])
+    knife = held_objects(scorer.bundle, names=["knife", "solo cup"])
     scorer(data["features"], data["depth"], knife, **args)
     assert len(scorer._curves) == 2  # other held objects, other curves

@@ -96,7 +96,7 @@ def test_at_the_centroids_it_is_the_network(bundle, held):
             depth[0, 0],
             held,
             intrinsics=k,
-            points=PointSet.cells(),
+            points=PointSet("cells"),
             config=ScoreConfig(likelihood=mode),
         )
         for mode in ("network", "centroids")

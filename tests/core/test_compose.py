@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxrisk import FrameBatch, FrameMean, ScoreConfig, Scorer, score
+from jaxrisk import FrameBatch, FrameMean, ScoreConfig, Scorer, held_objects, score
 
 pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
 
@@ -35,7 +35,7 @@ def data(bundle):
     pos[..., 2] += 0.6
     pos[1, 2, 1] = np.nan  # an invalid frame for the second held object
     scorer = Scorer(bundle, CFG)
-    held = scorer.held(names=["solo cup", "knife"])
+    held = held_objects(scorer.bundle, names=["solo cup", "knife"])
     return dict(features=feats.astype(np.float32), depth=depth, pos=pos, held=held, scorer=scorer)
 
 
@@ -135,7 +135,11 @@ def test_scorer_call_inside_jit_vmap_and_grad(data, grad_jit):
     names = jax.jit(
         lambda p: (
             scorer(
-                data["features"], data["depth"], ["solo cup", "knife"], held_position=p, **kw
+                data["features"],
+                data["depth"],
+                held_objects(scorer.bundle, ["solo cup", "knife"]),
+                held_position=p,
+                **kw,
             ).trajectory_values
         )
     )

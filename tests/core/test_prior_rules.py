@@ -140,7 +140,7 @@ def test_a_new_reason_keeps_the_own_palette_and_gets_a_colour(lut):
 
 def test_edit_is_visible_in_scores_without_recompiling(bundle, tmp_path):
     import jaxrisk.core.scorer
-    from jaxrisk import load_bundle, save_bundle
+    from jaxrisk import held_objects, load_bundle, save_bundle
 
     save_bundle(tmp_path / "B", bundle)
     bundle = load_bundle(tmp_path / "B")  # arrays committed to the device, as loaded
@@ -150,7 +150,7 @@ def test_edit_is_visible_in_scores_without_recompiling(bundle, tmp_path):
     depth = np.full((1, 1, 4, 4), 0.6, np.float32)  # laptop everywhere, the knife 5 cm away
     kw = dict(intrinsics=[4.0, 4.0, 2.0, 2.0], held_position=np.array([[[[0, 0, 0.55]]]]))
     scorer = Scorer(bundle, cfg)
-    held = scorer.held(["knife"])
+    held = held_objects(scorer.bundle, ["knife"])
     first = float(scorer(feats, depth, held, **kw).frame_values[0, 0, 0])
     compiled = jaxrisk.core.scorer._SCORE._cache_size()
     for rating, reason in ((1, bundle.risk_lut.reasons[0]), (5, "a reason never seen")):

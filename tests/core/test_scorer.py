@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from jaxrisk import HeldObjects, ScoreConfig, Scorer, score
+from jaxrisk import HeldObjects, ScoreConfig, Scorer, held_objects, score
 from jaxrisk.core.prior import PriorConfig
 from tests.scorer_reference import reference_scores
 
@@ -37,6 +37,8 @@ def batch(bundle):
 
 
 def run(scorer, batch, held, **kw):
+    if not isinstance(held, HeldObjects):
+        held = held_objects(scorer.bundle, names=held)
     return scorer(
         batch["features"], batch["depth"], held, intrinsics=K, held_position=batch["pos"], **kw
     )
@@ -55,7 +57,7 @@ def values_scorer(bundle):
 
 
 def test_grid_path_matches_float64_reference(bundle, batch, images_scorer):
-    held = images_scorer.held(names=["solo cup", "knife"])
+    held = held_objects(images_scorer.bundle, names=["solo cup", "knife"])
     res = run(images_scorer, batch, held)
     ref = reference_scores(
         bundle,
@@ -94,7 +96,7 @@ def test_prior_modes_resolutions_and_depth_gauss_match_reference(bundle, batch, 
         pairs_per_chunk=50,
     )
     scorer = Scorer(bundle, cfg)
-    held = scorer.held(names=["laptop"])
+    held = held_objects(scorer.bundle, names=["laptop"])
     res = scorer(batch["features"], batch["depth"], held)
     ref = reference_scores(
         bundle,
@@ -111,7 +113,7 @@ def test_prior_modes_resolutions_and_depth_gauss_match_reference(bundle, batch, 
 
 
 def test_values_only_chunked_equals_full_unchunked(batch, images_scorer, values_scorer):
-    held = images_scorer.held(names=["solo cup", "knife"])
+    held = held_objects(images_scorer.bundle, names=["solo cup", "knife"])
     full = run(images_scorer, batch, held)
     fast = run(values_scorer, batch, held)  # chunks of 4 frames and 5 pairs: overlapping tails
     assert fast.images is None
@@ -122,14 +124,14 @@ def test_values_only_chunked_equals_full_unchunked(batch, images_scorer, values_
 
 
 def test_batched_equals_per_item_loop(batch, images_scorer):
-    held = images_scorer.held(names=["solo cup", "knife"])
+    held = held_objects(images_scorer.bundle, names=["solo cup", "knife"])
     full = run(images_scorer, batch, held)
     for i in range(B):
         for k, name in enumerate(["solo cup", "knife"]):
             one = images_scorer(
                 batch["features"][i : i + 1],
                 batch["depth"][i : i + 1],
-                [name],
+                held_objects(images_scorer.bundle, names=[name]),
                 intrinsics=K,
                 held_position=batch["pos"][i : i + 1, :, k : k + 1],
             )
@@ -170,12 +172,16 @@ def test_second_call_with_equal_shapes_does_not_retrace(bundle, batch, monkeypat
 
 def test_held_by_feature_and_unknown_objects(bundle, batch, images_scorer):
     lut = bundle.object_lut
-    by_name = images_scorer.held(names=["knife"])
-    by_feat = images_scorer.held(features=np.asarray(by_name.features))
+    by_name = held_objects(images_scorer.bundle, names=["knife"])
+    by_feat = held_objects(
+        images_scorer.bundle,
+        features=np.asarray(by_name.features),
+        prior=images_scorer.config.prior,
+    )
     assert by_feat.category.tolist() == [lut.index("knife")]
     far = np.zeros((1, C), np.float32)
     far[0, 0] = 1.0
-    unknown = Scorer(bundle, ScoreConfig(prior=PriorConfig(tau=0.99))).held(features=far)
+    unknown = held_objects(bundle, features=far, prior=PriorConfig(tau=0.99))
     assert unknown.category.tolist() == [-1] and unknown.names == ("unknown",)
     with pytest.raises(TypeError, match="held.category must be integer"):
         run(images_scorer, batch, HeldObjects(by_name.features, by_name.category * 1.0))
@@ -208,7 +214,13 @@ def test_no_nan_whatever_the_invalid_depth(bundle, batch, pattern, all_bad, bad_
     pos = batch["pos"].copy()
     if bad_position:
         pos[1, 0, 0] = np.nan
-    res = scorer(batch["features"], depth, ["solo cup", "knife"], intrinsics=K, held_position=pos)
+    res = scorer(
+        batch["features"],
+        depth,
+        held_objects(scorer.bundle, ["solo cup", "knife"]),
+        intrinsics=K,
+        held_position=pos,
+    )
     for x in (res.frame_values, res.trajectory_values, res.images.risk, res.images.viability):
         assert np.all(np.isfinite(np.asarray(x)))
     fv, ok = np.asarray(res.frame_values), np.asarray(res.frame_valid)

@@ -13,6 +13,7 @@ import pytest
 from jaxrisk.backbone.model import DINOv3
 from jaxrisk.backbone.rgbd import RGBDScorer
 from jaxrisk.core.config import ScoreConfig
+from jaxrisk.core.inputs import held_objects
 from jaxrisk.jobs.job import BatchOptions, run_batch
 from jaxrisk.jobs.manifest import read_manifest
 from jaxrisk.jobs.stream import score_recordings
@@ -31,7 +32,7 @@ def env(tmp_path_factory):
     root = str(tmp_path_factory.mktemp("batch"))
     dino = DINOv3.from_pretrained(fx.tiny_checkpoint(os.path.join(root, "dino")))
     rgbd = RGBDScorer(dino, load_bundle(fx.bundle(os.path.join(root, "B"))), ScoreConfig("depth"))
-    held = rgbd.scorer.held(names=["solo cup", "knife"])
+    held = held_objects(rgbd.scorer.bundle, names=["solo cup", "knife"])
     return root, rgbd, held
 
 
@@ -166,7 +167,7 @@ def test_other_settings_are_refused_unless_restarted(env):
     root, rgbd, held = env
     out, entries = _job(os.path.join(root, "settings"))
     run_batch(rgbd, held, entries[:2], out, OPTIONS, log=_quiet)
-    other = rgbd.scorer.held(names=["knife"])
+    other = held_objects(rgbd.scorer.bundle, names=["knife"])
     with pytest.raises(ValueError, match=r"other settings \(held \['solo cup', 'knife'\] → "):
         run_batch(rgbd, other, entries, out, OPTIONS, log=_quiet)
     with pytest.raises(ValueError, match="outputs"):

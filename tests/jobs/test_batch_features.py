@@ -48,12 +48,13 @@ def _manifest(root: str, name: str, paths: list[str]) -> str:
 def _reference(bundle_path: str, path: str) -> np.ndarray:
     """The recording scored whole, in one call of the feature scorer: ``[t, 2]``."""
     from jaxrisk.core.config import ScoreConfig
+    from jaxrisk.core.inputs import held_objects
     from jaxrisk.core.scorer import Scorer
     from jaxrisk.storage.bundles import load_bundle
 
     rec = read_directory(path) if os.path.isdir(path) else read_npz(path)  # as stored
     scorer = Scorer(load_bundle(bundle_path), ScoreConfig("depth"))
-    held = scorer.held(names=["solo cup", "knife"])
+    held = held_objects(scorer.bundle, names=["solo cup", "knife"])
     depth = np.where(rec.depth > 0, rec.depth, np.nan)
     result = scorer(rec.feature_grid[None], depth[None], held)
     return np.asarray(result.frame_values)[0]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from jaxrisk import PointSet, ScoreConfig, buffer_radii, clearance, risk_map
+from jaxrisk import PointSet, ScoreConfig, buffer_radii, clearance, held_objects, risk_map
 from jaxrisk.core.prior import PriorConfig
 from jaxrisk.maps.buffer import trajectory_clearance
 from jaxrisk.maps.radius import Crossing
@@ -31,9 +31,9 @@ def rmap(bundle):
         bundle,
         feats.astype(np.float32),
         depth,
-        ["solo cup", "knife"],
+        held_objects(bundle, ["solo cup", "knife"]),
         intrinsics=K,
-        points=PointSet.pixels(),
+        points=PointSet("pixels"),
         config=CONFIG,
     )
     # a few hand-set curves for the explicit cases: safe at contact, and never safe

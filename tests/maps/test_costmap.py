@@ -14,6 +14,7 @@ from jaxrisk import (
     ScoreConfig,
     build_costmap,
     costmap_trajectory_values,
+    held_objects,
     risk_map,
 )
 from jaxrisk.core.budget import BudgetError, memory_budget
@@ -38,9 +39,13 @@ def rmap(bundle):
     depth = (0.8 + 0.02 * xx + 0.01 * yy).astype(np.float32)  # a smooth tilted table
     config = ScoreConfig(frame_stat=FrameMean())
     return risk_map(
-        bundle, feats.astype(np.float32), depth, ["solo cup", "knife"], intrinsics=K,
+        bundle,
+        feats.astype(np.float32),
+        depth,
+        held_objects(bundle, ["solo cup", "knife"]),
+        intrinsics=K,
         config=config,
-    )  # fmt: skip
+    )
 
 
 @pytest.fixture(scope="module")

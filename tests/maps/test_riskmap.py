@@ -14,6 +14,7 @@ from jaxrisk import (
     PointSet,
     ScoreConfig,
     Scorer,
+    held_objects,
     map_trajectory_values,
     risk_map,
     score,
@@ -65,9 +66,9 @@ def pixel_map(bundle, scene):
         bundle,
         scene["features"],
         scene["depth"],
-        NAMES,
+        held_objects(bundle, NAMES),
         intrinsics=K,
-        points=PointSet.pixels(),
+        points=PointSet("pixels"),
         config=CONFIG,
     )
 
@@ -77,7 +78,7 @@ def scorer_values(scorer, scene, pos):
     n, t = pos.shape[:2]
     feats = np.broadcast_to(scene["features"], (n, t, h, w, C))
     depth = np.broadcast_to(scene["depth"], (n, t, H, W))
-    return scorer(feats, depth, NAMES, intrinsics=K, held_position=pos)
+    return scorer(feats, depth, held_objects(scorer.bundle, NAMES), intrinsics=K, held_position=pos)
 
 
 def test_pixel_map_equals_scorer(scorer, scene, pixel_map):
@@ -95,10 +96,10 @@ def test_posed_map_equals_scorer_in_world_frame(bundle, scorer, scene):
         bundle,
         scene["features"],
         scene["depth"],
-        NAMES,
+        held_objects(bundle, NAMES),
         intrinsics=K,
         poses=pose,
-        points=PointSet.pixels(),
+        points=PointSet("pixels"),
         config=CONFIG,
     )
     world = scene["pos"] @ pose[:3, :3].T + pose[:3, 3]
@@ -108,13 +109,13 @@ def test_posed_map_equals_scorer_in_world_frame(bundle, scorer, scene):
     assert np.all(got.valid)
 
 
-@pytest.mark.parametrize("points", [PointSet.cells(), PointSet.voxels(0.1)])
+@pytest.mark.parametrize("points", [PointSet("cells"), PointSet("voxels", 0.1)])
 def test_pooled_points_are_weighted_means(bundle, scene, pixel_map, points):
     rmap = risk_map(
         bundle,
         scene["features"],
         scene["depth"],
-        NAMES,
+        held_objects(bundle, NAMES),
         intrinsics=K,
         points=points,
         config=CONFIG,
@@ -181,7 +182,7 @@ def test_scorer_quantile_gradient_matches_finite_differences(bundle, scorer, sce
     batch = scorer.batch(
         np.broadcast_to(scene["features"], (2, 4, h, w, C)),
         np.broadcast_to(scene["depth"], (2, 4, H, W)),
-        NAMES,
+        held_objects(scorer.bundle, NAMES),
         intrinsics=K,
     )
 
@@ -195,11 +196,11 @@ def test_scorer_quantile_gradient_matches_finite_differences(bundle, scorer, sce
 
 def test_inside_user_jit_vmap_and_padded_map(bundle, scene, pixel_map):
     obs = Observation(scene["features"][None], scene["depth"][None], K)
-    held = Scorer(bundle, CONFIG).held(NAMES)
+    held = held_objects(bundle, NAMES)
 
     @jax.jit
     def plan(obs, candidates):  # build and rank inside one user program
-        rmap = build_map(bundle, obs, held, CONFIG, PointSet.pixels())
+        rmap = build_map(bundle, obs, held, CONFIG, PointSet("pixels"))
         return map_trajectory_values(rmap, candidates).trajectory_values
 
     padded = plan(obs, jnp.asarray(scene["pos"]))
@@ -226,28 +227,42 @@ def test_bad_input_is_named(bundle, scene, pixel_map):
     bad_pose = rigid(1)
     bad_pose[0, 0] = np.nan
     with pytest.raises(ValueError, match=r"poses\[0\] must be finite"):
-        risk_map(bundle, f, d, NAMES, intrinsics=K, poses=bad_pose)
+        risk_map(bundle, f, d, held_objects(bundle, NAMES), intrinsics=K, poses=bad_pose)
     with pytest.raises(ValueError, match="rigid"):
-        risk_map(bundle, f, d, NAMES, intrinsics=K, poses=np.diag([2, 1, 1, 1]).astype("f4"))
+        risk_map(
+            bundle,
+            f,
+            d,
+            held_objects(bundle, NAMES),
+            intrinsics=K,
+            poses=np.diag([2, 1, 1, 1]).astype("f4"),
+        )
     with pytest.raises(ValueError, match="empty"):
-        risk_map(bundle, f, np.full_like(d, np.nan), NAMES, intrinsics=K)
+        risk_map(bundle, f, np.full_like(d, np.nan), held_objects(bundle, NAMES), intrinsics=K)
     with pytest.raises(ValueError, match=r"positions must have shape \[\.\.\., m, 3\]"):
         map_frame_values(pixel_map, np.zeros((4, 2, 2), np.float32))
     with pytest.raises(ValueError, match=r"trajectories must have shape \[N, T, m, 3\]"):
         map_trajectory_values(pixel_map, np.zeros((4, 2, 3), np.float32))
     with pytest.raises(ValueError, match="distance='euclidean'"):
-        risk_map(bundle, f, d, NAMES, intrinsics=K, config=ScoreConfig(distance="depth"))
+        risk_map(
+            bundle,
+            f,
+            d,
+            held_objects(bundle, NAMES),
+            intrinsics=K,
+            config=ScoreConfig(distance="depth"),
+        )
     with pytest.raises(ValueError, match="observation.depth"):
-        risk_map(bundle, f, d[:, :, None], NAMES, intrinsics=K)
+        risk_map(bundle, f, d[:, :, None], held_objects(bundle, NAMES), intrinsics=K)
     with pytest.raises(ValueError, match="PointSet.kind"):
         PointSet("splats")
     # inside a jit an empty map is data: maximal risk, flagged invalid
     empty = build_map(
         bundle,
         Observation(f[None], np.full((1, H, W), np.nan, np.float32), K),
-        Scorer(bundle, CONFIG).held(NAMES),
+        held_objects(bundle, NAMES),
         CONFIG,
-        PointSet.cells(),
+        PointSet("cells"),
     )
     with pytest.raises(ValueError, match="empty"):
         compact(empty)
@@ -266,7 +281,13 @@ def test_one_cell_of_a_map_changes_only_its_own_footprint(bundle, scene, value):
 
     def fields(feats):
         rmap = risk_map(
-            bundle, feats, depth, NAMES, intrinsics=K, points=PointSet.pixels(), config=CONFIG
+            bundle,
+            feats,
+            depth,
+            held_objects(bundle, NAMES),
+            intrinsics=K,
+            points=PointSet("pixels"),
+            config=CONFIG,
         )
         assert not bool(rmap.corrupt)
         return np.asarray(rmap.ctrl).reshape(2, H, W, -1), np.asarray(rmap.prior).reshape(2, H, W)

@@ -8,7 +8,7 @@ import jax
 import numpy as np
 import pytest
 
-from jaxrisk import ModelBundle, ScoreConfig, Scorer, load_bundle, save_bundle
+from jaxrisk import ModelBundle, ScoreConfig, Scorer, held_objects, load_bundle, save_bundle
 from jaxrisk.storage.integrity import BundleFormatWarning, seal
 from jaxrisk.writers.atomic import atomic_directory, write_atomic, write_json
 
@@ -28,8 +28,8 @@ def test_restore_is_exact_and_scores_the_same(bundle, tmp_path):
     feats = rng.normal(size=(1, 2, 2, 3, 32)).astype(np.float32)
     depth = rng.uniform(0.2, 1, size=(1, 2, 4, 6)).astype(np.float32)
     cfg = ScoreConfig(distance="depth")
-    r1 = Scorer(bundle, cfg)(feats, depth, ["knife"])
-    r2 = Scorer(back, cfg)(feats, depth, ["knife"])
+    r1 = Scorer(bundle, cfg)(feats, depth, held_objects(bundle, ["knife"]))
+    r2 = Scorer(back, cfg)(feats, depth, held_objects(back, ["knife"]))
     assert np.array_equal(np.asarray(r1.frame_values), np.asarray(r2.frame_values))
 
 

@@ -132,7 +132,7 @@ def test_identical_members_score_as_one_network_and_upper_is_riskier(bundle, ens
 
 
 def test_ensemble_bundle_round_trip_grad_and_errors(bundle, ensemble, ens_frames, tmp_path):
-    from jaxrisk import ScoreConfig, Scorer, load_bundle, save_bundle, score
+    from jaxrisk import ScoreConfig, Scorer, held_objects, load_bundle, save_bundle, score
 
     save_bundle(tmp_path / "E", ensemble)
     loaded = load_bundle(tmp_path / "E")
@@ -143,8 +143,9 @@ def test_ensemble_bundle_round_trip_grad_and_errors(bundle, ensemble, ens_frames
     )
     cfg = ScoreConfig(risk="upper")
     feats, depth, pos = ens_frames
-    batch = Scorer(ensemble, cfg).batch(feats, depth, ["knife"], intrinsics=K4,
-                                        held_position=pos[:, :, :1])  # fmt: skip
+    batch = Scorer(ensemble, cfg).batch(
+        feats, depth, held_objects(ensemble, ["knife"]), intrinsics=K4, held_position=pos[:, :, :1]
+    )
 
     def total(params):
         b = dataclasses.replace(
@@ -172,12 +173,17 @@ def test_ensemble_bundle_round_trip_grad_and_errors(bundle, ensemble, ens_frames
 
 
 def test_risk_map_takes_the_upper_bound(ensemble, ens_frames):
-    from jaxrisk import ScoreConfig, risk_map
+    from jaxrisk import ScoreConfig, held_objects, risk_map
 
     feats, depth, _ = ens_frames
     maps = {
         risk: risk_map(
-            ensemble, feats[0], depth[0], ["knife"], intrinsics=K4, config=ScoreConfig(risk=risk)
+            ensemble,
+            feats[0],
+            depth[0],
+            held_objects(ensemble, ["knife"]),
+            intrinsics=K4,
+            config=ScoreConfig(risk=risk),
         )  # fmt: skip
         for risk in ("mean", "upper")
     }
@@ -254,16 +260,32 @@ def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
 
 
 def test_an_ensemble_score_inside_a_users_vmap_equals_the_loop(ensemble, ens_frames):
-    from jaxrisk import ScoreConfig, Scorer, score
+    from jaxrisk import ScoreConfig, Scorer, held_objects, score
 
     feats, depth, pos = ens_frames
     cfg = ScoreConfig(risk="upper")
     scorer = Scorer(ensemble, cfg)
     rollouts = pos[None] + np.linspace(-0.05, 0.05, 3, dtype=np.float32)[:, None, None, None, None]
-    base = scorer.batch(feats, depth, ["knife", "laptop"], intrinsics=K4, held_position=pos)
+    base = scorer.batch(
+        feats,
+        depth,
+        held_objects(scorer.bundle, ["knife", "laptop"]),
+        intrinsics=K4,
+        held_position=pos,
+    )
     program = jax.jit(jax.vmap(lambda p: score(ensemble, dataclasses.replace(base,
                       held_position=p), cfg).trajectory_values))  # fmt: skip
     got = np.asarray(program(rollouts))
-    want = [np.asarray(scorer(feats, depth, ["knife", "laptop"], intrinsics=K4,
-                              held_position=p).trajectory_values) for p in rollouts]  # fmt: skip
+    want = [
+        np.asarray(
+            scorer(
+                feats,
+                depth,
+                held_objects(scorer.bundle, ["knife", "laptop"]),
+                intrinsics=K4,
+                held_position=p,
+            ).trajectory_values
+        )
+        for p in rollouts
+    ]
     np.testing.assert_allclose(got, np.stack(want), atol=1e-6)

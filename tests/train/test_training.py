@@ -127,7 +127,7 @@ def test_training_stops_when_validation_stalls(pairs):
 
 
 def test_train_command_on_recording_files(tmp_path, capsys):
-    from jaxrisk import ScoreConfig, Scorer, load_bundle
+    from jaxrisk import ScoreConfig, Scorer, held_objects, load_bundle
     from jaxrisk.cli import main
     from jaxrisk.readers.recording import write_npz
 
@@ -162,11 +162,12 @@ def test_train_command_on_recording_files(tmp_path, capsys):
     assert bundle.training["recordings"] == 3 and bundle.training["epochs_run"] == 2
     feats = rec.feature_grid[None, :4]
     scorer = Scorer(bundle, ScoreConfig(distance="depth"))
-    res = scorer(feats, rec.depth[None, :4], [rec.categories[1]])
+    held = held_objects(bundle, names=[rec.categories[1]])
+    res = scorer(feats, rec.depth[None, :4], held)
     assert np.isfinite(np.asarray(res.trajectory_values)).all()
     unseen = next(n for n in bundle.categories if n not in rec.categories and n != "table")
     with pytest.raises(ValueError, match=f"{unseen!r} has no centroid in the object LUT"):
-        scorer.held(names=[unseen])
+        held_objects(scorer.bundle, names=[unseen])
     before = sorted(p.name for p in out.iterdir())
     assert main(args) == 2  # refuses to overwrite an existing bundle, before any training
     err = capsys.readouterr().err

@@ -108,14 +108,14 @@ def test_bad_files_name_the_row(tmp_path):
 def test_a_sealed_appliance_is_a_safer_neighbour_than_an_open_laptop():
     """The demo's world scored with the embedded bundle: a cup of water carried past
     boxes of the same size and place, differing only in category."""
-    from jaxrisk import FrameMax, ScoreConfig, Scorer
+    from jaxrisk import FrameMax, ScoreConfig, Scorer, held_objects
     from jaxrisk.world.sim import Box, World, WorldConfig
 
     bundle = default_bundle()
     cfg = WorldConfig(height=96, width=128, focal=110.0, features=bundle.config.features, seed=0)
     world = World(cfg)
     scorer = Scorer(bundle, ScoreConfig(frame_stat=FrameMax()))
-    held = scorer.held(names=["solo cup"])
+    held = held_objects(scorer.bundle, names=["solo cup"])
     feats, depth, pos = [], [], []
     for name in ("laptop", "microwave", "refrigerator", "plate"):
         rng = np.random.default_rng(0)
