@@ -24,10 +24,10 @@ from flax import nnx
 
 from jaxrisk.core.likelihood import RiskField
 from jaxrisk.core.nn import Network
-from jaxrisk.core.progress import bar
 from jaxrisk.train.adapt_config import AdaptConfig
 from jaxrisk.train.dataset import PairSet
 from jaxrisk.train.fit import Batch, TrainState, keys
+from jaxrisk.writers.progress import bar
 
 
 def _anchored_loss(params, base, graphdef, batch: Batch, anchor, key) -> jax.Array:

@@ -20,11 +20,11 @@ import optax
 from flax import nnx
 
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
-from jaxrisk.core.progress import bar
 from jaxrisk.train import checkpoints
 from jaxrisk.train.dataset import PairSet
 from jaxrisk.train.fit import Batch, TrainConfig, optimizer
 from jaxrisk.writers.atomic import json_number
+from jaxrisk.writers.progress import bar
 
 
 def _member_loss(params, graphdef, batch: Batch, key) -> jax.Array:

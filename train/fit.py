@@ -20,9 +20,9 @@ from flax import nnx
 
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
 from jaxrisk.core.nn import Network
-from jaxrisk.core.progress import bar
 from jaxrisk.train import checkpoints
 from jaxrisk.train.dataset import PairSet
+from jaxrisk.writers.progress import bar
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,6 @@ import numpy as np
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.likelihood import RiskFieldConfig
 from jaxrisk.core.prior import category_index
-from jaxrisk.core.progress import bar
 from jaxrisk.readers.recording import read_recording
 from jaxrisk.storage.bundles import save_bundle
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS, check_bundle_output
@@ -39,6 +38,7 @@ from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.grades import graded_risk_lut
 from jaxrisk.world.sim import World, WorldConfig
 from jaxrisk.writers.atomic import json_number
+from jaxrisk.writers.progress import bar
 
 VIEWS_PER_CATEGORY = 64  # object LUT: views of each category kept from the recordings
 

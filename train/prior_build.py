@@ -17,7 +17,6 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
 from jaxrisk.core.prior import category_index
-from jaxrisk.core.progress import bar as progress_bar
 from jaxrisk.train.llm import ChatEndpoint
 from jaxrisk.train.prior_cache import PairCache, pair_key
 from jaxrisk.train.prompts import (
@@ -32,6 +31,7 @@ from jaxrisk.train.prompts import (
     rating_schema,
 )
 from jaxrisk.writers.atomic import atomic_directory, check_output_set, write_atomic, write_json
+from jaxrisk.writers.progress import bar as progress_bar
 
 SUPPORT_RULE = "rule: a support surface (tabletop ruleset)"
 SYMMETRY_GAP = 2

@@ -12,8 +12,9 @@ build-default: ``build_default``), ``evaluate``, ``bundles``, ``prior`` with
 ``prior_edit`` and ``prior_tables``, ``report`` (report.html of a job or an evaluation);
 ``help`` (shared help text and argument types),
 ``compile_cache`` (the persistent XLA cache), ``distributed`` (multi-process jobs) and
-``logs`` (``--quiet``, ``--verbose``, ``--log-json`` on every command) and ``budget``
-(``--memory-budget`` on every command).
+``logs`` (``--quiet``, ``--verbose``, ``--log-json`` on every command), ``budget``
+(``--memory-budget`` on every command) and ``timing`` (a call's time and its compilation,
+from one run).
 """
 
 import argparse

@@ -7,9 +7,6 @@ clearance), ``plan.png`` (a section through the balls, the corridor and the curv
 ``curve.ply``, ``corridor.ply`` and ``map/`` (points and balls).
 """
 
-import os
-import time
-
 import numpy as np
 
 
@@ -56,12 +53,12 @@ def cmd_corridor(args, rmap, map_s: float, on_plan=None) -> int:
     """Plan, write the set, print a summary (the map is built by ``cmd_plan``);
     ``on_plan(one, alpha, plan)`` sees the single-held map and the plan (``--rerun``)."""
     from jaxrisk.cli.logs import log
+    from jaxrisk.cli.timing import timed
     from jaxrisk.maps.buffer import buffer_radii
     from jaxrisk.plan.corridor import balls_of
     from jaxrisk.plan.corridor_planner import plan_corridor
     from jaxrisk.plan.costs import held_object
     from jaxrisk.plan.seeds import clearance_at
-    from jaxrisk.writers.atomic import atomic_directory, write_atomic, write_json
     from jaxrisk.writers.corridor_picture import corridor_figure, section
     from jaxrisk.writers.corridors import (
         corridor_document,
@@ -69,17 +66,11 @@ def cmd_corridor(args, rmap, map_s: float, on_plan=None) -> int:
         write_corridor_ply,
         write_curve_ply,
     )
-    from jaxrisk.writers.maps import export_map
-    from jaxrisk.writers.media import write_png
+    from jaxrisk.writers.plan_set import write_plan_set
 
     alpha = 0.1 if args.alpha is None else args.alpha
     planner = corridor_planner(args)
-    t0 = time.perf_counter()
-    plan = plan_corridor(rmap, args.start, args.goal, planner=planner, alpha=alpha)
-    first_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    plan = plan_corridor(rmap, args.start, args.goal, planner=planner, alpha=alpha)
-    plan_s = time.perf_counter() - t0
+    plan, timing = timed(plan_corridor, rmap, args.start, args.goal, planner=planner, alpha=alpha)
     one = held_object(rmap, 0)
     balls = balls_of(one, buffer_radii(one, alpha))
     clearance = clearance_at(plan.samples["position"], balls)  # exact, float64
@@ -103,19 +94,19 @@ def cmd_corridor(args, rmap, map_s: float, on_plan=None) -> int:
             matmul_dtype=args.matmul_dtype,
         ),
         corridor=corridor_document(plan),
-        seconds=dict(map=round(map_s, 3), plan_first_call=round(first_s, 3), plan=round(plan_s, 3)),
+        seconds=dict(
+            map=round(map_s, 3), plan=round(timing.total, 3), plan_compile=round(timing.compile, 3)
+        ),
     )
     title = f"corridor plan for {args.held}, alpha {alpha:g}"
     picture = corridor_figure(
         section(plan, balls, np.asarray(one.points)[np.asarray(one.weight) > 0]), title
     )
-    with atomic_directory(args.out, marker="plan.json", what="plan", option="--out") as tmp:
-        write_json(os.path.join(tmp, "plan.json"), doc)
-        write_atomic(os.path.join(tmp, "plan.csv"), curve_csv(plan, clearance))
-        write_png(os.path.join(tmp, "plan.png"), picture)
-        write_curve_ply(os.path.join(tmp, "curve.ply"), plan, clearance)
-        write_corridor_ply(os.path.join(tmp, "corridor.ply"), plan)
-        export_map(os.path.join(tmp, "map"), one, alpha=alpha)
+    extra = {
+        "curve.ply": lambda path: write_curve_ply(path, plan, clearance),
+        "corridor.ply": lambda path: write_corridor_ply(path, plan),
+    }
+    write_plan_set(args.out, doc, curve_csv(plan, clearance), picture, one, alpha, extra)
     if on_plan is not None:
         on_plan(one, alpha, dict(positions=plan.samples["position"]))
     verdict = "certified" if plan.certified else "NOT certified"
@@ -127,8 +118,8 @@ def cmd_corridor(args, rmap, map_s: float, on_plan=None) -> int:
     )
     print(
         f"map: {rmap.size:,} points ({args.points}) in {map_s:.2f} s; corridor plan "
-        f"({plan.seed_kind} seed, {plan.ctrl.shape[0]} pieces) in {plan_s:.3f} s "
-        f"({first_s:.1f} s with compilation)"
+        f"({plan.seed_kind} seed, {plan.ctrl.shape[0]} pieces) in {timing.total:.2f} s "
+        f"({timing.compile:.2f} s of it compiling)"
     )
     print(
         f"curve {verdict} outside the α = {alpha:g} balls: {gaps}; length {plan.length:.2f} m, "

@@ -1,7 +1,7 @@
 """How a command reports on stderr: log levels, ``--quiet``, ``--verbose`` and ``--log-json``.
 
 Every command takes the same three options (:func:`add_logging_options`). The library logs through
-:mod:`logging` under ``jaxrisk.*`` (:mod:`jaxrisk.core.progress`); :func:`configure` gives
+:mod:`logging` under ``jaxrisk.*`` (:mod:`jaxrisk.writers.progress`); :func:`configure` gives
 the ``jaxrisk`` logger one handler on stderr for the command's run:
 
 - text (the default): INFO lines as they are, ``warning:``/``error:``/``debug:`` before the
@@ -141,7 +141,7 @@ class _HideShownBars(logging.Filter):
 def configured(quiet: bool = False, verbose: bool = False, as_json: bool = False):
     """For the ``with`` block (one command): the ``jaxrisk`` logger's stderr handler, its
     level and the progress-bar switch; what was there before is restored after."""
-    from jaxrisk.core.progress import bars_on, set_bars
+    from jaxrisk.writers.progress import bars_on, set_bars
 
     logger = logging.getLogger(LOGGER)
     before = (logger.level, logger.propagate, bars_on())

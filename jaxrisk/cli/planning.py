@@ -7,7 +7,6 @@ writes one output set (swapped in whole): ``plan.json``, ``plan.csv``, ``plan.pn
 """
 
 import argparse
-import os
 import time
 
 import numpy as np
@@ -74,6 +73,7 @@ def cmd_plan(args) -> int:
     import jax
 
     from jaxrisk.cli.options import check_rerun
+    from jaxrisk.cli.timing import timed
     from jaxrisk.core.config import ScoreConfig
     from jaxrisk.core.inputs import held_objects
     from jaxrisk.core.values import FrameQuantile
@@ -86,9 +86,7 @@ def cmd_plan(args) -> int:
     from jaxrisk.readers.observation import read_observation
     from jaxrisk.storage.bundles import load_bundle
     from jaxrisk.storage.shipped import default_bundle
-    from jaxrisk.writers.atomic import atomic_directory, write_atomic, write_json
-    from jaxrisk.writers.maps import export_map
-    from jaxrisk.writers.media import write_png
+    from jaxrisk.writers.plan_set import write_plan_set
     from jaxrisk.writers.plans import path_document, plan_csv, plan_figure
 
     check_output_set(args.out, "plan.json", "plan")
@@ -147,12 +145,7 @@ def cmd_plan(args) -> int:
         cmap = jax.block_until_ready(build_costmap(held_object(rmap, 0), args.costmap))
         costmap_s = time.perf_counter() - t0
         target, kwargs = cmap, kwargs | dict(exact=rmap)
-    t0 = time.perf_counter()
-    result = jax.block_until_ready(plan_path(target, args.start, args.goal, **kwargs))
-    first_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    result = jax.block_until_ready(plan_path(target, args.start, args.goal, **kwargs))
-    plan_s = time.perf_counter() - t0
+    result, timing = timed(plan_path, target, args.start, args.goal, **kwargs)
 
     one = held_object(rmap, 0)
     buffer = None if args.alpha is None else buffer_radii(one, args.alpha)
@@ -183,34 +176,32 @@ def cmd_plan(args) -> int:
         cost=report["cost"],
         plan=path_document(report["plan"], args.goal),
         straight_line=path_document(report["line"], args.goal),
-        seconds=dict(map=round(map_s, 3), plan_first_call=round(first_s, 3), plan=round(plan_s, 3)),
+        seconds=dict(
+            map=round(map_s, 3), plan=round(timing.total, 3), plan_compile=round(timing.compile, 3)
+        ),
     )
     if cmap is not None:
         doc["costmap"] = dict(
             resolution=args.costmap, nodes=list(cmap.shape), reranked_on_map=16, files="costmap/"
         )
         doc["seconds"]["costmap"] = round(costmap_s, 3)
-    with atomic_directory(args.out, marker="plan.json", what="plan", option="--out") as tmp:
-        write_json(os.path.join(tmp, "plan.json"), doc)
-        plan = report["plan"]
-        write_atomic(
-            os.path.join(tmp, "plan.csv"),
-            plan_csv(plan["positions"], plan["values"], plan["valid"], plan.get("clearance")),
-        )
-        write_png(os.path.join(tmp, "plan.png"), picture)
-        export_map(os.path.join(tmp, "map"), one, alpha=args.alpha or 0.1)
-        if cmap is not None:
-            from jaxrisk.writers.costmaps import export_costmap
+    extra = {}
+    if cmap is not None:
+        from jaxrisk.writers.costmaps import export_costmap
 
-            frame = "camera" if obs["poses"] is None else "world"
-            where = os.path.join(tmp, "costmap")
-            export_costmap(cmap, where, [args.held], height=args.start[2], frame=frame)
+        frame = "camera" if obs["poses"] is None else "world"
+        extra["costmap"] = lambda where: export_costmap(
+            cmap, where, [args.held], height=args.start[2], frame=frame
+        )
+    plan = report["plan"]
+    csv_text = plan_csv(plan["positions"], plan["values"], plan["valid"], plan.get("clearance"))
+    write_plan_set(args.out, doc, csv_text, picture, one, args.alpha or 0.1, extra)
     samples = None if result.samples is None else (result.samples, result.sample_costs)
     rerun_plan(args, bundle, obs, one, args.alpha or 0.1, report["plan"], report["line"], samples)
     line = report["line"]
     print(
         f"map: {rmap.size:,} points ({args.points}) in {map_s:.2f} s; {args.planner} plan in "
-        f"{plan_s:.3f} s ({first_s:.1f} s with compilation)"
+        f"{timing.total:.2f} s ({timing.compile:.2f} s of it compiling)"
     )
     print(
         f"plan risk {report['plan']['risk']:.3f} vs straight line {line['risk']:.3f}; "

@@ -10,6 +10,5 @@ pure scoring function, cell-level scoring included) and ``scorer`` (its checked,
 wrapper; ``sharding`` splits the rollouts over devices); the pytrees ``bundle`` (model +
 LUTs), ``inputs`` (frames and held objects) and ``results`` (outputs); ``config``,
 ``modes``, ``checks``, ``hardware``, ``chunking`` and ``budget`` (the memory budget
-every count is checked against) support them; ``progress`` (bars and
-progress records of long work) serves every package above.
+every count is checked against) support them.
 """

@@ -24,11 +24,11 @@ import numpy as np
 import optax
 from flax import nnx
 
-from jaxrisk.core.progress import bar
 from jaxrisk.evaluate.policy import Demonstrations, frame_of, held_out, policy_inputs
 from jaxrisk.evaluate.raters import resample
 from jaxrisk.evaluate.scenes import evaluation_rng
 from jaxrisk.train.fit import check_schedule, stalled
+from jaxrisk.writers.progress import bar
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,6 @@ import numpy as np
 import optax
 from flax import nnx
 
-from jaxrisk.core.progress import bar
 from jaxrisk.evaluate.detected import Detections, detect_objects
 from jaxrisk.evaluate.raters import resample
 from jaxrisk.evaluate.scenes import evaluation_rng
@@ -32,6 +31,7 @@ from jaxrisk.train.fit import check_schedule, stalled
 from jaxrisk.world.demo_plan import scene_observation
 from jaxrisk.world.demonstrator import demonstrated
 from jaxrisk.world.sim import Box, World
+from jaxrisk.writers.progress import bar
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,6 @@ from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.geometry import back_project, valid_depth
 from jaxrisk.core.inputs import held_objects
-from jaxrisk.core.progress import bar
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.evaluate.dtw import best_share, dtw_cm
 from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol, planned_paths
@@ -41,6 +40,7 @@ from jaxrisk.plan.costs import held_object
 from jaxrisk.readers.recording import Recording, read_recording
 from jaxrisk.train.trajectories import centroid, segment
 from jaxrisk.writers.atomic import json_number
+from jaxrisk.writers.progress import bar
 
 Features = Callable[[np.ndarray], np.ndarray]  # rgb [H, W, 3] → grid [1, h, w, c]
 

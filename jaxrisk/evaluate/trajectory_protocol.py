@@ -34,7 +34,6 @@ import numpy as np
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.inputs import held_objects
-from jaxrisk.core.progress import bar
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.evaluate.bootstrap import BOOTSTRAP, TRAJECTORY, bootstrap_samples, interval
 from jaxrisk.evaluate.dtw import best_share, dtw_cm, dtw_step_cm
@@ -57,6 +56,7 @@ from jaxrisk.plan.problem import Problem
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.demo_plan import PLANNER, planar, scene_observation
 from jaxrisk.world.sim import World
+from jaxrisk.writers.progress import bar
 
 METHODS = ("corridor", "mppi", "straight", "uniform radius", "learned policy", "flow policy")
 SAMPLES = (1, 4, 16)  # the flow policy's samples averaged per scene, tuned

@@ -40,7 +40,6 @@ from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.inputs import held_objects
 from jaxrisk.core.posterior import attenuated_prior, pixel_distance
 from jaxrisk.core.prior import RiskLUT
-from jaxrisk.core.progress import bar
 from jaxrisk.core.scorer import Scorer
 from jaxrisk.core.values import FrameQuantile, TrajectoryMean, first_last, trajectory_values
 from jaxrisk.evaluate.bootstrap import BOOTSTRAP, bootstrap_samples, interval
@@ -48,6 +47,7 @@ from jaxrisk.evaluate.ego import ego_world, stream
 from jaxrisk.evaluate.raters import demonstrator_cdf
 from jaxrisk.evaluate.scenes import GAPS, HELD_SIZE, candidate_path, evaluation_rng, value_scene
 from jaxrisk.world.sim import Box, World
+from jaxrisk.writers.progress import bar
 
 CALIBRATED = "full, calibrated prior"
 CALIBRATED_PRIOR_ONLY = "prior only, calibrated"

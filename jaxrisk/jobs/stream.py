@@ -157,8 +157,8 @@ def score_recordings(
     Returns:
         :class:`RecordingScores`.
     """
-    from jaxrisk.core.progress import bar as progress_bar
     from jaxrisk.core.values import ranking, trajectory_values
+    from jaxrisk.writers.progress import bar as progress_bar
 
     config = scorer.scorer.config
     inputs = getattr(scorer, "inputs", "rgb")

@@ -5,5 +5,6 @@ but the held object's position) → ``build`` (:func:`risk_map`: host checks, on
 build, compaction) → ``query`` (frame and trajectory values of held positions, rankings,
 the sharded query) → ``radius`` and ``buffer`` (α-buffer radii and the clearance to their
 union) → ``costmap`` and ``costmap_build`` (the map's value on a regular grid, queried by
-trilinear interpolation).
+trilinear interpolation); ``fields`` (the used points with their risk and α-ball radius, for
+display and export).
 """

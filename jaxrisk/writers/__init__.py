@@ -3,7 +3,8 @@ swapped in whole), ``names`` (portable, unique file-name parts), ``results`` (va
 ranking JSON, images NPZ), ``recording_outputs`` (a scored recording's output set),
 ``media`` and ``pictures`` (PNG images with colour bars and legends, plots), ``ply`` and
 ``maps`` (point clouds, risk maps and α-buffer meshes), ``plans``, ``corridors`` and
-``corridor_picture`` (plans as files), ``costmaps`` (costmaps as robots consume them),
-``rerun_log`` (a run as a Rerun recording), ``report_html`` (self-contained HTML pages),
-``text`` (user strings shown with control characters spelled out).
+``corridor_picture`` (plans as files), ``plan_set`` (a plan's output set, written whole),
+``costmaps`` (costmaps as robots consume them), ``rerun_log`` (a run as a Rerun recording),
+``report_html`` (self-contained HTML pages), ``text`` (user strings shown with control
+characters spelled out), ``progress`` (bars on stderr and progress records of long work).
 """

@@ -15,11 +15,10 @@ cannot draw infinity.
 
 import os
 
-import jax.numpy as jnp
 import numpy as np
 
 from jaxrisk.maps.buffer import Buffer, buffer_radii
-from jaxrisk.maps.query import point_risk
+from jaxrisk.maps.fields import held_index, map_point_fields
 from jaxrisk.maps.radius import Crossing
 from jaxrisk.maps.riskmap import RiskMap
 from jaxrisk.writers.atomic import atomic_directory, check_output_set, write_json
@@ -29,57 +28,9 @@ NEVER_RADIUS = -1.0
 MAP_MARKER = "map.json"  # what the export holds; marks the folder as a map export
 
 
-def _held_index(rmap: RiskMap, held: int) -> int:
-    if not (isinstance(held, int) and -rmap.m <= held < rmap.m):
-        raise ValueError(f"held must be an index in [0, {rmap.m}), got {held!r}")
-    return held % rmap.m
-
-
-def _radius(buffer: Buffer, held: int, used: np.ndarray) -> np.ndarray:
-    radius = np.asarray(buffer.radius[held], np.float32)[used]
+def _file_radius(radius: np.ndarray) -> np.ndarray:
+    """A never-safe point's infinite radius as ``NEVER_RADIUS`` (viewers cannot draw ∞)."""
     return np.where(np.isfinite(radius), radius, NEVER_RADIUS).astype(np.float32)
-
-
-def map_point_fields(
-    rmap: RiskMap,
-    position=None,
-    held: int = 0,
-    alpha: float = 0.1,
-    buffer: Buffer | None = None,
-) -> dict:
-    """The map's used points (weight > 0) with their risk and α-ball radius for ``held``.
-
-    Args:
-        rmap: the map.
-        position: ``[3]`` world position of the held object for the risk; None: at contact
-            (d = 0), each point's worst case.
-        held: which held object.
-        alpha, buffer: the buffer level, or a precomputed :func:`buffer_radii`.
-
-    Returns:
-        ``used [P]`` (bool), ``points [U, 3]``, ``risk [U]``, ``radius [U]`` (never safe:
-        ``NEVER_RADIUS``) and ``where`` (the position in words).
-    """
-    held = _held_index(rmap, held)
-    buffer = buffer_radii(rmap, alpha) if buffer is None else buffer
-    used = np.asarray(rmap.weight) > 0
-    if position is None:
-        r = np.asarray(_contact_risk(rmap))[held][used]
-        where = "at contact (d = 0)"
-    else:
-        position = np.asarray(position, np.float32)
-        if position.shape != (3,) or not np.all(np.isfinite(position)):
-            raise ValueError(f"position must be a finite [3] array, got {position!r}")
-        x = jnp.broadcast_to(jnp.asarray(position), (rmap.m, 3))
-        r = np.asarray(point_risk(rmap, x))[held][used]
-        where = f"with the held object at {tuple(float(v) for v in position)}"
-    return dict(
-        used=used,
-        points=np.asarray(rmap.points, np.float32)[used],
-        risk=np.asarray(r, np.float32),
-        radius=_radius(buffer, held, used),
-        where=where,
-    )
 
 
 def write_map_points(
@@ -101,7 +52,7 @@ def write_map_points(
         alpha: the buffer level, when ``buffer`` is not given.
         buffer: precomputed :func:`buffer_radii`.
     """
-    held = _held_index(rmap, held)
+    held = held_index(rmap, held)
     buffer = buffer_radii(rmap, alpha) if buffer is None else buffer
     fields = map_point_fields(rmap, position, held, alpha, buffer)
     used, points, r, where = fields["used"], fields["points"], fields["risk"], fields["where"]
@@ -116,7 +67,7 @@ def write_map_points(
             z=points[:, 2],
             risk=r,
             viability=1.0 - r,
-            radius=fields["radius"],
+            radius=_file_radius(fields["radius"]),
             status=np.asarray(buffer.status[held], np.uint8)[used],
             prior=np.asarray(rmap.prior[held], np.float32)[used],
             category=np.asarray(rmap.category, np.int32)[used],
@@ -129,11 +80,6 @@ def write_map_points(
             f"alpha-buffer radius at alpha = {buffer.alpha}; radius {NEVER_RADIUS}: never safe",
         ),
     )
-
-
-def _contact_risk(rmap: RiskMap) -> jnp.ndarray:
-    """Risk of every point with the held object on it: r_p(X_p) = 1 − ctrl_0 · h_p."""
-    return 1.0 - rmap.ctrl[..., 0] * rmap.prior
 
 
 def icosphere(subdivisions: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -185,7 +131,7 @@ def write_buffer_mesh(
     Returns:
         The number of balls written.
     """
-    held = _held_index(rmap, held)
+    held = held_index(rmap, held)
     if not (isinstance(max_balls, int) and max_balls >= 0):
         raise ValueError(f"max_balls must be an int ≥ 0, got {max_balls!r}")
     buffer = buffer_radii(rmap, alpha) if buffer is None else buffer
@@ -239,7 +185,7 @@ def export_map(
         ValueError: ``directory`` is a file or a folder that is not a map export.
     """
     check_output_set(directory, MAP_MARKER, "map export", option="export_map:")
-    held_index = _held_index(rmap, held)
+    index = held_index(rmap, held)
     buffer = buffer_radii(rmap, alpha)
     with atomic_directory(
         directory, marker=MAP_MARKER, what="map export", option="export_map:"
@@ -247,7 +193,7 @@ def export_map(
         write_map_points(os.path.join(tmp, "points.ply"), rmap, position, held, alpha, buffer)
         write_buffer_mesh(os.path.join(tmp, "buffers.ply"), rmap, held, alpha, buffer, max_balls)
         about = dict(
-            held=held_index,
+            held=index,
             alpha=float(alpha),
             points=int(np.count_nonzero(np.asarray(rmap.weight) > 0)),
             max_balls=int(max_balls),

@@ -246,7 +246,7 @@ class RerunLog:
     def risk_map(self, rmap, alpha: float = 0.1, buffer=None) -> None:
         """The map's points per held object, coloured by their risk at contact, with their
         α-ball radii (never-safe points: the likelihood range D), static."""
-        from jaxrisk.writers.maps import map_point_fields
+        from jaxrisk.maps.fields import map_point_fields
 
         for k, held in enumerate(self.held[: rmap.m]):
             f = map_point_fields(rmap, held=k, alpha=alpha, buffer=buffer)
