@@ -230,8 +230,8 @@ def fresh_cli(demos, tmp: str) -> list[float]:
     """``jaxrisk adapt`` on the demonstrations in a fresh process, three times: with the
     compilation cache off, with an empty cache (cold) and with the one that run left
     (warm)."""
-    from jaxrisk.readers.recording import write_npz
     from jaxrisk.storage.shipped import default_bundle_path
+    from jaxrisk.writers.recording import write_npz
 
     paths = []
     for i, rec in enumerate(demos):

@@ -6,8 +6,9 @@ Packages by concern; each imports only the ones listed before it (tested):
   fields → posterior → frame, trajectory values and ranking (:func:`score`, :class:`Scorer`);
 - :mod:`jaxrisk.maps` — a static scene's risk map built once and queried for any held
   position; α-buffers; the costmap;
-- :mod:`jaxrisk.writers` — every file out, atomically: values, pictures, PLY, plans;
 - :mod:`jaxrisk.readers` — recordings of every kind in, lazily; intrinsics, poses, tables;
+- :mod:`jaxrisk.writers` — every file out, atomically: values, pictures, PLY, plans,
+  recordings;
 - :mod:`jaxrisk.storage` — bundles on disk, the original authors' checkpoints, what ships;
 - :mod:`jaxrisk.backbone` — RGB → feature grids: DINOv3 in JAX (:class:`RGBDScorer`);
 - :mod:`jaxrisk.plan` — planners on a risk map: MPPI, CEM, gradient, corridor;

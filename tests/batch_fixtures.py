@@ -8,7 +8,8 @@ import numpy as np
 from jaxrisk import RiskFieldConfig, random_bundle, save_bundle
 from jaxrisk.backbone.config import DINOv3Config
 from jaxrisk.backbone.loading import random_checkpoint
-from jaxrisk.readers.recording import Recording, write_npz
+from jaxrisk.readers.recording import Recording
+from jaxrisk.writers.recording import write_npz
 from tests.conftest import CATEGORIES
 
 H, W = 24, 32

@@ -6,7 +6,8 @@ import os
 import cv2
 import numpy as np
 
-from jaxrisk.readers.recording import Recording, write_directory, write_npz
+from jaxrisk.readers.recording import Recording
+from jaxrisk.writers.recording import write_directory, write_npz
 
 T, H, W = 4, 24, 32
 K = np.array([30.0, 31.0, 16.0, 12.0], np.float32)

@@ -105,7 +105,7 @@ def material(tmp_path_factory):
 def _make(path: str, option: str, material) -> None:
     """A file or folder at ``path`` of what ``option`` reads."""
     from jaxrisk import default_bundle, save_bundle
-    from jaxrisk.readers.recording import write_directory, write_npz
+    from jaxrisk.writers.recording import write_directory, write_npz
 
     if os.path.exists(path.rstrip("/")):
         return

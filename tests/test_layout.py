@@ -17,8 +17,8 @@ PACKAGES = {"jaxrisk": os.path.join(ROOT, "jaxrisk"), "jaxrisk.train": os.path.j
 ALLOWED = {
     "core": set(),
     "maps": {"core"},
-    "writers": {"core", "maps"},
-    "readers": {"core", "writers"},
+    "readers": {"core"},
+    "writers": {"core", "maps", "readers"},
     "storage": {"core", "readers", "writers"},
     "backbone": {"core", "storage", "writers"},
     "plan": {"core", "maps"},

@@ -38,11 +38,11 @@ import os
 import numpy as np
 
 from jaxrisk.core.prior import MISSING_PAIR, NO_REASON, UNKNOWN_OBJECT
+from jaxrisk.readers.rerun_file import rerun_module
 from jaxrisk.writers.atomic import hold_in_flight, release_in_flight
 from jaxrisk.writers.names import file_name, unique_names
 from jaxrisk.writers.pictures import NO_DEPTH, hue
 
-INSTALL = "pip install 'jaxrisk[rerun]' (the rerun-sdk package)"
 NO_DEPTH_CLASS = 0
 # reason r → class r + REASON_OFFSET; the special reasons (−1, −2, −3) → 3, 2, 1
 REASON_OFFSET = 4
@@ -59,15 +59,6 @@ def entity_name(name: str) -> str:
     """A recording's name as an entity path: each ``/``-separated part made file-safe
     (``kitchen/take 1`` → ``kitchen/take_1``: a dataset root's recordings nest)."""
     return "/".join(file_name(part) for part in str(name).split("/") if part) or "x"
-
-
-def rerun_module():
-    """``import rerun``, or an ImportError saying how to install it."""
-    try:
-        import rerun
-    except ImportError as err:
-        raise ImportError(f"Rerun output needs the rerun-sdk package: {INSTALL}") from err
-    return rerun
 
 
 def check_rrd_path(path: str, option: str = "--rerun") -> str:
@@ -469,27 +460,4 @@ def merge_rrd(paths, out, application_id: str = "jaxrisk") -> str:
         if os.path.exists(tmp):
             os.remove(tmp)
         release_in_flight(tmp)
-    return out
-
-
-def read_rrd(path) -> dict:
-    """What an ``.rrd`` holds, through Rerun's own reader: ``{entity path: [rows]}``, each
-    row a dict of its columns (timelines — ``frame``, ``time`` and ``log_time`` in ns —
-    and components such as ``Scalars:scalars``); for tests and checks
-    (``rerun.chunk.RrdReader``)."""
-    rerun_module()
-    import pyarrow as pa
-    from rerun.chunk import RrdReader
-
-    out: dict[str, list] = {}
-    for chunk in RrdReader(os.fspath(path)).store().stream().to_chunks():
-        batch = chunk.to_record_batch()
-        columns = {}
-        for name, column in zip(batch.schema.names, batch.columns, strict=True):
-            if pa.types.is_timestamp(column.type) or pa.types.is_duration(column.type):
-                column = column.cast(pa.int64())  # nanoseconds, as numbers
-            columns[name] = column.to_pylist()
-        names = list(columns)
-        rows = [dict(zip(names, v, strict=True)) for v in zip(*columns.values(), strict=True)]
-        out.setdefault(str(chunk.entity_path), []).extend(rows)
     return out

@@ -238,7 +238,7 @@ def test_the_corridor_planner_writes_a_certified_curve(observation, tmp_path, ca
     corridor = read_ply(out / "corridor.ply")
     assert len(corridor.vertex["x"]) > 0 and corridor.faces.shape[1] == 3
     assert len(read_ply(out / "curve.ply").vertex["x"]) == len(rows) - 1
-    from jaxrisk.writers.rerun_log import read_rrd
+    from jaxrisk.readers.rerun_file import read_rrd
 
     strip = read_rrd(rrd)["/world/plan/solo_cup"][0]["LineStrips3D:strips"][0]
     np.testing.assert_allclose(strip, table[:, 1:4], atol=1e-5)  # the curve as plan.csv has it
@@ -276,7 +276,7 @@ def test_a_plan_on_the_costmap_is_reranked_on_the_map_and_exported(observation, 
 def _check_rerun(rrd, out, doc, poses) -> None:
     """The plan's Rerun log read back: both views placed by their poses, the map's points,
     the plan and its values as plan.csv has them, the straight line, MPPI's samples."""
-    from jaxrisk.writers.rerun_log import read_rrd
+    from jaxrisk.readers.rerun_file import read_rrd
 
     got = read_rrd(rrd)
     placed = got["/observation"]

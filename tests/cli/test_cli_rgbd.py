@@ -11,8 +11,9 @@ pytest.importorskip("transformers")
 
 from jaxrisk import RiskFieldConfig, random_bundle, save_bundle  # noqa: E402
 from jaxrisk.cli import main  # noqa: E402
-from jaxrisk.readers.recording import Recording, write_npz  # noqa: E402
+from jaxrisk.readers.recording import Recording  # noqa: E402
 from jaxrisk.readers.sources import mask_centroid  # noqa: E402
+from jaxrisk.writers.recording import write_npz  # noqa: E402
 from tests.conftest import CATEGORIES  # noqa: E402
 from tests.torch_helpers import tiny_dinov3  # noqa: E402
 
@@ -93,7 +94,7 @@ def test_recordings_euclidean(files, capsys):
 def _check_rerun(rrd, rows, ranking) -> None:
     """The recordings' Rerun log read back: valid frame values as values.csv has them, the
     held object where it was seen, the trajectory values as ranking.json."""
-    from jaxrisk.writers.rerun_log import read_rrd
+    from jaxrisk.readers.rerun_file import read_rrd
 
     got = read_rrd(rrd)
     for rec in ("rec0", "rec1"):

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from jaxrisk.cli import main
-from jaxrisk.readers.recording import write_npz
 from jaxrisk.storage.integrity import seal
 from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.sim import World, WorldConfig
+from jaxrisk.writers.recording import write_npz
 
 GOAL = ["--start", "0", "0", "1", "--goal", "1", "0", "1"]
 

@@ -415,8 +415,8 @@ def test_policy_is_a_set_model_that_fits_a_push():
 
 
 def test_recordings_protocol_plans_every_carry(world, tmp_path, capsys):
-    from jaxrisk.readers.recording import write_npz
     from jaxrisk.world.demonstrator import recording
+    from jaxrisk.writers.recording import write_npz
 
     rec, truth = recording(world, 9000)
     (tmp_path / "root" / "kitchen").mkdir(parents=True)
@@ -502,9 +502,9 @@ def test_recordings_of_any_reader_go_through_the_backbone(world, tmp_path, capsy
     import cv2
 
     from jaxrisk import RiskFieldConfig, random_bundle, save_bundle
-    from jaxrisk.readers.recording import write_npz
     from jaxrisk.train.trajectories import centroid, segment
     from jaxrisk.world.demonstrator import recording
+    from jaxrisk.writers.recording import write_npz
     from tests.batch_fixtures import tiny_checkpoint
 
     rec, truth = recording(world, 9001, episodes=1)

@@ -233,7 +233,8 @@ def test_one_run_per_process_and_one_manifest_for_all(env):
 
 def test_a_frame_that_does_not_decode_fails_its_recording_at_decode(env):
     from jaxrisk.jobs.manifest import parse_manifest
-    from jaxrisk.readers.recording import read_npz, write_directory
+    from jaxrisk.readers.recording import read_npz
+    from jaxrisk.writers.recording import write_directory
 
     root, rgbd, held = env
     folder = os.path.join(root, "decode")

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from jaxrisk.cli import main
-from jaxrisk.readers.recording import read_directory, read_npz, write_directory, write_npz
+from jaxrisk.readers.recording import read_directory, read_npz
+from jaxrisk.writers.recording import write_directory, write_npz
 from tests import batch_fixtures as fx
 
 pytestmark = pytest.mark.slow  # commands end to end
@@ -75,7 +76,7 @@ def test_batch_scores_the_recordings_own_feature_grids(dataset, tmp_path, capsys
     assert all(r["logger"] == "jaxrisk.jobs" and r["frames_per_s"] > 0 for r in done)
     with open(os.path.join(out, "merged", "values.csv")) as f:
         rows = list(csv.DictReader(f))
-    from jaxrisk.writers.rerun_log import read_rrd
+    from jaxrisk.readers.rerun_file import read_rrd
 
     rerun = read_rrd(tmp_path / "job.rrd")  # every recording's log, merged
     for name, path in zip(["a", "b", "c"], paths, strict=True):

@@ -5,9 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from jaxrisk.readers.recording import read_recording, write_directory, write_npz
+from jaxrisk.readers.recording import read_recording
 from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.sim import World, WorldConfig
+from jaxrisk.writers.recording import write_directory, write_npz
 
 
 @pytest.fixture(scope="module")

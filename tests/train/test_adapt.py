@@ -13,13 +13,13 @@ from flax import nnx
 
 from jaxrisk.cli import main
 from jaxrisk.core.prior import MISSING_PAIR
-from jaxrisk.readers.recording import write_npz
 from jaxrisk.train.adapt import _anchored_loss, adapt_likelihood, mse
 from jaxrisk.train.adapt_config import AdaptConfig
 from jaxrisk.train.dataset import build_pairs
 from jaxrisk.train.fit import Batch
 from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.sim import World, WorldConfig
+from jaxrisk.writers.recording import write_npz
 
 pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
 

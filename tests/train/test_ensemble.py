@@ -194,7 +194,7 @@ def test_risk_map_takes_the_upper_bound(ensemble, ens_frames):
 def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
     from jaxrisk import load_bundle
     from jaxrisk.cli import main
-    from jaxrisk.readers.recording import write_npz
+    from jaxrisk.writers.recording import write_npz
 
     world = World(WorldConfig(features=16, height=48, width=64, focal=55.0, frames=12, seed=4))
     paths = []
@@ -218,8 +218,8 @@ def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
            rec.categories[1], "--risk", "upper", "--kappa", "2", "--out", str(o),
            "--images", "--rerun", str(tmp_path / "s.rrd")]  # fmt: skip
     assert main(cmd) == 0
+    from jaxrisk.readers.rerun_file import read_rrd
     from jaxrisk.writers.names import file_name
-    from jaxrisk.writers.rerun_log import read_rrd
 
     logged = read_rrd(tmp_path / "s.rrd")  # the batch's one rollout, three frames
     values = (o / "values.csv").read_text().splitlines()[1:]

@@ -129,7 +129,7 @@ def test_training_stops_when_validation_stalls(pairs):
 def test_train_command_on_recording_files(tmp_path, capsys):
     from jaxrisk import ScoreConfig, Scorer, held_objects, load_bundle
     from jaxrisk.cli import main
-    from jaxrisk.readers.recording import write_npz
+    from jaxrisk.writers.recording import write_npz
 
     world = World(WorldConfig(features=16, height=48, width=64, focal=55.0, frames=12, seed=4))
     (tmp_path / "recs").mkdir()

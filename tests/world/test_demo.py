@@ -72,7 +72,8 @@ def _check_rerun(rrd: str, out) -> None:
     their annotation contexts, the map and the paths."""
     import csv
 
-    from jaxrisk.writers.rerun_log import REASON_OFFSET, read_rrd
+    from jaxrisk.readers.rerun_file import read_rrd
+    from jaxrisk.writers.rerun_log import REASON_OFFSET
 
     got = read_rrd(rrd)
     with open(out / "values.csv") as f:

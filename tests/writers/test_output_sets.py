@@ -153,8 +153,9 @@ def _writers(bundle, small_map):
     from jaxrisk.backbone.config import DINOv3Config
     from jaxrisk.backbone.loading import random_checkpoint
     from jaxrisk.cli import main
-    from jaxrisk.readers.recording import Recording, write_directory
+    from jaxrisk.readers.recording import Recording
     from jaxrisk.writers.maps import export_map
+    from jaxrisk.writers.recording import write_directory
 
     rec = Recording(
         depth=np.full((2, 4, 5), 0.8, np.float32),

@@ -9,6 +9,7 @@ import pytest
 pytest.importorskip("rerun")
 
 from jaxrisk.core.prior import MISSING_PAIR, NO_REASON, UNKNOWN_OBJECT  # noqa: E402
+from jaxrisk.readers.rerun_file import read_rrd  # noqa: E402
 from jaxrisk.storage.shipped import default_bundle  # noqa: E402
 from jaxrisk.writers import rerun_log as rl  # noqa: E402
 
@@ -33,7 +34,7 @@ def test_frames_values_and_time_read_back(tmp_path):
     path = tmp_path / "a.rrd"
     with rl.RerunLog(path, default_bundle(), ["solo cup"]) as log:
         _frames(log, "kitchen/take 1", 3)
-    got = rl.read_rrd(path)
+    got = read_rrd(path)
     values = got["/kitchen/take_1/values/solo_cup"]
     assert [r["frame"] for r in values] == [0, 2] and values[1]["Scalars:scalars"] == [0.2]
     assert values[1]["time"] == 200_000_000  # nanoseconds
@@ -81,7 +82,7 @@ def test_merged_files_hold_every_recording(tmp_path):
         with rl.RerunLog(parts[-1], default_bundle(), ["knife"]) as log:
             _frames(log, name, 2)
     rl.merge_rrd(parts, tmp_path / "all.rrd")
-    got = rl.read_rrd(tmp_path / "all.rrd")
+    got = read_rrd(tmp_path / "all.rrd")
     assert len(got["/a/camera/risk/knife"]) == len(got["/b/camera/risk/knife"]) == 2
 
 
