@@ -181,7 +181,7 @@ def test_pyproject_installs_every_package():
 
 
 def test_no_helper_defined_in_two_modules():
-    entry_points = {"main", "run", "add_arguments", "add_parsers"}
+    entry_points = {"main", "run", "add_arguments", "add_parser", "add_parsers"}
     where: dict[str, list[str]] = {}
     for name, path in modules().items():
         with open(path) as f:

@@ -5,11 +5,11 @@ Every user error ends in one ``error:`` line on stderr and exit code 2; Ctrl-C i
 ``error: interrupted`` line and exit code 130 (``interrupts``); jaxrisk's own warnings
 (e.g. bfloat16 asked for on a CPU that emulates it) in one ``warning:`` line.
 
-One module per command: ``scoring`` (demo, example), ``score`` with ``recordings`` and
-``models``/``options`` (what it builds from its options), ``batch``, ``planning`` with
-``corridor``, ``training`` (train: ``train_run``; adapt: ``adapt_command``;
-build-default: ``build_default``), ``evaluate``, ``bundles``, ``prior`` with
-``prior_edit`` and ``prior_tables``, ``report`` (report.html of a job or an evaluation);
+One module per command, named after it: ``demo``, ``example``, ``score`` (with
+``recordings`` and ``models``/``options``: what it builds from its options), ``batch``,
+``plan`` (every planner, the corridor included), ``train``, ``adapt``, ``build_default``,
+``evaluate``, ``bundle``, ``prior`` (with ``prior_edit`` and ``prior_tables``), ``report``
+(report.html of a job or an evaluation);
 ``help`` (shared help text and argument types),
 ``compile_cache`` (the persistent XLA cache), ``distributed`` (multi-process jobs) and
 ``logs`` (``--quiet``, ``--verbose``, ``--log-json`` on every command), ``budget``
@@ -42,17 +42,20 @@ def parser() -> argparse.ArgumentParser:
     # the commands are imported here, not at import time: Ctrl-C handling is installed
     # before anything slow runs (:func:`entry`)
     from jaxrisk.cli import (
+        adapt,
         batch,
         budget,
-        bundles,
+        build_default,
+        bundle,
+        demo,
         evaluate,
+        example,
         logs,
-        planning,
+        plan,
         prior,
         report,
         score,
-        scoring,
-        training,
+        train,
     )
 
     p = Parser(
@@ -62,15 +65,9 @@ def parser() -> argparse.ArgumentParser:
         epilog=EXAMPLES,
     )
     sub = p.add_subparsers(dest="command", required=True)
-    scoring.add_parsers(sub)
-    score.add_parser(sub)
-    batch.add_parsers(sub)
-    planning.add_parsers(sub)
-    training.add_parsers(sub)
-    evaluate.add_parsers(sub)
-    bundles.add_parsers(sub)
-    prior.add_parsers(sub)
-    report.add_parsers(sub)
+    commands = (demo, example, score, batch, plan, train, adapt, build_default, evaluate, bundle)
+    for command in (*commands, prior, report):
+        command.add_parser(sub)
     logs.add_logging_options(p)
     budget.add_budget_option(p)
     return p

@@ -136,7 +136,7 @@ def cmd_batch(args) -> int:
     return failed if merged["failed"] else 0
 
 
-def add_parsers(sub) -> None:
+def add_parser(sub) -> None:
     from jaxrisk.cli.distributed import add_options
 
     p = sub.add_parser(

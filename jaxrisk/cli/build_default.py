@@ -82,3 +82,14 @@ def run(args: argparse.Namespace) -> int:
     for k in keys:
         print(f"{k:40} {report[k]}")
     return 0
+
+
+def add_parser(sub) -> None:
+    name, text, examples = (
+        "build-default", "rebuild the embedded default bundle", (
+            "jaxrisk build-default --out jaxrisk/data/default_bundle",
+        ),
+    )  # fmt: skip
+    p = sub.add_parser(name, help=text, description=__doc__.split("\n\n")[0], examples=examples)
+    add_arguments(p)
+    p.set_defaults(func=run)

@@ -18,7 +18,7 @@ with --recordings; curve.png, curve.csv with a curve).
 """
 
 
-def add_parsers(sub) -> None:
+def add_parser(sub) -> None:
     from jaxrisk.cli.help import non_negative_float, non_negative_int, positive_int
     from jaxrisk.cli.options import D, add_source_options
 

@@ -145,7 +145,7 @@ def _endpoint_options(p) -> None:
     p.add_argument("--categories", help="category list, one per line (default: the 338 shipped)")
 
 
-def add_parsers(sub) -> None:
+def add_parser(sub) -> None:
     prior = sub.add_parser(
         "prior", help="build the semantic prior (risk LUT) with an LLM", epilog=EXAMPLES
     )

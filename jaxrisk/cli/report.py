@@ -30,7 +30,7 @@ def cmd_report(args) -> int:
     return 0
 
 
-def add_parsers(sub) -> None:
+def add_parser(sub) -> None:
     p = sub.add_parser(
         "report",
         help="write report.html of a batch job folder or an evaluate output",

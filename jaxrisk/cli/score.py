@@ -2,6 +2,9 @@
 DINOv3 backbone (recordings streamed in chunks: memory does not grow with their length)."""
 
 import os
+import time
+
+import numpy as np
 
 from jaxrisk.cli.help import check_output_set
 from jaxrisk.cli.logs import log
@@ -13,7 +16,6 @@ from jaxrisk.cli.options import (
     add_source_options,
     check_rerun,
 )
-from jaxrisk.cli.scoring import ranking_summary, timed_call, write_result_set
 from jaxrisk.readers.arrays import NpzArrays
 
 EXAMPLES = """examples:
@@ -26,6 +28,46 @@ EXAMPLES = """examples:
   jaxrisk score --backbone dino/ --bundle B --input scene/ --out out/ --rerun scene.rrd
   jaxrisk score --bundle B --input 'recs/*.npz' --distance depth --out out/  # own feature grids
 """
+
+
+def timed_call(scorer, batch: dict, held, inputs: str = "features") -> tuple:
+    """Call ``scorer`` on ``batch[inputs]`` (features, or rgb for an RGBDScorer); time it."""
+    start = time.perf_counter()
+    result = scorer(
+        batch[inputs],
+        batch["depth"],
+        held,
+        intrinsics=batch.get("intrinsics"),
+        held_position=batch.get("held_position"),
+        valid=batch.get("valid"),
+    )
+    result.trajectory_values.block_until_ready()
+    return result, time.perf_counter() - start
+
+
+def ranking_summary(result, names) -> str:
+    traj = np.asarray(result.trajectory_values)
+    lines = ["held object       | best rollout (risk) | worst rollout (risk)"]
+    for k, name in enumerate(names):
+        order = np.asarray(result.ranking)[:, k]
+        best, worst = order[0], order[-1]
+        lines.append(
+            f"{name[:17]:17} | {best:4d} ({traj[best, k]:.3f})     "
+            f"| {worst:4d} ({traj[worst, k]:.3f})"
+        )
+    return "\n".join(lines)
+
+
+def write_result_set(out: str, result, held_names, bundle) -> list[str]:
+    """values.csv, ranking.json (and images.npz) as one output set that replaces ``out``
+    whole (a non-empty directory that is not a score output is refused)."""
+    from jaxrisk.writers.atomic import atomic_directory
+    from jaxrisk.writers.results import write_result
+
+    check_output_set(out, "values.csv", "score")
+    with atomic_directory(out, marker="values.csv", what="score", option="--out") as tmp:
+        names = [os.path.basename(p) for p in write_result(tmp, result, held_names, bundle)]
+    return [os.path.join(out, n) for n in names]
 
 
 def cmd_score(args) -> int:

@@ -7,7 +7,7 @@ import logging
 import pytest
 
 from jaxrisk.cli import logs
-from jaxrisk.core import progress
+from jaxrisk.writers import progress
 
 
 @pytest.fixture(autouse=True)

@@ -1,14 +1,12 @@
-"""``jaxrisk demo`` and ``jaxrisk example`` (and the helpers ``jaxrisk score`` shares)."""
+"""``jaxrisk example``: a synthetic batch scored with a random-weight model."""
 
 import argparse
-import os
-import time
 
 import numpy as np
 
-from jaxrisk.cli.help import at_least_two, check_output_set, positive_int
+from jaxrisk.cli.help import check_output_set, positive_int
 from jaxrisk.cli.logs import log
-from jaxrisk.cli.options import add_rerun_option
+from jaxrisk.cli.score import ranking_summary, timed_call, write_result_set
 
 
 def _example_batch(bundle, b: int, t: int, height: int, width: int, seed: int) -> dict:
@@ -30,46 +28,6 @@ def _example_batch(bundle, b: int, t: int, height: int, width: int, seed: int) -
     pos[..., 0] = path[None, :, None] + rng.uniform(-0.1, 0.1, size=(b, 1, 1))
     pos[..., 2] = 0.6
     return dict(features=feats.astype(np.float32), depth=depth, intrinsics=k, held_position=pos)
-
-
-def timed_call(scorer, batch: dict, held, inputs: str = "features") -> tuple:
-    """Call ``scorer`` on ``batch[inputs]`` (features, or rgb for an RGBDScorer); time it."""
-    start = time.perf_counter()
-    result = scorer(
-        batch[inputs],
-        batch["depth"],
-        held,
-        intrinsics=batch.get("intrinsics"),
-        held_position=batch.get("held_position"),
-        valid=batch.get("valid"),
-    )
-    result.trajectory_values.block_until_ready()
-    return result, time.perf_counter() - start
-
-
-def ranking_summary(result, names) -> str:
-    traj = np.asarray(result.trajectory_values)
-    lines = ["held object       | best rollout (risk) | worst rollout (risk)"]
-    for k, name in enumerate(names):
-        order = np.asarray(result.ranking)[:, k]
-        best, worst = order[0], order[-1]
-        lines.append(
-            f"{name[:17]:17} | {best:4d} ({traj[best, k]:.3f})     "
-            f"| {worst:4d} ({traj[worst, k]:.3f})"
-        )
-    return "\n".join(lines)
-
-
-def write_result_set(out: str, result, held_names, bundle) -> list[str]:
-    """values.csv, ranking.json (and images.npz) as one output set that replaces ``out``
-    whole (a non-empty directory that is not a score output is refused)."""
-    from jaxrisk.writers.atomic import atomic_directory
-    from jaxrisk.writers.results import write_result
-
-    check_output_set(out, "values.csv", "score")
-    with atomic_directory(out, marker="values.csv", what="score", option="--out") as tmp:
-        names = [os.path.basename(p) for p in write_result(tmp, result, held_names, bundle)]
-    return [os.path.join(out, n) for n in names]
 
 
 def cmd_example(args) -> int:
@@ -104,30 +62,6 @@ def cmd_example(args) -> int:
     return 0
 
 
-def cmd_demo(args) -> int:
-    from jaxrisk.core.budget import check_frame_memory
-    from jaxrisk.storage.bundles import load_bundle
-    from jaxrisk.storage.shipped import default_bundle
-    from jaxrisk.world.demo import ROLLOUTS, run
-    from jaxrisk.world.sim import WorldConfig
-
-    world = WorldConfig()
-    what = f"--frames {args.frames} × {ROLLOUTS} rollouts"
-    check_frame_memory(what, args.frames * ROLLOUTS, world.height, world.width, 1, "fewer frames")
-    bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
-    start = time.perf_counter()
-    summary = run(args.out, bundle, frames=args.frames, seed=args.seed, rerun=args.rerun)
-    print("rollout ranking, safest first (trajectory risk):")
-    for i in summary["order"]:
-        print(f"  {summary['labels'][i]:24} {summary['trajectory_risk'][i]:.3f}")
-    print(
-        f"done in {time.perf_counter() - start:.1f} s; wrote risk_rollout_*.png, values.csv, "
-        f"value_curves.png, plan.png, corridor.png, frame_pictures.png, ranking.json to {args.out}"
-        + (f"; the Rerun recording {args.rerun} (rerun {args.rerun})" if args.rerun else "")
-    )
-    return 0
-
-
 def _size(text: str) -> tuple[int, int]:
     try:
         h, w = (int(x) for x in text.lower().split("x"))
@@ -138,25 +72,7 @@ def _size(text: str) -> tuple[int, int]:
     return h, w
 
 
-def add_parsers(sub) -> None:
-    de = sub.add_parser(
-        "demo",
-        help="a held cup over candidate rollouts past a laptop (default model)",
-        examples=(
-            "jaxrisk demo --out out/",
-            "jaxrisk demo --out out/ --bundle my_bundle/",
-            "jaxrisk demo --out out/ --rerun demo.rrd        # then: rerun demo.rrd",
-        ),
-    )
-    de.add_argument("--out", required=True, help="output directory")
-    de.add_argument("--bundle", help="model bundle directory (default: the embedded one)")
-    de.add_argument(
-        "--frames", type=at_least_two, default=12, help="frames per rollout (start to goal)"
-    )
-    de.add_argument("--seed", type=int, default=0, help="scene and rollout seed")
-    add_rerun_option(de)
-    de.set_defaults(func=cmd_demo)
-
+def add_parser(sub) -> None:
     ex = sub.add_parser(
         "example",
         help="score a synthetic batch with a random-weight model",

@@ -114,7 +114,7 @@ def cmd_set_prior(args) -> int:
     return 0
 
 
-def add_parsers(sub) -> None:
+def add_parser(sub) -> None:
     bp = sub.add_parser(
         "bundle",
         help="import the original authors' model; inspect bundles",

@@ -109,3 +109,17 @@ def run(args: argparse.Namespace) -> int:
     )
     print(f"bundle                              {args.out} ({time.perf_counter() - start:.1f} s)")
     return 0
+
+
+def add_parser(sub) -> None:
+    name, text, examples = (
+        "train", "train a bundle on your recordings", (
+            "jaxrisk train --recordings recs/*.npz --out my_bundle",
+            "jaxrisk train --recordings recs/ --ratings prior/ratings.csv --out B "
+            "--checkpoints ckpt/ --resume",
+            "jaxrisk train --recordings recs/ --out B5 --ensemble 5",
+        ),
+    )  # fmt: skip
+    p = sub.add_parser(name, help=text, description=__doc__.split("\n\n")[0], examples=examples)
+    add_arguments(p)
+    p.set_defaults(func=run)

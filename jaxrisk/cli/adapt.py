@@ -131,3 +131,15 @@ def run(args: argparse.Namespace) -> int:
         f"{r['seconds_train']:.1f} s adapting)"
     )
     return 0
+
+
+def add_parser(sub) -> None:
+    name, text, examples = (
+        "adapt", "adapt a trained bundle to new demonstrations in seconds", (
+            "jaxrisk adapt --bundle B --recordings new1.npz new2/ --out B2",
+            "jaxrisk adapt --bundle B --recordings new/ --ratings new.csv --out B2",
+        ),
+    )  # fmt: skip
+    p = sub.add_parser(name, help=text, description=__doc__.split("\n\n")[0], examples=examples)
+    add_arguments(p)
+    p.set_defaults(func=run)
