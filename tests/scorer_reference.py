@@ -5,8 +5,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from tests.core.test_bezier import np_viability
-from tests.core.test_prior import np_classify, np_prior
+from tests.helpers import np_classify, np_prior, np_viability
 from tests.torch_helpers import torch_twin
 
 
@@ -96,3 +95,25 @@ def reference_scores(bundle, cfg, feats, depth, held_feats, held_cats, K=None, p
         ]
     )
     return out
+
+
+def reference_cells(bundle, held, cells, cfg):
+    """Float64 (ctrl [N, m, n], prior [N, m], reason [N, m], category [N]) of unit cells."""
+    net = torch_twin(bundle.model, torch.float64)
+    cents = np.asarray(bundle.object_lut.centroids, np.float64)
+    cats = np.asarray(bundle.object_lut.category)
+    p_safe = np.asarray(bundle.risk_lut.p_safe, np.float64)
+    reasons = np.asarray(bundle.risk_lut.reason)
+    p = cfg.prior
+    shown, near = np_classify(cells, cents, cats, p.mode, p.tau, p.temperature, p.top_k)
+    ctrl, h, why = [], [], []
+    feats, cats_ = np.asarray(held.features, np.float64), np.asarray(held.category)
+    for feat, cat in zip(feats, cats_, strict=True):
+        with torch.no_grad():
+            pair = torch.tensor(np.broadcast_to(feat, cells.shape).copy())
+            ctrl.append(net(pair, torch.tensor(cells)).numpy())
+        h.append(np_prior(cells, cents, cats, p_safe, cat, p.mode, p.tau, p.temperature, p.top_k))
+        why.append(
+            np.where((near >= 0) & (cat >= 0), reasons[max(cat, 0), np.maximum(near, 0)], -3)
+        )
+    return np.stack(ctrl, 1), np.stack(h, 1), np.stack(why, 1), shown

@@ -13,9 +13,7 @@ import shlex
 import numpy as np
 import pytest
 
-from tests.test_docs import PAGES, _command_lines
-
-pytestmark = pytest.mark.slow  # renders recordings and runs commands up to their work
+from tests.helpers import PAGES, command_lines
 
 COMMANDS = ("score", "train", "adapt", "evaluate", "plan", "batch")
 
@@ -40,7 +38,7 @@ def _help_examples() -> list[str]:
 
 
 def _forms() -> list[tuple[str, str]]:
-    found = [(page, line) for page in PAGES for line in _command_lines(page)]
+    found = [(page, line) for page in PAGES for line in command_lines(page)]
     found += [("--help", line) for line in _help_examples()]
     return [
         (where, line)
@@ -198,6 +196,7 @@ def _stub(monkeypatch) -> None:
     monkeypatch.setattr(jaxrisk.train.pipeline, "train_on_recordings", train_reads_then_reached)
 
 
+@pytest.mark.slow
 def test_the_forms_are_found():
     lines = [line for _, line in FORMS]
     assert any("train --recordings recs/ " in x for x in lines)
@@ -205,6 +204,7 @@ def test_the_forms_are_found():
     assert len(FORMS) >= 6 and len({_shape(x) for x in lines}) == len(FORMS)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where, line", FORMS, ids=[f"{w}: {x}" for w, x in FORMS])
 def test_a_documented_form_reads_its_inputs(where, line, material, tmp_path, monkeypatch, capsys):
     from jaxrisk.cli import main

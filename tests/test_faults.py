@@ -9,6 +9,7 @@ from hypothesis import HealthCheck, given, settings
 
 from jaxrisk import FrameMax, FrameMean, FrameQuantile, ScoreConfig, Scorer, held_objects
 from jaxrisk.writers.results import ranking_json, values_csv
+from tests.helpers import footprint
 
 B, T, h, w, C, HH, WW = 2, 3, 4, 5, 32, 8, 10
 K = np.array([10.0, 10.0, 5.0, 4.0], np.float32)
@@ -79,13 +80,6 @@ def test_zero_and_tiny_cells_are_invalid_pixels_and_scale_does_not_matter(scorer
     assert np.isfinite(np.asarray(r.images.risk)).all()
 
 
-def _footprint(cell: int, cells: int, pixels: int) -> np.ndarray:
-    """Pixels whose half-pixel bilinear interpolation may use ``cell`` (either tap)."""
-    s = np.clip((np.arange(pixels) + 0.5) * cells / pixels - 0.5, 0, cells - 1)
-    lo = np.floor(s).astype(int)
-    return (lo == cell) | (np.minimum(lo + 1, cells - 1) == cell)
-
-
 @pytest.fixture(scope="module")
 def image_scorers(bundle):
     return {
@@ -103,7 +97,7 @@ def image_scorers(bundle):
     whole_cell=st.booleans(),
     resolution=st.sampled_from(["grid", "pixel"]),
 )
-def test_one_finite_cell_changes_nothing_outside_its_footprint(
+def test_one_finite_cell_changes_nothing_outside_itsfootprint(
     image_scorers, seed, exponent, whole_cell, resolution
 ):
     """Locality: any finite value in one cell (1e-29 … 3e38, one component or the whole
@@ -121,7 +115,7 @@ def test_one_finite_cell_changes_nothing_outside_its_footprint(
         feats[0, f, i, j, rng.integers(0, C)] = value
     got = _score(scorer, feats, depth, pos)
     assert not np.asarray(got.frame_corrupt).any()
-    outside = ~(_footprint(i, h, HH)[:, None] & _footprint(j, w, WW)[None, :])
+    outside = ~(footprint(i, h, HH)[:, None] & footprint(j, w, WW)[None, :])
     before, after = np.asarray(base.images.risk), np.asarray(got.images.risk)
     np.testing.assert_allclose(after[0, f, 0][outside], before[0, f, 0][outside], atol=1e-6)
     others = np.ones((B, T), bool)

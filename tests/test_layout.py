@@ -302,3 +302,45 @@ def test_every_data_folder_is_declared_so_installs_are_quiet():
             missing.append(".".join(parts))
         dirs[:] = [d for d in dirs if d.isidentifier()]
     assert not missing, f"add to [tool.setuptools] packages in pyproject.toml: {missing}"
+
+
+def _tests(path: str) -> dict[str, bool]:
+    """Test function name → marked slow (by decorator or a module-level ``pytestmark``)."""
+    with open(path) as f:
+        tree = ast.parse(f.read())
+    module_slow = any(
+        isinstance(n, ast.Assign)
+        and any(isinstance(t, ast.Name) and t.id == "pytestmark" for t in n.targets)
+        and "slow" in ast.unparse(n.value)
+        for n in tree.body
+    )
+    return {
+        n.name: module_slow or any("mark.slow" in ast.unparse(d) for d in n.decorator_list)
+        for n in tree.body
+        if isinstance(n, ast.FunctionDef) and n.name.startswith("test_")
+    }
+
+
+def test_the_fast_subset_tests_every_package():
+    """``-m "not slow"`` runs tests of every package: slowness is marked per test, where it
+    is the test that is slow, never per file."""
+    here = os.path.join(ROOT, "tests")
+    packages = sorted(
+        d for d in os.listdir(here) if os.path.isfile(os.path.join(here, d, "__init__.py"))
+    )
+    assert {"core", "maps", "plan", "backbone", "train", "cli"} <= set(packages)
+    without, module_marks = [], []
+    for package in packages:
+        folder = os.path.join(here, package)
+        fast = 0
+        for name in sorted(os.listdir(folder)):
+            if name.startswith("test_") and name.endswith(".py"):
+                tests = _tests(os.path.join(folder, name))
+                fast += sum(not slow for slow in tests.values())
+                with open(os.path.join(folder, name)) as f:
+                    if "\npytestmark" in f.read():
+                        module_marks.append(f"{package}/{name}")
+        if not fast:
+            without.append(package)
+    assert not without, f"test packages with no fast test: {without}"
+    assert not module_marks, f"slow marked per file, not per test: {module_marks}"

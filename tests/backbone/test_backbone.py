@@ -20,8 +20,6 @@ from jaxrisk.backbone import DINOv3, DINOv3Config  # noqa: E402
 from jaxrisk.backbone.loading import read_safetensors  # noqa: E402
 from tests.torch_helpers import tiny_dinov3  # noqa: E402
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 VARIANTS = {
     # exact-GELU MLP, 2 registers, no key bias (the hub ViTs' options)
     "gelu_registers": dict(num_register_tokens=2, use_gated_mlp=False, hidden_act="gelu"),
@@ -59,6 +57,7 @@ def _relative(out, ref):
     return np.linalg.norm(out - ref, axis=-1) / np.linalg.norm(ref, axis=-1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variant", list(VARIANTS))
 @pytest.mark.parametrize("shape", SHAPES)
 def test_every_token_matches_transformers(saved, loaded, variant, shape):
@@ -71,6 +70,7 @@ def test_every_token_matches_transformers(saved, loaded, variant, shape):
     assert _relative(out, ref).max() <= 1e-5
 
 
+@pytest.mark.slow
 def test_patch_features_are_the_patch_tokens_as_a_grid(loaded):
     model = loaded["gelu_registers"]
     x = np.random.default_rng(2).normal(size=(1, 40, 72, 3)).astype(np.float32)
@@ -80,6 +80,7 @@ def test_patch_features_are_the_patch_tokens_as_a_grid(loaded):
     np.testing.assert_array_equal(grid.reshape(1, 45, 32), tokens[:, 3:])
 
 
+@pytest.mark.slow
 def test_config_round_trips_with_transformers(saved):
     _, path = saved["swiglu_plain"]
     with open(os.path.join(path, "config.json")) as f:
@@ -90,6 +91,7 @@ def test_config_round_trips_with_transformers(saved):
     assert DINOv3Config.from_hf(again.to_dict()) == cfg
 
 
+@pytest.mark.slow
 def test_both_layer_spellings_load(saved):
     _, path = saved["gelu_registers"]
     hub = read_safetensors(path)  # "layer.N." as on the hub
@@ -102,6 +104,7 @@ def test_both_layer_spellings_load(saved):
         np.testing.assert_array_equal(np.asarray(DINOv3.from_state_dict(state, cfg)(x)), want)
 
 
+@pytest.mark.slow
 def test_sharded_checkpoint_and_in_memory_names(saved, tmp_path):
     torch_model, _ = saved["gelu_registers"]
     torch_model.save_pretrained(tmp_path, max_shard_size="20KB")
@@ -136,6 +139,7 @@ def _edit_config(path, **changes):
         json.dump(cfg, f)
 
 
+@pytest.mark.slow
 def test_missing_directory_and_files(saved, tmp_path):
     with pytest.raises(FileNotFoundError, match="neither a checkpoint directory nor a hub id"):
         DINOv3.from_pretrained(str(tmp_path / "no" / "such" / "dir"))
@@ -159,6 +163,7 @@ def test_hub_id_offline_is_a_clear_error(monkeypatch, tmp_path):
     assert "facebook/dinov3-nonexistent-test-model" in str(err.value)
 
 
+@pytest.mark.slow
 def test_wrong_shapes_are_listed(saved, tmp_path):
     ckpt = _copy(saved, tmp_path)
     _edit_config(ckpt, intermediate_size=64)
@@ -169,6 +174,7 @@ def test_wrong_shapes_are_listed(saved, tmp_path):
     assert "layer.1.mlp.down_proj.weight" in msg
 
 
+@pytest.mark.slow
 def test_missing_and_unexpected_tensors_are_listed(saved, tmp_path):
     from safetensors.numpy import save_file
 
@@ -184,6 +190,7 @@ def test_missing_and_unexpected_tensors_are_listed(saved, tmp_path):
     assert "unexpected tensors ['layer.0.attention.k_proj.bias']" in msg
 
 
+@pytest.mark.slow
 def test_more_layers_in_config_than_in_file(saved, tmp_path):
     ckpt = _copy(saved, tmp_path)
     _edit_config(ckpt, num_hidden_layers=3)
@@ -191,6 +198,7 @@ def test_more_layers_in_config_than_in_file(saved, tmp_path):
         DINOv3.from_pretrained(str(ckpt))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "changes, message",
     [
@@ -209,6 +217,7 @@ def test_unsupported_config_options(saved, tmp_path, changes, message):
     assert "config.json" in str(err.value)
 
 
+@pytest.mark.slow
 def test_corrupt_weights_file(saved, tmp_path):
     ckpt = _copy(saved, tmp_path)
     with open(ckpt / "model.safetensors", "r+b") as f:
@@ -217,6 +226,7 @@ def test_corrupt_weights_file(saved, tmp_path):
         DINOv3.from_pretrained(str(ckpt))
 
 
+@pytest.mark.slow
 def test_bad_image_input(loaded):
     model = loaded["gelu_registers"]
     with pytest.raises(ValueError, match=r"images must be \[b, H, W, 3\], got shape \(1, 32, 32\)"):
@@ -225,6 +235,7 @@ def test_bad_image_input(loaded):
         model.tokens(np.zeros((1, 4, 32, 3), np.float32))
 
 
+@pytest.mark.slow
 def test_hub_id_loads_from_the_local_cache_offline(saved, tmp_path, monkeypatch):
     """A hub id goes through huggingface_hub.snapshot_download; offline it uses the cache."""
     import huggingface_hub

@@ -10,8 +10,6 @@ from jaxrisk.backbone import DINOv3, DINOv3Config
 from jaxrisk.backbone.dense import DenseConfig, dense_features, shift, shift_offsets
 from jaxrisk.backbone.preprocess import IMAGENET_MEAN, IMAGENET_STD, preprocess, target_size
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 
 @pytest.mark.parametrize(
     "frame, patch, target, expected",
@@ -73,6 +71,7 @@ def test_shift_offsets():
             shift_offsets(16, bad)
 
 
+@pytest.mark.slow
 def test_shift_is_an_edge_padded_translation():
     img = np.random.default_rng(2).normal(size=(9, 11, 2)).astype(np.float32)
     out = np.asarray(shift(jnp.asarray(img), -3, 2))
@@ -103,6 +102,7 @@ def _window_means(img, p, s):
     return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stride, chunk", [(16, 2), (8, 3), (4, 5), (4, 16)])
 def test_shift_trick_assembles_the_stride_grid(stride, chunk):
     rng = np.random.default_rng(3)
@@ -113,6 +113,7 @@ def test_shift_trick_assembles_the_stride_grid(stride, chunk):
         np.testing.assert_allclose(out[n], _window_means(images[n], 16, stride), atol=2e-6)
 
 
+@pytest.mark.slow
 def test_shift_trick_with_a_vit_places_each_shifted_pass():
     model = DINOv3(DINOv3Config.tiny(), rngs=nnx.Rngs(0))  # patch 8
     images = np.random.default_rng(4).normal(size=(1, 16, 24, 3)).astype(np.float32)
@@ -133,6 +134,7 @@ def test_dense_config_validation():
         DenseConfig(target_height=0)
 
 
+@pytest.mark.slow
 def test_dense_features_is_jittable_and_unit():
     model = DINOv3(DINOv3Config.tiny(), rngs=nnx.Rngs(1))
     images = jnp.asarray(np.random.default_rng(5).normal(size=(5, 16, 16, 3)), jnp.float32)

@@ -12,8 +12,6 @@ from jaxrisk.backbone.preprocess import preprocess
 from jaxrisk.backbone.rgbd import RGBDScorer, score_rgbd
 from tests.conftest import CATEGORIES
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 B, T, H, W = 2, 3, 40, 56  # rgb 40×56 → network input 40×56 → 5×7 grid (patch 8)
 
 
@@ -45,6 +43,7 @@ def rgbd(backbone, bundle):
     return RGBDScorer(backbone, bundle, ScoreConfig(), DenseConfig(images_per_chunk=4))
 
 
+@pytest.mark.slow
 def test_end_to_end_equals_features_then_scorer(rgbd, backbone, bundle, batch):
     held = held_objects(rgbd.scorer.bundle, names=["solo cup", "knife"])
     kw = dict(intrinsics=batch["intrinsics"], held_position=batch["held_position"])
@@ -63,6 +62,7 @@ def test_end_to_end_equals_features_then_scorer(rgbd, backbone, bundle, batch):
     np.testing.assert_array_equal(result.ranking, ref.ranking)
 
 
+@pytest.mark.slow
 def test_frame_chunks_do_not_change_values(rgbd, backbone, bundle, batch):
     held = held_objects(rgbd.scorer.bundle, names=["solo cup", "knife"])
     kw = dict(intrinsics=batch["intrinsics"], held_position=batch["held_position"])
@@ -74,6 +74,7 @@ def test_frame_chunks_do_not_change_values(rgbd, backbone, bundle, batch):
     )
 
 
+@pytest.mark.slow
 def test_second_call_does_not_retrace(backbone, bundle, batch, monkeypatch):
     import jaxrisk.backbone.rgbd as module
 
@@ -101,6 +102,7 @@ def test_second_call_does_not_retrace(backbone, bundle, batch, monkeypatch):
     assert len(traces) == 1  # shares the compiled program
 
 
+@pytest.mark.slow
 def test_held_from_reference_images(rgbd, batch):
     ref_rgb = batch["rgb"][0, :2]  # [m=2, H, W, 3]
     mask = np.zeros((2, H, W), bool)
@@ -119,6 +121,7 @@ def test_held_from_reference_images(rgbd, batch):
     assert unnamed.m == 2 and len(unnamed.names) == 2
 
 
+@pytest.mark.slow
 def test_shift_trick_end_to_end_images(backbone, bundle, batch):
     rgbd = RGBDScorer(
         backbone,
@@ -137,6 +140,7 @@ def test_shift_trick_end_to_end_images(backbone, bundle, batch):
     assert features.shape == (1, 2, 10, 14, 32)
 
 
+@pytest.mark.slow
 def test_bad_input(rgbd, backbone, batch):
     held = held_objects(rgbd.scorer.bundle, names=["laptop"])
     with pytest.raises(ValueError, match=r"rgb must have shape \[b, t, H, W, 3\]"):
@@ -162,6 +166,7 @@ def test_bad_input(rgbd, backbone, batch):
         RGBDScorer(backbone, other)
 
 
+@pytest.mark.slow
 def test_dense_features_of_the_pipeline_match_dense_module(backbone, batch):
     frames = batch["rgb"][0]  # [T, H, W, 3]
     a = dense_features(
@@ -171,6 +176,7 @@ def test_dense_features_of_the_pipeline_match_dense_module(backbone, batch):
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=2e-6)
 
 
+@pytest.mark.slow
 def test_one_matmul_switch_for_both_networks(backbone, bundle, batch):
     """ScoreConfig.matmul_dtype sets the backbone's too, unless DenseConfig names its own."""
     fast = RGBDScorer(backbone, bundle, ScoreConfig(matmul_dtype="bfloat16"), DenseConfig())

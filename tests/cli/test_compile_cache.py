@@ -10,8 +10,6 @@ import pytest
 from jaxrisk.cli import compile_cache
 from jaxrisk.cli.compile_cache import cache_dir, enable, forget, machine_key
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 
 def _cpuinfo(tmp_path, name, flags):
     path = tmp_path / name
@@ -19,6 +17,7 @@ def _cpuinfo(tmp_path, name, flags):
     return str(path)
 
 
+@pytest.mark.slow
 def test_the_folder_is_per_machine_and_follows_the_settings(tmp_path):
     avx2 = _cpuinfo(tmp_path, "a", "fpu sse2 avx2")
     assert machine_key(avx2) == machine_key(_cpuinfo(tmp_path, "b", "fpu sse2 avx2"))
@@ -33,6 +32,7 @@ def test_the_folder_is_per_machine_and_follows_the_settings(tmp_path):
     assert cache_dir(dict(env, JAX_COMPILATION_CACHE_DIR="/theirs"), avx2) is None
 
 
+@pytest.mark.slow
 def test_enable_keeps_the_users_settings_and_gives_up_on_an_unwritable_folder(tmp_path, capsys):
     env = {"JAXRISK_COMPILATION_CACHE": str(tmp_path / "c"), "JAX_COMPILATION_CACHE_MAX_SIZE": "5"}
     path = enable(env)
@@ -46,6 +46,7 @@ def test_enable_keeps_the_users_settings_and_gives_up_on_an_unwritable_folder(tm
     assert err.startswith("warning: JAXRISK_COMPILATION_CACHE=") and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_forget_removes_only_that_programs_entries_in_our_own_folder(tmp_path, monkeypatch):
     names = ["jit_step-abc-cache", "jit_step-abc-atime", "jit_stepper-d-cache", "jit_x-e-cache"]
     for name in names:
@@ -59,6 +60,7 @@ def test_forget_removes_only_that_programs_entries_in_our_own_folder(tmp_path, m
     assert sorted(os.listdir(tmp_path)) == ["jit_stepper-d-cache", "jit_x-e-cache"]
 
 
+@pytest.mark.slow
 def test_a_torn_cache_entry_costs_one_compilation_and_is_replaced(tmp_path):
     cache = tmp_path / "cache"
     env = dict(os.environ, HF_HUB_OFFLINE="1", JAXRISK_COMPILATION_CACHE=str(cache))

@@ -10,8 +10,6 @@ import time
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 EXAMPLE = ["example", "--b", "2", "--t", "2", "--size", "32x32", "--images"]
 SET = ["images.npz", "ranking.json", "values.csv"]
 
@@ -34,6 +32,7 @@ def _complete_new_set(out) -> bool:
         return "risk" in f.files
 
 
+@pytest.mark.slow
 def test_an_interrupted_run_leaves_a_complete_set(tmp_path):
     out = tmp_path / "out"
     begin = time.perf_counter()
@@ -65,6 +64,7 @@ def test_an_interrupted_run_leaves_a_complete_set(tmp_path):
     assert os.listdir(tmp_path) == ["out"] and _complete_new_set(out)
 
 
+@pytest.mark.slow
 def test_ctrl_c_early_in_the_demo_is_never_swallowed(tmp_path):
     env = dict(os.environ, HF_HUB_OFFLINE="1")
     argv = [sys.executable, "-m", "jaxrisk", "demo", "--out", str(tmp_path / "d"), "--frames", "2"]
@@ -79,6 +79,7 @@ def test_ctrl_c_early_in_the_demo_is_never_swallowed(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_the_handler_raises_only_outside_jax():
     import jax
 

@@ -1,7 +1,5 @@
 """Bernstein evaluation and the α-crossing against float64 NumPy references."""
 
-from math import comb
-
 import jax
 import numpy as np
 import pytest
@@ -10,21 +8,7 @@ from jaxrisk.core.bezier import bernstein_basis, bezier_cdf
 from jaxrisk.core.likelihood import monotone
 from jaxrisk.core.posterior import viability_at
 from jaxrisk.maps.radius import Crossing, radius_at
-
-
-def np_bezier(ctrl, d, max_d):
-    """Float64 reference: Σ_k c_k C(n−1,k) tᵏ(1−t)ⁿ⁻¹⁻ᵏ, t = clip(d/D, 0, 1)."""
-    ctrl = np.asarray(ctrl, np.float64)
-    n = ctrl.shape[-1]
-    t = np.clip(np.asarray(d, np.float64) / max_d, 0, 1)[..., None]
-    k = np.arange(n)
-    basis = np.array([comb(n - 1, i) for i in k]) * t**k * (1 - t) ** (n - 1 - k)
-    return (ctrl * basis).sum(-1)
-
-
-def np_viability(ctrl, h, d, max_d, modulation, lam):
-    decay = np.exp(-lam * d) if modulation == "exp" else np.exp(-(d**2))
-    return np_bezier(ctrl, d, max_d) * (1 - decay * (1 - h))
+from tests.helpers import np_bezier, np_viability
 
 
 def random_ctrl(rng, shape, n):

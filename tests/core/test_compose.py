@@ -14,8 +14,6 @@ import pytest
 
 from jaxrisk import FrameBatch, FrameMean, ScoreConfig, Scorer, held_objects, score
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 B, T, h, w, H, W, C = 2, 3, 3, 4, 9, 12, 32
 K = np.array([14.0, 12.0, 5.5, 4.0], np.float32)
 CFG = ScoreConfig(frame_stat=FrameMean(), frames_per_chunk=2, pairs_per_chunk=7)
@@ -54,6 +52,7 @@ def close(a, b, atol=1e-6):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=0, atol=atol)
 
 
+@pytest.mark.slow
 def test_score_under_jit_equals_eager(bundle, data):
     eager = score(bundle, batch_of(data, data["pos"]), CFG)
     jitted = jax.jit(score, static_argnames="config")(bundle, batch_of(data, data["pos"]), CFG)
@@ -64,6 +63,7 @@ def test_score_under_jit_equals_eager(bundle, data):
     assert not np.asarray(eager.frame_valid)[1, 2, 1]
 
 
+@pytest.mark.slow
 def test_score_vmapped_over_candidate_rollouts(bundle, data):
     """N candidate futures of one rollout: vmap equals a loop and equals one b = N batch."""
     rng = np.random.default_rng(12)
@@ -110,6 +110,7 @@ def grad_jit(bundle, data):
     return np.asarray(jax.jit(jax.grad(value))(data["pos"]))
 
 
+@pytest.mark.slow
 def test_grad_of_score_wrt_held_positions(bundle, data, grad_jit):
     value = lambda p: score(bundle, batch_of(data, p), CFG).trajectory_values.sum()  # noqa: E731
     grad_eager = np.asarray(jax.grad(value)(data["pos"]))
@@ -122,6 +123,7 @@ def test_grad_of_score_wrt_held_positions(bundle, data, grad_jit):
     np.testing.assert_allclose(got, fd, rtol=2e-2, atol=2e-5)
 
 
+@pytest.mark.slow
 def test_scorer_call_inside_jit_vmap_and_grad(data, grad_jit):
     scorer, held = data["scorer"], data["held"]
     kw = dict(intrinsics=K)
@@ -152,6 +154,7 @@ def test_scorer_call_inside_jit_vmap_and_grad(data, grad_jit):
     np.testing.assert_allclose(grad, grad_jit, rtol=0, atol=1e-6)  # = the pure function's
 
 
+@pytest.mark.slow
 def test_checks_run_on_tracers(data):
     """Shape errors still come as clear errors inside a user's jit; values are not read."""
     scorer, held = data["scorer"], data["held"]

@@ -8,9 +8,8 @@ import pytest
 
 from tests.ensemble_helpers import K4, run
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
 
-
+@pytest.mark.slow
 def test_one_call_gives_both_estimates_risk_images(ensemble, ens_frames):
     mean, upper = run(ensemble, ens_frames, risk="mean"), run(ensemble, ens_frames, risk="upper")
     # each call's second image is the other call's scored image: the same members, one pass
@@ -25,6 +24,7 @@ def test_one_call_gives_both_estimates_risk_images(ensemble, ens_frames):
     np.testing.assert_allclose(flat.risk_upper, flat.risk_mean, atol=1e-6)  # κ = 0: the mean
 
 
+@pytest.mark.slow
 def test_one_network_has_no_second_image_and_pixel_resolution_has_both(
     bundle, ensemble, ens_frames
 ):
@@ -35,6 +35,7 @@ def test_one_network_has_no_second_image_and_pixel_resolution_has_both(
     np.testing.assert_allclose(px.images.risk_mean, ref.images.risk, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_a_corrupt_frame_has_both_images_at_full_risk(ensemble, ens_frames):
     feats, depth, pos = ens_frames
     bad = feats.copy()
@@ -45,6 +46,7 @@ def test_a_corrupt_frame_has_both_images_at_full_risk(ensemble, ens_frames):
         assert np.asarray(image)[0, 0].min() < 1.0
 
 
+@pytest.mark.slow
 def test_the_map_carries_the_spread_of_the_scorer(ensemble, ens_frames, tmp_path):
     from jaxrisk import PointSet, ScoreConfig, held_objects, risk_map
     from jaxrisk.writers.maps import export_map

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from jaxrisk.core.geometry import valid_depth
 from jaxrisk.core.likelihood import monotone
 from jaxrisk.core.posterior import pixel_distance, risk, viability_at
-from tests.core.test_bezier import np_viability
+from tests.helpers import np_viability
 
 
 def test_euclidean_distance_matches_back_projection(rng):

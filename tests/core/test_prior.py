@@ -15,62 +15,9 @@ from jaxrisk.core.prior import (
     classify,
     prior,
 )
+from tests.helpers import np_classify, np_prior
 
 NAMES = ("solo cup", "laptop", "table", "knife")
-
-
-def np_classify(x, cents, cats, mode, tau, temperature=20.0, top_k=5):
-    """Float64 reference: (shown category, top-1 category) with the open-set threshold.
-
-    ``top1``/``expected`` show the nearest centroid's category, ``vote`` the category with
-    the largest summed softmax weight over the top-k (ties: first in top-k order).
-    """
-    x = x / np.linalg.norm(x, axis=-1, keepdims=True)
-    cos = x.astype(np.float64) @ cents.astype(np.float64).T
-    out, near = [], []
-    for row in cos:
-        best = int(np.argmax(row))
-        if row[best] < tau:
-            out.append(-1), near.append(-1)
-            continue
-        near.append(int(cats[best]))
-        if mode in ("top1", "expected"):
-            out.append(int(cats[best]))
-            continue
-        idx = np.argsort(-row, kind="stable")[:top_k]
-        w = np.exp(temperature * row[idx])
-        w /= w.sum()
-        votes = {}
-        for i, wi in zip(idx, w, strict=True):
-            votes.setdefault(int(cats[i]), 0.0)
-            votes[int(cats[i])] += wi
-        top = max(votes.values())
-        out.append(next(int(cats[i]) for i in idx if votes[int(cats[i])] == top))
-    return np.array(out), np.array(near)
-
-
-def np_prior(x, cents, cats, p_safe, held, mode, tau, temperature=20.0, top_k=5):
-    """Float64 reference of P(safe) per feature, written from the original authors'
-    ``lookup_risk_lut.py`` (``_process_frame``) for ``expected``: weights =
-    softmax(temperature · top-k cosines), P = Σ weights · P(held, category of centroid),
-    then P = 0.5 where the best cosine is below τ; ``top1``/``vote``: P of the shown category.
-    """
-    x = x / np.linalg.norm(x, axis=-1, keepdims=True)
-    cos = x.astype(np.float64) @ cents.astype(np.float64).T
-    shown, _ = np_classify(x, cents, cats, mode, tau, temperature, top_k)
-    out = np.zeros(len(x))
-    for n, row in enumerate(cos):
-        if mode == "expected":
-            idx = np.argsort(-row, kind="stable")[:top_k]
-            logits = temperature * row[idx]
-            w = np.exp(logits - logits.max())
-            w /= w.sum()
-            out[n] = np.sum(w * p_safe[held, cats[idx]])
-        else:
-            out[n] = p_safe[held, shown[n]]
-        if row.max() < tau or held < 0:
-            out[n] = 0.5
-    return out
 
 
 @pytest.fixture(scope="module")

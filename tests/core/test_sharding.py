@@ -10,9 +10,8 @@ import pytest
 from jaxrisk import ScoreConfig, Scorer, held_objects
 from jaxrisk.core.sharding import pad_rollouts, rollout_mesh
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
 
-
+@pytest.mark.slow
 def test_sharded_equals_single_device_on_8_devices():
     here = os.path.dirname(os.path.dirname(__file__))  # tests/
     env = dict(os.environ, PYTHONPATH=os.path.dirname(here))
@@ -26,6 +25,7 @@ def test_sharded_equals_single_device_on_8_devices():
     assert out.returncode == 0 and "ALL EQUAL" in out.stdout, out.stdout + out.stderr[-3000:]
 
 
+@pytest.mark.slow
 def test_padding_rollouts_see_nothing_and_a_one_device_mesh_changes_nothing(bundle):
     rng = np.random.default_rng(1)
     feats = rng.normal(size=(3, 2, 2, 2, bundle.config.features)).astype(np.float32)

@@ -10,7 +10,6 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import torch
 
 from jaxrisk import ScoreConfig
 from jaxrisk.core.inputs import HeldObjects
@@ -18,37 +17,10 @@ from jaxrisk.core.posterior import posterior
 from jaxrisk.core.prior import PriorConfig
 from jaxrisk.core.stages import Fields, cell_fields, grid_to_pixels, pixel_fields
 from tests.core.test_bezier import np_bezier
-from tests.core.test_prior import np_classify, np_prior
-from tests.scorer_reference import _up
-from tests.torch_helpers import torch_twin
+from tests.helpers import unit
+from tests.scorer_reference import _up, reference_cells
 
 CFG = ScoreConfig(prior=PriorConfig(mode="expected", tau=0.5), pairs_per_chunk=8)
-
-
-def unit(x):
-    return x / np.linalg.norm(x, axis=-1, keepdims=True)
-
-
-def reference_cells(bundle, held, cells, cfg):
-    """Float64 (ctrl [N, m, n], prior [N, m], reason [N, m], category [N]) of unit cells."""
-    net = torch_twin(bundle.model, torch.float64)
-    cents = np.asarray(bundle.object_lut.centroids, np.float64)
-    cats = np.asarray(bundle.object_lut.category)
-    p_safe = np.asarray(bundle.risk_lut.p_safe, np.float64)
-    reasons = np.asarray(bundle.risk_lut.reason)
-    p = cfg.prior
-    shown, near = np_classify(cells, cents, cats, p.mode, p.tau, p.temperature, p.top_k)
-    ctrl, h, why = [], [], []
-    feats, cats_ = np.asarray(held.features, np.float64), np.asarray(held.category)
-    for feat, cat in zip(feats, cats_, strict=True):
-        with torch.no_grad():
-            pair = torch.tensor(np.broadcast_to(feat, cells.shape).copy())
-            ctrl.append(net(pair, torch.tensor(cells)).numpy())
-        h.append(np_prior(cells, cents, cats, p_safe, cat, p.mode, p.tau, p.temperature, p.top_k))
-        why.append(
-            np.where((near >= 0) & (cat >= 0), reasons[max(cat, 0), np.maximum(near, 0)], -3)
-        )
-    return np.stack(ctrl, 1), np.stack(h, 1), np.stack(why, 1), shown
 
 
 @pytest.fixture(scope="module")

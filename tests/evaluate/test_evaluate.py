@@ -15,8 +15,6 @@ from jaxrisk.evaluate.scenes import five_level_held, trajectory_scene, value_sce
 from jaxrisk.evaluate.value_protocol import ValueProtocol, agreement
 from jaxrisk.world.sim import Box, World, WorldConfig
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 
 @pytest.fixture(scope="module")
 def world():
@@ -36,6 +34,7 @@ def dtw_reference(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(d[n, m]))
 
 
+@pytest.mark.slow
 def test_dtw_matches_the_recurrence_and_ignores_speed():
     rng = np.random.default_rng(0)
     a, b = rng.normal(size=(9, 2)), rng.normal(size=(13, 2))
@@ -49,6 +48,7 @@ def test_dtw_matches_the_recurrence_and_ignores_speed():
     assert best_share(list(range(20))) == list(range(19))
 
 
+@pytest.mark.slow
 def test_value_scenes_are_held_out_and_rated_by_the_demonstrators_risk(world):
     from scipy.stats import norm
 
@@ -80,6 +80,7 @@ def test_value_scenes_are_held_out_and_rated_by_the_demonstrators_risk(world):
         assert [x.category for x in scene.boxes] == [x.category for x in a.boxes]
 
 
+@pytest.mark.slow
 def test_evaluation_streams_never_coincide_with_a_training_generator(world, monkeypatch):
     """Every generator the protocols draw from, by its state, against the recordings'
     (``[world seed, i]``, i < 4000) and the world's own, for world seeds 0–3."""
@@ -105,6 +106,7 @@ def test_evaluation_streams_never_coincide_with_a_training_generator(world, monk
     assert len({state(g) for g in used}) == len(used)  # no two keys share a stream
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "gaps", [(0.1, 0.05), (-0.01, 0.1), (0.0, 0.4), (0.1,), "ab", (False, 0.1), (np.nan, 0.1)]
 )
@@ -113,6 +115,7 @@ def test_value_protocol_refuses_bad_gaps(gaps):
         ValueProtocol(gaps=gaps)
 
 
+@pytest.mark.slow
 def test_the_command_line_gaps_default_is_the_protocols():
     from jaxrisk.cli import parser
 
@@ -124,6 +127,7 @@ def test_the_command_line_gaps_default_is_the_protocols():
     assert far.gaps == (0.02, 0.2) and far.quantile == 0.99 and far.scenes == 3
 
 
+@pytest.mark.slow
 def test_raters_follow_the_demonstrators_clearance_law(world):
     held = Box(world.names.index("solo cup"), np.zeros(2), np.array([0.07, 0.07, 0.1]))
     hazard = world.hazard[held.category]
@@ -145,6 +149,7 @@ def test_raters_follow_the_demonstrators_clearance_law(world):
     assert path_metrics(world, held, obj, through, [0.3, 0.3])["hazard_cost"] == 0.0
 
 
+@pytest.mark.slow
 def test_oracle_likelihood_is_the_demonstrators_clearance_distribution(world):
     """``demonstrator_cdf`` against the empirical CDF of the world's own clearances."""
     import jax
@@ -170,6 +175,7 @@ def test_oracle_likelihood_is_the_demonstrators_clearance_distribution(world):
     assert np.isfinite(slope) and slope > 0
 
 
+@pytest.mark.slow
 def test_agreement_against_scipy():
     raters = np.array([0.1, -0.2, 0.3, 0.0, 0.25])
     risk = np.array([0.5, 0.1, 0.4, 0.2, 0.9])
@@ -187,6 +193,7 @@ def test_agreement_against_scipy():
     assert not agreement(np.array([0.3, 0.1, 0.0, 0.6, 0.9]), tied)["least"]
 
 
+@pytest.mark.slow
 def test_trajectory_scene_demonstration_keeps_its_clearance(world):
     from jaxrisk.evaluate.raters import carried_positions
 
@@ -211,6 +218,7 @@ def test_trajectory_scene_demonstration_keeps_its_clearance(world):
     assert passed >= 4
 
 
+@pytest.mark.slow
 def test_cluttered_scenes_pass_several_central_objects(world):
     from jaxrisk.evaluate.learners import unseen_categories
     from jaxrisk.evaluate.raters import carried_positions
@@ -249,6 +257,7 @@ def quick(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_quick_evaluation_writes_one_set(quick):
     names = sorted(os.listdir(quick))
     assert names == ["dtw.png", "report.html", "report.md", "scenes", "summary.json",
@@ -307,6 +316,7 @@ def test_quick_evaluation_writes_one_set(quick):
     assert len(os.listdir(quick / "scenes")) == len(traj["scenes"])
 
 
+@pytest.mark.slow
 def test_the_quick_evaluations_report_in_a_browser(quick, tmp_path):
     """report.html opened in headless chromium, offline: the methods ranked as summary.json
     has them, a curve per method and the raters per value scene, the pictures decoded."""
@@ -332,6 +342,7 @@ def test_the_quick_evaluations_report_in_a_browser(quick, tmp_path):
     assert (shot.min(-1) < 128).mean() > 0.01
 
 
+@pytest.mark.slow
 def test_evaluate_refuses_a_foreign_folder_and_bad_options(tmp_path, capsys):
     (tmp_path / "mine.txt").write_text("keep")
     assert main(["evaluate", "--quick", "--out", str(tmp_path)]) == 2
@@ -356,6 +367,7 @@ def test_evaluate_refuses_a_foreign_folder_and_bad_options(tmp_path, capsys):
     assert not os.path.exists(out)
 
 
+@pytest.mark.slow
 def test_demonstrated_episodes_are_the_recordings_carries(world):
     from jaxrisk.world.demonstrator import demonstrated, recording
 
@@ -373,6 +385,7 @@ def test_demonstrated_episodes_are_the_recordings_carries(world):
     assert all(len(r.frames) == world.cfg.frames for r in runs)
 
 
+@pytest.mark.slow
 def test_policy_is_a_set_model_that_fits_a_push():
     import jax
     import jax.numpy as jnp
@@ -414,6 +427,7 @@ def test_policy_is_a_set_model_that_fits_a_push():
     assert np.all(np.isfinite(g)) and np.abs(g).max() > 0
 
 
+@pytest.mark.slow
 def test_recordings_protocol_plans_every_carry(world, tmp_path, capsys):
     from jaxrisk.world.demonstrator import recording
     from jaxrisk.writers.recording import write_npz
@@ -464,6 +478,7 @@ def test_recordings_protocol_plans_every_carry(world, tmp_path, capsys):
     assert not (tmp_path / "o4").exists()
 
 
+@pytest.mark.slow
 def test_world_seed_comes_from_the_training_record(tmp_path, capsys):
     from jaxrisk.evaluate.run import trained_world_seed
     from jaxrisk.storage.shipped import default_bundle
@@ -479,6 +494,7 @@ def test_world_seed_comes_from_the_training_record(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_uniform_radius_is_tuned_on_scenes_of_its_own_stream(world):
     from jaxrisk.evaluate.trajectory_protocol import RADII, TrajectoryProtocol, tune_uniform_radius
     from jaxrisk.storage.shipped import default_bundle
@@ -495,6 +511,7 @@ def test_uniform_radius_is_tuned_on_scenes_of_its_own_stream(world):
     assert tune_uniform_radius(world, None, fixed, 0, False) == (0.07, None)
 
 
+@pytest.mark.slow
 def test_recordings_of_any_reader_go_through_the_backbone(world, tmp_path, capsys):
     """An authors' folder (no feature grids, positions from a --held-trajectory CSV) and a
     project recording without grids: features from a tiny backbone, one case per carry,
@@ -558,6 +575,7 @@ def test_recordings_of_any_reader_go_through_the_backbone(world, tmp_path, capsy
         assert not (tmp_path / "o2").exists()
 
 
+@pytest.mark.slow
 def test_the_calibrated_row_is_the_full_model_with_the_calibrated_table(world):
     from jaxrisk.evaluate.value_protocol import CALIBRATED, value_protocol
     from jaxrisk.storage.shipped import default_bundle

@@ -14,7 +14,7 @@ from jaxrisk.maps.buffer import trajectory_clearance
 from jaxrisk.maps.radius import Crossing
 from jaxrisk.writers.maps import export_map, icosphere, write_buffer_mesh, write_map_points
 from jaxrisk.writers.ply import read_ply, write_ply
-from tests.core.test_bezier import np_viability
+from tests.helpers import np_viability
 
 K = np.array([14.0, 12.0, 5.5, 4.0], np.float32)
 CONFIG = ScoreConfig(prior=PriorConfig(tau=0.5))

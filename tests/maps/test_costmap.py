@@ -23,8 +23,7 @@ from jaxrisk.maps.costmap import costmap_frame_values
 from jaxrisk.maps.query import map_frame_values
 from jaxrisk.plan import MPPI, PathCost, PathParams, plan_path
 from jaxrisk.plan.costs import map_bounds
-
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
+from tests.helpers import trilinear64
 
 K = np.array([14.0, 12.0, 5.5, 4.0], np.float32)
 RES = 0.12
@@ -53,21 +52,7 @@ def cmap(rmap):
     return build_costmap(rmap, RES, levels=0)  # every node exact
 
 
-def trilinear64(values: np.ndarray, origin, res: float, x: np.ndarray) -> np.ndarray:
-    """Float64 trilinear interpolation of ``values [nx, ny, nz]`` at ``x [N, 3]`` (clamped)."""
-    size = np.array(values.shape)
-    u = np.clip((x - np.asarray(origin, np.float64)) / res, 0, size - 1)
-    i0 = np.minimum(np.floor(u).astype(int), np.maximum(size - 2, 0))
-    f = u - i0
-    out = np.zeros(len(x))
-    for corner in np.ndindex(2, 2, 2):
-        c = np.array(corner)
-        idx = np.minimum(i0 + c, size - 1)
-        wgt = np.prod(np.where(c, f, 1 - f), axis=1)
-        out += wgt * values[idx[:, 0], idx[:, 1], idx[:, 2]]
-    return out
-
-
+@pytest.mark.slow
 def test_nodes_hold_the_maps_values_and_queries_interpolate_them(rmap, cmap):
     assert isinstance(cmap, CostMap) and cmap.m == 2 and cmap.covers
     nodes = cmap.nodes().reshape(-1, 3)
@@ -86,6 +71,7 @@ def test_nodes_hold_the_maps_values_and_queries_interpolate_them(rmap, cmap):
         np.testing.assert_allclose(np.asarray(got.values)[:, i], ref, atol=2e-6)
 
 
+@pytest.mark.slow
 def test_coarse_to_fine_stays_within_tolerance_of_every_node(rmap, cmap):
     refined = build_costmap(rmap, RES, levels=2, tolerance=0.002)
     n = cmap.shape
@@ -96,6 +82,7 @@ def test_coarse_to_fine_stays_within_tolerance_of_every_node(rmap, cmap):
     assert np.abs(np.asarray(loose.values)[:, : n[0], : n[1], : n[2]] - cmap.values).max() > 1e-4
 
 
+@pytest.mark.slow
 def test_finer_grids_approach_the_exact_map(rmap):
     lo, hi = map_bounds(rmap)  # the points ± D (the grids reach past it)
     x = np.random.default_rng(2).uniform(lo, hi, size=(300, 2, 3)).astype(np.float32)
@@ -107,6 +94,7 @@ def test_finer_grids_approach_the_exact_map(rmap):
     assert errors[1] < errors[0] / 2 and errors[1] < 0.01, errors
 
 
+@pytest.mark.slow
 def test_outside_the_box_the_nearest_face_is_an_upper_bound(rmap, cmap):
     lo, hi = cmap.bounds()
     rng = np.random.default_rng(3)
@@ -124,6 +112,7 @@ def test_outside_the_box_the_nearest_face_is_an_upper_bound(rmap, cmap):
     )
 
 
+@pytest.mark.slow
 def test_invalid_steps_are_never_safer(rmap, cmap):
     lo, hi = cmap.bounds()
     mid = (lo + hi) / 2
@@ -149,6 +138,7 @@ def test_invalid_steps_are_never_safer(rmap, cmap):
     assert bool(jnp.all(jnp.isfinite(g)))
 
 
+@pytest.mark.slow
 def test_a_plane_costmap_is_the_maps_value_at_that_height(rmap):
     z = 0.55
     plane = build_costmap(rmap, RES, height=z, levels=0)
@@ -163,6 +153,7 @@ def test_a_plane_costmap_is_the_maps_value_at_that_height(rmap):
     np.testing.assert_allclose(costmap_frame_values(plane, lifted).values, node_values)
 
 
+@pytest.mark.slow
 def test_jit_vmap_grad_inside_a_users_program(cmap):
     lo, hi = cmap.bounds()
     rng = np.random.default_rng(5)
@@ -183,6 +174,7 @@ def test_jit_vmap_grad_inside_a_users_program(cmap):
     np.testing.assert_allclose(both[0], one, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_planners_take_a_costmap(rmap, cmap):
     lo, hi = cmap.bounds()
     start = ((lo + hi) / 2 + np.array([-0.3, 0, 0])).astype(np.float32)
@@ -196,6 +188,7 @@ def test_planners_take_a_costmap(rmap, cmap):
         plan_path(cmap, start, goal, alpha=0.1)
 
 
+@pytest.mark.slow
 def test_bad_input(rmap, cmap):
     for res in (0, -0.1, float("nan"), "4cm"):
         with pytest.raises(ValueError, match="resolution"):
@@ -220,6 +213,7 @@ def test_bad_input(rmap, cmap):
         costmap_trajectory_values(cmap, np.zeros((4, 2, 3), np.float32))
 
 
+@pytest.mark.slow
 def test_the_two_stage_plan_is_costed_on_the_exact_map(rmap, cmap):
     from jaxrisk.plan.costs import held_object
 
@@ -237,6 +231,7 @@ def test_the_two_stage_plan_is_costed_on_the_exact_map(rmap, cmap):
         plan_path(rmap, start, goal, exact=rmap)
 
 
+@pytest.mark.slow
 def test_export_for_map_server_npz_and_pictures(cmap, tmp_path):
     from jaxrisk.writers.costmaps import export_costmap
 

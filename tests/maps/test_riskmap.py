@@ -25,8 +25,6 @@ from jaxrisk.core.values import FrameSmoothQuantile, FrameSoftMax
 from jaxrisk.maps.query import map_frame_values
 from jaxrisk.maps.riskmap import Observation, build_map, compact
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 T, h, w, H, W, C = 1, 3, 4, 10, 13, 32
 K = np.array([14.0, 12.0, 5.5, 4.0], np.float32)
 CONFIG = ScoreConfig(prior=PriorConfig(tau=0.5))
@@ -81,6 +79,7 @@ def scorer_values(scorer, scene, pos):
     return scorer(feats, depth, held_objects(scorer.bundle, NAMES), intrinsics=K, held_position=pos)
 
 
+@pytest.mark.slow
 def test_pixel_map_equals_scorer(scorer, scene, pixel_map):
     want = scorer_values(scorer, scene, scene["pos"])
     got = jax.jit(map_trajectory_values)(pixel_map, jnp.asarray(scene["pos"]))
@@ -90,6 +89,7 @@ def test_pixel_map_equals_scorer(scorer, scene, pixel_map):
     np.testing.assert_array_equal(got.ranking, want.ranking)
 
 
+@pytest.mark.slow
 def test_posed_map_equals_scorer_in_world_frame(bundle, scorer, scene):
     pose = rigid(3)
     rmap = risk_map(
@@ -109,6 +109,7 @@ def test_posed_map_equals_scorer_in_world_frame(bundle, scorer, scene):
     assert np.all(got.valid)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("points", [PointSet("cells"), PointSet("voxels", 0.1)])
 def test_pooled_points_are_weighted_means(bundle, scene, pixel_map, points):
     rmap = risk_map(
@@ -162,6 +163,7 @@ def directions_agreeing(value, x, seed: int, tries: int) -> int:
     return agree
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "stat",
     [FrameMean(), FrameMax(), FrameQuantile(0.75), FrameSmoothQuantile(0.75, 0.02), FrameSoftMax()],
@@ -177,6 +179,7 @@ def test_map_gradients_match_finite_differences(pixel_map, scene, stat):
     assert directions_agreeing(value, x, seed=5, tries=6) >= 5
 
 
+@pytest.mark.slow
 def test_scorer_quantile_gradient_matches_finite_differences(bundle, scorer, scene):
     pos = jnp.asarray(scene["pos"][:2])
     batch = scorer.batch(
@@ -194,6 +197,7 @@ def test_scorer_quantile_gradient_matches_finite_differences(bundle, scorer, sce
     assert directions_agreeing(value, pos, seed=8, tries=5) >= 4
 
 
+@pytest.mark.slow
 def test_inside_user_jit_vmap_and_padded_map(bundle, scene, pixel_map):
     obs = Observation(scene["features"][None], scene["depth"][None], K)
     held = held_objects(bundle, NAMES)
@@ -210,6 +214,7 @@ def test_inside_user_jit_vmap_and_padded_map(bundle, scene, pixel_map):
     np.testing.assert_allclose(per, map_frame_values(pixel_map, scene["pos"]).values, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_non_finite_positions_never_look_safer(pixel_map, scene):
     pos = jnp.asarray(scene["pos"])
     corrupt = pos.at[0, 1, 0, 2].set(jnp.nan)
@@ -222,6 +227,7 @@ def test_non_finite_positions_never_look_safer(pixel_map, scene):
     assert np.all(np.isfinite(got.trajectory_values))
 
 
+@pytest.mark.slow
 def test_bad_input_is_named(bundle, scene, pixel_map):
     f, d = scene["features"], scene["depth"]
     bad_pose = rigid(1)
@@ -270,11 +276,12 @@ def test_bad_input_is_named(bundle, scene, pixel_map):
     assert np.all(np.asarray(out.values) == 1.0) and not np.any(out.valid)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("value", [1e13, 3e38, 1e-29])
-def test_one_cell_of_a_map_changes_only_its_own_footprint(bundle, scene, value):
+def test_one_cell_of_a_map_changes_only_its_ownfootprint(bundle, scene, value):
     """The map's per-point fields outside one cell's bilinear footprint do not move when
     that cell holds any finite value (huge, tiny); the map is not corrupt."""
-    from tests.test_faults import _footprint
+    from tests.helpers import footprint
 
     depth = np.nan_to_num(scene["depth"], nan=0.9)
     depth[depth <= 0] = 0.9  # every pixel a point, in raster order
@@ -296,7 +303,7 @@ def test_one_cell_of_a_map_changes_only_its_own_footprint(bundle, scene, value):
     feats = scene["features"].copy()
     feats[1, 2, 5] = value  # one component: the cell's direction changes
     ctrl, prior = fields(feats)
-    outside = ~(_footprint(1, h, H)[:, None] & _footprint(2, w, W)[None, :])
+    outside = ~(footprint(1, h, H)[:, None] & footprint(2, w, W)[None, :])
     np.testing.assert_allclose(ctrl[:, outside], base_ctrl[:, outside], atol=1e-6)
     np.testing.assert_allclose(prior[:, outside], base_prior[:, outside], atol=1e-6)
     assert not np.allclose(ctrl, base_ctrl, atol=1e-6) or value < 1  # the cell did change

@@ -17,8 +17,6 @@ from jaxrisk.plan.corridor import Balls, corridor, host_float64, hull_bound
 from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
 from jaxrisk.plan.smooth import CurveConfig, solve
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 LO, HI = np.array([-0.6, -0.6, 0.2]), np.array([0.6, 0.6, 1.4])
 
 
@@ -43,6 +41,7 @@ def _reference_gap(a, b, c, r):
 _corridor = jax.jit(corridor, static_argnames=("max_planes", "margin"))
 
 
+@pytest.mark.slow
 @settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 2**16), margin=st.sampled_from([0.0, 0.01]))
 def test_every_plane_contains_its_segment_and_excludes_every_ball(seed, margin):
@@ -109,6 +108,7 @@ def test_jerk_energy_and_continuity_against_numerical_integration():
     np.testing.assert_allclose(rows @ np.concatenate(pieces), 0, atol=1e-9)
 
 
+@pytest.mark.slow
 @settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**16), count=st.integers(0, 60))
 def test_random_scenes_give_curves_outside_every_ball(seed, count):
@@ -156,6 +156,7 @@ def small_map(bundle):
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_the_planner_certifies_its_curve_on_a_map(small_map):
     start, goal = np.array([-0.4, -0.3, 0.62]), np.array([0.4, 0.3, 0.65])
     plan = plan_corridor(small_map, start, goal, planner=CorridorPlanner(pieces=8, margin=0.01))
@@ -173,6 +174,7 @@ def test_the_planner_certifies_its_curve_on_a_map(small_map):
                                atol=2e-3)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_degenerate_inputs(small_map):
     from jaxrisk.maps.buffer import buffer_radii
     from jaxrisk.plan.corridor import balls_of
@@ -208,6 +210,7 @@ def test_a_corridor_that_cannot_exist_names_the_blocking_ball():
                         0.0, 16)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_risk_in_the_loop_never_takes_a_riskier_curve(small_map):
     start, goal = np.array([-0.4, -0.3, 0.62]), np.array([0.4, 0.3, 0.65])
     paper = plan_corridor(small_map, start, goal, planner=CorridorPlanner(pieces=6))
@@ -229,6 +232,7 @@ def test_risk_in_the_loop_never_takes_a_riskier_curve(small_map):
         assert plan.length / float(np.sum(plan.durations)) == pytest.approx(0.2, rel=0.01)
 
 
+@pytest.mark.slow
 def test_the_corridor_stages_compose_with_jit():
     """corridor → certify is one jittable program of pytrees, and equals the host's
     float64 certificate to float32 precision."""
@@ -254,6 +258,7 @@ def test_the_corridor_stages_compose_with_jit():
         np.testing.assert_allclose(np.asarray(traced[key]), reference[key], atol=2e-5)
 
 
+@pytest.mark.slow
 def test_the_corridor_stages_vmap_and_differentiate():
     """corridor vmaps over a batch of seed paths (each equal to its own call), and the hull
     bound has a finite gradient in the control points (it is a max/min of affine terms)."""
@@ -275,6 +280,7 @@ def test_the_corridor_stages_vmap_and_differentiate():
     assert np.abs(np.asarray(grad)).max() > 0  # the binding control point moves the bound
 
 
+@pytest.mark.slow
 def test_a_corrupt_map_has_no_safe_position(small_map):
     from jaxrisk.maps.buffer import buffer_radii
     from jaxrisk.plan.corridor import balls_of
@@ -286,6 +292,7 @@ def test_a_corrupt_map_has_no_safe_position(small_map):
         plan_corridor(bad, np.array([-0.4, -0.3, 0.62]), np.array([0.4, 0.3, 0.65]))
 
 
+@pytest.mark.slow
 def test_the_search_grid_spreads_its_cells_over_a_thin_slab():
     step, shape = seeds.grid_shape([-0.65, -0.5, 0.95], [0.65, 0.5, 0.97], 32)
     assert 32**3 <= np.prod(shape) <= 1.5 * 32**3 and shape[2] == 3  # 2 cm / ~0.9 cm

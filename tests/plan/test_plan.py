@@ -34,8 +34,6 @@ from jaxrisk.plan import (
 )
 from jaxrisk.plan.paths import _plan
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 START, GOAL = np.array([-0.4, 0.0, 0.05]), np.array([0.4, 0.0, 0.05])
 HORIZON = 12
 PLANNERS = {
@@ -80,6 +78,7 @@ def line_risk(rmap) -> float:
     return path_risk(rmap, line)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(PLANNERS))
 def test_planner_avoids_the_hazard_and_reaches_the_goal(rmap, name):
     out = plan_path(rmap, START, GOAL, planner=PLANNERS[name], horizon=HORIZON)
@@ -93,6 +92,7 @@ def test_planner_avoids_the_hazard_and_reaches_the_goal(rmap, name):
     assert np.all(np.diff(history) <= 1e-6) and history[-1] == pytest.approx(float(out.cost))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(PLANNERS))
 @pytest.mark.parametrize("constraint", ["penalty", "projection"])
 def test_alpha_clearance_is_respected_when_asked(rmap, name, constraint):
@@ -109,6 +109,7 @@ def test_alpha_clearance_is_respected_when_asked(rmap, name, constraint):
     assert np.linalg.norm(np.asarray(out.states[-1]) - goal) < 0.02
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["mppi", "gradient"])
 def test_same_key_same_plan_other_key_other_samples(rmap, name):
     planner = PLANNERS[name]
@@ -120,6 +121,7 @@ def test_same_key_same_plan_other_key_other_samples(rmap, name):
     assert not np.array_equal(np.asarray(a.samples), np.asarray(c.samples))
 
 
+@pytest.mark.slow
 def test_new_start_goal_or_map_data_does_not_recompile(rmap):
     planner = PLANNERS["mppi"]
     plan_path(rmap, START, GOAL, planner=planner, horizon=HORIZON)
@@ -130,6 +132,7 @@ def test_new_start_goal_or_map_data_does_not_recompile(rmap):
     assert _plan._cache_size() == size
 
 
+@pytest.mark.slow
 def test_plan_composes_with_jit_vmap_and_grad(rmap):
     """The caller owns the transforms: jit the plan, vmap it over goals, grad its cost."""
     planner = MPPI(samples=8, iterations=2, anchor_end=True)
@@ -150,6 +153,7 @@ def test_plan_composes_with_jit_vmap_and_grad(rmap):
     assert grad.shape == (3,) and np.all(np.isfinite(np.asarray(grad)))
 
 
+@pytest.mark.slow
 def test_own_dynamics_and_summed_cost():
     """A double integrator in 2-D (the user's world model) driven to a target: every
     planner lowers the cost well below doing nothing, the gradient planner near zero."""
@@ -182,6 +186,7 @@ def test_own_dynamics_and_summed_cost():
     np.testing.assert_allclose(np.asarray(states), [[0.5, 0.5], [1.0, 1.0], [1.5, 1.5]])
 
 
+@pytest.mark.slow
 def test_a_nan_cost_never_wins():
     """Candidates whose cost is NaN (a corrupt rollout) are never chosen or averaged in."""
 
@@ -199,6 +204,7 @@ def test_a_nan_cost_never_wins():
         assert np.all(np.isfinite(np.asarray(out.states)))
 
 
+@pytest.mark.slow
 def test_multi_held_map_plans_the_chosen_object():
     two = hazard_map(m=2)
     # object 1 has nothing to fear anywhere
@@ -213,6 +219,7 @@ def test_multi_held_map_plans_the_chosen_object():
         PathCost()(PathParams(two, jnp.asarray(START), jnp.asarray(GOAL)), line, line)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "kwargs, match",
     [
@@ -249,6 +256,7 @@ def test_bad_planner_settings_are_named(make, match):
         make()
 
 
+@pytest.mark.slow
 def test_projection_leaves_every_ball_and_keeps_outside_points(rmap):
     """Waypoints in and around the hazard's overlapping α-balls: after the projection all
     are outside the union (clearance ≥ 0); those already outside do not move."""

@@ -21,8 +21,6 @@ from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.sim import World, WorldConfig
 from jaxrisk.writers.recording import write_npz
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 SMALL = dict(features=16, height=48, width=64, focal=55.0, frames=12, seed=4)
 NEW = ("thermos mug", "cup")
 
@@ -63,6 +61,7 @@ def test_adapt_config_validation():
             AdaptConfig(**{field: value})
 
 
+@pytest.mark.slow
 def test_the_anchor_term_is_the_squared_distance_to_the_bundle(trained):
     from jaxrisk.storage.bundles import load_bundle
 
@@ -91,6 +90,7 @@ def test_the_anchor_term_is_the_squared_distance_to_the_bundle(trained):
     assert anchored - plain == pytest.approx(0.5 * drift, rel=1e-4)
 
 
+@pytest.mark.slow
 def test_adaptation_fits_the_new_rows_keeps_the_model_and_the_anchor_holds(trained):
     from jaxrisk.readers.recording import read_recording
     from jaxrisk.storage.bundles import load_bundle
@@ -127,6 +127,7 @@ def test_adaptation_fits_the_new_rows_keeps_the_model_and_the_anchor_holds(train
         adapt_likelihood(bundle.model, wrong, None, cfg, progress=False)
 
 
+@pytest.mark.slow
 def test_adapt_command_adds_the_new_category_and_carries_the_files(trained, capsys):
     from jaxrisk.storage.bundles import load_bundle
 
@@ -170,6 +171,7 @@ def test_adapt_command_adds_the_new_category_and_carries_the_files(trained, caps
     capsys.readouterr()
 
 
+@pytest.mark.slow
 def test_adapt_command_user_errors(trained, capsys):
     tmp, _, new = trained
 
@@ -193,6 +195,7 @@ def test_adapt_command_user_errors(trained, capsys):
     assert not (tmp / "X").exists()
 
 
+@pytest.mark.slow
 def test_no_command_writes_over_the_embedded_default(trained, capsys):
     from jaxrisk.storage.shipped import data_path, default_bundle_path
 
@@ -215,6 +218,7 @@ def test_no_command_writes_over_the_embedded_default(trained, capsys):
     assert before == {p: os.path.getmtime(os.path.join(default, p)) for p in os.listdir(default)}
 
 
+@pytest.mark.slow
 def test_a_trained_bundle_carries_its_replay_file(trained):
     from jaxrisk.train.replay import REPLAY_ROWS, read_replay
 
@@ -227,6 +231,7 @@ def test_a_trained_bundle_carries_its_replay_file(trained):
     np.testing.assert_allclose(norms, 1.0, atol=2e-3)  # float16 storage of unit features
 
 
+@pytest.mark.slow
 def test_train_and_adapt_calibrate_the_prior_from_every_approach(trained, capsys):
     from jaxrisk.storage.bundles import load_bundle
     from jaxrisk.train.prior_calibration import read_approaches

@@ -16,8 +16,6 @@ from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.sim import World, WorldConfig
 from tests.ensemble_helpers import K4, member_networks, run
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 CFG = dataclasses.replace(RiskFieldConfig.tiny(16), heads=2)
 
 
@@ -34,6 +32,7 @@ def leaves(model):
     return [np.asarray(x) for x in jax.tree.leaves(nnx.state(model, nnx.Param))]
 
 
+@pytest.mark.slow
 def test_a_member_trains_as_it_would_alone_and_members_differ(data):
     train, val = data
     cfg = TrainConfig(epochs=3, batch_size=16, learning_rate=3e-3)
@@ -55,6 +54,7 @@ def test_a_member_trains_as_it_would_alone_and_members_differ(data):
     np.testing.assert_allclose(spread([alone, alone], val), 0.0, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_an_interrupted_ensemble_resumes_to_the_uninterrupted_run(data, tmp_path):
     train, val = data
     cfg = TrainConfig(epochs=3, batch_size=16, learning_rate=3e-3)
@@ -71,6 +71,7 @@ def test_an_interrupted_ensemble_resumes_to_the_uninterrupted_run(data, tmp_path
         train_ensemble(CFG, cfg, 3, train, val, resume=True, **part)  # another member count
 
 
+@pytest.mark.slow
 def test_members_validation(data):
     train, _ = data
     for bad in (0, 1.5, True):
@@ -81,6 +82,7 @@ def test_members_validation(data):
 # --- scoring with an ensemble bundle ---------------------------------------------------
 
 
+@pytest.mark.slow
 def test_ensemble_estimates_against_a_float64_reference_of_the_members(ensemble, ens_frames):
     from jaxrisk import ScoreConfig
     from jaxrisk.core.inputs import held_objects
@@ -106,6 +108,7 @@ def test_ensemble_estimates_against_a_float64_reference_of_the_members(ensemble,
     assert (np.diff(upper, axis=-1) >= 0).all() and (upper <= mean + 1e-9).all()
 
 
+@pytest.mark.slow
 def test_identical_members_score_as_one_network_and_upper_is_riskier(bundle, ensemble, ens_frames):
     from jaxrisk import ModelBundle
 
@@ -131,6 +134,7 @@ def test_identical_members_score_as_one_network_and_upper_is_riskier(bundle, ens
     assert float(np.max(np.asarray(upper.frame_values) - np.asarray(mean.frame_values))) > 1e-4
 
 
+@pytest.mark.slow
 def test_ensemble_bundle_round_trip_grad_and_errors(bundle, ensemble, ens_frames, tmp_path):
     from jaxrisk import ScoreConfig, Scorer, held_objects, load_bundle, save_bundle, score
 
@@ -172,6 +176,7 @@ def test_ensemble_bundle_round_trip_grad_and_errors(bundle, ensemble, ens_frames
         ModelBundle.create(bundle.model, bundle.object_lut, bundle.risk_lut, members=[bundle.model])
 
 
+@pytest.mark.slow
 def test_risk_map_takes_the_upper_bound(ensemble, ens_frames):
     from jaxrisk import ScoreConfig, held_objects, risk_map
 
@@ -191,6 +196,7 @@ def test_risk_map_takes_the_upper_bound(ensemble, ens_frames):
     assert not np.allclose(maps["upper"].ctrl, maps["mean"].ctrl)
 
 
+@pytest.mark.slow
 def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
     from jaxrisk import load_bundle
     from jaxrisk.cli import main
@@ -259,6 +265,7 @@ def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
         np.testing.assert_array_equal(a, b[0])
 
 
+@pytest.mark.slow
 def test_an_ensemble_score_inside_a_users_vmap_equals_the_loop(ensemble, ens_frames):
     from jaxrisk import ScoreConfig, Scorer, held_objects, score
 

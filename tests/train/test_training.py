@@ -14,8 +14,6 @@ from jaxrisk.train.dataset import build_pairs, split_by_pairs, split_by_trajecto
 from jaxrisk.world.demonstrator import recording
 from jaxrisk.world.sim import World, WorldConfig
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 CFG = dataclasses.replace(RiskFieldConfig.tiny(16), heads=2)
 
 
@@ -27,6 +25,7 @@ def pairs():
     return data, records
 
 
+@pytest.mark.slow
 def test_pipeline_gives_monotone_targets_and_support_pairs(pairs):
     data, records = pairs
     assert len(data) > 10 and data.held.shape[1] == 16
@@ -38,6 +37,7 @@ def test_pipeline_gives_monotone_targets_and_support_pairs(pairs):
     np.testing.assert_allclose(np.linalg.norm(data.held, axis=1), 1.0, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_split_by_trajectory_never_shares_a_trajectory(pairs):
     data, _ = pairs
     train, val = split_by_trajectory(data.trajectory, 0.3, seed=0)
@@ -53,6 +53,7 @@ def leaves(model):
     return [np.asarray(x) for x in jax.tree_util.tree_leaves(nnx.state(model, nnx.Param))]
 
 
+@pytest.mark.slow
 def test_two_step_smoke_run_and_exact_resume(pairs, tmp_path):
     data, _ = pairs
     train_mask, val_mask = split_by_trajectory(data.trajectory, 0.3, seed=0)
@@ -86,6 +87,7 @@ def test_two_step_smoke_run_and_exact_resume(pairs, tmp_path):
         )
 
 
+@pytest.mark.slow
 def test_keys_by_purpose_and_a_donated_step(pairs):
     data, _ = pairs
     keys = fit.keys(0)
@@ -104,6 +106,7 @@ def test_keys_by_purpose_and_a_donated_step(pairs):
     assert jax.tree_util.tree_structure(new) == jax.tree_util.tree_structure(state)
 
 
+@pytest.mark.slow
 def test_training_lowers_the_loss(pairs):
     data, _ = pairs
     _, history = fit.train(
@@ -116,6 +119,7 @@ def test_training_lowers_the_loss(pairs):
     assert history[-1]["train_mse"] < 0.7 * history[0]["train_mse"]
 
 
+@pytest.mark.slow
 def test_training_stops_when_validation_stalls(pairs):
     data, _ = pairs
     n = len(data)
@@ -126,6 +130,7 @@ def test_training_stops_when_validation_stalls(pairs):
     assert len(history) < 300 and len(history) - 1 - int(np.argmin(vals)) == 3
 
 
+@pytest.mark.slow
 def test_train_command_on_recording_files(tmp_path, capsys):
     from jaxrisk import ScoreConfig, Scorer, held_objects, load_bundle
     from jaxrisk.cli import main
@@ -181,6 +186,7 @@ def test_train_command_on_recording_files(tmp_path, capsys):
     )
 
 
+@pytest.mark.slow
 def test_hazard_spearman_clearance_against_dense_float64(pairs):
     """The α-clearance statistic (and its ceiling on the targets) against a float64 NumPy
     version: each item's mean control values, the Bernstein CDF sampled densely, the first
@@ -236,6 +242,7 @@ def test_closest_targets_put_the_step_at_each_trajectorys_closest_approach():
         build_pairs(recs, progress=False, target="mean")
 
 
+@pytest.mark.slow
 def test_build_default_streams_recordings_and_reports_both_statistics(tmp_path):
     import json
 

@@ -9,9 +9,8 @@ import pytest
 from jaxrisk.cli import main
 from jaxrisk.storage.shipped import default_bundle
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
 
-
+@pytest.mark.slow
 def test_default_bundle_loads_and_knows_the_demo_objects():
     bundle = default_bundle()
     assert len(bundle.categories) == 338 and bundle.config.max_distance == 0.5
@@ -19,6 +18,7 @@ def test_default_bundle_loads_and_knows_the_demo_objects():
     assert p_safe <= 0.25 and reason == "spillage"  # the graded 1, calibrated or not
 
 
+@pytest.mark.slow
 def test_demo_writes_images_values_curves_and_ranking(tmp_path, capsys):
     rrd = str(tmp_path) + ".rrd"
     assert main(["demo", "--out", str(tmp_path), "--frames", "6", "--rerun", rrd]) == 0

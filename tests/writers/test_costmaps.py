@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from jaxrisk import CostMap, FrameMean, ScoreConfig
 from jaxrisk.maps.costmap import costmap_frame_values
 from jaxrisk.writers.costmaps import export_costmap
-from tests.maps.test_costmap import trilinear64  # the float64 reference of the costmap
+from tests.helpers import trilinear64  # the float64 reference of the costmap
 
 SHAPE = (7, 5, 3)  # nodes: one compiled query per resolution
 

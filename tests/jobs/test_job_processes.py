@@ -16,8 +16,6 @@ import pytest
 
 from tests import batch_fixtures as fx
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 LENGTHS = [6, 150, 4, 150, 5, 150, 3]  # process 1 of 2 gets the long ones
 CORRUPT = (4,)
 
@@ -71,6 +69,7 @@ def reference(job):
     return out, run
 
 
+@pytest.mark.slow
 def test_one_process_reports_the_corrupt_recording(job, reference):
     out, run = reference
     summary = json.load(open(os.path.join(out, "merged", "summary.json")))
@@ -95,6 +94,7 @@ def _done(out: str, name: str) -> bool:
     return os.path.isfile(os.path.join(out, "recordings", name, "record.json"))
 
 
+@pytest.mark.slow
 def test_two_processes_killed_and_rerun_equal_one(job, reference):
     root, argv = job
     out = os.path.join(root, "two")
@@ -149,6 +149,7 @@ def test_two_processes_killed_and_rerun_equal_one(job, reference):
         assert [e["recording"] for e in ranking[held]] == [e["recording"] for e in expected[held]]
 
 
+@pytest.mark.slow
 def test_slurm_detection_with_distributed(job, reference):
     """``srun jaxrisk batch --distributed``: JAX finds the coordinator, count and rank in
     SLURM's variables (faked here for two tasks on this host)."""
@@ -168,6 +169,7 @@ def test_slurm_detection_with_distributed(job, reference):
     _same(_values(out), _values(reference[0]))
 
 
+@pytest.mark.slow
 def test_a_process_given_other_arguments_stops_the_job_without_a_hang(job):
     root, argv = job
     out = os.path.join(root, "mismatch")

@@ -17,8 +17,6 @@ from jaxrisk.writers.recording import write_npz  # noqa: E402
 from tests.conftest import CATEGORIES  # noqa: E402
 from tests.torch_helpers import tiny_dinov3  # noqa: E402
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 T, H, W = 3, 32, 48
 
 
@@ -56,6 +54,7 @@ def files(tmp_path_factory):
     return root, recs
 
 
+@pytest.mark.slow
 def test_held_position_is_the_back_projected_mask_centroid(files):
     _, recs = files
     rec = recs[0]
@@ -71,6 +70,7 @@ def test_held_position_is_the_back_projected_mask_centroid(files):
     )
 
 
+@pytest.mark.slow
 def test_recordings_euclidean(files, capsys):
     root, _ = files
     out = root / "out_rec"
@@ -113,6 +113,7 @@ def _check_rerun(rrd, rows, ranking) -> None:
         assert len(got[f"/{rec}/camera/risk/knife"]) == T and len(got[f"/{rec}/camera/rgb"]) == T
 
 
+@pytest.mark.slow
 def test_rgb_batch_reference_image_shift_trick(files):
     root, _ = files
     out = root / "out_batch"
@@ -126,6 +127,7 @@ def test_rgb_batch_reference_image_shift_trick(files):
         assert np.isfinite(f["risk"]).all()
 
 
+@pytest.mark.slow
 def test_errors(files, capsys):
     root, _ = files
     base = ["score", "--bundle", str(root / "bundle"), "--out", str(root / "out_err")]

@@ -15,8 +15,6 @@ from jaxrisk.world.demo_plan import scene_observation
 from jaxrisk.world.sim import World, WorldConfig
 from jaxrisk.writers.ply import read_ply
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 HORIZON = 8
 SMALL = ["--samples", "32", "--iterations", "3", "--horizon", str(HORIZON)]
 
@@ -56,6 +54,7 @@ def single_plan(observation, tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_plan_writes_every_file_and_they_parse_back(observation, single_plan, capsys):
     out = single_plan
     assert sorted(os.listdir(out)) == ["map", "plan.csv", "plan.json", "plan.png"]
@@ -86,6 +85,7 @@ def test_plan_writes_every_file_and_they_parse_back(observation, single_plan, ca
     assert "plan risk" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "change, match",
     [
@@ -108,6 +108,7 @@ def test_user_errors_are_one_line(observation, tmp_path, capsys, change, match):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_a_directory_with_other_files_is_never_replaced(observation, tmp_path, capsys):
     keep = tmp_path / "mine"
     keep.mkdir()
@@ -117,6 +118,7 @@ def test_a_directory_with_other_files_is_never_replaced(observation, tmp_path, c
     assert (keep / "notes.txt").read_text() == "precious"
 
 
+@pytest.mark.slow
 def test_an_observation_without_features_is_named(tmp_path, capsys):
     bad = tmp_path / "bad.npz"
     np.savez(bad, depth=np.ones((4, 4)), intrinsics=np.ones(4), features=np.ones((2, 2)))
@@ -141,6 +143,7 @@ def test_an_observation_without_features_is_named(tmp_path, capsys):
     assert "features must be [t, h, w, c]" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_an_observation_with_poses_uses_every_frame(observation, single_plan, tmp_path, capsys):
     """Two views with camera-to-world poses: the map holds both frames' points."""
     path, start, goal = observation
@@ -171,6 +174,7 @@ def test_an_observation_with_poses_uses_every_frame(observation, single_plan, tm
     assert "this one has poses" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_ctrl_c_is_one_line_and_leaves_no_output(observation, tmp_path, capsys, monkeypatch):
     import jaxrisk.plan.paths as paths
 
@@ -183,6 +187,7 @@ def test_ctrl_c_is_one_line_and_leaves_no_output(observation, tmp_path, capsys, 
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
 def test_matmul_dtype_is_one_switch_for_both_networks(dtype, tmp_path):
     from jaxrisk.cli import parser
@@ -198,6 +203,7 @@ def test_matmul_dtype_is_one_switch_for_both_networks(dtype, tmp_path):
     assert plan.matmul_dtype == dtype
 
 
+@pytest.mark.slow
 def test_a_bfloat16_plan_records_its_precision(
     observation, single_plan, tmp_path, monkeypatch, capsys
 ):
@@ -216,6 +222,7 @@ def test_a_bfloat16_plan_records_its_precision(
     assert doc["plan"]["risk"] <= doc["straight_line"]["risk"] + 1e-6
 
 
+@pytest.mark.slow
 def test_the_corridor_planner_writes_a_certified_curve(observation, tmp_path, capsys):
     out, rrd = tmp_path / "corridor", tmp_path / "corridor.rrd"
     argv = args(observation, out, "--planner", "corridor", "--pieces", "8", "--rerun", str(rrd))
@@ -244,6 +251,7 @@ def test_the_corridor_planner_writes_a_certified_curve(observation, tmp_path, ca
     np.testing.assert_allclose(strip, table[:, 1:4], atol=1e-5)  # the curve as plan.csv has it
 
 
+@pytest.mark.slow
 def test_the_corridor_planner_names_a_start_inside_a_ball(observation, tmp_path, capsys):
     path, start, goal = observation
     inside = [0.02, -0.02, start[2] + 0.1]  # under the cup's path: the laptop's ball
@@ -255,6 +263,7 @@ def test_the_corridor_planner_names_a_start_inside_a_ball(observation, tmp_path,
     assert json.loads((tmp_path / "c" / "plan.json").read_text())["corridor"]["notes"]
 
 
+@pytest.mark.slow
 def test_a_plan_on_the_costmap_is_reranked_on_the_map_and_exported(observation, tmp_path, capsys):
     out = tmp_path / "plan"
     assert main(args(observation, out, "--costmap", "0.05")) == 0

@@ -13,8 +13,6 @@ from jaxrisk.readers.recording import read_directory, read_npz
 from jaxrisk.writers.recording import write_directory, write_npz
 from tests import batch_fixtures as fx
 
-pytestmark = pytest.mark.slow  # commands end to end
-
 GRID = (3, 4, 32)  # h, w, c of the feature grids (the tiny bundle's c = 32)
 
 
@@ -61,6 +59,7 @@ def _reference(bundle_path: str, path: str) -> np.ndarray:
     return np.asarray(result.frame_values)[0]
 
 
+@pytest.mark.slow
 def test_batch_scores_the_recordings_own_feature_grids(dataset, tmp_path, capsys):
     _, bundle, paths, _ = dataset
     manifest = _manifest(str(tmp_path), "m.txt", paths)
@@ -94,6 +93,7 @@ def test_batch_scores_the_recordings_own_feature_grids(dataset, tmp_path, capsys
     assert settings["backbone"] is None and "feature grids" in settings["inputs"]
 
 
+@pytest.mark.slow
 def test_a_recording_without_features_is_named_before_anything_runs(dataset, tmp_path, capsys):
     root, bundle, paths, plain = dataset
     manifest = _manifest(str(tmp_path), "m.txt", [paths[0], plain, paths[1]])
@@ -111,6 +111,7 @@ def test_a_recording_without_features_is_named_before_anything_runs(dataset, tmp
     assert "--held-image needs --backbone" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_the_report_shows_the_ranking_curves_and_settings_in_a_browser(dataset, tmp_path):
     """report.html of a finished job, opened in headless chromium with the network off."""
     import re
@@ -157,6 +158,7 @@ def test_the_report_shows_the_ranking_curves_and_settings_in_a_browser(dataset, 
     assert main(["report", str(tmp_path)]) == 2  # not a job folder: one error line
 
 
+@pytest.mark.slow
 def test_score_takes_recordings_with_feature_grids_without_a_backbone(dataset, tmp_path, capsys):
     root, bundle, paths, plain = dataset
     out = tmp_path / "scores"

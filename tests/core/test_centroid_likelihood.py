@@ -10,7 +10,8 @@ import torch
 from jaxrisk import PointSet, ScoreConfig, Scorer, risk_map
 from jaxrisk.core.prior import PriorConfig
 from jaxrisk.core.stages import cell_fields
-from tests.core.test_stages import reference_cells, unit
+from tests.helpers import unit
+from tests.scorer_reference import reference_cells
 from tests.torch_helpers import torch_twin
 
 PRIOR = PriorConfig(mode="expected", tau=0.5, temperature=12.0)

@@ -14,8 +14,6 @@ from jaxrisk.core.prior import PriorConfig
 from jaxrisk.core.stages import grid_cells, nearest_index
 from jaxrisk.core.values import EMPTY_RISK
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 B, T, h, w, H, W, C = 2, 3, 3, 4, 12, 14, 32
 K = np.array([15.0, 13.0, 6.5, 5.5], np.float32)
 CELLS = ScoreConfig(resolution="cells", prior=PriorConfig(tau=0.5))
@@ -79,6 +77,7 @@ def reference(bundle, data, config):
     return out
 
 
+@pytest.mark.slow
 def test_cells_equal_a_float64_reference_of_one_point_per_cell(bundle, data):
     got = jax.jit(score, static_argnames="config")(bundle, batch(data), CELLS)
     np.testing.assert_allclose(
@@ -91,6 +90,7 @@ def test_cells_equal_a_float64_reference_of_one_point_per_cell(bundle, data):
     assert got.images is None
 
 
+@pytest.mark.slow
 def test_invalid_frames_positions_and_depth_are_never_safer(bundle, data):
     feats, pos, depth = data["features"].copy(), data["pos"].copy(), data["depth"].copy()
     feats[1, 0, 0, 0, 0] = np.nan  # a corrupt frame
@@ -105,6 +105,7 @@ def test_invalid_frames_positions_and_depth_are_never_safer(bundle, data):
         ScoreConfig(resolution="cells", outputs="images")
 
 
+@pytest.mark.slow
 def test_inside_a_users_jit_vmap_and_grad(bundle, data):
     cfg = dataclasses.replace(CELLS, frame_stat=FrameMean())
 
@@ -120,6 +121,7 @@ def test_inside_a_users_jit_vmap_and_grad(bundle, data):
     np.testing.assert_allclose(many(shifted), np.stack(loop), atol=1e-6)
 
 
+@pytest.mark.slow
 def test_cells_with_the_centroid_likelihood_and_depth_distance(bundle, data):
     fast = dataclasses.replace(CELLS, likelihood="centroids", frame_stat=FrameQuantile(0.5))
     got = score(bundle, batch(data), fast)
@@ -131,6 +133,7 @@ def test_cells_with_the_centroid_likelihood_and_depth_distance(bundle, data):
     assert np.abs(np.asarray(by_depth.frame_values) - np.asarray(grid.frame_values)).max() < 0.15
 
 
+@pytest.mark.slow
 def test_the_scorer_keeps_the_centroid_curves_of_its_held_objects(bundle, data):
     from jaxrisk.core.stages import likelihood_weights, network_constants
 

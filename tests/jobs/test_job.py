@@ -21,8 +21,6 @@ from jaxrisk.readers.sources import open_recording
 from jaxrisk.storage.bundles import load_bundle
 from tests import batch_fixtures as fx
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 LENGTHS = [5, 3, 7, 4]
 OPTIONS = BatchOptions(chunk=4, loaders=2)
 
@@ -51,6 +49,7 @@ def _quiet(line: str) -> None:
     pass
 
 
+@pytest.mark.slow
 def test_results_equal_scoring_each_recording_alone(env):
     root, rgbd, held = env
     out, entries = _job(os.path.join(root, "equal"))
@@ -79,6 +78,7 @@ def test_results_equal_scoring_each_recording_alone(env):
     assert summary["processes"][0]["scored"] == 4 and summary["frames"] == sum(LENGTHS)
 
 
+@pytest.mark.slow
 def test_a_corrupt_recording_is_reported_and_the_rest_complete(env):
     root, rgbd, held = env
     out, entries = _job(os.path.join(root, "corrupt"), corrupt=(1,))
@@ -101,6 +101,7 @@ def test_a_corrupt_recording_is_reported_and_the_rest_complete(env):
     assert not os.path.exists(os.path.join(out, "failed", "rec_01.json"))
 
 
+@pytest.mark.slow
 def test_a_failure_record_that_cannot_be_written_fails_that_recording_alone(env, monkeypatch):
     """A recording whose own failure cannot be recorded (the file system refuses the name,
     the disk is full) is failed in the summary; the others are scored and merged."""
@@ -124,6 +125,7 @@ def test_a_failure_record_that_cannot_be_written_fails_that_recording_alone(env,
     assert os.path.isfile(os.path.join(out, "report.html"))
 
 
+@pytest.mark.slow
 def test_a_chunk_over_the_memory_budget_fails_each_recording_with_the_reason(env):
     root, rgbd, held = env
     out, entries = _job(os.path.join(root, "budget"))
@@ -134,6 +136,7 @@ def test_a_chunk_over_the_memory_budget_fails_each_recording_with_the_reason(env
     assert all(f["stage"] == "open" and "memory budget" in f["error"] for f in merged["failed"])
 
 
+@pytest.mark.slow
 def test_rerun_skips_what_is_done_and_redoes_what_changed(env):
     root, rgbd, held = env
     out, entries = _job(os.path.join(root, "resume"))
@@ -163,6 +166,7 @@ def test_rerun_skips_what_is_done_and_redoes_what_changed(env):
     shutil.rmtree(partial)
 
 
+@pytest.mark.slow
 def test_other_settings_are_refused_unless_restarted(env):
     root, rgbd, held = env
     out, entries = _job(os.path.join(root, "settings"))
@@ -190,6 +194,7 @@ def test_other_settings_are_refused_unless_restarted(env):
         run_batch(fast, other, entries[:1], out, OPTIONS, log=_quiet)
 
 
+@pytest.mark.slow
 def test_pictures_and_a_foreign_out_folder(env):
     root, rgbd, held = env
     out, entries = _job(os.path.join(root, "pictures"))
@@ -210,6 +215,7 @@ def test_pictures_and_a_foreign_out_folder(env):
         run_batch(rgbd, held, entries, foreign, OPTIONS, log=_quiet)
 
 
+@pytest.mark.slow
 def test_one_run_per_process_and_one_manifest_for_all(env):
     from jaxrisk.jobs import folder as batch_records
 
@@ -231,6 +237,7 @@ def test_one_run_per_process_and_one_manifest_for_all(env):
         batch_records.check_job(out, "0" * 16, entries)
 
 
+@pytest.mark.slow
 def test_a_frame_that_does_not_decode_fails_its_recording_at_decode(env):
     from jaxrisk.jobs.manifest import parse_manifest
     from jaxrisk.readers.recording import read_npz

@@ -17,8 +17,6 @@ from tests import sources_fixtures as fx  # noqa: E402
 from tests.conftest import CATEGORIES  # noqa: E402
 from tests.torch_helpers import tiny_dinov3  # noqa: E402
 
-pytestmark = pytest.mark.slow  # end to end or many compilations: -m "not slow" skips it
-
 
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
@@ -49,6 +47,7 @@ def _rows(out):
         return list(csv.DictReader(fh))
 
 
+@pytest.mark.slow
 def test_authors_folder_bag_and_project(env, capsys):
     root, p, base = env
     out = os.path.join(root, "out")
@@ -74,6 +73,7 @@ def test_authors_folder_bag_and_project(env, capsys):
     assert sum(r["recording"] == "bag" for r in rows) == 2 * (fx.T - 1)  # one dropped
 
 
+@pytest.mark.slow
 def test_video_euclidean_with_a_trajectory_file(env, capsys):
     root, p, base = env
     out = os.path.join(root, "out_video")
@@ -93,6 +93,7 @@ def test_video_euclidean_with_a_trajectory_file(env, capsys):
     capsys.readouterr()
 
 
+@pytest.mark.slow
 def test_errors_are_one_line(env, capsys):
     root, p, base = env
     out = os.path.join(root, "out_err")
@@ -115,6 +116,7 @@ def test_errors_are_one_line(env, capsys):
     assert not os.path.exists(out)
 
 
+@pytest.mark.slow
 def test_help_lists_every_command(capsys):
     with pytest.raises(SystemExit):
         main(["score", "--help"])
@@ -122,6 +124,7 @@ def test_help_lists_every_command(capsys):
     assert "--held-trajectory" in text and "examples:" in text and "default: 16" in text
 
 
+@pytest.mark.slow
 def test_pictures_video_and_point_clouds(env, capsys):
     import cv2
 
@@ -171,6 +174,7 @@ def test_pictures_video_and_point_clouds(env, capsys):
     assert "not a jaxrisk score output" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_held_pose_stream_and_automatic_reference_mask(env, capsys):
     import cv2
 
@@ -192,6 +196,7 @@ def test_held_pose_stream_and_automatic_reference_mask(env, capsys):
     assert "one --held-pose per --input" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_dataset_root_and_several_paths_in_one_input(env, tmp_path):
     root, p, base = env
     dataset = tmp_path / "dataset"
