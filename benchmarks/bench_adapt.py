@@ -95,7 +95,7 @@ def new_object(world, first: int, count: int, via=None):
 
 def spearman(model, pairs, world) -> float:
     from jaxrisk.train.dataset import SUPPORT
-    from jaxrisk.train.evaluate import hazard_spearman
+    from jaxrisk.train.hazard_metrics import hazard_spearman
 
     names = {n: i for i, n in enumerate(world.names)}
     hazard = lambda a, b: world.hazard[names[a], names[b]]  # noqa: E731
@@ -127,8 +127,8 @@ def main() -> None:
     from jaxrisk.storage.shipped import default_bundle, default_bundle_path
     from jaxrisk.train import fit
     from jaxrisk.train.adapt import adapt_likelihood
+    from jaxrisk.train.adapt_bundle import adapt_bundle
     from jaxrisk.train.adapt_config import AdaptConfig
-    from jaxrisk.train.adaptation import adapt_bundle
     from jaxrisk.train.dataset import build_pairs
     from jaxrisk.train.pipeline import default_model, default_split
     from jaxrisk.train.replay import read_replay

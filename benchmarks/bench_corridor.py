@@ -85,8 +85,8 @@ def map_rows(args, rows, label, rmap, start, goal, waypoint) -> None:
     from jaxrisk.maps.buffer import buffer_radii
     from jaxrisk.maps.query import map_trajectory_values
     from jaxrisk.plan import plan_path
-    from jaxrisk.plan.corridor import balls_of
-    from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
+    from jaxrisk.plan.corridor import CorridorPlanner, plan_corridor
+    from jaxrisk.plan.polytopes import balls_of
     from jaxrisk.plan.smooth import CurveConfig
 
     balls = balls_of(rmap, buffer_radii(rmap, 0.1))

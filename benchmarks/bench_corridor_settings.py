@@ -51,7 +51,7 @@ def main() -> None:
     from jaxrisk.evaluate.run import trained_demonstrator, trained_world_seed
     from jaxrisk.evaluate.scenes import trajectory_scene
     from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol, planned_paths, scene_map
-    from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
+    from jaxrisk.plan.corridor import CorridorPlanner, plan_corridor
     from jaxrisk.plan.smooth import CurveConfig
     from jaxrisk.storage.bundles import load_bundle
     from jaxrisk.storage.shipped import default_bundle

@@ -28,7 +28,7 @@ def main() -> None:
     from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
     from jaxrisk.train import fit
     from jaxrisk.train.dataset import SUPPORT, build_pairs
-    from jaxrisk.train.evaluate import hazard_spearman
+    from jaxrisk.train.hazard_metrics import hazard_spearman
     from jaxrisk.train.pipeline import default_model, default_split
     from jaxrisk.world.demonstrator import recording
     from jaxrisk.world.sim import World, WorldConfig

@@ -171,7 +171,7 @@ def _stub(monkeypatch) -> None:
     import jaxrisk.evaluate.run
     import jaxrisk.jobs.job
     import jaxrisk.jobs.stream
-    import jaxrisk.train.adaptation
+    import jaxrisk.train.adapt_bundle
     import jaxrisk.train.pipeline
 
     def reached(*args, **kwargs):
@@ -190,7 +190,7 @@ def _stub(monkeypatch) -> None:
         (jaxrisk.core.inputs, "held_objects"),  # plan: the observation read
         (jaxrisk.evaluate.run, "evaluate_bundle"),
         (jaxrisk.jobs.job, "run_batch"),
-        (jaxrisk.train.adaptation, "adapt_bundle"),
+        (jaxrisk.train.adapt_bundle, "adapt_bundle"),
     ):
         monkeypatch.setattr(module, name, reached)
     monkeypatch.setattr(jaxrisk.train.pipeline, "train_on_recordings", train_reads_then_reached)

@@ -29,7 +29,7 @@ from jaxrisk.train.dataset import (
     split_by_pairs,
     split_by_trajectory,
 )
-from jaxrisk.train.evaluate import hazard_spearman
+from jaxrisk.train.hazard_metrics import hazard_spearman
 from jaxrisk.train.luts import build_object_lut, risk_lut_from_csv
 from jaxrisk.train.prior_calibration import approaches_from_records, prior_outputs
 from jaxrisk.train.prior_calibration import calibrate_prior as calibrate

@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from jaxrisk.readers.recording import read_recording
     from jaxrisk.storage.bundles import bundle_prior, extra_files, load_bundle, save_bundle
     from jaxrisk.storage.shipped import check_bundle_output
-    from jaxrisk.train.adaptation import adapt_bundle
+    from jaxrisk.train.adapt_bundle import adapt_bundle
     from jaxrisk.train.prior_calibration import (
         CALIBRATION_FILE,
         read_approaches,

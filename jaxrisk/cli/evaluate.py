@@ -355,7 +355,7 @@ def run(args) -> int:
         bundle_name=args.bundle or "embedded default",
         progress=not args.no_progress,
     )
-    from jaxrisk.evaluate.report import (
+    from jaxrisk.evaluate.outputs import (
         curve_table,
         kinds_table,
         recorded_table,

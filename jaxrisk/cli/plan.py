@@ -39,7 +39,7 @@ def check_counts(args) -> None:
     library checks them again where it reads them)."""
     distance = float(np.linalg.norm(np.subtract(args.goal, args.start)))
     if args.planner == "corridor":
-        from jaxrisk.plan.corridor_planner import check_corridor_budget
+        from jaxrisk.plan.corridor import check_corridor_budget
 
         check_corridor_budget(corridor_planner(args), args.pieces, distance)
     else:
@@ -83,8 +83,8 @@ def cmd_plan(args) -> int:
     from jaxrisk.maps.build import risk_map
     from jaxrisk.maps.riskmap import PointSet
     from jaxrisk.plan.costs import held_object
+    from jaxrisk.plan.outcome import HAZARD_DISTANCE, picture_data, plan_report
     from jaxrisk.plan.paths import plan_path
-    from jaxrisk.plan.report import HAZARD_DISTANCE, picture_data, plan_report
     from jaxrisk.readers.observation import read_observation
     from jaxrisk.storage.bundles import load_bundle
     from jaxrisk.storage.shipped import default_bundle
@@ -246,8 +246,8 @@ def add_corridor_options(pl) -> None:
 
 
 def corridor_planner(args):
-    """The :class:`~jaxrisk.plan.corridor_planner.CorridorPlanner` of the options."""
-    from jaxrisk.plan.corridor_planner import CorridorPlanner
+    """The :class:`~jaxrisk.plan.corridor.CorridorPlanner` of the options."""
+    from jaxrisk.plan.corridor import CorridorPlanner
     from jaxrisk.plan.smooth import CurveConfig
 
     return CorridorPlanner(
@@ -266,9 +266,9 @@ def cmd_corridor(args, rmap, map_s: float, on_plan=None) -> int:
     from jaxrisk.cli.logs import log
     from jaxrisk.cli.timing import timed
     from jaxrisk.maps.buffer import buffer_radii
-    from jaxrisk.plan.corridor import balls_of
-    from jaxrisk.plan.corridor_planner import plan_corridor
+    from jaxrisk.plan.corridor import plan_corridor
     from jaxrisk.plan.costs import held_object
+    from jaxrisk.plan.polytopes import balls_of
     from jaxrisk.plan.seeds import clearance_at
     from jaxrisk.writers.corridor_picture import corridor_figure, section
     from jaxrisk.writers.corridors import (

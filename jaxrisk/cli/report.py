@@ -4,9 +4,9 @@ import os
 
 
 def cmd_report(args) -> int:
-    from jaxrisk.evaluate.html import write_evaluation_report
+    from jaxrisk.evaluate.report_page import write_evaluation_report
     from jaxrisk.jobs.folder import MARKER
-    from jaxrisk.jobs.report import write_job_report
+    from jaxrisk.jobs.report_page import write_job_report
 
     folder = args.folder
     if not os.path.isdir(folder):

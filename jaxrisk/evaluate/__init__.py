@@ -12,5 +12,6 @@
   seen and of unseen categories;
 - ``scenes``: the held-out scenes both use; ``bootstrap``: their paired 95 % intervals;
 - ``run``: :func:`~jaxrisk.evaluate.run.evaluate_bundle`, both, written as one output set
-  with ``report`` (tables, CSVs, pictures) and ``html`` (report.html) (``jaxrisk evaluate``).
+  with ``outputs`` (tables, CSVs, pictures) and ``report_page`` (report.html)
+  (``jaxrisk evaluate``).
 """

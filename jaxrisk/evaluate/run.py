@@ -17,11 +17,8 @@ from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.prior import RiskLUT
 from jaxrisk.evaluate.curve import demonstration_curve, parse_counts
 from jaxrisk.evaluate.flow_policy import FlowPolicyConfig
-from jaxrisk.evaluate.html import write_evaluation_report
 from jaxrisk.evaluate.learners import check_learners_budget
-from jaxrisk.evaluate.policy import PolicyConfig
-from jaxrisk.evaluate.recorded import Carries, recordings_protocol
-from jaxrisk.evaluate.report import (
+from jaxrisk.evaluate.outputs import (
     curve_picture,
     demonstration_curve_csv,
     dtw_boxplot,
@@ -30,6 +27,9 @@ from jaxrisk.evaluate.report import (
     top_view,
     trajectories_csv,
 )
+from jaxrisk.evaluate.policy import PolicyConfig
+from jaxrisk.evaluate.recorded import Carries, recordings_protocol
+from jaxrisk.evaluate.report_page import write_evaluation_report
 from jaxrisk.evaluate.trajectory_protocol import (
     TrajectoryProtocol,
     observer,

@@ -5,7 +5,7 @@ Per held-out scene (:func:`~jaxrisk.evaluate.scenes.trajectory_scene`) the stati
 object, and each method plans from the pick to the place at the carry height:
 
 - ``corridor``: the paper's planner — α = 0.1 balls, safe polytopes, minimum-jerk curve
-  (:func:`~jaxrisk.plan.corridor_planner.plan_corridor`, in a 2 cm slab at the carry height);
+  (:func:`~jaxrisk.plan.corridor.plan_corridor`, in a 2 cm slab at the carry height);
 - ``mppi``: MPPI on the risk map's trajectory value with the α-ball penalty (planar);
 - ``straight``: the straight line;
 - ``uniform radius``: the corridor planner around one radius for every object point
@@ -49,9 +49,9 @@ from jaxrisk.evaluate.raters import carried_positions, path_metrics
 from jaxrisk.evaluate.scenes import evaluation_rng, trajectory_scene
 from jaxrisk.maps.buffer import buffer_radii
 from jaxrisk.maps.build import risk_map
-from jaxrisk.plan.corridor import Balls
-from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
+from jaxrisk.plan.corridor import CorridorPlanner, plan_corridor
 from jaxrisk.plan.costs import PathCost, PathParams, held_object
+from jaxrisk.plan.polytopes import Balls
 from jaxrisk.plan.problem import Problem
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
 from jaxrisk.world.demo_plan import PLANNER, planar, scene_observation

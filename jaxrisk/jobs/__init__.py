@@ -2,5 +2,5 @@
 and dataset jobs: ``manifest`` (which recordings) → ``prefetch`` (loader threads) →
 ``inputs`` (options, recordings opened and hashed with ``digests``) → ``job`` (every
 recording scored, resumably, in ``folder``'s job layout) → ``merge`` (the merged table)
-→ ``report`` (the job's report.html).
+→ ``report_page`` (the job's report.html).
 """

@@ -375,7 +375,7 @@ def run_batch(
 
 def _write_report(out: str, log) -> str | None:
     """``report.html`` of the job (a failure to write it is reported, the job stands)."""
-    from jaxrisk.jobs.report import write_job_report
+    from jaxrisk.jobs.report_page import write_job_report
 
     try:
         return write_job_report(out)

@@ -7,23 +7,23 @@
 - :mod:`jaxrisk.plan.costs` — the held-object path on a risk map: :class:`PathCost`,
   :class:`PathParams`, :class:`ClearProjection`;
 - :mod:`jaxrisk.plan.paths` — :func:`plan_path`, the checked entry point;
-- :mod:`jaxrisk.plan.corridor_planner` — the paper's planner: :func:`plan_corridor`, a
-  smooth curve certified outside the α-balls (:mod:`~jaxrisk.plan.corridor` polytopes,
+- :mod:`jaxrisk.plan.corridor` — the paper's planner: :func:`plan_corridor`, a
+  smooth curve certified outside the α-balls (:mod:`~jaxrisk.plan.polytopes` polytopes,
   :mod:`~jaxrisk.plan.smooth` QP, :mod:`~jaxrisk.plan.curves`, :mod:`~jaxrisk.plan.seeds`),
-  returning a :mod:`~jaxrisk.plan.corridor_plan`;
-- :mod:`jaxrisk.plan.report` — what a plan's outputs show: per-step values and clearance.
+  returning a :mod:`~jaxrisk.plan.corridor_result`;
+- :mod:`jaxrisk.plan.outcome` — what a plan's outputs show: per-step values and clearance.
 """
 
-from jaxrisk.plan.corridor_planner import CorridorPlan, CorridorPlanner, plan_corridor
+from jaxrisk.plan.corridor import CorridorPlan, CorridorPlanner, plan_corridor
 from jaxrisk.plan.costs import ClearProjection, PathCost, PathParams, held_object, map_bounds
 from jaxrisk.plan.gradient import GradientPlanner
 from jaxrisk.plan.paths import path_problem, plan_path
 from jaxrisk.plan.problem import (
     PlanResult,
     Problem,
-    evaluate,
     integrator,
     rollout,
+    rollout_cost,
     straight_line,
     summed,
     waypoints,
@@ -33,17 +33,16 @@ from jaxrisk.plan.smooth import CurveConfig
 
 __all__ = [
     "CEM",
-    "MPPI",
     "ClearProjection",
     "CorridorPlan",
     "CorridorPlanner",
     "CurveConfig",
     "GradientPlanner",
+    "MPPI",
     "PathCost",
     "PathParams",
     "PlanResult",
     "Problem",
-    "evaluate",
     "held_object",
     "integrator",
     "map_bounds",
@@ -51,6 +50,7 @@ __all__ = [
     "plan_corridor",
     "plan_path",
     "rollout",
+    "rollout_cost",
     "straight_line",
     "summed",
     "waypoints",

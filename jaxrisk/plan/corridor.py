@@ -1,216 +1,280 @@
-"""Safe corridors: one convex polytope per path segment that excludes every α-ball.
+"""The paper's planner: a smooth curve through the free space of the α-buffer union of balls.
 
-The paper's planner keeps the held object out of the union of balls B_j = {x : ‖x − c_j‖ <
-ρ_j} around the scene points (c_j a point, ρ_j its α-buffer radius; SplatNav's ellipsoids
-are balls here). For a segment [a, b] of a seed path that clears every ball, ball j gives
-one half-space, tangent to the ball at its point nearest the segment:
+RGB-D → the risk map's control values per point → the α buffer radius ρ_p of every point
+(:func:`~jaxrisk.buffer_radii`, α = 0.1 in the paper) → balls → a seed path that clears
+them (:mod:`~jaxrisk.plan.seeds`) → one safe polytope per segment
+(:mod:`~jaxrisk.plan.polytopes`, SplatNav's construction) → the minimum-jerk C² piecewise
+Bézier curve with every control point in its polytope (:mod:`~jaxrisk.plan.smooth`, a QP
+solved by qpax). By the convex-hull property the **continuous** curve is outside every
+ball; the plan states its minimum clearance twice — sampled densely, and as the hull
+bound, a certificate no sampling can miss.
 
-    p_j = the point of [a, b] nearest c_j,   n_j = (c_j − p_j) / ‖c_j − p_j‖,
-    H_j = {x : n_j · x ≤ n_j · c_j − ρ_j − m}        (m ≥ 0: a margin).
-
-H_j contains the segment (every x on it has n_j·x ≤ n_j·p_j, since p_j is the projection
-of c_j, and n_j·p_j = n_j·c_j − ‖c_j − p_j‖ < n_j·c_j − ρ_j − m when the segment clears
-the ball by more than m) and excludes the ball (every y in B_j has n_j·y > n_j·c_j − ρ_j).
-Planes are added greedily, nearest ball first; a ball that lies wholly beyond an earlier
-plane (n_k·c_j − ρ_j ≥ n_k·c_k − ρ_k) is excluded already and adds none — SplatNav's
-pruning of redundant planes. The workspace box closes the polytope. Everything is
-vectorised over balls and vmapped over segments (``max_planes`` fixed: one program).
+:func:`plan_corridor` is the checked entry point: host code (the seed search, the QP)
+around the pure, jittable stages — :func:`~jaxrisk.plan.polytopes.corridor` (polytopes),
+:func:`~jaxrisk.plan.corridor_result.certify` (clearance of a curve),
+:mod:`~jaxrisk.plan.curves` (evaluation).
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax import lax
 
-from jaxrisk.maps.buffer import Buffer
-from jaxrisk.maps.radius import Crossing
+import jaxrisk.plan.seeds as seeds
+from jaxrisk.core.budget import check_budget
+from jaxrisk.maps.buffer import buffer_radii
 from jaxrisk.maps.riskmap import RiskMap
+from jaxrisk.plan.corridor_result import CorridorPlan, certify, curve_plan, stay_plan
+from jaxrisk.plan.costs import check_endpoint, held_object, map_bounds
+from jaxrisk.plan.polytopes import Balls, balls_of, corridor, host_float64, trim
+from jaxrisk.plan.smooth import CurveConfig, curve_risk, solve
 
-# planes sit this much (relative to their offset) inside the tangent plane, so that the
-# float32 construction never leaves a ball a rounding error inside: the float64
-# certificate then holds at the margin asked for
-SLOP = 1e-6
 
-
-@jax.tree_util.register_dataclass
+@jax.tree_util.register_static
 @dataclass(frozen=True)
-class Balls:
-    """The obstacles: ``centres [P, 3]``, ``radii [P]`` metres, ``usable [P]`` (false:
-    not an obstacle — a weight-0 slot or a ball of radius 0)."""
-
-    centres: jax.Array
-    radii: jax.Array
-    usable: jax.Array
-
-
-def host_float64(tree):
-    """A pytree (:class:`Balls`, :class:`Corridor`) as NumPy arrays, floats in float64: the
-    host's exact certificate (:func:`hull_bound`) is computed on it."""
-
-    def host(x):
-        x = np.asarray(x)
-        return x.astype(np.float64) if np.issubdtype(x.dtype, np.floating) else x
-
-    return jax.tree_util.tree_map(host, tree)
-
-
-def balls_of(rmap: RiskMap, buffer: Buffer, held: int = 0) -> Balls:
-    """The α-balls of a map's points for held object ``held``.
-
-    A point safe at contact (radius 0) is no obstacle; a never-safe point (radius +∞) is
-    kept with an infinite radius, so that every position is inside it (the planner then
-    refuses the map, naming the point); so is every point of a map built from corrupt
-    features (as :func:`~jaxrisk.clearance` has it: corruption never looks safe).
-    """
-    radius = buffer.radius[held]
-    never = buffer.status[held] == Crossing.NEVER
-    if rmap.corrupt is not None:
-        never = never | rmap.corrupt
-    usable = (rmap.weight > 0) & ((radius > 0) | never)
-    radius = jnp.where(never, jnp.inf, radius)
-    return Balls(rmap.points, jnp.where(usable, radius, 0.0), usable)
-
-
-def nearest_on_segment(a: jax.Array, b: jax.Array, points: jax.Array) -> jax.Array:
-    """The point of the segment [a, b] nearest each of ``points [P, 3]`` → ``[P, 3]``."""
-    ab = b - a
-    t = jnp.clip((points - a) @ ab / jnp.maximum(ab @ ab, 1e-30), 0.0, 1.0)
-    return a + t[:, None] * ab
-
-
-def _array_module(*arrays):
-    return jnp if any(isinstance(a, jax.Array | jax.core.Tracer) for a in arrays) else np
-
-
-def point_clearance(x, balls: Balls):
-    """min_j ‖x − c_j‖ − ρ_j of positions ``x [..., 3]`` (+inf without balls); NumPy in
-    (float64 on the host), NumPy out; JAX in, JAX out (traceable)."""
-    xp = _array_module(x, balls.centres)
-    d = xp.linalg.norm(x[..., None, :] - balls.centres, axis=-1)
-    return xp.min(xp.where(balls.usable, d - balls.radii, xp.inf), axis=-1)
-
-
-@jax.tree_util.register_dataclass
-@dataclass(frozen=True)
-class Corridor:
-    """Safe polytopes of ``S`` segments: {x : normals · x ≤ offsets}.
+class CorridorPlanner:
+    """Settings of the corridor planner (static).
 
     Attributes:
-        normals: ``[S, K, 3]`` outward unit normals (ball planes first, then the 6 box
-            planes; unused slots are 0 · x ≤ 1).
-        offsets: ``[S, K]``.
-        ball: ``[S, K]`` int32 index of the ball each plane comes from (−1: box or unused).
-        planes: ``[S]`` ball planes used.
-        left: ``[S]`` balls not excluded after ``max_planes`` planes (0: the polytope
-            excludes every ball).
-        gap: ``[S]`` the segment's exact clearance to the nearest ball.
-        nearest: ``[S]`` int32 that ball (−1: none).
-        margin: m, metres (static).
+        pieces: S, Bézier pieces (= seed segments; a searched seed may need more).
+        margin: m, metres of clearance asked for beyond the balls.
+        max_planes: ball planes per polytope at most.
+        curve: degree, solver tolerance and the optional risk term
+            (``CurveConfig(risk_weight=…)``; 0, the default, is the paper's planner).
+        speed: mean speed, m/s, that sets the time scale of the curve.
+        grid: the search grid has about grid³ cubic cells, spread over the workspace
+            box (a thin slab: fine cells in its plane), when the straight line is blocked.
+        snap: move a start or goal that lies inside a ball to the nearest safe point
+            (default: an error naming the ball).
+        dt: seconds between the dense samples of ``CorridorPlan.samples``.
     """
 
-    normals: jax.Array
-    offsets: jax.Array
-    ball: jax.Array
-    planes: jax.Array
-    left: jax.Array
-    gap: jax.Array
-    nearest: jax.Array
-    margin: float = field(metadata=dict(static=True), default=0.0)
+    pieces: int = 16
+    margin: float = 0.0
+    max_planes: int = 48
+    curve: CurveConfig = CurveConfig()
+    speed: float = 0.2
+    grid: int = 32
+    snap: bool = False
+    dt: float = 0.02
+
+    def __post_init__(self):
+        for name in ("pieces", "max_planes", "grid"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"CorridorPlanner.{name} must be an int ≥ 1, got {value!r}")
+        for name, want, ok in (
+            ("margin", "≥ 0", lambda v: 0 <= v < np.inf),
+            ("speed", "> 0", lambda v: 0 < v < np.inf),
+            ("dt", "> 0", lambda v: 0 < v < np.inf),
+        ):
+            value = getattr(self, name)
+            if not isinstance(value, int | float) or isinstance(value, bool) or not ok(value):
+                raise ValueError(f"CorridorPlanner.{name} must be a number {want}, got {value!r}")
+        if not isinstance(self.curve, CurveConfig):
+            raise TypeError(f"CorridorPlanner.curve must be a CurveConfig, got {self.curve!r}")
 
 
-def safe_polytope(
-    a: jax.Array,
-    b: jax.Array,
-    balls: Balls,
-    lo: jax.Array,
-    hi: jax.Array,
-    max_planes: int,
-    margin: float = 0.0,
-) -> dict:
-    """The polytope of one segment [a, b] (module docstring): planes ``[K + 6]``."""
-    centres, radii = balls.centres, balls.radii
-    foot = nearest_on_segment(a, b, centres)
-    away = centres - foot
-    dist = jnp.linalg.norm(away, axis=-1)
-    normal = away / jnp.maximum(dist, 1e-12)[:, None]  # [P, 3]
-    gap = jnp.where(balls.usable, dist - radii, jnp.inf)
-    rim = jnp.sum(normal * centres, -1) - radii  # n_j · c_j − ρ_j: the tangent plane
-    finite = jnp.isfinite(radii)
+# bytes held per unit of each count (estimates of the arrays held at once, with copies)
+SAMPLE_BYTES = 512  # a dense curve sample: time, position, velocity, acceleration (host
+# float64 and device float32, padded to a power of two), clearance, and its plan.csv row
+QP_ENTRY_BYTES = 32  # an entry of the QP's dense (3·S·(n+1))² matrices (energy, scaled)
+GRID_CELL_BYTES = 64  # a cell of the seed search grid: centre, clearance, cost, parent
 
-    def add(alive, _):
-        j = jnp.argmin(jnp.where(alive, gap, jnp.inf))
-        on = alive[j]
-        n = normal[j]
-        beyond = centres @ n - radii >= rim[j]  # balls wholly beyond this plane
-        alive = alive & ~(on & beyond & finite)
-        plane = (
-            jnp.where(on, n, 0.0),
-            jnp.where(on, rim[j] - margin - SLOP * (1.0 + jnp.abs(rim[j])), 1.0),
-            jnp.where(on, j, -1).astype(jnp.int32),
+
+def check_corridor_budget(planner: CorridorPlanner, pieces: int, length: float) -> None:
+    """Refuse a plan whose curve samples (``length / speed / dt``), QP (``pieces``) or
+    search grid (``grid³``) would exceed the memory budget (:mod:`jaxrisk.core.budget`)."""
+    seconds = length / planner.speed
+    samples = seconds / planner.dt + 2
+    check_budget(
+        f"dt = {planner.dt:g} s at speed {planner.speed:g} m/s over {length:.3g} m: "
+        f"{samples:,.0f} curve samples",
+        samples * SAMPLE_BYTES,
+        "a larger dt or speed",
+    )
+    size = 3 * pieces * (planner.curve.degree + 1)
+    qp = f"{pieces:,} Bézier pieces: a QP of {size:,} variables"
+    check_budget(qp, size**2 * QP_ENTRY_BYTES, "fewer pieces")
+    grid = f"a seed search grid of {planner.grid:,}³ cells"
+    check_budget(grid, planner.grid**3 * GRID_CELL_BYTES, "a smaller grid")
+
+
+_polytopes = jax.jit(corridor, static_argnames=("max_planes", "margin"))
+_buffers = jax.jit(buffer_radii, static_argnames=("alpha",))
+
+
+def _workspace(bounds, box) -> tuple[np.ndarray, np.ndarray]:
+    """The map's bounds, intersected with a user's ``(lo, hi)`` box when given."""
+    if box is None:
+        return bounds
+    try:
+        lo, hi = (np.asarray(b, np.float64) for b in box)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"bounds must be (lo [3], hi [3]) in metres, got {box!r}") from err
+    if lo.shape != (3,) or hi.shape != (3,) or np.isnan([lo, hi]).any():
+        raise ValueError(f"bounds must be two [3] corners (±inf: no limit), got {box!r}")
+    lo, hi = np.maximum(lo, bounds[0]), np.minimum(hi, bounds[1])
+    if np.any(lo > hi):
+        raise ValueError(
+            f"bounds {np.round(box, 3).tolist()} do not overlap the map's bounds "
+            f"{np.round(bounds, 3).tolist()}"
         )
-        return alive & ~(jnp.arange(alive.shape[0]) == j), plane
+    return lo.astype(np.float32), hi.astype(np.float32)
 
-    alive, (normals, offsets, which) = lax.scan(add, balls.usable, None, length=max_planes)
-    eye = jnp.eye(3, dtype=normals.dtype)
-    box_n = jnp.concatenate([eye, -eye])
-    box_d = jnp.concatenate([hi, -lo])
-    nearest = jnp.argmin(gap)
-    return dict(
-        normals=jnp.concatenate([normals, box_n]),
-        offsets=jnp.concatenate([offsets, box_d]),
-        ball=jnp.concatenate([which, jnp.full(6, -1, jnp.int32)]),
-        planes=jnp.sum(which >= 0).astype(jnp.int32),
-        left=jnp.sum(alive).astype(jnp.int32),
-        gap=gap[nearest],
-        nearest=jnp.where(jnp.isfinite(gap[nearest]), nearest, -1).astype(jnp.int32),
+
+def _inside(name: str, x: np.ndarray, balls: Balls, margin: float) -> tuple[float, int]:
+    gap = seeds.clearance_at(x[None], balls)[0]
+    if gap > margin:
+        return gap, -1
+    use = np.flatnonzero(np.asarray(balls.usable))
+    centres = np.asarray(balls.centres)[use]
+    radii = np.asarray(balls.radii)[use]
+    j = int(np.argmin(np.linalg.norm(centres - x, axis=-1) - radii))
+    return gap, int(use[j])
+
+
+def _snap(x: np.ndarray, balls: Balls, margin: float, lo, hi) -> np.ndarray | None:
+    """The nearest point (on 512 rays out to the map's size) with clearance > margin."""
+    k = np.arange(512) + 0.5
+    phi, z = np.pi * (1 + 5**0.5) * k, 1 - 2 * k / 512
+    rays = np.stack([np.sqrt(1 - z**2) * np.cos(phi), np.sqrt(1 - z**2) * np.sin(phi), z], -1)
+    reach = float(np.max(np.asarray(hi) - np.asarray(lo)))
+    for r in np.linspace(reach / 256, reach, 256):
+        cand = x + r * rays
+        inside = np.all((cand >= lo) & (cand <= hi), axis=-1)
+        gap = np.where(inside, seeds.clearance_at(cand, balls), -np.inf)
+        if gap.max() > margin:
+            return cand[int(np.argmax(gap > margin))]
+    return None
+
+
+def plan_corridor(
+    rmap: RiskMap,
+    start,
+    goal,
+    *,
+    planner: CorridorPlanner = CorridorPlanner(),
+    alpha: float = 0.1,
+    held: int = 0,
+    bounds=None,
+    balls: Balls | None = None,
+) -> CorridorPlan:
+    """Plan a smooth curve for held object ``held`` from ``start`` to ``goal`` outside every
+    α-ball of ``rmap`` (the paper's risk-aware trajectory optimisation).
+
+    Args:
+        rmap: the scene's risk map.
+        start, goal: ``[3]`` world positions, metres, inside the map's bounds.
+        planner: :class:`CorridorPlanner` settings.
+        alpha: the buffer level α (the paper: 0.1).
+        held: which of the map's held objects is carried.
+        bounds: optional workspace box ``(lo [3], hi [3])``, intersected with the map's
+            bounds (its points ± the likelihood range), e.g. a slab around a carry height.
+        balls: optional obstacles to use instead of the map's α-balls (e.g. one uniform
+            radius around every point: a geometric baseline); the map still scores the
+            curve.
+
+    Returns:
+        A :class:`CorridorPlan`.
+
+    Raises:
+        ValueError: a start or goal outside the bounds or inside a ball (naming it; or
+            ``snap``), a map whose every point is never safe at α, a corridor that cannot
+            exist (no clear seed path: naming the blocking ball), or a polytope that needs
+            more than ``max_planes`` planes.
+    """
+    if not isinstance(rmap, RiskMap):
+        raise TypeError(f"rmap must be a jaxrisk.RiskMap, got {type(rmap).__name__}")
+    if not isinstance(planner, CorridorPlanner):
+        raise TypeError(f"planner must be a CorridorPlanner, got {type(planner).__name__}")
+    if not (isinstance(alpha, int | float) and 0 < alpha < 1):
+        raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
+    if rmap.corrupt is not None and bool(rmap.corrupt):
+        raise ValueError(
+            "the risk map was built from corrupt (non-finite) features: every position is "
+            "unsafe on it, so there is no plan — rebuild it from sound features"
+        )
+    bounds = _workspace(map_bounds(rmap), bounds)
+    start = check_endpoint("start", start, bounds).astype(np.float64)
+    goal = check_endpoint("goal", goal, bounds).astype(np.float64)
+    check_corridor_budget(planner, planner.pieces, float(np.linalg.norm(goal - start)))
+    one = held_object(rmap, held)
+    if balls is None:
+        balls = balls_of(one, _buffers(one, alpha=float(alpha)))
+    elif not isinstance(balls, Balls) or np.shape(balls.centres) != np.shape(one.points):
+        raise ValueError(
+            f"balls must be a jaxrisk Balls with one ball per map point ({np.shape(one.points)}"
+            f" centres), got {type(balls).__name__}"
+            + (f" with {np.shape(balls.centres)}" if isinstance(balls, Balls) else "")
+        )
+    radii = np.asarray(balls.radii)[np.asarray(balls.usable)]
+    if len(radii) and not np.isfinite(radii).any():
+        raise ValueError(
+            f"every point of the map is never safe at α = {alpha:g} (its viability never "
+            "reaches α): no position is outside the union of balls — plan with a lower α"
+        )
+    if not np.all(np.isfinite(radii)):
+        j = int(np.flatnonzero(np.asarray(balls.usable))[np.argmax(~np.isfinite(radii))])
+        raise ValueError(
+            f"point {j} of the map ({np.round(np.asarray(rmap.points[j]), 3).tolist()}) is "
+            f"never safe at α = {alpha:g}: its ball is the whole space — plan with a lower α"
+        )
+    margin = float(planner.margin)
+    lo, hi = (np.asarray(b, np.float64) for b in bounds)
+    notes = []
+    ends = {}
+    for name, x in (("start", start), ("goal", goal)):
+        gap, ball = _inside(name, x, balls, margin)
+        if ball >= 0:
+            near = _snap(x, balls, margin, lo, hi) if planner.snap else None
+            if near is None:
+                pos = np.round(np.asarray(rmap.points[ball]), 3).tolist()
+                where = "inside" if gap <= 0 else f"within the margin {margin:g} m of"
+                raise ValueError(
+                    f"{name} {np.round(x, 3).tolist()} is {where} the α-ball of point {ball} "
+                    f"({pos}, radius {float(balls.radii[ball]):.3f} m; clearance {gap:.3f} m)"
+                    + (
+                        ": no safe point near it"
+                        if planner.snap
+                        else ": move it, or ask for snap=True (--snap)"
+                    )
+                )
+            notes.append(f"{name} moved {np.linalg.norm(near - x):.3f} m out of ball {ball}")
+            x = near
+        ends[name] = x
+    start, goal = ends["start"], ends["goal"]
+    if np.linalg.norm(goal - start) < 1e-6:
+        return stay_plan(one, balls, start, alpha, margin, planner, notes)
+    seed, kind = seeds.seed_path(start, goal, balls, lo, hi, planner.pieces, margin, planner.grid)
+    length = float(np.sum(np.linalg.norm(np.diff(seed, axis=0), axis=-1)))
+    check_corridor_budget(planner, len(seed) - 1, length)  # a searched seed: longer, more pieces
+    if len(seed) - 1 > planner.pieces:
+        notes.append(
+            f"the searched seed path has {len(seed) - 1} segments, more than pieces = "
+            f"{planner.pieces}: one piece per segment, {len(seed) - 1} pieces"
+        )
+    found = _polytopes(
+        jnp.asarray(seed, jnp.float32),
+        balls,
+        jnp.asarray(lo, jnp.float32),
+        jnp.asarray(hi, jnp.float32),
+        planner.max_planes,
+        margin,
     )
-
-
-def corridor(
-    path: jax.Array,
-    balls: Balls,
-    lo: jax.Array,
-    hi: jax.Array,
-    max_planes: int = 48,
-    margin: float = 0.0,
-) -> Corridor:
-    """The safe polytope of every segment of ``path [S + 1, 3]`` → :class:`Corridor`."""
-    one = lambda a, b: safe_polytope(a, b, balls, lo, hi, max_planes, margin)  # noqa: E731
-    out = jax.vmap(one)(path[:-1], path[1:])
-    return Corridor(**out, margin=margin)
-
-
-def hull_bound(corridor: Corridor, ctrl, balls: Balls):
-    """A lower bound ``[S]`` on each curve piece's clearance from its control points
-    ``ctrl [S, n + 1, 3]`` (the convex-hull property): for ball j and plane k, the hull
-    is at least s_k = d_k − max_i n_k·P_i inside the plane and the ball at least
-    g_kj = n_k·c_j − ρ_j − d_k beyond it, so its distance is ≥ max_k (s_k + g_kj).
-    NumPy in (float64: the host's certificate), NumPy out; JAX in, JAX out."""
-    xp = _array_module(ctrl, corridor.normals, balls.centres)
-    normals, offsets = corridor.normals, corridor.offsets  # [S, K, 3], [S, K]
-    used = corridor.ball >= 0  # ball planes (box planes separate no ball)
-    slack = offsets - xp.max(xp.einsum("sid,skd->sik", ctrl, normals), axis=1)  # [S, K]
-    beyond = xp.einsum("pd,skd->spk", balls.centres, normals)
-    beyond = beyond - balls.radii[None, :, None] - offsets[:, None, :]  # [S, P, K]
-    bound = xp.max(xp.where(used[:, None], slack[:, None] + beyond, -xp.inf), axis=-1)
-    return xp.min(xp.where(balls.usable[None], bound, xp.inf), axis=-1)
-
-
-def trim(polytopes: Corridor, planes: int) -> Corridor:
-    """The corridor with ``planes`` ball-plane slots (≥ every segment's count) and its box:
-    unused slots cost the QP rows and nothing else."""
-    k = polytopes.normals.shape[1] - 6
-    keep = list(range(planes)) + list(range(k, k + 6))
-    pick = lambda x: x[:, keep]  # noqa: E731
-    return Corridor(
-        pick(polytopes.normals),
-        pick(polytopes.offsets),
-        pick(polytopes.ball),
-        polytopes.planes,
-        polytopes.left,
-        polytopes.gap,
-        polytopes.nearest,
-        polytopes.margin,
-    )
+    left = np.asarray(found.left)
+    if left.any():
+        i = int(np.argmax(left))
+        raise ValueError(
+            f"the polytope of segment {i} needs more than max_planes = {planner.max_planes} "
+            f"planes ({int(left[i])} balls not yet excluded): raise max_planes"
+        )
+    used = -(-max(int(np.max(found.planes)), 1) // 4) * 4  # slots in steps of 4: few programs
+    polytopes = jax.device_get(trim(found, min(used, planner.max_planes)))
+    cfg = planner.curve
+    risk = curve_risk(one, cfg.samples) if cfg.risk_weight > 0 else None
+    out = solve(polytopes, seed, cfg, risk)
+    exact = certify(host_float64(polytopes), out["ctrl"], host_float64(balls))
+    out.update(exact, corridor=polytopes)
+    return curve_plan(one, balls, out, seed, kind, start, goal, alpha, margin, planner, notes)

@@ -16,7 +16,14 @@ import jax.numpy as jnp
 import optax
 from jax import lax
 
-from jaxrisk.plan.problem import PlanResult, Problem, evaluate, finite_or_inf, knot_basis, rollout
+from jaxrisk.plan.problem import (
+    PlanResult,
+    Problem,
+    finite_or_inf,
+    knot_basis,
+    rollout,
+    rollout_cost,
+)
 from jaxrisk.plan.sampling import check_fields, is_count, is_knots
 
 
@@ -69,7 +76,7 @@ class GradientPlanner:
             return problem.cost(params, rollout(problem, params, x0, u), u)
 
         def descend(u0):
-            first = evaluate(problem, params, x0, u0)
+            first = rollout_cost(problem, params, x0, u0)
             best = dict(controls=first["controls"], cost=first["cost"])
 
             def step(carry, _):
@@ -90,7 +97,7 @@ class GradientPlanner:
                 return (new_u, state, best), best["cost"]
 
             (u, _, best), history = lax.scan(step, (u0, opt.init(u0), best), length=self.steps)
-            last = evaluate(problem, params, x0, u)
+            last = rollout_cost(problem, params, x0, u)
             better = last["cost"] < best["cost"]
             controls = jnp.where(better, last["controls"], best["controls"])
             cost = jnp.where(better, last["cost"], best["cost"])

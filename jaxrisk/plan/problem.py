@@ -95,7 +95,7 @@ def rollout(problem: Problem, params: Any, x0: jax.Array, controls: jax.Array) -
     return states
 
 
-def evaluate(problem: Problem, params: Any, x0: jax.Array, controls: jax.Array) -> dict:
+def rollout_cost(problem: Problem, params: Any, x0: jax.Array, controls: jax.Array) -> dict:
     """Project (if the problem does), roll out and cost one control sequence.
 
     A non-finite cost becomes +inf, so a corrupt rollout never looks better than any other.

@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-from jaxrisk.plan.problem import PlanResult, Problem, evaluate, knot_basis
+from jaxrisk.plan.problem import PlanResult, Problem, knot_basis, rollout_cost
 
 
 def check_fields(name: str, **fields) -> None:
@@ -33,9 +33,9 @@ def is_knots(x) -> bool:
     return x is None or (is_count(x) and x >= 2)
 
 
-def evaluate_all(problem: Problem, params: Any, x0, controls, batch_size: int | None) -> dict:
-    """:func:`evaluate` of candidates ``[N, T, d]``: controls, states ``[N, ...]``, cost ``[N]``."""
-    one = lambda u: evaluate(problem, params, x0, u)  # noqa: E731
+def rollout_costs(problem: Problem, params: Any, x0, controls, batch_size: int | None) -> dict:
+    """:func:`rollout_cost` of candidates ``[N, T, d]``: controls, states, cost ``[N]``."""
+    one = lambda u: rollout_cost(problem, params, x0, u)  # noqa: E731
     if batch_size is None or batch_size >= controls.shape[0]:
         return jax.vmap(one)(controls)
     return lax.map(one, controls, batch_size=batch_size)
@@ -58,13 +58,13 @@ def _best(best: dict, out: dict) -> dict:
 
 
 def _start(problem, params, x0, controls) -> dict:
-    first = evaluate(problem, params, x0, controls)
+    first = rollout_cost(problem, params, x0, controls)
     return {k: first[k] for k in ("controls", "states", "cost")}
 
 
 def _finish(problem, params, x0, mean, best: dict, history, outs: dict) -> PlanResult:
     """The final mean against the best candidate seen; the last iteration's samples."""
-    final = evaluate(problem, params, x0, mean)
+    final = rollout_cost(problem, params, x0, mean)
     best = _best(best, jax.tree_util.tree_map(lambda x: x[None], final))
     last = jax.tree_util.tree_map(lambda x: x[-1], outs)
     return PlanResult(
@@ -137,7 +137,7 @@ class MPPI:
             mean, best = carry
             key, scale = inputs
             eps = _noise(key, (self.samples, horizon, dims), basis, scale)
-            out = evaluate_all(problem, params, x0, mean + eps, self.batch_size)
+            out = rollout_costs(problem, params, x0, mean + eps, self.batch_size)
             cost = out["cost"]
             finite = jnp.isfinite(cost)
             low = jnp.min(jnp.where(finite, cost, jnp.inf))
@@ -204,7 +204,7 @@ class CEM:
             mean, std, best = carry
             z = jax.random.normal(key, (self.samples, *std.shape)) * std
             z = z.at[0].set(0.0)
-            out = evaluate_all(
+            out = rollout_costs(
                 problem, params, x0, mean + jnp.einsum("tk,nkd->ntd", basis, z), self.batch_size
             )
             _, elite = lax.top_k(-out["cost"], self.elites)  # +inf costs sort last

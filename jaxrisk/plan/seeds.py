@@ -16,7 +16,7 @@ of fixed shape.
 
 import numpy as np
 
-from jaxrisk.plan.corridor import Balls, host_float64, point_clearance
+from jaxrisk.plan.polytopes import Balls, host_float64, point_clearance
 
 _CHUNK = 1 << 22  # (cell, ball) pairs per clearance query
 
@@ -28,7 +28,7 @@ def _numpy_balls(balls: Balls) -> tuple[np.ndarray, np.ndarray]:
 
 def clearance_at(x: np.ndarray, balls: Balls) -> np.ndarray:
     """min_j ‖x − c_j‖ − ρ_j of points ``x [N, 3]`` in float64 (+inf without balls):
-    :func:`~jaxrisk.plan.corridor.point_clearance` in bounded chunks."""
+    :func:`~jaxrisk.plan.polytopes.point_clearance` in bounded chunks."""
     host = host_float64(balls)
     x = np.asarray(x, np.float64).reshape(-1, 3)
     if not host.usable.any():

@@ -1,6 +1,6 @@
 """The corridor QP: a C² piecewise Bézier curve of minimum jerk inside safe polytopes.
 
-Given a seed path of S segments and its :class:`~jaxrisk.plan.corridor.Corridor`, find
+Given a seed path of S segments and its :class:`~jaxrisk.plan.polytopes.Corridor`, find
 control points ``P [S, n + 1, 3]`` minimising Σ_i ∫ ‖x'''‖² dt subject to: the start and
 goal fixed, rest at both ends (zero velocity and acceleration), value, velocity and
 acceleration continuous at every join, and every control point of piece i inside polytope
@@ -34,7 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 
 import jaxrisk.plan.curves as curves
-from jaxrisk.plan.corridor import Corridor
+from jaxrisk.plan.polytopes import Corridor
 
 
 @jax.tree_util.register_static

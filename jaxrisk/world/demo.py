@@ -17,7 +17,7 @@ from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.inputs import held_objects
 from jaxrisk.core.scorer import Scorer
 from jaxrisk.core.values import FrameQuantile
-from jaxrisk.plan.report import HAZARD_DISTANCE, picture_data, plan_report
+from jaxrisk.plan.outcome import HAZARD_DISTANCE, picture_data, plan_report
 from jaxrisk.world.demo_plan import (
     PLANNER,
     corridor_picture,

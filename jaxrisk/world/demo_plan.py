@@ -18,7 +18,7 @@ from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.inputs import HeldObjects
 from jaxrisk.maps.build import risk_map
-from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
+from jaxrisk.plan.corridor import CorridorPlanner, plan_corridor
 from jaxrisk.plan.costs import PathCost, PathParams, held_object
 from jaxrisk.plan.problem import PlanResult, Problem
 from jaxrisk.plan.sampling import MPPI
@@ -85,7 +85,7 @@ def plan_crossing(
 
 def planning_summary(report: dict, info: dict, goal, planner) -> dict:
     """The plan and the straight line on the map (risk, length, goal miss) for ranking.json,
-    from :func:`~jaxrisk.plan.report.plan_report`."""
+    from :func:`~jaxrisk.plan.outcome.plan_report`."""
     out = dict(
         planner=type(planner).__name__,
         samples=planner.samples,
@@ -125,7 +125,7 @@ def corridor_rollout(plan, frames: int) -> np.ndarray:
 def corridor_picture(plan, rmap, title: str) -> np.ndarray:
     """:func:`~jaxrisk.writers.corridor_picture.corridor_figure` of a plan on ``rmap``."""
     from jaxrisk.maps.buffer import buffer_radii
-    from jaxrisk.plan.corridor import balls_of
+    from jaxrisk.plan.polytopes import balls_of
     from jaxrisk.writers.corridor_picture import corridor_figure, section
 
     balls = balls_of(rmap, buffer_radii(rmap, plan.alpha))

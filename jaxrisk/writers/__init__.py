@@ -6,6 +6,6 @@ ranking JSON, images NPZ), ``recording_outputs`` (a scored recording's output se
 ``corridor_picture`` (plans as files), ``plan_set`` (a plan's output set, written whole),
 ``costmaps`` (costmaps as robots consume them), ``recording`` (recordings of
 demonstrations in the project's format), ``rerun_log`` (a run as a Rerun recording),
-``report_html`` (self-contained HTML pages), ``text`` (user strings shown with control
+``html`` (self-contained HTML pages), ``text`` (user strings shown with control
 characters spelled out), ``progress`` (bars on stderr and progress records of long work).
 """

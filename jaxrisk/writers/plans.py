@@ -38,7 +38,7 @@ def plan_csv(states: np.ndarray, values: np.ndarray, valid: np.ndarray, clearanc
 
 
 def path_document(path: dict, goal) -> dict:
-    """A :func:`~jaxrisk.plan.report.path_values` dict as strict JSON (−inf clearance: null)."""
+    """A :func:`~jaxrisk.plan.outcome.path_values` dict as strict JSON (−inf clearance: null)."""
     steps = []
     for i, (x, v, ok) in enumerate(
         zip(path["positions"], path["values"], path["valid"], strict=True)
@@ -182,7 +182,7 @@ def plan_picture(camera: np.ndarray, top: np.ndarray, title: str) -> np.ndarray:
 
 
 def plan_figure(data: dict, intrinsics, title: str, world_to_camera=None) -> np.ndarray:
-    """The whole picture from :func:`~jaxrisk.plan.report.picture_data`'s arrays."""
+    """The whole picture from :func:`~jaxrisk.plan.outcome.picture_data`'s arrays."""
     paths = data["paths"]
     camera = camera_panel(data["hazard"], data["valid"], intrinsics, paths, world_to_camera)
     size = max(240, camera.shape[0])

@@ -16,7 +16,7 @@ from jaxrisk.core.budget import (
     parse_size,
 )
 from jaxrisk.plan import CEM, MPPI, GradientPlanner
-from jaxrisk.plan.corridor_planner import (
+from jaxrisk.plan.corridor import (
     GRID_CELL_BYTES,
     QP_ENTRY_BYTES,
     SAMPLE_BYTES,

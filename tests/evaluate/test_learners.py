@@ -168,7 +168,7 @@ def test_quick_curve_writes_the_curve_and_caches_its_learners(tmp_path, monkeypa
     assert "## Same-data curve" in report and "### Unseen objects" not in report
     assert "Same-data curve" in (out / "report.html").read_text()
     # seen and unseen side by side: the report's sections from such a summary
-    from jaxrisk.evaluate.report import report_markdown
+    from jaxrisk.evaluate.outputs import report_markdown
 
     side = dict(summary, trajectory_unseen=summary["trajectory"])
     side["curve"] = dict(curve, config=dict(curve["config"], unseen=True, unseen_categories=["x"]))

@@ -13,8 +13,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from jaxrisk.plan import curves, seeds
-from jaxrisk.plan.corridor import Balls, corridor, host_float64, hull_bound
-from jaxrisk.plan.corridor_planner import CorridorPlanner, plan_corridor
+from jaxrisk.plan.corridor import CorridorPlanner, plan_corridor
+from jaxrisk.plan.polytopes import Balls, corridor, host_float64, hull_bound
 from jaxrisk.plan.smooth import CurveConfig, solve
 
 LO, HI = np.array([-0.6, -0.6, 0.2]), np.array([0.6, 0.6, 1.4])
@@ -177,7 +177,7 @@ def test_the_planner_certifies_its_curve_on_a_map(small_map):
 @pytest.mark.slow
 def test_degenerate_inputs(small_map):
     from jaxrisk.maps.buffer import buffer_radii
-    from jaxrisk.plan.corridor import balls_of
+    from jaxrisk.plan.polytopes import balls_of
 
     balls = balls_of(small_map, buffer_radii(small_map, 0.1))
     use = np.flatnonzero(np.asarray(balls.usable) & (np.asarray(balls.radii) > 0.02))
@@ -236,7 +236,7 @@ def test_risk_in_the_loop_never_takes_a_riskier_curve(small_map):
 def test_the_corridor_stages_compose_with_jit():
     """corridor → certify is one jittable program of pytrees, and equals the host's
     float64 certificate to float32 precision."""
-    from jaxrisk.plan.corridor_plan import certify
+    from jaxrisk.plan.corridor_result import certify
 
     rng = np.random.default_rng(5)
     balls = _balls(rng, 30)
@@ -283,7 +283,7 @@ def test_the_corridor_stages_vmap_and_differentiate():
 @pytest.mark.slow
 def test_a_corrupt_map_has_no_safe_position(small_map):
     from jaxrisk.maps.buffer import buffer_radii
-    from jaxrisk.plan.corridor import balls_of
+    from jaxrisk.plan.polytopes import balls_of
 
     bad = dataclasses.replace(small_map, corrupt=jnp.asarray(True))
     balls = balls_of(bad, buffer_radii(bad, 0.1))

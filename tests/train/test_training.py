@@ -195,7 +195,7 @@ def test_hazard_spearman_clearance_against_dense_float64(pairs):
 
     from scipy.stats import spearmanr
 
-    from jaxrisk.train.evaluate import hazard_spearman
+    from jaxrisk.train.hazard_metrics import hazard_spearman
 
     pairs, _ = pairs
     rng = np.random.default_rng(0)

@@ -12,9 +12,9 @@ import os
 import numpy as np
 
 from jaxrisk.readers.tables import read_json
-from jaxrisk.writers import report_html as h
+from jaxrisk.writers import html as h
 from jaxrisk.writers.atomic import write_atomic
-from jaxrisk.writers.report_html import number_cell as cell
+from jaxrisk.writers.html import number_cell as cell
 
 REPORT = "report.html"
 SCENES = 12  # value scenes charted, trajectory scenes shown

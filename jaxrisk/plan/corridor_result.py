@@ -1,4 +1,4 @@
-"""A corridor plan: what :func:`~jaxrisk.plan.corridor_planner.plan_corridor` returns,
+"""A corridor plan: what :func:`~jaxrisk.plan.corridor.plan_corridor` returns,
 the certificate of a curve, and the curve's samples in SI units.
 """
 
@@ -11,8 +11,8 @@ import numpy as np
 from jaxrisk.core.bezier import bernstein_basis
 from jaxrisk.maps.query import map_trajectory_values
 from jaxrisk.maps.riskmap import RiskMap
-from jaxrisk.plan.corridor import Balls, Corridor, hull_bound, point_clearance
 from jaxrisk.plan.curves import at_times
+from jaxrisk.plan.polytopes import Balls, Corridor, hull_bound, point_clearance
 from jaxrisk.plan.problem import PlanResult
 from jaxrisk.plan.seeds import clearance_at
 
@@ -31,7 +31,7 @@ class CorridorPlan:
         durations: ``[S]`` seconds per piece.
         seed: ``[S + 1, 3]`` the seed path; ``seed_kind``: ``line``, ``search`` or
             ``stay`` (start = goal).
-        corridor: the polytopes (:class:`~jaxrisk.plan.corridor.Corridor`).
+        corridor: the polytopes (:class:`~jaxrisk.plan.polytopes.Corridor`).
         samples: the curve every ``dt`` seconds: ``time [N]``, ``position``,
             ``velocity``, ``acceleration`` ``[N, 3]`` (SI units).
         alpha, margin: what the curve keeps out of.

@@ -92,7 +92,7 @@ class Html:
 
     def __init__(self, markup: str, tag: str, made: object):
         if made is not _MADE:
-            raise TypeError("Html is made by jaxrisk.writers.report_html's builders only")
+            raise TypeError("Html is made by jaxrisk.writers.html's builders only")
         self.markup, self.tag = markup, tag
 
     def __str__(self) -> str:

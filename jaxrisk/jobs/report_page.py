@@ -14,10 +14,10 @@ import numpy as np
 
 from jaxrisk.jobs import folder as records
 from jaxrisk.readers.tables import read_json
-from jaxrisk.writers import report_html as h
+from jaxrisk.writers import html as h
 from jaxrisk.writers.atomic import write_atomic
+from jaxrisk.writers.html import number_cell as cell
 from jaxrisk.writers.names import file_name, unique_names
-from jaxrisk.writers.report_html import number_cell as cell
 
 REPORT = "report.html"
 CURVES = 120  # recordings with a value chart (the rest: in the tables)

@@ -16,9 +16,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from jaxrisk.evaluate.html import evaluation_report
-from jaxrisk.jobs.report import job_report
-from jaxrisk.writers import report_html as h
+from jaxrisk.evaluate.report_page import evaluation_report
+from jaxrisk.jobs.report_page import job_report
+from jaxrisk.writers import html as h
 from jaxrisk.writers.text import visible
 
 HOSTILE = [
