@@ -68,3 +68,18 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path):
     )
     assert out.returncode == 0 and "WARNING" not in out.stderr, out.stderr[-4000:]
     assert os.path.isfile(tmp_path / "site" / "api" / "index.html")
+
+
+def test_the_pages_include_the_readmes_text_instead_of_copying_it():
+    """The install, demo and test text has one source, README.md; docs/index.md and
+    getting-started include its sections (pymdownx.snippets), which all exist."""
+    readme = read_page("README.md")
+    for page, sections in (
+        ("docs/index.md", ("intro", "demo", "tests", "python", "method")),
+        ("docs/getting-started.md", ("demo", "tests")),
+    ):
+        text = read_page(page)
+        for name in sections:
+            assert f'--8<-- "README.md:{name}"' in text, (page, name)
+            assert f"--8<-- [start:{name}]" in readme and f"--8<-- [end:{name}]" in readme
+        assert "pip install . && jaxrisk demo" not in text, page  # included, not copied
