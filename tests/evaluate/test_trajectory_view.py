@@ -153,6 +153,7 @@ def test_trajectory_intervals_are_paired():
         "several central objects"]  # fmt: skip
 
 
+@pytest.mark.slow
 def test_flow_policy_is_a_set_model_that_learns_a_conditional_path():
     import jax
     import jax.numpy as jnp

@@ -75,6 +75,7 @@ def test_radii_match_float64_root_finding(rmap):
             np.testing.assert_allclose(radius[j, p], want, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_clearance_matches_float64_and_smooth_is_a_lower_bound(rmap):
     buf = buffer_radii(rmap, 0.1)
     rng = np.random.default_rng(2)

@@ -116,6 +116,7 @@ def test_approaches_file_round_trip_and_bad_rows(tmp_path):
         read_approaches(path)
 
 
+@pytest.mark.slow
 def test_only_recordings_reach_the_calibrated_prior():
     """The same recordings give the same table whatever the world's table is afterwards;
     other demonstrations give another table; the module reads nothing of the world."""
