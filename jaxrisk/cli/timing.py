@@ -1,8 +1,8 @@
 """A call's wall time and the part of it JAX spent compiling, from one run.
 
 JAX reports each trace, lowering and backend compilation through :mod:`jax.monitoring`;
-:func:`timed` listens while the call runs, so a command prints "0.42 s (3.1 s with
-compilation)" without running its program a second time.
+:func:`timed` listens while the call runs, so a command prints "3.52 s (3.10 s of it
+compiling)" without running its program a second time.
 """
 
 import threading
