@@ -94,7 +94,7 @@ def new_object(world, first: int, count: int, via=None):
 
 
 def spearman(model, pairs, world) -> float:
-    from jaxrisk.train.dataset import SUPPORT
+    from jaxrisk.prior.attributes import SUPPORT
     from jaxrisk.train.hazard_metrics import hazard_spearman
 
     names = {n: i for i, n in enumerate(world.names)}

@@ -41,8 +41,8 @@ def main() -> None:
     args = p.parse_args()
 
     from jaxrisk.evaluate.run import trained_demonstrator, trained_world_seed
+    from jaxrisk.prior.calibration import bundle_priors, calibrate_prior, read_approaches
     from jaxrisk.storage.bundles import load_bundle
-    from jaxrisk.train.prior_calibration import bundle_priors, calibrate_prior, read_approaches
     from jaxrisk.world.sim import World, WorldConfig
 
     print(f"CPU: {cpu_name()}")

@@ -25,9 +25,10 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--demonstrator", choices=("own", "prior"), default="own")
     args = p.parse_args()
+    from jaxrisk.prior.attributes import SUPPORT
     from jaxrisk.storage.shipped import DEFAULT_RECORDINGS
     from jaxrisk.train import fit
-    from jaxrisk.train.dataset import SUPPORT, build_pairs
+    from jaxrisk.train.dataset import build_pairs
     from jaxrisk.train.hazard_metrics import hazard_spearman
     from jaxrisk.train.pipeline import default_model, default_split
     from jaxrisk.world.demonstrator import recording

@@ -42,8 +42,8 @@ def main() -> None:
     import jax
 
     from jaxrisk import PriorRule, ScoreConfig, Scorer, apply_rules, held_objects
+    from jaxrisk.prior.edits import category_degrees
     from jaxrisk.storage.shipped import default_bundle, default_bundle_path
-    from jaxrisk.world.rule_files import category_degrees
 
     bundle = default_bundle()
     feats, depth, k, pos = frame(bundle)

@@ -10,9 +10,11 @@ Packages by concern; each imports only the ones listed before it (tested):
 - :mod:`jaxrisk.writers` — every file out, atomically: values, pictures, PLY, plans,
   recordings;
 - :mod:`jaxrisk.storage` — bundles on disk, the original authors' checkpoints, what ships;
+- :mod:`jaxrisk.prior` — the semantic prior made and changed: ratings CSVs, the graded
+  offline table, the LLM build, rules and edit logs, calibration from demonstrations;
 - :mod:`jaxrisk.backbone` — RGB → feature grids: DINOv3 in JAX (:class:`RGBDScorer`);
 - :mod:`jaxrisk.plan` — planners on a risk map: MPPI, CEM, gradient, corridor;
-- :mod:`jaxrisk.world` — the synthetic world, the offline prior, the demo;
+- :mod:`jaxrisk.world` — the synthetic world and the demo;
 - :mod:`jaxrisk.train` — demonstrations → a trained bundle;
 - :mod:`jaxrisk.evaluate` — the paper's two protocols;
 - :mod:`jaxrisk.jobs` — long recordings in bounded memory, resumable dataset jobs;
@@ -41,8 +43,6 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time these load on 
     from jaxrisk.core.inputs import held_objects as held_objects
     from jaxrisk.core.likelihood import RiskFieldConfig as RiskFieldConfig
     from jaxrisk.core.prior import PriorConfig as PriorConfig
-    from jaxrisk.core.prior_rules import PriorRule as PriorRule
-    from jaxrisk.core.prior_rules import apply_rules as apply_rules
     from jaxrisk.core.results import ScoreResult as ScoreResult
     from jaxrisk.core.score import score as score
     from jaxrisk.core.scorer import Scorer as Scorer
@@ -63,6 +63,8 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time these load on 
     from jaxrisk.maps.riskmap import PointSet as PointSet
     from jaxrisk.maps.riskmap import RiskMap as RiskMap
     from jaxrisk.plan.paths import plan_path as plan_path
+    from jaxrisk.prior.rules import PriorRule as PriorRule
+    from jaxrisk.prior.rules import apply_rules as apply_rules
     from jaxrisk.readers.sources import open_recording as open_recording
     from jaxrisk.storage.bundles import load_bundle as load_bundle
     from jaxrisk.storage.bundles import save_bundle as save_bundle
@@ -75,7 +77,7 @@ _API = {
     "jaxrisk.core.inputs": ("FrameBatch", "HeldObjects", "held_objects"),
     "jaxrisk.core.likelihood": ("RiskFieldConfig",),
     "jaxrisk.core.prior": ("PriorConfig",),
-    "jaxrisk.core.prior_rules": ("PriorRule", "apply_rules"),
+    "jaxrisk.prior.rules": ("PriorRule", "apply_rules"),
     "jaxrisk.core.results": ("ScoreResult",),
     "jaxrisk.core.score": ("score",),
     "jaxrisk.core.scorer": ("Scorer",),

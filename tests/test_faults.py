@@ -393,9 +393,9 @@ def test_a_swap_killed_between_its_renames_is_recovered(tmp_path, bundle):
 
 
 def test_csv_tables_accept_a_bom_and_name_bad_rows(tmp_path):
+    from jaxrisk.prior.attributes import load_attributes
+    from jaxrisk.prior.ratings import risk_lut_from_csv
     from jaxrisk.readers.tables import read_rows
-    from jaxrisk.train.luts import risk_lut_from_csv
-    from jaxrisk.world.hazards import load_attributes
 
     path = tmp_path / "ratings.csv"
     head = "object_a,object_b,rating_1_unsafe_5_safe,reason\n"

@@ -20,15 +20,18 @@ ALLOWED = {
     "readers": {"core"},
     "writers": {"core", "maps", "readers"},
     "storage": {"core", "readers", "writers"},
+    "prior": {"core", "readers", "storage", "writers"},
     "backbone": {"core", "storage", "writers"},
     "plan": {"core", "maps"},
-    "world": {"core", "maps", "plan", "readers", "storage", "writers"},
-    "train": {"core", "maps", "readers", "storage", "world", "writers"},
-    "evaluate": {"core", "maps", "plan", "readers", "storage", "train", "world", "writers"},
+    "world": {"core", "maps", "plan", "prior", "readers", "storage", "writers"},
+    "train": {"core", "maps", "prior", "readers", "storage", "world", "writers"},
+    "evaluate": {
+        "core", "maps", "plan", "prior", "readers", "storage", "train", "world", "writers",
+    },
     "jobs": {"core", "readers", "writers"},
     "cli": {
-        "backbone", "core", "evaluate", "jobs", "maps", "plan", "readers", "storage", "train",
-        "world", "writers",
+        "backbone", "core", "evaluate", "jobs", "maps", "plan", "prior", "readers", "storage",
+        "train", "world", "writers",
     },
 }  # fmt: skip
 

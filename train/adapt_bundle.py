@@ -12,10 +12,10 @@ from flax import nnx
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.prior import MISSING_PAIR, NEUTRAL, ObjectLUT, RiskLUT
+from jaxrisk.prior.calibration import approaches_from_records, prior_outputs
 from jaxrisk.train.adapt import adapt_likelihood, mse
 from jaxrisk.train.adapt_config import AdaptConfig
 from jaxrisk.train.dataset import build_pairs
-from jaxrisk.train.prior_calibration import approaches_from_records, prior_outputs
 
 
 def new_categories(bundle: ModelBundle, recs) -> list[str]:
@@ -34,8 +34,9 @@ def extend_luts(
     """The bundle's LUTs with ``added`` categories: their centroids from ``recs``' views
     and, from ``ratings``, the rows naming one of them; returns the LUTs and the rated
     pairs taken from ``ratings``."""
+    from jaxrisk.prior.ratings import risk_lut_from_csv
     from jaxrisk.train.dataset import object_views
-    from jaxrisk.train.luts import build_object_lut, risk_lut_from_csv
+    from jaxrisk.train.object_lut import build_object_lut
 
     old, risk = bundle.object_lut, bundle.risk_lut
     names = (*old.names, *added)
@@ -119,7 +120,7 @@ def adapt_bundle(
         calibration: the bundle's stored calibration (``read_calibration``): its LLM table
             is where a new calibration starts.
         calibrate_prior: calibrate the risk LUT by every approach, old and new
-            (:mod:`jaxrisk.train.prior_calibration`).
+            (:mod:`jaxrisk.prior.calibration`).
 
     An ensemble bundle's members are adapted too (:func:`adapt_members`), and the report
     gives each member's new-row and held-out MSE after.
@@ -145,7 +146,7 @@ def adapt_bundle(
     added = new_categories(bundle, recs)
 
     if ratings:  # a malformed table fails now, not after the adaptation ran
-        from jaxrisk.train.luts import read_ratings
+        from jaxrisk.prior.ratings import read_ratings
 
         read_ratings(ratings)
 

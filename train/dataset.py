@@ -15,12 +15,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from jaxrisk.core.geometry import unit
+from jaxrisk.prior.attributes import SUPPORT
 from jaxrisk.readers.recording import Recording
 from jaxrisk.train.targets import TARGETS, fit_bezier, trajectory_cdf
 from jaxrisk.train.trajectories import Trajectory, central_objects, distances, segment
 from jaxrisk.writers.progress import bar
-
-SUPPORT = frozenset({"table", "desk", "counter", "work bench", "coffee table", "nightstand"})
 
 
 def object_feature(rec: Recording, frame: int, object_id: int) -> np.ndarray | None:

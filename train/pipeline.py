@@ -3,7 +3,7 @@
 Steps: read → trajectories, central objects, distances, CDFs, exact Bézier fits, feature
 pairs (:mod:`.dataset`) → split by trajectory → train the likelihood (:mod:`.fit`) →
 object LUT by k-means over every seen object feature → risk LUT (a ratings CSV or the
-graded offline default, :mod:`jaxrisk.world.grades`) → save the bundle with its training record.
+graded offline default, :mod:`jaxrisk.prior.grades`) → save the bundle with its training record.
 """
 
 import dataclasses
@@ -16,12 +16,16 @@ import numpy as np
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.likelihood import RiskFieldConfig
 from jaxrisk.core.prior import category_index
+from jaxrisk.prior.attributes import SUPPORT
+from jaxrisk.prior.calibration import approaches_from_records, prior_outputs
+from jaxrisk.prior.calibration import calibrate_prior as calibrate
+from jaxrisk.prior.grades import graded_risk_lut
+from jaxrisk.prior.ratings import risk_lut_from_csv
 from jaxrisk.readers.recording import read_recording
 from jaxrisk.storage.bundles import save_bundle
 from jaxrisk.storage.shipped import DEFAULT_RECORDINGS, check_bundle_output
 from jaxrisk.train import fit
 from jaxrisk.train.dataset import (
-    SUPPORT,
     PairSet,
     ViewSample,
     build_pairs,
@@ -30,12 +34,9 @@ from jaxrisk.train.dataset import (
     split_by_trajectory,
 )
 from jaxrisk.train.hazard_metrics import hazard_spearman
-from jaxrisk.train.luts import build_object_lut, risk_lut_from_csv
-from jaxrisk.train.prior_calibration import approaches_from_records, prior_outputs
-from jaxrisk.train.prior_calibration import calibrate_prior as calibrate
+from jaxrisk.train.object_lut import build_object_lut
 from jaxrisk.train.replay import REPLAY_FILE, replay_file
 from jaxrisk.world.demonstrator import recording
-from jaxrisk.world.grades import graded_risk_lut
 from jaxrisk.world.sim import World, WorldConfig
 from jaxrisk.writers.atomic import json_number
 from jaxrisk.writers.progress import bar
@@ -76,9 +77,9 @@ def train_on_recordings(
 
     ``ratings_held`` names the ratings CSV column of the held object and
     ``ratings_duplicates`` what a pair rated more than once gets (see
-    :func:`jaxrisk.train.luts.risk_lut_from_csv`); ``target`` what each trajectory's CDF
+    :func:`jaxrisk.prior.ratings.risk_lut_from_csv`); ``target`` what each trajectory's CDF
     is of (:func:`jaxrisk.train.dataset.build_pairs`). ``calibrate_prior``: update the risk
-    LUT by the recordings' closest approaches (:mod:`jaxrisk.train.prior_calibration`);
+    LUT by the recordings' closest approaches (:mod:`jaxrisk.prior.calibration`);
     every bundle keeps the approaches (``approaches.csv``) so it can be calibrated later.
     """
     if resume and checkpoints is None:
@@ -206,7 +207,7 @@ def build_default(
     likelihood, builds the object LUT by k-means over the recordings' own views of each
     category (a category no recording shows has no centroid), uses the graded offline
     risk LUT as the LLM's table — calibrated by the demonstrations with
-    ``calibrate_prior`` (:mod:`jaxrisk.train.prior_calibration`; measured either way, the
+    ``calibrate_prior`` (:mod:`jaxrisk.prior.calibration`; measured either way, the
     report says which the bundle holds) — and writes ``train_report.json`` (timings,
     Spearman ρ, sizes) inside the bundle. ``demonstrator``: whose table the world's
     demonstrator follows (``own``: its own; ``prior``: the graded table itself).

@@ -8,7 +8,7 @@ Every user error ends in one ``error:`` line on stderr and exit code 2; Ctrl-C i
 One module per command, named after it: ``demo``, ``example``, ``score`` (with
 ``recordings`` and ``models``/``options``: what it builds from its options), ``batch``,
 ``plan`` (every planner, the corridor included), ``train``, ``adapt``, ``build_default``,
-``evaluate``, ``bundle``, ``prior`` (with ``prior_edit`` and ``prior_tables``), ``report``
+``evaluate``, ``bundle``, ``prior`` (with ``prior_set`` and ``prior_tables``), ``report``
 (report.html of a job or an evaluation);
 ``help`` (shared help text and argument types),
 ``compile_cache`` (the persistent XLA cache), ``distributed`` (multi-process jobs) and

@@ -60,15 +60,15 @@ def run(args: argparse.Namespace) -> int:
     """Adapt and save; print the report. Errors propagate (the CLI prints them)."""
     import os
 
-    from jaxrisk.readers.recording import read_recording
-    from jaxrisk.storage.bundles import bundle_prior, extra_files, load_bundle, save_bundle
-    from jaxrisk.storage.shipped import check_bundle_output
-    from jaxrisk.train.adapt_bundle import adapt_bundle
-    from jaxrisk.train.prior_calibration import (
+    from jaxrisk.prior.calibration import (
         CALIBRATION_FILE,
         read_approaches,
         read_calibration,
     )
+    from jaxrisk.readers.recording import read_recording
+    from jaxrisk.storage.bundles import bundle_prior, extra_files, load_bundle, save_bundle
+    from jaxrisk.storage.shipped import check_bundle_output
+    from jaxrisk.train.adapt_bundle import adapt_bundle
     from jaxrisk.train.replay import read_replay
 
     same = os.path.realpath(args.out) == os.path.realpath(args.bundle)

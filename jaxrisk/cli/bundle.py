@@ -1,8 +1,7 @@
-"""``jaxrisk bundle import-original | info | set-prior``."""
+"""``jaxrisk bundle import-original | info`` (a bundle's prior is changed by ``jaxrisk prior
+set``)."""
 
 import os
-
-from jaxrisk.cli.options import add_ratings_options
 
 IMPORT_EXAMPLE = """examples:
   jaxrisk bundle import-original --checkpoint best.pt --lut-model lut_model/ --out B
@@ -80,40 +79,6 @@ def cmd_info(args) -> int:
     return 0
 
 
-def cmd_set_prior(args) -> int:
-    from jaxrisk.storage.bundles import bundle_prior, extra_files, load_bundle, save_bundle
-    from jaxrisk.train.luts import risk_lut_from_csv
-    from jaxrisk.world.rule_files import EDITS_FILE
-
-    same = os.path.realpath(args.out) == os.path.realpath(args.bundle)
-    _refuse_existing_out(args.out, args.overwrite or same)
-    bundle = load_bundle(args.bundle)
-    lut = risk_lut_from_csv(
-        args.ratings,
-        bundle.categories,
-        held=args.ratings_held,
-        unknown=args.unknown,
-        duplicates=args.ratings_duplicates,
-    )
-    rated = int((lut.reason != -2).sum())
-    new = bundle.with_risk_lut(lut)  # the network(s), object LUT and record kept
-    # e.g. train_report.json travels with the bundle; the old table's edit log does not
-    extra = extra_files(args.bundle, drop=(EDITS_FILE,))
-    save_bundle(
-        args.out,
-        new,
-        overwrite=args.overwrite or same,
-        prior=bundle_prior(args.bundle),
-        files=extra,
-    )
-    q = len(bundle.categories)
-    print(
-        f"risk LUT from {args.ratings}: {rated} of {q * q} pairs rated, {len(lut.reasons)} "
-        f"reasons; likelihood and object LUT kept; wrote {args.out}"
-    )
-    return 0
-
-
 def add_parser(sub) -> None:
     bp = sub.add_parser(
         "bundle",
@@ -121,7 +86,6 @@ def add_parser(sub) -> None:
         examples=(
             "jaxrisk bundle import-original --checkpoint best.pt --lut-model lut_model/ --out B",
             "jaxrisk bundle info B",
-            "jaxrisk bundle set-prior --bundle B --ratings ratings.csv --out B2",
         ),
     )
     commands = bp.add_subparsers(dest="bundle_command", required=True, metavar="COMMAND")
@@ -159,23 +123,3 @@ def add_parser(sub) -> None:
     )
     info.add_argument("bundle", help="bundle directory")
     info.set_defaults(func=cmd_info)
-    sp = commands.add_parser(
-        "set-prior",
-        help="swap a bundle's risk LUT for a ratings CSV, without retraining",
-        examples=("jaxrisk bundle set-prior --bundle B --ratings prior/ratings.csv --out B2",),
-        description="Swap a bundle's risk LUT (the semantic prior) for a ratings CSV; the "
-        "likelihood and the object LUT are kept: rules and categories' ratings change on "
-        "the fly, as the paper promises.",
-    )
-    sp.add_argument("--bundle", required=True, help="bundle to start from")
-    sp.add_argument("--ratings", required=True, help="ratings CSV (e.g. from jaxrisk prior build)")
-    add_ratings_options(sp)
-    sp.add_argument(
-        "--unknown",
-        choices=("error", "skip"),
-        default="error",
-        help="rows naming a category the bundle does not know",
-    )
-    sp.add_argument("--out", required=True, help="bundle to write (may be --bundle itself)")
-    sp.add_argument("--overwrite", action="store_true", help="replace an existing --out")
-    sp.set_defaults(func=cmd_set_prior)

@@ -251,16 +251,16 @@ def run(args) -> int:
     from jaxrisk.evaluate.run import QUICK, evaluate_bundle
     from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol
     from jaxrisk.evaluate.value_protocol import ValueProtocol
+    from jaxrisk.prior.calibration import bundle_priors
     from jaxrisk.storage.bundles import load_bundle
     from jaxrisk.storage.shipped import default_bundle, default_bundle_path
-    from jaxrisk.train.prior_calibration import bundle_priors
 
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
     demonstrator = args.demonstrator
     if demonstrator is not None and demonstrator not in ("own", "prior"):
         import os
 
-        from jaxrisk.train.luts import risk_lut_from_csv
+        from jaxrisk.prior.ratings import risk_lut_from_csv
 
         if not os.path.isfile(demonstrator):
             raise ValueError(

@@ -1,4 +1,5 @@
-"""``jaxrisk prior build | list-objects | show | diff | set``: the semantic prior, as in the paper.
+"""``jaxrisk prior build | list-objects | show | diff | set``: the semantic prior, built with an
+LLM as in the paper, read, compared and changed in a bundle.
 
 The endpoint is any OpenAI-compatible chat-completions API (hosted, or a local llama.cpp
 server, vLLM, Ollama): ``--url`` (or ``JAXRISK_LLM_URL``), ``--model`` (or
@@ -10,7 +11,7 @@ import os
 
 from jaxrisk.cli.help import non_negative_int, positive_float, positive_int
 from jaxrisk.cli.logs import log
-from jaxrisk.cli.prior_edit import add_parsers as add_edit_parsers
+from jaxrisk.cli.prior_set import add_parsers as add_set_parsers
 from jaxrisk.cli.prior_tables import add_parsers as add_table_parsers
 
 EXAMPLES = """examples:
@@ -19,11 +20,12 @@ EXAMPLES = """examples:
       --held "solo cup" --held knife --out prior/      # 2 held objects × 338 categories
   jaxrisk prior list-objects --setting kitchen --setting office --out categories.txt
   jaxrisk train --recordings recs/ --ratings prior/ratings.csv --out B
+  jaxrisk prior set --bundle B --ratings prior/ratings.csv --out B2   # likelihood kept
 """
 
 
 def _endpoint(args):
-    from jaxrisk.train.llm import ChatEndpoint, api_key_from_environment
+    from jaxrisk.prior.llm import ChatEndpoint, api_key_from_environment
 
     url = args.url or os.environ.get("JAXRISK_LLM_URL")
     model = args.model or os.environ.get("JAXRISK_LLM_MODEL")
@@ -47,11 +49,11 @@ def _category_list(path: str | None) -> list[str]:
 
 
 def cmd_build(args) -> int:
-    from jaxrisk.train.llm import EndpointError
-    from jaxrisk.train.prior_build import build_prior, write_prior
-    from jaxrisk.train.prior_cache import PairCache
-    from jaxrisk.train.prompts import HAZARDS
-    from jaxrisk.world.hazards import load_attributes
+    from jaxrisk.prior.attributes import load_attributes
+    from jaxrisk.prior.build import build_prior, write_prior
+    from jaxrisk.prior.cache import PairCache
+    from jaxrisk.prior.llm import EndpointError
+    from jaxrisk.prior.prompts import HAZARDS
     from jaxrisk.writers.atomic import check_output_set
 
     check_output_set(args.out, "provenance.json", "prior")
@@ -119,7 +121,7 @@ def cmd_build(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from jaxrisk.train.prior_build import extend_categories, list_objects
+    from jaxrisk.prior.build import extend_categories, list_objects
     from jaxrisk.writers.atomic import write_atomic
 
     endpoint = _endpoint(args)
@@ -147,7 +149,9 @@ def _endpoint_options(p) -> None:
 
 def add_parser(sub) -> None:
     prior = sub.add_parser(
-        "prior", help="build the semantic prior (risk LUT) with an LLM", epilog=EXAMPLES
+        "prior",
+        help="the semantic prior (risk LUT): build it with an LLM, show, diff, set a bundle's",
+        epilog=EXAMPLES,
     )
     commands = prior.add_subparsers(dest="prior_command", required=True)
     b = commands.add_parser(
@@ -194,4 +198,4 @@ def add_parser(sub) -> None:
     ls.add_argument("--out", required=True, help="category list to write")
     ls.set_defaults(func=cmd_list)
     add_table_parsers(commands)
-    add_edit_parsers(commands)
+    add_set_parsers(commands)

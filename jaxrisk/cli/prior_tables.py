@@ -10,14 +10,14 @@ def _lut(args):
     """The risk LUT of ``--ratings`` (its own names) or of ``--bundle`` (default: embedded),
     where it comes from, and the bundle's edit log."""
     if args.ratings:
-        from jaxrisk.train.luts import read_ratings, risk_lut_from_csv
+        from jaxrisk.prior.ratings import read_ratings, risk_lut_from_csv
 
         rows = read_ratings(args.ratings)
         names = list(dict.fromkeys(n.lower() for _, a, b, _, _ in rows for n in (a, b)))
         return risk_lut_from_csv(args.ratings, names), args.ratings, []
+    from jaxrisk.prior.edits import read_edits
     from jaxrisk.storage.bundles import load_bundle
     from jaxrisk.storage.shipped import default_bundle, default_bundle_path
-    from jaxrisk.world.rule_files import read_edits
 
     bundle = load_bundle(args.bundle) if args.bundle else default_bundle()
     log = read_edits(args.bundle or default_bundle_path())
@@ -34,9 +34,9 @@ def _rated_pairs(path: str, before_calibration: bool = False) -> tuple[dict, lis
         import numpy as np
 
         from jaxrisk.core.prior import MISSING_PAIR
+        from jaxrisk.prior.calibration import llm_table, read_calibration
+        from jaxrisk.prior.edits import read_edits
         from jaxrisk.storage.bundles import load_bundle
-        from jaxrisk.train.prior_calibration import llm_table, read_calibration
-        from jaxrisk.world.rule_files import read_edits
 
         bundle = load_bundle(path)
         lut = bundle.risk_lut
@@ -58,7 +58,7 @@ def _rated_pairs(path: str, before_calibration: bool = False) -> tuple[dict, lis
             for i, j in zip(*np.nonzero(r != MISSING_PAIR), strict=True)
         }
         return pairs, read_edits(path)
-    from jaxrisk.train.luts import read_ratings
+    from jaxrisk.prior.ratings import read_ratings
 
     rows = read_ratings(path)
     return {(a.lower(), b.lower()): (rating, why) for _, a, b, rating, why in rows}, []
@@ -68,7 +68,7 @@ def cmd_show(args) -> int:
     import numpy as np
 
     from jaxrisk.core.prior import MISSING_PAIR, category_index
-    from jaxrisk.world.rule_files import latest_edits
+    from jaxrisk.prior.edits import latest_edits
 
     lut, where, log = _lut(args)
     if args.edits:
@@ -81,7 +81,7 @@ def cmd_show(args) -> int:
     order = sorted(range(len(lut.names)), key=lambda j: (p[j], lut.names[j]))
     explain = None
     if args.why:
-        from jaxrisk.world.grades import explain, load_graded_rules, load_grades, rule_tables
+        from jaxrisk.prior.grades import explain, load_graded_rules, load_grades, rule_tables
 
         grades = load_grades()
         rules = load_graded_rules(columns=grades.columns)
@@ -121,7 +121,7 @@ def _evidence(path: str) -> dict | None:
 
     if not os.path.isdir(path):
         return None
-    from jaxrisk.train.prior_calibration import read_calibration
+    from jaxrisk.prior.calibration import read_calibration
 
     c = read_calibration(path)
     if c is None:
@@ -134,7 +134,7 @@ def _evidence(path: str) -> dict | None:
 
 
 def cmd_diff(args) -> int:
-    from jaxrisk.world.rule_files import latest_edits
+    from jaxrisk.prior.edits import latest_edits
 
     if args.b is None:  # a calibrated bundle: its LLM table against what calibration made
         args.b = args.a

@@ -1,5 +1,6 @@
 """The scoring configuration: everything that shapes the compiled program (all static)."""
 
+import math
 from dataclasses import dataclass
 
 import jax
@@ -48,7 +49,9 @@ class ScoreConfig:
             (opt-in, fast: the network once per held object × LUT centroid, each cell
             the curve of its nearest centroid or a mixture; :mod:`jaxrisk.core.stages`).
         likelihood_top_k: centroids mixed per cell with ``centroids`` (1: the nearest),
-            weighted by softmax(prior temperature · cosine).
+            weighted by softmax(``likelihood_temperature`` · cosine).
+        likelihood_temperature: the softmax temperature of that mixture (its own: the
+            prior's ``PriorConfig.temperature`` weighs the prior's ``expected`` mode).
         risk: ``single`` (the paper: the bundle's network), ``mean`` (an ensemble
             bundle's mean control values per cell) or ``upper`` (the mean moved ``kappa``
             standard deviations of the members towards danger: lower control values,
@@ -70,6 +73,7 @@ class ScoreConfig:
     matmul_dtype: MatmulDtype = "float32"
     likelihood: Likelihood = "network"
     likelihood_top_k: int = 1
+    likelihood_temperature: float = 20.0
     risk: RiskEstimate = "single"
     kappa: float = 1.0
 
@@ -94,6 +98,11 @@ class ScoreConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"ScoreConfig.{name} must be an int ≥ 1, got {value!r}")
+        t = self.likelihood_temperature
+        if isinstance(t, bool) or not isinstance(t, int | float) or not 0 < t < math.inf:
+            raise ValueError(
+                f"ScoreConfig.likelihood_temperature must be a finite number > 0, got {t!r}"
+            )
         kappa = self.kappa
         if isinstance(kappa, bool) or not isinstance(kappa, int | float) or not 0 <= kappa < 1e9:
             raise ValueError(f"ScoreConfig.kappa must be a finite number ≥ 0, got {kappa!r}")

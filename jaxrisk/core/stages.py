@@ -25,8 +25,8 @@ centroids instead, evaluated once per program:
 
     ctrl(held, φ) ≈ Σ_{j ∈ top-k(φ)} w_j · ctrl(held, μ_j),  w = softmax(temperature · cos(φ, μ_j))
 
-with k = ``likelihood_top_k`` (1: the nearest centroid's curve) and the prior's
-temperature. A frame then costs the cosine matmul the prior needs anyway. A convex
+with k = ``likelihood_top_k`` (1: the nearest centroid's curve) and the temperature
+``likelihood_temperature``. A frame then costs the cosine matmul the prior needs anyway. A convex
 combination of increasing control vectors is increasing, so every curve stays a CDF. The
 network stays the default; ``benchmarks/bench_plan.py`` measures the error.
 
@@ -254,7 +254,7 @@ def cell_fields(
         if curves is None:
             curves = centroid_curves(bundle, held, config, weights)
         ctrl = mixture_likelihood(
-            curves, cos, config.likelihood_top_k, config.prior.temperature
+            curves, cos, config.likelihood_top_k, config.likelihood_temperature
         )  # [m, N, n]
     else:
         if weights is None:

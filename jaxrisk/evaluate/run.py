@@ -118,7 +118,7 @@ def evaluate_bundle(
         llm: the table the value protocol's ``full`` and ``prior only`` rows score with
             (None: the bundle's own); calibrated: the same calibrated by demonstrations
             (the ``full, calibrated prior`` row; None: no such row) —
-            :func:`jaxrisk.train.prior_calibration.bundle_priors` finds both.
+            :func:`jaxrisk.prior.calibration.bundle_priors` finds both.
         recordings: your recordings — :class:`~jaxrisk.evaluate.recorded.Carries` (any
             reader, features from a backbone) or paths of project recordings with feature
             grids: the trajectory protocol's planners against your own carries

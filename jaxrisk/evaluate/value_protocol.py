@@ -14,7 +14,7 @@ Rows, from the same per-pixel likelihood g(d), prior h and distance d:
 - ``full``: r = 1 − g(d) · h'(d; h), the paper's method with the LLM's table (the bundle's
   prior before calibration; equal to the scorer's own values);
 - ``full, calibrated prior``: the same with the prior calibrated by the demonstrations
-  (:mod:`jaxrisk.train.prior_calibration`; only where the bundle holds or can compute one);
+  (:mod:`jaxrisk.prior.calibration`; only where the bundle holds or can compute one);
 - ``likelihood only``: h = ½ everywhere, r = 1 − g(d) · h'(d; ½);
 - ``prior only``: no distance, r = 1 − h (the LLM's table); ``prior only, calibrated``:
   the same with the calibrated table;

@@ -1,6 +1,6 @@
 """The demonstrator's own hazard table: a person who does not agree with the prior.
 
-Every bundle's prior is the graded offline table (:mod:`jaxrisk.world.grades`), the
+Every bundle's prior is the graded offline table (:mod:`jaxrisk.prior.grades`), the
 stand-in for a language model's answer. A real demonstrator disagrees with it, so the
 synthetic world's demonstrator (``World(demonstrator="own")``, the default) follows a
 table of its own, derived from the graded ratings by a fixed, seeded process:
@@ -29,7 +29,7 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from jaxrisk.core.prior import MISSING_PAIR, RiskLUT, category_index
-from jaxrisk.world.grades import CategoryGrades
+from jaxrisk.prior.grades import CategoryGrades
 
 DEMONSTRATORS = ("own", "prior")
 FRAGILE = 1  # a fragile degree from which the demonstrator is more careful
@@ -74,7 +74,7 @@ def _views(rng: np.random.Generator, q: int) -> np.ndarray:
 
 def table_ratings(lut: RiskLUT, names, rating: np.ndarray) -> np.ndarray:
     """Ratings ``[q, q]`` of ``names`` from a risk LUT of your own (e.g. a ratings CSV read
-    by :func:`jaxrisk.train.luts.risk_lut_from_csv`); pairs it does not rate keep
+    by :func:`jaxrisk.prior.ratings.risk_lut_from_csv`); pairs it does not rate keep
     ``rating``'s."""
     own = np.asarray(rating, np.float64).copy()
     p, given = np.asarray(lut.p_safe, np.float64), np.asarray(lut.reason) != MISSING_PAIR

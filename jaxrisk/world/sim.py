@@ -15,7 +15,7 @@ keeps, at its closest approach, a 3-D clearance
 with hazard = (5 − rating) / 4 from the demonstrator's own ratings: by default a person's
 own table that disagrees with the graded offline prior every bundle starts from
 (:mod:`jaxrisk.world.own_table`; ``demonstrator="prior"``: the graded table itself,
-:mod:`jaxrisk.world.grades`). That hazard is the ground truth a learned likelihood must
+:mod:`jaxrisk.prior.grades`). That hazard is the ground truth a learned likelihood must
 recover (:mod:`jaxrisk.world.demonstrator`); it reaches a bundle only through recordings.
 Everything is deterministic given a seed.
 """
@@ -26,7 +26,7 @@ import numpy as np
 
 from jaxrisk.core.geometry import back_project
 from jaxrisk.core.prior import RiskLUT, category_index
-from jaxrisk.world.grades import graded_risk_lut, load_grades
+from jaxrisk.prior.grades import graded_risk_lut, load_grades
 from jaxrisk.world.own_table import DEMONSTRATORS, own_ratings, table_ratings
 
 TABLE = "table"
@@ -116,7 +116,7 @@ class World:
         self.hazard = (5.0 - rating) / 4.0  # [q, q]
 
     def _add_novel(self, grades):
-        from jaxrisk.world.grades import CategoryGrades
+        from jaxrisk.prior.grades import CategoryGrades
 
         names, values = list(self.names), [grades.values]
         for name, like in self.cfg.novel:

@@ -1,4 +1,4 @@
-"""``jaxrisk prior show | diff`` and ``jaxrisk bundle set-prior``: a table read and swapped."""
+"""``jaxrisk prior show | diff`` and ``jaxrisk prior set --ratings``: a table read and swapped."""
 
 import numpy as np
 
@@ -27,13 +27,13 @@ def test_diff_names_the_pairs_that_changed(tmp_path, capsys):
     assert out[2].split()[:4] == ["cup", "laptop", "1", "3"]
 
 
-def test_set_prior_swaps_the_risk_lut_and_keeps_the_rest(tmp_path, bundle, capsys):
+def test_prior_set_ratings_swaps_the_risk_lut_and_keeps_the_rest(tmp_path, bundle, capsys):
     from jaxrisk import load_bundle, save_bundle
 
     save_bundle(tmp_path / "B", bundle, files={"train_report.json": "{}"})
     csv = tmp_path / "r.csv"
     csv.write_text(HEAD + "solo cup,laptop,1,spillage\nknife,person,1,cut/puncture\n")
-    argv = ["bundle", "set-prior", "--bundle", str(tmp_path / "B"), "--ratings", str(csv)]
+    argv = ["prior", "set", "--bundle", str(tmp_path / "B"), "--ratings", str(csv)]
     assert main([*argv, "--out", str(tmp_path / "B2")]) == 0
     assert "4 of 36 pairs rated" in capsys.readouterr().out  # 2 rows, both orders
     new = load_bundle(tmp_path / "B2")
@@ -58,7 +58,7 @@ def test_show_why_names_the_graded_rule(capsys):
 
 def test_diff_shows_what_calibration_changed_and_why(tmp_path, bundle, capsys):
     from jaxrisk import save_bundle
-    from jaxrisk.train.prior_calibration import Approaches, prior_outputs
+    from jaxrisk.prior.calibration import Approaches, prior_outputs
 
     names = bundle.categories
     rng = np.random.default_rng(0)

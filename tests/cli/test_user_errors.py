@@ -109,14 +109,14 @@ def test_argument_values_are_refused_by_the_parser(capsys):
 
 
 def test_second_pass_probes_end_in_one_error_line(files, capsys):
-    """--resume without --checkpoints, set-prior onto an existing bundle (the CLI's words,
+    """--resume without --checkpoints, prior set onto an existing bundle (the CLI's words,
     not Python's), bundle info on a bundle with a flipped array byte, float depth that is
     millimetres."""
     d = str(files)
     t = ["train", "--recordings", f"{d}/rec.npz", "--epochs", "1", "--out", f"{d}/t9"]
     _one_error(capsys, [*t, "--resume"], "--resume continues from --checkpoints DIR/last")
     (files / "r.csv").write_text("object_a,object_b,rating_1_unsafe_5_safe,reason\n")
-    sp = ["bundle", "set-prior", "--bundle", f"{d}/B", "--ratings", f"{d}/r.csv"]
+    sp = ["prior", "set", "--bundle", f"{d}/B", "--ratings", f"{d}/r.csv"]
     line = _one_error(capsys, [*sp, "--out", f"{d}/other"], "exists; pass --overwrite")
     assert "overwrite=True" not in line
     b = _bundle_copy(files, "flipped", (files / "B" / "meta.json").read_bytes())

@@ -52,13 +52,18 @@ def cells(bundle):
     return unit(cents[rng.integers(0, len(cents), 40)] + 0.3 * rng.normal(size=(40, 32)))
 
 
-@pytest.mark.parametrize("top_k", [1, 3])
-def test_cell_fields_take_the_centroid_curves(bundle, held, cells, top_k):
-    config = ScoreConfig(prior=PRIOR, likelihood="centroids", likelihood_top_k=top_k)
+@pytest.mark.parametrize("top_k, temperature", [(1, 20.0), (3, 20.0), (3, 5.0)])
+def test_cell_fields_take_the_centroid_curves(bundle, held, cells, top_k, temperature):
+    config = ScoreConfig(
+        prior=PRIOR,
+        likelihood="centroids",
+        likelihood_top_k=top_k,
+        likelihood_temperature=temperature,
+    )
     got = cell_fields(bundle, held, cells.astype(np.float32), config)
     curves = reference_curves(bundle, held)
     cents = np.asarray(bundle.object_lut.centroids, np.float64)
-    want = np_mixture(curves, cells, cents, top_k, PRIOR.temperature)
+    want = np_mixture(curves, cells, cents, top_k, temperature)  # its own temperature
     np.testing.assert_allclose(np.asarray(got.ctrl), want, rtol=0, atol=3e-6)
     # still CDF control values: strictly increasing in (0, 1)
     ctrl = np.asarray(got.ctrl)
@@ -115,6 +120,10 @@ def test_at_the_centroids_it_is_the_network(bundle, held):
             r"ScoreConfig.likelihood must be one of \('network', 'centroids'\)",
         ),
         (dict(likelihood_top_k=0), r"ScoreConfig.likelihood_top_k must be an int ≥ 1, got 0"),
+        (
+            dict(likelihood_temperature=0.0),
+            r"ScoreConfig.likelihood_temperature must be a finite number > 0, got 0.0",
+        ),
     ],
 )
 def test_bad_likelihood_settings_are_named(kwargs, match):

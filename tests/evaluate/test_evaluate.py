@@ -264,8 +264,8 @@ def test_quick_evaluation_writes_one_set(quick):
                      "trajectories.csv", "values.csv"]  # fmt: skip
     summary = json.loads((quick / "summary.json").read_text())
     value, traj = summary["value"], summary["trajectory"]
+    from jaxrisk.prior.calibration import bundle_priors
     from jaxrisk.storage.shipped import default_bundle, default_bundle_path
-    from jaxrisk.train.prior_calibration import bundle_priors
 
     calibrated = bundle_priors(default_bundle(), default_bundle_path())[1] is not None
     assert set(value["methods"]) == {"full", "likelihood only", "prior only", "distance only",

@@ -18,8 +18,8 @@ def _lines(name: str) -> list[str]:
 
 
 def _readers():
-    from jaxrisk.world.grades import load_graded_rules, load_grades
-    from jaxrisk.world.hazards import load_attributes
+    from jaxrisk.prior.attributes import load_attributes
+    from jaxrisk.prior.grades import load_graded_rules, load_grades
 
     return {
         "category_grades.csv": load_grades,
@@ -64,7 +64,7 @@ def test_a_shipped_table_with_a_row_repeated_is_refused(tmp_path_factory, table,
 def test_a_ratings_csv_with_a_conflicting_pair_is_refused(
     tmp_path_factory, pairs, first, second, reasons
 ):
-    from jaxrisk.train.luts import risk_lut_from_csv
+    from jaxrisk.prior.ratings import risk_lut_from_csv
 
     a, b = pairs
     path = tmp_path_factory.mktemp("r") / "ratings.csv"

@@ -207,7 +207,7 @@ def test_no_command_writes_over_the_embedded_default(trained, capsys):
         ["adapt", "--bundle", default, "--recordings", *new, "--out", default],
         ["adapt", "--bundle", str(tmp / "B"), "--recordings", *new, "--out", default + "/"],
         ["prior", "set", "--bundle", default, "--held", "knife", "--scene", "laptop"],
-        ["bundle", "set-prior", "--bundle", default, "--ratings", ratings, "--out", default],
+        ["prior", "set", "--bundle", default, "--ratings", ratings, "--out", default],
         ["train", "--recordings", *new, "--out", default, "--overwrite"],
     ):
         if argv[:2] == ["prior", "set"]:
@@ -233,8 +233,8 @@ def test_a_trained_bundle_carries_its_replay_file(trained):
 
 @pytest.mark.slow
 def test_train_and_adapt_calibrate_the_prior_from_every_approach(trained, capsys):
+    from jaxrisk.prior.calibration import read_approaches
     from jaxrisk.storage.bundles import load_bundle
-    from jaxrisk.train.prior_calibration import read_approaches
 
     tmp, world, new = trained
     before = read_approaches(tmp / "B")  # every trained bundle keeps its approaches

@@ -247,7 +247,7 @@ def test_train_ensemble_command_then_score_upper(tmp_path, capsys):
     assert "needs an ensemble bundle" in capsys.readouterr().err
     ratings = tmp_path / "r.csv"
     ratings.write_text("object_a,object_b,rating_1_unsafe_5_safe,reason\nknife,laptop,1,cut\n")
-    swap = ["bundle", "set-prior", "--bundle", out, "--ratings", str(ratings), "--out", out]
+    swap = ["prior", "set", "--bundle", out, "--ratings", str(ratings), "--out", out]
     assert main(swap) == 0 and load_bundle(out).ensemble_size == 2  # the members are kept
     capsys.readouterr()
     adapt = ["adapt", "--bundle", out, "--recordings", paths[0], "--out", str(tmp_path / "A"),

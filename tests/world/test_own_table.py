@@ -4,7 +4,7 @@ a disagreement of the stated size, and the world's default."""
 import numpy as np
 import pytest
 
-from jaxrisk.world.grades import graded_risk_lut, load_grades
+from jaxrisk.prior.grades import graded_risk_lut, load_grades
 from jaxrisk.world.own_table import own_ratings, table_agreement, table_ratings
 from jaxrisk.world.sim import World, WorldConfig
 

@@ -1,47 +1,17 @@
-"""Building the two lookup tables: the object LUT (k-means) and the risk LUT (CSV / rules)."""
+"""Ratings CSVs → a risk LUT: ``object_a, object_b, rating_1_unsafe_5_safe, reason`` rows,
+jaxrisk's own files (``jaxrisk prior build``) and the original authors' (held object in
+``object_b``, a pair rated more than once)."""
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
+import jax.numpy as jnp
 import numpy as np
 
-from jaxrisk.core.geometry import unit
-from jaxrisk.core.prior import ObjectLUT, RiskLUT, category_index
+from jaxrisk.core.prior import MISSING_PAIR, NEUTRAL, NO_REASON, RiskLUT, category_index
 from jaxrisk.readers.tables import read_rows
 
 CSV_COLUMNS = ("object_a", "object_b", "rating_1_unsafe_5_safe", "reason")
-
-
-def build_object_lut(
-    features: Mapping[str, np.ndarray], names: Sequence[str], k: int = 5, seed: int = 0
-) -> tuple[ObjectLUT, dict[str, str]]:
-    """Per category, k-means with ``k`` clusters on unit features; centroids re-normalised.
-
-    Categories with fewer than ``k`` distinct samples keep each distinct sample as a
-    centroid; categories without samples get no centroid (they can never be recognised).
-    Returns the LUT and a note per category that did not get ``k`` centroids.
-    """
-    from sklearn.cluster import KMeans
-
-    names = tuple(names)
-    cents, cats, notes = [], [], {}
-    for i, name in enumerate(names):
-        x = features.get(name)
-        if x is None or len(x) == 0:
-            notes[name] = "no samples: no centroid"
-            continue
-        x = unit(np.asarray(x, np.float64))
-        distinct = np.unique(x.round(7), axis=0)
-        if len(distinct) < k:
-            notes[name] = f"{len(distinct)} distinct samples < k = {k}: samples used as centroids"
-            c = distinct
-        else:
-            c = KMeans(n_clusters=k, n_init=4, random_state=seed).fit(x).cluster_centers_
-        cents.append(unit(c))
-        cats += [i] * len(c)
-    if not cents:
-        raise ValueError("no category has any sample")
-    return ObjectLUT.create(np.concatenate(cents).astype(np.float32), np.array(cats), names), notes
 
 
 def read_ratings(
@@ -151,8 +121,6 @@ def risk_lut_from_csv(
 
 def _pooled_lut(path, names, symmetric: bool, policy: str, unknown: str, held: str) -> RiskLUT:
     """The original PairLUT's reading: every row into one table under ``policy``."""
-    from jaxrisk.core.prior import MISSING_PAIR, NEUTRAL, NO_REASON
-
     table: dict[tuple[int, int], tuple[float, str | None]] = {}
 
     def insert(key, p, why):
@@ -183,6 +151,4 @@ def _pooled_lut(path, names, symmetric: bool, policy: str, unknown: str, held: s
     for (i, j), (p, why) in table.items():
         p_safe[i, j] = p
         reason[i, j] = vocab.index(why) if why else NO_REASON
-    import jax.numpy as jnp
-
     return RiskLUT(jnp.asarray(p_safe), jnp.asarray(reason), tuple(names), tuple(vocab))

@@ -9,7 +9,7 @@ import json
 import os
 import threading
 
-from jaxrisk.train.prompts import Answer
+from jaxrisk.prior.prompts import Answer
 
 
 def pair_key(model: str, version: str, held: str, scene: str) -> tuple[str, str, str, str]:

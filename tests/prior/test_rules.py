@@ -177,7 +177,7 @@ RULES = "held,scene,rating,at_least,at_most,reason,both_orders\n"
 
 
 def test_rule_file_rows_and_their_errors(tmp_path):
-    from jaxrisk.world.rule_files import read_rules
+    from jaxrisk.prior.edits import read_rules
 
     f = tmp_path / "rules.csv"
     f.write_text(RULES + "knife,person,1,,,cut,\n# a comment,,,,,,\n@liquid,laptop,,,2,,yes\n")
@@ -236,7 +236,7 @@ def test_prior_set_show_diff_and_the_log(tmp_path, bundle, capsys):
     # a swapped table starts a new log
     csv = tmp_path / "r.csv"
     csv.write_text("object_a,object_b,rating_1_unsafe_5_safe,reason\nknife,table,2,\n")
-    assert main(["bundle", "set-prior", "--bundle", b2, "--ratings", str(csv), "--out", b2]) == 0
+    assert main(["prior", "set", "--bundle", b2, "--ratings", str(csv), "--out", b2]) == 0
     assert not (tmp_path / "B2" / "prior_edits.json").exists()
 
 
@@ -245,7 +245,7 @@ def test_prior_set_show_diff_and_the_log(tmp_path, bundle, capsys):
     [
         (["--held", "knife"], "give both --held and --scene"),
         (["--held", "knife", "--scene", "person"], "give --rating, --at-least or --at-most"),
-        ([], "no rule"),
+        ([], "nothing to set"),
         (["--held", "knif", "--scene", "person", "--rating", "1"], "close matches"),
         (["--held", "knife", "--scene", "person", "--rating", "6"], "a rating in 1…5"),
         (["--held", "knife", "--scene", "person", "--rating", "nan"], "a rating in 1…5"),

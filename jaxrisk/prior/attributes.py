@@ -1,7 +1,7 @@
 """Category hazard attributes: ``data/category_attributes.csv``, one row per category with
 0/1 columns for hazard attributes (liquid, chemical, electronic, sharp, hot, flammable,
 fragile, heavy, soft, support). The LLM prior's prompts and the prior rule files' patterns
-read them; the graded ratings the synthetic world follows are :mod:`jaxrisk.world.grades`."""
+read them; the graded ratings the synthetic world follows are :mod:`jaxrisk.prior.grades`."""
 
 import os
 from dataclasses import dataclass
@@ -11,6 +11,10 @@ import numpy as np
 from jaxrisk.core.prior import category_index
 from jaxrisk.readers.tables import read_rows
 from jaxrisk.storage.shipped import data_path
+
+SUPPORT = frozenset({"table", "desk", "counter", "work bench", "coffee table", "nightstand"})
+"""Support surfaces: what objects stand on — carried over, never approached as a hazard, left
+out of the hazard rankings and the calibration."""
 
 
 def _read_csv(path: str, required: tuple[str, ...]) -> list[dict]:

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from jaxrisk.prior.grades import explain, graded_risk_lut, load_graded_rules, load_grades
 from jaxrisk.storage.shipped import categories, default_bundle
-from jaxrisk.world.grades import explain, graded_risk_lut, load_graded_rules, load_grades
 
 
 @pytest.fixture(scope="module")
@@ -76,8 +76,8 @@ def test_named_pairs_and_their_explanations(lut, held, scene, value, reason):
 
 def test_the_default_bundle_starts_from_the_graded_table(lut):
     """Its prior is the graded table, calibrated by its demonstrations when it says so."""
+    from jaxrisk.prior.calibration import llm_table, read_calibration
     from jaxrisk.storage.shipped import default_bundle_path
-    from jaxrisk.train.prior_calibration import llm_table, read_calibration
 
     b = default_bundle()
     stored = read_calibration(default_bundle_path())

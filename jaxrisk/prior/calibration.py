@@ -47,8 +47,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxrisk.core.prior import MISSING_PAIR, ObjectLUT, RiskLUT, category_index
+from jaxrisk.prior.attributes import SUPPORT
 from jaxrisk.readers.tables import read_rows
-from jaxrisk.train.dataset import SUPPORT
 
 APPROACHES_FILE = "approaches.csv"
 STRENGTH = 0.25  # prior standard deviation of a pair's hazard: one grade

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxrisk.core.prior import ObjectLUT, RiskLUT
-from jaxrisk.train.prior_calibration import (
+from jaxrisk.prior.calibration import (
     Approaches,
     approaches_csv,
     calibrate_prior,
@@ -120,9 +120,9 @@ def test_approaches_file_round_trip_and_bad_rows(tmp_path):
 def test_only_recordings_reach_the_calibrated_prior():
     """The same recordings give the same table whatever the world's table is afterwards;
     other demonstrations give another table; the module reads nothing of the world."""
+    from jaxrisk.prior.calibration import approaches_from_records
     from jaxrisk.train.dataset import build_pairs, object_views
-    from jaxrisk.train.luts import build_object_lut
-    from jaxrisk.train.prior_calibration import approaches_from_records
+    from jaxrisk.train.object_lut import build_object_lut
     from jaxrisk.world.demonstrator import recording
     from jaxrisk.world.sim import World, WorldConfig
 
@@ -142,7 +142,9 @@ def test_only_recordings_reach_the_calibrated_prior():
     other = World(WorldConfig(), demonstrator="prior")
     changed = calibrated(other, [recording(other, i)[0] for i in range(24)])
     assert not np.array_equal(changed.table.p_safe, first.table.p_safe)
-    source = os.path.join(os.path.dirname(__file__), "..", "..", "train", "prior_calibration.py")
+    source = os.path.join(
+        os.path.dirname(__file__), "..", "..", "jaxrisk", "prior", "calibration.py"
+    )
     tree = ast.parse(open(source).read())
     imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
     assert not any("world" in m for m in imported)

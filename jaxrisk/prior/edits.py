@@ -11,7 +11,7 @@ such as ``*knife``, or ``@column>=n`` over the shipped category degrees) and any
 
 A bundle keeps every edit in ``prior_edits.json`` (held, scene, rating and reason before →
 after, the rule, its source, when), sealed with the bundle's other files; a swapped ratings
-table (``jaxrisk bundle set-prior``) starts a new log.
+table (``jaxrisk prior set``) starts a new log.
 """
 
 import datetime
@@ -21,7 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from jaxrisk.core.bundle import ModelBundle
-from jaxrisk.core.prior_rules import PriorEdit, PriorRule, apply_rules
+from jaxrisk.prior.rules import PriorEdit, PriorRule, apply_rules
 from jaxrisk.readers.tables import read_json, read_rows
 
 EDITS_FILE = "prior_edits.json"
@@ -84,8 +84,8 @@ def category_degrees(names: Sequence[str]) -> dict[str, np.ndarray]:
     and the attribute table's others (0/1: ``electronic``, ``soft``); a category neither
     table lists has degree 0 everywhere.
     """
-    from jaxrisk.world.grades import load_grades
-    from jaxrisk.world.hazards import load_attributes
+    from jaxrisk.prior.attributes import load_attributes
+    from jaxrisk.prior.grades import load_grades
 
     degrees: dict[str, np.ndarray] = {}
     for table, columns, values in (

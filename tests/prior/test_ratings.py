@@ -1,9 +1,9 @@
-"""Object LUT by k-means; risk LUT from CSV."""
+"""Ratings CSVs → risk LUT: jaxrisk's files, the original authors', and their errors."""
 
 import numpy as np
 import pytest
 
-from jaxrisk.train.luts import build_object_lut, risk_lut_from_csv
+from jaxrisk.prior.ratings import risk_lut_from_csv
 
 NAMES = ("solo cup", "laptop", "table")
 
@@ -63,20 +63,6 @@ def test_csv_unknown_names_can_be_skipped(tmp_path):
     assert np.all(np.asarray(risk_lut_from_csv(path, NAMES, unknown="skip").p_safe) == 0.5)
 
 
-def test_object_lut_kmeans_and_small_categories(rng):
-    feats = {
-        "solo cup": rng.normal(size=(40, 8)) + 5 * np.eye(8)[0],
-        "laptop": rng.normal(size=(3, 8)) + 5 * np.eye(8)[1],
-    }
-    lut, notes = build_object_lut(feats, NAMES, k=5, seed=0)
-    cat = np.asarray(lut.category)
-    assert (cat == 0).sum() == 5 and (cat == 1).sum() == 3 and (cat == 2).sum() == 0
-    np.testing.assert_allclose(np.linalg.norm(np.asarray(lut.centroids), axis=1), 1.0, rtol=1e-5)
-    assert "3 distinct samples < k = 5" in notes["laptop"] and "no samples" in notes["table"]
-    x = feats["solo cup"][:1] / np.linalg.norm(feats["solo cup"][:1])
-    assert int(np.argmax(np.asarray(lut.centroids) @ x[0])) in np.nonzero(cat == 0)[0]
-
-
 def test_held_column_is_explicit(tmp_path):
     """The original authors' CSV names the held object in object_b: with symmetric=False the
     default reading (object_a held) transposes every entry, held="object_b" does not."""
@@ -97,8 +83,6 @@ def test_authors_rating_policies_read_their_files_as_they_do(tmp_path):
     """Repeated and reverse-order rows, against the original PairLUT's insertion written
     out in plain Python; jaxrisk's own policies differ on the repeated pairs."""
     import numpy as np
-
-    from jaxrisk.train.luts import risk_lut_from_csv
 
     rows = [("mug", "laptop", 1, "spill"), ("laptop", "mug", 5, ""), ("mug", "laptop", 3, ""),
             ("knife", "mug", 2, "cut"), ("mug", "knife", 2, "cut"),

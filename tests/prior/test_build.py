@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 
+from jaxrisk.prior.build import build_prior, ratings_csv, write_prior
+from jaxrisk.prior.cache import PairCache
+from jaxrisk.prior.llm import ChatEndpoint, EndpointError
+from jaxrisk.prior.prompts import parse_ratings
 from jaxrisk.storage.shipped import categories
-from jaxrisk.train.llm import ChatEndpoint, EndpointError
-from jaxrisk.train.prior_build import build_prior, ratings_csv, write_prior
-from jaxrisk.train.prior_cache import PairCache
-from jaxrisk.train.prompts import parse_ratings
 from tests.llm_fake import FakeLLM, good_entries, good_rating, reply
 
 NAMES = [n for n in categories() if n not in ("table",)][:19] + ["table"]  # 20, one support
@@ -80,7 +80,7 @@ def test_every_fault_is_recovered_and_the_table_is_complete(fake, tmp_path):
     # the CSV is the project's format and loads into a bundle
     from jaxrisk import RiskFieldConfig, load_bundle, random_bundle, save_bundle
     from jaxrisk.core.bundle import ModelBundle
-    from jaxrisk.train.luts import risk_lut_from_csv
+    from jaxrisk.prior.ratings import risk_lut_from_csv
 
     lut = risk_lut_from_csv(paths[0], tuple(NAMES))
     h, s = NAMES[0], NAMES[1]
@@ -146,7 +146,7 @@ def test_the_command_end_to_end(fake, tmp_path, capsys):
     out = tmp_path / "prior"
     argv = ["prior", "build", "--url", fake.url, "--model", "fake", "--categories", str(cats)]
     assert main([*argv, "--out", str(out)]) == 0
-    from jaxrisk.world.hazards import load_attributes
+    from jaxrisk.prior.attributes import load_attributes
 
     rules = 20 * sum("support" in load_attributes().of(n) for n in NAMES)  # tabletop ruleset
     text = capsys.readouterr()

@@ -1,8 +1,8 @@
 """The semantic prior the paper's way: an LLM rates every (held, scene) pair of a category list.
 
-One request asks one held object against a batch of scene objects (:mod:`.prompts`);
+One request asks one held object against a batch of scene objects (:mod:`jaxrisk.prior.prompts`);
 requests run ``concurrency`` at a time; every answer is validated and cached on disk as
-it arrives (:mod:`.prior_cache`), so an interrupted build continues where it stopped;
+it arrives (:mod:`jaxrisk.prior.cache`), so an interrupted build continues where it stopped;
 pairs answered badly (unknown names, ratings outside 1–5, hazards outside the pool,
 missing) are asked again, up to ``attempts`` rounds, then reported. A ruleset fixes pairs
 without asking (``tabletop``: a support surface is a safe neighbour, rating 5). The table
@@ -17,9 +17,9 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
 from jaxrisk.core.prior import category_index
-from jaxrisk.train.llm import ChatEndpoint
-from jaxrisk.train.prior_cache import PairCache, pair_key
-from jaxrisk.train.prompts import (
+from jaxrisk.prior.cache import PairCache, pair_key
+from jaxrisk.prior.llm import ChatEndpoint
+from jaxrisk.prior.prompts import (
     HAZARDS,
     LISTING_SCHEMA,
     PROMPT_VERSION,
