@@ -41,7 +41,7 @@ def segment_clearance(path: np.ndarray, balls) -> float:
 
 
 def demo_map():
-    from jaxrisk import FrameQuantile, ScoreConfig, held_objects, risk_map
+    from jaxrisk import FrameQuantile, ScoreConfig, build_risk_map, held_objects
     from jaxrisk.storage.shipped import default_bundle
     from jaxrisk.world import demo
     from jaxrisk.world.demo_plan import scene_observation
@@ -55,7 +55,7 @@ def demo_map():
     config = ScoreConfig(frame_stat=FrameQuantile(0.75))
     held = held_objects(bundle, names=[demo.HELD])
     obs = scene_observation(world, demo.table_scene(world), np.random.default_rng(0))
-    rmap = risk_map(
+    rmap = build_risk_map(
         bundle, obs["features"], obs["depth"], held, intrinsics=obs["intrinsics"], config=config
     )
     z = demo.carry_z(world)

@@ -32,7 +32,7 @@ from bench_map import timed  # noqa: E402
 
 def demo_map():
     """The demo's cell map (P99, m = 1), its start and goal in the carry plane."""
-    from jaxrisk import FrameQuantile, ScoreConfig, risk_map
+    from jaxrisk import FrameQuantile, ScoreConfig, build_risk_map
     from jaxrisk.storage.shipped import default_bundle
     from jaxrisk.world import demo
     from jaxrisk.world.demo_plan import scene_observation
@@ -43,7 +43,7 @@ def demo_map():
     world = World(cfg)
     obs = scene_observation(world, demo.table_scene(world), np.random.default_rng(0))
     config = ScoreConfig(frame_stat=FrameQuantile(demo.QUANTILE))
-    rmap = risk_map(
+    rmap = build_risk_map(
         bundle, obs["features"], obs["depth"], [demo.HELD], intrinsics=obs["intrinsics"],
         config=config,
     )  # fmt: skip

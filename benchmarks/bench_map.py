@@ -55,7 +55,14 @@ def main():
     import jax
     import jax.numpy as jnp
 
-    from jaxrisk import PointSet, ScoreConfig, Scorer, held_objects, map_trajectory_values, risk_map
+    from jaxrisk import (
+        PointSet,
+        ScoreConfig,
+        Scorer,
+        build_risk_map,
+        held_objects,
+        map_trajectory_values,
+    )
     from jaxrisk.maps.build import _build
     from jaxrisk.maps.riskmap import Observation, compact
 
@@ -147,7 +154,7 @@ def main():
             )
         )
 
-    six = risk_map(
+    six = build_risk_map(
         bundle,
         feats[0],
         depth[0],

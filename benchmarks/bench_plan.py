@@ -55,11 +55,11 @@ def planners(quick: bool) -> dict:
 
 def part1_map(args, bundle):
     """Part 1's cell map, start and goal (also the corridor section's second map)."""
-    from jaxrisk import held_objects, risk_map
+    from jaxrisk import build_risk_map, held_objects
 
     size, grid = ((64, 112), (4, 7)) if args.quick else ((512, 896), (32, 56))
     feats, depth, k, _ = scene_batch(bundle, 1, 1, grid, size, 1)
-    rmap = risk_map(
+    rmap = build_risk_map(
         bundle, feats[0, 0], depth[0, 0], held_objects(bundle, ["solo cup"]), intrinsics=k
     )
     return rmap, np.array([-0.35, 0.0, 0.6]), np.array([0.35, 0.05, 0.6])
@@ -239,7 +239,7 @@ def section_precision(args, bundle, rows) -> None:
     import jax.numpy as jnp
     from bench_map import candidates
 
-    from jaxrisk import ScoreConfig, held_objects, map_trajectory_values, risk_map
+    from jaxrisk import ScoreConfig, build_risk_map, held_objects, map_trajectory_values
     from jaxrisk.plan import MPPI, plan_path
 
     size, grid = ((64, 112), (4, 7)) if args.quick else ((512, 896), (32, 56))
@@ -252,7 +252,7 @@ def section_precision(args, bundle, rows) -> None:
         config = dataclasses.replace(ScoreConfig(), matmul_dtype=dtype)
 
         def build(config=config):
-            m = risk_map(
+            m = build_risk_map(
                 bundle,
                 feats[0, 0],
                 depth[0, 0],

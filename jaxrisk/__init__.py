@@ -22,14 +22,17 @@ Packages by concern; each imports only the ones listed before it (tested):
 
 and :mod:`jaxrisk.torch` — the scorer and the map queries on PyTorch tensors (DLPack).
 
-The top level exports a curated API (:data:`__all__`, one way to do each thing); everything
-else is imported from its module. Names are imported on first use, so ``import
-jaxrisk.writers.results`` (say) does not pull in the scoring program; type checkers and
-IDEs see them through the ``TYPE_CHECKING`` block below.
+The top level exports a curated API (:data:`__all__`, one way to do each thing) and each
+package exports its own public names (``jaxrisk.maps.RiskMap``,
+``jaxrisk.prior.risk_lut_from_csv``): the modules inside a package are internal and may
+move. Names are imported on first use, so ``import jaxrisk.writers.results`` (say) does not
+pull in the scoring program; type checkers and IDEs see them through the
+``TYPE_CHECKING`` blocks.
 """
 
-import importlib
 from typing import TYPE_CHECKING
+
+from jaxrisk._exports import lazy_exports
 
 __version__ = "0.1.0"
 
@@ -55,7 +58,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time these load on 
     from jaxrisk.jobs.stream import score_recordings as score_recordings
     from jaxrisk.maps.buffer import buffer_radii as buffer_radii
     from jaxrisk.maps.buffer import clearance as clearance
-    from jaxrisk.maps.build import risk_map as risk_map
+    from jaxrisk.maps.build import build_risk_map as build_risk_map
     from jaxrisk.maps.costmap import CostMap as CostMap
     from jaxrisk.maps.costmap import costmap_trajectory_values as costmap_trajectory_values
     from jaxrisk.maps.costmap_build import build_costmap as build_costmap
@@ -87,7 +90,7 @@ _API = {
     ),
     "jaxrisk.jobs.stream": ("score_recordings",),
     "jaxrisk.maps.buffer": ("buffer_radii", "clearance"),
-    "jaxrisk.maps.build": ("risk_map",),
+    "jaxrisk.maps.build": ("build_risk_map",),
     "jaxrisk.maps.costmap": ("CostMap", "costmap_trajectory_values"),
     "jaxrisk.maps.costmap_build": ("build_costmap",),
     "jaxrisk.maps.query": ("map_trajectory_values",),
@@ -97,18 +100,4 @@ _API = {
     "jaxrisk.storage.bundles": ("load_bundle", "save_bundle"),
     "jaxrisk.storage.shipped": ("default_bundle",),
 }  # fmt: skip
-_WHERE = {name: module for module, names in _API.items() for name in names}
-
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name: str):
-    if name in _WHERE:
-        value = getattr(importlib.import_module(_WHERE[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'jaxrisk' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__, __all__ = lazy_exports(__name__, _API)

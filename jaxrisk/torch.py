@@ -9,7 +9,7 @@ tensors on the device of the inputs (``pip install 'jaxrisk[torch]'``)::
     import jaxrisk, jaxrisk.torch as jt
 
     held = jaxrisk.held_objects(bundle, names=["solo cup"])
-    rmap = jaxrisk.risk_map(bundle, features, depth, held, intrinsics=K)
+    rmap = jaxrisk.build_risk_map(bundle, features, depth, held, intrinsics=K)
     paths = world_model.imagine(state, actions)          # torch [N, T, 1, 3], metres
     result = jt.map_trajectory_values(rmap, paths)       # a ScoreResult of tensors
     best = paths[result.ranking[0, 0]]                   # the safest imagined rollout

@@ -58,9 +58,9 @@ def rollouts() -> dict:
 
 
 def _map(bundle, obs):
-    from jaxrisk import held_objects, risk_map
+    from jaxrisk import build_risk_map, held_objects
 
-    return risk_map(
+    return build_risk_map(
         bundle,
         obs["features"],
         obs["depth"],

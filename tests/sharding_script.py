@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 from jaxrisk import RiskFieldConfig, ScoreConfig, Scorer, held_objects, random_bundle  # noqa: E402
 from jaxrisk.core.sharding import rollout_mesh  # noqa: E402
 from jaxrisk.maps.query import map_trajectory_values, sharded_map_values  # noqa: E402
-from jaxrisk.maps.riskmap import Observation, build_map  # noqa: E402
+from jaxrisk.maps.riskmap import Observation, build_risk_map_unchecked  # noqa: E402
 
 assert len(jax.devices()) == 8, jax.devices()
 bundle = random_bundle(RiskFieldConfig.tiny(), ("solo cup", "laptop", "table", "knife"), seed=3)
@@ -48,7 +48,7 @@ obs = Observation(
     K,
 )
 held = held_objects(bundle, names=["solo cup"])
-rmap = build_map(bundle, obs, held, ScoreConfig(distance="euclidean"))
+rmap = build_risk_map_unchecked(bundle, obs, held, ScoreConfig(distance="euclidean"))
 for n in (16, 13):
     x = rng.normal(size=(n, 4, 1, 3)).astype(np.float32) * 0.1
     x[..., 2] += 0.5

@@ -117,10 +117,12 @@ def test_held_objects_are_one_type(scorer, good):
     for held in (["knife"], "knife", None):
         with pytest.raises(TypeError, match="held must be jaxrisk.HeldObjects .*held_objects"):
             scorer(good["features"], good["depth"], held, intrinsics=good.get("intrinsics"))
-    from jaxrisk import risk_map
+    from jaxrisk import build_risk_map
 
     with pytest.raises(TypeError, match="held must be jaxrisk.HeldObjects"):
-        risk_map(scorer.bundle, good["features"][0], good["depth"][0], ["knife"], intrinsics=K)
+        build_risk_map(
+            scorer.bundle, good["features"][0], good["depth"][0], ["knife"], intrinsics=K
+        )
 
 
 def test_held_names_and_features_must_agree(scorer):
@@ -182,11 +184,11 @@ def test_frame_selections_as_lists_become_tuples():
 
 
 def test_empty_map_queries_are_named(bundle):
-    from jaxrisk import PointSet, held_objects, map_trajectory_values, risk_map
+    from jaxrisk import PointSet, build_risk_map, held_objects, map_trajectory_values
     from jaxrisk.maps.query import map_frame_values
 
     rng = np.random.default_rng(0)
-    rmap = risk_map(
+    rmap = build_risk_map(
         bundle,
         rng.normal(size=(2, 2, 32)).astype(np.float32),
         np.ones((4, 4), np.float32),

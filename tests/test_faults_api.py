@@ -10,9 +10,9 @@ import jaxrisk
 from jaxrisk import FrameBatch, HeldObjects, ScoreConfig, Scorer, held_objects
 from jaxrisk.core.prior import NEUTRAL, Classes, prior
 from jaxrisk.maps.buffer import buffer_radii, clearance
-from jaxrisk.maps.build import risk_map
+from jaxrisk.maps.build import build_risk_map
 from jaxrisk.maps.query import map_trajectory_values
-from jaxrisk.maps.riskmap import Observation, build_map
+from jaxrisk.maps.riskmap import Observation, build_risk_map_unchecked
 
 K = jnp.array([30.0, 30.0, 16.0, 16.0])
 EUCLIDEAN = ScoreConfig(distance="euclidean")
@@ -36,7 +36,7 @@ def test_out_of_range_held_categories_are_refused_or_unknown(bundle, scene):
     with pytest.raises(ValueError, match=match):
         jaxrisk.score(bundle, FrameBatch(feats[None], depth[None], wrong), ScoreConfig("depth"))
     with pytest.raises(ValueError, match=match):
-        build_map(bundle, Observation(feats, depth, K), wrong, EUCLIDEAN)
+        build_risk_map_unchecked(bundle, Observation(feats, depth, K), wrong, EUCLIDEAN)
     # traced ids cannot be checked: out of range is unknown (h = 0.5), never clamped
     classes = Classes(
         category=jnp.array([1]),
@@ -58,7 +58,7 @@ def test_float_rgb_must_be_in_unit_range():
 
 def test_a_map_of_corrupt_features_answers_risk_one(bundle, scene):
     feats, depth, held = scene
-    build = jax.jit(build_map, static_argnames="config")  # one compile for both
+    build = jax.jit(build_risk_map_unchecked, static_argnames="config")  # one compile for both
     clean = build(bundle, Observation(feats, depth, K), held, config=EUCLIDEAN)
     broken = feats.copy()
     broken[1, 0, 0, 0] = np.nan
@@ -71,7 +71,7 @@ def test_a_map_of_corrupt_features_answers_risk_one(bundle, scene):
     assert not np.asarray(bad.frame_valid).any() and np.asarray(bad.trajectory_valid).all()
     assert np.all(np.asarray(clearance(rmap, buffer_radii(rmap), x[:, 0])) == -np.inf)
     with pytest.raises(ValueError, match="features must be finite"):
-        risk_map(bundle, broken, depth, held, intrinsics=K, config=EUCLIDEAN)
+        build_risk_map(bundle, broken, depth, held, intrinsics=K, config=EUCLIDEAN)
 
 
 def test_bundles_that_would_score_nan_are_never_written_or_used(tmp_path, bundle, monkeypatch):

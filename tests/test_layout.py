@@ -119,6 +119,8 @@ def test_imports_run_only_downwards():
             there = _package(target)
             if target == "jaxrisk" and name == "jaxrisk.jobs.folder":
                 continue  # the version string only
+            if target == "jaxrisk._exports":
+                continue  # every package's lazy re-export (stdlib only)
             if here is None or there is None:
                 if here is not None:  # a layer importing the top-level API
                     wrong.append(f"{name} → {target}")

@@ -31,7 +31,7 @@ def scene(bundle):
 @pytest.fixture(scope="module")
 def rmap(bundle, scene):
     feats, depth = scene
-    return jaxrisk.risk_map(
+    return jaxrisk.build_risk_map(
         bundle, feats[0], depth[0], jaxrisk.held_objects(bundle, ["solo cup"]), intrinsics=K
     )
 

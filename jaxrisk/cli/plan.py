@@ -80,7 +80,7 @@ def cmd_plan(args) -> int:
     from jaxrisk.core.inputs import held_objects
     from jaxrisk.core.values import FrameQuantile
     from jaxrisk.maps.buffer import buffer_radii
-    from jaxrisk.maps.build import risk_map
+    from jaxrisk.maps.build import build_risk_map
     from jaxrisk.maps.riskmap import PointSet
     from jaxrisk.plan.costs import held_object
     from jaxrisk.plan.outcome import HAZARD_DISTANCE, picture_data, plan_report
@@ -112,7 +112,7 @@ def cmd_plan(args) -> int:
     held = held_objects(bundle, names=[args.held], prior=config.prior)
     points = PointSet(args.points, args.voxel_size)
     t0 = time.perf_counter()
-    rmap = risk_map(
+    rmap = build_risk_map(
         bundle,
         obs["features"],
         obs["depth"],

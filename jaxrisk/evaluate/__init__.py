@@ -15,3 +15,23 @@
   with ``outputs`` (tables, CSVs, pictures) and ``report_page`` (report.html)
   (``jaxrisk evaluate``).
 """
+
+from typing import TYPE_CHECKING
+
+from jaxrisk._exports import lazy_exports
+
+if TYPE_CHECKING:  # what type checkers and IDEs see; at run time names load on first use
+    from jaxrisk.evaluate.curve import demonstration_curve as demonstration_curve
+    from jaxrisk.evaluate.recorded import project_carries as project_carries
+    from jaxrisk.evaluate.run import evaluate_bundle as evaluate_bundle
+    from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol as TrajectoryProtocol
+    from jaxrisk.evaluate.value_protocol import ValueProtocol as ValueProtocol
+
+_API = {
+    "jaxrisk.evaluate.run": ("evaluate_bundle",),
+    "jaxrisk.evaluate.recorded": ("project_carries",),
+    "jaxrisk.evaluate.trajectory_protocol": ("TrajectoryProtocol",),
+    "jaxrisk.evaluate.value_protocol": ("ValueProtocol",),
+    "jaxrisk.evaluate.curve": ("demonstration_curve",),
+}
+__getattr__, __dir__, __all__ = lazy_exports(__name__, _API)

@@ -35,7 +35,7 @@ from jaxrisk.core.values import FrameQuantile
 from jaxrisk.evaluate.dtw import best_share, dtw_cm
 from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol, planned_paths
 from jaxrisk.maps.buffer import buffer_radii, clearance
-from jaxrisk.maps.build import risk_map
+from jaxrisk.maps.build import build_risk_map
 from jaxrisk.plan.costs import held_object
 from jaxrisk.readers.recording import Recording, read_recording
 from jaxrisk.train.trajectories import centroid, segment
@@ -203,7 +203,7 @@ def recordings_protocol(
         for case in carries.read():
             obs, ref = case.pop("observation"), case.pop("reference")
             try:
-                rmap = risk_map(
+                rmap = build_risk_map(
                     bundle,
                     obs["features"],
                     obs["depth"],

@@ -48,7 +48,7 @@ from jaxrisk.evaluate.policy import (
 from jaxrisk.evaluate.raters import carried_positions, path_metrics
 from jaxrisk.evaluate.scenes import evaluation_rng, trajectory_scene
 from jaxrisk.maps.buffer import buffer_radii
-from jaxrisk.maps.build import risk_map
+from jaxrisk.maps.build import build_risk_map
 from jaxrisk.plan.corridor import CorridorPlanner, plan_corridor
 from jaxrisk.plan.costs import PathCost, PathParams, held_object
 from jaxrisk.plan.polytopes import Balls
@@ -208,7 +208,7 @@ def scene_map(world, bundle, scene, protocol: TrajectoryProtocol, seed: int) -> 
         feature = np.zeros(lut.features, np.float32) if seen is None else view.feature[seen]
         feature = feature[None]
     target = held_objects(bundle, names=[name], features=feature)
-    rmap = risk_map(
+    rmap = build_risk_map(
         bundle, obs["features"], obs["depth"], target, intrinsics=obs["intrinsics"], config=config
     )
     z = world.cfg.camera_height - held.size[2]  # resting height: objects are passed level

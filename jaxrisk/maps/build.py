@@ -1,6 +1,6 @@
-"""``risk_map``: check an observation on the host, build its map once (jitted), compact it.
+"""``build_risk_map``: check an observation on the host, build its map once (jitted), compact it.
 
-The checked entry point beside the pure :func:`~jaxrisk.maps.riskmap.build_map`, as
+The checked entry point beside the pure :func:`~jaxrisk.maps.riskmap.build_risk_map_unchecked`, as
 :class:`~jaxrisk.Scorer` is beside :func:`~jaxrisk.score`: every input gets a clear error
 (shapes always; values — finite features, intrinsics, rigid finite poses — because they
 are concrete here), and the returned map holds only real points.
@@ -14,12 +14,12 @@ from jaxrisk.core import checks
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.inputs import HeldObjects, check_held
-from jaxrisk.maps.riskmap import Observation, PointSet, RiskMap, build_map, compact
+from jaxrisk.maps.riskmap import Observation, PointSet, RiskMap, build_risk_map_unchecked, compact
 
-_build = jax.jit(build_map)
+_build = jax.jit(build_risk_map_unchecked)
 
 
-def risk_map(
+def build_risk_map(
     bundle: ModelBundle,
     features,
     depth,

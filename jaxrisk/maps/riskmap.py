@@ -1,7 +1,7 @@
 """The scene risk map: everything of a static scene but the held object's position.
 
 A frame's risk at pixel p is r_p(x) = 1 − g_p(d_p(x)) · h'_p(d_p(x)) with d_p(x) = ‖x − X_p‖:
-only d depends on where the held object is. :func:`build_map` runs the scoring stages
+only d depends on where the held object is. :func:`build_risk_map_unchecked` runs the scoring stages
 (:func:`~jaxrisk.core.stages.frame_fields`: network, prior, grid → pixel) **once** per
 observation and keeps, per scene point, its world position X_p, control values and prior;
 a query (:mod:`jaxrisk.maps.query`) then costs distances, Bernstein sums and a
@@ -131,7 +131,7 @@ class RiskMap:
         return replace(self, config=config)
 
 
-def build_map(
+def build_risk_map_unchecked(
     bundle: ModelBundle,
     observation: Observation,
     held: HeldObjects,

@@ -14,44 +14,56 @@
 - :mod:`jaxrisk.plan.outcome` — what a plan's outputs show: per-step values and clearance.
 """
 
-from jaxrisk.plan.corridor import CorridorPlan, CorridorPlanner, plan_corridor
-from jaxrisk.plan.costs import ClearProjection, PathCost, PathParams, held_object, map_bounds
-from jaxrisk.plan.gradient import GradientPlanner
-from jaxrisk.plan.paths import path_problem, plan_path
-from jaxrisk.plan.problem import (
-    PlanResult,
-    Problem,
-    integrator,
-    rollout,
-    rollout_cost,
-    straight_line,
-    summed,
-    waypoints,
-)
-from jaxrisk.plan.sampling import CEM, MPPI
-from jaxrisk.plan.smooth import CurveConfig
+from typing import TYPE_CHECKING
 
-__all__ = [
-    "CEM",
-    "ClearProjection",
-    "CorridorPlan",
-    "CorridorPlanner",
-    "CurveConfig",
-    "GradientPlanner",
-    "MPPI",
-    "PathCost",
-    "PathParams",
-    "PlanResult",
-    "Problem",
-    "held_object",
-    "integrator",
-    "map_bounds",
-    "path_problem",
-    "plan_corridor",
-    "plan_path",
-    "rollout",
-    "rollout_cost",
-    "straight_line",
-    "summed",
-    "waypoints",
-]
+from jaxrisk._exports import lazy_exports
+
+if TYPE_CHECKING:  # what type checkers and IDEs see; at run time names load on first use
+    from jaxrisk.plan.corridor import CorridorPlan as CorridorPlan
+    from jaxrisk.plan.corridor import CorridorPlanner as CorridorPlanner
+    from jaxrisk.plan.corridor import plan_corridor as plan_corridor
+    from jaxrisk.plan.costs import ClearProjection as ClearProjection
+    from jaxrisk.plan.costs import PathCost as PathCost
+    from jaxrisk.plan.costs import PathParams as PathParams
+    from jaxrisk.plan.costs import held_object as held_object
+    from jaxrisk.plan.costs import map_bounds as map_bounds
+    from jaxrisk.plan.gradient import GradientPlanner as GradientPlanner
+    from jaxrisk.plan.paths import path_problem as path_problem
+    from jaxrisk.plan.paths import plan_path as plan_path
+    from jaxrisk.plan.problem import PlanResult as PlanResult
+    from jaxrisk.plan.problem import Problem as Problem
+    from jaxrisk.plan.problem import integrator as integrator
+    from jaxrisk.plan.problem import rollout as rollout
+    from jaxrisk.plan.problem import rollout_cost as rollout_cost
+    from jaxrisk.plan.problem import straight_line as straight_line
+    from jaxrisk.plan.problem import summed as summed
+    from jaxrisk.plan.problem import waypoints as waypoints
+    from jaxrisk.plan.sampling import CEM as CEM
+    from jaxrisk.plan.sampling import MPPI as MPPI
+    from jaxrisk.plan.smooth import CurveConfig as CurveConfig
+
+_API = {
+    "jaxrisk.plan.corridor": ("CorridorPlan", "CorridorPlanner", "plan_corridor"),
+    "jaxrisk.plan.costs": (
+        "ClearProjection",
+        "PathCost",
+        "PathParams",
+        "held_object",
+        "map_bounds",
+    ),
+    "jaxrisk.plan.gradient": ("GradientPlanner",),
+    "jaxrisk.plan.paths": ("path_problem", "plan_path"),
+    "jaxrisk.plan.problem": (
+        "PlanResult",
+        "Problem",
+        "integrator",
+        "rollout",
+        "rollout_cost",
+        "straight_line",
+        "summed",
+        "waypoints",
+    ),
+    "jaxrisk.plan.sampling": ("CEM", "MPPI"),
+    "jaxrisk.plan.smooth": ("CurveConfig",),
+}
+__getattr__, __dir__, __all__ = lazy_exports(__name__, _API)

@@ -14,11 +14,11 @@ from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.inputs import HeldObjects
 from jaxrisk.maps.buffer import Buffer, clearance
 from jaxrisk.maps.query import map_frame_values, map_trajectory_values, risk_at_distance
-from jaxrisk.maps.riskmap import Observation, PointSet, RiskMap, build_map
+from jaxrisk.maps.riskmap import Observation, PointSet, RiskMap, build_risk_map_unchecked
 from jaxrisk.plan.problem import PlanResult, straight_line
 
 HAZARD_DISTANCE = 0.1  # metres: the risk images show each pixel's risk at this distance
-_pixel_map = jax.jit(build_map)
+_pixel_map = jax.jit(build_risk_map_unchecked)
 
 
 def path_values(rmap: RiskMap, start, states, buffer: Buffer | None = None) -> dict:

@@ -1,9 +1,10 @@
 """``plan_path``: a held object from start to goal through a risk map, checked and jitted.
 
-The checked entry point beside the pure planners, as :func:`~jaxrisk.risk_map` is beside
-:func:`~jaxrisk.maps.riskmap.build_map`: start and goal must be finite and inside the map's bounds,
-the held index must exist, and the program is compiled once per planner, cost and
-horizon (a new map of the same size, start, goal or key reuses it).
+The checked entry point beside the pure planners, as :func:`~jaxrisk.build_risk_map` is
+beside :func:`~jaxrisk.maps.riskmap.build_risk_map_unchecked`: start and goal must be
+finite and inside the map's bounds, the held index must exist, and the program is compiled
+once per planner, cost and horizon (a new map of the same size, start, goal or key reuses
+it).
 """
 
 import dataclasses
@@ -91,7 +92,7 @@ def plan_path(
     """Plan ``horizon`` waypoints for held object ``held`` from ``start`` to ``goal``.
 
     Args:
-        rmap: the scene's risk map (:func:`~jaxrisk.risk_map`), or its costmap
+        rmap: the scene's risk map (:func:`~jaxrisk.build_risk_map`), or its costmap
             (:func:`~jaxrisk.build_costmap`: interpolated, much faster; no ``alpha``).
         start, goal: ``[3]`` world-frame positions, metres.
         planner: :class:`MPPI`, :class:`CEM` or :class:`GradientPlanner` (or any object

@@ -17,7 +17,7 @@ import numpy as np
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.inputs import HeldObjects
-from jaxrisk.maps.build import risk_map
+from jaxrisk.maps.build import build_risk_map
 from jaxrisk.plan.corridor import CorridorPlanner, plan_corridor
 from jaxrisk.plan.costs import PathCost, PathParams, held_object
 from jaxrisk.plan.problem import PlanResult, Problem
@@ -65,7 +65,7 @@ def plan_crossing(
     Returns:
         The plan (``states [steps, 3]``) and ``dict(rmap=..., params=...)`` for reports.
     """
-    rmap = risk_map(
+    rmap = build_risk_map(
         bundle,
         observation["features"],
         observation["depth"],

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from jaxrisk import PointSet, ScoreConfig, Scorer, risk_map
+from jaxrisk import PointSet, ScoreConfig, Scorer, build_risk_map
 from jaxrisk.core.prior import PriorConfig
 from jaxrisk.core.stages import cell_fields
 from tests.helpers import unit
@@ -96,7 +96,7 @@ def test_at_the_centroids_it_is_the_network(bundle, held):
     )
     # and the risk map takes the same path
     maps = {
-        mode: risk_map(
+        mode: build_risk_map(
             bundle,
             feats[0, 0],
             depth[0, 0],

@@ -48,14 +48,14 @@ def test_a_corrupt_frame_has_both_images_at_full_risk(ensemble, ens_frames):
 
 @pytest.mark.slow
 def test_the_map_carries_the_spread_of_the_scorer(ensemble, ens_frames, tmp_path):
-    from jaxrisk import PointSet, ScoreConfig, held_objects, risk_map
+    from jaxrisk import PointSet, ScoreConfig, build_risk_map, held_objects
     from jaxrisk.writers.maps import export_map
 
     feats, depth, pos = ens_frames
     cfg = ScoreConfig(risk="upper")
     images = run(ensemble, ens_frames, risk="upper").images
     for t in range(2):
-        rmap = risk_map(
+        rmap = build_risk_map(
             ensemble,
             feats[0, t : t + 1],
             depth[0, t : t + 1],
@@ -66,12 +66,12 @@ def test_the_map_carries_the_spread_of_the_scorer(ensemble, ens_frames, tmp_path
         )
         want = np.asarray(images.spread)[0, t].reshape(2, -1)  # pixels in raster order
         np.testing.assert_allclose(np.asarray(rmap.spread), want, atol=1e-6)
-    cells = risk_map(
+    cells = build_risk_map(
         ensemble, feats[0], depth[0], held_objects(ensemble, ["knife"]), intrinsics=K4, config=cfg
     )
     assert cells.spread.shape == (1, cells.size) and np.isfinite(cells.spread).all()
     assert cells.spread.min() >= 0 and cells.spread.max() > 1e-4
-    single = risk_map(
+    single = build_risk_map(
         dataclasses.replace(ensemble, members=None),
         feats[0],
         depth[0],

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from jaxrisk import PointSet, ScoreConfig, buffer_radii, clearance, held_objects, risk_map
+from jaxrisk import PointSet, ScoreConfig, buffer_radii, build_risk_map, clearance, held_objects
 from jaxrisk.core.prior import PriorConfig
 from jaxrisk.maps.buffer import trajectory_clearance
 from jaxrisk.maps.radius import Crossing
@@ -27,7 +27,7 @@ def rmap(bundle):
     feats = cents[rng.integers(0, len(cents), size=(3, 4))] + 0.3 * rng.normal(size=(3, 4, 32))
     depth = rng.uniform(0.3, 1.4, size=(10, 13)).astype(np.float32)
     depth[:2] = np.nan
-    out = risk_map(
+    out = build_risk_map(
         bundle,
         feats.astype(np.float32),
         depth,

@@ -13,9 +13,9 @@ from jaxrisk import (
     FrameMean,
     ScoreConfig,
     build_costmap,
+    build_risk_map,
     costmap_trajectory_values,
     held_objects,
-    risk_map,
 )
 from jaxrisk.core.budget import BudgetError, memory_budget
 from jaxrisk.core.values import EMPTY_RISK
@@ -37,7 +37,7 @@ def rmap(bundle):
     yy, xx = np.mgrid[0:10, 0:13]
     depth = (0.8 + 0.02 * xx + 0.01 * yy).astype(np.float32)  # a smooth tilted table
     config = ScoreConfig(frame_stat=FrameMean())
-    return risk_map(
+    return build_risk_map(
         bundle,
         feats.astype(np.float32),
         depth,

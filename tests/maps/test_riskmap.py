@@ -14,16 +14,16 @@ from jaxrisk import (
     PointSet,
     ScoreConfig,
     Scorer,
+    build_risk_map,
     held_objects,
     map_trajectory_values,
-    risk_map,
     score,
 )
 from jaxrisk.core.geometry import back_project
 from jaxrisk.core.prior import PriorConfig
 from jaxrisk.core.values import FrameSmoothQuantile, FrameSoftMax
 from jaxrisk.maps.query import map_frame_values
-from jaxrisk.maps.riskmap import Observation, build_map, compact
+from jaxrisk.maps.riskmap import Observation, build_risk_map_unchecked, compact
 
 T, h, w, H, W, C = 1, 3, 4, 10, 13, 32
 K = np.array([14.0, 12.0, 5.5, 4.0], np.float32)
@@ -60,7 +60,7 @@ def scorer(bundle):
 
 @pytest.fixture(scope="module")
 def pixel_map(bundle, scene):
-    return risk_map(
+    return build_risk_map(
         bundle,
         scene["features"],
         scene["depth"],
@@ -92,7 +92,7 @@ def test_pixel_map_equals_scorer(scorer, scene, pixel_map):
 @pytest.mark.slow
 def test_posed_map_equals_scorer_in_world_frame(bundle, scorer, scene):
     pose = rigid(3)
-    rmap = risk_map(
+    rmap = build_risk_map(
         bundle,
         scene["features"],
         scene["depth"],
@@ -112,7 +112,7 @@ def test_posed_map_equals_scorer_in_world_frame(bundle, scorer, scene):
 @pytest.mark.slow
 @pytest.mark.parametrize("points", [PointSet("cells"), PointSet("voxels", 0.1)])
 def test_pooled_points_are_weighted_means(bundle, scene, pixel_map, points):
-    rmap = risk_map(
+    rmap = build_risk_map(
         bundle,
         scene["features"],
         scene["depth"],
@@ -204,7 +204,7 @@ def test_inside_user_jit_vmap_and_padded_map(bundle, scene, pixel_map):
 
     @jax.jit
     def plan(obs, candidates):  # build and rank inside one user program
-        rmap = build_map(bundle, obs, held, CONFIG, PointSet("pixels"))
+        rmap = build_risk_map_unchecked(bundle, obs, held, CONFIG, PointSet("pixels"))
         return map_trajectory_values(rmap, candidates).trajectory_values
 
     padded = plan(obs, jnp.asarray(scene["pos"]))
@@ -233,9 +233,9 @@ def test_bad_input_is_named(bundle, scene, pixel_map):
     bad_pose = rigid(1)
     bad_pose[0, 0] = np.nan
     with pytest.raises(ValueError, match=r"poses\[0\] must be finite"):
-        risk_map(bundle, f, d, held_objects(bundle, NAMES), intrinsics=K, poses=bad_pose)
+        build_risk_map(bundle, f, d, held_objects(bundle, NAMES), intrinsics=K, poses=bad_pose)
     with pytest.raises(ValueError, match="rigid"):
-        risk_map(
+        build_risk_map(
             bundle,
             f,
             d,
@@ -244,13 +244,15 @@ def test_bad_input_is_named(bundle, scene, pixel_map):
             poses=np.diag([2, 1, 1, 1]).astype("f4"),
         )
     with pytest.raises(ValueError, match="empty"):
-        risk_map(bundle, f, np.full_like(d, np.nan), held_objects(bundle, NAMES), intrinsics=K)
+        build_risk_map(
+            bundle, f, np.full_like(d, np.nan), held_objects(bundle, NAMES), intrinsics=K
+        )
     with pytest.raises(ValueError, match=r"positions must have shape \[\.\.\., m, 3\]"):
         map_frame_values(pixel_map, np.zeros((4, 2, 2), np.float32))
     with pytest.raises(ValueError, match=r"trajectories must have shape \[N, T, m, 3\]"):
         map_trajectory_values(pixel_map, np.zeros((4, 2, 3), np.float32))
     with pytest.raises(ValueError, match="distance='euclidean'"):
-        risk_map(
+        build_risk_map(
             bundle,
             f,
             d,
@@ -259,11 +261,11 @@ def test_bad_input_is_named(bundle, scene, pixel_map):
             config=ScoreConfig(distance="depth"),
         )
     with pytest.raises(ValueError, match="observation.depth"):
-        risk_map(bundle, f, d[:, :, None], held_objects(bundle, NAMES), intrinsics=K)
+        build_risk_map(bundle, f, d[:, :, None], held_objects(bundle, NAMES), intrinsics=K)
     with pytest.raises(ValueError, match="PointSet.kind"):
         PointSet("splats")
     # inside a jit an empty map is data: maximal risk, flagged invalid
-    empty = build_map(
+    empty = build_risk_map_unchecked(
         bundle,
         Observation(f[None], np.full((1, H, W), np.nan, np.float32), K),
         held_objects(bundle, NAMES),
@@ -287,7 +289,7 @@ def test_one_cell_of_a_map_changes_only_its_ownfootprint(bundle, scene, value):
     depth[depth <= 0] = 0.9  # every pixel a point, in raster order
 
     def fields(feats):
-        rmap = risk_map(
+        rmap = build_risk_map(
             bundle,
             feats,
             depth,

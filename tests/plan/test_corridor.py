@@ -143,13 +143,13 @@ def test_random_scenes_give_curves_outside_every_ball(seed, count):
 
 @pytest.fixture(scope="module")
 def small_map(bundle):
-    from jaxrisk import PointSet, ScoreConfig, held_objects, risk_map
+    from jaxrisk import PointSet, ScoreConfig, build_risk_map, held_objects
 
     rng = np.random.default_rng(3)
     cents = np.asarray(bundle.object_lut.centroids)
     feats = cents[rng.integers(0, len(cents), size=(4, 5))] + 0.2 * rng.normal(size=(4, 5, 32))
     depth = np.full((16, 20), 1.0, np.float32)
-    return risk_map(
+    return build_risk_map(
         bundle, feats.astype(np.float32), depth, held_objects(bundle, ["solo cup"]),
         intrinsics=np.array([20.0, 20.0, 10.0, 8.0], np.float32),
         points=PointSet("cells"), config=ScoreConfig(),

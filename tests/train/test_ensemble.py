@@ -178,11 +178,11 @@ def test_ensemble_bundle_round_trip_grad_and_errors(bundle, ensemble, ens_frames
 
 @pytest.mark.slow
 def test_risk_map_takes_the_upper_bound(ensemble, ens_frames):
-    from jaxrisk import ScoreConfig, held_objects, risk_map
+    from jaxrisk import ScoreConfig, build_risk_map, held_objects
 
     feats, depth, _ = ens_frames
     maps = {
-        risk: risk_map(
+        risk: build_risk_map(
             ensemble,
             feats[0],
             depth[0],

@@ -135,13 +135,13 @@ def test_a_file_written_through_a_link_replaces_the_target(tmp_path):
 
 @pytest.fixture(scope="module")
 def small_map(bundle):
-    from jaxrisk import PointSet, ScoreConfig, held_objects, risk_map
+    from jaxrisk import PointSet, ScoreConfig, build_risk_map, held_objects
 
     rng = np.random.default_rng(0)
     cents = np.asarray(bundle.object_lut.centroids)
     feats = cents[rng.integers(0, len(cents), size=(2, 3))] + 0.3 * rng.normal(size=(2, 3, 32))
     depth = rng.uniform(0.3, 1.4, size=(6, 8)).astype(np.float32)
-    return risk_map(
+    return build_risk_map(
         bundle, feats.astype(np.float32), depth, held_objects(bundle, ["solo cup"]),
         intrinsics=np.array([8.0, 8.0, 4.0, 3.0], np.float32),
         points=PointSet("pixels"), config=ScoreConfig(),
