@@ -30,7 +30,7 @@ from jaxrisk.train.fit import Batch, TrainState, keys
 from jaxrisk.writers.progress import bar
 
 
-def _anchored_loss(params, base, graphdef, batch: Batch, anchor, key) -> jax.Array:
+def anchored_loss(params, base, graphdef, batch: Batch, anchor, key) -> jax.Array:
     net = nnx.merge(graphdef, params)
     rngs = None if key is None else nnx.Rngs(dropout=key)  # None: no dropout
     pred = net.pairs(batch.held, batch.scene, rngs=rngs)
@@ -43,7 +43,7 @@ def _anchored_loss(params, base, graphdef, batch: Batch, anchor, key) -> jax.Arr
 
 def _adapt_update(state: TrainState, base, batch: Batch, anchor, dropout_key):
     key = None if dropout_key is None else jax.random.fold_in(dropout_key, state.step)
-    loss, grads = jax.value_and_grad(_anchored_loss)(
+    loss, grads = jax.value_and_grad(anchored_loss)(
         state.params, base, state.graphdef, batch, anchor, key
     )
     updates, opt_state = state.tx.update(grads, state.opt_state, state.params)

@@ -13,7 +13,7 @@ from flax import nnx
 
 from jaxrisk.cli import main
 from jaxrisk.core.prior import MISSING_PAIR
-from jaxrisk.train.adapt import _anchored_loss, adapt_likelihood, mse
+from jaxrisk.train.adapt import anchored_loss, adapt_likelihood, mse
 from jaxrisk.train.adapt_config import AdaptConfig
 from jaxrisk.train.dataset import build_pairs
 from jaxrisk.train.fit import Batch
@@ -78,8 +78,8 @@ def test_the_anchor_term_is_the_squared_distance_to_the_bundle(trained):
         jnp.asarray(rng.uniform(size=(5, model.cfg.controls)), jnp.float32),
     )
     key = jax.random.key(0)
-    plain = float(_anchored_loss(moved, base, graphdef, batch, 0.0, key))
-    anchored = float(_anchored_loss(moved, base, graphdef, batch, 0.5, key))
+    plain = float(anchored_loss(moved, base, graphdef, batch, 0.0, key))
+    anchored = float(anchored_loss(moved, base, graphdef, batch, 0.5, key))
     drift = sum(
         np.sum((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2)
         for a, b in zip(jax.tree.leaves(moved), jax.tree.leaves(base), strict=True)

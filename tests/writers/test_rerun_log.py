@@ -96,3 +96,36 @@ def test_an_interrupted_process_leaves_no_temporary_recording(tmp_path):
     discard_in_flight()  # what Ctrl-C's immediate exit runs
     assert os.listdir(tmp_path) == []
     log.discard()
+
+
+def test_map_points_carry_their_ball_radius_and_never_safe_ones_the_range(tmp_path):
+    """``RerunLog.risk_map``: each point's radius is its α-ball radius; a point never safe
+    within the likelihood's range (radius inf) is drawn at the range D, never with a
+    negative or zero radius that would hide the most dangerous points (a point safe even at
+    contact has radius 0: no ball)."""
+    import jaxrisk
+    from jaxrisk.maps import buffer_radii, map_point_fields
+
+    bundle = default_bundle()
+    rng = np.random.default_rng(3)
+    cents = np.asarray(bundle.object_lut.centroids)
+    feats = cents[rng.integers(0, len(cents), size=(3, 4))].astype(np.float32)
+    depth = rng.uniform(0.4, 1.2, size=(9, 12)).astype(np.float32)
+    held = jaxrisk.held_objects(bundle, ["solo cup"])
+    K = np.array([10.0, 10.0, 6.0, 4.5], np.float32)
+    rmap = jaxrisk.build_risk_map(bundle, feats, depth, held, intrinsics=K)
+    for alpha in (0.7, 0.99):  # 0.99: no point of this scene is ever that safe within D
+        path = tmp_path / f"map{alpha}.rrd"
+        with rl.RerunLog(path, bundle, ["solo cup"]) as log:
+            log.risk_map(rmap, alpha=alpha)
+        got = read_rrd(path)["/world/map/solo_cup"][0]
+        radii = np.asarray(got["Points3D:radii"], np.float64)
+        want = map_point_fields(rmap, held=0, buffer=buffer_radii(rmap, alpha))["radius"]
+        D = float(rmap.max_distance)
+        assert radii.shape == want.shape and np.all(radii >= 0)
+        never = ~np.isfinite(want)
+        np.testing.assert_allclose(radii[never], D, rtol=1e-6)
+        np.testing.assert_allclose(radii[~never], np.minimum(want[~never], D), rtol=1e-6)
+        assert np.all(radii <= D * (1 + 1e-6))  # a ball past the range is drawn at the range
+        if alpha > 0.9:
+            assert never.all()
