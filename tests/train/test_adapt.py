@@ -13,7 +13,7 @@ from flax import nnx
 
 from jaxrisk.cli import main
 from jaxrisk.core.prior import MISSING_PAIR
-from jaxrisk.train.adapt import anchored_loss, adapt_likelihood, mse
+from jaxrisk.train.adapt import adapt_likelihood, anchored_loss, mse
 from jaxrisk.train.adapt_config import AdaptConfig
 from jaxrisk.train.dataset import build_pairs
 from jaxrisk.train.fit import Batch
