@@ -38,11 +38,8 @@ from jaxrisk.core.chunking import chunked
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
 from tests.torch_reference import twin_of
 from bench_core import flops_per_pair
-try:  # this checkout's; an older one under --ab has neither
-    from bench_core import cpu_name
-    from jaxrisk.core.hardware import native_bfloat16
-except ImportError:
-    cpu_name, native_bfloat16 = (lambda: "?"), (lambda platform: None)
+from bench_core import cpu_name
+from jaxrisk.core.hardware import native_bfloat16
 
 cfg = RiskFieldConfig.tiny(64) if QUICK else RiskFieldConfig.paper()
 pairs = 512 if QUICK else 4096
@@ -52,20 +49,12 @@ unit = lambda x: x / np.linalg.norm(x, axis=-1, keepdims=True)
 held = jnp.asarray(unit(rng.normal(size=(1, cfg.features))), jnp.float32)
 scene = jnp.asarray(unit(rng.normal(size=(pairs, cfg.features))), jnp.float32)
 graphdef, params = nnx.split(model, nnx.Param)
-prepared = hasattr(model, "inference_weights")  # checkouts before issue 15 had no such step
 
 def program(dtype):
-    if prepared:
-        weights = model.inference_weights(dtype)
-        def run(w, h, s):
-            net = nnx.merge(graphdef, params)
-            return chunked(lambda x: net.cross(h, x, matmul_dtype=dtype, weights=w)[0], s, CHUNK)
-        arg = weights
-    else:
-        def run(p, h, s):
-            net = nnx.merge(graphdef, p)
-            return chunked(lambda x: net.cross(h, x, matmul_dtype=dtype)[0], s, CHUNK)
-        arg = params
+    arg = model.inference_weights(dtype)  # kernels prepared once, as the scorer does
+    def run(w, h, s):
+        net = nnx.merge(graphdef, params)
+        return chunked(lambda x: net.cross(h, x, matmul_dtype=dtype, weights=w)[0], s, CHUNK)
     start = time.perf_counter()
     compiled = jax.jit(run).lower(arg, held, scene).compile()
     return compiled, arg, time.perf_counter() - start

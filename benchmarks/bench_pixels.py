@@ -40,10 +40,7 @@ def stage_times(root: str, repeats: int) -> dict:
     from jaxrisk.core.config import ScoreConfig
 
     assert S.__file__.startswith(os.path.abspath(root)), S.__file__
-    if hasattr(ST, "planes_to_pixels"):  # the planes layout (issue 15)
-        up = lambda f: ST.planes_to_pixels(ST.planes_of(f), H, W)  # noqa: E731
-    else:
-        up = lambda f: ST.grid_to_pixels(f, H, W)  # noqa: E731
+    up = lambda f: ST.planes_to_pixels(ST.planes_of(f), H, W)  # noqa: E731
     rng = np.random.default_rng(0)
     out = {}
     for m, outputs in CASES:

@@ -79,16 +79,16 @@ def cmd_set(args) -> int:
     from jaxrisk.storage.bundles import bundle_prior, extra_files, load_bundle, save_bundle
     from jaxrisk.storage.shipped import refuse_embedded
 
+    out = args.out or args.bundle
+    same = os.path.realpath(out) == os.path.realpath(args.bundle)
+    if not args.dry_run:
+        refuse_embedded(out, "--out" if args.out else "--bundle")
     rules = [r for path in args.rules for r in read_rules(path)] + _command_line_rule(args)
     if not rules and args.ratings is None:
         raise ValueError(
             "nothing to set: give --ratings CSV, --held/--scene with "
             "--rating/--at-least/--at-most, or --rules FILE"
         )
-    out = args.out or args.bundle
-    same = os.path.realpath(out) == os.path.realpath(args.bundle)
-    if not args.dry_run:
-        refuse_embedded(out, "--out" if args.out else "--bundle")
     if not args.dry_run and os.path.lexists(out) and not (same or args.overwrite):
         raise FileExistsError(f"--out {out!r} exists; pass --overwrite to replace it")
     bundle = load_bundle(args.bundle)

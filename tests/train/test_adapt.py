@@ -210,7 +210,7 @@ def test_no_command_writes_over_the_embedded_default(trained, capsys):
         ["prior", "set", "--bundle", default, "--ratings", ratings, "--out", default],
         ["train", "--recordings", *new, "--out", default, "--overwrite"],
     ):
-        if argv[:2] == ["prior", "set"]:
+        if argv[:2] == ["prior", "set"] and "--held" in argv:
             argv += ["--rating", "1", "--reason", "cut"]
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip().splitlines()
