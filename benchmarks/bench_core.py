@@ -100,6 +100,18 @@ def section_matmul(args, out):
     out["matmul_gflops_torch"] = 2 * 2048**3 / secs / 1e9
 
 
+def torch_reference():
+    """The tests' PyTorch twin of the likelihood (``tests/torch_reference.py``), loaded from
+    its file: the checkout's root stays off ``sys.path`` (no stray top-level ``train``)."""
+    import importlib.util
+
+    path = os.path.join(os.path.dirname(HERE), "tests", "torch_reference.py")
+    spec = importlib.util.spec_from_file_location("torch_reference", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def section_likelihood(args, out):
     import jax
     import jax.numpy as jnp
@@ -107,7 +119,8 @@ def section_likelihood(args, out):
     from flax import nnx
 
     from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
-    from tests.torch_reference import twin_of
+
+    twin_of = torch_reference().twin_of
 
     cfg = RiskFieldConfig.tiny(64) if args.quick else RiskFieldConfig.paper()
     pairs = 512 if args.quick else 4096
@@ -252,7 +265,7 @@ def memory_child(t: int, quick: bool) -> None:
     """Working memory of one values-only call: peak RSS during the call minus RSS before."""
     import jax
 
-    from jaxrisk import ScoreConfig, Scorer, held_objects
+    from jaxrisk import ScoreConfig, Scorer, held_objects, score
 
     bundle = paper_bundle(quick)
     size, grid = ((64, 112), (4, 7)) if quick else ((512, 896), (32, 56))
@@ -265,7 +278,8 @@ def memory_child(t: int, quick: bool) -> None:
     dev = [jax.device_put(x) for x in (feats, depth, pos)]  # one copy each, no temporaries
     batch = scorer.batch(dev[0], dev[1], held, intrinsics=k, held_position=dev[2])
     args = (bundle, batch)
-    compiled = scorer._score.lower(*args).compile()
+    program = jax.jit(score, static_argnames="config")  # the scorer's program
+    compiled = program.lower(*args, config=scorer.config).compile()
     temp = compiled.memory_analysis().temp_size_in_bytes / 2**20
     # Baseline after inputs and compilation, with freed heap returned to the OS so that
     # reused memory shows up as growth; the first execution's peak above it is the working

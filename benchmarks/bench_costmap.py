@@ -32,7 +32,7 @@ from bench_map import timed  # noqa: E402
 
 def demo_map():
     """The demo's cell map (P99, m = 1), its start and goal in the carry plane."""
-    from jaxrisk import FrameQuantile, ScoreConfig, build_risk_map
+    from jaxrisk import FrameQuantile, ScoreConfig, build_risk_map, held_objects
     from jaxrisk.storage.shipped import default_bundle
     from jaxrisk.world import demo
     from jaxrisk.world.demo_plan import scene_observation
@@ -44,7 +44,8 @@ def demo_map():
     obs = scene_observation(world, demo.table_scene(world), np.random.default_rng(0))
     config = ScoreConfig(frame_stat=FrameQuantile(demo.QUANTILE))
     rmap = build_risk_map(
-        bundle, obs["features"], obs["depth"], [demo.HELD], intrinsics=obs["intrinsics"],
+        bundle, obs["features"], obs["depth"], held_objects(bundle, names=[demo.HELD]),
+        intrinsics=obs["intrinsics"],
         config=config,
     )  # fmt: skip
     z = demo.carry_z(world)

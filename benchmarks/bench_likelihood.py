@@ -36,9 +36,8 @@ import torch
 from flax import nnx
 from jaxrisk.core.chunking import chunked
 from jaxrisk.core.likelihood import RiskField, RiskFieldConfig
-from tests.torch_reference import twin_of
-from bench_core import flops_per_pair
-from bench_core import cpu_name
+from bench_core import cpu_name, flops_per_pair, torch_reference
+twin_of = torch_reference().twin_of
 from jaxrisk.core.hardware import native_bfloat16
 
 cfg = RiskFieldConfig.tiny(64) if QUICK else RiskFieldConfig.paper()

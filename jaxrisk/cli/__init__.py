@@ -8,8 +8,8 @@ Every user error ends in one ``error:`` line on stderr and exit code 2; Ctrl-C i
 One module per command, named after it: ``demo``, ``example``, ``score`` (with
 ``recordings`` and ``models``/``options``: what it builds from its options), ``batch``,
 ``plan`` (every planner, the corridor included), ``train``, ``adapt``, ``build_default``,
-``evaluate``, ``bundle``, ``prior`` (with ``prior_set`` and ``prior_tables``), ``report``
-(report.html of a job or an evaluation);
+``evaluate``, ``bundle``, ``prior`` (``build`` and ``list-objects``; ``prior_show``,
+``prior_diff`` and ``prior_set``), ``report`` (report.html of a job or an evaluation);
 ``help`` (shared help text and argument types),
 ``compile_cache`` (the persistent XLA cache), ``distributed`` (multi-process jobs) and
 ``logs`` (``--quiet``, ``--verbose``, ``--log-json`` on every command), ``budget``

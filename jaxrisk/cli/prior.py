@@ -11,8 +11,9 @@ import os
 
 from jaxrisk.cli.help import non_negative_int, positive_float, positive_int
 from jaxrisk.cli.logs import log
+from jaxrisk.cli.prior_diff import add_parsers as add_diff_parsers
 from jaxrisk.cli.prior_set import add_parsers as add_set_parsers
-from jaxrisk.cli.prior_tables import add_parsers as add_table_parsers
+from jaxrisk.cli.prior_show import add_parsers as add_show_parsers
 
 EXAMPLES = """examples:
   jaxrisk prior build --url http://127.0.0.1:8080/v1 --model qwen2.5-7b-instruct --out prior/
@@ -197,5 +198,6 @@ def add_parser(sub) -> None:
     ls.add_argument("--count", type=positive_int, default=40, help="objects asked per setting")
     ls.add_argument("--out", required=True, help="category list to write")
     ls.set_defaults(func=cmd_list)
-    add_table_parsers(commands)
+    add_show_parsers(commands)
+    add_diff_parsers(commands)
     add_set_parsers(commands)

@@ -11,7 +11,9 @@
   smooth curve certified outside the α-balls (:mod:`~jaxrisk.plan.polytopes` polytopes,
   :mod:`~jaxrisk.plan.smooth` QP, :mod:`~jaxrisk.plan.curves`, :mod:`~jaxrisk.plan.seeds`),
   returning a :mod:`~jaxrisk.plan.corridor_result`;
-- :mod:`jaxrisk.plan.outcome` — what a plan's outputs show: per-step values and clearance.
+- :mod:`jaxrisk.plan.outcome` — what a plan's outputs show: per-step values and clearance;
+- :mod:`jaxrisk.plan.imagined` — planning on a world model's imagined frames:
+  :class:`ImaginedCost`, :func:`imagined_problem`, :func:`receding_horizon` (the loop).
 """
 
 from typing import TYPE_CHECKING
@@ -28,6 +30,10 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time names load on 
     from jaxrisk.plan.costs import held_object as held_object
     from jaxrisk.plan.costs import map_bounds as map_bounds
     from jaxrisk.plan.gradient import GradientPlanner as GradientPlanner
+    from jaxrisk.plan.imagined import ImaginedCost as ImaginedCost
+    from jaxrisk.plan.imagined import ImaginedParams as ImaginedParams
+    from jaxrisk.plan.imagined import imagined_problem as imagined_problem
+    from jaxrisk.plan.imagined import receding_horizon as receding_horizon
     from jaxrisk.plan.paths import path_problem as path_problem
     from jaxrisk.plan.paths import plan_path as plan_path
     from jaxrisk.plan.problem import PlanResult as PlanResult
@@ -52,6 +58,12 @@ _API = {
         "map_bounds",
     ),
     "jaxrisk.plan.gradient": ("GradientPlanner",),
+    "jaxrisk.plan.imagined": (
+        "ImaginedCost",
+        "ImaginedParams",
+        "imagined_problem",
+        "receding_horizon",
+    ),
     "jaxrisk.plan.paths": ("path_problem", "plan_path"),
     "jaxrisk.plan.problem": (
         "PlanResult",

@@ -1,4 +1,4 @@
-"""``jaxrisk prior show | diff`` and ``jaxrisk prior set --ratings``: a table read and swapped."""
+"""``jaxrisk prior show | diff | set --ratings``: a table read, compared and swapped."""
 
 import numpy as np
 

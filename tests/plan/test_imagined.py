@@ -1,0 +1,106 @@
+"""Planning on imagined frames: the cost is the risk field's value of the world model's
+frames (against scoring them directly), it composes with jit, vmap and grad, MPPI on it
+steers around a hazard the straight line crosses, and the closed loop replans as the
+scene moves."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxrisk
+from jaxrisk.core.stages import centroid_curves
+from jaxrisk.plan import MPPI, ImaginedCost, ImaginedParams, imagined_problem, receding_horizon
+from jaxrisk.plan.imagined import IMAGINED_CONFIG
+from jaxrisk.world import Box, Camera, SceneState, World, advance, imagine, world_model
+
+T = 6
+
+
+@pytest.fixture(scope="module")
+def setup():
+    world = World()
+    bundle = jaxrisk.default_bundle()
+    names = world.names
+    cup = Box(names.index("solo cup"), np.array([-0.3, 0.0]), np.array([0.06, 0.06, 0.1]),
+              lift=world.cfg.carry_height)  # fmt: skip
+    laptop = Box(names.index("laptop"), np.array([0.0, 0.0]), np.array([0.12, 0.09, 0.03]))
+    boxes = [cup, laptop]
+    held = jaxrisk.held_objects(bundle, ["solo cup"])
+    camera = Camera.of(world)
+    params = ImaginedParams(
+        bundle,
+        held,
+        SceneState.of(world, boxes, held=0),
+        jnp.asarray([0.3, 0.0]),
+        jnp.asarray(camera.intrinsics),
+        centroid_curves(bundle, held, IMAGINED_CONFIG),
+    )
+    return world, camera, params
+
+
+def straight(n: int = 1) -> jnp.ndarray:
+    return jnp.tile(jnp.asarray([0.6 / T, 0.0]), (n, T, 1))
+
+
+def test_the_cost_is_the_risk_field_on_the_imagined_frames(setup):
+    world, camera, params = setup
+    cost = ImaginedCost(world_model(camera), goal_weight=0.0, effort_weight=0.0)
+    u = straight()[0]
+    frames = imagine(params.scene, u[None], camera)
+    scorer = jaxrisk.Scorer(params.bundle, IMAGINED_CONFIG)
+    want = scorer(
+        frames.features, frames.depth, params.held, intrinsics=camera.intrinsics,
+        held_position=frames.held_position[:, :, None],
+    ).trajectory_values[0, 0]  # fmt: skip
+    got = jax.jit(cost)(params, None, u)
+    np.testing.assert_allclose(float(got), float(want), rtol=1e-5, atol=1e-6)
+    # past the laptop on the straight line the risk is higher than far to its side
+    side = u.at[:, 1].set(jnp.asarray([0.1, 0.05, 0.0, 0.0, -0.05, -0.1]))
+    assert float(cost(params, None, side)) < float(got)
+    # grad through the frames, vmap over candidates
+    g = jax.grad(lambda v: cost(params, None, v))(u)
+    assert g.shape == u.shape and bool(jnp.all(jnp.isfinite(g)))
+    many = jax.vmap(lambda v: cost(params, None, v))(jnp.stack([u, side]))
+    np.testing.assert_allclose(np.asarray(many), [float(got), float(cost(params, None, side))],
+                               rtol=1e-5)  # fmt: skip
+    with pytest.raises(ValueError, match="ImaginedCost.goal_weight must be a finite number"):
+        ImaginedCost(world_model(camera), goal_weight=-1.0)
+
+
+@pytest.mark.slow  # MPPI compiled on imagined frames, then a closed loop
+def test_mppi_on_imagined_frames_avoids_the_hazard_and_the_loop_replans(setup):
+    world, camera, params = setup
+    problem = imagined_problem(world_model(camera), goal_weight=5.0, effort_weight=0.5)
+    planner = MPPI(samples=48, iterations=3, noise=0.05, temperature=0.02)
+    x0 = params.scene.center[0]
+    plan = jax.jit(planner.plan)(problem, params, x0, straight()[0], jax.random.key(0))
+    cost = ImaginedCost(problem.cost.world_model, goal_weight=0.0, effort_weight=0.0)
+    assert float(cost(params, None, plan.controls)) < float(cost(params, None, straight()[0]))
+    assert float(plan.cost) <= float(problem.cost(params, None, straight()[0]))
+
+    # the closed loop in a scene whose laptop drifts into the way
+    vel = np.zeros((2, 2), np.float32)
+    vel[1] = (0.0, 0.01)
+    true = dataclasses.replace(params.scene, velocity=jnp.asarray(vel))
+    executed = []
+
+    def act(scene, action):
+        nonlocal true
+        true = advance(true, action)
+        executed.append(np.asarray(true.center[0]))
+        done = float(jnp.linalg.norm(true.center[0] - params.goal)) < 0.05
+        return true, true.center[0], done
+
+    steps = receding_horizon(
+        planner, problem, dataclasses.replace(params, scene=true), x0, straight()[0],
+        jax.random.key(1), act, steps=8,
+    )  # fmt: skip
+    assert 1 <= len(steps) <= 8 and len(executed) == len(steps)
+    assert all(s.seconds > 0 and s.action.shape == (2,) for s in steps)
+    # the laptop moved between plans: the scene each plan saw is the observed one
+    np.testing.assert_allclose(np.asarray(true.center[1]), [0.0, 0.01 * len(steps)], atol=1e-6)
+    path = np.array(executed)
+    assert np.all(np.isfinite(path)) and path[-1, 0] > path[0, 0]  # towards the goal
