@@ -60,10 +60,10 @@ def test_the_cost_is_the_risk_field_on_the_imagined_frames(setup):
     # past the laptop on the straight line the risk is higher than far to its side
     side = u.at[:, 1].set(jnp.asarray([0.1, 0.05, 0.0, 0.0, -0.05, -0.1]))
     assert float(cost(params, None, side)) < float(got)
-    # grad through the frames, vmap over candidates
-    g = jax.grad(lambda v: cost(params, None, v))(u)
+    # grad through the frames, vmap over candidates (inside the user's jit, as planners run)
+    g = jax.jit(jax.grad(lambda v: cost(params, None, v)))(u)
     assert g.shape == u.shape and bool(jnp.all(jnp.isfinite(g)))
-    many = jax.vmap(lambda v: cost(params, None, v))(jnp.stack([u, side]))
+    many = jax.jit(jax.vmap(lambda v: cost(params, None, v)))(jnp.stack([u, side]))
     np.testing.assert_allclose(np.asarray(many), [float(got), float(cost(params, None, side))],
                                rtol=1e-5)  # fmt: skip
     with pytest.raises(ValueError, match="ImaginedCost.goal_weight must be a finite number"):
