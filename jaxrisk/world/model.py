@@ -2,13 +2,14 @@
 
 A planner on imagined frames asks a world model what the camera would see if the held object
 moved along each candidate: :func:`imagine` answers for ``N`` candidates × ``T`` steps in
-one jitted program — the feature grid, the depth image and the held object's position of
-every step — the way :meth:`jaxrisk.world.sim.World.render` and
-:meth:`~jaxrisk.world.sim.World.frame_features` render one frame in NumPy (equal where both
-apply, without noise). Boxes may move on their own (a person's hand, a second arm: a
-velocity each), and the held object follows the actions. It stands in for a learned world
-model: a planner sees only its frames, never the boxes. ``imperfection`` adds what
-prediction error does — feature noise, a blurred depth image, frames that lag the actions.
+one vmapped, pure program (jit it, or call it inside a planner's jit) — the feature grid,
+the depth image and the held object's position of every step — the way
+:meth:`jaxrisk.world.sim.World.render` and :meth:`~jaxrisk.world.sim.World.frame_features`
+render one frame in NumPy (equal where both apply, without noise). Boxes may move on their
+own (a person's hand, a second arm: a velocity each), and the held object follows the
+actions. It stands in for a learned world model: a planner sees only its frames, never the
+boxes. ``imperfection`` adds what prediction error does — feature noise, a blurred depth
+image, frames that lag the actions.
 
     frames = imagine(state, actions, camera)          # actions [N, T, 2]: (dx, dy) per step
     batch = FrameBatch(frames.features, frames.depth, held, camera.intrinsics,
