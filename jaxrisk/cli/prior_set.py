@@ -59,6 +59,8 @@ def _ratings_lut(args, bundle):
     """The risk LUT of ``--ratings`` over the bundle's categories."""
     from jaxrisk.prior.ratings import risk_lut_from_csv
 
+    if not os.path.isfile(args.ratings):
+        raise FileNotFoundError(f"--ratings {args.ratings!r}: no such file")
     lut = risk_lut_from_csv(
         args.ratings,
         bundle.categories,

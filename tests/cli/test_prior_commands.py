@@ -43,6 +43,9 @@ def test_prior_set_ratings_swaps_the_risk_lut_and_keeps_the_rest(tmp_path, bundl
     np.testing.assert_array_equal(new.object_lut.centroids, bundle.object_lut.centroids)
     assert (tmp_path / "B2" / "train_report.json").read_text() == "{}"
     assert main([*argv, "--out", str(tmp_path / "B")]) == 0  # in place
+    assert main([*argv[:4], "--ratings", str(tmp_path / "nope.csv")]) == 2
+    assert "--ratings" in capsys.readouterr().err  # the option named, nothing written
+    assert not (tmp_path / "nope.csv").exists()
     csv.write_text(HEAD + "solo cup,spaceship,1,\n")
     assert main([*argv, "--out", str(tmp_path / "B3")]) == 2
     assert "spaceship" in capsys.readouterr().err
