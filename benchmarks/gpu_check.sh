@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# One short GPU check (a few minutes): the scorer, the map ranking, the costmap and MPPI
-# on the GPU, one table in $OUT/gpu.md (or ./gpu.md). Uses the machine's own JAX when it
-# sees a GPU; otherwise installs the CUDA build (needs the package index).
+# One short GPU check (a few minutes): the scorer, the map ranking, the costmap, MPPI and
+# MPPI on imagined frames in the loop on the GPU, tables in $OUT/gpu.md (or ./gpu.md). Uses the
+# machine's own JAX when it sees a GPU; otherwise installs the CUDA build (needs the index).
 #   bash benchmarks/gpu_check.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,3 +19,5 @@ trap 'rm -rf "$site"' EXIT
 cp -r jaxrisk "$site/jaxrisk" && cp -r train "$site/jaxrisk/train"
 export PYTHONPATH="$site:$PWD/benchmarks${PYTHONPATH:+:$PYTHONPATH}" HF_HUB_OFFLINE=1 JAXRISK_COMPILATION_CACHE=off
 "$py" benchmarks/bench_gpu.py --out "$out"
+# the closed loop on imagined frames: replans/s and the split (a second table)
+"$py" benchmarks/bench_imagined.py | tee -a "$out"

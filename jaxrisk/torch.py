@@ -209,3 +209,56 @@ class TorchScorer:
 
     def __call__(self, frames, depth, held, **kwargs):
         return wrap(self.scorer)(frames, depth, held, **kwargs)
+
+
+def wrap_world_model(
+    model: Callable, grid: tuple[int, int, int], image: tuple[int, int]
+) -> Callable:
+    """A PyTorch world model as the JAX function planners on imagined frames take.
+
+    ``model(scene, controls)`` is yours: ``scene`` the tensors of your state pytree (what
+    :class:`jaxrisk.plan.ImaginedParams` carries as ``scene``), ``controls`` a tensor
+    ``[N, T, d]`` of ``N`` candidates; it returns ``(features [N, T, h, w, c], depth
+    [N, T, H, W], held_position [N, T, 3])`` tensors (any device; run under
+    ``torch.no_grad``). The result is ``(scene, controls[T, d]) -> (features, depth,
+    held_position)`` for :func:`jaxrisk.plan.imagined_problem`: it calls your model
+    through ``jax.pure_callback``, so it runs inside the planner's ``jit``, and under the
+    planner's ``vmap`` over candidates your model is called **once** per iteration with
+    all ``N`` of them. Values only: ``jax.grad`` cannot pass through PyTorch here (MPPI and
+    CEM need none), and the scene is the same for every candidate (no ``vmap`` over
+    scenes). ``grid``: ``(h, w, c)`` of the feature grids, ``image``: ``(H, W)`` of the
+    depth images.
+
+        model = jaxrisk.torch.wrap_world_model(wm, (h, w, c), (H, W))
+        problem = jaxrisk.plan.imagined_problem(model, max_step=0.03)
+    """
+    torch = _torch()
+    import jax.numpy as jnp
+    import numpy as np
+
+    h, w, c = (int(x) for x in grid)
+    height, width = (int(x) for x in image)
+
+    def host(scene, controls):
+        batched = controls.ndim == 3  # under vmap: every input has a leading axis
+        if batched:
+            scene = jax.tree.map(lambda x: x[0], scene)  # the unbatched scene, expanded
+        u = np.asarray(controls, np.float32)
+        u = u if batched else u[None]
+        with torch.no_grad():
+            out = model(jax.tree.map(torch.from_numpy, jax.tree.map(np.array, scene)),
+                        torch.from_numpy(u))  # fmt: skip
+        arrays = [np.asarray(t.detach().cpu().numpy(), np.float32) for t in out]
+        return tuple(a if batched else a[0] for a in arrays)
+
+    def imagine(scene, controls):
+        steps = controls.shape[-2]
+        lead = controls.shape[:-2]
+        shapes = (
+            jax.ShapeDtypeStruct((*lead, steps, h, w, c), jnp.float32),
+            jax.ShapeDtypeStruct((*lead, steps, height, width), jnp.float32),
+            jax.ShapeDtypeStruct((*lead, steps, 3), jnp.float32),
+        )
+        return jax.pure_callback(host, shapes, scene, controls, vmap_method="expand_dims")
+
+    return imagine

@@ -156,3 +156,66 @@ def test_rank_a_torch_world_models_imagined_rollouts(rmap):
     risks = result.trajectory_values[:, 0]
     assert float(risks[result.ranking[0, 0]]) == pytest.approx(float(risks.min()))
     assert safest.shape == (8, 3) and torch.isfinite(risks).all()
+
+
+class TinyWorldModel(torch.nn.Module):
+    """A (random) learned world model in PyTorch: the held object follows the controls and
+    the predicted features drift with where it is."""
+
+    def __init__(self, c: int, h: int, w: int, height: int, width: int):
+        super().__init__()
+        g = torch.Generator().manual_seed(0)
+        self.mix = torch.nn.Parameter(0.3 * torch.randn(2, c, generator=g))
+        self.shape = (h, w, height, width)
+        self.calls = []
+
+    def forward(self, scene, u):  # u: [N, T, 2]
+        self.calls.append(u.shape[0])
+        height, width = self.shape[2:]
+        p = scene["start"] + torch.cumsum(u, 1)
+        features = scene["grid"][None, None] + (p @ self.mix)[:, :, None, None]
+        depth = scene["depth"][None, None].expand(u.shape[0], u.shape[1], height, width)
+        return features, depth, torch.cat([p, torch.full_like(p[..., :1], 0.4)], -1)
+
+
+def test_a_pytorch_world_model_plans_as_its_jax_twin(bundle):
+    from jaxrisk.core.stages import centroid_curves
+    from jaxrisk.plan import MPPI, ImaginedCost, ImaginedParams, imagined_problem
+    from jaxrisk.plan.imagined import IMAGINED_CONFIG
+
+    rng = np.random.default_rng(0)
+    cents = np.asarray(bundle.object_lut.centroids)
+    c = cents.shape[1]
+    wm = TinyWorldModel(c, h, w, H, W)
+    mix = jnp.asarray(wm.mix.detach().numpy())
+
+    def twin(scene, u):  # the same model written in JAX
+        p = scene["start"] + jnp.cumsum(u, 0)
+        features = scene["grid"][None] + (p @ mix)[:, None, None]
+        depth = jnp.broadcast_to(scene["depth"], (u.shape[0], H, W))
+        return features, depth, jnp.concatenate([p, jnp.full_like(p[:, :1], 0.4)], -1)
+
+    scene = dict(
+        start=jnp.asarray([-0.2, 0.0]),
+        grid=jnp.asarray(cents[rng.integers(0, len(cents), (h, w))], jnp.float32),
+        depth=jnp.asarray(rng.uniform(0.3, 0.9, (H, W)), jnp.float32),
+    )
+    held = jaxrisk.held_objects(bundle, [bundle.categories[0]])
+    params = ImaginedParams(bundle, held, scene, jnp.asarray([0.2, 0.0]), jnp.asarray(K),
+                            centroid_curves(bundle, held, IMAGINED_CONFIG))  # fmt: skip
+    u = jnp.asarray(rng.normal(0.05, 0.02, (6, 4, 2)), jnp.float32)
+    model = jt.wrap_world_model(wm, (h, w, c), (H, W))
+    costs = [ImaginedCost(m) for m in (model, twin)]
+    got, want = (jax.jit(jax.vmap(lambda v, f=f: f(params, None, v)))(u) for f in costs)
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-5)
+    assert wm.calls == [6]  # the planner's vmap: one call with every candidate
+    wm.calls.clear()
+    plans = [
+        jax.jit(MPPI(samples=8, iterations=2).plan)(
+            imagined_problem(m), params, scene["start"], u[0], jax.random.key(0)
+        )
+        for m in (model, twin)
+    ]
+    np.testing.assert_allclose(np.asarray(plans[0].controls), np.asarray(plans[1].controls),
+                               atol=1e-6)  # fmt: skip
+    assert max(wm.calls) == 8 and len(wm.calls) <= 4  # once per iteration (+ start, end)

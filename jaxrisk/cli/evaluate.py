@@ -71,6 +71,16 @@ def add_parser(sub) -> None:
         default=50,
         help="trajectory-protocol scenes (0: skip it)",
     )
+    p.add_argument(
+        "--closed-loop-scenes",
+        type=non_negative_int,
+        default=0,
+        metavar="N",
+        help="the closed-loop protocol on N held-out scenes, each static and with an "
+        "object moving across the carry: MPPI on imagined frames in the loop against MPPI "
+        "on the first frame's map and the straight line (~1 min a scene on 2 cores; "
+        "0: skip it)" + D,
+    )
     many = p.add_mutually_exclusive_group()
     many.add_argument(
         "--demonstrations",
@@ -123,7 +133,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--quick",
         action="store_true",
-        help="a smoke test of every stage: 2 value, 1 trajectory scene",
+        help="a smoke test of every stage: 2 value, 1 trajectory scene, small closed-loop "
+        "planners (--value-scenes 0 / --trajectory-scenes 0 still skip a protocol)",
     )
     p.add_argument(
         "--recordings",
@@ -247,6 +258,7 @@ def learners_cache() -> str:
 def run(args) -> int:
     import dataclasses
 
+    from jaxrisk.evaluate.closed_loop import ClosedLoopProtocol
     from jaxrisk.evaluate.policy import PolicyConfig
     from jaxrisk.evaluate.run import QUICK, evaluate_bundle
     from jaxrisk.evaluate.trajectory_protocol import TrajectoryProtocol
@@ -279,11 +291,15 @@ def run(args) -> int:
                 "--demonstrations / --curve / --cluttered run the synthetic trajectory "
                 "protocol; drop them with --recordings"
             )
+        if args.closed_loop_scenes:
+            raise ValueError("--closed-loop-scenes runs in the synthetic world; drop it with "
+                             "--recordings")  # fmt: skip
         recordings = recorded_carries(args, bundle)
     elif args.backbone:
         raise ValueError("--backbone computes your recordings' features: give --recordings")
-    elif args.quick:
-        value, trajectory = QUICK["value"], QUICK["trajectory"]
+    elif args.quick:  # the quick protocols, each skipped where its scenes are 0
+        value = QUICK["value"] if args.value_scenes else None
+        trajectory = QUICK["trajectory"] if args.trajectory_scenes else None
         if args.curve or args.demonstrations:  # a smoke test of the curve: 5 scenes a point
             value, trajectory = None, dataclasses.replace(trajectory, scenes=5)
     else:
@@ -305,8 +321,15 @@ def run(args) -> int:
             if args.trajectory_scenes
             else None
         )
-        if value is None and trajectory is None:
-            raise ValueError("--value-scenes and --trajectory-scenes are both 0: nothing to do")
+        if value is None and trajectory is None and not args.closed_loop_scenes:
+            raise ValueError(
+                "--value-scenes, --trajectory-scenes and --closed-loop-scenes are all 0: "
+                "nothing to do"
+            )
+    closed_loop = None
+    if args.closed_loop_scenes:
+        closed_loop = QUICK["closed_loop"] if args.quick else ClosedLoopProtocol()
+        closed_loop = dataclasses.replace(closed_loop, scenes=args.closed_loop_scenes)
     curve = None
     if args.demonstrations is not None:
         curve = (args.demonstrations,)
@@ -341,6 +364,7 @@ def run(args) -> int:
         args.out,
         value=value,
         trajectory=trajectory,
+        closed_loop=closed_loop,
         recordings=recordings,
         recorded_settings=recorded,
         world_seed=args.world_seed,
@@ -356,6 +380,7 @@ def run(args) -> int:
         progress=not args.no_progress,
     )
     from jaxrisk.evaluate.outputs import (
+        closed_loop_table,
         curve_table,
         kinds_table,
         recorded_table,
@@ -375,6 +400,8 @@ def run(args) -> int:
         print("cluttered scenes:")
         print(trajectory_table(summary["trajectory_cluttered"]))
         print(kinds_table(summary["trajectory_cluttered"]))
+    if "closed_loop" in summary:
+        print(closed_loop_table(summary["closed_loop"]))
     if "curve" in summary:
         print(curve_table(summary["curve"]))
     if "recorded" in summary:

@@ -38,7 +38,7 @@ from jaxrisk.core.bezier import bezier_cdf
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.chunking import chunked
 from jaxrisk.core.config import ScoreConfig
-from jaxrisk.core.geometry import back_project, valid_depth
+from jaxrisk.core.geometry import valid_depth
 from jaxrisk.core.inputs import FrameBatch
 from jaxrisk.core.points import cell_segments
 from jaxrisk.core.posterior import attenuated_prior, point_distance, posterior, risk, viability
@@ -56,19 +56,39 @@ from jaxrisk.core.values import EMPTY_RISK, ranking, trajectory_values
 
 def cell_points(depth, intrinsics, valid, h: int, w: int, distance: str):
     """The cells' points ``[h·w, 3]`` (mean of their valid pixels; camera frame) and weights
-    ``[h·w]`` (valid pixels per cell) of one frame's depth ``[H, W]``."""
+    ``[h·w]`` (valid pixels per cell) of one frame's depth ``[H, W]``.
+
+    The back-projection is summed per coordinate plane (Σ z, Σ (u − cx)·z / fx, …): the
+    same means as back-projecting every pixel, without an ``[H, W, 3]`` array."""
     height, width = depth.shape
     ok = valid_depth(depth, valid)
-    safe = jnp.where(ok, depth, 1.0)
+    z = jnp.where(ok, depth, 0.0)
+    weight = _cell_sums(ok.astype(jnp.float32), h, w).reshape(h * w)
+    safe = jnp.where(weight > 0, weight, 1.0)
+    mean_z = _cell_sums(z, h, w).reshape(h * w) / safe
     if distance == "euclidean":
-        px = back_project(safe, intrinsics)  # [H, W, 3]
+        fx, fy, cx, cy = (intrinsics[i] for i in range(4))
+        u = jnp.arange(width, dtype=z.dtype)[None, :] - cx
+        v = jnp.arange(height, dtype=z.dtype)[:, None] - cy
+        mean_x = _cell_sums(u * z, h, w).reshape(h * w) / (fx * safe)
+        mean_y = _cell_sums(v * z, h, w).reshape(h * w) / (fy * safe)
     else:  # the distance is the depth: a point at (0, 0, z), the held object at the origin
-        px = jnp.stack([jnp.zeros_like(safe), jnp.zeros_like(safe), safe], axis=-1)
+        mean_x = mean_y = jnp.zeros_like(mean_z)
+    return jnp.stack([mean_x, mean_y, mean_z], axis=-1), weight
+
+
+def _cell_sums(x: jax.Array, h: int, w: int) -> jax.Array:
+    """Sums over each cell's pixels of ``x [H, W, ...]`` → ``[h, w, ...]``: a reshape where
+    the cells tile the image exactly (the same pixels, far faster), else by segment."""
+    height, width = x.shape[:2]
+    rest = x.shape[2:]
+    if height % h == 0 and width % w == 0:
+        tiles = x.reshape(h, height // h, w, width // w, *rest)
+        return jnp.sum(tiles, axis=(1, 3))
     segment = cell_segments(1, h, w, height, width)
-    ones = ok.reshape(-1).astype(jnp.float32)
-    weight = jax.ops.segment_sum(ones, segment, h * w)
-    total = jax.ops.segment_sum(px.reshape(-1, 3) * ones[:, None], segment, h * w)
-    return total / jnp.where(weight > 0, weight, 1.0)[:, None], weight
+    return jax.ops.segment_sum(x.reshape(height * width, *rest), segment, h * w).reshape(
+        h, w, *rest
+    )
 
 
 def cell_frame(fields: Fields, depth, intrinsics, position, valid, *, max_distance, config):

@@ -10,6 +10,9 @@
 - ``learners``: a bundle and the policy trained on the same first N demonstrations
   (cached by content), and ``curve``: the trajectory protocol against N, on scenes of
   seen and of unseen categories;
+- ``closed_loop``: :func:`~jaxrisk.evaluate.closed_loop.closed_loop_protocol`, planning
+  on imagined frames in the loop, on the trajectory scenes as they are and with an object
+  moving across the carry, against MPPI on the first frame's map and the straight line;
 - ``scenes``: the held-out scenes both use; ``bootstrap``: their paired 95 % intervals;
 - ``run``: :func:`~jaxrisk.evaluate.run.evaluate_bundle`, both, written as one output set
   with ``outputs`` (tables, CSVs, pictures) and ``report_page`` (report.html)
@@ -21,6 +24,7 @@ from typing import TYPE_CHECKING
 from jaxrisk._exports import lazy_exports
 
 if TYPE_CHECKING:  # what type checkers and IDEs see; at run time names load on first use
+    from jaxrisk.evaluate.closed_loop import ClosedLoopProtocol as ClosedLoopProtocol
     from jaxrisk.evaluate.curve import demonstration_curve as demonstration_curve
     from jaxrisk.evaluate.recorded import project_carries as project_carries
     from jaxrisk.evaluate.run import evaluate_bundle as evaluate_bundle
@@ -28,6 +32,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time names load on 
     from jaxrisk.evaluate.value_protocol import ValueProtocol as ValueProtocol
 
 _API = {
+    "jaxrisk.evaluate.closed_loop": ("ClosedLoopProtocol",),
     "jaxrisk.evaluate.run": ("evaluate_bundle",),
     "jaxrisk.evaluate.recorded": ("project_carries",),
     "jaxrisk.evaluate.trajectory_protocol": ("TrajectoryProtocol",),

@@ -84,6 +84,63 @@ def kinds_table(trajectory: dict) -> str:
     return _markdown(head, rows)
 
 
+CLOSED_LOOP_HEAD = (
+    "scenes",
+    "method",
+    "reached",
+    "hazard cost (mean)",
+    "− static map, 95 %",
+    "DTW median (cm)",
+    "DTW − static map, 95 %",
+    "collisions with the moving object",
+    "closest to it, median (m)",
+    "replans/s",
+)
+
+
+def closed_loop_rows(closed: dict) -> list[list[str]]:
+    """The closed-loop table's cells: per kind of scene and method."""
+    rows = []
+    for kind, methods in closed["kinds"].items():
+        for name, s in methods.items():
+            lo, hi = s["hazard_cost_mean_95"]
+            d_lo, d_hi = s["hazard_cost_minus_static_map_95"]
+            dtw = s.get("dtw_median_cm")
+            dtw_ci = s.get("dtw_median_minus_static_map_95")
+            dtw_diff = "—" if dtw_ci is None else f"[{dtw_ci[0]:+.1f}, {dtw_ci[1]:+.1f}]"
+            hits = s.get("mover_collisions")
+            rows.append([
+                kind, name, f"{s['reached']}/{s['scenes']}",
+                f"{s['hazard_cost_mean']:.3f} [{lo:.3f}, {hi:.3f}]",
+                f"[{d_lo:+.3f}, {d_hi:+.3f}]", _cell(dtw, ".1f"), dtw_diff,
+                "—" if hits is None else f"{hits}/{s['scenes']}",
+                _cell(s.get("mover_closest_median_m"), ".3f"),
+                _cell(s.get("replans_per_s_median"), ".2f"),
+            ])  # fmt: skip
+    return rows
+
+
+def closed_loop_table(closed: dict) -> str:
+    """The closed-loop protocol per kind of scene (static, moving) and method."""
+    rows = ["| " + " | ".join(r) + " |" for r in closed_loop_rows(closed)]
+    return _markdown(CLOSED_LOOP_HEAD, rows)
+
+
+def closed_loop_csv(closed: dict) -> str:
+    """One row per scene, kind and method: the closed loop's metrics."""
+    keys = ("reached", "goal_miss", "hazard_cost", "collisions", "time_steps", "dtw_cm",
+            "mover_hazard_cost", "mover_closest_m", "mover_collision", "replans_per_s")  # fmt: skip
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["scene", "kind", "held", "moving object", "method", *keys])
+    for s in closed["scenes"]:
+        mover = s["mover"]["category"] if s["mover"] else ""
+        for method, m in s["methods"].items():
+            cells = ["" if m.get(k) is None else m[k] for k in keys]
+            w.writerow([s["scene"], s["kind"], s["held"], mover, method, *cells])
+    return buf.getvalue()
+
+
 def curve_table(curve: dict) -> str:
     """The same-data curve: per N and scene set, each method's median DTW (95 %), mean
     per-step DTW and mean hazard cost (95 %)."""
@@ -295,6 +352,24 @@ def report_markdown(summary: dict) -> str:
             curve_table(curve),
             "",
             "![curve](curve.png)",
+        ]
+    closed = summary.get("closed_loop")
+    if closed:
+        c = closed["config"]
+        parts += [
+            "",
+            "## Closed loop (imagined frames, scenes that move)",
+            "",
+            f"{c['scenes']} held-out trajectory scenes, each static and with an object "
+            f"moving across the carry at {100 * c['mover_speed']:g} cm per step; every method "
+            f"moves the held object at most {100 * c['step']:g} cm per step. imagined: MPPI "
+            f"({c['samples']} candidates × {c['horizon']} imagined steps, "
+            f"{c['iterations']} iterations per replan) in the loop; static map: MPPI on the "
+            "first frame's risk map, planned once; straight: the straight line. Hazard cost: "
+            "the raters' (the moving object's at the same instant). 95 % intervals: paired "
+            "bootstrap over the scenes.",
+            "",
+            closed_loop_table(closed),
         ]
     if r:
         c = r["config"]

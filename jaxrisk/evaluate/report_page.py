@@ -11,6 +11,7 @@ import os
 
 import numpy as np
 
+from jaxrisk.evaluate.outputs import CLOSED_LOOP_HEAD, closed_loop_rows
 from jaxrisk.readers.tables import read_json
 from jaxrisk.writers import html as h
 from jaxrisk.writers.atomic import write_atomic
@@ -119,6 +120,9 @@ def evaluation_report(folder: str, shown: str | None = None) -> str:
     c = summary.get("trajectory_cluttered")
     if c:
         sections.append(("Cluttered scenes", h.fragment(_trajectory_tables(c))))
+    closed = summary.get("closed_loop")
+    if closed:
+        sections.append(("Closed loop", h.table(list(CLOSED_LOOP_HEAD), closed_loop_rows(closed))))
     curve = summary.get("curve")
     if curve:
         picture = os.path.join(folder, "curve.png")
@@ -173,7 +177,9 @@ def evaluation_report(folder: str, shown: str | None = None) -> str:
         )
     )
     settings = {
-        k: part["config"] for k, part in (("value", v), ("trajectory", t), ("recorded", r)) if part
+        k: part["config"]
+        for k, part in (("value", v), ("trajectory", t), ("closed_loop", closed), ("recorded", r))
+        if part
     }
     sections.append(("Settings", h.pretty_json(settings)))
     sections.append(("Timings", h.element("p", f"{summary['seconds']:.1f} s in all")))

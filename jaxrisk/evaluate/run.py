@@ -4,8 +4,9 @@ The set (``summary.json`` is its marker; built beside ``out`` and swapped in who
 ``report.md`` (the tables), ``report.html`` (one self-contained page: tables, value
 curves, pictures), ``summary.json`` (every number and setting, the seeds),
 ``values.csv`` (every stream's risk per model / ablation), ``trajectories.csv`` (every
-path), ``dtw.png`` (DTW box plots per method), ``scenes/scene_XXX.png`` (top views) and,
-for your recordings, ``recorded.csv`` (every carry's paths).
+path), ``dtw.png`` (DTW box plots per method), ``scenes/scene_XXX.png`` (top views),
+``closed_loop.csv`` (the closed loop's metrics per scene and method) and, for your
+recordings, ``recorded.csv`` (every carry's paths).
 """
 
 import os
@@ -15,10 +16,12 @@ import warnings
 
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.prior import RiskLUT
+from jaxrisk.evaluate.closed_loop import ClosedLoopProtocol, closed_loop_protocol
 from jaxrisk.evaluate.curve import demonstration_curve, parse_counts
 from jaxrisk.evaluate.flow_policy import FlowPolicyConfig
 from jaxrisk.evaluate.learners import check_learners_budget
 from jaxrisk.evaluate.outputs import (
+    closed_loop_csv,
     curve_picture,
     demonstration_curve_csv,
     dtw_boxplot,
@@ -60,6 +63,13 @@ QUICK = dict(  # a smoke test of every stage: seconds, not a measurement
         policy_recordings=10,
         bundle_epochs=2,
     ),
+    closed_loop=ClosedLoopProtocol(
+        scenes=1,
+        samples=16,
+        horizon=4,
+        iterations=1,
+        trajectory=TrajectoryProtocol(scenes=1, cell_px=8, uniform_radius=0.1),
+    ),
 )
 
 
@@ -91,6 +101,7 @@ def evaluate_bundle(
     *,
     value: ValueProtocol | None = ValueProtocol(),
     trajectory: TrajectoryProtocol | None = TrajectoryProtocol(),
+    closed_loop: ClosedLoopProtocol | None = None,
     recordings: list | None = None,
     recorded_settings: TrajectoryProtocol | None = None,
     world_seed: int | None = None,
@@ -134,6 +145,8 @@ def evaluate_bundle(
             scenes too (objects added beside the carry's line), a table of its own.
             cache: where the curve's trained learners are kept by content (None:
             retrained every time).
+        closed_loop: the closed-loop protocol (:mod:`.closed_loop`: imagined frames in
+            the loop, static scenes and scenes with a moving object; None: not run).
         seed: the evaluation's own randomness (renders, MPPI, the random ablation).
 
     Returns:
@@ -141,7 +154,7 @@ def evaluate_bundle(
     """
     if not isinstance(bundle, ModelBundle):
         raise TypeError(f"bundle must be a jaxrisk.ModelBundle, got {type(bundle).__name__}")
-    if value is None and trajectory is None and not recordings:
+    if value is None and trajectory is None and closed_loop is None and not recordings:
         raise ValueError("nothing to evaluate: give a value or a trajectory protocol")
     if curve is not None and trajectory is None:
         raise ValueError("a demonstration curve runs the trajectory protocol: give one")
@@ -159,7 +172,7 @@ def evaluate_bundle(
     for path in recordings or ():
         if not isinstance(path, Carries) and not os.path.exists(path):
             raise FileNotFoundError(f"no recording at {os.fspath(path)!r}")
-    synthetic = value is not None or trajectory is not None
+    synthetic = value is not None or trajectory is not None or closed_loop is not None
     if world_seed is None:
         world_seed = trained_world_seed(bundle)
         if world_seed is None and synthetic:
@@ -214,6 +227,10 @@ def evaluate_bundle(
                 radius=t["uniform_radius"]["radius"], flow_samples=t["flow_policy"]["samples"],
                 progress=progress,
             )  # fmt: skip
+    if closed_loop is not None:
+        summary["closed_loop"] = closed_loop_protocol(
+            bundle, world, closed_loop, seed=seed, progress=progress
+        )
     if recordings:
         summary["recorded"] = recordings_protocol(
             bundle,
@@ -245,6 +262,10 @@ def evaluate_bundle(
         if "curve" in summary:
             write_atomic(os.path.join(tmp, "curve.csv"), demonstration_curve_csv(summary["curve"]))
             write_png(os.path.join(tmp, "curve.png"), curve_picture(summary["curve"]))
+        if closed_loop is not None:
+            write_atomic(
+                os.path.join(tmp, "closed_loop.csv"), closed_loop_csv(summary["closed_loop"])
+            )
         if recordings:
             cases = summary["recorded"]["cases"]
             write_atomic(os.path.join(tmp, "recorded.csv"), trajectories_csv(cases, "case"))

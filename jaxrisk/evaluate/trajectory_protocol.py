@@ -136,7 +136,7 @@ def observer(world: World, cell_px: int = 4) -> World:
     )
 
 
-def _mppi(one, start, goal, steps: int, seed: int, alpha: float) -> np.ndarray:
+def mppi_path(one, start, goal, steps: int, seed: int, alpha: float) -> np.ndarray:
     """MPPI on the map's trajectory value with the α-ball penalty (the buffer)."""
     start32, goal32 = jnp.asarray(start, jnp.float32), jnp.asarray(goal, jnp.float32)
     params = PathParams(one, start32, goal32, buffer_radii(one, alpha))
@@ -171,7 +171,7 @@ def planned_paths(
 
     attempts = dict(
         corridor=corridor_path,
-        mppi=lambda: _mppi(one, start, goal, steps, seed, protocol.alpha),
+        mppi=lambda: mppi_path(one, start, goal, steps, seed, protocol.alpha),
         straight=lambda: start + np.linspace(0, 1, steps + 1)[:, None] * (goal - start),
     )
     for name, make in (extra or {}).items():
@@ -190,7 +190,8 @@ def planned_paths(
 
 
 def scene_map(world, bundle, scene, protocol: TrajectoryProtocol, seed: int) -> dict:
-    """The scene's map for its held object, the plan's ends and slab, and ``view``: the
+    """The scene's map for its held object (``held``: as :func:`jaxrisk.held_objects`
+    gives it), the plan's ends and slab, and ``view``: the
     objects detected in a frame of the scene with the held object at its pick (what the
     learned policy sees). The held object is named, as a user names it; a category the
     bundle's object LUT has no centroid of takes its feature from that frame instead."""
@@ -219,6 +220,7 @@ def scene_map(world, bundle, scene, protocol: TrajectoryProtocol, seed: int) -> 
         slab=(np.array([-np.inf, -np.inf, z - 0.01]), np.array([np.inf, np.inf, z + 0.01])),
         z=z,
         view=view,
+        held=target,
     )
 
 

@@ -13,7 +13,9 @@
   returning a :mod:`~jaxrisk.plan.corridor_result`;
 - :mod:`jaxrisk.plan.outcome` — what a plan's outputs show: per-step values and clearance;
 - :mod:`jaxrisk.plan.imagined` — planning on a world model's imagined frames:
-  :class:`ImaginedCost`, :func:`imagined_problem`, :func:`receding_horizon` (the loop).
+  :class:`ImaginedCost`, :func:`imagined_problem` (with :func:`step_limit`, a speed
+  limit), :func:`receding_horizon` (the loop), :func:`paced` (a planned path executed
+  at the loop's pace).
 """
 
 from typing import TYPE_CHECKING
@@ -33,7 +35,9 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time names load on 
     from jaxrisk.plan.imagined import ImaginedCost as ImaginedCost
     from jaxrisk.plan.imagined import ImaginedParams as ImaginedParams
     from jaxrisk.plan.imagined import imagined_problem as imagined_problem
+    from jaxrisk.plan.imagined import paced as paced
     from jaxrisk.plan.imagined import receding_horizon as receding_horizon
+    from jaxrisk.plan.imagined import step_limit as step_limit
     from jaxrisk.plan.paths import path_problem as path_problem
     from jaxrisk.plan.paths import plan_path as plan_path
     from jaxrisk.plan.problem import PlanResult as PlanResult
@@ -62,7 +66,9 @@ _API = {
         "ImaginedCost",
         "ImaginedParams",
         "imagined_problem",
+        "paced",
         "receding_horizon",
+        "step_limit",
     ),
     "jaxrisk.plan.paths": ("path_problem", "plan_path"),
     "jaxrisk.plan.problem": (

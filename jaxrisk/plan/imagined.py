@@ -12,12 +12,13 @@ A world model is any pure function ``world_model(scene, controls[T, d]) -> (feat
 h, w, c], depth [T, H, W], held_position [T, 3])`` of a scene pytree (carried in
 :class:`ImaginedParams`, so a new observation is new data, not a new program):
 :func:`jaxrisk.world.imagine` of one candidate for the synthetic world, or your own (a
-learned model's JAX function; a PyTorch one through ``jax.pure_callback``).
+learned model's JAX function; a PyTorch one through :func:`jaxrisk.torch.wrap_world_model`).
 
     problem = imagined_problem(world_model)
     plan = jax.jit(MPPI(samples=256, iterations=2).plan)(problem, params, x0, controls, key)
 """
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -30,8 +31,10 @@ import numpy as np
 from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.inputs import FrameBatch, HeldObjects
-from jaxrisk.core.score import score
+from jaxrisk.core.score import cell_points, score, sound_grids
+from jaxrisk.core.stages import centroid_curves, grid_cells
 from jaxrisk.core.values import FrameQuantile
+from jaxrisk.maps.radius import Crossing, radius_at
 from jaxrisk.plan.problem import PlanResult, Problem, integrator
 
 IMAGINED_CONFIG = ScoreConfig(
@@ -68,16 +71,28 @@ class ImaginedParams:
 @jax.tree_util.register_static
 @dataclass(frozen=True)
 class ImaginedCost:
-    """J = w_risk · V(imagined frames) + w_goal · ‖p_T − goal‖² + w_effort · Σ‖u_t‖².
+    """J = w_risk·V + w_goal·mean_t ‖p_t − goal‖ + w_effort·Σ‖u_t‖² + w_clear·Σ_t relu(m − c_t)².
 
     V is the risk field's trajectory value of the candidate's imagined frames (``config``'s
-    frame and trajectory statistics); p_T the held position the world model gives for the
-    last step (metres); u the controls (metres per step).
+    frame and trajectory statistics); p_t the held position the world model gives for step
+    t (metres; every step's distance counts, so a candidate makes its progress early and
+    the action a loop executes is the one that matters; not squared, so the pull holds up
+    to the goal); u the controls (metres per step);
+    c_t the clearance of step t to
+    the α-balls of its own imagined frame — each cell's point (the mean of its pixels, as
+    the value counts it) with the radius where its risk falls below α
+    (:func:`jaxrisk.maps.radius.radius_at`), the buffer a static map's planner keeps,
+    here recomputed in every imagined frame so that it moves with the scene; m the margin.
+    Left out are cells never below α (they would make every candidate infeasible) and balls
+    that hold the goal (the place asked for is next to them: keeping clear of them would
+    keep the object from it).
 
     Attributes:
         world_model: ``(scene, controls[T, d]) -> (features, depth, held_position)``.
         config: how imagined frames are scored (default :data:`IMAGINED_CONFIG`).
         risk_weight, goal_weight, effort_weight: the terms' weights.
+        clearance_weight: w_clear per m² of α-ball violation (0: no buffer term).
+        alpha, margin: the buffer's level and the clearance asked beyond it (m).
     """
 
     world_model: Callable[[Any, jax.Array], tuple[jax.Array, jax.Array, jax.Array]]
@@ -85,11 +100,16 @@ class ImaginedCost:
     risk_weight: float = 1.0
     goal_weight: float = 10.0
     effort_weight: float = 1.0
+    clearance_weight: float = 0.0
+    alpha: float = 0.1
+    margin: float = 0.0
 
     def __post_init__(self):
         if not callable(self.world_model):
             raise TypeError(f"world_model must be a function, got {self.world_model!r}")
-        for name in ("risk_weight", "goal_weight", "effort_weight"):
+        if not 0 < self.alpha < 1:
+            raise ValueError(f"ImaginedCost.alpha must be in (0, 1), got {self.alpha!r}")
+        for name in ("risk_weight", "goal_weight", "effort_weight", "clearance_weight", "margin"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v < np.inf:
                 raise ValueError(f"ImaginedCost.{name} must be a finite number ≥ 0, got {v!r}")
@@ -101,26 +121,108 @@ class ImaginedCost:
             features[None], depth[None], params.held, params.intrinsics, position[None, :, None]
         )
         result = score(params.bundle, batch, self.config, curves=params.curves)
-        return dict(
+        out = dict(
             frame_values=result.frame_values[0, :, 0],
             value=result.trajectory_values[0, 0],
             position=position,
         )
+        if self.clearance_weight > 0:
+            out["clearance"] = self.clearance(params, features, depth, position)
+        return out
+
+    def clearance(self, params: ImaginedParams, features, depth, position) -> jax.Array:
+        """``[T]``: each step's clearance to the α-balls of its imagined frame (metres;
+        +inf where the frame has no ball)."""
+        bundle, config = params.bundle, self.config
+        grids, _, usable = sound_grids(features, *depth.shape[1:])
+        curves = params.curves
+        if curves is None:
+            curves = centroid_curves(bundle, params.held, config)
+        fields = grid_cells(bundle, params.held, grids, config, None, curves)
+        steps, h, w = fields.prior.shape[:3]
+
+        def frame(ctrl, prior, depth, valid, x):  # one step: [h, w, m, n], [h, w, m], [3]
+            points, weight = cell_points(depth, params.intrinsics, valid, h, w, "euclidean")
+            radius, status = radius_at(
+                ctrl[:, :, 0].reshape(h * w, -1), self.alpha, bundle.model.cfg.max_distance,
+                prior[:, :, 0].reshape(h * w), config.modulation, config.lam,
+            )  # fmt: skip
+            radius = jnp.where(status == Crossing.NEVER, 0.0, radius)
+            goal = jnp.concatenate([params.goal[:2], x[2:]])  # at this step's height
+            holds_goal = jnp.linalg.norm(points - goal, axis=-1) < radius
+            ball = (weight > 0) & (status != Crossing.NEVER) & ~holds_goal
+            gap = jnp.linalg.norm(points - x, axis=-1) - jnp.where(ball, radius, 0.0)
+            return jnp.min(jnp.where(ball, gap, jnp.inf))
+
+        return jax.vmap(frame)(fields.ctrl, fields.prior, depth, usable, position)
 
     def __call__(self, params: ImaginedParams, states: jax.Array, controls: jax.Array):
         del states  # the world model's positions are the ones scored
         out = self.values(params, controls)
-        miss = jnp.sum((out["position"][-1, :2] - params.goal[:2]) ** 2)
+        miss = jnp.mean(_length(out["position"][:, :2] - params.goal[:2]))
         effort = jnp.sum(controls**2)
-        return (
+        total = (
             self.risk_weight * out["value"] + self.goal_weight * miss + self.effort_weight * effort
         )
+        if self.clearance_weight > 0:
+            short = jnp.maximum(self.margin - out["clearance"], 0.0)
+            total = total + self.clearance_weight * jnp.sum(short**2)
+        return total
 
 
-def imagined_problem(world_model: Callable, config: ScoreConfig = IMAGINED_CONFIG, **weights):
+def step_limit(max_step: float) -> Callable:
+    """A :class:`Problem` projection: each step's displacement ``u_t`` scaled down to at most
+    ``max_step`` (its first two coordinates; the held object's speed limit per step)."""
+
+    def project(params, controls):
+        del params
+        length = jnp.linalg.norm(controls[..., :2], axis=-1, keepdims=True)
+        return controls * jnp.minimum(1.0, max_step / jnp.maximum(length, 1e-12))
+
+    return project
+
+
+def _length(x: jax.Array) -> jax.Array:
+    """‖x‖ over the last axis with a finite gradient at 0."""
+    squared = jnp.sum(x**2, axis=-1)
+    safe = jnp.where(squared > 0, squared, 1.0)
+    return jnp.where(squared > 0, jnp.sqrt(safe), 0.0)
+
+
+def imagined_problem(
+    world_model: Callable,
+    config: ScoreConfig = IMAGINED_CONFIG,
+    max_step: float | None = None,
+    **weights,
+):
     """The :class:`Problem` of moving the held object by controls ``[T, d]`` (displacements
-    per step, states = planned positions) at the cost :class:`ImaginedCost`."""
-    return Problem(cost=ImaginedCost(world_model, config, **weights), dynamics=integrator(1.0))
+    per step, states = planned positions) at the cost :class:`ImaginedCost` (``weights``:
+    its ``risk_weight``, ``goal_weight``, ``effort_weight``); ``max_step`` (metres): the
+    longest step a candidate may take (:func:`step_limit`; None: unlimited)."""
+    if max_step is not None and not (isinstance(max_step, int | float) and 0 < max_step < np.inf):
+        raise ValueError(f"max_step must be a number of metres > 0 or None, got {max_step!r}")
+    return Problem(
+        cost=ImaginedCost(world_model, config, **weights),
+        dynamics=integrator(1.0),
+        project=None if max_step is None else step_limit(max_step),
+    )
+
+
+def paced(path, step: float, count: int) -> np.ndarray:
+    """``count + 1`` positions along ``path [P, d]`` ``step`` apart by arc length in its
+    first two coordinates (its end held once reached): a planned path executed at one
+    step per time step, to set beside a loop's."""
+    path = np.asarray(path, np.float64)
+    seg = np.linalg.norm(np.diff(path[:, :2], axis=0), axis=-1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    at = np.minimum(step * np.arange(count + 1), s[-1])
+    return np.stack([np.interp(at, s, path[:, d]) for d in range(path.shape[1])], -1)
+
+
+@functools.lru_cache(maxsize=16)
+def _jitted(planner):
+    """One jitted ``planner.plan`` per planner's settings (loops reuse its programs)."""
+    return jax.jit(planner.plan)
 
 
 @dataclass(frozen=True)
@@ -160,7 +262,7 @@ def receding_horizon(
         One :class:`LoopStep` per executed action (its plan's wall time included: the
         first one compiles).
     """
-    plan = jax.jit(planner.plan)
+    plan = _jitted(planner)
     out = []
     controls = jnp.asarray(controls, jnp.float32)
     for step in range(steps):

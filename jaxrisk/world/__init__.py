@@ -1,8 +1,9 @@
 """The synthetic world: ``sim`` (a tabletop with a known hazard ground truth, its hazard
 table from the graded prior), ``demonstrator`` (its pick → place recordings) with
 ``own_table`` (the demonstrator's own hazard table), ``model`` (its world model in JAX:
-imagined frames of candidate actions, for planners on imagined frames) and ``demo`` with
-``demo_plan`` (the main job)."""
+imagined frames of candidate actions, for planners on imagined frames), ``demo`` with
+``demo_plan`` (the main job) and ``demo_loop`` (the closed loop on imagined frames past a
+moving object, ``jaxrisk demo --world-model``)."""
 
 from typing import TYPE_CHECKING
 

@@ -133,7 +133,8 @@ class Imagined:
         features: ``[N, T, h, w, c]`` unit feature grids.
         depth: ``[N, T, H, W]`` metres.
         held_position: ``[N, T, 3]`` the held box's top-face centre, camera frame.
-        center: ``[N, T, K, 2]`` every box's centre (for display; a planner ignores it).
+        center: ``[N, T, K, 2]`` every box's centre after each action (for display; a
+            planner ignores it).
     """
 
     features: jax.Array
@@ -250,13 +251,15 @@ def imagine(
 
     def candidate(a):
         states = step_states(state, a)  # after each action
-        shown = states
+        # hidden, the held box shapes no pixel: its frames are the scene's own motion, the
+        # same for every candidate (vmap computes them once, whatever N is)
+        shown = states if show_held else step_states(state, jnp.zeros_like(a))
         if imperfection.lag:  # frame t shows the scene after action t − lag (the start before)
-            both = jax.tree.map(lambda s0, s: jnp.concatenate([s0[None], s]), state, states)
+            both = jax.tree.map(lambda s0, s: jnp.concatenate([s0[None], s]), state, shown)
             index = jnp.maximum(jnp.arange(1, steps + 1) - imperfection.lag, 0)
             shown = jax.tree.map(lambda x: x[index], both)
         feats, depth = jax.vmap(frame)(shown)
-        return feats, depth, jax.vmap(held_position)(states), shown.center
+        return feats, depth, jax.vmap(held_position)(states), states.center
 
     feats, depth, pos, center = jax.vmap(candidate)(actions)
     if imperfection.feature_noise > 0:

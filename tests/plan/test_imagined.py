@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 import jaxrisk
-from jaxrisk.core.stages import centroid_curves
+from jaxrisk.core.stages import centroid_curves, grid_cells
 from jaxrisk.plan import MPPI, ImaginedCost, ImaginedParams, imagined_problem, receding_horizon
 from jaxrisk.plan.imagined import IMAGINED_CONFIG
 from jaxrisk.world import Box, Camera, SceneState, World, advance, imagine, world_model
+from tests.helpers import np_viability
 
 T = 6
 
@@ -104,3 +105,55 @@ def test_mppi_on_imagined_frames_avoids_the_hazard_and_the_loop_replans(setup):
     np.testing.assert_allclose(np.asarray(true.center[1]), [0.0, 0.01 * len(steps)], atol=1e-6)
     path = np.array(executed)
     assert np.all(np.isfinite(path)) and path[-1, 0] > path[0, 0]  # towards the goal
+
+
+def test_the_clearance_is_each_frames_alpha_balls_in_float64(setup):
+    world, camera, params = setup
+    cost = ImaginedCost(world_model(camera), clearance_weight=100.0, alpha=0.1, margin=0.05)
+    u = straight()[0]
+    out = jax.jit(lambda v: cost.values(params, v))(u)
+    frames = imagine(params.scene, u[None], camera)
+    fields = grid_cells(params.bundle, params.held, frames.features[0], IMAGINED_CONFIG, None,
+                        params.curves)  # fmt: skip
+    cfg, max_d = IMAGINED_CONFIG, params.bundle.model.cfg.max_distance
+    s = camera.stride
+    d_grid = np.linspace(0.0, 3.0, 30001)
+    want = []
+    for t in range(T):  # every cell: its pixels' mean point, its α radius by brute force
+        depth = np.asarray(frames.depth[0, t], np.float64)
+        h, w = depth.shape[0] // s, depth.shape[1] // s
+        fx, fy, cx, cy = np.asarray(camera.intrinsics, np.float64)
+        v, uu = np.mgrid[: depth.shape[0], : depth.shape[1]].astype(np.float64)
+        xyz = np.stack([(uu - cx) * depth / fx, (v - cy) * depth / fy, depth], -1)
+        points = xyz.reshape(h, s, w, s, 3).mean((1, 3)).reshape(-1, 3)
+        ctrl = np.asarray(fields.ctrl[t, :, :, 0], np.float64).reshape(h * w, -1)
+        prior = np.asarray(fields.prior[t, :, :, 0], np.float64).reshape(h * w)
+        x = np.asarray(frames.held_position[0, t], np.float64)
+        gaps = []
+        for c, p, q in zip(ctrl, prior, points, strict=True):
+            ok = np_viability(c, p, d_grid, max_d, cfg.modulation, cfg.lam) >= 0.1
+            goal = np.r_[np.asarray(params.goal, np.float64)[:2], x[2]]
+            # a cell never above α has no ball, nor has one whose ball holds the goal
+            if ok.any() and np.linalg.norm(q - goal) >= d_grid[np.argmax(ok)]:
+                gaps.append(np.linalg.norm(q - x) - d_grid[np.argmax(ok)])
+        want.append(min(gaps))
+    np.testing.assert_allclose(np.asarray(out["clearance"]), want, atol=2e-4)
+    assert min(want) < 0.05  # the straight line passes the laptop inside the margin
+    short = np.maximum(0.05 - np.asarray(out["clearance"], np.float64), 0.0)
+    base = ImaginedCost(world_model(camera))(params, None, u)
+    np.testing.assert_allclose(
+        float(jax.jit(cost)(params, None, u)), float(base) + 100.0 * np.sum(short**2), rtol=1e-4
+    )
+    with pytest.raises(ValueError, match="ImaginedCost.alpha must be in"):
+        ImaginedCost(world_model(camera), alpha=1.0)
+
+
+def test_max_step_limits_every_candidates_steps(setup):
+    _, camera, _ = setup
+    problem = imagined_problem(world_model(camera), max_step=0.02)
+    u = jnp.asarray([[0.03, 0.04, 0.1], [0.01, 0.0, 0.0]])
+    got = np.asarray(problem.project(None, u))
+    np.testing.assert_allclose(got[0], [0.012, 0.016, 0.04], rtol=1e-6)  # 5 cm → 2 cm
+    np.testing.assert_allclose(got[1], [0.01, 0.0, 0.0])  # short steps are kept
+    with pytest.raises(ValueError, match="max_step must be a number of metres > 0"):
+        imagined_problem(world_model(camera), max_step=0.0)

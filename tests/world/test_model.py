@@ -6,7 +6,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxrisk.world.model import Camera, Imperfection, SceneState, imagine, render
+from jaxrisk.world.model import (
+    Camera,
+    Imperfection,
+    SceneState,
+    imagine,
+    render,
+    world_model,
+)
 from jaxrisk.world.sim import Box, World, WorldConfig
 
 
@@ -86,6 +93,15 @@ def test_the_held_box_follows_the_actions_and_others_their_velocity(world):
     ]
     depth, _ = world.render(moved[1:], NoNoise())
     np.testing.assert_allclose(np.asarray(frames.depth[1, 2]), depth, atol=1e-6)
+
+    # hidden, the held box shapes no frame: every candidate's frames are the scene's own
+    # (vmap over candidates leaves them unbatched: computed once per call)
+    model = world_model(Camera.of(world))
+    shared = jax.vmap(lambda a: model(state, a)[:2], out_axes=None)(jnp.asarray(actions))
+    np.testing.assert_array_equal(np.asarray(shared[1]), np.asarray(frames.depth[1]))
+    with pytest.raises(ValueError, match="out_axes"):  # shown, each candidate has its own
+        seen = world_model(Camera.of(world), show_held=True)
+        jax.vmap(lambda a: seen(state, a)[1], out_axes=None)(jnp.asarray(actions))
 
 
 @pytest.mark.slow  # several programs compiled
