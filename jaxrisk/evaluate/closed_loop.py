@@ -78,7 +78,11 @@ class ClosedLoopProtocol:
             displacement per step in metres).
         risk_weight, goal_weight, effort_weight, clearance_weight, margin: its cost's
             terms (:class:`~jaxrisk.plan.imagined.ImaginedCost`; the α-balls of each
-            imagined frame at the static-map planner's ``alpha``, with its weight).
+            imagined frame at the static-map planner's ``alpha``, with its weight). The
+            margin was chosen on 5 scenes of the tuning stream by the mean hazard cost of
+            the static and moving runs: 0.196 at 4 cm, 0.264 at 0, 0.220 at 8 cm (where 2
+            of 5 static carries got stuck short of the goal); ``risk_weight`` 5 gave 0.191
+            with one static carry fewer reaching its goal, so 1 was kept.
         slack: the most time steps a carry may take, as a multiple of the straight line's.
         trajectory: the static-map planner's settings and the cameras (its ``cell_px``,
             ``quantile``, ``alpha``).
@@ -95,7 +99,7 @@ class ClosedLoopProtocol:
     goal_weight: float = 10.0
     effort_weight: float = 1.0
     clearance_weight: float = 1000.0
-    margin: float = 0.0
+    margin: float = 0.04
     slack: float = 2.0
     trajectory: TrajectoryProtocol = TrajectoryProtocol()
 

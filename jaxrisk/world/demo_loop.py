@@ -49,6 +49,7 @@ from jaxrisk.writers.pictures import overlay_picture
 
 STEP = 0.03  # m per time step: both carries' pace
 HORIZON, SAMPLES, ITERATIONS, NOISE = 8, 256, 2, 0.03  # the imagined planner's MPPI
+MARGIN = 0.04  # m beyond the α-balls (the closed-loop protocol's, from its tuning stream)
 PLAN_STEPS = 30  # the static map's plan: waypoints
 MOVER, MOVER_SPEED = "speakers", 0.02  # the moving object (no place for water) and m/step
 RUNS = ("imagined", "static map")
@@ -177,7 +178,12 @@ def demo_carry(world, bundle, boxes, velocity, seed: int, steps: int) -> dict:
     """The demo's imagined carry (:func:`imagined_carry` with the demo's settings)."""
     camera = Camera.of(world)
     problem = imagined_problem(
-        world_model(camera), IMAGINED_CONFIG, STEP, clearance_weight=1000.0, alpha=0.1
+        world_model(camera),
+        IMAGINED_CONFIG,
+        STEP,
+        clearance_weight=1000.0,
+        alpha=0.1,
+        margin=MARGIN,
     )
     return imagined_carry(
         world, bundle, boxes, velocity, held_objects(bundle, names=[HELD]), GOAL,
