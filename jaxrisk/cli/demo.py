@@ -13,6 +13,12 @@ def cmd_demo(args) -> int:
     from jaxrisk.world.demo import ROLLOUTS, run
     from jaxrisk.world.sim import WorldConfig
 
+    if args.world_model and args.frames is not None:
+        raise ValueError(
+            "--frames sets the candidate rollouts' length; the --world-model loop runs "
+            "until the cup is at its goal: drop --frames"
+        )
+    args.frames = 12 if args.frames is None else args.frames
     world = WorldConfig()
     what = f"--frames {args.frames} × {ROLLOUTS} rollouts"
     check_frame_memory(what, args.frames * ROLLOUTS, world.height, world.width, 1, "fewer frames")
@@ -69,7 +75,10 @@ def add_parser(sub) -> None:
     de.add_argument("--out", required=True, help="output directory")
     de.add_argument("--bundle", help="model bundle directory (default: the embedded one)")
     de.add_argument(
-        "--frames", type=at_least_two, default=12, help="frames per rollout (start to goal)"
+        "--frames",
+        type=at_least_two,
+        default=None,
+        help="frames per rollout (start to goal; default 12)",
     )
     de.add_argument("--seed", type=int, default=0, help="scene and rollout seed")
     de.add_argument(

@@ -24,6 +24,13 @@ def test_the_moving_object_meets_the_point_asked_and_collisions_are_at_one_insta
     assert not collided(boxes, velocity, there + [0.0, 0.3])  # the same timing, 30 cm aside
 
 
+def test_frames_are_refused_with_the_world_model(tmp_path, capsys):
+    out = tmp_path / "loop"
+    assert main(["demo", "--world-model", "--frames", "6", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --frames sets") and not out.exists()
+
+
 @pytest.mark.slow  # the imagined planner, the map planner, both carries rendered and scored
 def test_the_world_model_demo_writes_the_loop_as_one_set(tmp_path, capsys):
     out, rrd = tmp_path / "loop", str(tmp_path / "loop.rrd")
