@@ -63,6 +63,7 @@ KINDS = ("static", "moving")
 REFERENCE = "static map"
 CLOSED_LOOP = 3  # the protocol's bootstrap stream
 SUBSTEPS = 4  # instants per time step where the moving object is checked
+SLOTS = 12  # boxes every scene is padded to: one compiled imagined planner for all scenes
 
 
 @dataclass(frozen=True)
@@ -200,7 +201,7 @@ def scene_runs(
             problem=_loop_problem(camera, protocol)[0], planner=planner, horizon=protocol.horizon,
             pace=protocol.step,
             steps=steps, key=jax.random.key(1000 * seed + i), rng=evaluation_rng(seed, 12, i),
-            held_index=scene.held,
+            held_index=scene.held, slots=SLOTS,
         )  # fmt: skip
         paths["imagined"] = np.concatenate([carry["path"], np.full((len(carry["path"]), 1), z)], -1)
         alpha = protocol.trajectory.alpha

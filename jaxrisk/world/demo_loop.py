@@ -133,6 +133,7 @@ def imagined_carry(
     key: jax.Array,
     rng: np.random.Generator,
     held_index: int = 0,
+    slots: int | None = None,
 ) -> dict:
     """A carry planned on imagined frames in the loop, executed in the synthetic world.
 
@@ -148,7 +149,7 @@ def imagined_carry(
         ``dict(path [S + 1, 2], plans: each step's chosen [horizon, 2], seconds: each
         replan's wall time, the first with its compilation)``.
     """
-    state = SceneState.of(world, boxes, held=held_index, rng=rng, velocity=velocity)
+    state = SceneState.of(world, boxes, held=held_index, rng=rng, velocity=velocity, slots=slots)
     config = problem.cost.config
     params = ImaginedParams(
         bundle, held, state, jnp.asarray(goal, jnp.float32), jnp.asarray(camera.intrinsics),

@@ -103,10 +103,14 @@ class SceneState:
     held: jax.Array = field(default_factory=lambda: jnp.asarray(0, jnp.int32))
 
     @classmethod
-    def of(cls, world, boxes, held: int, rng=None, velocity=None) -> "SceneState":
+    def of(
+        cls, world, boxes, held: int, rng=None, velocity=None, slots: int | None = None
+    ) -> "SceneState":
         """The state of ``boxes`` (:class:`~jaxrisk.world.sim.Box`) in ``world``, each
         object's feature one view of its category (``rng``; None: the category's mean
-        signature, unit)."""
+        signature, unit). ``slots``: pad to that many boxes with empty ones (no size, far
+        off the table: they show nowhere), so scenes of different sizes share one compiled
+        planner."""
         cats = np.array([world.table] + [b.category for b in boxes])
         if rng is None:
             feat = unit(np.asarray(world.signature[cats], np.float64)).astype(np.float32)
@@ -114,10 +118,22 @@ class SceneState:
             feat = world.feature(cats, rng)
         k = len(boxes)
         vel = np.zeros((k, 2), np.float32) if velocity is None else np.asarray(velocity)
+        center = np.array([b.center for b in boxes], np.float64).reshape(k, 2)
+        size = np.array([b.size for b in boxes], np.float64).reshape(k, 3)
+        lift = np.array([b.lift for b in boxes], np.float64).reshape(k)
+        if slots is not None:
+            if slots < k:
+                raise ValueError(f"slots must be ≥ the {k} boxes, got {slots}")
+            pad = slots - k
+            center = np.concatenate([center, np.full((pad, 2), 1e3)])
+            size = np.concatenate([size, np.zeros((pad, 3))])
+            lift = np.concatenate([lift, np.zeros(pad)])
+            vel = np.concatenate([vel, np.zeros((pad, 2), vel.dtype)])
+            feat = np.concatenate([feat, np.repeat(feat[:1], pad, axis=0)])
         return cls(
-            jnp.asarray(np.array([b.center for b in boxes]), jnp.float32),
-            jnp.asarray(np.array([b.size for b in boxes]), jnp.float32),
-            jnp.asarray(np.array([b.lift for b in boxes]), jnp.float32),
+            jnp.asarray(center, jnp.float32),
+            jnp.asarray(size, jnp.float32),
+            jnp.asarray(lift, jnp.float32),
             jnp.asarray(vel, jnp.float32),
             jnp.asarray(feat),
             jnp.asarray(held, jnp.int32),

@@ -131,3 +131,15 @@ def test_imperfections_and_transforms(world):
         imagine(state, jnp.zeros((3, 2)), camera)
     with pytest.raises(ValueError, match="Imperfection.lag must be an int"):
         Imperfection(lag=-1)
+
+
+def test_empty_slots_change_no_frame(world):
+    boxes = _scene(world)
+    camera = Camera.of(world)
+    actions = jnp.tile(jnp.asarray([0.02, 0.01]), (2, 3, 1))
+    plain = imagine(SceneState.of(world, boxes, held=0), actions, camera)
+    padded = imagine(SceneState.of(world, boxes, held=0, slots=len(boxes) + 4), actions, camera)
+    np.testing.assert_array_equal(np.asarray(padded.depth), np.asarray(plain.depth))
+    np.testing.assert_array_equal(np.asarray(padded.features), np.asarray(plain.features))
+    with pytest.raises(ValueError, match="slots must be ≥ the"):
+        SceneState.of(world, boxes, held=0, slots=1)
