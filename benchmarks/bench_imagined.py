@@ -1,10 +1,11 @@
 """Planning on imagined frames at control rate: replans/s and where the time goes.
 
 The demo's table (six objects, a held cup of water) with one more object moving across the
-carry (a wine glass carried by a second arm), the embedded trained bundle, the synthetic
-world's camera (96 × 128 depth, 12 × 16 feature cells), ``jaxrisk.plan.IMAGINED_CONFIG``
-(cells as points, the centroid likelihood, P99 per frame), float32. MPPI with N = 256
-candidates × T = 8 steps, 1–3 iterations per replan, warm (compilation timed apart).
+carry (the world-model demo's speaker, carried by a second arm), the embedded trained
+bundle, the synthetic world's camera (96 × 128 depth, 12 × 16 feature cells),
+``jaxrisk.plan.imagined.IMAGINED_CONFIG`` (cells as points, the centroid likelihood, P99
+per frame), float32. MPPI with N = 256 candidates × T = 8 steps, 1–3 iterations per
+replan, warm (compilation timed apart).
 
 Two world models:
 
@@ -37,29 +38,22 @@ sys.path.insert(0, HERE)
 from bench_core import cpu_name, quick_args  # noqa: E402
 from bench_map import timed  # noqa: E402
 
-MOVER_SPEED = 0.02  # m/step, the second arm's glass
-
 
 def loop_setup():
-    """The scene, bundle and planning params of the benchmark."""
+    """The demo loop's scene (:func:`jaxrisk.world.demo_loop.loop_scene`), the embedded
+    bundle and the planning params of the benchmark."""
     import jax.numpy as jnp
 
     import jaxrisk
     from jaxrisk.core.stages import centroid_curves
     from jaxrisk.plan import ImaginedParams
     from jaxrisk.plan.imagined import IMAGINED_CONFIG
-    from jaxrisk.world import Box, Camera, SceneState, World, demo
+    from jaxrisk.world import Camera, SceneState, World, demo
+    from jaxrisk.world.demo_loop import loop_scene
 
     world = World()
     bundle = jaxrisk.default_bundle()
-    names = world.names
-    lift = world.cfg.carry_height
-    cup = Box(names.index(demo.HELD), demo.START.copy(), demo.CUP, lift=lift)
-    glass = Box(names.index("wine glass"), np.array([0.0, -0.35]), np.array([0.07, 0.07, 0.15]))
-    glass.lift = lift
-    boxes = [cup, *demo.table_scene(world), glass]
-    velocity = np.zeros((len(boxes), 2), np.float32)
-    velocity[-1] = (0.0, MOVER_SPEED)
+    boxes, velocity = loop_scene(world)
     camera = Camera.of(world)
     held = jaxrisk.held_objects(bundle, [demo.HELD])
     params = ImaginedParams(
