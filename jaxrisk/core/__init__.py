@@ -3,8 +3,9 @@
 Modules, in pipeline order: ``geometry`` (unit vectors, back-projection), ``likelihood``
 (the RiskField network, on ``nn`` and ``inference``), ``bezier`` (its CDF), ``prior``
 (object and risk LUTs and their look-up; :mod:`jaxrisk.prior` builds and edits them),
-``stages`` (cell fields by the network or the centroid likelihood, grid → pixel
-resampling, pixel fields), ``points``
+``search`` (the nearest-centroid search: exact, or a shortlist per frame), ``stages``
+(cell fields by the network or the centroid likelihood, grid → pixel resampling, pixel
+fields), ``points``
 (scene points, pooling), ``posterior`` (distance, attenuated prior, viability, risk),
 ``values`` (frame and trajectory statistics, exact and smooth quantiles), ``score`` (the
 pure scoring function, cell-level scoring included) and ``scorer`` (its checked, jitted
@@ -39,6 +40,8 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time names load on 
     from jaxrisk.core.prior import classify as classify
     from jaxrisk.core.results import ScoreResult as ScoreResult
     from jaxrisk.core.scorer import Scorer as Scorer
+    from jaxrisk.core.search import SearchIndex as SearchIndex
+    from jaxrisk.core.search import search_index as search_index
     from jaxrisk.core.sharding import rollout_mesh as rollout_mesh
     from jaxrisk.core.stages import cell_fields as cell_fields
     from jaxrisk.core.stages import grid_cells as grid_cells
@@ -57,6 +60,7 @@ _API = {
     "jaxrisk.core.prior": ("Classes", "ObjectLUT", "PriorConfig", "RiskLUT", "classify"),
     "jaxrisk.core.results": ("ScoreResult",),
     "jaxrisk.core.scorer": ("Scorer",),
+    "jaxrisk.core.search": ("SearchIndex", "search_index"),
     "jaxrisk.core.values": (
         "FrameMax",
         "FrameMean",

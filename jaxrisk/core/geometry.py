@@ -31,11 +31,18 @@ def unit(x, axis: int = -1):
     norm = xp.linalg.norm(x, axis=axis, keepdims=True)
     if not x.shape[axis]:
         return x
-    peak = xp.max(xp.abs(x), axis=axis, keepdims=True)
-    scaled = x / xp.where(peak > 0, peak, 1.0)
-    small = xp.maximum(xp.linalg.norm(scaled, axis=axis, keepdims=True), 1e-12)
     plain = xp.isfinite(norm) & (norm >= 1e-12)
-    return xp.where(plain, x / xp.where(plain, norm, 1.0), scaled / small)
+
+    def rescaled():
+        peak = xp.max(xp.abs(x), axis=axis, keepdims=True)
+        scaled = x / xp.where(peak > 0, peak, 1.0)
+        small = xp.maximum(xp.linalg.norm(scaled, axis=axis, keepdims=True), 1e-12)
+        return xp.where(plain, x / xp.where(plain, norm, 1.0), scaled / small)
+
+    if xp is np:
+        return rescaled()
+    # the common case, every norm plain, reads x twice rather than five times
+    return jax.lax.cond(jnp.all(plain), lambda: x / norm, rescaled)
 
 
 def valid_depth(depth, mask=None):

@@ -30,11 +30,15 @@ PriorMode = Literal["top1", "expected", "vote"]
 Likelihood = Literal["network", "centroids"]
 """The likelihood of a cell: the network, or the curves of its nearest LUT centroids."""
 
+Search = Literal["exact", "shortlist"]
+"""The nearest-centroid search: every centroid, or a shortlist per frame (approximate)."""
+
 MatmulDtype = Literal["float32", "bfloat16"]
-# single: the bundle's network (the paper); mean: an ensemble's mean control values;
-# upper: the mean moved κ standard deviations towards danger (a risk-averse bound)
-RiskEstimate = Literal["single", "mean", "upper"]
 """Matmul input dtype of both networks (accumulation is always float32)."""
+
+RiskEstimate = Literal["single", "mean", "upper"]
+"""``single``: the bundle's network (the paper); ``mean``: an ensemble's mean control
+values; ``upper``: the mean moved κ standard deviations towards danger (risk-averse)."""
 
 
 def check_mode(name: str, value, mode) -> str:

@@ -43,6 +43,7 @@ from jaxrisk.core.inputs import FrameBatch
 from jaxrisk.core.points import cell_segments
 from jaxrisk.core.posterior import attenuated_prior, point_distance, posterior, risk, viability
 from jaxrisk.core.results import RiskImages, ScoreResult
+from jaxrisk.core.search import SearchIndex, search_index
 from jaxrisk.core.stages import (
     Fields,
     bilinear_planes,
@@ -123,6 +124,7 @@ def score(
     *,
     featurize: Callable[[jax.Array], jax.Array] | None = None,
     curves: jax.Array | None = None,
+    index: SearchIndex | None = None,
 ) -> ScoreResult:
     """Score a batch: frame values ``[b, t, m]``, trajectory values and ranking ``[b, m]``.
 
@@ -137,6 +139,9 @@ def score(
             objects if already computed (:func:`~jaxrisk.core.stages.network_constants`:
             the network once per (held object, centroid) pair, which a caller scoring the
             same held objects again need not repeat); None: computed here.
+        index: with ``search="shortlist"``, the centroids' principal directions if
+            already computed (:func:`~jaxrisk.core.search.search_index`, a function of the
+            bundle alone); None: computed here, once per call.
 
     Returns:
         A :class:`ScoreResult` (with :class:`RiskImages` when ``outputs="images"``).
@@ -149,6 +154,8 @@ def score(
     weights = likelihood_weights(bundle, config)  # once per program
     if curves is None or config.likelihood != "centroids":
         curves = network_constants(bundle, batch.held, config, weights)
+    if config.search == "shortlist" and index is None:
+        index = search_index(bundle.object_lut, config.search_dims)
     cells = config.resolution == "cells"
     one = cell_frame if cells else _one_frame
     frame = functools.partial(one, max_distance=model.cfg.max_distance, config=config)
@@ -157,10 +164,12 @@ def score(
         grids = x["features"] if featurize is None else featurize(x["features"])
         grids, corrupt, usable = sound_grids(grids, shapes.H, shapes.W)
         if cells:  # each cell one point (jaxrisk.core.score)
-            fields = grid_cells(bundle, batch.held, grids, config, weights, curves)
+            fields = grid_cells(bundle, batch.held, grids, config, weights, curves, index)
         else:
             fields = frame_fields(
-                bundle, batch.held, grids, shapes.H, shapes.W, config, weights, curves, planes=True
+                *(bundle, batch.held, grids, shapes.H, shapes.W, config, weights, curves),
+                planes=True,
+                index=index,
             )
         valid = usable if x["valid"] is None else usable & x["valid"]
         out = jax.vmap(frame)(fields, x["depth"], x["k"], x["pos"], valid)
@@ -182,19 +191,26 @@ def sound_grids(grids: jax.Array, height: int, width: int):
     is unusable; any other finite cell is a direction, whatever its scale (1e-20 or 1e38:
     the unit vectors downstream are computed per vector, without overflow or underflow).
     Values are multiplied by ¼ (exact in float32's normal range) so that interpolating two
-    cells near float32's largest value cannot round to inf. Bad entries are replaced by a
-    fixed unit vector so that nothing downstream sees a NaN, in values or gradients.
+    cells near float32's largest value cannot round to inf. Dead cells and cells holding a
+    non-finite entry are replaced by a fixed unit vector so that nothing downstream sees a
+    NaN, in values or gradients.
     """
     grids = grids.astype(jnp.float32)
-    finite = jnp.isfinite(grids)
-    frame_axes = tuple(range(1, grids.ndim))
-    corrupt = ~jnp.all(finite, axis=frame_axes)
-    grids = jnp.where(finite, grids, 0.0)
-    alive = jnp.max(jnp.abs(grids), -1) >= DEAD_CELL  # [F, h, w]
+    # one read of the features per cell: x·0 sums to 0 exactly where every entry is finite
+    finite = jnp.sum(grids * 0.0, -1) == 0.0  # [F, h, w]
+    corrupt = ~jnp.all(finite, axis=tuple(range(1, finite.ndim)))
+    # a cell holding a non-finite entry is replaced whole (its frame is corrupt: scored
+    # EMPTY_RISK whatever its cells say)
+    alive = finite & (jnp.max(jnp.abs(grids), -1) >= DEAD_CELL)
     filler = jnp.zeros(grids.shape[-1], grids.dtype).at[0].set(1)
     grids = jnp.where(alive[..., None], grids * 0.25, filler)
-    share = bilinear_planes(alive, height, width)  # [F, H, W]
-    return grids, corrupt, share > 1.0 - 1e-4
+    # every cell alive (the common case): every pixel usable, without upsampling
+    usable = jax.lax.cond(
+        jnp.all(alive),
+        lambda: jnp.ones((grids.shape[0], height, width), bool),
+        lambda: bilinear_planes(alive, height, width) > 1.0 - 1e-4,  # [F, H, W]
+    )
+    return grids, corrupt, usable
 
 
 def _mark_corrupt(out: dict, corrupt: jax.Array) -> dict:

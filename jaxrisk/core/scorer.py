@@ -12,6 +12,7 @@ from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.inputs import FrameBatch, HeldObjects, check_held
 from jaxrisk.core.results import ScoreResult
 from jaxrisk.core.score import score
+from jaxrisk.core.search import SearchIndex, search_index
 from jaxrisk.core.stages import likelihood_weights, network_constants
 
 _SCORE = jax.jit(score, static_argnames=("config",))
@@ -51,6 +52,7 @@ class Scorer:
         self.mesh = mesh
         self._score = functools.partial(_SCORE, config=config)  # programs shared by Scorers
         self._curves: dict[bytes, jax.Array] = {}  # centroid curves per held objects
+        self._index: SearchIndex | None = None  # the shortlist's directions, once
 
     def batch(
         self,
@@ -122,7 +124,16 @@ class Scorer:
 
             return sharded_score(self.bundle.program_key(), batch, self.config, self.mesh)
         key = self.bundle.program_key()
-        return self._score(key, batch, curves=self._centroid_curves(key, batch.held))
+        curves = self._centroid_curves(key, batch.held)
+        return self._score(key, batch, curves=curves, index=self._search_index())
+
+    def _search_index(self) -> SearchIndex | None:
+        """With ``search="shortlist"``, the bundle's :func:`search_index`, computed once."""
+        if self.config.search != "shortlist":
+            return None
+        if self._index is None:
+            self._index = _index_program(self.bundle.object_lut, self.config.search_dims)
+        return self._index
 
     def _centroid_curves(self, bundle: ModelBundle, held: HeldObjects) -> jax.Array | None:
         """With ``likelihood="centroids"``, the curves of ``held``, computed once per held
@@ -145,3 +156,6 @@ class Scorer:
 @functools.partial(jax.jit, static_argnames=("config",))
 def _curves_program(bundle: ModelBundle, held: HeldObjects, config: ScoreConfig) -> jax.Array:
     return network_constants(bundle, held, config, likelihood_weights(bundle, config))
+
+
+_index_program = jax.jit(search_index, static_argnames=("dims",))

@@ -54,7 +54,8 @@ from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.geometry import unit
 from jaxrisk.core.inference import RiskFieldWeights
 from jaxrisk.core.inputs import HeldObjects
-from jaxrisk.core.prior import classify, prior
+from jaxrisk.core.prior import ObjectLUT, classify, prior
+from jaxrisk.core.search import SearchIndex, frame_lut, search_index, shortlist
 
 
 def bilinear_taps(out: int, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -242,14 +243,18 @@ def cell_fields(
     config: ScoreConfig = ScoreConfig(),
     weights: RiskFieldWeights | None = None,
     curves: jax.Array | None = None,
+    lut: ObjectLUT | None = None,
 ) -> Fields:
     """Likelihood and prior of unit feature cells ``cells[N, c]`` → :class:`Fields` ``[N]``.
 
     ``weights`` passes :meth:`RiskField.inference_weights` and ``curves`` the
     :func:`~jaxrisk.core.stages.centroid_curves` (``likelihood="centroids"``)
     precomputed: the scorer computes them once per program rather than once per chunk.
+    ``lut`` searches these centroids instead of the bundle's (a frame's shortlist,
+    :func:`~jaxrisk.core.search.frame_lut`, with ``curves`` restricted to them).
     """
-    cos = cells @ bundle.object_lut.centroids.T  # [N, Q]
+    lut = bundle.object_lut if lut is None else lut
+    cos = cells @ lut.centroids.T  # [N, Q]
     if config.likelihood == "centroids":
         if curves is None:
             curves = centroid_curves(bundle, held, config, weights)
@@ -270,7 +275,7 @@ def cell_fields(
             ctrl, other = (mean, upper) if config.risk == "mean" else (upper, mean)
             spread = jnp.mean(jnp.std(each, axis=0), -1).T
             other = jnp.moveaxis(other, 0, 1) if config.outputs == "images" else None
-    classes = classify(cells, bundle.object_lut, config.prior, cos)
+    classes = classify(cells, lut, config.prior, cos)
     h, reason = jax.vmap(lambda c: prior(c, classes, bundle.risk_lut))(held.category)
     if config.likelihood != "network" or config.risk == "single":
         spread = other = None
@@ -334,17 +339,39 @@ def grid_cells(
     config: ScoreConfig = ScoreConfig(),
     weights: RiskFieldWeights | None = None,
     curves: jax.Array | None = None,
+    index: SearchIndex | None = None,
 ) -> Fields:
     """:func:`cell_fields` of every cell of frames ``grids[F, h, w, c]`` → ``Fields [F, h, w]``
-    (all frames' cells together, :func:`cells_per_call` at a time)."""
+    (all frames' cells together, :func:`cells_per_call` at a time).
+
+    With ``search="shortlist"`` each frame searches its own shortlist of centroids
+    (:mod:`jaxrisk.core.search`; ``index`` passes :func:`~jaxrisk.core.search.search_index`
+    precomputed), whole frames at a time."""
     frames, h, w, c = grids.shape
     cells = unit(grids.reshape(-1, c).astype(jnp.float32))  # [F*h*w, c]
-    out = chunked(
-        lambda x: cell_fields(bundle, held, x, config, weights, curves),
-        cells,
-        cells_per_call(config, held),
-    )
-    return jax.tree_util.tree_map(lambda x: x.reshape(frames, h, w, *x.shape[1:]), out)
+    lut = bundle.object_lut
+    size = min(config.search_shortlist, lut.centroids.shape[0])
+    if config.search == "exact" or size == lut.centroids.shape[0]:
+        out = chunked(
+            lambda x: cell_fields(bundle, held, x, config, weights, curves),
+            cells,
+            cells_per_call(config, held),
+        )
+        return jax.tree_util.tree_map(lambda x: x.reshape(frames, h, w, *x.shape[1:]), out)
+    if config.likelihood == "centroids" and curves is None:
+        curves = centroid_curves(bundle, held, config, weights)
+    index = search_index(lut, config.search_dims) if index is None else index
+
+    def frame(x):  # one frame's unit cells [h, w, c]
+        idx = shortlist(x, index, size, config.search_pool)
+        mine = None if curves is None else curves[:, idx]
+        return cell_fields(
+            bundle, held, x.reshape(h * w, c), config, weights, mine, frame_lut(lut, idx)
+        )
+
+    per_call = max(1, cells_per_call(config, held) // (h * w))
+    out = chunked(jax.vmap(frame), cells.reshape(frames, h, w, c), per_call)
+    return jax.tree_util.tree_map(lambda x: x.reshape(frames, h, w, *x.shape[2:]), out)
 
 
 def frame_fields(
@@ -358,18 +385,20 @@ def frame_fields(
     curves: jax.Array | None = None,
     *,
     planes: bool = False,
+    index: SearchIndex | None = None,
 ) -> Fields:
     """Per-pixel :class:`Fields` ``[F, H, W]`` of frames ``grids[F, h, w, c]``.
 
     ``resolution="grid"``: :func:`grid_cells`, then :func:`grid_to_pixels`; ``"pixel"``:
     :func:`pixel_fields`. ``planes=True`` gives the same numbers in the scorer's layout:
     ``ctrl [F, m, n, H, W]``, ``prior``/``reason [F, m, H, W]``, ``category [F, H, W]``
-    (on the grid path upsampled by :func:`planes_to_pixels`).
+    (on the grid path upsampled by :func:`planes_to_pixels`). ``index``: as in
+    :func:`grid_cells`.
     """
     if config.resolution == "pixel":
         px = pixel_fields(bundle, held, grids, height, width, config, weights, curves)
         return jax.vmap(planes_of)(px) if planes else px
-    out = grid_cells(bundle, held, grids, config, weights, curves)
+    out = grid_cells(bundle, held, grids, config, weights, curves, index)
     if planes:
         return jax.vmap(lambda f: planes_to_pixels(planes_of(f), height, width))(out)
     return jax.vmap(lambda f: grid_to_pixels(f, height, width))(out)

@@ -47,12 +47,14 @@ from jaxrisk.evaluate.trajectory_protocol import (
     observer,
     scene_map,
 )
+from jaxrisk.maps.costmap_build import build_costmap
 from jaxrisk.plan.imagined import (
     IMAGINED_CONFIG,
     imagined_problem,
     paced,
 )
 from jaxrisk.plan.sampling import MPPI
+from jaxrisk.plan.to_go import cost_to_go
 from jaxrisk.world.demo_loop import imagined_carry
 from jaxrisk.world.model import Camera, world_model
 from jaxrisk.world.sim import Box, World
@@ -84,6 +86,9 @@ class ClosedLoopProtocol:
             the static and moving runs: 0.196 at 4 cm, 0.264 at 0, 0.220 at 8 cm (where 2
             of 5 static carries got stuck short of the goal); ``risk_weight`` 5 gave 0.191
             with one static carry fewer reaching its goal, so 1 was kept.
+        to_go_weight, to_go_risk, to_go_resolution: the cost to go from the first
+            frame's map in the imagined planner's cost (its weight, 0: none; β
+            of :func:`~jaxrisk.plan.to_go.cost_to_go`; the costmap's node spacing in m).
         slack: the most time steps a carry may take, as a multiple of the straight line's.
         trajectory: the static-map planner's settings and the cameras (its ``cell_px``,
             ``quantile``, ``alpha``).
@@ -101,11 +106,14 @@ class ClosedLoopProtocol:
     effort_weight: float = 1.0
     clearance_weight: float = 1000.0
     margin: float = 0.04
+    to_go_weight: float = 0.0
+    to_go_risk: float = 10.0
+    to_go_resolution: float = 0.02
     slack: float = 2.0
     trajectory: TrajectoryProtocol = TrajectoryProtocol()
 
     def __post_init__(self):
-        for name in ("step", "mover_speed", "noise", "slack"):
+        for name in ("step", "mover_speed", "noise", "slack", "to_go_resolution"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < np.inf:
                 raise ValueError(f"ClosedLoopProtocol.{name} must be a number > 0, got {v!r}")
@@ -165,6 +173,7 @@ def _loop_problem(camera: Camera, protocol: ClosedLoopProtocol):
         clearance_weight=protocol.clearance_weight,
         alpha=protocol.trajectory.alpha,
         margin=protocol.margin,
+        to_go_weight=protocol.to_go_weight,
     )
     config = dataclasses.replace(
         IMAGINED_CONFIG, frame_stat=FrameQuantile(protocol.trajectory.quantile)
@@ -193,6 +202,10 @@ def scene_runs(
         if moving:
             vel[-1] = velocity
         m = scene_map(world, bundle, scene, protocol.trajectory, seed)
+        to_go = None
+        if protocol.to_go_weight > 0:  # the first frame's map, as the static planner's
+            cmap = build_costmap(m["one"], protocol.to_go_resolution, height=m["z"])
+            to_go = cost_to_go(cmap, base.place, risk_weight=protocol.to_go_risk)
         statics = base.others()
         paths = {}
         camera = Camera.of(observer(world, protocol.trajectory.cell_px))
@@ -201,7 +214,7 @@ def scene_runs(
             problem=_loop_problem(camera, protocol)[0], planner=planner, horizon=protocol.horizon,
             pace=protocol.step,
             steps=steps, key=jax.random.key(1000 * seed + i), rng=evaluation_rng(seed, 12, i),
-            held_index=scene.held, slots=SLOTS,
+            held_index=scene.held, slots=SLOTS, to_go=to_go,
         )  # fmt: skip
         paths["imagined"] = np.concatenate([carry["path"], np.full((len(carry["path"]), 1), z)], -1)
         alpha = protocol.trajectory.alpha

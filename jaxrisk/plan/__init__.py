@@ -15,7 +15,9 @@
 - :mod:`jaxrisk.plan.imagined` — planning on a world model's imagined frames:
   :class:`ImaginedCost`, :func:`imagined_problem` (with :func:`step_limit`, a speed
   limit), :func:`receding_horizon` (the loop), :func:`paced` (a planned path executed
-  at the loop's pace).
+  at the loop's pace);
+- :mod:`jaxrisk.plan.to_go` — :func:`cost_to_go` on a 2-D costmap (:class:`CostToGo`,
+  read by :func:`to_go_at`): the goal's distance along the way round the hazards.
 """
 
 from typing import TYPE_CHECKING
@@ -51,6 +53,9 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time names load on 
     from jaxrisk.plan.sampling import CEM as CEM
     from jaxrisk.plan.sampling import MPPI as MPPI
     from jaxrisk.plan.smooth import CurveConfig as CurveConfig
+    from jaxrisk.plan.to_go import CostToGo as CostToGo
+    from jaxrisk.plan.to_go import cost_to_go as cost_to_go
+    from jaxrisk.plan.to_go import to_go_at as to_go_at
 
 _API = {
     "jaxrisk.plan.corridor": ("CorridorPlan", "CorridorPlanner", "plan_corridor"),
@@ -71,6 +76,7 @@ _API = {
         "step_limit",
     ),
     "jaxrisk.plan.paths": ("path_problem", "plan_path"),
+    "jaxrisk.plan.to_go": ("CostToGo", "cost_to_go", "to_go_at"),
     "jaxrisk.plan.problem": (
         "PlanResult",
         "Problem",

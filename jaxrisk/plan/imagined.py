@@ -36,6 +36,7 @@ from jaxrisk.core.stages import centroid_curves, grid_cells
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.maps.radius import Crossing, radius_at
 from jaxrisk.plan.problem import PlanResult, Problem, integrator
+from jaxrisk.plan.to_go import CostToGo, to_go_at
 
 IMAGINED_CONFIG = ScoreConfig(
     resolution="cells", likelihood="centroids", frame_stat=FrameQuantile(0.99)
@@ -58,6 +59,9 @@ class ImaginedParams:
         curves: optional centroid curves of ``held`` (the network once per held object ×
             centroid, :func:`jaxrisk.core.stages.centroid_curves`); None: computed in the
             program.
+        to_go: the :func:`~jaxrisk.plan.to_go.cost_to_go` of ``goal`` (a costmap's least
+            cost to the goal from every point), read at each candidate's steps when
+            ``ImaginedCost.to_go_weight`` > 0.
     """
 
     bundle: ModelBundle
@@ -66,12 +70,14 @@ class ImaginedParams:
     goal: jax.Array
     intrinsics: jax.Array
     curves: jax.Array | None = None
+    to_go: CostToGo | None = None
 
 
 @jax.tree_util.register_static
 @dataclass(frozen=True)
 class ImaginedCost:
-    """J = w_risk·V + w_goal·mean_t ‖p_t − goal‖ + w_effort·Σ‖u_t‖² + w_clear·Σ_t relu(m − c_t)².
+    """J = w_risk·V + w_goal·mean_t ‖p_t − goal‖ + w_effort·Σ‖u_t‖² + w_clear·Σ_t relu(m − c_t)²
+    + w_to_go·mean_t C(p_t).
 
     V is the risk field's trajectory value of the candidate's imagined frames (``config``'s
     frame and trajectory statistics); p_t the held position the world model gives for step
@@ -85,7 +91,9 @@ class ImaginedCost:
     here recomputed in every imagined frame so that it moves with the scene; m the margin.
     Left out are cells never below α (they would make every candidate infeasible) and balls
     that hold the goal (the place asked for is next to them: keeping clear of them would
-    keep the object from it).
+    keep the object from it). C is the cost to go (``ImaginedParams.to_go``,
+    :mod:`jaxrisk.plan.to_go`): the goal distance along a costmap's cheapest way round its
+    hazards, every step counted like the straight distance — the way beyond the horizon.
 
     Attributes:
         world_model: ``(scene, controls[T, d]) -> (features, depth, held_position)``.
@@ -93,6 +101,7 @@ class ImaginedCost:
         risk_weight, goal_weight, effort_weight: the terms' weights.
         clearance_weight: w_clear per m² of α-ball violation (0: no buffer term).
         alpha, margin: the buffer's level and the clearance asked beyond it (m).
+        to_go_weight: w_to_go (0: no cost to go; > 0 needs ``ImaginedParams.to_go``).
     """
 
     world_model: Callable[[Any, jax.Array], tuple[jax.Array, jax.Array, jax.Array]]
@@ -103,13 +112,15 @@ class ImaginedCost:
     clearance_weight: float = 0.0
     alpha: float = 0.1
     margin: float = 0.0
+    to_go_weight: float = 0.0
 
     def __post_init__(self):
         if not callable(self.world_model):
             raise TypeError(f"world_model must be a function, got {self.world_model!r}")
         if not 0 < self.alpha < 1:
             raise ValueError(f"ImaginedCost.alpha must be in (0, 1), got {self.alpha!r}")
-        for name in ("risk_weight", "goal_weight", "effort_weight", "clearance_weight", "margin"):
+        names = ("risk_weight", "goal_weight", "effort_weight", "clearance_weight", "margin")
+        for name in (*names, "to_go_weight"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v < np.inf:
                 raise ValueError(f"ImaginedCost.{name} must be a finite number ≥ 0, got {v!r}")
@@ -167,6 +178,14 @@ class ImaginedCost:
         if self.clearance_weight > 0:
             short = jnp.maximum(self.margin - out["clearance"], 0.0)
             total = total + self.clearance_weight * jnp.sum(short**2)
+        if self.to_go_weight > 0:
+            if params.to_go is None:
+                raise ValueError(
+                    "ImaginedCost(to_go_weight > 0) reads ImaginedParams.to_go: pass "
+                    "to_go=cost_to_go(costmap, goal)"
+                )
+            ahead = jnp.mean(to_go_at(params.to_go, out["position"]))
+            total = total + self.to_go_weight * ahead
         return total
 
 
@@ -197,7 +216,8 @@ def imagined_problem(
 ):
     """The :class:`Problem` of moving the held object by controls ``[T, d]`` (displacements
     per step, states = planned positions) at the cost :class:`ImaginedCost` (``weights``:
-    its ``risk_weight``, ``goal_weight``, ``effort_weight``); ``max_step`` (metres): the
+    its ``risk_weight``, ``goal_weight``, ``effort_weight``, ``clearance_weight``,
+    ``alpha``, ``margin``, ``to_go_weight``); ``max_step`` (metres): the
     longest step a candidate may take (:func:`step_limit`; None: unlimited)."""
     if max_step is not None and not (isinstance(max_step, int | float) and 0 < max_step < np.inf):
         raise ValueError(f"max_step must be a number of metres > 0 or None, got {max_step!r}")

@@ -39,6 +39,7 @@ from jaxrisk.plan.imagined import (
 )
 from jaxrisk.plan.problem import Problem
 from jaxrisk.plan.sampling import MPPI
+from jaxrisk.plan.to_go import CostToGo
 from jaxrisk.world.demo import CUP, GOAL, HELD, QUANTILE, START, table_scene
 from jaxrisk.world.demo_plan import plan_crossing, scene_observation
 from jaxrisk.world.model import Camera, SceneState, advance, world_model
@@ -134,6 +135,7 @@ def imagined_carry(
     rng: np.random.Generator,
     held_index: int = 0,
     slots: int | None = None,
+    to_go: CostToGo | None = None,
 ) -> dict:
     """A carry planned on imagined frames in the loop, executed in the synthetic world.
 
@@ -143,7 +145,8 @@ def imagined_carry(
     (:func:`~jaxrisk.plan.imagined.imagined_problem` with a
     :func:`~jaxrisk.world.world_model` of ``camera``; the first plan starts from the
     straight line at ``pace`` m per step), executes the first action and observes the
-    moved scene, until within 2 cm of ``goal [2]`` or after ``steps``.
+    moved scene, until within 2 cm of ``goal [2]`` or after ``steps``. ``to_go``: the cost
+    to go the problem's ``to_go_weight`` reads (:mod:`jaxrisk.plan.to_go`).
 
     Returns:
         ``dict(path [S + 1, 2], plans: each step's chosen [horizon, 2], seconds: each
@@ -153,7 +156,7 @@ def imagined_carry(
     config = problem.cost.config
     params = ImaginedParams(
         bundle, held, state, jnp.asarray(goal, jnp.float32), jnp.asarray(camera.intrinsics),
-        centroid_curves(bundle, held, config),
+        centroid_curves(bundle, held, config), to_go,
     )  # fmt: skip
     start = np.asarray(boxes[held_index].center, np.float64)
     direction = (goal - start) / max(float(np.linalg.norm(goal - start)), 1e-9)

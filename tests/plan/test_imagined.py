@@ -157,3 +157,19 @@ def test_max_step_limits_every_candidates_steps(setup):
     np.testing.assert_allclose(got[1], [0.01, 0.0, 0.0])  # short steps are kept
     with pytest.raises(ValueError, match="max_step must be a number of metres > 0"):
         imagined_problem(world_model(camera), max_step=0.0)
+
+
+def test_the_cost_to_go_is_read_at_every_step(setup):
+    world, camera, params = setup
+    values = jnp.asarray(np.linspace(0.0, 1.0, 30)[:, None] * np.ones((30, 20)), jnp.float32)
+    field = jaxrisk.plan.CostToGo(values, jnp.asarray([-0.5, -0.5]), 0.05)
+    u = straight()[0]
+    plain = ImaginedCost(world_model(camera))
+    ahead = ImaginedCost(world_model(camera), to_go_weight=3.0)
+    with_field = dataclasses.replace(params, to_go=field)
+    both = jax.jit(lambda p: jnp.stack([plain(p, None, u), ahead(p, None, u)]))(with_field)
+    steps = imagine(params.scene, u[None], camera).held_position[0]
+    want = 3.0 * float(jnp.mean(jaxrisk.plan.to_go_at(field, steps)))
+    np.testing.assert_allclose(float(both[1] - both[0]), want, rtol=1e-4)
+    with pytest.raises(ValueError, match="reads ImaginedParams.to_go"):
+        ahead(params, None, u)
