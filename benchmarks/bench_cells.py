@@ -146,6 +146,8 @@ def section_search(args, rows, bundle, feats, depth, pos, k, base, b, t, grid, s
 
     exact = dataclasses.replace(base, likelihood="centroids", resolution="cells")
     approx = dataclasses.replace(exact, search="shortlist")
+    # on the device first: a 100 MB copy per call would be most of the shortlist's time
+    feats, depth, pos = (jax.device_put(x) for x in (feats, depth, pos))
     times = {}
     for name, config in (("exact", exact), ("shortlist", approx)):
         scorer = Scorer(bundle, config)
@@ -165,7 +167,7 @@ def section_search(args, rows, bundle, feats, depth, pos, k, base, b, t, grid, s
         note = f"search={name}"
         if name == "shortlist":
             note += (
-                f" (d {approx.search_dims}, S {approx.search_shortlist}, pool "
+                f" (d {approx.search_dims}, {approx.search_per_block} per block, pool "
                 f"{approx.search_pool}), {times['exact'][1] / secs:.1f}× exact"
             )
         rows.append(

@@ -7,7 +7,7 @@ bundle, the synthetic world's camera (96 × 128 depth, 12 × 16 feature cells),
 per frame), float32. MPPI with N = 256 candidates × T = 8 steps, 1–3 iterations per
 replan, warm (compilation timed apart).
 
-Two world models:
+Three ways to imagine and score:
 
 - ``hidden``: :func:`jaxrisk.world.world_model` as the planner uses it — the held object is
   not drawn, so a step's frame is the scene's own motion and the same for every candidate:
@@ -15,7 +15,9 @@ Two world models:
   once per iteration, and each candidate costs its distances and posterior only;
 - ``shown``: ``show_held=True`` — the held object drawn (its pixels invalid), so every
   candidate has frames of its own, as a learned world model conditioned on the actions
-  gives them: N × T frames imagined and scored per iteration.
+  gives them: N × T frames imagined and scored per iteration;
+- ``shown, shortlist``: the same with ``ScoreConfig(search="shortlist")`` (each frame's
+  cells searched against its own shortlist of centroids).
 
 Columns: replans/s (the target: ≥ 10 at N = 256, T = 8); per iteration the time to imagine
 the N × T frames (vmapped over candidates, as in the planner), to score them given the
@@ -73,7 +75,7 @@ def main():
     import jax.numpy as jnp
 
     from jaxrisk.plan import MPPI, ImaginedCost, Problem, imagined_problem, integrator
-    from jaxrisk.plan.imagined import step_limit
+    from jaxrisk.plan.imagined import IMAGINED_CONFIG, step_limit
     from jaxrisk.world import world_model
 
     camera, params = loop_setup()
@@ -99,16 +101,17 @@ def main():
         args.repeats,
     )
     rows, split = [], []
-    for shown in (False, True):
-        name = "shown" if shown else "hidden"
+    for shown, search in ((False, "exact"), (True, "exact"), (True, "shortlist")):
+        name = ("shown" if shown else "hidden") + (", shortlist" if search != "exact" else "")
         model = world_model(camera, show_held=shown)
-        problem = imagined_problem(model, max_step=step)
+        config = dataclasses.replace(IMAGINED_CONFIG, search=search)
+        problem = imagined_problem(model, config, max_step=step)
         each = jax.vmap(lambda u, model=model: model(params.scene, u))
         frames = jax.jit(each)(candidates)
         # timed as the planner runs it: summed in the program, so frames the candidates
         # share are imagined once, as in the plan, not copied out N times
         imagine = jax.jit(lambda u, each=each: sum(jnp.sum(x) for x in each(u)))
-        given = ImaginedCost(lambda frames, u: frames)  # the score part alone
+        given = ImaginedCost(lambda frames, u: frames, config)  # the score part alone
 
         def scored(frames, shown=shown, given=given):
             def one(f, d, p, u):
@@ -134,15 +137,15 @@ def main():
             compile_s, t_plan = timed(replan, args.repeats)
             rows.append((name, it, compile_s, t_plan, n * horizon * it / t_plan))
 
-    print(f"{'world model':<11} {'iterations':>10} {'compile s':>9} {'replan ms':>9} "
+    print(f"{'world model':<17} {'iterations':>10} {'compile s':>9} {'replan ms':>9} "
           f"{'replans/s':>9} {'frames/s':>9}")  # fmt: skip
     for name, it, compile_s, t_plan, fps in rows:
-        print(f"{name:<11} {it:>10} {compile_s:>9.1f} {1e3 * t_plan:>9.1f} "
+        print(f"{name:<17} {it:>10} {compile_s:>9.1f} {1e3 * t_plan:>9.1f} "
               f"{1 / t_plan:>9.1f} {fps:>9.0f}")  # fmt: skip
     print("\nper iteration, each part alone (the plan's program fuses them: its time differs)")
-    print(f"{'world model':<11} {'imagine ms':>10} {'score ms':>9} {'update ms':>9}")
+    print(f"{'world model':<17} {'imagine ms':>10} {'score ms':>9} {'update ms':>9}")
     for name, t_imagine, t_score, t_update in split:
-        print(f"{name:<11} {1e3 * t_imagine:>10.1f} {1e3 * t_score:>9.1f} {1e3 * t_update:>9.1f}")
+        print(f"{name:<17} {1e3 * t_imagine:>10.1f} {1e3 * t_score:>9.1f} {1e3 * t_update:>9.1f}")
 
 
 if __name__ == "__main__":

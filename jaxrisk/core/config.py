@@ -60,12 +60,12 @@ class ScoreConfig:
         kappa: κ of ``upper``.
         search: the nearest-centroid search behind categories and the centroid
             likelihood: ``exact`` (every centroid) or ``shortlist`` (opt-in, approximate,
-            fast at the paper's size: per frame, the ``search_shortlist`` centroids nearest
-            its ``search_pool × search_pool`` blocks of cells in ``search_dims``
-            principal directions, then exact cosines to those;
+            fast at the paper's size: per frame, the ``search_per_block`` centroids
+            nearest each of its ``search_pool × search_pool`` blocks of cells by cosine in
+            ``search_dims`` principal directions, then exact cosines to those;
             :mod:`jaxrisk.core.search`). Not with ``resolution="pixel"``.
         search_dims: principal directions of the shortlist's approximate cosines.
-        search_shortlist: centroids kept per frame.
+        search_per_block: centroids each block adds to its frame's shortlist.
         search_pool: cells pooled per side into one block for the approximate cosines.
     """
 
@@ -88,7 +88,7 @@ class ScoreConfig:
     kappa: float = 1.0
     search: Search = "exact"
     search_dims: int = 128
-    search_shortlist: int = 48
+    search_per_block: int = 1
     search_pool: int = 2
 
     def __post_init__(self):
@@ -110,7 +110,7 @@ class ScoreConfig:
             "queries_per_chunk",
             "likelihood_top_k",
             "search_dims",
-            "search_shortlist",
+            "search_per_block",
             "search_pool",
         ):
             value = getattr(self, name)
@@ -138,21 +138,8 @@ class ScoreConfig:
             raise ValueError(f"ScoreConfig.lam must be > 0, got {self.lam}")
         if not isinstance(self.prior, PriorConfig):
             raise TypeError(f"ScoreConfig.prior must be a PriorConfig, got {self.prior!r}")
-        if self.search == "shortlist":
-            self._check_shortlist()
-
-    def _check_shortlist(self) -> None:
-        if self.resolution == "pixel":
+        if self.search == "shortlist" and self.resolution == "pixel":
             raise ValueError(
                 "ScoreConfig(search='shortlist') shortlists centroids per frame from its "
                 "feature cells; resolution='pixel' searches every pixel: use 'grid' or 'cells'"
             )
-        mixture = self.likelihood_top_k if self.likelihood == "centroids" else 1
-        needed = {"likelihood_top_k": mixture}
-        needed["prior.top_k"] = self.prior.top_k if self.prior.mode != "top1" else 1
-        for name, k in needed.items():
-            if self.search_shortlist < k:
-                raise ValueError(
-                    f"ScoreConfig.search_shortlist={self.search_shortlist} keeps fewer "
-                    f"centroids per frame than {name}={k} mixes per cell: make it ≥ {k}"
-                )

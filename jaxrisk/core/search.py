@@ -5,8 +5,8 @@ its cosines to the object LUT's ``Q`` centroids: an ``[N, c] · [c, Q]`` matmul 
 which at the paper's size (196 cells, 1,690 centroids of 1,024 features) is most of a
 frame's cost. ``search="exact"`` (the default) computes all of them.
 
-``search="shortlist"`` (opt-in, approximate) uses that a frame shows a few objects, so a
-few centroids are anyone's nearest. Per frame:
+``search="shortlist"`` (opt-in, approximate) uses that neighbouring cells mostly show the
+same object, so a few centroids are anyone's nearest. Per frame:
 
 1. **pool**: the unit cells are summed in blocks of ``search_pool × search_pool`` cells
    and each block unit-normalised (fewer rows; averaging cells of one object lowers its
@@ -15,18 +15,18 @@ few centroids are anyone's nearest. Per frame:
    (:func:`search_index`, once per program) — its approximate cosine to centroid j is
    ``(block · V) · (μⱼ · V)``, exact when the centroids span no more than those
    directions;
-3. **shortlist**: each centroid's best approximate cosine over the frame's blocks; the
-   ``search_shortlist`` centroids with the largest;
+3. **shortlist**: each block's ``search_per_block`` nearest centroids by approximate
+   cosine, together the frame's shortlist (``blocks × search_per_block`` entries; a
+   centroid two blocks chose is searched once);
 4. **exact**: every cell's true cosines to the shortlisted centroids only. Categories,
    the prior's top-k, the likelihood mixture and the open-set threshold τ then run on
-   those ``S`` columns (:func:`frame_lut` is the LUT restricted to them).
+   those columns (:func:`frame_lut` is the LUT restricted to them).
 
-A cell whose nearest centroid misses the shortlist takes the nearest one on it: the
-approximation. The defaults — 128 directions, 48 centroids, blocks of 2 × 2 cells, chosen
-on scenes apart from the benchmark's — cost 53 MFLOP per frame at the paper's size against
-the exact search's 678 (13× fewer); ``benchmarks/bench_cells.py`` measures the speed, the
-frame-value error against exact, the rankings' agreement and how often the safest rollout
-is the same.
+Per block, not per frame: a LUT with many centroids per category (a k-means over many
+views) would otherwise fill a frame's shortlist with the centroids of its largest object.
+A cell whose nearest centroid no block chose takes the nearest one chosen: the
+approximation. ``benchmarks/bench_cells.py`` measures the speed, the frame-value error
+against exact, the rankings' agreement and how often the safest rollout is the same.
 
 The directions are a randomized range finder's (one power iteration, a fixed seed):
 ``Y = Mᵀ(M Ω)``, orthonormalised — deterministic, and close to the top singular vectors
@@ -94,13 +94,20 @@ def blocks_of(cells: jax.Array, pool: int) -> jax.Array:
     return unit(blocks.reshape(-1, c))
 
 
-def shortlist(cells: jax.Array, index: SearchIndex, size: int, pool: int) -> jax.Array:
-    """The ``size`` centroids nearest any block of one frame's unit cells ``[h, w, c]`` by
-    approximate cosine → their int32 indices ``[size]`` (best first)."""
+def shortlist(cells: jax.Array, index: SearchIndex, per_block: int, pool: int):
+    """One frame's shortlist from its unit cells ``[h, w, c]``: each block's ``per_block``
+    nearest centroids by approximate cosine → ``(idx, repeat)``, both ``[blocks ·
+    per_block]``: the int32 centroid indices (sorted) and where an index repeats the one
+    before it (to be searched once)."""
     blocks = blocks_of(cells, pool)  # [B, c]
     approx = jnp.matmul(blocks, index.directions) @ index.projected.T  # [B, Q]
-    _, idx = jax.lax.top_k(jnp.max(approx, axis=0), size)
-    return idx.astype(jnp.int32)
+    if per_block == 1:
+        top = jnp.argmax(approx, axis=-1)[:, None]
+    else:
+        _, top = jax.lax.top_k(approx, per_block)
+    idx = jnp.sort(top.reshape(-1)).astype(jnp.int32)
+    repeat = jnp.concatenate([jnp.zeros(1, bool), idx[1:] == idx[:-1]])
+    return idx, repeat
 
 
 def frame_lut(lut: ObjectLUT, idx: jax.Array) -> ObjectLUT:

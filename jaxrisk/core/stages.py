@@ -244,6 +244,7 @@ def cell_fields(
     weights: RiskFieldWeights | None = None,
     curves: jax.Array | None = None,
     lut: ObjectLUT | None = None,
+    repeat: jax.Array | None = None,
 ) -> Fields:
     """Likelihood and prior of unit feature cells ``cells[N, c]`` → :class:`Fields` ``[N]``.
 
@@ -251,10 +252,13 @@ def cell_fields(
     :func:`~jaxrisk.core.stages.centroid_curves` (``likelihood="centroids"``)
     precomputed: the scorer computes them once per program rather than once per chunk.
     ``lut`` searches these centroids instead of the bundle's (a frame's shortlist,
-    :func:`~jaxrisk.core.search.frame_lut`, with ``curves`` restricted to them).
+    :func:`~jaxrisk.core.search.frame_lut`, with ``curves`` restricted to them), leaving
+    out those where ``repeat [Q]`` is true (a centroid listed twice).
     """
     lut = bundle.object_lut if lut is None else lut
     cos = cells @ lut.centroids.T  # [N, Q]
+    if repeat is not None:  # never a cell's nearest, no weight in any top-k
+        cos = jnp.where(repeat, -jnp.inf, cos)
     if config.likelihood == "centroids":
         if curves is None:
             curves = centroid_curves(bundle, held, config, weights)
@@ -350,24 +354,33 @@ def grid_cells(
     frames, h, w, c = grids.shape
     cells = unit(grids.reshape(-1, c).astype(jnp.float32))  # [F*h*w, c]
     lut = bundle.object_lut
-    size = min(config.search_shortlist, lut.centroids.shape[0])
-    if config.search == "exact" or size == lut.centroids.shape[0]:
+    q = lut.centroids.shape[0]
+    pool = config.search_pool
+    size = -(-h // pool) * -(-w // pool) * config.search_per_block  # the shortlist's length
+    if config.search == "exact" or size >= q:
         out = chunked(
             lambda x: cell_fields(bundle, held, x, config, weights, curves),
             cells,
             cells_per_call(config, held),
         )
         return jax.tree_util.tree_map(lambda x: x.reshape(frames, h, w, *x.shape[1:]), out)
+    mixed = config.likelihood_top_k if config.likelihood == "centroids" else 1
+    mixed = max(mixed, config.prior.top_k if config.prior.mode != "top1" else 1)
+    if size < mixed:
+        raise ValueError(
+            f"ScoreConfig(search='shortlist') lists {size} centroids per frame of {h} × {w} "
+            f"cells (blocks of {pool} × {pool}, search_per_block={config.search_per_block}), "
+            f"fewer than the {mixed} a cell mixes: raise search_per_block or lower the top-k"
+        )
     if config.likelihood == "centroids" and curves is None:
         curves = centroid_curves(bundle, held, config, weights)
     index = search_index(lut, config.search_dims) if index is None else index
 
     def frame(x):  # one frame's unit cells [h, w, c]
-        idx = shortlist(x, index, size, config.search_pool)
+        idx, repeat = shortlist(x, index, config.search_per_block, pool)
         mine = None if curves is None else curves[:, idx]
-        return cell_fields(
-            bundle, held, x.reshape(h * w, c), config, weights, mine, frame_lut(lut, idx)
-        )
+        cells = x.reshape(h * w, c)
+        return cell_fields(bundle, held, cells, config, weights, mine, frame_lut(lut, idx), repeat)
 
     per_call = max(1, cells_per_call(config, held) // (h * w))
     out = chunked(jax.vmap(frame), cells.reshape(frames, h, w, c), per_call)

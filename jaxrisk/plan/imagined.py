@@ -32,6 +32,7 @@ from jaxrisk.core.bundle import ModelBundle
 from jaxrisk.core.config import ScoreConfig
 from jaxrisk.core.inputs import FrameBatch, HeldObjects
 from jaxrisk.core.score import cell_points, score, sound_grids
+from jaxrisk.core.search import SearchIndex
 from jaxrisk.core.stages import centroid_curves, grid_cells
 from jaxrisk.core.values import FrameQuantile
 from jaxrisk.maps.radius import Crossing, radius_at
@@ -62,6 +63,8 @@ class ImaginedParams:
         to_go: the :func:`~jaxrisk.plan.to_go.cost_to_go` of ``goal`` (a costmap's least
             cost to the goal from every point), read at each candidate's steps when
             ``ImaginedCost.to_go_weight`` > 0.
+        index: with ``search="shortlist"``, the bundle's
+            :func:`~jaxrisk.core.search.search_index` (None: computed in the program).
     """
 
     bundle: ModelBundle
@@ -71,6 +74,7 @@ class ImaginedParams:
     intrinsics: jax.Array
     curves: jax.Array | None = None
     to_go: CostToGo | None = None
+    index: SearchIndex | None = None
 
 
 @jax.tree_util.register_static
@@ -131,7 +135,7 @@ class ImaginedCost:
         batch = FrameBatch(
             features[None], depth[None], params.held, params.intrinsics, position[None, :, None]
         )
-        result = score(params.bundle, batch, self.config, curves=params.curves)
+        result = score(params.bundle, batch, self.config, curves=params.curves, index=params.index)
         out = dict(
             frame_values=result.frame_values[0, :, 0],
             value=result.trajectory_values[0, 0],
@@ -149,7 +153,7 @@ class ImaginedCost:
         curves = params.curves
         if curves is None:
             curves = centroid_curves(bundle, params.held, config)
-        fields = grid_cells(bundle, params.held, grids, config, None, curves)
+        fields = grid_cells(bundle, params.held, grids, config, None, curves, params.index)
         steps, h, w = fields.prior.shape[:3]
 
         def frame(ctrl, prior, depth, valid, x):  # one step: [h, w, m, n], [h, w, m], [3]

@@ -26,9 +26,9 @@ from jaxrisk.core.stages import grid_cells
 CATEGORIES = ("solo cup", "laptop", "table", "knife", "person", "cereal box", "mug", "bowl")
 F, h, w, H, W, C = 3, 5, 6, 20, 24, 32
 K = np.array([22.0, 22.0, 12.0, 10.0], np.float32)
-SEARCH = dict(search="shortlist", search_dims=8, search_shortlist=6, search_pool=2)
-# every direction: the blocks' cosines exact, so a frame of ≤ 4 centroids shortlists them all
-CLEAN = SEARCH | dict(search_dims=C)
+SEARCH = dict(search="shortlist", search_dims=8, search_per_block=1, search_pool=2)
+# every direction and a block per cell: each cell's own nearest centroid is shortlisted
+CLEAN = SEARCH | dict(search_dims=C, search_pool=1)
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +49,8 @@ def frames(bundle, noise, kinds=4, seed=0):
     return grids / np.linalg.norm(grids, axis=-1, keepdims=True)
 
 
-def numpy_shortlist(grid, index, size, pool):
-    """float64: unit block sums, approximate cosines, each centroid's best, the top ``size``."""
+def numpy_shortlist(grid, index, per_block, pool):
+    """float64: unit block sums, approximate cosines, each block's ``per_block`` best."""
     x = np.asarray(grid, np.float64)
     ph, pw = -x.shape[0] % pool, -x.shape[1] % pool
     x = np.pad(x, ((0, ph), (0, pw), (0, 0)))
@@ -58,8 +58,8 @@ def numpy_shortlist(grid, index, size, pool):
     blocks = blocks.reshape(-1, x.shape[-1])
     blocks /= np.linalg.norm(blocks, axis=-1, keepdims=True)
     d, p = (np.asarray(a, np.float64) for a in (index.directions, index.projected))
-    best = ((blocks @ d) @ p.T).max(0)
-    return set(np.argsort(-best)[:size].tolist()), best
+    approx = (blocks @ d) @ p.T  # [B, Q]
+    return np.argsort(-approx, axis=-1)[:, :per_block]  # [B, per_block]
 
 
 def test_directions_span_low_rank_centroids():
@@ -89,14 +89,17 @@ def test_blocks_of_cover_ragged_edges():
     np.testing.assert_allclose(np.asarray(blocks_of(x, 1)), np.asarray(x).reshape(-1, C))
 
 
-def test_shortlist_equals_numpy(bundle):
+@pytest.mark.parametrize("per_block", [1, 2])
+def test_shortlist_equals_numpy(bundle, per_block):
     grids = frames(bundle, 0.6)
     index = search_index(bundle.object_lut, 8)
     for grid in grids:
-        got = np.asarray(shortlist(jnp.asarray(grid), index, 6, 2))
-        want, best = numpy_shortlist(grid, index, 6, 2)
-        assert set(got.tolist()) == want
-        assert np.all(np.diff(best[got]) <= 1e-6)  # best first
+        idx, repeat = (np.asarray(a) for a in shortlist(jnp.asarray(grid), index, per_block, 2))
+        want = numpy_shortlist(grid, index, per_block, 2)
+        assert idx.shape == (9 * per_block,)
+        np.testing.assert_array_equal(idx, np.sort(want.ravel()))
+        np.testing.assert_array_equal(repeat[1:], idx[1:] == idx[:-1])
+        assert not repeat[0]
 
 
 @pytest.mark.parametrize("likelihood", ["centroids", "network"])
@@ -118,7 +121,7 @@ def test_cells_search_their_frames_shortlist(bundle, likelihood):
     curves = np.asarray(bundle.model.cross(held.features, bundle.object_lut.centroids))
     missed = 0
     for f, grid in enumerate(grids):
-        idx = np.array(sorted(numpy_shortlist(grid, index, 6, 2)[0]))
+        idx = np.unique(numpy_shortlist(grid, index, 1, 2))
         cos = grid.reshape(-1, C).astype(np.float64) @ cents[idx].T  # [N, S]
         near = idx[cos.argmax(-1)]
         known = cos.max(-1) >= 0.3
@@ -139,9 +142,10 @@ def test_cells_search_their_frames_shortlist(bundle, likelihood):
 
 
 def test_clean_frames_score_as_exact(bundle):
-    """Frames of ≤ 4 centroids each (low noise): every nearest centroid is shortlisted, so
-    values and images equal the exact search's — grid and cells, the prior's top-k mixture
-    and the centroid likelihood's."""
+    """Exact block cosines, one block per cell: every cell's nearest centroid is shortlisted,
+    so values and images equal the exact search's — grid and cells, the prior's top-k
+    mixture and the centroid likelihood's (up to the weight of mixed centroids no cell
+    chose)."""
     grids = frames(bundle, 0.05, kinds=4)[None]  # [1, F, h, w, c]
     rng = np.random.default_rng(3)
     depth = rng.uniform(0.6, 1.2, size=(1, F, H, W)).astype(np.float32)
@@ -213,18 +217,19 @@ def test_scorer_computes_the_index_once(bundle):
         (dict(search="shortlist", resolution="pixel"), "resolution='pixel'"),
         (dict(search="shortlist", search_dims=0), "search_dims must be an int ≥ 1"),
         (dict(search="shortlist", search_pool=1.5), "search_pool must be an int ≥ 1"),
-        (
-            dict(
-                search="shortlist", search_shortlist=2, likelihood="centroids", likelihood_top_k=3
-            ),
-            "likelihood_top_k=3",
-        ),
-        (
-            dict(search="shortlist", search_shortlist=4, prior=PriorConfig(mode="expected")),
-            "prior.top_k=5",
-        ),
+        (dict(search="shortlist", search_per_block=0), "search_per_block must be an int ≥ 1"),
     ],
 )
 def test_bad_options_name_themselves(change, match):
     with pytest.raises(ValueError, match=match):
         ScoreConfig(**change)
+
+
+def test_a_shortlist_shorter_than_a_mixture_is_refused(bundle):
+    held = held_objects(bundle, names=["mug"])
+    config = ScoreConfig(
+        search="shortlist", search_pool=4, prior=PriorConfig(mode="expected", top_k=5)
+    )
+    grids = jnp.asarray(frames(bundle, 0.1)[:, :4, :4])  # one block: one centroid
+    with pytest.raises(ValueError, match="lists 1 centroids per frame of 4 × 4 cells"):
+        grid_cells(bundle, held, grids, config)
