@@ -35,6 +35,23 @@ def _compilation_cache() -> None:
 
 _compilation_cache()
 
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """Each test module's compiled programs are released after it. XLA maps every compiled
+    program's code into memory (~6 mappings each); a worker that kept the whole suite's
+    programs would reach the kernel's limit (``vm.max_map_count``, 65,530 here) and crash
+    inside XLA while compiling or loading a program. Programs a later module needs again
+    come back from the persistent compilation cache."""
+    yield
+    import gc
+
+    import jax
+
+    jax.clear_caches()
+    gc.collect()
+
+
 from jaxrisk import RiskFieldConfig, random_bundle  # noqa: E402
 
 from .ensemble_helpers import ens_frames, ensemble  # noqa: E402, F401

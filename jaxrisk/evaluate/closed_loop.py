@@ -89,6 +89,10 @@ class ClosedLoopProtocol:
         to_go_weight, to_go_risk, to_go_resolution: the cost to go from the first
             frame's map in the imagined planner's cost (its weight, 0: none; β
             of :func:`~jaxrisk.plan.to_go.cost_to_go`; the costmap's node spacing in m).
+            Off by the same 5 tuning scenes: with it (weight 10 and no straight goal
+            distance, or 5 and 5) the mean hazard cost was 0.087 / 0.085 static and
+            0.319 / 0.312 moving, median DTW 61 / 62 cm, as many carries reaching the goal;
+            without it 0.084, 0.307 and 32 cm.
         slack: the most time steps a carry may take, as a multiple of the straight line's.
         trajectory: the static-map planner's settings and the cameras (its ``cell_px``,
             ``quantile``, ``alpha``).
