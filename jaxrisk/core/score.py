@@ -196,7 +196,8 @@ def sound_grids(grids: jax.Array, height: int, width: int):
     NaN, in values or gradients.
     """
     grids = grids.astype(jnp.float32)
-    # one read of the features per cell: x·0 sums to 0 exactly where every entry is finite
+    # finiteness by one sum per cell (x·0 is 0 exactly where x is finite): no [F, h, w, c]
+    # mask, and XLA can fuse it with the largest magnitude below
     finite = jnp.sum(grids * 0.0, -1) == 0.0  # [F, h, w]
     corrupt = ~jnp.all(finite, axis=tuple(range(1, finite.ndim)))
     # a cell holding a non-finite entry is replaced whole (its frame is corrupt: scored

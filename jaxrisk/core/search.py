@@ -22,11 +22,15 @@ same object, so a few centroids are anyone's nearest. Per frame:
    the prior's top-k, the likelihood mixture and the open-set threshold τ then run on
    those columns (:func:`frame_lut` is the LUT restricted to them).
 
-Per block, not per frame: a LUT with many centroids per category (a k-means over many
-views) would otherwise fill a frame's shortlist with the centroids of its largest object.
-A cell whose nearest centroid no block chose takes the nearest one chosen: the
-approximation. ``benchmarks/bench_cells.py`` measures the speed, the frame-value error
-against exact, the rankings' agreement and how often the safest rollout is the same.
+Per block rather than the frame's best few overall, so that every block's own nearest
+centroid is searched (a frame-wide top-k can be filled by one large object's centroids);
+on the benchmark's scenes the two were equally accurate. A cell whose nearest centroid no
+block chose takes the nearest one chosen: the approximation. It needs few centroids per
+category: where a category has many (a k-means over many views, each centroid its own
+likelihood curve) a cell's nearest is rarely its block's, and the values drift — keep
+``exact`` there. ``benchmarks/bench_cells.py`` measures both cases: the speed, the
+frame-value error against exact, the rankings' agreement and how often the safest rollout
+is the same.
 
 The directions are a randomized range finder's (one power iteration, a fixed seed):
 ``Y = Mᵀ(M Ω)``, orthonormalised — deterministic, and close to the top singular vectors

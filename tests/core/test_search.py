@@ -233,3 +233,35 @@ def test_a_shortlist_shorter_than_a_mixture_is_refused(bundle):
     grids = jnp.asarray(frames(bundle, 0.1)[:, :4, :4])  # one block: one centroid
     with pytest.raises(ValueError, match="lists 1 centroids per frame of 4 × 4 cells"):
         grid_cells(bundle, held, grids, config)
+
+
+def test_a_centroid_listed_twice_weighs_once(bundle):
+    """A shortlist's repeats are masked: the prior's expected mode and the likelihood's
+    top-k mixture over a LUT listing centroids twice equal those over each once."""
+    from jaxrisk.core.search import frame_lut
+    from jaxrisk.core.stages import cell_fields
+
+    config = ScoreConfig(
+        likelihood="centroids",
+        likelihood_top_k=3,
+        likelihood_temperature=5.0,
+        prior=PriorConfig(mode="expected", top_k=3, temperature=5.0, tau=0.0),
+    )
+    held = held_objects(bundle, names=["solo cup", "knife"])
+    cells = jnp.asarray(frames(bundle, 0.8, seed=6)[0].reshape(-1, C))
+    curves = bundle.model.cross(held.features, bundle.object_lut.centroids)
+    once = jnp.arange(0, 48, 3)  # 16 distinct centroids
+    twice = jnp.sort(jnp.concatenate([once, once[:10]]))
+    repeat = jnp.concatenate([jnp.zeros(1, bool), twice[1:] == twice[:-1]])
+    lut = bundle.object_lut
+    want = cell_fields(bundle, held, cells, config, None, curves[:, once], frame_lut(lut, once))
+    got = cell_fields(
+        bundle, held, cells, config, None, curves[:, twice], frame_lut(lut, twice), repeat
+    )
+    np.testing.assert_allclose(np.asarray(got.prior), np.asarray(want.prior), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(got.ctrl), np.asarray(want.ctrl), atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(got.category), np.asarray(want.category))
+    unmasked = cell_fields(
+        bundle, held, cells, config, None, curves[:, twice], frame_lut(lut, twice)
+    )
+    assert np.abs(np.asarray(unmasked.prior) - np.asarray(want.prior)).max() > 1e-3
