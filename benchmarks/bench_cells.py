@@ -9,14 +9,15 @@ agreement. The bound the exact nearest-centroid search sets: 196 cells × 1,690
 centroids × 1,024 features × 2 flops per frame at the float32 dot rate measured here (a
 [196 × 1,024] · [1,024 × 1,690] matmul). Then the approximate search
 (``ScoreConfig(search="shortlist")``, its defaults) beside the exact one with the centroid
-likelihood on cells: frames/s on the same batch, and on 40 batches of their own scenes
+likelihood on cells: frames/s on the same batch (``frames_per_chunk`` 8 and 4, timed in
+alternating rounds), and on 40 batches of their own scenes
 (seeds apart from the tuning stream the defaults were chosen on) the frame-value error,
 Spearman's ρ per batch and how often both pick the same safest rollout (a 95 % Wilson
 interval).
 
 Part 2 — the embedded trained bundle on the synthetic world (64 rollouts × 8 frames,
 96 × 128, 12 × 16 cells, the demo's P99): the same comparison on the demo's kind of scene,
-and the shortlist search there (its 64 features are fewer than its 128 directions: the
+and the shortlist search there (its 64 features are no more than its 64 directions: the
 blocks' cosines are exact, only the shortlist approximates).
 
     python benchmarks/bench_cells.py           # ~5 min on 2 cores
@@ -148,8 +149,12 @@ def section_search(args, rows, bundle, feats, depth, pos, k, base, b, t, grid, s
     approx = dataclasses.replace(exact, search="shortlist")
     # on the device first: a 100 MB copy per call would be most of the shortlist's time
     feats, depth, pos = (jax.device_put(x) for x in (feats, depth, pos))
-    times = {}
-    for name, config in (("exact", exact), ("shortlist", approx)):
+    configs = {}
+    for chunk in (base.frames_per_chunk, SEARCH_CHUNK):
+        for name, config in (("exact", exact), ("shortlist", approx)):
+            configs[name, chunk] = dataclasses.replace(config, frames_per_chunk=chunk)
+    calls, compile_s = {}, {}
+    for key, config in configs.items():
         scorer = Scorer(bundle, config)
         held = held_objects(scorer.bundle, names=["solo cup"])
 
@@ -157,24 +162,35 @@ def section_search(args, rows, bundle, feats, depth, pos, k, base, b, t, grid, s
             out = scorer(feats, depth, held, intrinsics=k, held_position=pos)
             return jax.block_until_ready(out)
 
-        times[name] = timed(call, args.repeats)
+        start = time.perf_counter()
+        call()
+        compile_s[key] = time.perf_counter() - start
+        calls[key] = call
+    # alternating rounds: a host whose speed drifts moves every setting alike
+    warm = {key: [] for key in calls}
+    for _ in range(max(3, args.repeats)):
+        for key, call in calls.items():
+            start = time.perf_counter()
+            call()
+            warm[key].append(time.perf_counter() - start)
+    secs = {key: float(np.median(v)) for key, v in warm.items()}
     batches = 4 if args.quick else SEARCH_BATCHES
     acc = search_accuracy(bundle, exact, approx, batches, b, t, grid, size, seed=SEARCH_SEED)
     err, rho, same = acc["error"], acc["rho"], acc["same"]
     lo, hi = wilson(int(same.sum()), len(same))
     frames = b * t
-    for name, (compile_s, secs) in times.items():
-        note = f"search={name}"
+    for (name, chunk), sec in secs.items():
+        note = f"search={name}, frames_per_chunk={chunk}"
         if name == "shortlist":
             note += (
                 f" (d {approx.search_dims}, {approx.search_per_block} per block, pool "
-                f"{approx.search_pool}), {times['exact'][1] / secs:.1f}× exact"
+                f"{approx.search_pool}), {secs['exact', chunk] / sec:.1f}× exact"
             )
         rows.append(
             (
                 f"{b}×{t} paper(): centroids, cells, {name}",
-                f"{frames / secs:,.0f} frames/s",
-                f"compile {compile_s:.1f} s",
+                f"{frames / sec:,.0f} frames/s",
+                f"compile {max(compile_s[name, chunk] - sec, 0.0):.1f} s",
                 note,
             )
         )
@@ -191,6 +207,7 @@ def section_search(args, rows, bundle, feats, depth, pos, k, base, b, t, grid, s
 
 
 SEARCH_BATCHES = 40  # batches of b rollouts scored both ways for the shortlist's accuracy
+SEARCH_CHUNK = 4  # frames per chunk of the second timed setting (the batch fits the caches)
 SEARCH_SEED = 1_000  # their scenes: seeds apart from the batch timed above (seeds 0…b−1)
 
 

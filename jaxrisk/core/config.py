@@ -87,7 +87,7 @@ class ScoreConfig:
     risk: RiskEstimate = "single"
     kappa: float = 1.0
     search: Search = "exact"
-    search_dims: int = 128
+    search_dims: int = 64
     search_per_block: int = 1
     search_pool: int = 2
 

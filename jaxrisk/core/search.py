@@ -9,8 +9,7 @@ frame's cost. ``search="exact"`` (the default) computes all of them.
 same object, so a few centroids are anyone's nearest. Per frame:
 
 1. **pool**: the unit cells are summed in blocks of ``search_pool × search_pool`` cells
-   and each block unit-normalised (fewer rows; averaging cells of one object lowers its
-   noise);
+   (fewer rows; averaging cells of one object lowers its noise);
 2. **project**: each block onto the centroids' ``search_dims`` principal directions
    (:func:`search_index`, once per program) — its approximate cosine to centroid j is
    ``(block · V) · (μⱼ · V)``, exact when the centroids span no more than those
@@ -43,7 +42,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxrisk.core.geometry import unit
 from jaxrisk.core.prior import ObjectLUT
 
 SEED = 0  # of the range finder's test matrix: one set of directions per LUT
@@ -88,14 +86,15 @@ def search_index(lut: ObjectLUT, dims: int) -> SearchIndex:
 
 
 def blocks_of(cells: jax.Array, pool: int) -> jax.Array:
-    """Unit sums of ``pool × pool`` blocks of unit cells ``[h, w, c]`` → ``[blocks, c]``
-    (edge blocks of fewer cells where ``pool`` does not divide the grid)."""
+    """Sums of ``pool × pool`` blocks of unit cells ``[h, w, c]`` → ``[blocks, c]`` (edge
+    blocks of fewer cells where ``pool`` does not divide the grid; not re-normalised — a
+    block's nearest centroids by cosine do not depend on its length)."""
     h, w, c = cells.shape
     if pool == 1:
         return cells.reshape(h * w, c)
     x = jnp.pad(cells, ((0, -h % pool), (0, -w % pool), (0, 0)))
-    blocks = x.reshape(x.shape[0] // pool, pool, x.shape[1] // pool, pool, c).sum((1, 3))
-    return unit(blocks.reshape(-1, c))
+    blocks = sum(x[i::pool, j::pool] for i in range(pool) for j in range(pool))
+    return blocks.reshape(-1, c)
 
 
 def shortlist(cells: jax.Array, index: SearchIndex, per_block: int, pool: int):

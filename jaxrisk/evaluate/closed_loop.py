@@ -113,6 +113,7 @@ class ClosedLoopProtocol:
     to_go_weight: float = 0.0
     to_go_risk: float = 10.0
     to_go_resolution: float = 0.02
+    guide_weight: float = 0.0
     slack: float = 2.0
     trajectory: TrajectoryProtocol = TrajectoryProtocol()
 
@@ -178,6 +179,7 @@ def _loop_problem(camera: Camera, protocol: ClosedLoopProtocol):
         alpha=protocol.trajectory.alpha,
         margin=protocol.margin,
         to_go_weight=protocol.to_go_weight,
+        guide_weight=protocol.guide_weight,
     )
     config = dataclasses.replace(
         IMAGINED_CONFIG, frame_stat=FrameQuantile(protocol.trajectory.quantile)
@@ -211,6 +213,8 @@ def scene_runs(
             cmap = build_costmap(m["one"], protocol.to_go_resolution, height=m["z"])
             to_go = cost_to_go(cmap, base.place, risk_weight=protocol.to_go_risk)
         statics = base.others()
+        alpha = protocol.trajectory.alpha
+        plan = mppi_path(m["one"], m["start"], m["goal"], len(base.path) - 1, seed, alpha)
         paths = {}
         camera = Camera.of(observer(world, protocol.trajectory.cell_px))
         carry = imagined_carry(
@@ -219,10 +223,9 @@ def scene_runs(
             pace=protocol.step,
             steps=steps, key=jax.random.key(1000 * seed + i), rng=evaluation_rng(seed, 12, i),
             held_index=scene.held, slots=SLOTS, to_go=to_go,
+            guide=plan if protocol.guide_weight > 0 else None,
         )  # fmt: skip
         paths["imagined"] = np.concatenate([carry["path"], np.full((len(carry["path"]), 1), z)], -1)
-        alpha = protocol.trajectory.alpha
-        plan = mppi_path(m["one"], m["start"], m["goal"], len(base.path) - 1, seed, alpha)
         paths["static map"] = paced(plan, protocol.step, steps)
         line = np.stack([m["start"], m["goal"]])
         paths["straight"] = paced(line, protocol.step, steps)

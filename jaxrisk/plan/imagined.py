@@ -65,6 +65,9 @@ class ImaginedParams:
             ``ImaginedCost.to_go_weight`` > 0.
         index: with ``search="shortlist"``, the bundle's
             :func:`~jaxrisk.core.search.search_index` (None: computed in the program).
+        guide: ``[L, 2]`` a path to keep near when ``ImaginedCost.guide_weight`` > 0 —
+            a plan on the first frame's risk map, say: the way round the static hazards
+            beyond the horizon, which the imagined frames bend where the scene moves.
     """
 
     bundle: ModelBundle
@@ -75,13 +78,14 @@ class ImaginedParams:
     curves: jax.Array | None = None
     to_go: CostToGo | None = None
     index: SearchIndex | None = None
+    guide: jax.Array | None = None
 
 
 @jax.tree_util.register_static
 @dataclass(frozen=True)
 class ImaginedCost:
     """J = w_risk·V + w_goal·mean_t ‖p_t − goal‖ + w_effort·Σ‖u_t‖² + w_clear·Σ_t relu(m − c_t)²
-    + w_to_go·mean_t C(p_t).
+    + w_to_go·mean_t C(p_t) + w_guide·mean_t g(p_t).
 
     V is the risk field's trajectory value of the candidate's imagined frames (``config``'s
     frame and trajectory statistics); p_t the held position the world model gives for step
@@ -94,10 +98,13 @@ class ImaginedCost:
     (:func:`jaxrisk.maps.radius.radius_at`), the buffer a static map's planner keeps,
     here recomputed in every imagined frame so that it moves with the scene; m the margin.
     Left out are cells never below α (they would make every candidate infeasible) and balls
-    that hold the goal (the place asked for is next to them: keeping clear of them would
-    keep the object from it). C is the cost to go (``ImaginedParams.to_go``,
+    that hold the goal with their margin (the place asked for is next to them: keeping clear
+    of them would keep the object from it). C is the cost to go (``ImaginedParams.to_go``,
     :mod:`jaxrisk.plan.to_go`): the goal distance along a costmap's cheapest way round its
     hazards, every step counted like the straight distance — the way beyond the horizon.
+    g is the distance from p_t to a guide path (``ImaginedParams.guide``, its first two
+    coordinates): another way to bring the long view in — follow a static map's plan, and
+    leave it only where the imagined frames are worth it.
 
     Attributes:
         world_model: ``(scene, controls[T, d]) -> (features, depth, held_position)``.
@@ -106,6 +113,7 @@ class ImaginedCost:
         clearance_weight: w_clear per m² of α-ball violation (0: no buffer term).
         alpha, margin: the buffer's level and the clearance asked beyond it (m).
         to_go_weight: w_to_go (0: no cost to go; > 0 needs ``ImaginedParams.to_go``).
+        guide_weight: w_guide (0: no guide; > 0 needs ``ImaginedParams.guide``).
     """
 
     world_model: Callable[[Any, jax.Array], tuple[jax.Array, jax.Array, jax.Array]]
@@ -117,6 +125,7 @@ class ImaginedCost:
     alpha: float = 0.1
     margin: float = 0.0
     to_go_weight: float = 0.0
+    guide_weight: float = 0.0
 
     def __post_init__(self):
         if not callable(self.world_model):
@@ -124,7 +133,7 @@ class ImaginedCost:
         if not 0 < self.alpha < 1:
             raise ValueError(f"ImaginedCost.alpha must be in (0, 1), got {self.alpha!r}")
         names = ("risk_weight", "goal_weight", "effort_weight", "clearance_weight", "margin")
-        for name in (*names, "to_go_weight"):
+        for name in (*names, "to_go_weight", "guide_weight"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v < np.inf:
                 raise ValueError(f"ImaginedCost.{name} must be a finite number ≥ 0, got {v!r}")
@@ -164,7 +173,7 @@ class ImaginedCost:
             )  # fmt: skip
             radius = jnp.where(status == Crossing.NEVER, 0.0, radius)
             goal = jnp.concatenate([params.goal[:2], x[2:]])  # at this step's height
-            holds_goal = jnp.linalg.norm(points - goal, axis=-1) < radius
+            holds_goal = jnp.linalg.norm(points - goal, axis=-1) < radius + self.margin
             ball = (weight > 0) & (status != Crossing.NEVER) & ~holds_goal
             gap = jnp.linalg.norm(points - x, axis=-1) - jnp.where(ball, radius, 0.0)
             return jnp.min(jnp.where(ball, gap, jnp.inf))
@@ -190,6 +199,20 @@ class ImaginedCost:
                 )
             ahead = jnp.mean(to_go_at(params.to_go, out["position"]))
             total = total + self.to_go_weight * ahead
+        if self.guide_weight > 0:
+            if params.guide is None:
+                raise ValueError(
+                    "ImaginedCost(guide_weight > 0) reads ImaginedParams.guide: pass "
+                    "guide=path [L, 2] (a static map's plan, say)"
+                )
+            guide = jnp.asarray(params.guide)
+            if guide.ndim != 2 or guide.shape[0] < 1 or guide.shape[1] < 2:
+                raise ValueError(
+                    f"ImaginedParams.guide must be a path [L ≥ 1, 2 or 3], got shape "
+                    f"{tuple(guide.shape)}"
+                )
+            off = jnp.mean(_off_path(out["position"][:, :2], guide[:, :2]))
+            total = total + self.guide_weight * off
         return total
 
 
@@ -212,6 +235,20 @@ def _length(x: jax.Array) -> jax.Array:
     return jnp.where(squared > 0, jnp.sqrt(safe), 0.0)
 
 
+def _off_path(points: jax.Array, path: jax.Array) -> jax.Array:
+    """Distance of ``points [T, 2]`` to the polyline ``path [L, 2]`` (its segments; one
+    point: the distance to it) → ``[T]``, with finite gradients on the path itself."""
+    if path.shape[0] == 1:
+        return _length(points - path[0])
+    a, b = path[:-1], path[1:]  # [L − 1, 2]
+    ab = b - a
+    span = jnp.sum(ab**2, -1)
+    rel = points[:, None] - a[None]  # [T, L − 1, 2]
+    along = jnp.sum(rel * ab[None], -1) / jnp.where(span > 0, span, 1.0)[None]
+    near = a[None] + jnp.clip(along, 0.0, 1.0)[..., None] * ab[None]
+    return jnp.min(_length(points[:, None] - near), axis=-1)
+
+
 def imagined_problem(
     world_model: Callable,
     config: ScoreConfig = IMAGINED_CONFIG,
@@ -221,7 +258,7 @@ def imagined_problem(
     """The :class:`Problem` of moving the held object by controls ``[T, d]`` (displacements
     per step, states = planned positions) at the cost :class:`ImaginedCost` (``weights``:
     its ``risk_weight``, ``goal_weight``, ``effort_weight``, ``clearance_weight``,
-    ``alpha``, ``margin``, ``to_go_weight``); ``max_step`` (metres): the
+    ``alpha``, ``margin``, ``to_go_weight``, ``guide_weight``); ``max_step`` (metres): the
     longest step a candidate may take (:func:`step_limit`; None: unlimited)."""
     if max_step is not None and not (isinstance(max_step, int | float) and 0 < max_step < np.inf):
         raise ValueError(f"max_step must be a number of metres > 0 or None, got {max_step!r}")

@@ -136,6 +136,7 @@ def imagined_carry(
     held_index: int = 0,
     slots: int | None = None,
     to_go: CostToGo | None = None,
+    guide: np.ndarray | None = None,
 ) -> dict:
     """A carry planned on imagined frames in the loop, executed in the synthetic world.
 
@@ -144,9 +145,10 @@ def imagined_carry(
     plans ``horizon`` steps with ``planner`` on ``problem``
     (:func:`~jaxrisk.plan.imagined.imagined_problem` with a
     :func:`~jaxrisk.world.world_model` of ``camera``; the first plan starts from the
-    straight line at ``pace`` m per step), executes the first action and observes the
+    straight line, or ``guide``, at ``pace`` m per step), executes the first action and observes the
     moved scene, until within 2 cm of ``goal [2]`` or after ``steps``. ``to_go``: the cost
-    to go the problem's ``to_go_weight`` reads (:mod:`jaxrisk.plan.to_go`).
+    to go the problem's ``to_go_weight`` reads (:mod:`jaxrisk.plan.to_go`); ``guide``:
+    the path ``[L, 2]`` its ``guide_weight`` keeps near.
 
     Returns:
         ``dict(path [S + 1, 2], plans: each step's chosen [horizon, 2], seconds: each
@@ -157,10 +159,14 @@ def imagined_carry(
     params = ImaginedParams(
         bundle, held, state, jnp.asarray(goal, jnp.float32), jnp.asarray(camera.intrinsics),
         centroid_curves(bundle, held, config), to_go,
+        guide=None if guide is None else jnp.asarray(np.asarray(guide)[:, :2], jnp.float32),
     )  # fmt: skip
     start = np.asarray(boxes[held_index].center, np.float64)
     direction = (goal - start) / max(float(np.linalg.norm(goal - start)), 1e-9)
     controls = np.tile(pace * direction, (horizon, 1)).astype(np.float32)
+    if guide is not None:  # the first plan starts along the guide
+        ahead = paced(np.concatenate([start[None, :2], np.asarray(guide)[:, :2]]), pace, horizon)
+        controls = np.diff(ahead, axis=0).astype(np.float32)
     executed = [start]
 
     def act(scene, action):

@@ -50,13 +50,12 @@ def frames(bundle, noise, kinds=4, seed=0):
 
 
 def numpy_shortlist(grid, index, per_block, pool):
-    """float64: unit block sums, approximate cosines, each block's ``per_block`` best."""
+    """float64: block sums, approximate cosines, each block's ``per_block`` best."""
     x = np.asarray(grid, np.float64)
     ph, pw = -x.shape[0] % pool, -x.shape[1] % pool
     x = np.pad(x, ((0, ph), (0, pw), (0, 0)))
     blocks = x.reshape(x.shape[0] // pool, pool, x.shape[1] // pool, pool, -1).sum((1, 3))
     blocks = blocks.reshape(-1, x.shape[-1])
-    blocks /= np.linalg.norm(blocks, axis=-1, keepdims=True)
     d, p = (np.asarray(a, np.float64) for a in (index.directions, index.projected))
     approx = (blocks @ d) @ p.T  # [B, Q]
     return np.argsort(-approx, axis=-1)[:, :per_block]  # [B, per_block]
@@ -85,7 +84,7 @@ def test_blocks_of_cover_ragged_edges():
     got = np.asarray(blocks_of(x, 2))  # 5 × 6 cells → 3 × 3 blocks, the last row of one cell
     assert got.shape == (9, C)
     edge = np.asarray(x[4, 0:2]).sum(0)
-    np.testing.assert_allclose(got[6], edge / np.linalg.norm(edge), atol=1e-6)
+    np.testing.assert_allclose(got[6], edge, atol=1e-6)
     np.testing.assert_allclose(np.asarray(blocks_of(x, 1)), np.asarray(x).reshape(-1, C))
 
 

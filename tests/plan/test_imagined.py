@@ -13,7 +13,7 @@ import pytest
 import jaxrisk
 from jaxrisk.core.stages import centroid_curves, grid_cells
 from jaxrisk.plan import MPPI, ImaginedCost, ImaginedParams, imagined_problem, receding_horizon
-from jaxrisk.plan.imagined import IMAGINED_CONFIG
+from jaxrisk.plan.imagined import IMAGINED_CONFIG, _off_path
 from jaxrisk.world import Box, Camera, SceneState, World, advance, imagine, world_model
 from tests.helpers import np_viability
 
@@ -133,8 +133,8 @@ def test_the_clearance_is_each_frames_alpha_balls_in_float64(setup):
         for c, p, q in zip(ctrl, prior, points, strict=True):
             ok = np_viability(c, p, d_grid, max_d, cfg.modulation, cfg.lam) >= 0.1
             goal = np.r_[np.asarray(params.goal, np.float64)[:2], x[2]]
-            # a cell never above α has no ball, nor has one whose ball holds the goal
-            if ok.any() and np.linalg.norm(q - goal) >= d_grid[np.argmax(ok)]:
+            # a cell never above α has no ball, nor has one whose ball and margin hold the goal
+            if ok.any() and np.linalg.norm(q - goal) >= d_grid[np.argmax(ok)] + 0.05:
                 gaps.append(np.linalg.norm(q - x) - d_grid[np.argmax(ok)])
         want.append(min(gaps))
     np.testing.assert_allclose(np.asarray(out["clearance"]), want, atol=2e-4)
@@ -173,3 +173,41 @@ def test_the_cost_to_go_is_read_at_every_step(setup):
     np.testing.assert_allclose(float(both[1] - both[0]), want, rtol=1e-4)
     with pytest.raises(ValueError, match="reads ImaginedParams.to_go"):
         ahead(params, None, u)
+
+
+def numpy_off_path(points, path):
+    """float64: each point's least distance to the segments of ``path``."""
+    points, path = np.asarray(points, np.float64), np.asarray(path, np.float64)
+    out = []
+    for p in points:
+        best = np.inf
+        for a, b in zip(path[:-1], path[1:], strict=True):
+            ab = b - a
+            t = 0.0 if ab @ ab == 0 else np.clip((p - a) @ ab / (ab @ ab), 0.0, 1.0)
+            best = min(best, float(np.linalg.norm(p - (a + t * ab))))
+        out.append(best)
+    return np.array(out)
+
+
+def test_the_guide_is_the_distance_to_its_path(setup):
+    world, camera, params = setup
+    u = straight()[0]
+    steps = np.asarray(imagine(params.scene, u[None], camera).held_position[0])[:, :2]
+    # an L-shaped path with a repeated point (a zero-length segment), away from the carry
+    guide = np.array([[0.0, -0.3], [0.2, -0.3], [0.2, -0.3], [0.2, 0.1]], np.float32)
+    plain = ImaginedCost(world_model(camera))
+    guided = ImaginedCost(world_model(camera), guide_weight=2.0)
+    with_guide = dataclasses.replace(params, guide=jnp.asarray(guide))
+    both = jax.jit(lambda p: jnp.stack([plain(p, None, u), guided(p, None, u)]))(with_guide)
+    want = 2.0 * numpy_off_path(steps, guide).mean()
+    assert want > 0.05  # the carry is off the path: the term is not trivially zero
+    np.testing.assert_allclose(float(both[1] - both[0]), want, rtol=1e-4)
+    # on the path: no cost and a finite gradient
+    on = jnp.asarray(guide[:2].mean(0, keepdims=True) + np.zeros((3, 2), np.float32))
+    grad = jax.grad(lambda x: jnp.sum(_off_path(x, jnp.asarray(guide))))(on)
+    assert np.all(np.isfinite(np.asarray(grad)))
+    np.testing.assert_allclose(np.asarray(_off_path(on, jnp.asarray(guide))), 0.0, atol=1e-7)
+    with pytest.raises(ValueError, match="reads ImaginedParams.guide"):
+        guided(params, None, u)
+    with pytest.raises(ValueError, match=r"guide must be a path .* got shape \(4,\)"):
+        guided(dataclasses.replace(params, guide=jnp.zeros(4)), None, u)
