@@ -93,6 +93,14 @@ class ClosedLoopProtocol:
             distance, or 5 and 5) the mean hazard cost was 0.087 / 0.085 static and
             0.319 / 0.312 moving, median DTW 61 / 62 cm, as many carries reaching the goal;
             without it 0.084, 0.307 and 32 cm.
+        guide_weight: the imagined planner's pull to the static-map planner's plan (its
+            weight; 0: none; :class:`~jaxrisk.plan.imagined.ImaginedCost`'s
+            ``guide_weight``, the plan made on the first frame's map). Off by 10 scenes
+            of the tuning stream: at weight 10 the static carries' hazard cost was 0.016
+            above the static map's on average and their DTW 1.5 cm above it at the
+            median (per scene), without it 0.025 and 9.1 cm below; the moving carries'
+            hazard cost 0.162 and 0.170 below (at weight 30, on 5 of those scenes, 3
+            static carries and none of the moving reached the goal).
         slack: the most time steps a carry may take, as a multiple of the straight line's.
         trajectory: the static-map planner's settings and the cameras (its ``cell_px``,
             ``quantile``, ``alpha``).

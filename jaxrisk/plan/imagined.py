@@ -98,10 +98,11 @@ class ImaginedCost:
     (:func:`jaxrisk.maps.radius.radius_at`), the buffer a static map's planner keeps,
     here recomputed in every imagined frame so that it moves with the scene; m the margin.
     Left out are cells never below α (they would make every candidate infeasible) and balls
-    that hold the goal with their margin (the place asked for is next to them: keeping clear
-    of them would keep the object from it). C is the cost to go (``ImaginedParams.to_go``,
-    :mod:`jaxrisk.plan.to_go`): the goal distance along a costmap's cheapest way round its
-    hazards, every step counted like the straight distance — the way beyond the horizon.
+    that hold the goal (the place asked for is next to them: keeping clear of them would
+    keep the object from it; a ball within the margin of the goal keeps its margin). C is
+    the cost to go (``ImaginedParams.to_go``, :mod:`jaxrisk.plan.to_go`): the goal distance
+    along a costmap's cheapest way round its hazards, every step counted like the straight
+    distance — the way beyond the horizon.
     g is the distance from p_t to a guide path (``ImaginedParams.guide``, its first two
     coordinates): another way to bring the long view in — follow a static map's plan, and
     leave it only where the imagined frames are worth it.
@@ -173,7 +174,7 @@ class ImaginedCost:
             )  # fmt: skip
             radius = jnp.where(status == Crossing.NEVER, 0.0, radius)
             goal = jnp.concatenate([params.goal[:2], x[2:]])  # at this step's height
-            holds_goal = jnp.linalg.norm(points - goal, axis=-1) < radius + self.margin
+            holds_goal = jnp.linalg.norm(points - goal, axis=-1) < radius
             ball = (weight > 0) & (status != Crossing.NEVER) & ~holds_goal
             gap = jnp.linalg.norm(points - x, axis=-1) - jnp.where(ball, radius, 0.0)
             return jnp.min(jnp.where(ball, gap, jnp.inf))

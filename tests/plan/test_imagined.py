@@ -133,8 +133,8 @@ def test_the_clearance_is_each_frames_alpha_balls_in_float64(setup):
         for c, p, q in zip(ctrl, prior, points, strict=True):
             ok = np_viability(c, p, d_grid, max_d, cfg.modulation, cfg.lam) >= 0.1
             goal = np.r_[np.asarray(params.goal, np.float64)[:2], x[2]]
-            # a cell never above α has no ball, nor has one whose ball and margin hold the goal
-            if ok.any() and np.linalg.norm(q - goal) >= d_grid[np.argmax(ok)] + 0.05:
+            # a cell never above α has no ball, nor has one whose ball holds the goal
+            if ok.any() and np.linalg.norm(q - goal) >= d_grid[np.argmax(ok)]:
                 gaps.append(np.linalg.norm(q - x) - d_grid[np.argmax(ok)])
         want.append(min(gaps))
     np.testing.assert_allclose(np.asarray(out["clearance"]), want, atol=2e-4)
