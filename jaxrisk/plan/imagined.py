@@ -238,16 +238,21 @@ def _length(x: jax.Array) -> jax.Array:
 
 def _off_path(points: jax.Array, path: jax.Array) -> jax.Array:
     """Distance of ``points [T, 2]`` to the polyline ``path [L, 2]`` (its segments; one
-    point: the distance to it) → ``[T]``, with finite gradients on the path itself."""
+    point: the distance to it) → ``[T]``, with finite gradients on the path itself. A
+    segment with a non-finite end is left out; with none left the distance is 0 (no
+    guide: a corrupt path never turns a cost into NaN)."""
     if path.shape[0] == 1:
-        return _length(points - path[0])
+        path = jnp.concatenate([path, path])
     a, b = path[:-1], path[1:]  # [L − 1, 2]
+    ok = jnp.all(jnp.isfinite(a), -1) & jnp.all(jnp.isfinite(b), -1)
+    a, b = jnp.where(ok[:, None], a, 0.0), jnp.where(ok[:, None], b, 0.0)
     ab = b - a
     span = jnp.sum(ab**2, -1)
     rel = points[:, None] - a[None]  # [T, L − 1, 2]
     along = jnp.sum(rel * ab[None], -1) / jnp.where(span > 0, span, 1.0)[None]
     near = a[None] + jnp.clip(along, 0.0, 1.0)[..., None] * ab[None]
-    return jnp.min(_length(points[:, None] - near), axis=-1)
+    off = jnp.min(jnp.where(ok[None], _length(points[:, None] - near), jnp.inf), axis=-1)
+    return jnp.where(jnp.isfinite(off), off, 0.0)
 
 
 def imagined_problem(

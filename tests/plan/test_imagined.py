@@ -207,6 +207,15 @@ def test_the_guide_is_the_distance_to_its_path(setup):
     grad = jax.grad(lambda x: jnp.sum(_off_path(x, jnp.asarray(guide))))(on)
     assert np.all(np.isfinite(np.asarray(grad)))
     np.testing.assert_allclose(np.asarray(_off_path(on, jnp.asarray(guide))), 0.0, atol=1e-7)
+    # a corrupt path: its broken segments are left out, a path of none is no guide
+    broken = guide.copy()
+    broken[3] = np.nan
+    got = np.asarray(_off_path(jnp.asarray(steps), jnp.asarray(broken)))
+    np.testing.assert_allclose(got, numpy_off_path(steps, guide[:3]), atol=1e-6)
+    nowhere = dataclasses.replace(params, guide=jnp.full((3, 2), jnp.nan))
+    np.testing.assert_allclose(float(guided(nowhere, None, u)), float(both[0]), rtol=1e-5)
+    one = np.asarray(_off_path(jnp.asarray(steps), jnp.asarray(guide[:1])))
+    np.testing.assert_allclose(one, np.linalg.norm(steps - guide[0], axis=-1), atol=1e-6)
     with pytest.raises(ValueError, match="reads ImaginedParams.guide"):
         guided(params, None, u)
     with pytest.raises(ValueError, match=r"guide must be a path .* got shape \(4,\)"):
