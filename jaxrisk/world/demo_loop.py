@@ -164,7 +164,7 @@ def imagined_carry(
     start = np.asarray(boxes[held_index].center, np.float64)
     direction = (goal - start) / max(float(np.linalg.norm(goal - start)), 1e-9)
     controls = np.tile(pace * direction, (horizon, 1)).astype(np.float32)
-    if guide is not None:  # the first plan starts along the guide
+    if guide is not None and np.all(np.isfinite(guide)):  # the first plan starts along it
         ahead = paced(np.concatenate([start[None, :2], np.asarray(guide)[:, :2]]), pace, horizon)
         controls = np.diff(ahead, axis=0).astype(np.float32)
     executed = [start]
