@@ -125,6 +125,7 @@ def score(
     featurize: Callable[[jax.Array], jax.Array] | None = None,
     curves: jax.Array | None = None,
     index: SearchIndex | None = None,
+    fields: Fields | None = None,
 ) -> ScoreResult:
     """Score a batch: frame values ``[b, t, m]``, trajectory values and ranking ``[b, m]``.
 
@@ -142,6 +143,10 @@ def score(
         index: with ``search="shortlist"``, the centroids' principal directions if
             already computed (:func:`~jaxrisk.core.search.search_index`, a function of the
             bundle alone); None: computed here, once per call.
+        fields: with ``resolution="cells"``, the batch's cell fields if already computed
+            (:func:`~jaxrisk.core.stages.grid_cells` of its frames' sound grids,
+            :func:`sound_grids`, ``[b·t, h, w]`` frames first — a caller that reads the
+            same fields for something else need not search twice); None: computed here.
 
     Returns:
         A :class:`ScoreResult` (with :class:`RiskImages` when ``outputs="images"``).
@@ -150,11 +155,14 @@ def score(
         ValueError, TypeError: shapes or dtypes that do not fit (checked while tracing).
     """
     shapes = _shapes(bundle, batch, config, featurize)
+    if fields is not None:
+        _check_fields(fields, shapes, config, featurize)
     model = bundle.model
     weights = likelihood_weights(bundle, config)  # once per program
-    if curves is None or config.likelihood != "centroids":
+    searched = fields is None
+    if searched and (curves is None or config.likelihood != "centroids"):
         curves = network_constants(bundle, batch.held, config, weights)
-    if config.search == "shortlist" and index is None:
+    if searched and config.search == "shortlist" and index is None:
         index = search_index(bundle.object_lut, config.search_dims)
     cells = config.resolution == "cells"
     one = cell_frame if cells else _one_frame
@@ -163,19 +171,22 @@ def score(
     def chunk(x):  # F frames: grids → scene fields → posterior and value per frame
         grids = x["features"] if featurize is None else featurize(x["features"])
         grids, corrupt, usable = sound_grids(grids, shapes.H, shapes.W)
-        if cells:  # each cell one point (jaxrisk.core.score)
-            fields = grid_cells(bundle, batch.held, grids, config, weights, curves, index)
+        if x["fields"] is not None:  # the caller's, of these very frames
+            got = x["fields"]
+        elif cells:  # each cell one point (jaxrisk.core.score)
+            got = grid_cells(bundle, batch.held, grids, config, weights, curves, index)
         else:
-            fields = frame_fields(
+            got = frame_fields(
                 *(bundle, batch.held, grids, shapes.H, shapes.W, config, weights, curves),
                 planes=True,
                 index=index,
             )
         valid = usable if x["valid"] is None else usable & x["valid"]
-        out = jax.vmap(frame)(fields, x["depth"], x["k"], x["pos"], valid)
+        out = jax.vmap(frame)(got, x["depth"], x["k"], x["pos"], valid)
         return _mark_corrupt(out, corrupt)
 
-    out = chunked(chunk, _frames(batch, config, shapes), config.frames_per_chunk)
+    frames = dict(_frames(batch, config, shapes), fields=fields)
+    out = chunked(chunk, frames, config.frames_per_chunk)
     return _result(out, shapes, config)
 
 
@@ -344,6 +355,25 @@ def _result(out: dict, s: checks.Shapes, config: ScoreConfig) -> ScoreResult:
         mean, upper = pair if config.risk == "mean" else pair[::-1]
         images = dataclasses.replace(images, risk_mean=mean, risk_upper=upper)
     return dataclasses.replace(result, images=images)
+
+
+def _check_fields(fields, s: checks.Shapes, config: ScoreConfig, featurize) -> None:
+    """``score(fields=)``: cell fields ``[b·t, h, w, m, …]`` of the batch's own cells."""
+    if config.resolution != "cells":
+        raise ValueError(
+            f"score(fields=) passes cell fields: it needs ScoreConfig(resolution='cells'), "
+            f"got resolution={config.resolution!r}"
+        )
+    if featurize is not None:
+        raise ValueError("score(fields=) and featurize= exclude each other: fields are features'")
+    if not isinstance(fields, Fields):
+        raise TypeError(f"fields must be jaxrisk.core.stages.Fields, got {type(fields).__name__}")
+    want = (s.b * s.t, s.h, s.w, s.m)
+    if tuple(fields.ctrl.shape[:4]) != want or tuple(fields.prior.shape) != want:
+        raise ValueError(
+            f"fields must hold every frame's cells [b·t, h, w, m] = {want} (ctrl [..., n], "
+            f"prior), got ctrl {tuple(fields.ctrl.shape)} and prior {tuple(fields.prior.shape)}"
+        )
 
 
 def _shapes(bundle, batch, config, featurize) -> checks.Shapes:

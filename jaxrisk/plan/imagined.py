@@ -99,7 +99,9 @@ class ImaginedCost:
     here recomputed in every imagined frame so that it moves with the scene; m the margin.
     Left out are cells never below α (they would make every candidate infeasible) and balls
     that hold the goal (the place asked for is next to them: keeping clear of them would
-    keep the object from it; a ball within the margin of the goal keeps its margin). C is
+    keep the object from it); a ball whose margin holds the goal keeps its ball but asks no
+    margin (its c counts m further: the object may come up to the ball itself, or a carry
+    would stop a margin short of a goal set next to a hazard). C is
     the cost to go (``ImaginedParams.to_go``, :mod:`jaxrisk.plan.to_go`): the goal distance
     along a costmap's cheapest way round its hazards, every step counted like the straight
     distance — the way beyond the horizon.
@@ -145,25 +147,44 @@ class ImaginedCost:
         batch = FrameBatch(
             features[None], depth[None], params.held, params.intrinsics, position[None, :, None]
         )
-        result = score(params.bundle, batch, self.config, curves=params.curves, index=params.index)
+        fields = None
+        if self.clearance_weight > 0:  # the cells' fields once, for the value and the balls
+            fields = self.fields(params, features, depth)
+        result = score(
+            params.bundle, batch, self.config, curves=params.curves, index=params.index,
+            fields=fields,
+        )  # fmt: skip
         out = dict(
             frame_values=result.frame_values[0, :, 0],
             value=result.trajectory_values[0, 0],
             position=position,
         )
         if self.clearance_weight > 0:
-            out["clearance"] = self.clearance(params, features, depth, position)
+            out["clearance"] = self.clearance(params, features, depth, position, fields)
         return out
 
-    def clearance(self, params: ImaginedParams, features, depth, position) -> jax.Array:
-        """``[T]``: each step's clearance to the α-balls of its imagined frame (metres;
-        +inf where the frame has no ball)."""
+    def fields(self, params: ImaginedParams, features, depth):
+        """The imagined frames' cell fields ``[T, h, w]``: the
+        :func:`~jaxrisk.core.stages.grid_cells` of their sound grids, as
+        :func:`~jaxrisk.core.score.score` reads them."""
         bundle, config = params.bundle, self.config
-        grids, _, usable = sound_grids(features, *depth.shape[1:])
+        grids, _, _ = sound_grids(features, *depth.shape[1:])
         curves = params.curves
         if curves is None:
             curves = centroid_curves(bundle, params.held, config)
-        fields = grid_cells(bundle, params.held, grids, config, None, curves, params.index)
+        return grid_cells(bundle, params.held, grids, config, None, curves, params.index)
+
+    def clearance(
+        self, params: ImaginedParams, features, depth, position, fields=None
+    ) -> jax.Array:
+        """``[T]``: each step's clearance to the α-balls of its imagined frame (metres;
+        +inf where the frame has no ball; a ball whose margin holds the goal counts
+        ``margin`` further away). ``fields``: the frames' :meth:`fields` if already
+        computed."""
+        bundle, config = params.bundle, self.config
+        _, _, usable = sound_grids(features, *depth.shape[1:])
+        if fields is None:
+            fields = self.fields(params, features, depth)
         steps, h, w = fields.prior.shape[:3]
 
         def frame(ctrl, prior, depth, valid, x):  # one step: [h, w, m, n], [h, w, m], [3]
@@ -174,9 +195,10 @@ class ImaginedCost:
             )  # fmt: skip
             radius = jnp.where(status == Crossing.NEVER, 0.0, radius)
             goal = jnp.concatenate([params.goal[:2], x[2:]])  # at this step's height
-            holds_goal = jnp.linalg.norm(points - goal, axis=-1) < radius
-            ball = (weight > 0) & (status != Crossing.NEVER) & ~holds_goal
+            to_goal = jnp.linalg.norm(points - goal, axis=-1)
+            ball = (weight > 0) & (status != Crossing.NEVER) & (to_goal >= radius)
             gap = jnp.linalg.norm(points - x, axis=-1) - jnp.where(ball, radius, 0.0)
+            gap = gap + jnp.where(to_goal < radius + self.margin, self.margin, 0.0)
             return jnp.min(jnp.where(ball, gap, jnp.inf))
 
         return jax.vmap(frame)(fields.ctrl, fields.prior, depth, usable, position)

@@ -153,3 +153,32 @@ def test_the_scorer_keeps_the_centroid_curves_of_its_held_objects(bundle, data):
     knife = held_objects(scorer.bundle, names=["knife", "solo cup"])
     scorer(data["features"], data["depth"], knife, **args)
     assert len(scorer._curves) == 2  # other held objects, other curves
+
+
+@pytest.mark.slow
+def test_fields_passed_in_are_the_ones_scored(bundle, data):
+    from jaxrisk.core.score import sound_grids
+
+    frames = jnp.asarray(data["features"]).reshape(B * T, h, w, C)
+    feats = data["features"].copy()
+    feats[1, 0, 0, 0, 0] = np.nan  # a corrupt frame stays corrupt whatever fields say
+    grids, _, _ = sound_grids(jnp.asarray(feats).reshape(B * T, h, w, C), H, W)
+    fields = grid_cells(bundle, data["held"], grids, CELLS)
+    run = jax.jit(score, static_argnames="config")
+    got = run(bundle, batch(data, features=feats), CELLS, fields=fields)
+    plain = run(bundle, batch(data, features=feats), CELLS)
+    np.testing.assert_allclose(got.frame_values, plain.frame_values, atol=1e-6)
+    assert float(got.frame_values[1, 0, 0]) == EMPTY_RISK and not bool(got.frame_valid[1, 0, 0])
+    # the fields are the ones scored: another batch's fields give that batch's cells' risk
+    other = grid_cells(bundle, data["held"], sound_grids(frames[::-1], H, W)[0], CELLS)
+    swapped = run(bundle, batch(data), CELLS, fields=other)
+    clean = run(bundle, batch(data), CELLS)
+    gap = np.abs(np.asarray(swapped.frame_values) - np.asarray(clean.frame_values))
+    assert gap.max() > 1e-3 and np.all(np.isfinite(np.asarray(swapped.frame_values)))
+    with pytest.raises(ValueError, match="resolution='cells'"):
+        score(bundle, batch(data), dataclasses.replace(CELLS, resolution="grid"), fields=fields)
+    short = jax.tree_util.tree_map(lambda x: x[:-1], fields)
+    with pytest.raises(ValueError, match=r"fields must hold every frame's cells \[b·t, h, w, m\]"):
+        score(bundle, batch(data), CELLS, fields=short)
+    with pytest.raises(TypeError, match="fields must be jaxrisk.core.stages.Fields"):
+        score(bundle, batch(data), CELLS, fields=dict(ctrl=fields.ctrl))

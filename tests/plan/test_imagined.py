@@ -18,6 +18,7 @@ from jaxrisk.world import Box, Camera, SceneState, World, advance, imagine, worl
 from tests.helpers import np_viability
 
 T = 6
+BESIDE = (0.0, 0.23)  # a goal beside the laptop, within the margin of its balls
 
 
 @pytest.fixture(scope="module")
@@ -111,15 +112,14 @@ def test_the_clearance_is_each_frames_alpha_balls_in_float64(setup):
     world, camera, params = setup
     cost = ImaginedCost(world_model(camera), clearance_weight=100.0, alpha=0.1, margin=0.05)
     u = straight()[0]
-    out = jax.jit(lambda v: cost.values(params, v))(u)
     frames = imagine(params.scene, u[None], camera)
     fields = grid_cells(params.bundle, params.held, frames.features[0], IMAGINED_CONFIG, None,
                         params.curves)  # fmt: skip
     cfg, max_d = IMAGINED_CONFIG, params.bundle.model.cfg.max_distance
     s = camera.stride
     d_grid = np.linspace(0.0, 3.0, 30001)
-    want = []
-    for t in range(T):  # every cell: its pixels' mean point, its α radius by brute force
+    balls = []  # per step: every ball's (point, radius) by brute force, the held position
+    for t in range(T):  # every cell: its pixels' mean point, its α radius
         depth = np.asarray(frames.depth[0, t], np.float64)
         h, w = depth.shape[0] // s, depth.shape[1] // s
         fx, fy, cx, cy = np.asarray(camera.intrinsics, np.float64)
@@ -128,15 +128,30 @@ def test_the_clearance_is_each_frames_alpha_balls_in_float64(setup):
         points = xyz.reshape(h, s, w, s, 3).mean((1, 3)).reshape(-1, 3)
         ctrl = np.asarray(fields.ctrl[t, :, :, 0], np.float64).reshape(h * w, -1)
         prior = np.asarray(fields.prior[t, :, :, 0], np.float64).reshape(h * w)
-        x = np.asarray(frames.held_position[0, t], np.float64)
-        gaps = []
+        step = []
         for c, p, q in zip(ctrl, prior, points, strict=True):
             ok = np_viability(c, p, d_grid, max_d, cfg.modulation, cfg.lam) >= 0.1
-            goal = np.r_[np.asarray(params.goal, np.float64)[:2], x[2]]
-            # a cell never above α has no ball, nor has one whose ball holds the goal
-            if ok.any() and np.linalg.norm(q - goal) >= d_grid[np.argmax(ok)]:
-                gaps.append(np.linalg.norm(q - x) - d_grid[np.argmax(ok)])
-        want.append(min(gaps))
+            if ok.any():  # a cell never above α has no ball
+                step.append((q, d_grid[np.argmax(ok)]))
+        balls.append((step, np.asarray(frames.held_position[0, t], np.float64)))
+
+    def reference(goal_xy, credit=True, margin=0.05):
+        want, near = [], 0
+        for step, x in balls:
+            goal = np.r_[goal_xy, x[2]]
+            gaps = []
+            for q, r in step:
+                to_goal = np.linalg.norm(q - goal)
+                if to_goal < r:
+                    continue  # a ball that holds the goal is left out
+                asks = not (credit and to_goal < r + margin)  # its margin holds the goal
+                near += not asks
+                gaps.append(np.linalg.norm(q - x) - r + (0.0 if asks else margin))
+            want.append(min(gaps))
+        return np.asarray(want), near
+
+    want, _ = reference(np.asarray(params.goal, np.float64))
+    out = jax.jit(lambda v: cost.values(params, v))(u)
     np.testing.assert_allclose(np.asarray(out["clearance"]), want, atol=2e-4)
     assert min(want) < 0.05  # the straight line passes the laptop inside the margin
     short = np.maximum(0.05 - np.asarray(out["clearance"], np.float64), 0.0)
@@ -144,6 +159,14 @@ def test_the_clearance_is_each_frames_alpha_balls_in_float64(setup):
     np.testing.assert_allclose(
         float(jax.jit(cost)(params, None, u)), float(base) + 100.0 * np.sum(short**2), rtol=1e-4
     )
+    # a goal set beside the laptop: the balls whose margin holds it keep their ball, not
+    # their margin
+    beside = np.asarray(BESIDE)
+    want, near = reference(beside)
+    assert near > 0 and not np.allclose(want, reference(beside, credit=False)[0], atol=1e-3)
+    moved = dataclasses.replace(params, goal=jnp.asarray(beside, jnp.float32))
+    out = jax.jit(lambda v: cost.values(moved, v))(u)
+    np.testing.assert_allclose(np.asarray(out["clearance"]), want, atol=2e-4)
     with pytest.raises(ValueError, match="ImaginedCost.alpha must be in"):
         ImaginedCost(world_model(camera), alpha=1.0)
 
