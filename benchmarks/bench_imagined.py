@@ -17,7 +17,10 @@ Three ways to imagine and score:
   candidate has frames of its own, as a learned world model conditioned on the actions
   gives them: N × T frames imagined and scored per iteration;
 - ``shown, shortlist``: the same with ``ScoreConfig(search="shortlist")`` (each frame's
-  cells searched against its own shortlist of centroids).
+  cells searched against its own shortlist of centroids);
+- ``…, α-balls``: with the closed-loop protocol's clearance term (weight 1,000, α = 0.1,
+  4 cm margin): every imagined frame's α-ball radii and each step's clearance, from the
+  same cell fields as the value (one search per frame; held object shown: 1 iteration).
 
 Columns: replans/s (the target: ≥ 10 at N = 256, T = 8); per iteration the time to imagine
 the N × T frames (vmapped over candidates, as in the planner), to score them given the
@@ -101,21 +104,31 @@ def main():
         args.repeats,
     )
     rows, split = [], []
-    for shown, search in ((False, "exact"), (True, "exact"), (True, "shortlist")):
+    settings = (
+        (False, "exact", False),
+        (True, "exact", False),
+        (True, "shortlist", False),
+        (False, "exact", True),
+        (True, "exact", True),
+    )
+    for shown, search, balls in settings:
         name = ("shown" if shown else "hidden") + (", shortlist" if search != "exact" else "")
+        name += ", α-balls" if balls else ""
         model = world_model(camera, show_held=shown)
         config = dataclasses.replace(IMAGINED_CONFIG, search=search)
-        problem = imagined_problem(model, config, max_step=step)
+        terms = dict(clearance_weight=1000.0, alpha=0.1, margin=0.04) if balls else {}
+        problem = imagined_problem(model, config, max_step=step, **terms)
         each = jax.vmap(lambda u, model=model: model(params.scene, u))
         frames = jax.jit(each)(candidates)
         # timed as the planner runs it: summed in the program, so frames the candidates
         # share are imagined once, as in the plan, not copied out N times
         imagine = jax.jit(lambda u, each=each: sum(jnp.sum(x) for x in each(u)))
-        given = ImaginedCost(lambda frames, u: frames, config)  # the score part alone
+        given = ImaginedCost(lambda frames, u: frames, config, **terms)  # the score part alone
 
         def scored(frames, shown=shown, given=given):
             def one(f, d, p, u):
-                return given.values(dataclasses.replace(params, scene=(f, d, p)), u)["value"]
+                out = given.values(dataclasses.replace(params, scene=(f, d, p)), u)
+                return out["value"] + jnp.sum(out.get("clearance", 0.0))
 
             axis = 0 if shown else None  # hidden: one frame per step, shared
             return jax.vmap(one, in_axes=(axis, axis, 0, 0))(*frames, candidates)
@@ -126,7 +139,7 @@ def main():
         _, t_imagine = timed(lambda i=imagine: jax.block_until_ready(i(candidates)), args.repeats)
         _, t_score = timed(lambda f=frames, s=score: jax.block_until_ready(s(f)), args.repeats)
         split.append((name, t_imagine, t_score, t_update))
-        for it in iterations:
+        for it in iterations if not (balls and shown) else iterations[:1]:
             plan = jax.jit(MPPI(samples=n, iterations=it, noise=0.01, decay=1.0).plan)
             keys = iter(range(1000))
 
@@ -137,15 +150,15 @@ def main():
             compile_s, t_plan = timed(replan, args.repeats)
             rows.append((name, it, compile_s, t_plan, n * horizon * it / t_plan))
 
-    print(f"{'world model':<17} {'iterations':>10} {'compile s':>9} {'replan ms':>9} "
+    print(f"{'world model':<25} {'iterations':>10} {'compile s':>9} {'replan ms':>9} "
           f"{'replans/s':>9} {'frames/s':>9}")  # fmt: skip
     for name, it, compile_s, t_plan, fps in rows:
-        print(f"{name:<17} {it:>10} {compile_s:>9.1f} {1e3 * t_plan:>9.1f} "
+        print(f"{name:<25} {it:>10} {compile_s:>9.1f} {1e3 * t_plan:>9.1f} "
               f"{1 / t_plan:>9.1f} {fps:>9.0f}")  # fmt: skip
     print("\nper iteration, each part alone (the plan's program fuses them: its time differs)")
-    print(f"{'world model':<17} {'imagine ms':>10} {'score ms':>9} {'update ms':>9}")
+    print(f"{'world model':<25} {'imagine ms':>10} {'score ms':>9} {'update ms':>9}")
     for name, t_imagine, t_score, t_update in split:
-        print(f"{name:<17} {1e3 * t_imagine:>10.1f} {1e3 * t_score:>9.1f} {1e3 * t_update:>9.1f}")
+        print(f"{name:<25} {1e3 * t_imagine:>10.1f} {1e3 * t_score:>9.1f} {1e3 * t_update:>9.1f}")
 
 
 if __name__ == "__main__":

@@ -85,7 +85,10 @@ class ClosedLoopProtocol:
             margin was chosen on 5 scenes of the tuning stream by the mean hazard cost of
             the static and moving runs: 0.196 at 4 cm, 0.264 at 0, 0.220 at 8 cm (where 2
             of 5 static carries got stuck short of the goal); ``risk_weight`` 5 gave 0.191
-            with one static carry fewer reaching its goal, so 1 was kept.
+            with one static carry fewer reaching its goal, so 1 was kept. A ball whose
+            margin holds the goal asks none (the cost's rule; on the first 10 tuning
+            scenes it brought one more static and two more moving carries to the goal,
+            the static hazard cost −0.025 against the static map's either way).
         to_go_weight, to_go_risk, to_go_resolution: the cost to go from the first
             frame's map in the imagined planner's cost (its weight, 0: none; β
             of :func:`~jaxrisk.plan.to_go.cost_to_go`; the costmap's node spacing in m).
