@@ -228,8 +228,12 @@ def scene_runs(
         plan = mppi_path(m["one"], m["start"], m["goal"], len(base.path) - 1, seed, alpha)
         paths = {}
         camera = Camera.of(observer(world, protocol.trajectory.cell_px))
+        # every method starts at the pick, where the demonstration starts (the held box's
+        # centre may lie off it: the demonstrator starts aside of an object next to it)
+        boxes = list(scene.boxes)
+        boxes[scene.held] = dataclasses.replace(held, center=np.array(base.pick, np.float64))
         carry = imagined_carry(
-            world, bundle, scene.boxes, vel, m["held"], base.place, camera=camera,
+            world, bundle, boxes, vel, m["held"], base.place, camera=camera,
             problem=_loop_problem(camera, protocol)[0], planner=planner, horizon=protocol.horizon,
             pace=protocol.step,
             steps=steps, key=jax.random.key(1000 * seed + i), rng=evaluation_rng(seed, 12, i),

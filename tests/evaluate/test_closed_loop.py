@@ -2,6 +2,7 @@
 raters' view of the moving object, and a quick run written as part of the evaluation."""
 
 import csv
+import dataclasses
 import io
 import json
 
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 
 from jaxrisk.cli import main
+from jaxrisk.evaluate import closed_loop
 from jaxrisk.evaluate.closed_loop import (
     ClosedLoopProtocol,
     add_mover,
@@ -65,7 +67,14 @@ def test_the_moving_object_is_judged_at_the_same_instant(world):
 
 
 @pytest.mark.slow  # the imagined planner and the map planner compiled, one scene both ways
-def test_a_quick_closed_loop_is_part_of_the_evaluation(tmp_path, capsys):
+def test_a_quick_closed_loop_is_part_of_the_evaluation(tmp_path, capsys, monkeypatch):
+    def aside(world, i, stream=1, **kw):  # the held box's centre off the pick, as it can be
+        scene = trajectory_scene(world, i, stream, **kw)
+        box = scene.boxes[scene.held]
+        scene.boxes[scene.held] = dataclasses.replace(box, center=box.center + [0.0, 0.05])
+        return scene
+
+    monkeypatch.setattr(closed_loop, "trajectory_scene", aside)
     out = tmp_path / "eval"
     argv = ["evaluate", "--quick", "--value-scenes", "0", "--trajectory-scenes", "0",
             "--closed-loop-scenes", "1", "--out", str(out), "--no-progress"]  # fmt: skip
@@ -86,6 +95,9 @@ def test_a_quick_closed_loop_is_part_of_the_evaluation(tmp_path, capsys):
         imagined = [s for s in closed["scenes"] if s["kind"] == kind][0]["methods"]["imagined"]
         steps = np.linalg.norm(np.diff(np.asarray(imagined["path"]), axis=0), axis=-1)
         assert steps.max() <= 0.03 + 5e-5  # the pace every method keeps (paths in 10 µm)
+        methods = [s for s in closed["scenes"] if s["kind"] == kind][0]["methods"]
+        starts = np.array([m["path"][0] for m in methods.values()])
+        np.testing.assert_allclose(starts, np.broadcast_to(starts[0], starts.shape), atol=1e-4)
     report = (out / "report.md").read_text()
     assert "## Closed loop" in report and "static map" in report
     assert "Closed loop" in (out / "report.html").read_text()
