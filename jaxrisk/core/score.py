@@ -156,7 +156,7 @@ def score(
     """
     shapes = _shapes(bundle, batch, config, featurize)
     if fields is not None:
-        _check_fields(fields, shapes, config, featurize)
+        _check_given_fields(fields, shapes, config, featurize)
     model = bundle.model
     weights = likelihood_weights(bundle, config)  # once per program
     searched = fields is None
@@ -357,7 +357,7 @@ def _result(out: dict, s: checks.Shapes, config: ScoreConfig) -> ScoreResult:
     return dataclasses.replace(result, images=images)
 
 
-def _check_fields(fields, s: checks.Shapes, config: ScoreConfig, featurize) -> None:
+def _check_given_fields(fields, s: checks.Shapes, config: ScoreConfig, featurize) -> None:
     """``score(fields=)``: cell fields ``[b·t, h, w, m, …]`` of the batch's own cells."""
     if config.resolution != "cells":
         raise ValueError(
