@@ -167,6 +167,8 @@ def test_the_clearance_is_each_frames_alpha_balls_in_float64(setup):
     moved = dataclasses.replace(params, goal=jnp.asarray(beside, jnp.float32))
     out = jax.jit(lambda v: cost.values(moved, v))(u)
     np.testing.assert_allclose(np.asarray(out["clearance"]), want, atol=2e-4)
+    g = jax.jit(jax.grad(lambda v: cost(moved, None, v)))(u)  # through the shared fields
+    assert g.shape == u.shape and bool(jnp.all(jnp.isfinite(g)))
     with pytest.raises(ValueError, match="ImaginedCost.alpha must be in"):
         ImaginedCost(world_model(camera), alpha=1.0)
 
