@@ -8,7 +8,8 @@ are live crashed with SIGSEGV in our probes. So a command run from the terminal
 (:func:`run_command`):
 
 * raises ``KeyboardInterrupt`` only when the main thread is outside JAX, Flax, orbax,
-  optax and tensorstore, not in a weak-reference callback, not writing or reading arrays
+  optax and tensorstore, not in a weak-reference callback, not inside the import machinery
+  (whose module-lock callback would print the exception and lose it), not writing or reading arrays
   (:mod:`jaxrisk.storage.trees`, whose orbax threads must finish) and not swapping an output
   set in (:mod:`jaxrisk.writers.atomic`); elsewhere the interrupt is held and retried every
   50 ms until the stack is back in our code (a compiled call is never torn);
@@ -34,6 +35,9 @@ _LIBRARIES = ("jax", "jaxlib", "flax", "orbax", "optax", "tensorstore")
 # thread's ``with`` waits for, and a swap's renames belong together: ``jaxrisk.storage.trees``
 # and ``jaxrisk.writers.atomic`` are critical sections
 _CALLBACKS = ("weakref", "_weakrefset", "jaxrisk.storage.trees", "jaxrisk.writers.atomic")
+# the frame the signal lands in may be the import system's own (a module lock's weak-reference
+# callback swallows the exception); a module's own code run by an import is fine
+_IMPORT_MACHINERY = "<frozen importlib._bootstrap"
 _pending: list[float] = []  # the time the interrupt came, while one is held
 _keep: list[socket.socket] = []  # the wake-up socket pair lives as long as the process
 _done = threading.Event()  # set when the command has returned
@@ -60,6 +64,8 @@ def _callback_files() -> tuple[str, ...]:
 def safe_to_raise(frame) -> bool:
     """Whether raising ``KeyboardInterrupt`` in ``frame`` (and the frames that called it)
     can neither be swallowed by a library callback nor tear a library's state."""
+    if frame is not None and frame.f_code.co_filename.startswith(_IMPORT_MACHINERY):
+        return False
     dirs, callbacks = _library_dirs(), _callback_files()
     while frame is not None:
         name = os.path.abspath(frame.f_code.co_filename)

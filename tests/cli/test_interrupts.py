@@ -94,3 +94,30 @@ def test_the_handler_raises_only_outside_jax():
 
     jax.jit(spy)(1.0)
     assert seen == [False]
+
+
+def test_the_import_machinery_is_never_where_it_is_raised():
+    """A module lock's weak-reference callback in the import system prints the exception and
+    loses it: the frame the signal lands in must not be the import system's own."""
+    from jaxrisk.cli.interrupts import safe_to_raise
+
+    seen = {}
+
+    class Finder:
+        def find_spec(self, name, path=None, target=None):
+            if name == "no_such_module_for_the_interrupt_test":
+                here = sys._getframe()
+                seen["own"] = safe_to_raise(here)  # our code, run by an import
+                seen["machinery"] = safe_to_raise(here.f_back)  # importlib's frame
+                seen["file"] = here.f_back.f_code.co_filename
+            return None
+
+    finder = Finder()
+    sys.meta_path.insert(0, finder)
+    try:
+        with pytest.raises(ModuleNotFoundError):
+            __import__("no_such_module_for_the_interrupt_test")
+    finally:
+        sys.meta_path.remove(finder)
+    assert seen["file"].startswith("<frozen importlib"), seen
+    assert seen == {"own": True, "machinery": False, "file": seen["file"]}
