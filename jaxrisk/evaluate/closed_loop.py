@@ -104,6 +104,13 @@ class ClosedLoopProtocol:
             median (per scene), without it 0.025 and 9.1 cm below; the moving carries'
             hazard cost 0.162 and 0.170 below (at weight 30, on 5 of those scenes, 3
             static carries and none of the moving reached the goal).
+        follow: the imagined planner's nominal goes along the static-map planner's plan
+            (the first plan starts on it; each replan appends its next step beyond the
+            horizon: ``imagined_carry(follow=True)``), with no cost term pulling to it.
+            Off by the first 10 scenes of the tuning stream, where it made no difference
+            that counts: static carries' hazard cost +0.004 against the static map's on
+            average with it, +0.007 without, DTW 16.3 and 16.8 cm below it at the median
+            (per scene); moving carries' hazard cost 0.170 and 0.179 below it.
         slack: the most time steps a carry may take, as a multiple of the straight line's.
         trajectory: the static-map planner's settings and the cameras (its ``cell_px``,
             ``quantile``, ``alpha``).
@@ -125,6 +132,7 @@ class ClosedLoopProtocol:
     to_go_risk: float = 10.0
     to_go_resolution: float = 0.02
     guide_weight: float = 0.0
+    follow: bool = False
     slack: float = 2.0
     trajectory: TrajectoryProtocol = TrajectoryProtocol()
 
@@ -133,6 +141,8 @@ class ClosedLoopProtocol:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < np.inf:
                 raise ValueError(f"ClosedLoopProtocol.{name} must be a number > 0, got {v!r}")
+        if not isinstance(self.follow, bool):
+            raise ValueError(f"ClosedLoopProtocol.follow must be a bool, got {self.follow!r}")
         for name in ("scenes", "horizon", "samples", "iterations"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -238,7 +248,8 @@ def scene_runs(
             pace=protocol.step,
             steps=steps, key=jax.random.key(1000 * seed + i), rng=evaluation_rng(seed, 12, i),
             held_index=scene.held, slots=SLOTS, to_go=to_go,
-            guide=plan if protocol.guide_weight > 0 else None,
+            guide=plan if protocol.guide_weight > 0 or protocol.follow else None,
+            follow=protocol.follow,
         )  # fmt: skip
         paths["imagined"] = np.concatenate([carry["path"], np.full((len(carry["path"]), 1), z)], -1)
         paths["static map"] = paced(plan, protocol.step, steps)

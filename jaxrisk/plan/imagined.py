@@ -332,6 +332,7 @@ def receding_horizon(
     key: jax.Array,
     act: Callable[[Any, np.ndarray], tuple[Any, np.ndarray, bool]],
     steps: int,
+    ahead=None,
 ) -> list[LoopStep]:
     """Plan, execute the first action, observe, repeat: the closed loop.
 
@@ -346,6 +347,10 @@ def receding_horizon(
             (or simulated) world and returns what is observed next — the world model's new
             scene, the held object's position — and whether to stop.
         steps: the most actions to execute.
+        ahead: ``[L, d]`` controls a longer plan would take from ``x0`` (a global plan paced
+            at one step per time step, say): each next plan starts from the rest of the last
+            one and then ``ahead``'s control ``T`` steps further on (zero past its end), so
+            the loop's nominal follows it beyond the horizon. None: the last action again.
 
     Returns:
         One :class:`LoopStep` per executed action (its plan's wall time included: the
@@ -354,6 +359,14 @@ def receding_horizon(
     plan = _jitted(planner)
     out = []
     controls = jnp.asarray(controls, jnp.float32)
+    if ahead is not None:
+        ahead = np.asarray(ahead, np.float32)
+        if ahead.ndim != 2 or ahead.shape[1] != controls.shape[-1]:
+            raise ValueError(
+                f"ahead must be controls [L, {controls.shape[-1]}], got shape {ahead.shape}"
+            )
+        ahead = np.where(np.isfinite(ahead), ahead, 0.0)  # a corrupt step: stand still
+    horizon = controls.shape[0]
     for step in range(steps):
         start = time.perf_counter()
         result = plan(problem, params, x0, controls, jax.random.fold_in(key, step))
@@ -365,6 +378,11 @@ def receding_horizon(
         if done:
             break
         params = replace(params, scene=scene)
-        # the rest of this plan, then its last action again: the next plan's start
-        controls = jnp.concatenate([result.controls[1:], result.controls[-1:]])
+        # the rest of this plan, then its last action again (or ``ahead``'s): the next
+        # plan's start
+        last = result.controls[-1:]
+        if ahead is not None:
+            at = step + horizon
+            last = jnp.asarray(ahead[at : at + 1] if at < len(ahead) else 0.0 * ahead[:1])
+        controls = jnp.concatenate([result.controls[1:], last])
     return out

@@ -137,6 +137,7 @@ def imagined_carry(
     slots: int | None = None,
     to_go: CostToGo | None = None,
     guide: np.ndarray | None = None,
+    follow: bool = False,
 ) -> dict:
     """A carry planned on imagined frames in the loop, executed in the synthetic world.
 
@@ -148,12 +149,16 @@ def imagined_carry(
     straight line, or ``guide``, at ``pace`` m per step), executes the first action and observes the
     moved scene, until within 2 cm of ``goal [2]`` or after ``steps``. ``to_go``: the cost
     to go the problem's ``to_go_weight`` reads (:mod:`jaxrisk.plan.to_go`); ``guide``:
-    the path ``[L, 2]`` its ``guide_weight`` keeps near.
+    the path ``[L, 2]`` its ``guide_weight`` keeps near; ``follow``: each replan's nominal
+    goes on along ``guide`` beyond the horizon (:func:`~jaxrisk.plan.imagined.receding_horizon`'s
+    ``ahead``), whatever the cost's weights.
 
     Returns:
         ``dict(path [S + 1, 2], plans: each step's chosen [horizon, 2], seconds: each
         replan's wall time, the first with its compilation)``.
     """
+    if follow and guide is None:
+        raise ValueError("imagined_carry(follow=True) goes along guide: pass guide=path [L, 2]")
     state = SceneState.of(world, boxes, held=held_index, rng=rng, velocity=velocity, slots=slots)
     config = problem.cost.config
     params = ImaginedParams(
@@ -164,9 +169,14 @@ def imagined_carry(
     start = np.asarray(boxes[held_index].center, np.float64)
     direction = (goal - start) / max(float(np.linalg.norm(goal - start)), 1e-9)
     controls = np.tile(pace * direction, (horizon, 1)).astype(np.float32)
+    ahead = None
     if guide is not None and np.all(np.isfinite(guide)):  # the first plan starts along it
-        ahead = paced(np.concatenate([start[None, :2], np.asarray(guide)[:, :2]]), pace, horizon)
-        controls = np.diff(ahead, axis=0).astype(np.float32)
+        along = np.concatenate([start[None, :2], np.asarray(guide)[:, :2]])
+        length = float(np.sum(np.linalg.norm(np.diff(along, axis=0), axis=-1)))
+        count = max(horizon, int(np.ceil(length / pace)) + 1)
+        steps_along = np.diff(paced(along, pace, count), axis=0).astype(np.float32)
+        controls = steps_along[:horizon]
+        ahead = steps_along if follow else None
     executed = [start]
 
     def act(scene, action):
@@ -176,7 +186,7 @@ def imagined_carry(
         return scene, jnp.asarray(x, jnp.float32), bool(np.linalg.norm(x - goal) <= 0.02)
 
     x0 = jnp.asarray(start, jnp.float32)
-    taken = receding_horizon(planner, problem, params, x0, controls, key, act, steps)
+    taken = receding_horizon(planner, problem, params, x0, controls, key, act, steps, ahead)
     return dict(
         path=np.array(executed),
         plans=[np.asarray(s.plan.states)[:, :2] for s in taken],

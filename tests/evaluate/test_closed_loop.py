@@ -109,6 +109,14 @@ def test_closed_loop_options_are_checked(tmp_path, capsys):
         ClosedLoopProtocol(step=0.0)
     with pytest.raises(ValueError, match="ClosedLoopProtocol.samples must be an int"):
         ClosedLoopProtocol(samples=0)
+    with pytest.raises(ValueError, match="ClosedLoopProtocol.follow must be a bool, got 'yes'"):
+        ClosedLoopProtocol(follow="yes")
+    from jaxrisk.world.demo_loop import imagined_carry
+
+    with pytest.raises(ValueError, match=r"follow=True\) goes along guide: pass guide="):
+        imagined_carry(None, None, [], None, None, None, camera=None, problem=None,
+                       planner=None, horizon=8, pace=0.03, steps=1, key=None, rng=None,
+                       follow=True)  # fmt: skip
     out = str(tmp_path / "new")
     argv = ["evaluate", "--recordings", "x.npz", "--closed-loop-scenes", "2", "--out", out]
     assert main(argv) == 2

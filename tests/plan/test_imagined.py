@@ -245,3 +245,52 @@ def test_the_guide_is_the_distance_to_its_path(setup):
         guided(params, None, u)
     with pytest.raises(ValueError, match=r"guide must be a path .* got shape \(4,\)"):
         guided(dataclasses.replace(params, guide=jnp.zeros(4)), None, u)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class _Params:
+    scene: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class _Nominal:
+    """A planner that returns the controls it starts from: the loop's nominal, as it is."""
+
+    def plan(self, problem, params, x0, controls, key):
+        from jaxrisk.plan.problem import PlanResult
+
+        states = x0 + jnp.cumsum(controls, 0)
+        zero = jnp.zeros((1,))
+        return PlanResult(controls, states, zero[0], zero, states[None], zero)
+
+
+def test_the_loops_nominal_goes_on_along_ahead():
+    """Each next plan starts from the rest of the last one, then ``ahead``'s control a
+    horizon further on (zero past its end); without ``ahead``, the last action again."""
+    rng = np.random.default_rng(0)
+    ahead = rng.normal(size=(7, 2)).astype(np.float32)
+    horizon, steps = 3, 10
+
+    def run(ahead_or_none):
+        def act(scene, action):
+            return scene + 1, jnp.zeros(2), False
+
+        taken = receding_horizon(
+            _Nominal(), None, _Params(jnp.zeros(())), jnp.zeros(2), ahead[:horizon],
+            jax.random.key(0), act, steps, ahead_or_none,
+        )  # fmt: skip
+        return np.array([s.action for s in taken])
+
+    want = np.concatenate([ahead, np.zeros((steps - len(ahead), 2), np.float32)])
+    np.testing.assert_array_equal(run(ahead), want)
+    repeat = np.concatenate(
+        [ahead[:horizon], np.repeat(ahead[horizon - 1 : horizon], steps - horizon, 0)]
+    )
+    np.testing.assert_array_equal(run(None), repeat)
+    corrupt = ahead.copy()
+    corrupt[5] = np.nan  # a corrupt step of the longer plan: standing still there
+    got = run(corrupt)
+    assert np.all(np.isfinite(got)) and np.all(got[5] == 0)
+    with pytest.raises(ValueError, match=r"ahead must be controls \[L, 2\], got shape \(7,\)"):
+        run(ahead[:, 0])
