@@ -332,7 +332,7 @@ def receding_horizon(
     key: jax.Array,
     act: Callable[[Any, np.ndarray], tuple[Any, np.ndarray, bool]],
     steps: int,
-    ahead=None,
+    ahead: np.ndarray | None = None,
 ) -> list[LoopStep]:
     """Plan, execute the first action, observe, repeat: the closed loop.
 
@@ -361,9 +361,9 @@ def receding_horizon(
     controls = jnp.asarray(controls, jnp.float32)
     if ahead is not None:
         ahead = np.asarray(ahead, np.float32)
-        if ahead.ndim != 2 or ahead.shape[1] != controls.shape[-1]:
+        if ahead.ndim != 2 or ahead.shape[0] < 1 or ahead.shape[1] != controls.shape[-1]:
             raise ValueError(
-                f"ahead must be controls [L, {controls.shape[-1]}], got shape {ahead.shape}"
+                f"ahead must be controls [L ≥ 1, {controls.shape[-1]}], got shape {ahead.shape}"
             )
         ahead = np.where(np.isfinite(ahead), ahead, 0.0)  # a corrupt step: stand still
     horizon = controls.shape[0]
@@ -383,6 +383,6 @@ def receding_horizon(
         last = result.controls[-1:]
         if ahead is not None:
             at = step + horizon
-            last = jnp.asarray(ahead[at : at + 1] if at < len(ahead) else 0.0 * ahead[:1])
+            last = jnp.asarray(ahead[at : at + 1] if at < len(ahead) else np.zeros_like(ahead[:1]))
         controls = jnp.concatenate([result.controls[1:], last])
     return out

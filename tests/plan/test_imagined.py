@@ -292,5 +292,7 @@ def test_the_loops_nominal_goes_on_along_ahead():
     corrupt[5] = np.nan  # a corrupt step of the longer plan: standing still there
     got = run(corrupt)
     assert np.all(np.isfinite(got)) and np.all(got[5] == 0)
-    with pytest.raises(ValueError, match=r"ahead must be controls \[L, 2\], got shape \(7,\)"):
+    with pytest.raises(ValueError, match=r"ahead must be controls \[L ≥ 1, 2\], got shape \(7,\)"):
         run(ahead[:, 0])
+    with pytest.raises(ValueError, match=r"got shape \(0, 2\)"):
+        run(ahead[:0])
