@@ -151,7 +151,8 @@ def imagined_carry(
     to go the problem's ``to_go_weight`` reads (:mod:`jaxrisk.plan.to_go`); ``guide``:
     the path ``[L, 2]`` its ``guide_weight`` keeps near; ``follow``: each replan's nominal
     goes on along ``guide`` beyond the horizon (:func:`~jaxrisk.plan.imagined.receding_horizon`'s
-    ``ahead``), whatever the cost's weights.
+    ``ahead``), whatever the cost's weights. A guide with a non-finite point is neither
+    started along nor followed (the straight line's start).
 
     Returns:
         ``dict(path [S + 1, 2], plans: each step's chosen [horizon, 2], seconds: each
